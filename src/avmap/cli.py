@@ -1,0 +1,58 @@
+"""The ``avmap`` command line."""
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import time
+
+from avmap import corpus
+
+#: The paper's corpus size: 129 sentences x 5 repetitions + 9 test sentences (about 3000 s).
+PAPER_SCALE = {"sentences": 129, "repetitions": 5, "test_sentences": 9}
+
+
+def _demo_corpus(args) -> int:
+    settings = dict(PAPER_SCALE) if args.paper_scale else {}
+    for key in ("seed", "sentences", "repetitions", "test_sentences", "mocap_rate",
+                "audio_rate", "marker_set"):
+        value = getattr(args, key)
+        if value is not None:
+            settings[key] = value
+    cfg = corpus.CorpusConfig.from_dict(settings)
+    t0 = time.perf_counter()
+    manifest = corpus.generate(args.out_dir, cfg)
+    n = len(corpus.read_manifest(manifest))
+    print(f"{n} utterances written to {manifest} in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="avmap", description=__doc__)
+    parser.add_argument("-v", "--verbose", action="store_true", help="log more")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("demo-corpus", help="generate the demo talking-face corpus (C3D + WAV)")
+    p.add_argument("out_dir")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--sentences", type=int, help="training sentences S (x repetitions)")
+    p.add_argument("--repetitions", type=int, help="repetitions per sentence (last = validation)")
+    p.add_argument("--test-sentences", type=int, help="other sentences M for the test split")
+    p.add_argument("--mocap-rate", type=float, help="marker sampling rate in Hz (default 75)")
+    p.add_argument("--audio-rate", type=int, help="WAV sample rate in Hz (default 44100)")
+    p.add_argument("--marker-set", choices=["full", "reduced"],
+                   help="full: 50 FDP markers with head markers; reduced: 8.1-8.4 only")
+    p.add_argument("--paper-scale", action="store_true",
+                   help="the paper's size: 129 sentences x 5 + 9 test sentences")
+    p.set_defaults(func=_demo_corpus)
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="%(levelname)s %(name)s: %(message)s")
+    try:
+        return args.func(args)
+    except (ValueError, OSError) as exc:
+        print(f"avmap: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,391 @@
+"""The demo talking-face corpus: espeak-ng speech with coarticulated lip markers in C3D.
+
+Mirrors the paper's recording set-up: S phoneme-balanced sentences x R repetitions (reps 1..R-1
+train, rep R validation) plus M other sentences for test; audio as 16-bit mono WAV; 50 markers
+at MPEG-4 FDPs captured at 75 Hz with rigid head motion, measurement noise, dropouts and spikes.
+Beside every C3D the generator writes the noise-free truth (``truth/{utterance}.npz`` and
+``.json``) for tests. ``manifest.csv`` is the corpus contract that users' corpora follow too.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import logging
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import c3d
+import numpy as np
+from scipy.io import wavfile
+from scipy.signal import resample_poly
+from scipy.spatial.transform import Rotation
+
+from avmap import articulation, face, fap, features
+from avmap.tts import Espeak
+
+log = logging.getLogger(__name__)
+
+MANIFEST_COLUMNS = ("utterance", "sentence", "repetition", "split", "c3d", "wav", "text")
+SPLITS = ("train", "validation", "test")
+
+_WORDS = {
+    "det": "the a this that my your his her our their every one some no".split(),
+    "adj": ("big small red blue green old new warm cold quiet loud happy sad bright dark "
+            "smooth rough heavy light quick slow young proud calm tired clever gentle brave "
+            "pale deep round sharp shiny wooden purple yellow").split(),
+    "noun": ("boy girl man woman dog cat horse bird fish tree house car boat train ship "
+             "book pen chair table window door garden river mountain village city road "
+             "bridge apple orange banana bread cheese milk water coffee tea teacher doctor "
+             "farmer baby mother father brother sister friend king queen shoe hat coat "
+             "voice music picture letter phone box ball cup spoon moon sun star cloud "
+             "rain snow wind fire stone paper money job plan idea story").split(),
+    "verb": ("sees takes brings finds wants loves hates moves pushes pulls opens closes "
+             "watches follows helps builds breaks paints reads writes buys sells throws "
+             "catches carries keeps leaves meets joins wakes").split(),
+    "prep": "near behind under over beside into from with without through across".split(),
+    "adv": "quickly slowly gently happily quietly often always never soon today".split(),
+}
+_TEMPLATES = (
+    "det adj noun verb det noun prep det noun",
+    "det noun verb det adj noun adv",
+    "det adj noun adv verb det noun prep det adj noun",
+    "det noun prep det noun verb det adj noun",
+    "adv det adj noun verb det noun",
+)
+
+
+@dataclass
+class CorpusConfig:
+    """Settings of the demo corpus generator (the ``demo_corpus`` section of config.yaml)."""
+
+    seed: int = 1
+    sentences: int = 12
+    repetitions: int = 5
+    test_sentences: int = 3
+    mocap_rate: float = 75.0
+    audio_rate: int = 44100
+    marker_set: str = "full"
+    voice: str = "en-us"
+    lead_in_s: float = 0.5
+    lead_out_s: float = 0.5
+    noise_mm: float = 0.03
+    head_rotation_deg: float = 2.0
+    head_translation_mm: float = 3.0
+    gaps_per_file: int = 4
+    long_gap_fraction: float = 0.25
+    long_gap_s: tuple = (0.3, 0.6)
+    spikes_per_file: int = 3
+    spike_mm: tuple = (8.0, 20.0)
+    candidate_pool: int = 10
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> "CorpusConfig":
+        d = dict(d or {})
+        for k in ("long_gap_s", "spike_mm"):
+            if k in d:
+                d[k] = tuple(d[k])
+        unknown = set(d) - set(cls.__dataclass_fields__)
+        if unknown:
+            raise ValueError(f"unknown demo_corpus settings: {sorted(unknown)}")
+        return cls(**d)
+
+
+@dataclass
+class Utterance:
+    """One row of the manifest (paths relative to the manifest)."""
+
+    utterance: str
+    sentence: int
+    repetition: int
+    split: str
+    c3d: str
+    wav: str
+    text: str
+
+
+def utterance_ids(cfg: CorpusConfig) -> list[str]:
+    """Utterance ids of a demo corpus, known before it is generated (for the workflow's DAG)."""
+    ids = [f"s{s:03d}_r{r}" for s in range(1, cfg.sentences + 1)
+           for r in range(1, cfg.repetitions + 1)]
+    return ids + [f"t{m:03d}" for m in range(1, cfg.test_sentences + 1)]
+
+
+def markers_for(marker_set: str) -> list[str]:
+    """FDP names of a marker set: "full" (50 markers) or "reduced" (8.1-8.4 only)."""
+    if marker_set == "full":
+        return face.marker_names()
+    if marker_set == "reduced":
+        return ["8.1", "8.2", "8.3", "8.4"]
+    raise ValueError(f"unknown marker_set {marker_set!r} (full or reduced)")
+
+
+# ---------------------------------------------------------------- sentences
+
+def _diphones(phones: list[str]) -> set[str]:
+    return {f"{a}-{b}" for a, b in zip(phones, phones[1:])}
+
+
+def select_sentences(n: int, rng: np.random.Generator, tts: Espeak,
+                     pool_factor: int = 10) -> list[str]:
+    """``n`` sentences chosen greedily for phoneme and diphone coverage.
+
+    A pool of ``pool_factor * n`` random template sentences is generated; each pick maximises
+    the number of phonemes (weight 4) and diphones (weight 1) not yet covered.
+    """
+    pool, seen = [], set()
+    while len(pool) < pool_factor * n:
+        words = [rng.choice(_WORDS[slot]) for slot in rng.choice(_TEMPLATES).split()]
+        text = " ".join(words).capitalize() + "."
+        if text not in seen:
+            seen.add(text)
+            pool.append(text)
+    phones = [tts.phonemes(t) for t in pool]
+    units = [(set(p), _diphones(p)) for p in phones]
+    chosen, have_p, have_d = [], set(), set()
+    remaining = list(range(len(pool)))
+    for _ in range(n):
+        gains = [4 * len(units[i][0] - have_p) + len(units[i][1] - have_d) for i in remaining]
+        best = remaining.pop(int(np.argmax(gains)))
+        chosen.append(pool[best])
+        have_p |= units[best][0]
+        have_d |= units[best][1]
+    return chosen
+
+
+# ---------------------------------------------------------------- one utterance
+
+def _head_motion(times: np.ndarray, rng: np.random.Generator, deg: float, mm: float):
+    """Slow rigid head motion: rotations (T,) scipy Rotation and translations (T, 3) in mm."""
+    def slow(amp):
+        f = rng.uniform(0.1, 0.6, size=2)
+        ph = rng.uniform(0, 2 * np.pi, size=2)
+        w = rng.uniform(0.4, 1.0, size=2)
+        s = sum(wi * np.sin(2 * np.pi * fi * times + pi) for wi, fi, pi in zip(w, f, ph))
+        return amp * (s - s[0]) / w.sum()  # the recording starts upright, at rest
+    angles = np.stack([slow(deg) for _ in range(3)], axis=1)
+    trans = np.stack([slow(mm) for _ in range(3)], axis=1)
+    return Rotation.from_euler("xyz", angles, degrees=True), trans
+
+
+#: Lab frame of the (simulated) capture volume: lab = LAB_ROTATION @ face + LAB_OFFSET. The
+#: subject faces the lab's -x axis, lab z is up, as in many Vicon set-ups.
+LAB_ROTATION = np.array([[0.0, 0.0, -1.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+LAB_OFFSET = np.array([1200.0, 350.0, 1500.0])
+_HEAD_PIVOT = np.array([0.0, -110.0, -40.0])
+
+
+def _disjoint_runs(n_frames: int, n_markers: int, lengths: list[int], rng, taken: np.ndarray,
+                   start_min: int = 0, margin: int = 4) -> list[tuple[int, int, int]]:
+    """Place runs (marker, start, length) that do not touch each other on the same marker."""
+    runs = []
+    for length in lengths:
+        for _ in range(1000):
+            m = int(rng.integers(n_markers))
+            s = int(rng.integers(start_min, max(start_min + 1, n_frames - length - margin)))
+            lo, hi = max(0, s - margin), min(n_frames, s + length + margin)
+            if s + length < n_frames - 1 and not taken[lo:hi, m].any():
+                taken[lo:hi, m] = True
+                runs.append((m, s, length))
+                break
+        else:
+            raise RuntimeError("could not place a marker dropout; the file is too short")
+    return runs
+
+
+def _artefacts(cfg: CorpusConfig, n_frames: int, n_markers: int, long_gap: bool, rng):
+    """Gaps (marker, start, length) and spikes (marker, start, length, offset xyz) of a file."""
+    taken = np.zeros((n_frames, n_markers), bool)
+    fs = cfg.mocap_rate
+    gap_len = [int(np.clip(2 + rng.geometric(1 / 5.0), 2, int(0.12 * fs) + 2))
+               for _ in range(cfg.gaps_per_file)]
+    gaps = []
+    if long_gap:
+        length = int(rng.uniform(*cfg.long_gap_s) * fs)
+        gaps += _disjoint_runs(n_frames, n_markers, [length], rng, taken,
+                               start_min=int((cfg.lead_in_s + 0.2) * fs))
+    gaps += _disjoint_runs(n_frames, n_markers, gap_len, rng, taken, start_min=1)
+    spikes = []
+    for m, s, length in _disjoint_runs(n_frames, n_markers,
+                                       [int(rng.integers(1, 3)) for _ in range(cfg.spikes_per_file)],
+                                       rng, taken, start_min=1):
+        direction = rng.normal(size=3)
+        offset = direction / np.linalg.norm(direction) * rng.uniform(*cfg.spike_mm)
+        spikes.append((m, s, length, offset))
+    return gaps, spikes
+
+
+def synthesize_utterance(text: str, cfg: CorpusConfig, rng: np.random.Generator, tts: Espeak,
+                         long_gap: bool) -> dict:
+    """Audio, lab-frame marker tracks with artefacts, and the truth of one utterance.
+
+    Returns a dict with: audio (int16, (N,)), points (F, M, 3) mm lab frame, valid (F, M) bool,
+    names (M FDP names), phonemes, truth arrays and the artefact lists.
+    """
+    speech = tts.synthesize(text, words_per_minute=int(rng.uniform(150, 190)),
+                            pitch=int(rng.uniform(38, 62)), pitch_range=int(rng.uniform(35, 65)))
+    audio = speech.audio.astype(float)
+    if cfg.audio_rate != speech.rate:
+        g = np.gcd(int(cfg.audio_rate), speech.rate)
+        audio = resample_poly(audio, cfg.audio_rate // g, speech.rate // g)
+    sr = cfg.audio_rate
+    lead = int(cfg.lead_in_s * sr)
+    audio = np.concatenate([np.zeros(lead), audio, np.zeros(int(cfg.lead_out_s * sr))])
+    gain = rng.uniform(0.6, 0.9) * 32767 / max(np.abs(audio).max(), 1.0)
+    audio = audio * gain + rng.normal(scale=rng.uniform(3.0, 12.0), size=len(audio))
+    audio = np.clip(np.rint(audio), -32768, 32767).astype(np.int16)
+    total = len(audio) / sr
+    speech_end = len(speech.audio) / speech.rate
+
+    segments = articulation.segments_from_events(speech.phonemes, speech_end, cfg.lead_in_s, total)
+    lead_s = float(np.clip(rng.normal(0.04, 0.008), 0.02, 0.06))
+    scale = np.clip(rng.normal(1.0, 0.07, size=len(articulation.PARAMS)), 0.8, 1.2)
+
+    fs = cfg.mocap_rate
+    n_frames = int(round(total * fs))
+    t_mocap = np.arange(n_frames) / fs
+    names = markers_for(cfg.marker_set)
+    params = articulation.lip_parameters(segments, t_mocap, lead_s, scale)
+    clean_face = face.marker_positions(names, params)
+
+    moving_head = cfg.marker_set == "full"
+    if moving_head:
+        rot, trans = _head_motion(t_mocap, rng, cfg.head_rotation_deg, cfg.head_translation_mm)
+        rel = clean_face - _HEAD_PIVOT
+        head = np.stack([rot[i].apply(rel[i]) for i in range(n_frames)]) + _HEAD_PIVOT
+        head += trans[:, None, :]
+    else:
+        head = clean_face
+    points = head @ LAB_ROTATION.T + LAB_OFFSET
+    points = points + rng.normal(scale=cfg.noise_mm, size=points.shape)
+
+    gaps, spikes = _artefacts(cfg, n_frames, len(names), long_gap, rng)
+    valid = np.ones((n_frames, len(names)), bool)
+    for m, s, length in gaps:
+        valid[s:s + length, m] = False
+    for m, s, length, offset in spikes:
+        points[s:s + length, m] += offset
+
+    # Truth at the pipeline's 100 fps frame times.
+    n100 = features.frame_count(len(audio), sr)
+    t100 = features.frame_times(n100)
+    params100 = articulation.lip_parameters(segments, t100, lead_s, scale)
+    full = face.marker_names()
+    units = fap.fapu({n: np.asarray(p) for n, p in face.NEUTRAL.items()})
+    pos100 = face.marker_positions(full, params100)
+    truth_faps = fap.faps_from_positions({n: pos100[:, i] for i, n in enumerate(full)},
+                                         {n: np.asarray(p) for n, p in face.NEUTRAL.items()},
+                                         units)
+    allowed = {f.column for f in fap.available_faps(names)}
+    return {
+        "audio": audio, "rate": sr, "points": points, "valid": valid, "names": names,
+        "phonemes": [(p, t + cfg.lead_in_s) for p, t in speech.phonemes],
+        "times": t100, "params": params100, "lead_s": lead_s,
+        "faps": {k: v for k, v in truth_faps.items() if k in allowed},
+        "gaps": gaps, "spikes": spikes,
+    }
+
+
+# ---------------------------------------------------------------- files
+
+def write_c3d(path: Path, labels: list[str], points: np.ndarray, valid: np.ndarray,
+              rate: float) -> None:
+    """Write marker tracks (F, M, 3) mm with a validity mask (F, M) as a float C3D file.
+
+    Missing samples get residual -1 (the C3D convention); valid ones residual 1.
+    """
+    writer = c3d.Writer(point_rate=float(rate), analog_rate=0.0)
+    writer.set_point_labels(labels)
+    empty = np.zeros((0, 0), np.float32)
+    frames = []
+    for f in range(points.shape[0]):
+        block = np.zeros((points.shape[1], 5), np.float32)
+        block[:, :3] = points[f]
+        block[:, 3] = np.where(valid[f], 1.0, -1.0)
+        frames.append((block, empty))
+    writer.add_frames(frames)
+    with open(path, "wb") as h:
+        writer.write(h)
+
+
+def write_wav(path: Path, audio: np.ndarray, rate: int) -> None:
+    """Write int16 samples as a mono 16-bit PCM WAV file."""
+    wavfile.write(path, int(rate), np.asarray(audio, np.int16))
+
+
+def read_manifest(path: str | Path) -> list[Utterance]:
+    """Read and check a corpus manifest; paths in the result stay relative to the manifest."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such manifest")
+    with open(path, newline="") as h:
+        reader = csv.DictReader(h)
+        missing = [c for c in MANIFEST_COLUMNS if c not in (reader.fieldnames or [])]
+        if missing:
+            raise ValueError(f"{path}: manifest lacks columns {missing}; it has "
+                             f"{reader.fieldnames}")
+        rows = []
+        for i, r in enumerate(reader, start=2):
+            if r["split"] not in SPLITS:
+                raise ValueError(f"{path}, line {i}: split {r['split']!r} is not one of {SPLITS}")
+            rows.append(Utterance(r["utterance"], int(r["sentence"]), int(r["repetition"]),
+                                  r["split"], r["c3d"], r["wav"], r["text"]))
+    ids = [r.utterance for r in rows]
+    if len(set(ids)) != len(ids):
+        raise ValueError(f"{path}: utterance ids are not unique")
+    return rows
+
+
+def write_manifest(path: Path, rows: list[Utterance]) -> None:
+    with open(path, "w", newline="") as h:
+        w = csv.DictWriter(h, fieldnames=MANIFEST_COLUMNS)
+        w.writeheader()
+        for r in rows:
+            w.writerow(asdict(r))
+
+
+def generate(out_dir: str | Path, cfg: CorpusConfig) -> Path:
+    """Generate the demo corpus in ``out_dir``; returns the manifest path.
+
+    Layout: ``c3d/{utt}.c3d``, ``wav/{utt}.wav``, ``truth/{utt}.npz`` + ``.json``,
+    ``manifest.csv`` and ``corpus.json`` (the settings and the face's FAPU).
+    Deterministic: the same settings give the same bytes.
+    """
+    out = Path(out_dir)
+    for sub in ("c3d", "wav", "truth"):
+        (out / sub).mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(cfg.seed)
+    tts = Espeak(cfg.voice)
+    texts = select_sentences(cfg.sentences + cfg.test_sentences, rng, tts, cfg.candidate_pool)
+    ids = utterance_ids(cfg)
+    plan = []
+    for s in range(cfg.sentences):
+        for r in range(1, cfg.repetitions + 1):
+            split = "validation" if r == cfg.repetitions else "train"
+            plan.append((s + 1, r, split, texts[s]))
+    plan += [(cfg.sentences + m + 1, 1, "test", texts[cfg.sentences + m])
+             for m in range(cfg.test_sentences)]
+    n_long = int(round(cfg.long_gap_fraction * len(plan)))
+    long_files = set(rng.choice(len(plan), size=n_long, replace=False).tolist())
+    names = markers_for(cfg.marker_set)
+    rows = []
+    for i, (utt, (sent, rep, split, text)) in enumerate(zip(ids, plan)):
+        u_rng = np.random.default_rng([cfg.seed, i])
+        u = synthesize_utterance(text, cfg, u_rng, tts, i in long_files)
+        write_c3d(out / "c3d" / f"{utt}.c3d", names, u["points"], u["valid"], cfg.mocap_rate)
+        write_wav(out / "wav" / f"{utt}.wav", u["audio"], u["rate"])
+        np.savez(out / "truth" / f"{utt}.npz", times=u["times"], params=u["params"],
+                 **u["faps"])
+        meta = {"utterance": utt, "lead_s": u["lead_s"], "phonemes": u["phonemes"],
+                "gaps": [{"marker": names[m], "start": s, "length": n} for m, s, n in u["gaps"]],
+                "spikes": [{"marker": names[m], "start": s, "length": n,
+                            "offset_mm": [round(float(v), 4) for v in off]}
+                           for m, s, n, off in u["spikes"]]}
+        (out / "truth" / f"{utt}.json").write_text(json.dumps(meta, indent=1))
+        rows.append(Utterance(utt, sent, rep, split, f"c3d/{utt}.c3d", f"wav/{utt}.wav", text))
+    write_manifest(out / "manifest.csv", rows)
+    units = fap.fapu({n: np.asarray(p) for n, p in face.NEUTRAL.items()})
+    info = {"settings": asdict(cfg), "markers": names,
+            "mns_mm": units["MNS"] * 1024, "mw_mm": units["MW"] * 1024}
+    (out / "corpus.json").write_text(json.dumps(info, indent=1))
+    log.info("demo corpus: %d utterances in %s", len(rows), out)
+    return out / "manifest.csv"

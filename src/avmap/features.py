@@ -1,0 +1,98 @@
+"""Audio features: 12 MFCC + log energy, with deltas and delta-deltas, 39 dims every 10 ms.
+
+Frame k covers samples [k * step, k * step + win) of the signal; its time stamp is the centre of
+that window, ``k * STEP_S + WIN_S / 2`` seconds. Visual frames are resampled to the same times.
+"""
+from __future__ import annotations
+
+import math
+import warnings
+from pathlib import Path
+
+import numpy as np
+from python_speech_features import delta, mfcc
+from scipy.io import wavfile
+
+WIN_S = 0.025
+STEP_S = 0.01
+N_CEPS = 13  # c0 is replaced by the log frame energy: 12 MFCC + 1 energy
+DELTA_N = 2
+N_FEATURES = 3 * N_CEPS
+MIN_RATE = 8000
+FEATURE_COLUMNS = tuple(f"a{i:02d}" for i in range(N_FEATURES))
+
+
+class AudioError(ValueError):
+    """An audio file that cannot be turned into features; the message names the file."""
+
+
+def frame_count(n_samples: int, rate: float) -> int:
+    """Number of 10 ms frames python_speech_features makes of ``n_samples`` at ``rate`` Hz."""
+    win = int(math.floor(WIN_S * rate + 0.5))  # python_speech_features rounds half up
+    step = int(math.floor(STEP_S * rate + 0.5))
+    if n_samples <= win:
+        return 1
+    return 1 + int(math.ceil((n_samples - win) / step))
+
+
+def frame_times(n_frames: int) -> np.ndarray:
+    """Time stamps (s) of frames 0..n_frames-1: the centres of their analysis windows."""
+    return np.arange(n_frames) * STEP_S + WIN_S / 2
+
+
+def read_wav(path: str | Path, min_seconds: float = 0.2) -> tuple[np.ndarray, int]:
+    """Read a WAV file as mono float samples in [-1, 1]; returns (samples (N,), rate in Hz).
+
+    Any PCM bit depth (8, 16, 24, 32 bit) or float WAV is accepted. Multi-channel files are
+    averaged to mono (the documented rule: all channels carry the same voice).
+    Raises AudioError naming the file when it is unreadable, empty, shorter than
+    ``min_seconds``, silent, or sampled below 8 kHz.
+    """
+    path = Path(path)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", wavfile.WavFileWarning)
+            rate, data = wavfile.read(path)
+    except FileNotFoundError:
+        raise AudioError(f"{path}: WAV file not found") from None
+    except Exception as exc:  # scipy raises ValueError, EOFError, struct.error ...
+        raise AudioError(f"{path}: not a readable WAV file ({exc})") from None
+    if data.size == 0:
+        raise AudioError(f"{path}: WAV file has no samples")
+    if rate < MIN_RATE:
+        raise AudioError(f"{path}: sample rate {rate} Hz is below {MIN_RATE} Hz; the 26-band "
+                         "mel filter bank needs at least 8 kHz")
+    if data.dtype == np.uint8:
+        x = (data.astype(np.float64) - 128.0) / 128.0
+    elif np.issubdtype(data.dtype, np.integer):
+        x = data.astype(np.float64) / float(np.iinfo(data.dtype).max)
+    else:
+        x = data.astype(np.float64)
+    if x.ndim == 2:
+        x = x.mean(axis=1)
+    if len(x) < min_seconds * rate:
+        raise AudioError(f"{path}: only {len(x) / rate * 1000:.0f} ms of audio "
+                         f"(at least {min_seconds * 1000:.0f} ms needed)")
+    if not np.isfinite(x).all():
+        raise AudioError(f"{path}: WAV samples contain NaN or infinity")
+    if np.abs(x).max() == 0:
+        raise AudioError(f"{path}: WAV file is silent (all samples are zero)")
+    return x, int(rate)
+
+
+def nfft_for(rate: float) -> int:
+    """Smallest power of two holding a whole 25 ms window at ``rate`` Hz (2048 at 44.1 kHz)."""
+    return 1 << int(math.ceil(math.log2(WIN_S * rate)))
+
+
+def mfcc39(signal: np.ndarray, rate: float) -> np.ndarray:
+    """39-dim features, shape (frame_count(len(signal), rate), 39).
+
+    Columns: log energy + c1..c12 (Hamming window, 26 mel bands, pre-emphasis 0.97), then
+    their deltas and delta-deltas over +-2 frames.
+    """
+    static = mfcc(signal, samplerate=rate, winlen=WIN_S, winstep=STEP_S, numcep=N_CEPS,
+                  nfilt=26, nfft=nfft_for(rate), appendEnergy=True, winfunc=np.hamming)
+    d1 = delta(static, DELTA_N)
+    d2 = delta(d1, DELTA_N)
+    return np.hstack([static, d1, d2])

@@ -1,0 +1,190 @@
+"""One utterance: C3D + WAV -> aligned 100 fps frame table (FAPs + 39-dim audio) + QC row."""
+from __future__ import annotations
+
+import logging
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy.interpolate import CubicSpline
+from scipy.signal import butter, sosfiltfilt
+
+from avmap import fap, features, mocap
+
+log = logging.getLogger(__name__)
+
+HEAD_FDPS = ("11.1", "11.2", "11.3", "11.4", "11.5")
+OPTIONAL_FDPS = ("8.5", "8.6", "8.7", "8.8", "2.2", "9.15") + HEAD_FDPS
+REQUIRED_FDPS = ("8.1", "8.2", "8.3", "8.4")
+
+
+@dataclass
+class FrontEndConfig:
+    """Front-end settings (the ``frontend`` section of config.yaml)."""
+
+    labels: dict = field(default_factory=dict)
+    required: tuple = REQUIRED_FDPS
+    head_markers: tuple = HEAD_FDPS
+    up_axis: str = "z"
+    neutral_s: float = 0.25
+    max_gap_s: float = 0.2
+    spike_threshold_mm: float = 5.0
+    lowpass_hz: float = 15.0
+    mns_mm: float | None = None
+    av_offset_s: float = 0.0
+    max_length_mismatch_s: float = 0.1
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> "FrontEndConfig":
+        d = dict(d or {})
+        for k in ("required", "head_markers"):
+            if k in d:
+                d[k] = tuple(d[k])
+        d["labels"] = dict(d.get("labels") or {})
+        return cls(**d)
+
+
+def resample_track(values: np.ndarray, ok: np.ndarray, rate: float, times: np.ndarray,
+                   lowpass_hz: float):
+    """Resample one track from ``rate`` Hz to arbitrary ``times`` (s).
+
+    values, ok: (F,) samples at t = f / rate and their validity. Each valid run is low-passed
+    at ``lowpass_hz`` (zero-phase 4th-order Butterworth; also the anti-alias filter when the
+    target rate is lower) and interpolated by a cubic spline. Returns (out (len(times),),
+    out_ok) with out_ok False at times outside a valid run.
+    """
+    out = np.full(len(times), np.nan)
+    out_ok = np.zeros(len(times), bool)
+    nyq = 0.5 * rate
+    sos = butter(4, lowpass_hz / nyq, output="sos") if lowpass_hz < 0.95 * nyq else None
+    for s, n in mocap.runs(ok):
+        if n < 4:
+            continue
+        seg = values[s:s + n]
+        if sos is not None and n > 27:  # sosfiltfilt's default padding needs 3 * (2 * 4 + 1)
+            seg = sosfiltfilt(sos, seg)
+        t0, t1 = s / rate, (s + n - 1) / rate
+        inside = (times >= t0) & (times <= t1)
+        out[inside] = CubicSpline(np.arange(s, s + n) / rate, seg)(times[inside])
+        out_ok |= inside
+    return out, out_ok
+
+
+def _fdp_tracks(m: mocap.Mocap, cfg: FrontEndConfig, qc: dict):
+    """Repaired, head-compensated FDP tracks in the MPEG-4 frame, and their neutral."""
+    wanted = dict.fromkeys(list(cfg.required) + list(OPTIONAL_FDPS) + list(cfg.labels))
+    cols = mocap.map_labels(m, {f: cfg.labels.get(f, f) for f in wanted}, cfg.required)
+    found = {fdp: cols[fdp] for fdp in wanted if fdp in cols}
+    names = list(found)
+    pts = m.points[:, [found[n] for n in names]]
+    ok = m.valid[:, [found[n] for n in names]]
+    for i, n in enumerate(names):
+        if not ok[:, i].any():
+            if n in cfg.required:
+                raise mocap.MocapError(f"{m.path}: required marker {n} "
+                                       f"(label {m.labels[found[n]]!r}) is missing in every frame")
+            log.warning("%s: marker %s missing in every frame; left out", m.path, n)
+            qc["markers_dropped"] += 1
+    keep = [i for i in range(len(names)) if ok[:, i].any()]
+    names, pts, ok = [names[i] for i in keep], pts[:, keep], ok[:, keep]
+
+    spikes = mocap.detect_spikes(pts, ok, m.rate, cfg.spike_threshold_mm)
+    qc["spikes_repaired"] = sum(len(mocap.runs(spikes[:, i])) for i in range(len(names)))
+    ok = ok & ~spikes
+    qc["missing_samples"] = int((~ok).sum())
+    pts, ok, gap_stats = mocap.fill_gaps(pts, ok, int(round(cfg.max_gap_s * m.rate)))
+    qc.update(gap_stats)
+
+    ref = slice(0, max(1, int(round(cfg.neutral_s * m.rate))))
+    head = [names.index(h) for h in cfg.head_markers if h in names]
+    if len(head) >= 3:
+        try:
+            pts, ok, rms = mocap.compensate_head(pts, ok, head, ref)
+        except ValueError as exc:
+            raise mocap.MocapError(f"{m.path}: {exc}") from None
+        qc["head_fit_rms_mm"] = float(np.nanmean(rms))
+        qc["head_fit_max_mm"] = float(np.nanmax(rms))
+    else:
+        log.info("%s: %d head markers, head-motion compensation skipped", m.path, len(head))
+        qc["head_compensation"] = "skipped"
+    neutral = mocap.neutral_positions(pts, ok, ref)
+    for req in cfg.required:
+        if not np.isfinite(neutral[names.index(req)]).all():
+            raise mocap.MocapError(f"{m.path}: marker {req} has no valid sample in the first "
+                                   f"{cfg.neutral_s} s (the neutral face)")
+    rot = mocap.face_frame({n: neutral[i] for i, n in enumerate(names)}, cfg.up_axis)
+    face = pts @ rot.T
+    face_neutral = neutral @ rot.T
+    origin = np.nanmin(face_neutral, axis=0) - 10.0  # positive XYZ, as the MPEG-4 neutral face
+    face -= origin
+    face_neutral -= origin
+    return names, face, ok, face_neutral
+
+
+def process_utterance(utt: str, split: str, c3d_path, wav_path, cfg: FrontEndConfig,
+                      offset_s: float = 0.0):
+    """Frame table and QC row of one utterance.
+
+    Returns (table, qc). The table has columns utterance, split, frame, time (s), valid,
+    the FAP columns the markers allow (FAPU), a00..a38; empty when the utterance failed, in
+    which case qc["status"] is "failed" and qc["error"] says why.
+    """
+    qc = {"utterance": utt, "split": split, "status": "ok", "error": "", "mocap_rate": np.nan,
+          "mocap_frames": 0, "frames": 0, "frames_invalid": 0, "markers_dropped": 0,
+          "nan_samples": 0, "spikes_repaired": 0, "missing_samples": 0, "gaps_filled": 0,
+          "longest_gap_frames": 0, "long_gaps": 0, "frames_left_missing": 0,
+          "head_compensation": "rigid", "head_fit_rms_mm": np.nan, "head_fit_max_mm": np.nan,
+          "length_mismatch_s": np.nan, "mns_source": "", "faps": ""}
+    try:
+        table = _process(utt, split, Path(c3d_path), Path(wav_path), cfg, offset_s, qc)
+    except (mocap.MocapError, features.AudioError, ValueError) as exc:
+        log.error("%s failed: %s", utt, exc)
+        log.debug("%s", traceback.format_exc())
+        qc["status"], qc["error"] = "failed", str(exc)
+        table = pd.DataFrame({"utterance": pd.Series(dtype=str)})
+    return table, qc
+
+
+def _process(utt, split, c3d_path, wav_path, cfg, offset_s, qc):
+    m = mocap.read_c3d(c3d_path)
+    qc.update(mocap_rate=m.rate, mocap_frames=m.points.shape[0], nan_samples=m.nan_samples)
+    names, face, ok, neutral = _fdp_tracks(m, cfg, qc)
+    neutral_d = {n: neutral[i] for i, n in enumerate(names)}
+    units = fap.fapu(neutral_d, cfg.mns_mm)
+    qc["mns_source"] = units["mns_source"]
+    faps = fap.faps_from_positions({n: face[:, i] for i, n in enumerate(names)}, neutral_d, units)
+    fap_ok = {f.column: ok[:, names.index(f.fdp)] for f in fap.available_faps(names)}
+    qc["faps"] = " ".join(faps)
+
+    signal, rate = features.read_wav(wav_path)
+    feats = features.mfcc39(signal, rate)
+    audio_dur = len(signal) / rate
+    mocap_dur = m.points.shape[0] / m.rate
+    offset = cfg.av_offset_s + offset_s
+    mismatch = audio_dur + offset - mocap_dur
+    qc["length_mismatch_s"] = round(float(mismatch), 4)
+    if abs(mismatch) > cfg.max_length_mismatch_s:
+        raise ValueError(f"{wav_path} lasts {audio_dur:.3f} s but {c3d_path} lasts "
+                         f"{mocap_dur:.3f} s (offset {offset:+.3f} s): mismatch {mismatch:+.3f} s "
+                         f"exceeds max_length_mismatch_s = {cfg.max_length_mismatch_s}")
+    times = features.frame_times(len(feats))
+    mocap_times = times + offset
+    keep = (mocap_times >= 0) & (mocap_times <= (m.points.shape[0] - 1) / m.rate)
+    times, mocap_times, feats = times[keep], mocap_times[keep], feats[keep]
+    valid = np.ones(len(times), bool)
+    cols = {}
+    for col, track in faps.items():
+        cols[col], good = resample_track(track, fap_ok[col], m.rate, mocap_times, cfg.lowpass_hz)
+        valid &= good
+    table = pd.DataFrame({"utterance": utt, "split": split,
+                          "frame": np.arange(len(times), dtype=np.int32),
+                          "time": times, "valid": valid})
+    for col, v in cols.items():
+        table[col] = v.astype(np.float32)
+    table = pd.concat([table, pd.DataFrame(feats.astype(np.float32),
+                                           columns=list(features.FEATURE_COLUMNS))], axis=1)
+    qc["frames"] = len(table)
+    qc["frames_invalid"] = int((~valid).sum())
+    return table
