@@ -9,9 +9,13 @@ Beside every C3D the generator writes the noise-free truth (``truth/{utterance}.
 from __future__ import annotations
 
 import csv
+import io
 import json
 import logging
-from dataclasses import asdict, dataclass, field
+import multiprocessing
+import warnings
+import zipfile
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import c3d
@@ -101,6 +105,7 @@ class Utterance:
     c3d: str
     wav: str
     text: str
+    offset_s: float = 0.0  # optional manifest column: audio start minus mocap start (s)
 
 
 def utterance_ids(cfg: CorpusConfig) -> list[str]:
@@ -125,21 +130,24 @@ def _diphones(phones: list[str]) -> set[str]:
     return {f"{a}-{b}" for a, b in zip(phones, phones[1:])}
 
 
-def select_sentences(n: int, rng: np.random.Generator, tts: Espeak,
-                     pool_factor: int = 10) -> list[str]:
-    """``n`` sentences chosen greedily for phoneme and diphone coverage.
-
-    A pool of ``pool_factor * n`` random template sentences is generated; each pick maximises
-    the number of phonemes (weight 4) and diphones (weight 1) not yet covered.
-    """
+def candidate_sentences(n: int, rng: np.random.Generator) -> list[str]:
+    """``n`` distinct random sentences from the word list and templates."""
     pool, seen = [], set()
-    while len(pool) < pool_factor * n:
+    while len(pool) < n:
         words = [rng.choice(_WORDS[slot]) for slot in rng.choice(_TEMPLATES).split()]
         text = " ".join(words).capitalize() + "."
         if text not in seen:
             seen.add(text)
             pool.append(text)
-    phones = [tts.phonemes(t) for t in pool]
+    return pool
+
+
+def select_sentences(pool: list[str], phones: list[list[str]], n: int) -> list[str]:
+    """``n`` sentences of ``pool`` chosen greedily for phoneme and diphone coverage.
+
+    phones: the phoneme list of each pool sentence. Each pick maximises the number of
+    phonemes (weight 4) and diphones (weight 1) not yet covered.
+    """
     units = [(set(p), _diphones(p)) for p in phones]
     chosen, have_p, have_d = [], set(), set()
     remaining = list(range(len(pool)))
@@ -303,7 +311,8 @@ def write_c3d(path: Path, labels: list[str], points: np.ndarray, valid: np.ndarr
         block[:, 3] = np.where(valid[f], 1.0, -1.0)
         frames.append((block, empty))
     writer.add_frames(frames)
-    with open(path, "wb") as h:
+    with open(path, "wb") as h, warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # "No analog data found in file."
         writer.write(h)
 
 
@@ -328,7 +337,8 @@ def read_manifest(path: str | Path) -> list[Utterance]:
             if r["split"] not in SPLITS:
                 raise ValueError(f"{path}, line {i}: split {r['split']!r} is not one of {SPLITS}")
             rows.append(Utterance(r["utterance"], int(r["sentence"]), int(r["repetition"]),
-                                  r["split"], r["c3d"], r["wav"], r["text"]))
+                                  r["split"], r["c3d"], r["wav"], r["text"],
+                                  float(r.get("offset_s") or 0.0)))
     ids = [r.utterance for r in rows]
     if len(set(ids)) != len(ids):
         raise ValueError(f"{path}: utterance ids are not unique")
@@ -337,25 +347,73 @@ def read_manifest(path: str | Path) -> list[Utterance]:
 
 def write_manifest(path: Path, rows: list[Utterance]) -> None:
     with open(path, "w", newline="") as h:
-        w = csv.DictWriter(h, fieldnames=MANIFEST_COLUMNS)
+        w = csv.DictWriter(h, fieldnames=MANIFEST_COLUMNS, extrasaction="ignore")
         w.writeheader()
         for r in rows:
             w.writerow(asdict(r))
 
 
-def generate(out_dir: str | Path, cfg: CorpusConfig) -> Path:
+def _isolated(fn, tasks, processes: int):
+    """Run ``fn`` over ``tasks``, each in a freshly forked worker process.
+
+    espeak-ng keeps state between syntheses (the same text comes out a few samples different
+    on a second call), so each task starts from a process that never synthesised anything:
+    the parent never calls espeak-ng itself. This also spreads the work over the cores.
+    """
+    ctx = multiprocessing.get_context("fork")
+    with ctx.Pool(processes, maxtasksperchild=1) as pool:
+        return pool.map(fn, tasks, chunksize=1)
+
+
+def _phoneme_lists(args):
+    voice, texts = args
+    tts = Espeak(voice)
+    return [tts.phonemes(t) for t in texts]
+
+
+def _make_utterance(task):
+    """Generate and write one utterance (runs in a fresh worker); returns its manifest row."""
+    out, cfg, i, utt, (sent, rep, split, text), long_gap = task
+    names = markers_for(cfg.marker_set)
+    u = synthesize_utterance(text, cfg, np.random.default_rng([cfg.seed, i]), Espeak(cfg.voice),
+                             long_gap)
+    write_c3d(out / "c3d" / f"{utt}.c3d", names, u["points"], u["valid"], cfg.mocap_rate)
+    write_wav(out / "wav" / f"{utt}.wav", u["audio"], u["rate"])
+    _write_npz(out / "truth" / f"{utt}.npz", times=u["times"], params=u["params"], **u["faps"])
+    meta = {"utterance": utt, "lead_s": u["lead_s"], "phonemes": u["phonemes"],
+            "gaps": [{"marker": names[m], "start": s, "length": n} for m, s, n in u["gaps"]],
+            "spikes": [{"marker": names[m], "start": s, "length": n,
+                        "offset_mm": [round(float(v), 4) for v in off]}
+                       for m, s, n, off in u["spikes"]]}
+    (out / "truth" / f"{utt}.json").write_text(json.dumps(meta, indent=1))
+    return Utterance(utt, sent, rep, split, f"c3d/{utt}.c3d", f"wav/{utt}.wav", text)
+
+
+def _write_npz(path: Path, **arrays) -> None:
+    """Like numpy.savez, with fixed zip timestamps so that the bytes are reproducible."""
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_STORED) as z:
+        for name, arr in arrays.items():
+            buf = io.BytesIO()
+            np.lib.format.write_array(buf, np.asarray(arr), allow_pickle=False)
+            z.writestr(zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0)),
+                       buf.getvalue())
+
+
+def generate(out_dir: str | Path, cfg: CorpusConfig, processes: int = 2) -> Path:
     """Generate the demo corpus in ``out_dir``; returns the manifest path.
 
     Layout: ``c3d/{utt}.c3d``, ``wav/{utt}.wav``, ``truth/{utt}.npz`` + ``.json``,
     ``manifest.csv`` and ``corpus.json`` (the settings and the face's FAPU).
-    Deterministic: the same settings give the same bytes.
+    Deterministic: the same settings give the same bytes, whatever ran before in the process.
     """
     out = Path(out_dir)
     for sub in ("c3d", "wav", "truth"):
         (out / sub).mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(cfg.seed)
-    tts = Espeak(cfg.voice)
-    texts = select_sentences(cfg.sentences + cfg.test_sentences, rng, tts, cfg.candidate_pool)
+    n_texts = cfg.sentences + cfg.test_sentences
+    pool = candidate_sentences(cfg.candidate_pool * n_texts, rng)
+    phones = _isolated(_phoneme_lists, [(cfg.voice, pool)], 1)[0]
+    texts = select_sentences(pool, phones, n_texts)
     ids = utterance_ids(cfg)
     plan = []
     for s in range(cfg.sentences):
@@ -366,25 +424,11 @@ def generate(out_dir: str | Path, cfg: CorpusConfig) -> Path:
              for m in range(cfg.test_sentences)]
     n_long = int(round(cfg.long_gap_fraction * len(plan)))
     long_files = set(rng.choice(len(plan), size=n_long, replace=False).tolist())
-    names = markers_for(cfg.marker_set)
-    rows = []
-    for i, (utt, (sent, rep, split, text)) in enumerate(zip(ids, plan)):
-        u_rng = np.random.default_rng([cfg.seed, i])
-        u = synthesize_utterance(text, cfg, u_rng, tts, i in long_files)
-        write_c3d(out / "c3d" / f"{utt}.c3d", names, u["points"], u["valid"], cfg.mocap_rate)
-        write_wav(out / "wav" / f"{utt}.wav", u["audio"], u["rate"])
-        np.savez(out / "truth" / f"{utt}.npz", times=u["times"], params=u["params"],
-                 **u["faps"])
-        meta = {"utterance": utt, "lead_s": u["lead_s"], "phonemes": u["phonemes"],
-                "gaps": [{"marker": names[m], "start": s, "length": n} for m, s, n in u["gaps"]],
-                "spikes": [{"marker": names[m], "start": s, "length": n,
-                            "offset_mm": [round(float(v), 4) for v in off]}
-                           for m, s, n, off in u["spikes"]]}
-        (out / "truth" / f"{utt}.json").write_text(json.dumps(meta, indent=1))
-        rows.append(Utterance(utt, sent, rep, split, f"c3d/{utt}.c3d", f"wav/{utt}.wav", text))
+    tasks = [(out, cfg, i, utt, p, i in long_files) for i, (utt, p) in enumerate(zip(ids, plan))]
+    rows = _isolated(_make_utterance, tasks, processes)
     write_manifest(out / "manifest.csv", rows)
     units = fap.fapu({n: np.asarray(p) for n, p in face.NEUTRAL.items()})
-    info = {"settings": asdict(cfg), "markers": names,
+    info = {"settings": asdict(cfg), "markers": markers_for(cfg.marker_set),
             "mns_mm": units["MNS"] * 1024, "mw_mm": units["MW"] * 1024}
     (out / "corpus.json").write_text(json.dumps(info, indent=1))
     log.info("demo corpus: %d utterances in %s", len(rows), out)

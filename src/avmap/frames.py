@@ -1,6 +1,7 @@
 """One utterance: C3D + WAV -> aligned 100 fps frame table (FAPs + 39-dim audio) + QC row."""
 from __future__ import annotations
 
+import json
 import logging
 import traceback
 from dataclasses import dataclass, field
@@ -132,7 +133,7 @@ def process_utterance(utt: str, split: str, c3d_path, wav_path, cfg: FrontEndCon
     which case qc["status"] is "failed" and qc["error"] says why.
     """
     qc = {"utterance": utt, "split": split, "status": "ok", "error": "", "mocap_rate": np.nan,
-          "mocap_frames": 0, "frames": 0, "frames_invalid": 0, "markers_dropped": 0,
+          "mocap_frames": 0, "c3d_frames_missing": 0, "frames": 0, "frames_invalid": 0, "markers_dropped": 0,
           "nan_samples": 0, "spikes_repaired": 0, "missing_samples": 0, "gaps_filled": 0,
           "longest_gap_frames": 0, "long_gaps": 0, "frames_left_missing": 0,
           "head_compensation": "rigid", "head_fit_rms_mm": np.nan, "head_fit_max_mm": np.nan,
@@ -149,7 +150,8 @@ def process_utterance(utt: str, split: str, c3d_path, wav_path, cfg: FrontEndCon
 
 def _process(utt, split, c3d_path, wav_path, cfg, offset_s, qc):
     m = mocap.read_c3d(c3d_path)
-    qc.update(mocap_rate=m.rate, mocap_frames=m.points.shape[0], nan_samples=m.nan_samples)
+    qc.update(mocap_rate=m.rate, mocap_frames=m.points.shape[0], nan_samples=m.nan_samples,
+              c3d_frames_missing=m.frames_missing)
     names, face, ok, neutral = _fdp_tracks(m, cfg, qc)
     neutral_d = {n: neutral[i] for i, n in enumerate(names)}
     units = fap.fapu(neutral_d, cfg.mns_mm)
@@ -168,7 +170,10 @@ def _process(utt, split, c3d_path, wav_path, cfg, offset_s, qc):
     if abs(mismatch) > cfg.max_length_mismatch_s:
         raise ValueError(f"{wav_path} lasts {audio_dur:.3f} s but {c3d_path} lasts "
                          f"{mocap_dur:.3f} s (offset {offset:+.3f} s): mismatch {mismatch:+.3f} s "
-                         f"exceeds max_length_mismatch_s = {cfg.max_length_mismatch_s}")
+                         f"exceeds max_length_mismatch_s = {cfg.max_length_mismatch_s}"
+                         + (f"; the C3D file is truncated: its header announces "
+                            f"{m.frames_announced} frames, it holds {m.points.shape[0]}"
+                            if m.frames_missing else ""))
     times = features.frame_times(len(feats))
     mocap_times = times + offset
     keep = (mocap_times >= 0) & (mocap_times <= (m.points.shape[0] - 1) / m.rate)
@@ -188,3 +193,29 @@ def _process(utt, split, c3d_path, wav_path, cfg, offset_s, qc):
     qc["frames"] = len(table)
     qc["frames_invalid"] = int((~valid).sum())
     return table
+
+
+def write_outputs(table: pd.DataFrame, qc: dict, table_path, qc_path) -> None:
+    """Write one utterance's frame table (Parquet) and QC row (JSON)."""
+    table.to_parquet(table_path, index=False)
+    Path(qc_path).write_text(json.dumps(qc, default=float, indent=1))
+
+
+def summarise(qc_paths, table_paths):
+    """QC table of all utterances and feature normalisation statistics of the training split.
+
+    Returns (qc DataFrame, stats) with stats = {"columns": [...], "mean": [...], "std": [...],
+    "frames": n} over the valid frames of training utterances that processed cleanly.
+    """
+    qc = pd.DataFrame([json.loads(Path(p).read_text()) for p in qc_paths])
+    train = [pd.read_parquet(p) for p, ok, split in zip(table_paths, qc["status"], qc["split"])
+             if ok == "ok" and split == "train"]
+    if not train:
+        raise ValueError("no training utterance was processed cleanly; see the QC table")
+    data = pd.concat(train, ignore_index=True)
+    data = data[data["valid"]]
+    cols = [c for c in data.columns if c.startswith("fap") or c in features.FEATURE_COLUMNS]
+    std = data[cols].std(ddof=0).clip(lower=1e-6)
+    stats = {"columns": cols, "mean": data[cols].mean().tolist(), "std": std.tolist(),
+             "frames": int(len(data))}
+    return qc, stats

@@ -36,6 +36,12 @@ class Mocap:
     points: np.ndarray
     valid: np.ndarray
     nan_samples: int = 0
+    frames_announced: int = 0
+
+    @property
+    def frames_missing(self) -> int:
+        """Frames the header announces that the file does not hold (a truncated file)."""
+        return max(0, self.frames_announced - self.points.shape[0])
 
 
 def read_c3d(path: str | Path) -> Mocap:
@@ -65,8 +71,8 @@ def read_c3d(path: str | Path) -> Mocap:
     if not frames or not labels:
         raise MocapError(f"{path}: C3D file holds no marker frames")
     if len(frames) < expected:
-        raise MocapError(f"{path}: truncated C3D file: its header announces {expected} frames, "
-                         f"the file holds {len(frames)}")
+        log.warning("%s: truncated C3D file: its header announces %d frames, the file holds %d; "
+                    "using those", path, expected, len(frames))
     if rate <= 0:
         raise MocapError(f"{path}: C3D point rate {rate} is not positive")
     raw = np.stack(frames)
@@ -75,7 +81,7 @@ def read_c3d(path: str | Path) -> Mocap:
     valid = (raw[:, :, 3] >= 0) & finite
     nan_samples = int((~finite & (raw[:, :, 3] >= 0)).sum())
     points[~valid] = np.nan
-    return Mocap(str(path), labels, rate, points, valid, nan_samples)
+    return Mocap(str(path), labels, rate, points, valid, nan_samples, expected)
 
 
 def _bare(label: str) -> str:

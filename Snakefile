@@ -1,0 +1,22 @@
+# avmap: speech-driven lip animation by Fused HMM inversion.
+# Rules only wire files; the logic lives in src/avmap/.
+from snakemake.utils import min_version, validate
+
+min_version("9.0")
+
+
+configfile: "config.yaml"
+
+
+validate(config, "workflow/schemas/config.schema.yaml")
+
+
+include: "workflow/rules/common.smk"
+include: "workflow/rules/corpus.smk"
+include: "workflow/rules/prepare.smk"
+
+
+rule all:
+    input:
+        f"{RESULTS}/qc/frames.csv",
+        f"{RESULTS}/features/norm.json",

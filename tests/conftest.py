@@ -1,0 +1,44 @@
+"""Shared fixtures: small demo corpora generated once per test session."""
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from avmap import corpus, frames
+
+REPO = Path(__file__).resolve().parents[1]
+VENDOR = REPO.parent / "shared" / "fixtures" / "c3d-vendor"
+
+SMALL = dict(seed=7, sentences=2, repetitions=3, test_sentences=1)
+
+
+@pytest.fixture(scope="session")
+def small_corpus(tmp_path_factory):
+    """7 utterances, full marker set, 75 Hz mocap, 44.1 kHz audio."""
+    out = tmp_path_factory.mktemp("corpus_full")
+    corpus.generate(out, corpus.CorpusConfig(**SMALL, long_gap_fraction=0.5))
+    return out
+
+
+@pytest.fixture(scope="session")
+def reduced_corpus(tmp_path_factory):
+    """Reduced marker set (8.1-8.4, no head markers), 250 Hz mocap, 48 kHz audio."""
+    out = tmp_path_factory.mktemp("corpus_reduced")
+    corpus.generate(out, corpus.CorpusConfig(**SMALL, marker_set="reduced", mocap_rate=250.0,
+                                             audio_rate=48000))
+    return out
+
+
+def process_corpus(root: Path, cfg: frames.FrontEndConfig):
+    """Run the front end on every utterance; returns [(row, table, qc, truth npz)]."""
+    out = []
+    for row in corpus.read_manifest(root / "manifest.csv"):
+        table, qc = frames.process_utterance(row.utterance, row.split, root / row.c3d,
+                                             root / row.wav, cfg)
+        out.append((row, table, qc, np.load(root / "truth" / f"{row.utterance}.npz")))
+    return out
+
+
+def truth_meta(root: Path, utt: str) -> dict:
+    return json.loads((root / "truth" / f"{utt}.json").read_text())

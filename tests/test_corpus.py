@@ -1,0 +1,142 @@
+"""The demo corpus generator: files, determinism, and a lip model that behaves like speech."""
+import filecmp
+
+import c3d
+import ezc3d
+import numpy as np
+import pytest
+from scipy.io import wavfile
+
+from avmap import articulation, corpus, mocap
+from conftest import SMALL, truth_meta
+
+
+def _rows(root):
+    return corpus.read_manifest(root / "manifest.csv")
+
+
+def test_manifest_and_splits(small_corpus):
+    rows = _rows(small_corpus)
+    assert [r.utterance for r in rows] == corpus.utterance_ids(corpus.CorpusConfig(**SMALL))
+    splits = [r.split for r in rows]
+    assert splits.count("train") == 2 * 2 and splits.count("validation") == 2
+    assert splits.count("test") == 1
+    for r in rows:
+        assert (small_corpus / r.c3d).exists() and (small_corpus / r.wav).exists()
+        assert r.text.endswith(".")
+    # validation is the last repetition of a training sentence, test sentences are new
+    train_texts = {r.text for r in rows if r.split == "train"}
+    assert {r.text for r in rows if r.split == "validation"} == train_texts
+    assert not {r.text for r in rows if r.split == "test"} & train_texts
+
+
+def test_c3d_reads_the_same_with_c3d_and_ezc3d(small_corpus):
+    for r in _rows(small_corpus):
+        path = small_corpus / r.c3d
+        with open(path, "rb") as h:
+            reader = c3d.Reader(h)
+            labels = [s.strip() for s in reader.point_labels]
+            rate = reader.point_rate
+            raw = np.stack([p for _, p, _ in reader.read_frames()])
+        e = ezc3d.c3d(str(path))
+        assert labels == [s.strip() for s in e["parameters"]["POINT"]["LABELS"]["value"]]
+        assert rate == pytest.approx(e["parameters"]["POINT"]["RATE"]["value"][0])
+        pts = e["data"]["points"][:3].transpose(2, 1, 0)  # (F, M, 3)
+        assert pts.shape == raw[:, :, :3].shape
+        missing_c3d = raw[:, :, 3] < 0
+        missing_ez = np.isnan(pts).any(axis=2)
+        assert missing_c3d.any()
+        np.testing.assert_array_equal(missing_c3d, missing_ez)
+        np.testing.assert_allclose(raw[~missing_c3d][:, :3], pts[~missing_ez], rtol=0, atol=1e-3)
+        assert len(labels) == 50
+
+
+def test_wav_is_what_the_manifest_says_and_lengths_agree(small_corpus):
+    for r in _rows(small_corpus):
+        rate, audio = wavfile.read(small_corpus / r.wav)
+        assert rate == 44100 and audio.dtype == np.int16 and audio.ndim == 1
+        m = mocap.read_c3d(small_corpus / r.c3d)
+        assert abs(len(audio) / rate - m.points.shape[0] / m.rate) <= 1.0 / m.rate
+
+
+def test_same_seed_same_bytes_other_seed_other_corpus(small_corpus, tmp_path):
+    cfg = corpus.CorpusConfig(**SMALL, long_gap_fraction=0.5)
+    corpus.generate(tmp_path / "again", cfg)
+    for sub in ("c3d", "wav", "truth"):
+        names = sorted(p.name for p in (small_corpus / sub).iterdir())
+        match, mismatch, errors = filecmp.cmpfiles(small_corpus / sub, tmp_path / "again" / sub,
+                                                   names, shallow=False)
+        assert not mismatch and not errors, (sub, mismatch, errors)
+    assert filecmp.cmp(small_corpus / "manifest.csv", tmp_path / "again" / "manifest.csv",
+                       shallow=False)
+    cfg.seed = 8
+    corpus.generate(tmp_path / "other", cfg)
+    assert not filecmp.cmp(small_corpus / "c3d" / "s001_r1.c3d",
+                           tmp_path / "other" / "c3d" / "s001_r1.c3d", shallow=False)
+    assert _rows(small_corpus)[0].text != _rows(tmp_path / "other")[0].text
+
+
+def _segments_and_params(root):
+    """(phoneme, acoustic start, end, params at 100 fps, times) for every utterance."""
+    for r in _rows(root):
+        meta = truth_meta(root, r.utterance)
+        truth = np.load(root / "truth" / f"{r.utterance}.npz")
+        ph = meta["phonemes"]
+        for (name, t0), (_, t1) in zip(ph, ph[1:]):
+            yield name, t0, t1, truth["params"], truth["times"], meta
+
+
+def test_lips_close_on_bilabials_round_on_rounded_open_on_open(small_corpus):
+    ap, sp, pr = (articulation.PARAMS.index(p) for p in ("aperture", "spread", "protrusion"))
+    closed, opened, rounded = [], [], []
+    for name, t0, t1, params, times, meta in _segments_and_params(small_corpus):
+        # the articulatory gesture of a segment precedes its sound by the lead
+        inside = (times >= t0 - meta["lead_s"]) & (times < t1)
+        if not inside.any():
+            continue
+        cls = articulation.phoneme_class(name)
+        if cls == "bilabial":
+            closed.append(params[inside, ap].min())
+        elif cls == "open":
+            opened.append(params[inside, ap].max())
+        elif cls in ("round_close", "round_mid"):
+            rounded.append((params[inside, sp].min(), params[inside, pr].max()))
+    assert len(closed) >= 3 and len(opened) >= 3 and len(rounded) >= 3
+    assert np.median(closed) < 0.5, closed          # lips meet (aperture in mm)
+    assert np.median(opened) > 6.0, opened          # open vowels open the mouth
+    rounded = np.array(rounded)
+    assert np.median(rounded[:, 0]) < -2.0 and np.median(rounded[:, 1]) > 2.0, rounded
+
+
+def test_lip_movement_leads_the_acoustic_onset(small_corpus):
+    leads = []
+    for r in _rows(small_corpus):
+        meta = truth_meta(small_corpus, r.utterance)
+        truth = np.load(small_corpus / "truth" / f"{r.utterance}.npz")
+        onset = next(t for name, t in meta["phonemes"]
+                     if articulation.phoneme_class(name) != "neutral")
+        moving = np.abs(truth["params"]).max(axis=1) > 0.5  # mm
+        leads.append(onset - truth["times"][np.argmax(moving)])
+    # lips start moving tens of milliseconds before the sound
+    assert 0.02 <= np.median(leads) <= 0.2, leads
+    assert min(leads) > 0.0
+
+
+def test_gap_and_spike_counts_match_what_was_asked(small_corpus):
+    cfg = corpus.CorpusConfig(**SMALL, long_gap_fraction=0.5)
+    rows = _rows(small_corpus)
+    n_long = 0
+    for r in rows:
+        meta = truth_meta(small_corpus, r.utterance)
+        m = mocap.read_c3d(small_corpus / r.c3d)
+        found = sorted((m.labels[j], s, n) for j in range(len(m.labels))
+                       for s, n in mocap.runs(~m.valid[:, j]))
+        asked = sorted((g["marker"], g["start"], g["length"]) for g in meta["gaps"])
+        assert found == asked
+        n_long += len(meta["gaps"]) - cfg.gaps_per_file
+        spikes = mocap.detect_spikes(m.points, m.valid, m.rate, threshold_mm=5.0)
+        found = sorted((m.labels[j], s, n) for j in range(len(m.labels))
+                       for s, n in mocap.runs(spikes[:, j]))
+        asked = sorted((g["marker"], g["start"], g["length"]) for g in meta["spikes"])
+        assert found == asked and len(asked) == cfg.spikes_per_file
+    assert n_long == round(cfg.long_gap_fraction * len(rows))

@@ -1,0 +1,230 @@
+"""Front end: recovered FAPs against the generator's truth, features, and bad input."""
+import json
+import shutil
+
+import numpy as np
+import pytest
+from python_speech_features import mfcc
+from scipy.io import wavfile
+
+from avmap import corpus, fap, features, frames, mocap
+from conftest import VENDOR, process_corpus
+
+
+def _pooled_scores(results):
+    """Per FAP: (correlation, RMSE / std of truth) over the valid frames of all utterances."""
+    est, tru = {}, {}
+    for row, table, qc, truth in results:
+        assert qc["status"] == "ok", qc
+        v = table["valid"].to_numpy()
+        assert v.mean() > 0.8
+        for col in (c for c in table.columns if c.startswith("fap")):
+            est.setdefault(col, []).append(table[col].to_numpy()[v])
+            tru.setdefault(col, []).append(truth[col][: len(table)][v])
+    out = {}
+    for col in est:
+        a, b = np.concatenate(est[col]), np.concatenate(tru[col])
+        out[col] = (np.corrcoef(a, b)[0, 1], np.sqrt(np.mean((a - b) ** 2)) / b.std())
+    return out
+
+
+def test_recovered_faps_match_truth_despite_head_motion_noise_gaps_spikes(small_corpus):
+    results = process_corpus(small_corpus, frames.FrontEndConfig())
+    qc = [r[2] for r in results]
+    assert sum(q["gaps_filled"] for q in qc) > 0 and sum(q["spikes_repaired"] for q in qc) > 0
+    assert sum(q["long_gaps"] for q in qc) > 0
+    assert all(q["head_fit_rms_mm"] < 0.5 for q in qc)
+    scores = _pooled_scores(results)
+    assert sorted(scores) == [f.column for f in fap.GROUP8]
+    for col, (r, e) in scores.items():
+        assert r >= 0.99 and e <= 0.05, (col, r, e)
+
+
+def test_long_gaps_are_not_invented(small_corpus):
+    for row, table, qc, truth in process_corpus(small_corpus, frames.FrontEndConfig()):
+        meta = json.loads((small_corpus / "truth" / f"{row.utterance}.json").read_text())
+        lip_long = [g for g in meta["gaps"] if g["length"] > 0.2 * 75 and g["marker"] in
+                    ("8.1", "8.2", "8.3", "8.4", "8.5", "8.6", "8.7", "8.8")]
+        if lip_long:
+            g = lip_long[0]
+            t0, t1 = g["start"] / 75, (g["start"] + g["length"] - 1) / 75
+            inside = (table["time"] > t0) & (table["time"] < t1)
+            assert not table.loc[inside, "valid"].any()
+            assert qc["frames_invalid"] >= inside.sum()
+
+
+def test_reduced_marker_set_250hz_48khz(reduced_corpus):
+    info = json.loads((reduced_corpus / "corpus.json").read_text())
+    cfg = frames.FrontEndConfig(mns_mm=info["mns_mm"])
+    results = process_corpus(reduced_corpus, cfg)
+    assert all(q["head_compensation"] == "skipped" for _, _, q, _ in results)
+    assert all(q["mns_source"] == "configured mns_mm" for _, _, q, _ in results)
+    scores = _pooled_scores(results)
+    assert sorted(scores) == ["fap51", "fap52", "fap53", "fap54", "fap59", "fap60"]
+    for col, (r, e) in scores.items():
+        assert r >= 0.99 and e <= 0.05, (col, r, e)
+
+
+def test_mfcc_39_dims_every_10ms_without_truncation():
+    rate = 44100
+    t = np.arange(int(1.0 * rate)) / rate
+    x = 0.3 * np.sin(2 * np.pi * 220 * t) + 0.01 * np.random.default_rng(0).normal(size=len(t))
+    assert features.nfft_for(44100) == 2048 and features.nfft_for(16000) == 512
+    f = features.mfcc39(x, rate)
+    assert f.shape == (features.frame_count(len(x), rate), 39)
+    ref = mfcc(x, rate, numcep=13, nfft=2048, appendEnergy=True, winfunc=np.hamming)
+    np.testing.assert_allclose(f[:, :13], ref)
+    assert np.isfinite(f).all()
+
+
+def test_fap_units_and_signs():
+    neutral = {"8.1": np.array([0.0, -28, 92]), "8.2": np.array([0.0, -40, 90]),
+               "8.3": np.array([25.0, -34, 80]), "8.4": np.array([-25.0, -34, 80]),
+               "9.15": np.array([0.0, -12, 92]), "2.2": np.array([0.0, -33, 89])}
+    units = fap.fapu(neutral)
+    assert units["MW"] * 1024 == pytest.approx(50) and units["MNS"] * 1024 == pytest.approx(21)
+    pos = {k: v[None, :].copy() for k, v in neutral.items()}
+    pos["8.1"][0, 1] -= 21 / 1024 * 100   # top lip 100 MNS units down
+    pos["8.4"][0, 0] -= 50 / 1024 * 30    # right corner 30 MW units to the subject's right
+    pos["8.3"][0, 1] += 21 / 1024 * 10    # left corner up
+    f = fap.faps_from_positions(pos, neutral, units)
+    assert f["fap51"][0] == pytest.approx(100) and f["fap54"][0] == pytest.approx(30)
+    assert f["fap59"][0] == pytest.approx(10) and f["fap52"][0] == pytest.approx(0)
+    back = fap.positions_from_faps(f, neutral, units)
+    for k in ("8.1", "8.3", "8.4"):
+        np.testing.assert_allclose(back[k], pos[k])
+
+
+# ------------------------------------------------------------------ bad input
+
+@pytest.fixture()
+def one_take(small_corpus, tmp_path):
+    """A copy of one utterance's C3D and WAV that a test may damage."""
+    c, w = tmp_path / "take.c3d", tmp_path / "take.wav"
+    shutil.copy(small_corpus / "c3d" / "s001_r1.c3d", c)
+    shutil.copy(small_corpus / "wav" / "s001_r1.wav", w)
+    return c, w
+
+
+def _run(c, w, **cfg):
+    return frames.process_utterance("u", "train", c, w, frames.FrontEndConfig(**cfg))
+
+
+def test_truncated_and_non_c3d_files_are_named(one_take):
+    c, w = one_take
+    c.write_bytes(c.read_bytes()[: 512 * 6 + 1000])
+    table, qc = _run(c, w)
+    assert qc["status"] == "failed" and str(c) in qc["error"] and "truncated" in qc["error"]
+    c.write_text("this is not a c3d file\n")
+    table, qc = _run(c, w)
+    assert qc["status"] == "failed" and "not a readable C3D" in qc["error"] and table.empty
+
+
+def _rewrite(c, fn):
+    m = mocap.read_c3d(c)
+    labels, pts, ok = fn(list(m.labels), m.points.copy(), m.valid.copy())
+    corpus.write_c3d(c, labels, np.nan_to_num(pts), ok, m.rate)
+    return m
+
+
+def test_required_marker_missing_lists_missing_and_present(one_take):
+    c, w = one_take
+    def drop(labels, pts, ok):
+        j = labels.index("8.3")
+        keep = [i for i in range(len(labels)) if i != j]
+        return [labels[i] for i in keep], pts[:, keep], ok[:, keep]
+    _rewrite(c, drop)
+    _, qc = _run(c, w)
+    assert qc["status"] == "failed"
+    assert "8.3" in qc["error"] and "8.4" in qc["error"] and "11.1" in qc["error"]
+
+
+def test_marker_missing_for_the_whole_file(one_take):
+    c, w = one_take
+    def blank(name):
+        def fn(labels, pts, ok):
+            ok[:, labels.index(name)] = False
+            return labels, pts, ok
+        return fn
+    _rewrite(c, blank("11.2"))                      # one head marker of 5: dropped, counted
+    table, qc = _run(c, w)
+    assert qc["status"] == "ok" and qc["markers_dropped"] == 1 and qc["head_fit_rms_mm"] < 0.5
+    _rewrite(c, blank("8.2"))                       # needed: a clear error
+    _, qc = _run(c, w)
+    assert qc["status"] == "failed" and "8.2" in qc["error"] and "every frame" in qc["error"]
+
+
+def test_nan_coordinates_are_masked_counted_and_repaired(one_take):
+    c, w = one_take
+    _, qc_before = _run(c, w)
+    j = mocap.read_c3d(c).labels.index("8.1")
+    m = mocap.read_c3d(c)  # NaN bytes go into the file with residual >= 0
+    block = m.points.copy()
+    block[100:103, j] = np.nan
+    corpus.write_c3d(c, m.labels, np.where(np.isnan(block), np.nan, np.nan_to_num(block)),
+                     m.valid | np.isnan(block).any(axis=2), m.rate)
+    raw = np.fromfile(c, dtype=np.float32)
+    assert np.isnan(raw).sum() >= 9
+    back = mocap.read_c3d(c)
+    assert not back.valid[100:103, j].any() and np.isfinite(back.points[back.valid]).all()
+    table, qc = _run(c, w)
+    assert qc["status"] == "ok"
+    assert qc["missing_samples"] == qc_before["missing_samples"] + 3
+    assert qc["gaps_filled"] == qc_before["gaps_filled"] + 1
+    assert np.isfinite(table.loc[table["valid"], "fap51"]).all()
+
+
+@pytest.mark.parametrize("damage, message", [
+    (lambda w: w.write_bytes(b"RIFF\x00\x00garbage"), "not a readable WAV"),
+    (lambda w: wavfile.write(w, 44100, np.zeros(0, np.int16)), "no samples"),
+    (lambda w: wavfile.write(w, 44100, np.ones(2000, np.int16)), "ms of audio"),
+    (lambda w: wavfile.write(w, 4000, np.ones(40000, np.int16)), "below 8000 Hz"),
+    (lambda w: w.unlink(), "not found"),
+])
+def test_bad_wavs_are_named(one_take, damage, message):
+    c, w = one_take
+    damage(w)
+    _, qc = _run(c, w)
+    assert qc["status"] == "failed" and str(w) in qc["error"] and message in qc["error"]
+
+
+def test_unusual_rate_bit_depth_and_stereo_are_handled(one_take):
+    c, w = one_take
+    rate, x = wavfile.read(w)
+    ref, qc_ref = _run(c, w)
+    y = np.stack([x, x], axis=1).astype(np.int32) * 65536    # stereo, 32 bit
+    wavfile.write(w, rate, y)
+    table, qc = _run(c, w)
+    assert qc["status"] == "ok"
+    np.testing.assert_allclose(table["a00"], ref["a00"], atol=1e-3)
+    from scipy.signal import resample_poly
+    wavfile.write(w, 22050, resample_poly(x.astype(float), 1, 2).astype(np.int16))
+    table, qc = _run(c, w)
+    assert qc["status"] == "ok" and abs(len(table) - len(ref)) <= 1
+
+
+def test_audio_and_mocap_lengths_that_disagree(one_take):
+    c, w = one_take
+    rate, x = wavfile.read(w)
+    wavfile.write(w, rate, x[: len(x) - rate // 2])   # half a second short
+    _, qc = _run(c, w)
+    assert qc["status"] == "failed" and "mismatch" in qc["error"] and str(w) in qc["error"]
+    assert abs(qc["length_mismatch_s"] + 0.5) < 0.02
+    _, qc = _run(c, w, max_length_mismatch_s=1.0)
+    assert qc["status"] == "ok"
+
+
+@pytest.mark.parametrize("name, n_labels, rate, n_frames", [
+    # Optotrak.c3d's header announces 1149 frames but the file holds 29 (ezc3d reads 29 too)
+    ("Optotrak.c3d", 54, 30.0, 29), ("Vicon.c3d", 51, 100.0, 580)])
+def test_vendor_c3d_is_read_and_label_error_lists_labels(name, n_labels, rate, n_frames):
+    path = VENDOR / name
+    if not path.exists():
+        pytest.skip(f"vendor fixture {path} not available")
+    m = mocap.read_c3d(path)
+    assert len(m.labels) == n_labels and m.rate == rate and m.points.shape[0] == n_frames
+    assert np.isfinite(m.points[m.valid]).all()
+    with pytest.raises(mocap.MocapError) as err:
+        mocap.map_labels(m, {}, frames.REQUIRED_FDPS)
+    msg = str(err.value)
+    assert str(path) in msg and "8.1" in msg and m.labels[0] in msg and m.labels[-1] in msg

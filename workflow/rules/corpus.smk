@@ -1,0 +1,15 @@
+if DEMO:
+
+    rule demo_corpus:
+        output:
+            manifest=MANIFEST,
+            c3d=expand(f"{DEMO_DIR}/c3d/{{utt}}.c3d", utt=UTTERANCES),
+            wav=expand(f"{DEMO_DIR}/wav/{{utt}}.wav", utt=UTTERANCES),
+        params:
+            settings=config["corpus"]["demo"],
+        log:
+            "logs/corpus/demo_corpus.log",
+        benchmark:
+            "benchmarks/corpus/demo_corpus.tsv"
+        script:
+            "../scripts/demo_corpus.py"

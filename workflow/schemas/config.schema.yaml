@@ -1,0 +1,76 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+description: avmap pipeline configuration
+type: object
+additionalProperties: false
+properties:
+  results:
+    type: string
+    default: results
+    description: folder for every output of the pipeline
+  corpus:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      manifest:
+        type: string
+        default: ""
+        description: path of a corpus manifest.csv; empty = generate the demo corpus
+      demo:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: settings of the demo corpus generator (avmap.corpus.CorpusConfig)
+        properties:
+          seed: {type: integer, default: 1}
+          sentences: {type: integer, minimum: 1, default: 12}
+          repetitions: {type: integer, minimum: 2, default: 5}
+          test_sentences: {type: integer, minimum: 0, default: 3}
+          mocap_rate: {type: number, exclusiveMinimum: 20, default: 75.0}
+          audio_rate: {type: integer, minimum: 8000, default: 44100}
+          marker_set: {type: string, enum: [full, reduced], default: full}
+          noise_mm: {type: number, minimum: 0}
+          head_rotation_deg: {type: number, minimum: 0}
+          head_translation_mm: {type: number, minimum: 0}
+          gaps_per_file: {type: integer, minimum: 0}
+          long_gap_fraction: {type: number, minimum: 0, maximum: 1}
+          spikes_per_file: {type: integer, minimum: 0}
+  frontend:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      labels:
+        type: object
+        additionalProperties: {type: string}
+        default: {}
+        description: FDP name -> marker label in the C3D files, where they differ
+      required:
+        type: array
+        items: {type: string}
+        minItems: 1
+        default: ["8.1", "8.2", "8.3", "8.4"]
+        description: FDPs a take must have (8.3 and 8.4 give the mouth width)
+      head_markers:
+        type: array
+        items: {type: string}
+        default: ["11.1", "11.2", "11.3", "11.4", "11.5"]
+        description: rigid head markers; fewer than 3 present skips head compensation
+      up_axis:
+        type: string
+        enum: [x, y, z, -x, -y, -z]
+        default: z
+        description: the capture volume's vertical axis
+      neutral_s: {type: number, exclusiveMinimum: 0, default: 0.25,
+                  description: leading seconds of each take that show the neutral face}
+      max_gap_s: {type: number, minimum: 0, default: 0.2,
+                  description: longest marker gap that is filled}
+      spike_threshold_mm: {type: number, exclusiveMinimum: 0, default: 5.0}
+      lowpass_hz: {type: number, exclusiveMinimum: 0, default: 15.0}
+      mns_mm:
+        type: [number, "null"]
+        exclusiveMinimum: 0
+        default: null
+        description: mouth-nose separation when markers 9.15 / 2.2 are absent
+      av_offset_s: {type: number, default: 0.0}
+      max_length_mismatch_s: {type: number, minimum: 0, default: 0.1}

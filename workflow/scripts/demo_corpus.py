@@ -1,0 +1,11 @@
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+import _log  # noqa: E402
+
+from avmap import corpus  # noqa: E402
+
+_log.setup(snakemake)
+corpus.generate(Path(snakemake.output.manifest).parent,
+                corpus.CorpusConfig.from_dict(snakemake.params.settings))

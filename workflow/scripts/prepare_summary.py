@@ -1,0 +1,19 @@
+import json
+import logging
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+import _log  # noqa: E402
+
+from avmap import frames  # noqa: E402
+
+_log.setup(snakemake)
+qc, stats = frames.summarise(snakemake.input.qc, snakemake.input.tables)
+qc.to_csv(snakemake.output.qc, index=False)
+Path(snakemake.output.norm).write_text(json.dumps(stats, indent=1))
+failed = qc[qc["status"] != "ok"]
+for _, row in failed.iterrows():
+    logging.error("utterance %s failed: %s", row["utterance"], row["error"])
+print(f"front end: {len(qc) - len(failed)} of {len(qc)} utterances processed, "
+      f"{len(failed)} failed (listed in {snakemake.output.qc})", file=sys.stderr)
