@@ -41,6 +41,7 @@ def test_recovered_faps_match_truth_despite_head_motion_noise_gaps_spikes(small_
 
 
 def test_long_gaps_are_not_invented(small_corpus):
+    checked = 0
     for row, table, qc, truth in process_corpus(small_corpus, frames.FrontEndConfig()):
         meta = json.loads((small_corpus / "truth" / f"{row.utterance}.json").read_text())
         lip_long = [g for g in meta["gaps"] if g["length"] > 0.2 * 75 and g["marker"] in
@@ -49,8 +50,10 @@ def test_long_gaps_are_not_invented(small_corpus):
             g = lip_long[0]
             t0, t1 = g["start"] / 75, (g["start"] + g["length"] - 1) / 75
             inside = (table["time"] > t0) & (table["time"] < t1)
-            assert not table.loc[inside, "valid"].any()
+            assert inside.sum() > 10 and not table.loc[inside, "valid"].any()
             assert qc["frames_invalid"] >= inside.sum()
+            checked += 1
+    assert checked > 0
 
 
 def test_reduced_marker_set_250hz_48khz(reduced_corpus):

@@ -182,13 +182,17 @@ LAB_OFFSET = np.array([1200.0, 350.0, 1500.0])
 _HEAD_PIVOT = np.array([0.0, -110.0, -40.0])
 
 
-def _disjoint_runs(n_frames: int, n_markers: int, lengths: list[int], rng, taken: np.ndarray,
-                   start_min: int = 0, margin: int = 4) -> list[tuple[int, int, int]]:
-    """Place runs (marker, start, length) that do not touch each other on the same marker."""
+def _disjoint_runs(n_frames: int, weights: np.ndarray, lengths: list[int], rng,
+                   taken: np.ndarray, start_min: int = 0,
+                   margin: int = 4) -> list[tuple[int, int, int]]:
+    """Place runs (marker, start, length) that do not touch each other on the same marker.
+
+    weights: probability of each marker to be hit, shape (M,).
+    """
     runs = []
     for length in lengths:
         for _ in range(1000):
-            m = int(rng.integers(n_markers))
+            m = int(rng.choice(len(weights), p=weights))
             s = int(rng.integers(start_min, max(start_min + 1, n_frames - length - margin)))
             lo, hi = max(0, s - margin), min(n_frames, s + length + margin)
             if s + length < n_frames - 1 and not taken[lo:hi, m].any():
@@ -200,20 +204,28 @@ def _disjoint_runs(n_frames: int, n_markers: int, lengths: list[int], rng, taken
     return runs
 
 
-def _artefacts(cfg: CorpusConfig, n_frames: int, n_markers: int, long_gap: bool, rng):
-    """Gaps (marker, start, length) and spikes (marker, start, length, offset xyz) of a file."""
+def _artefacts(cfg: CorpusConfig, n_frames: int, names: list[str], long_gap: bool, rng):
+    """Gaps (marker, start, length) and spikes (marker, start, length, offset xyz) of a file.
+
+    Half of them hit the outer-lip markers, which occlude most in real face capture.
+    """
+    n_markers = len(names)
     taken = np.zeros((n_frames, n_markers), bool)
+    lip = np.isin(names, face.OUTER_LIP)
+    weights = np.where(lip, 0.5 / lip.sum(), 0.5 / max(1, (~lip).sum())) if (~lip).any() \
+        else np.full(n_markers, 1.0 / n_markers)
+    weights = weights / weights.sum()
     fs = cfg.mocap_rate
     gap_len = [int(np.clip(2 + rng.geometric(1 / 5.0), 2, int(0.12 * fs) + 2))
                for _ in range(cfg.gaps_per_file)]
     gaps = []
     if long_gap:
         length = int(rng.uniform(*cfg.long_gap_s) * fs)
-        gaps += _disjoint_runs(n_frames, n_markers, [length], rng, taken,
+        gaps += _disjoint_runs(n_frames, weights, [length], rng, taken,
                                start_min=int((cfg.lead_in_s + 0.2) * fs))
-    gaps += _disjoint_runs(n_frames, n_markers, gap_len, rng, taken, start_min=1)
+    gaps += _disjoint_runs(n_frames, weights, gap_len, rng, taken, start_min=1)
     spikes = []
-    for m, s, length in _disjoint_runs(n_frames, n_markers,
+    for m, s, length in _disjoint_runs(n_frames, weights,
                                        [int(rng.integers(1, 3)) for _ in range(cfg.spikes_per_file)],
                                        rng, taken, start_min=1):
         direction = rng.normal(size=3)
@@ -266,7 +278,7 @@ def synthesize_utterance(text: str, cfg: CorpusConfig, rng: np.random.Generator,
     points = head @ LAB_ROTATION.T + LAB_OFFSET
     points = points + rng.normal(scale=cfg.noise_mm, size=points.shape)
 
-    gaps, spikes = _artefacts(cfg, n_frames, len(names), long_gap, rng)
+    gaps, spikes = _artefacts(cfg, n_frames, names, long_gap, rng)
     valid = np.ones((n_frames, len(names)), bool)
     for m, s, length in gaps:
         valid[s:s + length, m] = False
