@@ -1,0 +1,238 @@
+"""The Fused HMM of one subset (structure 1: audio is the reliable stream).
+
+- audio component HMM: left-right Gaussian HMM on audio frames (hmmlearn GaussianHMM);
+- visual component HMM: left-right HMM with Gaussian-mixture emissions (hmmlearn GMMHMM);
+- coupling: one Gaussian mixture per audio state over the visual frames that the audio Viterbi
+  path assigns to it (scikit-learn GaussianMixture).
+
+Observation sequences are windows: arrays (N, T, D) of N windows of T frames of D features.
+Covariances are diagonal. Saved as .npz (no pickle) + .json metadata.
+"""
+from __future__ import annotations
+
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+from hmmlearn import hmm
+from sklearn.exceptions import ConvergenceWarning
+from sklearn.mixture import GaussianMixture
+
+
+def left_right(n: int, stay: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """Start probabilities (n,) and transition matrix (n, n) of a left-right chain."""
+    start = np.zeros(n)
+    start[0] = 1.0
+    trans = np.eye(n) * stay + np.eye(n, k=1) * (1 - stay)
+    trans[-1, -1] = 1.0
+    return start, trans
+
+
+def flat_segments(n_windows: int, length: int, n_states: int) -> np.ndarray:
+    """State of each frame under a flat start: every window split evenly, shape (N * T,)."""
+    per = np.minimum((np.arange(length) * n_states) // length, n_states - 1)
+    return np.tile(per, n_windows)
+
+
+def _fit_gmm(x: np.ndarray, n_mix: int, floor: float, seed: int) -> GaussianMixture:
+    """A diagonal GMM with at most ``n_mix`` components, fewer when data are scarce."""
+    n_mix = int(max(1, min(n_mix, len(x) // max(4, 2 * x.shape[1] // 10 + 2))))
+    gmm = GaussianMixture(n_mix, covariance_type="diag", reg_covar=floor, random_state=seed,
+                          max_iter=100)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        gmm.fit(x)
+    return gmm
+
+
+class FusedHMM:
+    """Fused HMM estimator (scikit-learn conventions: hyper-parameters here, fit returns self).
+
+    Parameters: n_audio_states (4), n_visual_states (3), n_visual_mix (2, mixture components per
+    visual state), n_coupling_mix (2, per audio state), n_iter (EM iterations of each
+    component HMM), tol (EM tolerance), var_floor (variance floor in units of the standardised
+    features), n_segmental (rounds of segmental k-means that refine the flat start of the
+    audio HMM before Baum-Welch), random_state.
+    """
+
+    def __init__(self, n_audio_states=4, n_visual_states=3, n_visual_mix=2, n_coupling_mix=2,
+                 n_iter=20, tol=1e-2, var_floor=1e-2, n_segmental=5, random_state=0):
+        self.n_audio_states = n_audio_states
+        self.n_visual_states = n_visual_states
+        self.n_visual_mix = n_visual_mix
+        self.n_coupling_mix = n_coupling_mix
+        self.n_iter = n_iter
+        self.tol = tol
+        self.var_floor = var_floor
+        self.n_segmental = n_segmental
+        self.random_state = random_state
+
+    # ------------------------------------------------------------------ fitting
+    def fit(self, audio: np.ndarray, visual: np.ndarray) -> "FusedHMM":
+        """Fit on paired windows: audio (N, T, Da), visual (N, T, Dv)."""
+        n, t, _ = audio.shape
+        if n < 2:
+            raise ValueError(f"a Fused HMM needs at least 2 windows, got {n}")
+        lengths = np.full(n, t)
+        xa, xv = audio.reshape(n * t, -1), visual.reshape(n * t, -1)
+        self.audio_hmm_ = self._fit_audio(xa, lengths, n, t)
+        self.visual_hmm_ = self._fit_visual(xv, lengths, n, t)
+        states = self.audio_hmm_.predict(xa, lengths)
+        self.coupling_ = [self._coupling(xv[states == j], xv) for j in range(self.n_audio_states)]
+        self.audio_converged_ = _converged(self.audio_hmm_)
+        self.visual_converged_ = _converged(self.visual_hmm_)
+        self.audio_loglik_ = float(self.audio_hmm_.score(xa, lengths) / (n * t))
+        self.visual_loglik_ = float(self.visual_hmm_.score(xv, lengths) / (n * t))
+        self.n_windows_ = int(n)
+        return self
+
+    def _fit_audio(self, x, lengths, n, t):
+        k = self.n_audio_states
+        seg = flat_segments(n, t, k)
+        model = hmm.GaussianHMM(k, covariance_type="diag", n_iter=self.n_iter, tol=self.tol,
+                                min_covar=self.var_floor, init_params="", params="stmc",
+                                implementation="scaling", random_state=self.random_state)
+        model.startprob_, model.transmat_ = left_right(k, 1 - k / t)
+        for _ in range(self.n_segmental):  # segmental k-means from the flat segmentation
+            used = [j for j in range(k) if (seg == j).sum() > 1]
+            if len(used) < k:
+                break
+            model.means_ = np.stack([x[seg == j].mean(axis=0) for j in range(k)])
+            model.covars_ = np.stack([x[seg == j].var(axis=0) + self.var_floor
+                                      for j in range(k)])
+            seg = model.predict(x, lengths)
+        return _fit_guarded(model, x, lengths)
+
+    def _fit_visual(self, x, lengths, n, t):
+        k, m = self.n_visual_states, self.n_visual_mix
+        seg = flat_segments(n, t, k)
+        model = hmm.GMMHMM(k, n_mix=m, covariance_type="diag", n_iter=self.n_iter, tol=self.tol,
+                           min_covar=self.var_floor, init_params="", params="stmcw",
+                           implementation="scaling", random_state=self.random_state)
+        model.startprob_, model.transmat_ = left_right(k, 1 - k / t)
+        w, mu, var = [], [], []
+        for j in range(k):
+            g = _fit_gmm(x[seg == j], m, self.var_floor, self.random_state)
+            pad = m - g.n_components  # scarce data: duplicate components with tiny weight
+            w.append(np.concatenate([g.weights_, np.full(pad, 1e-3)]))
+            mu.append(np.concatenate([g.means_, np.repeat(g.means_[:1], pad, 0)]))
+            var.append(np.concatenate([g.covariances_, np.repeat(g.covariances_[:1], pad, 0)]))
+        model.weights_ = np.stack([wi / wi.sum() for wi in w])
+        model.means_, model.covars_ = np.stack(mu), np.stack(var)
+        return _fit_guarded(model, x, lengths)
+
+    def _coupling(self, x, everything):
+        """Coupling GMM of one audio state (weights (K,), means (K, Dv), variances (K, Dv))."""
+        if len(x) < 2:  # an audio state the Viterbi path never visits: the visual prior
+            x = everything
+        g = _fit_gmm(x, self.n_coupling_mix, self.var_floor, self.random_state)
+        return g.weights_, g.means_, np.maximum(g.covariances_, self.var_floor)
+
+    # ------------------------------------------------------------------ inference
+    def audio_decode(self, audio: np.ndarray) -> tuple[float, np.ndarray]:
+        """Viterbi log-likelihood and state path of one audio window (T, Da)."""
+        return self.audio_hmm_.decode(audio, algorithm="viterbi")
+
+    # ------------------------------------------------------------------ storage
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """All fitted parameters as plain arrays (names are stable; see from_arrays)."""
+        a, v = self.audio_hmm_, self.visual_hmm_
+        out = {"a_start": a.startprob_, "a_trans": a.transmat_, "a_means": a.means_,
+               "a_vars": np.diagonal(a.covars_, axis1=1, axis2=2), "v_start": v.startprob_, "v_trans": v.transmat_,
+               "v_weights": v.weights_, "v_means": v.means_, "v_vars": v.covars_}
+        k = max(len(c[0]) for c in self.coupling_)
+        cw = np.zeros((self.n_audio_states, k))
+        cm = np.zeros((self.n_audio_states, k, v.means_.shape[-1]))
+        cv = np.ones_like(cm)
+        for j, (w, mu, var) in enumerate(self.coupling_):
+            cw[j, :len(w)], cm[j, :len(w)], cv[j, :len(w)] = w, mu, var
+        out.update(c_weights=cw, c_means=cm, c_vars=cv)
+        return out
+
+    def metadata(self) -> dict:
+        return {"params": {k: getattr(self, k) for k in
+                           ("n_audio_states", "n_visual_states", "n_visual_mix",
+                            "n_coupling_mix", "n_iter", "tol", "var_floor", "n_segmental",
+                            "random_state")},
+                "n_windows": self.n_windows_, "audio_converged": self.audio_converged_,
+                "visual_converged": self.visual_converged_,
+                "audio_loglik": self.audio_loglik_, "visual_loglik": self.visual_loglik_}
+
+    @classmethod
+    def from_arrays(cls, arrays: dict, meta: dict) -> "FusedHMM":
+        model = cls(**meta["params"])
+        a = hmm.GaussianHMM(model.n_audio_states, covariance_type="diag",
+                            implementation="scaling")
+        a.n_features = arrays["a_means"].shape[1]
+        a.startprob_, a.transmat_ = arrays["a_start"], arrays["a_trans"]
+        a.means_, a.covars_ = arrays["a_means"], arrays["a_vars"]
+        v = hmm.GMMHMM(model.n_visual_states, n_mix=model.n_visual_mix, covariance_type="diag",
+                       implementation="scaling")
+        v.n_features = arrays["v_means"].shape[-1]
+        v.startprob_, v.transmat_ = arrays["v_start"], arrays["v_trans"]
+        v.weights_, v.means_, v.covars_ = arrays["v_weights"], arrays["v_means"], arrays["v_vars"]
+        model.audio_hmm_, model.visual_hmm_ = a, v
+        model.coupling_ = [(w[w > 0], m[w > 0], s[w > 0]) for w, m, s in
+                           zip(arrays["c_weights"], arrays["c_means"], arrays["c_vars"])]
+        for key in ("n_windows", "audio_converged", "visual_converged", "audio_loglik",
+                    "visual_loglik"):
+            setattr(model, key + "_", meta[key])
+        return model
+
+
+def save(models: dict[int, FusedHMM], path: str | Path) -> None:
+    """Save models keyed by subset id to ``path``.npz (no pickle) and ``path``.json."""
+    path = Path(path)
+    arrays, meta = {}, {}
+    for sid, m in models.items():
+        for k, v in m.to_arrays().items():
+            arrays[f"s{sid}/{k}"] = np.asarray(v, dtype=np.float64)
+        meta[str(sid)] = m.metadata()
+    np.savez(path.with_suffix(".npz"), **arrays)
+    path.with_suffix(".json").write_text(json.dumps(meta, indent=1))
+
+
+def load(path: str | Path) -> dict[int, FusedHMM]:
+    """Load models saved by :func:`save` (arrays read with allow_pickle=False)."""
+    path = Path(path)
+    meta = json.loads(path.with_suffix(".json").read_text())
+    with np.load(path.with_suffix(".npz"), allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    out = {}
+    for sid, m in meta.items():
+        pre = f"s{sid}/"
+        out[int(sid)] = FusedHMM.from_arrays(
+            {k[len(pre):]: v for k, v in arrays.items() if k.startswith(pre)}, m)
+    return out
+
+
+def _converged(model) -> bool:
+    return bool(model.monitor_.converged) and not model.em_failed_
+
+
+_PARAMS = ("startprob_", "transmat_", "means_", "covars_", "weights_")
+
+
+def _fit_guarded(model, x, lengths):
+    """Baum-Welch from the model's initial parameters, with guards for small data.
+
+    Zero rows of transmat_ become self-loops; if EM yields non-finite parameters (degenerate
+    data, e.g. constant features), the initial parameters are kept and the model is marked
+    not converged.
+    """
+    init = {k: np.copy(getattr(model, k)) for k in _PARAMS if hasattr(model, k)}
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        model.fit(x, lengths)
+    finite = all(np.isfinite(getattr(model, k)).all() for k in init)
+    if not finite:
+        for k, v in init.items():
+            setattr(model, k, v)
+    model.em_failed_ = not finite
+    t = model.transmat_
+    bad = t.sum(axis=1) <= 0
+    if bad.any():
+        t[bad] = np.eye(len(t))[bad]
+    model.transmat_ = t / t.sum(axis=1, keepdims=True)
+    return model

@@ -1,0 +1,79 @@
+"""Fused HMM: recovery of a known generating model, left-right topology, safe save/load."""
+import numpy as np
+import pytest
+
+from avmap import fhmm, windows
+
+A_MEANS = np.array([[-3.0, 0, 1], [0, 3, 0], [3, 0, -1], [0, -3, 2]])   # 4 audio states
+STAY = 0.7
+C_MEANS = np.array([[-2.0, 1], [0, 2], [2, 1], [1, -2]])                  # visual | audio state
+
+
+def draw(n, rng, t=13):
+    """Windows from a known left-right Fused HMM; returns audio, visual, audio states."""
+    start, trans = fhmm.left_right(4, STAY)
+    states = np.zeros((n, t), int)
+    for i in range(n):
+        for k in range(1, t):
+            s = states[i, k - 1]
+            states[i, k] = rng.choice(4, p=trans[s])
+    audio = A_MEANS[states] + 0.5 * rng.normal(size=(n, t, 3))
+    visual = C_MEANS[states] + 0.3 * rng.normal(size=(n, t, 2))
+    return audio, visual, states
+
+
+def test_fit_recovers_the_generating_structure():
+    rng = np.random.default_rng(0)
+    audio, visual, _ = draw(300, rng)
+    model = fhmm.FusedHMM(n_coupling_mix=1, random_state=0).fit(audio, visual)
+    a = model.audio_hmm_
+    # left-right topology kept: nothing below the diagonal or beyond the next state
+    assert np.allclose(np.tril(a.transmat_, -1), 0) and np.allclose(np.triu(a.transmat_, 2), 0)
+    assert np.allclose(a.startprob_, [1, 0, 0, 0])
+    np.testing.assert_allclose(a.means_, A_MEANS, atol=0.25)
+    coupling = np.stack([c[1][0] for c in model.coupling_])
+    np.testing.assert_allclose(coupling, C_MEANS, atol=0.25)
+    v = model.visual_hmm_
+    assert np.allclose(np.tril(v.transmat_, -1), 0)
+    held_audio, _, held_states = draw(50, rng)
+    acc = np.mean([np.mean(model.audio_decode(w)[1] == s)
+                   for w, s in zip(held_audio, held_states)])
+    assert acc > 0.95
+
+
+def test_small_subsets_give_finite_models():
+    rng = np.random.default_rng(1)
+    audio, visual, _ = draw(3, rng)
+    model = fhmm.FusedHMM(random_state=0).fit(audio, visual[:, :, :1] * 0 + 1.0)  # constant
+    arrays = model.to_arrays()
+    assert all(np.isfinite(v).all() for v in arrays.values())
+    assert (arrays["v_vars"] > 0).all() and (arrays["c_vars"] > 0).all()
+
+
+def test_save_load_scores_and_decodes_the_same(tmp_path):
+    rng = np.random.default_rng(2)
+    audio, visual, _ = draw(60, rng)
+    models = {7: fhmm.FusedHMM(random_state=0).fit(audio, visual),
+              12: fhmm.FusedHMM(random_state=1).fit(audio[:30], visual[:30])}
+    fhmm.save(models, tmp_path / "shard")
+    raw = np.load(tmp_path / "shard.npz", allow_pickle=False)
+    assert raw.files and all(raw[k].dtype == np.float64 for k in raw.files)
+    back = fhmm.load(tmp_path / "shard")
+    assert sorted(back) == [7, 12]
+    for sid in models:
+        for w, v in zip(audio[:5], visual[:5]):
+            s0, p0 = models[sid].audio_decode(w)
+            s1, p1 = back[sid].audio_decode(w)
+            assert s0 == pytest.approx(s1, abs=1e-9) and (p0 == p1).all()
+            assert models[sid].visual_hmm_.score(v) == pytest.approx(
+                back[sid].visual_hmm_.score(v), abs=1e-9)
+
+
+def test_valid_centres_need_a_whole_valid_window():
+    valid = np.ones(30, bool)
+    valid[15] = False
+    c = windows.valid_centres(valid, 13)
+    assert c.min() == 6 and c.max() == 23 and not ((c >= 9) & (c <= 21)).any()
+    x = np.arange(30)[:, None].astype(float)
+    w = windows.stack(x, np.array([6]), 13)
+    assert w.shape == (1, 13, 1) and w[0, 0, 0] == 0 and w[0, -1, 0] == 12
