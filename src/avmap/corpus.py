@@ -24,7 +24,7 @@ from scipy.io import wavfile
 from scipy.signal import resample_poly
 from scipy.spatial.transform import Rotation
 
-from avmap import articulation, face, fap, features
+from avmap import articulation, face, fap, features, settings
 from avmap.tts import Espeak
 
 log = logging.getLogger(__name__)
@@ -84,14 +84,7 @@ class CorpusConfig:
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "CorpusConfig":
-        d = dict(d or {})
-        for k in ("long_gap_s", "spike_mm"):
-            if k in d:
-                d[k] = tuple(d[k])
-        unknown = set(d) - set(cls.__dataclass_fields__)
-        if unknown:
-            raise ValueError(f"unknown demo_corpus settings: {sorted(unknown)}")
-        return cls(**d)
+        return settings.from_mapping(cls, d, "demo_corpus")
 
 
 @dataclass

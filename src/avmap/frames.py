@@ -12,7 +12,7 @@ import pandas as pd
 from scipy.interpolate import CubicSpline
 from scipy.signal import butter, sosfiltfilt
 
-from avmap import fap, features, mocap
+from avmap import fap, features, mocap, settings
 
 log = logging.getLogger(__name__)
 
@@ -39,12 +39,9 @@ class FrontEndConfig:
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "FrontEndConfig":
-        d = dict(d or {})
-        for k in ("required", "head_markers"):
-            if k in d:
-                d[k] = tuple(d[k])
-        d["labels"] = dict(d.get("labels") or {})
-        return cls(**d)
+        cfg = settings.from_mapping(cls, d, "frontend")
+        cfg.labels = dict(cfg.labels or {})
+        return cfg
 
 
 def resample_track(values: np.ndarray, ok: np.ndarray, rate: float, times: np.ndarray,
