@@ -9,7 +9,7 @@ $(VENV)/.installed: pyproject.toml
 	$(PY) -m pip install --quiet -e ".[test]"
 	touch $@
 
-# Run the whole pipeline on the demo corpus (results/ and results/report.html).
+# Run the whole pipeline on the demo corpus; outputs in results/.
 demo: $(VENV)/.installed
 	$(VENV)/bin/snakemake --cores 2
 
