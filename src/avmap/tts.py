@@ -142,8 +142,7 @@ def _split_phoneme_string(s: str) -> list[str]:
     """Split espeak's phoneme mnemonics string (words separated by spaces) into phonemes."""
     out = []
     for word in s.split():
-        word = re.sub(r"[',%=_:]+(?=[',%=]|$)", "", word)
-        out.extend(_tokenise_word(re.sub(r"[',%=]", "", word)))
+        out.extend(p for p in _tokenise_word(re.sub(r"[',%=]", "", word)) if p not in ("_", ":"))
     return out
 
 
