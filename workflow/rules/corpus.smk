@@ -10,6 +10,6 @@ if DEMO:
         log:
             "logs/corpus/demo_corpus.log",
         benchmark:
-            "benchmarks/corpus/demo_corpus.tsv"
+            "logs/benchmarks/demo_corpus.tsv"
         script:
             "../scripts/demo_corpus.py"

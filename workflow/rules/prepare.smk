@@ -10,7 +10,7 @@ rule prepare_utterance:
     log:
         "logs/prepare/{utt}.log",
     benchmark:
-        "benchmarks/prepare/{utt}.tsv"
+        "logs/benchmarks/prepare/{utt}.tsv"
     script:
         "../scripts/prepare_utterance.py"
 
