@@ -205,9 +205,8 @@ def _artefacts(cfg: CorpusConfig, n_frames: int, names: list[str], long_gap: boo
     n_markers = len(names)
     taken = np.zeros((n_frames, n_markers), bool)
     lip = np.isin(names, face.OUTER_LIP)
-    weights = np.where(lip, 0.5 / lip.sum(), 0.5 / max(1, (~lip).sum())) if (~lip).any() \
-        else np.full(n_markers, 1.0 / n_markers)
-    weights = weights / weights.sum()
+    weights = np.where(lip, 0.5 / max(1, lip.sum()), 0.5 / max(1, (~lip).sum()))
+    weights /= weights.sum()
     fs = cfg.mocap_rate
     gap_len = [int(np.clip(2 + rng.geometric(1 / 5.0), 2, int(0.12 * fs) + 2))
                for _ in range(cfg.gaps_per_file)]

@@ -40,7 +40,6 @@ NEUTRAL = {
     "2.13": (55.0, -50.0, 30.0), "2.14": (-55.0, -50.0, 30.0),
 }
 
-HEAD_MARKERS = ("11.1", "11.2", "11.3", "11.4", "11.5")
 OUTER_LIP = ("8.1", "8.2", "8.3", "8.4", "8.5", "8.6", "8.7", "8.8")
 
 # Displacement (mm per mm of parameter) of each moving marker: param -> (dx, dy, dz).

@@ -36,8 +36,12 @@ def flat_segments(n_windows: int, length: int, n_states: int) -> np.ndarray:
 
 
 def _fit_gmm(x: np.ndarray, n_mix: int, floor: float, seed: int) -> GaussianMixture:
-    """A diagonal GMM with at most ``n_mix`` components, fewer when data are scarce."""
-    n_mix = int(max(1, min(n_mix, len(x) // max(4, 2 * x.shape[1] // 10 + 2))))
+    """A diagonal GMM with at most ``n_mix`` components, fewer when data are scarce.
+
+    Each component needs at least max(4, D // 5 + 2) of the (N, D) frames ``x``.
+    """
+    per_component = max(4, x.shape[1] // 5 + 2)
+    n_mix = int(max(1, min(n_mix, len(x) // per_component)))
     gmm = GaussianMixture(n_mix, covariance_type="diag", reg_covar=floor, random_state=seed,
                           max_iter=100)
     with warnings.catch_warnings():
@@ -139,8 +143,9 @@ class FusedHMM:
         """All fitted parameters as plain arrays (names are stable; see from_arrays)."""
         a, v = self.audio_hmm_, self.visual_hmm_
         out = {"a_start": a.startprob_, "a_trans": a.transmat_, "a_means": a.means_,
-               "a_vars": np.diagonal(a.covars_, axis1=1, axis2=2), "v_start": v.startprob_, "v_trans": v.transmat_,
-               "v_weights": v.weights_, "v_means": v.means_, "v_vars": v.covars_}
+               "a_vars": np.diagonal(a.covars_, axis1=1, axis2=2),
+               "v_start": v.startprob_, "v_trans": v.transmat_, "v_weights": v.weights_,
+               "v_means": v.means_, "v_vars": v.covars_}
         k = max(len(c[0]) for c in self.coupling_)
         cw = np.zeros((self.n_audio_states, k))
         cm = np.zeros((self.n_audio_states, k, v.means_.shape[-1]))

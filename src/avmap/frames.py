@@ -78,14 +78,16 @@ def _fdp_tracks(m: mocap.Mocap, cfg: FrontEndConfig, qc: dict):
     names = list(found)
     pts = m.points[:, [found[n] for n in names]]
     ok = m.valid[:, [found[n] for n in names]]
+    keep = []
     for i, n in enumerate(names):
-        if not ok[:, i].any():
-            if n in cfg.required:
-                raise mocap.MocapError(f"{m.path}: required marker {n} "
-                                       f"(label {m.labels[found[n]]!r}) is missing in every frame")
+        if ok[:, i].any():
+            keep.append(i)
+        elif n in cfg.required:
+            raise mocap.MocapError(f"{m.path}: required marker {n} "
+                                   f"(label {m.labels[found[n]]!r}) is missing in every frame")
+        else:
             log.warning("%s: marker %s missing in every frame; left out", m.path, n)
             qc["markers_dropped"] += 1
-    keep = [i for i in range(len(names)) if ok[:, i].any()]
     names, pts, ok = [names[i] for i in keep], pts[:, keep], ok[:, keep]
 
     spikes = mocap.detect_spikes(pts, ok, m.rate, cfg.spike_threshold_mm)
@@ -130,8 +132,8 @@ def process_utterance(utt: str, split: str, c3d_path, wav_path, cfg: FrontEndCon
     which case qc["status"] is "failed" and qc["error"] says why.
     """
     qc = {"utterance": utt, "split": split, "status": "ok", "error": "", "mocap_rate": np.nan,
-          "mocap_frames": 0, "c3d_frames_missing": 0, "frames": 0, "frames_invalid": 0, "markers_dropped": 0,
-          "nan_samples": 0, "spikes_repaired": 0, "missing_samples": 0, "gaps_filled": 0,
+          "mocap_frames": 0, "c3d_frames_missing": 0, "frames": 0, "frames_invalid": 0,
+          "markers_dropped": 0, "nan_samples": 0, "spikes_repaired": 0, "missing_samples": 0, "gaps_filled": 0,
           "longest_gap_frames": 0, "long_gaps": 0, "frames_left_missing": 0,
           "head_compensation": "rigid", "head_fit_rms_mm": np.nan, "head_fit_max_mm": np.nan,
           "length_mismatch_s": np.nan, "mns_source": "", "faps": ""}
