@@ -48,6 +48,7 @@ def test_small_subsets_give_finite_models():
     arrays = model.to_arrays()
     assert all(np.isfinite(v).all() for v in arrays.values())
     assert (arrays["v_vars"] > 0).all() and (arrays["c_vars"] > 0).all()
+    assert not model.visual_converged_  # EM failed on constant data: kept its start, said so
 
 
 def test_save_load_scores_and_decodes_the_same(tmp_path):

@@ -56,6 +56,20 @@ def test_long_gaps_are_not_invented(small_corpus):
     assert checked > 0
 
 
+def test_configured_head_markers_and_labels_are_used(one_take):
+    c, w = one_take
+    renamed = {"11.1": "HEAD_F", "11.2": "HEAD_R", "11.3": "HEAD_L", "11.4": "HEAD_T"}
+    m = mocap.read_c3d(c)
+    corpus.write_c3d(c, [renamed.get(lab, lab) for lab in m.labels], np.nan_to_num(m.points),
+                     m.valid, m.rate)
+    _, qc = _run(c, w, labels=renamed, head_markers=("11.1", "11.2", "11.3", "11.4"))
+    assert qc["status"] == "ok" and qc["head_compensation"] == "rigid"
+    assert qc["head_fit_rms_mm"] < 0.5
+    # rigid markers other than the default head set (eye corners, nose tip) serve as well
+    _, qc = _run(c, w, head_markers=("3.7", "3.8", "3.11", "3.12", "9.3"))
+    assert qc["head_compensation"] == "rigid" and qc["head_fit_rms_mm"] < 0.5
+
+
 def test_reduced_marker_set_250hz_48khz(reduced_corpus):
     info = json.loads((reduced_corpus / "corpus.json").read_text())
     cfg = frames.FrontEndConfig(mns_mm=info["mns_mm"])

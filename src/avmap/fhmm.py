@@ -10,6 +10,7 @@ Covariances are diagonal. Saved as .npz (no pickle) + .json metadata.
 """
 from __future__ import annotations
 
+import copy
 import json
 import warnings
 from pathlib import Path
@@ -226,14 +227,13 @@ def _fit_guarded(model, x, lengths):
     data, e.g. constant features), the initial parameters are kept and the model is marked
     not converged.
     """
-    init = {k: np.copy(getattr(model, k)) for k in _PARAMS if hasattr(model, k)}
+    initial = copy.deepcopy(model)
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         model.fit(x, lengths)
-    finite = all(np.isfinite(getattr(model, k)).all() for k in init)
+    finite = all(np.isfinite(getattr(model, k)).all() for k in _PARAMS if hasattr(model, k))
     if not finite:
-        for k, v in init.items():
-            setattr(model, k, v)
+        model = initial
     model.em_failed_ = not finite
     t = model.transmat_
     bad = t.sum(axis=1) <= 0

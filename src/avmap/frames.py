@@ -17,7 +17,7 @@ from avmap import fap, features, mocap, settings
 log = logging.getLogger(__name__)
 
 HEAD_FDPS = ("11.1", "11.2", "11.3", "11.4", "11.5")
-OPTIONAL_FDPS = ("8.5", "8.6", "8.7", "8.8", "2.2", "9.15") + HEAD_FDPS
+OPTIONAL_FDPS = ("8.5", "8.6", "8.7", "8.8", "2.2", "9.15")
 REQUIRED_FDPS = ("8.1", "8.2", "8.3", "8.4")
 
 
@@ -72,7 +72,8 @@ def resample_track(values: np.ndarray, ok: np.ndarray, rate: float, times: np.nd
 
 def _fdp_tracks(m: mocap.Mocap, cfg: FrontEndConfig, qc: dict):
     """Repaired, head-compensated FDP tracks in the MPEG-4 frame, and their neutral."""
-    wanted = dict.fromkeys(list(cfg.required) + list(OPTIONAL_FDPS) + list(cfg.labels))
+    wanted = dict.fromkeys(list(cfg.required) + list(OPTIONAL_FDPS) + list(cfg.head_markers)
+                           + list(cfg.labels))
     cols = mocap.map_labels(m, {f: cfg.labels.get(f, f) for f in wanted}, cfg.required)
     found = {fdp: cols[fdp] for fdp in wanted if fdp in cols}
     names = list(found)

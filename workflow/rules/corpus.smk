@@ -7,6 +7,7 @@ if DEMO:
             wav=expand(f"{DEMO_DIR}/wav/{{utt}}.wav", utt=UTTERANCES),
         params:
             settings=config["corpus"]["demo"],
+        threads: 2
         log:
             "logs/corpus/demo_corpus.log",
         benchmark:

@@ -8,4 +8,5 @@ from avmap import corpus  # noqa: E402
 
 _log.setup(snakemake)
 corpus.generate(Path(snakemake.output.manifest).parent,
-                corpus.CorpusConfig.from_dict(snakemake.params.settings))
+                corpus.CorpusConfig.from_dict(snakemake.params.settings),
+                processes=snakemake.threads)
