@@ -14,9 +14,12 @@ validate(config, "workflow/schemas/config.schema.yaml")
 include: "workflow/rules/common.smk"
 include: "workflow/rules/corpus.smk"
 include: "workflow/rules/prepare.smk"
+include: "workflow/rules/cluster.smk"
+include: "workflow/rules/train.smk"
 
 
 rule all:
     input:
         f"{RESULTS}/qc/frames.csv",
         f"{RESULTS}/features/norm.json",
+        f"{RESULTS}/qc/training.csv",

@@ -26,3 +26,25 @@ frontend:
   mns_mm: null             # mouth-nose separation when markers 9.15 / 2.2 are absent
   av_offset_s: 0.0         # audio start minus mocap start, added to a manifest's offset_s
   max_length_mismatch_s: 0.1
+
+clustering:
+  n_pass1: 40              # visual k-means classes of single frames (pass 1)
+  n_pass2: 40              # visual k-means classes of transition windows (pass 2)
+  n_audio: 6               # audio sub-classes per visual class (up to 480 subsets)
+  min_run_s: 0.05          # a pass-1 class owns the windows of runs at least this long
+  window: 13               # frames per window: 6 back, current, 6 ahead
+  min_windows: 20          # smaller classes are left out, smaller sub-classes merged
+  seed: 0
+
+fhmm:
+  n_audio_states: 4        # left-right audio component HMM
+  n_visual_states: 3       # left-right visual component HMM
+  n_visual_mix: 2          # Gaussians per visual state
+  n_coupling_mix: 2        # Gaussians of the coupling distribution per audio state
+  covariance_type: diag    # diag or full
+  n_iter: 20               # Baum-Welch iterations of each component HMM
+  tol: 0.01
+  var_floor: 0.01          # variance floor, in units of the standardised features
+  n_segmental: 5           # segmental k-means rounds refining the audio HMM's flat start
+  seed: 0
+  shard_size: 10           # visual classes per training job

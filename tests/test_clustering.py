@@ -1,35 +1,55 @@
 """Subsets: two visual passes, audio sub-classes, the small-data rule."""
+
 import numpy as np
+import pytest
 
 from avmap import clustering, frames, windows
 from conftest import process_corpus
 
 
-def _standardised(results):
-    tabs = [t for r, t, q, _ in results if r.split == "train"]
-    faps = [c for c in tabs[0].columns if c.startswith("fap")]
-    auds = [c for c in tabs[0].columns if c.startswith("a") and c[1:].isdigit()]
-    allv = np.concatenate([t[faps].to_numpy()[t["valid"]] for t in tabs])
-    alla = np.concatenate([t[auds].to_numpy()[t["valid"]] for t in tabs])
-    vis = [(t[faps].to_numpy() - allv.mean(0)) / allv.std(0) for t in tabs]
-    aud = [(t[auds].to_numpy() - alla.mean(0)) / alla.std(0) for t in tabs]
-    return [t["utterance"].iloc[0] for t in tabs], vis, aud, [t["valid"].to_numpy() for t in tabs]
+@pytest.fixture(scope="module")
+def frameset(small_corpus, tmp_path_factory):
+    out = tmp_path_factory.mktemp("frames")
+    paths, qcs = [], []
+    for row, table, qc, _ in process_corpus(small_corpus, frames.FrontEndConfig()):
+        frames.write_outputs(table, qc, out / f"{row.utterance}.parquet",
+                             out / f"{row.utterance}.json")
+        paths.append(out / f"{row.utterance}.parquet")
+        qcs.append(out / f"{row.utterance}.json")
+    _, norm = frames.summarise(qcs, paths)
+    return windows.load_frames(paths, norm), norm
 
 
-def test_subsets_cover_every_valid_window_or_count_it(small_corpus):
-    utts, vis, aud, valid = _standardised(process_corpus(small_corpus, frames.FrontEndConfig()))
+def test_load_frames_standardises_with_training_statistics(frameset):
+    fs, norm = frameset
+    assert set(fs.splits) == {"train"} and len(fs.utterances) == 4
+    allv = np.concatenate([v[ok] for v, ok in zip(fs.visual, fs.valid)])
+    np.testing.assert_allclose(allv.mean(axis=0), 0, atol=1e-6)
+    np.testing.assert_allclose(allv.std(axis=0), 1, atol=1e-6)
+    assert fs.audio[0].shape[1] == 39 and fs.visual[0].shape[1] == 10
+
+
+def test_subsets_cover_every_valid_window_or_count_it(frameset):
+    fs, _ = frameset
     cfg = clustering.SubsetConfig(n_pass1=8, n_pass2=8, n_audio=3, min_windows=15)
-    table, qc = clustering.build_subsets(utts, vis, aud, valid, cfg)
-    n_windows = sum(len(windows.valid_centres(v)) for v in valid)
-    assert qc["windows"] == n_windows
-    assert len(table) + qc["windows_dropped"] == n_windows
+    visual, qc = clustering.visual_classes(fs, cfg)
+    n_windows = sum(len(windows.valid_centres(v)) for v in fs.valid)
+    assert qc["windows"] == n_windows == len(visual)
     assert qc["pass1_windows"] > 0 and qc["pass2_windows"] > 0
-    assert set(table.loc[table["pass"] == 1, "visual_class"]) <= set(range(8))
-    assert set(table.loc[table["pass"] == 2, "visual_class"]) <= set(range(8, 16))
+    assert set(visual.loc[visual["pass"] == 1, "visual_class"]) <= set(range(8))
+    assert set(visual.loc[visual["pass"] == 2, "visual_class"]) <= set(range(8, 16))
+    table, subqc = clustering.audio_subclasses(fs, visual, cfg)
+    left_out = subqc.loc[subqc["status"].str.startswith("class left out"), "windows"].sum()
+    assert len(table) + left_out == n_windows
     sizes = table.groupby("subset").size()
-    assert (sizes >= cfg.min_windows).all() and qc["subsets"] == len(sizes)
+    assert (sizes >= cfg.min_windows).all()
+    kept = subqc[subqc["status"] == "kept"]
+    assert sorted(kept["subset"]) == sorted(sizes.index)
+    # a sub-class that is merged names the subset that took its windows
+    for status in subqc.loc[subqc["status"].str.startswith("merged"), "status"]:
+        assert int(status.split()[-1]) in sizes.index
     # deterministic
-    again, _ = clustering.build_subsets(utts, vis, aud, valid, cfg)
+    again, _ = clustering.audio_subclasses(fs, clustering.visual_classes(fs, cfg)[0], cfg)
     assert again.equals(table)
 
 

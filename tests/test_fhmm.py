@@ -22,10 +22,12 @@ def draw(n, rng, t=13):
     return audio, visual, states
 
 
-def test_fit_recovers_the_generating_structure():
+@pytest.mark.parametrize("kind", ["diag", "full"])
+def test_fit_recovers_the_generating_structure(kind):
     rng = np.random.default_rng(0)
     audio, visual, _ = draw(300, rng)
-    model = fhmm.FusedHMM(n_coupling_mix=1, random_state=0).fit(audio, visual)
+    model = fhmm.FusedHMM(n_coupling_mix=1, covariance_type=kind, random_state=0).fit(audio,
+                                                                                     visual)
     a = model.audio_hmm_
     # left-right topology kept: nothing below the diagonal or beyond the next state
     assert np.allclose(np.tril(a.transmat_, -1), 0) and np.allclose(np.triu(a.transmat_, 2), 0)
@@ -41,6 +43,12 @@ def test_fit_recovers_the_generating_structure():
     assert acc > 0.95
 
 
+def test_unknown_covariance_type_is_an_error():
+    audio, visual, _ = draw(5, np.random.default_rng(3))
+    with pytest.raises(ValueError, match="covariance_type 'spherical'"):
+        fhmm.FusedHMM(covariance_type="spherical").fit(audio, visual)
+
+
 def test_small_subsets_give_finite_models():
     rng = np.random.default_rng(1)
     audio, visual, _ = draw(3, rng)
@@ -51,11 +59,13 @@ def test_small_subsets_give_finite_models():
     assert not model.visual_converged_  # EM failed on constant data: kept its start, said so
 
 
-def test_save_load_scores_and_decodes_the_same(tmp_path):
+@pytest.mark.parametrize("kind", ["diag", "full"])
+def test_save_load_scores_and_decodes_the_same(tmp_path, kind):
     rng = np.random.default_rng(2)
     audio, visual, _ = draw(60, rng)
-    models = {7: fhmm.FusedHMM(random_state=0).fit(audio, visual),
-              12: fhmm.FusedHMM(random_state=1).fit(audio[:30], visual[:30])}
+    models = {7: fhmm.FusedHMM(covariance_type=kind, random_state=0).fit(audio, visual),
+              12: fhmm.FusedHMM(covariance_type=kind, random_state=1).fit(audio[:30],
+                                                                         visual[:30])}
     fhmm.save(models, tmp_path / "shard")
     raw = np.load(tmp_path / "shard.npz", allow_pickle=False)
     assert raw.files and all(raw[k].dtype == np.float64 for k in raw.files)

@@ -6,10 +6,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
-import pytest
 import yaml
 
+from avmap import fhmm
 from conftest import REPO
 
 SNAKEMAKE = str(Path(sys.executable).with_name("snakemake"))
@@ -27,9 +28,14 @@ def _jobs(out: str) -> dict[str, int]:
             for m in re.finditer(r"^(\w+)\s+(\d+)$", out, flags=re.M) if m.group(1) != "total"}
 
 
+SMALL_CLUSTERS = {"n_pass1": 6, "n_pass2": 6, "n_audio": 3, "min_windows": 15}
+
+
 def _config(workdir: Path, **demo) -> Path:
     cfg = yaml.safe_load((REPO / "config.yaml").read_text())
     cfg["corpus"]["demo"].update(demo)
+    cfg["clustering"].update(SMALL_CLUSTERS)
+    cfg["fhmm"].update(shard_size=4, n_iter=10)
     (workdir / "config.yaml").write_text(yaml.safe_dump(cfg))
     return workdir / "config.yaml"
 
@@ -40,7 +46,8 @@ def test_dry_run_of_the_default_config_shows_the_dag(tmp_path):
     assert res.returncode == 0, res.stderr
     jobs = _jobs(res.stdout + res.stderr)
     assert jobs["demo_corpus"] == 1 and jobs["prepare_utterance"] == 12 * 5 + 3
-    assert jobs["prepare_summary"] == 1
+    assert jobs["prepare_summary"] == 1 and jobs["visual_classes"] == 1
+    assert jobs["train_shard"] == 8 and jobs["training_summary"] == 1
 
 
 def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
@@ -53,6 +60,19 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     assert {"utterance", "frame", "time", "valid", "fap51", "a38"} <= set(table.columns)
     assert (tmp_path / "logs" / "prepare" / "s001_r1.log").exists()
 
+    # every subset trained or accounted for, and the stored models are sound
+    training = pd.read_csv(tmp_path / "results" / "qc" / "training.csv")
+    status = training["status"].str.split().str[0]
+    assert set(status) <= {"trained", "merged", "class"} and (status == "trained").sum() >= 3
+    trained = training[status == "trained"]
+    assert trained[["audio_loglik", "visual_loglik"]].notna().all().all()
+    models = {}
+    for shard in range(3):
+        models.update(fhmm.load(tmp_path / "results" / "models" / f"shard{shard}"))
+    assert sorted(models) == sorted(trained["subset"])
+    for m in models.values():
+        assert all(np.isfinite(a).all() for a in m.to_arrays().values())
+        assert np.allclose(np.tril(m.audio_hmm_.transmat_, -1), 0)
     # nothing to do when nothing changed
     res = _snakemake(tmp_path, "-n")
     assert "Nothing to be done" in res.stdout + res.stderr
@@ -63,6 +83,13 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
     jobs = _jobs(_snakemake(tmp_path, "-n").stdout)
     assert "demo_corpus" not in jobs and jobs["prepare_utterance"] == 7
+
+    # the audio sub-cluster count reruns the audio clustering and training only
+    cfg["frontend"]["lowpass_hz"] = 15.0
+    cfg["clustering"]["n_audio"] = 2
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
+    jobs = _jobs(_snakemake(tmp_path, "-n").stdout)
+    assert jobs == {"audio_subclasses": 1, "train_shard": 3, "training_summary": 1, "all": 1}
 
 
 def test_one_bad_utterance_does_not_stop_the_others(tmp_path):

@@ -1,15 +1,16 @@
 """Two-layer clustering of training windows into subsets (visual classes x audio sub-classes).
 
 1. Visual pass 1: k-means on single visual frames ("static visemes"); runs of frames that stay
-   in one class for at least ``min_run_frames`` give that class the windows centred in them.
+   in one class for at least ``min_run_s`` give that class the windows centred in them.
 2. Visual pass 2: the windows left over (transitions) are clustered as whole 13-frame visual
-   windows into another set of classes.
-3. Audio: inside each visual class, k-means of the audio windows into sub-classes.
+   windows into classes ``n_pass1 .. n_pass1 + n_pass2 - 1``.
+3. Audio: inside each visual class, k-means of the (flattened) audio windows into sub-classes.
+   Subset id = visual_class * n_audio + audio_class.
 
-Small-data rule (counted in the returned QC): a visual class with fewer than ``min_windows``
-windows is left out; a class gets at most ``len // min_windows`` audio sub-classes (at least
-one), and a sub-class still smaller than ``min_windows`` is merged into the nearest remaining
-sub-class of its visual class.
+Small-data rule (every case is a row of the QC table): a visual class with fewer than
+``min_windows`` windows is left out; a class gets at most ``len // min_windows`` audio
+sub-classes (at least one), and a sub-class still smaller than ``min_windows`` is merged into
+the nearest (by centroid) sub-class of its visual class that is large enough.
 """
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ import numpy as np
 import pandas as pd
 from sklearn.cluster import KMeans
 
-from avmap import mocap, windows
+from avmap import features, mocap, settings, windows
 
 
 @dataclass
@@ -29,10 +30,19 @@ class SubsetConfig:
     n_pass1: int = 40
     n_pass2: int = 40
     n_audio: int = 6
-    min_run_frames: int = 5
+    min_run_s: float = 0.05
     window: int = 13
     min_windows: int = 20
     seed: int = 0
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> "SubsetConfig":
+        return settings.from_mapping(cls, d, "clustering")
+
+    @property
+    def n_classes(self) -> int:
+        """Number of visual classes of both passes."""
+        return self.n_pass1 + self.n_pass2
 
 
 def _kmeans(x: np.ndarray, k: int, seed: int) -> KMeans:
@@ -51,57 +61,82 @@ def long_runs(labels: np.ndarray, min_run: int) -> np.ndarray:
     return out
 
 
-def build_subsets(utterances: list[str], visual: list[np.ndarray], audio: list[np.ndarray],
-                  valid: list[np.ndarray], cfg: SubsetConfig):
-    """Assign every valid training window to a subset.
+def _flat_windows(frames: list[np.ndarray], table: pd.DataFrame, length: int) -> np.ndarray:
+    """Flattened windows (N, length * D) of ``frames`` at the table's (u, frame) rows."""
+    out = np.empty((len(table), length * frames[0].shape[1]))
+    centres = table["frame"].to_numpy()
+    for u, rows in table.groupby("u", sort=False).indices.items():
+        out[rows] = windows.stack(frames[u], centres[rows], length).reshape(len(rows), -1)
+    return out
 
-    visual[i] (T_i, Dv), audio[i] (T_i, Da): standardised frames of utterance i; valid[i]
-    (T_i,). Returns (assignments DataFrame with utterance, frame (window centre), pass,
-    visual_class, audio_class, subset; qc dict of counts).
+
+def visual_classes(fs: windows.FrameSet, cfg: SubsetConfig) -> tuple[pd.DataFrame, dict]:
+    """Visual passes 1 and 2 over every valid training window.
+
+    Returns (table with utterance, frame (window centre), pass (1 or 2), visual_class;
+    qc counts).
     """
-    cent = [windows.valid_centres(v, cfg.window) for v in valid]
-    frames_all = np.concatenate([vis[v] for vis, v in zip(visual, valid)])
-    km1 = _kmeans(frames_all, cfg.n_pass1, cfg.seed)
-    rows = []
-    for i, (vis, v, c) in enumerate(zip(visual, valid, cent)):
+    min_run = max(1, int(round(cfg.min_run_s / features.STEP_S)))
+    km1 = _kmeans(np.concatenate([v[ok] for v, ok in zip(fs.visual, fs.valid)]),
+                  cfg.n_pass1, cfg.seed)
+    parts = []
+    for i, (vis, ok) in enumerate(zip(fs.visual, fs.valid)):
+        centres = windows.valid_centres(ok, cfg.window)
         lab = np.full(len(vis), -1)
-        lab[v] = km1.predict(vis[v])
+        lab[ok] = km1.predict(vis[ok])
         stable = np.zeros(len(vis), bool)
-        for s, n in mocap.runs(v):
-            stable[s:s + n] = long_runs(lab[s:s + n], cfg.min_run_frames)
-        for f in c:
-            rows.append((i, f, 1 if stable[f] else 2, lab[f] if stable[f] else -1))
-    table = pd.DataFrame(rows, columns=["u", "frame", "pass", "visual_class"])
-    second = table["pass"] == 2
+        for s, n in mocap.runs(ok):
+            stable[s:s + n] = long_runs(lab[s:s + n], min_run)
+        parts.append(pd.DataFrame({"u": i, "frame": centres,
+                                   "pass": np.where(stable[centres], 1, 2),
+                                   "visual_class": np.where(stable[centres], lab[centres], -1)}))
+    table = pd.concat(parts, ignore_index=True)
+    second = (table["pass"] == 2).to_numpy()
     if second.any():
-        win = np.stack([windows.stack(visual[u], np.array([f]), cfg.window)[0].ravel()
-                        for u, f in table.loc[second, ["u", "frame"]].to_numpy()])
-        km2 = _kmeans(win, cfg.n_pass2, cfg.seed)
+        sub = table[second]
+        km2 = _kmeans(_flat_windows(fs.visual, sub, cfg.window), cfg.n_pass2, cfg.seed)
         table.loc[second, "visual_class"] = cfg.n_pass1 + km2.labels_
     qc = {"windows": len(table), "pass1_windows": int((~second).sum()),
-          "pass2_windows": int(second.sum()), "classes_dropped": 0, "windows_dropped": 0,
-          "subclasses_merged": 0}
+          "pass2_windows": int(second.sum())}
+    table.insert(0, "utterance", np.asarray(fs.utterances)[table.pop("u").to_numpy()])
+    return table, qc
+
+
+def audio_subclasses(fs: windows.FrameSet, visual: pd.DataFrame,
+                     cfg: SubsetConfig) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Audio sub-clusters inside each visual class, with the small-data rule.
+
+    Returns (assignments: ``visual`` plus audio_class and subset, without the windows left
+    out; qc: one row per visual class and sub-class with windows and status
+    "kept", "merged into subset N" or "class left out (N windows < min_windows)").
+    """
+    index = fs.index()
+    table = visual.copy()
+    table["u"] = table["utterance"].map(index)
     table["audio_class"] = -1
-    for cls, idx in table.groupby("visual_class").groups.items():
-        if len(idx) < cfg.min_windows:
-            qc["classes_dropped"] += 1
-            qc["windows_dropped"] += len(idx)
+    qc = []
+    for cls, grp in table.groupby("visual_class"):
+        if len(grp) < cfg.min_windows:
+            qc.append((cls, -1, len(grp), f"class left out ({len(grp)} windows < min_windows)"))
             continue
-        aw = np.stack([windows.stack(audio[u], np.array([f]), cfg.window)[0].ravel()
-                       for u, f in table.loc[idx, ["u", "frame"]].to_numpy()])
-        k = max(1, min(cfg.n_audio, len(idx) // cfg.min_windows))
-        km = _kmeans(aw, k, cfg.seed)
+        k = max(1, min(cfg.n_audio, len(grp) // cfg.min_windows))
+        km = _kmeans(_flat_windows(fs.audio, grp, cfg.window), k, cfg.seed + int(cls))
         lab = km.labels_.copy()
         counts = np.bincount(lab, minlength=k)
-        small = [j for j in range(k) if 0 < counts[j] < cfg.min_windows]
         big = [j for j in range(k) if counts[j] >= cfg.min_windows]
-        for j in small:
-            d = np.linalg.norm(km.cluster_centers_[big] - km.cluster_centers_[j], axis=1)
-            lab[lab == j] = big[int(np.argmin(d))]
-            qc["subclasses_merged"] += 1
-        table.loc[idx, "audio_class"] = lab
-    table = table[table["audio_class"] >= 0].copy()
+        for j in range(k):
+            if counts[j] >= cfg.min_windows:
+                qc.append((cls, j, int(counts[j]), "kept"))
+            elif counts[j] > 0:
+                d = np.linalg.norm(km.cluster_centers_[big] - km.cluster_centers_[j], axis=1)
+                into = big[int(np.argmin(d))]
+                lab[lab == j] = into
+                qc.append((cls, j, int(counts[j]),
+                           f"merged into subset {int(cls) * cfg.n_audio + into}"))
+        table.loc[grp.index, "audio_class"] = lab
+    table = table[table["audio_class"] >= 0].drop(columns="u")
     table["subset"] = table["visual_class"] * cfg.n_audio + table["audio_class"]
-    table.insert(0, "utterance", np.asarray(utterances)[table.pop("u").to_numpy()])
-    qc["subsets"] = int(table["subset"].nunique())
+    qc = pd.DataFrame(qc, columns=["visual_class", "audio_class", "windows", "status"])
+    qc["subset"] = np.where(qc["audio_class"] >= 0,
+                            qc["visual_class"] * cfg.n_audio + qc["audio_class"], -1)
     return table.reset_index(drop=True), qc

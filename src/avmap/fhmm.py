@@ -6,7 +6,8 @@
   path assigns to it (scikit-learn GaussianMixture).
 
 Observation sequences are windows: arrays (N, T, D) of N windows of T frames of D features.
-Covariances are diagonal. Saved as .npz (no pickle) + .json metadata.
+Covariances are "diag" (variances (.., D)) or "full" (matrices (.., D, D)) for all three parts.
+Saved as .npz (no pickle) + .json metadata.
 """
 from __future__ import annotations
 
@@ -36,14 +37,25 @@ def flat_segments(n_windows: int, length: int, n_states: int) -> np.ndarray:
     return np.tile(per, n_windows)
 
 
-def _fit_gmm(x: np.ndarray, n_mix: int, floor: float, seed: int) -> GaussianMixture:
+COVARIANCE_TYPES = ("diag", "full")
+
+
+def _cov(x: np.ndarray, kind: str, floor: float) -> np.ndarray:
+    """Floored covariance of frames x (N, D): variances (D,) or a matrix (D, D)."""
+    if kind == "diag":
+        return x.var(axis=0) + floor
+    return np.atleast_2d(np.cov(x, rowvar=False, bias=True)) + floor * np.eye(x.shape[1])
+
+
+def _fit_gmm(x: np.ndarray, n_mix: int, floor: float, seed: int,
+             kind: str = "diag") -> GaussianMixture:
     """A diagonal GMM with at most ``n_mix`` components, fewer when data are scarce.
 
     Each component needs at least max(4, D // 5 + 2) of the (N, D) frames ``x``.
     """
     per_component = max(4, x.shape[1] // 5 + 2)
     n_mix = int(max(1, min(n_mix, len(x) // per_component)))
-    gmm = GaussianMixture(n_mix, covariance_type="diag", reg_covar=floor, random_state=seed,
+    gmm = GaussianMixture(n_mix, covariance_type=kind, reg_covar=floor, random_state=seed,
                           max_iter=100)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
@@ -55,18 +67,21 @@ class FusedHMM:
     """Fused HMM estimator (scikit-learn conventions: hyper-parameters here, fit returns self).
 
     Parameters: n_audio_states (4), n_visual_states (3), n_visual_mix (2, mixture components per
-    visual state), n_coupling_mix (2, per audio state), n_iter (EM iterations of each
+    visual state), n_coupling_mix (2, per audio state), covariance_type ("diag" or "full"),
+    n_iter (EM iterations of each
     component HMM), tol (EM tolerance), var_floor (variance floor in units of the standardised
     features), n_segmental (rounds of segmental k-means that refine the flat start of the
     audio HMM before Baum-Welch), random_state.
     """
 
     def __init__(self, n_audio_states=4, n_visual_states=3, n_visual_mix=2, n_coupling_mix=2,
-                 n_iter=20, tol=1e-2, var_floor=1e-2, n_segmental=5, random_state=0):
+                 covariance_type="diag", n_iter=20, tol=1e-2, var_floor=1e-2, n_segmental=5,
+                 random_state=0):
         self.n_audio_states = n_audio_states
         self.n_visual_states = n_visual_states
         self.n_visual_mix = n_visual_mix
         self.n_coupling_mix = n_coupling_mix
+        self.covariance_type = covariance_type
         self.n_iter = n_iter
         self.tol = tol
         self.var_floor = var_floor
@@ -76,6 +91,9 @@ class FusedHMM:
     # ------------------------------------------------------------------ fitting
     def fit(self, audio: np.ndarray, visual: np.ndarray) -> "FusedHMM":
         """Fit on paired windows: audio (N, T, Da), visual (N, T, Dv)."""
+        if self.covariance_type not in COVARIANCE_TYPES:
+            raise ValueError(f"covariance_type {self.covariance_type!r} is not one of "
+                             f"{COVARIANCE_TYPES}")
         n, t, _ = audio.shape
         if n < 2:
             raise ValueError(f"a Fused HMM needs at least 2 windows, got {n}")
@@ -95,7 +113,8 @@ class FusedHMM:
     def _fit_audio(self, x, lengths, n, t):
         k = self.n_audio_states
         seg = flat_segments(n, t, k)
-        model = hmm.GaussianHMM(k, covariance_type="diag", n_iter=self.n_iter, tol=self.tol,
+        kind = self.covariance_type
+        model = hmm.GaussianHMM(k, covariance_type=kind, n_iter=self.n_iter, tol=self.tol,
                                 min_covar=self.var_floor, init_params="", params="stmc",
                                 implementation="scaling", random_state=self.random_state)
         model.startprob_, model.transmat_ = left_right(k, 1 - k / t)
@@ -104,7 +123,7 @@ class FusedHMM:
             if len(used) < k:
                 break
             model.means_ = np.stack([x[seg == j].mean(axis=0) for j in range(k)])
-            model.covars_ = np.stack([x[seg == j].var(axis=0) + self.var_floor
+            model.covars_ = np.stack([_cov(x[seg == j], kind, self.var_floor)
                                       for j in range(k)])
             seg = model.predict(x, lengths)
         return _fit_guarded(model, x, lengths)
@@ -112,13 +131,14 @@ class FusedHMM:
     def _fit_visual(self, x, lengths, n, t):
         k, m = self.n_visual_states, self.n_visual_mix
         seg = flat_segments(n, t, k)
-        model = hmm.GMMHMM(k, n_mix=m, covariance_type="diag", n_iter=self.n_iter, tol=self.tol,
+        kind = self.covariance_type
+        model = hmm.GMMHMM(k, n_mix=m, covariance_type=kind, n_iter=self.n_iter, tol=self.tol,
                            min_covar=self.var_floor, init_params="", params="stmcw",
                            implementation="scaling", random_state=self.random_state)
         model.startprob_, model.transmat_ = left_right(k, 1 - k / t)
         w, mu, var = [], [], []
         for j in range(k):
-            g = _fit_gmm(x[seg == j], m, self.var_floor, self.random_state)
+            g = _fit_gmm(x[seg == j], m, self.var_floor, self.random_state, kind)
             pad = m - g.n_components  # scarce data: duplicate components with tiny weight
             w.append(np.concatenate([g.weights_, np.full(pad, 1e-3)]))
             mu.append(np.concatenate([g.means_, np.repeat(g.means_[:1], pad, 0)]))
@@ -128,11 +148,13 @@ class FusedHMM:
         return _fit_guarded(model, x, lengths)
 
     def _coupling(self, x, everything):
-        """Coupling GMM of one audio state (weights (K,), means (K, Dv), variances (K, Dv))."""
+        """Coupling GMM of one audio state: weights (K,), means (K, Dv), covariances (K, Dv)
+        or (K, Dv, Dv); reg_covar adds the variance floor."""
         if len(x) < 2:  # an audio state the Viterbi path never visits: the visual prior
             x = everything
-        g = _fit_gmm(x, self.n_coupling_mix, self.var_floor, self.random_state)
-        return g.weights_, g.means_, np.maximum(g.covariances_, self.var_floor)
+        g = _fit_gmm(x, self.n_coupling_mix, self.var_floor, self.random_state,
+                     self.covariance_type)
+        return g.weights_, g.means_, g.covariances_
 
     # ------------------------------------------------------------------ inference
     def audio_decode(self, audio: np.ndarray) -> tuple[float, np.ndarray]:
@@ -144,13 +166,16 @@ class FusedHMM:
         """All fitted parameters as plain arrays (names are stable; see from_arrays)."""
         a, v = self.audio_hmm_, self.visual_hmm_
         out = {"a_start": a.startprob_, "a_trans": a.transmat_, "a_means": a.means_,
-               "a_vars": np.diagonal(a.covars_, axis1=1, axis2=2),
+               "a_vars": (np.diagonal(a.covars_, axis1=1, axis2=2)
+                          if self.covariance_type == "diag" else a.covars_),
                "v_start": v.startprob_, "v_trans": v.transmat_, "v_weights": v.weights_,
                "v_means": v.means_, "v_vars": v.covars_}
         k = max(len(c[0]) for c in self.coupling_)
         cw = np.zeros((self.n_audio_states, k))
-        cm = np.zeros((self.n_audio_states, k, v.means_.shape[-1]))
-        cv = np.ones_like(cm)
+        d = v.means_.shape[-1]
+        cm = np.zeros((self.n_audio_states, k, d))
+        cv = np.ones((self.n_audio_states, k, d)) if self.covariance_type == "diag" \
+            else np.tile(np.eye(d), (self.n_audio_states, k, 1, 1))
         for j, (w, mu, var) in enumerate(self.coupling_):
             cw[j, :len(w)], cm[j, :len(w)], cv[j, :len(w)] = w, mu, var
         out.update(c_weights=cw, c_means=cm, c_vars=cv)
@@ -159,7 +184,8 @@ class FusedHMM:
     def metadata(self) -> dict:
         return {"params": {k: getattr(self, k) for k in
                            ("n_audio_states", "n_visual_states", "n_visual_mix",
-                            "n_coupling_mix", "n_iter", "tol", "var_floor", "n_segmental",
+                            "n_coupling_mix", "covariance_type", "n_iter", "tol",
+                            "var_floor", "n_segmental",
                             "random_state")},
                 "n_windows": self.n_windows_, "audio_converged": self.audio_converged_,
                 "visual_converged": self.visual_converged_,
@@ -168,12 +194,12 @@ class FusedHMM:
     @classmethod
     def from_arrays(cls, arrays: dict, meta: dict) -> "FusedHMM":
         model = cls(**meta["params"])
-        a = hmm.GaussianHMM(model.n_audio_states, covariance_type="diag",
-                            implementation="scaling")
+        kind = model.covariance_type
+        a = hmm.GaussianHMM(model.n_audio_states, covariance_type=kind, implementation="scaling")
         a.n_features = arrays["a_means"].shape[1]
         a.startprob_, a.transmat_ = arrays["a_start"], arrays["a_trans"]
         a.means_, a.covars_ = arrays["a_means"], arrays["a_vars"]
-        v = hmm.GMMHMM(model.n_visual_states, n_mix=model.n_visual_mix, covariance_type="diag",
+        v = hmm.GMMHMM(model.n_visual_states, n_mix=model.n_visual_mix, covariance_type=kind,
                        implementation="scaling")
         v.n_features = arrays["v_means"].shape[-1]
         v.startprob_, v.transmat_ = arrays["v_start"], arrays["v_trans"]

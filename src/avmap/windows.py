@@ -1,7 +1,11 @@
 """Tapped-delay windows over frame tables: 13 frames (6 back, current, 6 ahead) by default."""
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+from pathlib import Path
+
 import numpy as np
+import pandas as pd
 
 
 def valid_centres(valid: np.ndarray, length: int = 13) -> np.ndarray:
@@ -24,3 +28,59 @@ def stack(x: np.ndarray, centres: np.ndarray, length: int = 13) -> np.ndarray:
     half = length // 2
     offsets = np.arange(-half, half + 1)
     return x[np.asarray(centres)[:, None] + offsets[None, :]]
+
+
+@dataclass
+class FrameSet:
+    """Standardised frames of several utterances, one array per utterance.
+
+    visual[i] (T_i, Dv) and audio[i] (T_i, Da) are z-scored with the training statistics;
+    valid[i] (T_i,) bool. skipped: utterances left out, with the reason.
+    """
+
+    utterances: list[str]
+    splits: list[str]
+    visual: list[np.ndarray]
+    audio: list[np.ndarray]
+    valid: list[np.ndarray]
+    visual_columns: list[str]
+    audio_columns: list[str]
+    skipped: dict[str, str] = field(default_factory=dict)
+
+    def index(self) -> dict[str, int]:
+        """Utterance id -> position."""
+        return {u: i for i, u in enumerate(self.utterances)}
+
+
+def load_frames(paths, norm: dict, splits=("train",)) -> FrameSet:
+    """Read frame tables (Parquet) of the wanted splits and z-score them with ``norm``.
+
+    norm: {"columns", "mean", "std"} from the front end (training split only). A table that is
+    empty (its utterance failed) or lacks a FAP column of ``norm`` is skipped and named in
+    ``skipped``.
+    """
+    cols = list(norm["columns"])
+    mean = dict(zip(cols, norm["mean"]))
+    std = dict(zip(cols, norm["std"]))
+    vis_cols = [c for c in cols if c.startswith("fap")]
+    aud_cols = [c for c in cols if not c.startswith("fap")]
+    out = FrameSet([], [], [], [], [], vis_cols, aud_cols)
+    for p in paths:
+        t = pd.read_parquet(p)
+        if t.empty:
+            out.skipped[Path(p).stem] = "front end failed"
+            continue
+        utt, split = t["utterance"].iloc[0], t["split"].iloc[0]
+        if split not in splits:
+            continue
+        missing = [c for c in cols if c not in t.columns]
+        if missing:
+            out.skipped[utt] = f"lacks columns {missing}"
+            continue
+        out.utterances.append(utt)
+        out.splits.append(split)
+        for names, dest in ((vis_cols, out.visual), (aud_cols, out.audio)):
+            dest.append((t[names].to_numpy(np.float64) - [mean[c] for c in names])
+                        / [std[c] for c in names])
+        out.valid.append(t["valid"].to_numpy(bool))
+    return out

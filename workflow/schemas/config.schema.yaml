@@ -74,3 +74,34 @@ properties:
         description: mouth-nose separation when markers 9.15 / 2.2 are absent
       av_offset_s: {type: number, default: 0.0}
       max_length_mismatch_s: {type: number, minimum: 0, default: 0.1}
+  clustering:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: subsets by visual k-means (passes 1 and 2) and audio sub-clusters
+    properties:
+      n_pass1: {type: integer, minimum: 1, default: 40}
+      n_pass2: {type: integer, minimum: 1, default: 40}
+      n_audio: {type: integer, minimum: 1, default: 6}
+      min_run_s: {type: number, exclusiveMinimum: 0, default: 0.05}
+      window: {type: integer, minimum: 3, default: 13, description: odd number of frames}
+      min_windows: {type: integer, minimum: 2, default: 20}
+      seed: {type: integer, default: 0}
+  fhmm:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: Fused HMM of each subset and the training shards
+    properties:
+      n_audio_states: {type: integer, minimum: 1, default: 4}
+      n_visual_states: {type: integer, minimum: 1, default: 3}
+      n_visual_mix: {type: integer, minimum: 1, default: 2}
+      n_coupling_mix: {type: integer, minimum: 1, default: 2}
+      covariance_type: {type: string, enum: [diag, full], default: diag}
+      n_iter: {type: integer, minimum: 1, default: 20}
+      tol: {type: number, exclusiveMinimum: 0, default: 0.01}
+      var_floor: {type: number, exclusiveMinimum: 0, default: 0.01}
+      n_segmental: {type: integer, minimum: 0, default: 5}
+      seed: {type: integer, default: 0}
+      shard_size: {type: integer, minimum: 1, default: 10,
+                   description: visual classes per training job}

@@ -1,0 +1,110 @@
+"""Training of one Fused HMM per subset, shard by shard (a shard = a range of visual classes)."""
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from avmap import fhmm, settings, windows
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class TrainingConfig:
+    """The ``fhmm`` section of config.yaml: FusedHMM hyper-parameters and the shard size."""
+
+    n_audio_states: int = 4
+    n_visual_states: int = 3
+    n_visual_mix: int = 2
+    n_coupling_mix: int = 2
+    covariance_type: str = "diag"
+    n_iter: int = 20
+    tol: float = 1e-2
+    var_floor: float = 1e-2
+    n_segmental: int = 5
+    seed: int = 0
+    shard_size: int = 10
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> "TrainingConfig":
+        return settings.from_mapping(cls, d, "fhmm")
+
+    def estimator(self, subset: int) -> fhmm.FusedHMM:
+        """An unfitted FusedHMM for ``subset``, seeded by the config seed and the subset id."""
+        return fhmm.FusedHMM(self.n_audio_states, self.n_visual_states, self.n_visual_mix,
+                             self.n_coupling_mix, self.covariance_type, self.n_iter, self.tol,
+                             self.var_floor, self.n_segmental, self.seed + subset)
+
+
+def n_shards(n_classes: int, shard_size: int) -> int:
+    """Number of training shards for ``n_classes`` visual classes."""
+    return -(-n_classes // shard_size)
+
+
+def shard_classes(shard: int, shard_size: int) -> range:
+    """Visual classes trained by ``shard``."""
+    return range(shard * shard_size, (shard + 1) * shard_size)
+
+
+def subset_windows(fs: windows.FrameSet, rows: pd.DataFrame, length: int):
+    """Paired windows of the assignment ``rows``: audio (N, length, Da), visual (N, length, Dv)."""
+    index = fs.index()
+    audio, visual = [], []
+    for utt, grp in rows.groupby("utterance", sort=True):
+        i = index[utt]
+        centres = grp["frame"].to_numpy()
+        audio.append(windows.stack(fs.audio[i], centres, length))
+        visual.append(windows.stack(fs.visual[i], centres, length))
+    return np.concatenate(audio), np.concatenate(visual)
+
+
+def train_shard(fs: windows.FrameSet, assignments: pd.DataFrame, shard: int,
+                cfg: TrainingConfig, length: int = 13):
+    """Fit the Fused HMMs of every subset in one shard.
+
+    Returns (models {subset: FusedHMM}, qc DataFrame with one row per subset: windows,
+    per-frame log-likelihoods of both component HMMs, convergence, seconds, status).
+    """
+    classes = shard_classes(shard, cfg.shard_size)
+    mine = assignments[assignments["visual_class"].isin(classes)]
+    models, qc = {}, []
+    for subset, rows in mine.groupby("subset"):
+        t0 = time.perf_counter()
+        row = {"subset": int(subset), "visual_class": int(rows["visual_class"].iloc[0]),
+               "audio_class": int(rows["audio_class"].iloc[0]),
+               "pass": int(rows["pass"].iloc[0]), "windows": len(rows), "shard": shard}
+        audio, visual = subset_windows(fs, rows, length)
+        try:
+            model = cfg.estimator(int(subset)).fit(audio, visual)
+        except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
+            log.error("subset %d: training failed: %s", subset, exc)
+            row.update(status=f"failed: {exc}")
+        else:
+            models[int(subset)] = model
+            arrays = model.to_arrays()
+            finite = all(np.isfinite(a).all() for a in arrays.values())
+            row.update(audio_loglik=model.audio_loglik_, visual_loglik=model.visual_loglik_,
+                       audio_converged=model.audio_converged_,
+                       visual_converged=model.visual_converged_,
+                       status="trained" if finite else "failed: non-finite parameters")
+            if not finite:
+                del models[int(subset)]
+        row["seconds"] = round(time.perf_counter() - t0, 3)
+        qc.append(row)
+        log.info("shard %d: subset %d (%d windows) %s in %.2f s", shard, subset, len(rows),
+                 row["status"], row["seconds"])
+    return models, pd.DataFrame(qc)
+
+
+def summarise(shard_qc: list[pd.DataFrame], cluster_qc: pd.DataFrame) -> pd.DataFrame:
+    """Training QC of every subset: trained or failed (from the shards), merged or left out
+    (from the clustering), so that every subset of the clustering is accounted for."""
+    trained = pd.concat([q for q in shard_qc if not q.empty], ignore_index=True) \
+        if any(not q.empty for q in shard_qc) else pd.DataFrame(columns=["subset"])
+    other = cluster_qc[cluster_qc["status"] != "kept"].copy()
+    return pd.concat([trained, other], ignore_index=True).sort_values(
+        ["visual_class", "audio_class"], kind="stable").reset_index(drop=True)

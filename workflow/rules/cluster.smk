@@ -1,0 +1,37 @@
+_VISUAL_KEYS = ("n_pass1", "n_pass2", "min_run_s", "window", "seed")
+
+
+rule visual_classes:
+    input:
+        tables=expand(f"{RESULTS}/frames/{{utt}}.parquet", utt=UTTERANCES),
+        norm=f"{RESULTS}/features/norm.json",
+    output:
+        classes=f"{RESULTS}/clusters/visual.parquet",
+        qc=f"{RESULTS}/qc/visual_classes.json",
+    params:
+        # only the keys the visual passes use, so that other changes do not rerun them
+        clustering={k: config["clustering"][k] for k in _VISUAL_KEYS},
+    log:
+        "logs/cluster/visual_classes.log",
+    benchmark:
+        "logs/benchmarks/visual_classes.tsv"
+    script:
+        "../scripts/visual_classes.py"
+
+
+rule audio_subclasses:
+    input:
+        tables=expand(f"{RESULTS}/frames/{{utt}}.parquet", utt=UTTERANCES),
+        norm=f"{RESULTS}/features/norm.json",
+        classes=f"{RESULTS}/clusters/visual.parquet",
+    output:
+        assignments=f"{RESULTS}/clusters/assignments.parquet",
+        qc=f"{RESULTS}/qc/clusters.csv",
+    params:
+        clustering=config["clustering"],
+    log:
+        "logs/cluster/audio_subclasses.log",
+    benchmark:
+        "logs/benchmarks/audio_subclasses.tsv"
+    script:
+        "../scripts/audio_subclasses.py"

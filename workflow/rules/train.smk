@@ -1,0 +1,41 @@
+from avmap import clustering as _clustering
+from avmap import training as _training
+
+N_SHARDS = _training.n_shards(
+    _clustering.SubsetConfig.from_dict(config["clustering"]).n_classes,
+    config["fhmm"]["shard_size"])
+
+
+rule train_shard:
+    input:
+        tables=expand(f"{RESULTS}/frames/{{utt}}.parquet", utt=UTTERANCES),
+        norm=f"{RESULTS}/features/norm.json",
+        assignments=f"{RESULTS}/clusters/assignments.parquet",
+    output:
+        npz=f"{RESULTS}/models/shard{{shard}}.npz",
+        meta=f"{RESULTS}/models/shard{{shard}}.json",
+        qc=f"{RESULTS}/qc/training/shard{{shard}}.csv",
+    params:
+        fhmm=config["fhmm"],
+        window=config["clustering"]["window"],
+    resources:
+        mem_mb=2000,
+    log:
+        "logs/train/shard{shard}.log",
+    benchmark:
+        "logs/benchmarks/train/shard{shard}.tsv"
+    script:
+        "../scripts/train_shard.py"
+
+
+rule training_summary:
+    input:
+        qc=expand(f"{RESULTS}/qc/training/shard{{shard}}.csv", shard=range(N_SHARDS)),
+        clusters=f"{RESULTS}/qc/clusters.csv",
+    output:
+        qc=report(f"{RESULTS}/qc/training.csv", caption="../report/training_qc.rst",
+                  category="Quality control"),
+    log:
+        "logs/train/summary.log",
+    script:
+        "../scripts/training_summary.py"
