@@ -16,6 +16,9 @@ include: "workflow/rules/corpus.smk"
 include: "workflow/rules/prepare.smk"
 include: "workflow/rules/cluster.smk"
 include: "workflow/rules/train.smk"
+include: "workflow/rules/synthesize.smk"
+include: "workflow/rules/evaluate.smk"
+include: "workflow/rules/report.smk"
 
 
 rule all:
@@ -23,3 +26,5 @@ rule all:
         f"{RESULTS}/qc/frames.csv",
         f"{RESULTS}/features/norm.json",
         f"{RESULTS}/qc/training.csv",
+        f"{RESULTS}/metrics.csv",
+        f"{RESULTS}/report.html",

@@ -48,3 +48,17 @@ fhmm:
   n_segmental: 5           # segmental k-means rounds refining the audio HMM's flat start
   seed: 0
   shard_size: 10           # visual classes per training job
+
+synthesis:
+  k1: 0.8                  # weight of log P(O^v | U^a), the coupling along the audio path
+  k2: 0.2                  # weight of log P(O^v | visual HMM)
+  tol: 0.001               # EM stops when no coordinate moves more (standardised units)
+  max_iter: 20
+  assembly: auto           # auto (best on validation), fhmmi-middle, fhmmi-overlap-add,
+                           # fhmmi-causal or fhmmi-smoothed
+
+baselines:
+  ridge_alphas: [0.1, 1.0, 10.0, 100.0, 1000.0, 10000.0]
+  gmm_components: 16
+  gmm_pca_dims: 24
+  seed: 0

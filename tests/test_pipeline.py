@@ -73,6 +73,15 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     for m in models.values():
         assert all(np.isfinite(a).all() for a in m.to_arrays().values())
         assert np.allclose(np.tril(m.audio_hmm_.transmat_, -1), 0)
+    # synthesis, evaluation and the report
+    metrics = pd.read_csv(tmp_path / "results" / "metrics.csv")
+    assert set(metrics["split"]) == {"validation", "test"}
+    assert {"fhmmi-middle", "fhmmi-overlap-add", "fhmmi-causal", "fhmmi-smoothed",
+            "fhmmi-k1=1", "coupling-means", "ridge", "gmm"} == set(metrics["method"])
+    assert metrics[["acc", "mse"]].notna().all().all()
+    page = (tmp_path / "results" / "report.html").read_text()
+    assert "Fig. 1" in page and "data:image/png;base64," in page
+
     # nothing to do when nothing changed
     res = _snakemake(tmp_path, "-n")
     assert "Nothing to be done" in res.stdout + res.stderr
@@ -84,12 +93,20 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     jobs = _jobs(_snakemake(tmp_path, "-n").stdout)
     assert "demo_corpus" not in jobs and jobs["prepare_utterance"] == 7
 
-    # the audio sub-cluster count reruns the audio clustering and training only
+    # k1 / k2 rerun synthesis, evaluation and the report only
     cfg["frontend"]["lowpass_hz"] = 15.0
+    cfg["synthesis"].update(k1=0.6, k2=0.4)
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
+    jobs = _jobs(_snakemake(tmp_path, "-n").stdout)
+    assert "demo_corpus" not in jobs and "prepare_utterance" not in jobs
+    assert jobs == {"synthesize": 2, "evaluate": 1, "report": 1, "all": 1}
+
+    # the audio sub-cluster count reruns the audio clustering and training only
     cfg["clustering"]["n_audio"] = 2
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
     jobs = _jobs(_snakemake(tmp_path, "-n").stdout)
-    assert jobs == {"audio_subclasses": 1, "train_shard": 3, "training_summary": 1, "all": 1}
+    assert jobs == {"audio_subclasses": 1, "train_shard": 3, "training_summary": 1,
+                    "synthesize": 2, "evaluate": 1, "report": 1, "all": 1}
 
 
 def test_one_bad_utterance_does_not_stop_the_others(tmp_path):

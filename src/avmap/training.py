@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 import pandas as pd
@@ -35,9 +35,9 @@ class TrainingConfig:
 
     def estimator(self, subset: int) -> fhmm.FusedHMM:
         """An unfitted FusedHMM for ``subset``, seeded by the config seed and the subset id."""
-        return fhmm.FusedHMM(self.n_audio_states, self.n_visual_states, self.n_visual_mix,
-                             self.n_coupling_mix, self.covariance_type, self.n_iter, self.tol,
-                             self.var_floor, self.n_segmental, self.seed + subset)
+        params = asdict(self)
+        del params["shard_size"]
+        return fhmm.FusedHMM(random_state=params.pop("seed") + subset, **params)
 
 
 def n_shards(n_classes: int, shard_size: int) -> int:
@@ -84,15 +84,13 @@ def train_shard(fs: windows.FrameSet, assignments: pd.DataFrame, shard: int,
             log.error("subset %d: training failed: %s", subset, exc)
             row.update(status=f"failed: {exc}")
         else:
-            models[int(subset)] = model
-            arrays = model.to_arrays()
-            finite = all(np.isfinite(a).all() for a in arrays.values())
+            finite = all(np.isfinite(a).all() for a in model.to_arrays().values())
             row.update(audio_loglik=model.audio_loglik_, visual_loglik=model.visual_loglik_,
                        audio_converged=model.audio_converged_,
                        visual_converged=model.visual_converged_,
                        status="trained" if finite else "failed: non-finite parameters")
-            if not finite:
-                del models[int(subset)]
+            if finite:
+                models[int(subset)] = model
         row["seconds"] = round(time.perf_counter() - t0, 3)
         qc.append(row)
         log.info("shard %d: subset %d (%d windows) %s in %.2f s", shard, subset, len(rows),

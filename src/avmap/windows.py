@@ -45,11 +45,21 @@ class FrameSet:
     valid: list[np.ndarray]
     visual_columns: list[str]
     audio_columns: list[str]
+    visual_mean: np.ndarray
+    visual_std: np.ndarray
     skipped: dict[str, str] = field(default_factory=dict)
 
     def index(self) -> dict[str, int]:
         """Utterance id -> position."""
         return {u: i for i, u in enumerate(self.utterances)}
+
+    def prediction_table(self, i: int, method: str, z: np.ndarray) -> pd.DataFrame:
+        """Standardised visual frames ``z`` (T_i, Dv) of utterance i as a table in FAPU."""
+        table = pd.DataFrame(z * self.visual_std + self.visual_mean, columns=self.visual_columns)
+        table.insert(0, "method", method)
+        table.insert(0, "frame", np.arange(len(z), dtype=np.int32))
+        table.insert(0, "utterance", self.utterances[i])
+        return table
 
 
 def load_frames(paths, norm: dict, splits=("train",)) -> FrameSet:
@@ -64,7 +74,8 @@ def load_frames(paths, norm: dict, splits=("train",)) -> FrameSet:
     std = dict(zip(cols, norm["std"]))
     vis_cols = [c for c in cols if c.startswith("fap")]
     aud_cols = [c for c in cols if not c.startswith("fap")]
-    out = FrameSet([], [], [], [], [], vis_cols, aud_cols)
+    out = FrameSet([], [], [], [], [], vis_cols, aud_cols,
+                   np.array([mean[c] for c in vis_cols]), np.array([std[c] for c in vis_cols]))
     for p in paths:
         t = pd.read_parquet(p)
         if t.empty:

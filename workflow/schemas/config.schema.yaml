@@ -105,3 +105,27 @@ properties:
       seed: {type: integer, default: 0}
       shard_size: {type: integer, minimum: 1, default: 10,
                    description: visual classes per training job}
+  synthesis:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: synthesis by Fused HMM inversion
+    properties:
+      k1: {type: number, minimum: 0, default: 0.8}
+      k2: {type: number, minimum: 0, default: 0.2}
+      tol: {type: number, exclusiveMinimum: 0, default: 0.001}
+      max_iter: {type: integer, minimum: 1, default: 20}
+      assembly:
+        type: string
+        enum: [auto, fhmmi-middle, fhmmi-overlap-add, fhmmi-causal, fhmmi-smoothed]
+        default: auto
+  baselines:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      ridge_alphas: {type: array, items: {type: number, exclusiveMinimum: 0}, minItems: 1,
+                     default: [0.1, 1.0, 10.0, 100.0, 1000.0, 10000.0]}
+      gmm_components: {type: integer, minimum: 1, default: 16}
+      gmm_pca_dims: {type: integer, minimum: 1, default: 24}
+      seed: {type: integer, default: 0}

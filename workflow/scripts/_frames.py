@@ -1,10 +1,21 @@
-"""Loading of the training frames shared by the clustering and training scripts."""
+"""Loading of frames and models shared by the workflow scripts."""
 import json
 from pathlib import Path
 
-from avmap import windows
+from avmap import fhmm, windows
+
+
+def frames(snakemake, splits) -> windows.FrameSet:
+    norm = json.loads(Path(snakemake.input.norm).read_text())
+    return windows.load_frames(snakemake.input.tables, norm, splits=splits)
 
 
 def training_frames(snakemake) -> windows.FrameSet:
-    norm = json.loads(Path(snakemake.input.norm).read_text())
-    return windows.load_frames(snakemake.input.tables, norm, splits=("train",))
+    return frames(snakemake, ("train",))
+
+
+def models(snakemake) -> dict:
+    out = {}
+    for path in snakemake.input.models:
+        out.update(fhmm.load(Path(path).with_suffix("")))
+    return out

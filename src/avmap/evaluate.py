@@ -1,0 +1,56 @@
+"""Evaluation as the paper defines it: per FAP, over all frames of a split concatenated.
+
+- normalised MSE: e = 1 / (T var(v)) sum_t (v^_t - v_t)^2;
+- ACC: the Pearson correlation of v^ and v.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+#: Extra look-ahead of the audio front end beyond the window: delta-deltas reach 2 x 2 frames
+#: ahead, and a frame's audio window ends half a window (12.5 ms) after its time stamp.
+FEATURE_LOOKAHEAD_MS = 4 * 10.0 + 12.5
+
+
+def nmse(pred: np.ndarray, truth: np.ndarray) -> float:
+    """Normalised mean squared error of one track (1-D arrays)."""
+    return float(np.mean((pred - truth) ** 2) / np.var(truth))
+
+
+def acc(pred: np.ndarray, truth: np.ndarray) -> float:
+    """Pearson correlation of one track (1-D arrays)."""
+    return float(np.corrcoef(pred, truth)[0, 1])
+
+
+def metrics(predictions: pd.DataFrame, truth: pd.DataFrame, faps: list[str]) -> pd.DataFrame:
+    """ACC and MSE per method, split and FAP, plus their mean over FAPs (fap = "mean").
+
+    predictions: utterance, frame, method, FAP columns; truth: utterance, frame, split, valid,
+    FAP columns. Only valid truth frames count.
+    """
+    t = truth.loc[truth["valid"], ["utterance", "frame", "split"] + faps]
+    joined = predictions.merge(t, on=["utterance", "frame"], suffixes=("", "_true"))
+    rows = []
+    for (method, split), g in joined.groupby(["method", "split"]):
+        per = [(f, acc(g[f].to_numpy(), g[f + "_true"].to_numpy()),
+                nmse(g[f].to_numpy(), g[f + "_true"].to_numpy())) for f in faps]
+        rows += [(method, split, f, a, e, len(g)) for f, a, e in per]
+        rows.append((method, split, "mean", np.mean([p[1] for p in per]),
+                     np.mean([p[2] for p in per]), len(g)))
+    return pd.DataFrame(rows, columns=["method", "split", "fap", "acc", "mse", "frames"])
+
+
+def best_method(table: pd.DataFrame, candidates, split: str = "validation") -> str:
+    """The candidate with the lowest mean normalised MSE on ``split``."""
+    m = table[(table["fap"] == "mean") & (table["split"] == split)
+              & table["method"].isin(candidates)]
+    if m.empty:
+        raise ValueError(f"no candidate method was evaluated on the {split} split")
+    return str(m.sort_values("mse")["method"].iloc[0])
+
+
+def delay_ms(lookahead_frames: int | None) -> float:
+    """Algorithmic delay of a method whose output at frame t needs features up to t + L."""
+    return float("inf") if lookahead_frames is None else lookahead_frames * 10.0 \
+        + FEATURE_LOOKAHEAD_MS

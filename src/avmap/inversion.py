@@ -1,0 +1,359 @@
+"""Synthesis of visual frames from audio by Fused HMM inversion.
+
+For every 10 ms frame t: the W-frame audio window around t is scored (Viterbi) against the
+audio HMM of every subset, in bulk; the best subset's audio state path U^a is kept, and that
+subset's Fused HMM is inverted by EM (paper eqs. 1, 2, 5), maximising
+
+    L(O^v) = k1 log P(O^v | U^a) + k2 log P(O^v | visual HMM),
+
+where log P(O^v | U^a) = sum_t log b^av_{u_t}(o_t) (coupling GMMs along the path). Frames are
+then assembled from the inverted windows (see :data:`ASSEMBLY`). Diagonal covariances.
+
+Arrays: audio (T, Da) standardised frames of one utterance; windows (N, W, D); S subsets.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+from scipy.special import logsumexp, softmax
+
+from avmap import fhmm, settings, windows
+
+_LOG2PI = np.log(2 * np.pi)
+
+#: Frame assembly from the inverted windows: "middle" = the middle frame of the window
+#: centred on t (the paper); "overlap_add" = the mean of every window covering t;
+#: "causal_average" = the mean of the windows covering t that are complete at t + h.
+ASSEMBLY = ("middle", "overlap_add", "causal_average")
+
+
+def _stack(arrays: list[np.ndarray], fill: float) -> np.ndarray:
+    """Stack arrays that may differ in size along axis 1 (padding with ``fill``)."""
+    if len({a.shape for a in arrays}) == 1:
+        return np.stack(arrays)
+    k = max(a.shape[1] for a in arrays)
+    out = []
+    for a in arrays:
+        pad = [(0, 0)] * a.ndim
+        pad[1] = (0, k - a.shape[1])
+        out.append(np.pad(a, pad, constant_values=fill))
+    return np.stack(out)
+
+
+@dataclass
+class ModelBank:
+    """The Fused HMMs of all subsets as stacked arrays, for bulk scoring and inversion.
+
+    Shapes: a_* (S, Ka[, Ka or Da]); v_* (S, Kv[, Kv or Mv[, Dv]]); c_* (S, Ka, Kc[, Dv]).
+    Probabilities are stored as logs (zeros as -inf).
+    """
+
+    subsets: np.ndarray
+    a_logstart: np.ndarray
+    a_logtrans: np.ndarray
+    a_means: np.ndarray
+    a_vars: np.ndarray
+    v_logstart: np.ndarray
+    v_logtrans: np.ndarray
+    v_logweights: np.ndarray
+    v_means: np.ndarray
+    v_vars: np.ndarray
+    c_logweights: np.ndarray
+    c_means: np.ndarray
+    c_vars: np.ndarray
+
+    @classmethod
+    def from_models(cls, models: dict[int, fhmm.FusedHMM]) -> "ModelBank":
+        """Stack fitted FusedHMMs {subset id: model} of equal state counts."""
+        if not models:
+            raise ValueError("no trained subset to synthesise with")
+        ids = np.array(sorted(models))
+        if any(models[i].covariance_type != "diag" for i in ids):
+            raise ValueError("inversion supports fhmm.covariance_type = diag only")
+        arrs = [models[i].to_arrays() for i in ids]
+        get = lambda key, fill=0.0: _stack([a[key] for a in arrs], fill)
+        with np.errstate(divide="ignore"):
+            return cls(ids, np.log(get("a_start")), np.log(get("a_trans")), get("a_means"),
+                       get("a_vars", 1.0), np.log(get("v_start")), np.log(get("v_trans")),
+                       np.log(get("v_weights")), get("v_means"), get("v_vars", 1.0),
+                       np.log(get("c_weights")), get("c_means"), get("c_vars", 1.0))
+
+    def __len__(self) -> int:
+        return len(self.subsets)
+
+
+def log_gauss(x: np.ndarray, means: np.ndarray, variances: np.ndarray) -> np.ndarray:
+    """log N(x_t; mu_p, diag var_p) for frames x (T, D) and components (..., D): (T, ...)."""
+    shape = means.shape[:-1]
+    mu = means.reshape(-1, means.shape[-1])
+    prec = 1.0 / variances.reshape(-1, means.shape[-1])
+    quad = (x ** 2) @ prec.T - 2.0 * x @ (mu * prec).T + (mu ** 2 * prec).sum(axis=1)
+    const = np.log(variances.reshape(len(mu), -1)).sum(axis=1) + x.shape[1] * _LOG2PI
+    return (-0.5 * (quad + const)).reshape((len(x),) + shape)
+
+
+def pad_edges(x: np.ndarray, half: int) -> np.ndarray:
+    """Repeat the first and last frame ``half`` times, so every frame has a whole window."""
+    return np.concatenate([np.repeat(x[:1], half, 0), x, np.repeat(x[-1:], half, 0)])
+
+
+def score_windows(bank: ModelBank, audio: np.ndarray, length: int = 13):
+    """Viterbi log-likelihood of every frame's audio window under every subset's audio HMM.
+
+    audio: (T, Da). Returns scores (T, S). Done in bulk: emissions of all frames under all
+    states of all subsets at once, then the Viterbi recursion vectorised over windows and
+    subsets.
+    """
+    h = length // 2
+    emis = log_gauss(pad_edges(audio, h), bank.a_means, bank.a_vars)      # (T+2h, S, Ka)
+    t = len(audio)
+    delta = bank.a_logstart[None] + emis[:t]                              # (T, S, Ka)
+    for j in range(1, length):
+        delta = (delta[..., :, None] + bank.a_logtrans[None]).max(axis=2) + emis[j:j + t]
+    return delta.max(axis=2)
+
+
+def viterbi_paths(bank: ModelBank, audio: np.ndarray, chosen: np.ndarray,
+                  length: int = 13) -> np.ndarray:
+    """Audio state path (T, W) of each frame's window under its chosen subset index (T,)."""
+    h = length // 2
+    t = len(audio)
+    x = windows.stack(pad_edges(audio, h), np.arange(t) + h, length)      # (T, W, Da)
+    mu, var = bank.a_means[chosen], bank.a_vars[chosen]                   # (T, Ka, Da)
+    prec = 1.0 / var
+    emis = -0.5 * (((x[:, :, None, :] - mu[:, None]) ** 2 * prec[:, None]).sum(-1)
+                   + np.log(var).sum(-1)[:, None] + x.shape[-1] * _LOG2PI)  # (T, W, Ka)
+    logtrans = bank.a_logtrans[chosen]                                    # (T, Ka, Ka)
+    delta = bank.a_logstart[chosen] + emis[:, 0]
+    back = np.zeros((t, length, delta.shape[1]), np.int64)
+    for j in range(1, length):
+        cand = delta[:, :, None] + logtrans
+        back[:, j] = cand.argmax(axis=1)
+        delta = cand.max(axis=1) + emis[:, j]
+    path = np.zeros((t, length), np.int64)
+    path[:, -1] = delta.argmax(axis=1)
+    for j in range(length - 1, 0, -1):
+        path[:, j - 1] = back[np.arange(t), j, path[:, j]]
+    return path
+
+
+def choose_subsets(scores: np.ndarray, log_transitions: np.ndarray | None = None) -> np.ndarray:
+    """Index (T,) of the chosen subset of each frame.
+
+    Without transitions: the best-scoring subset per frame (the paper). With
+    ``log_transitions`` (S, S): a Viterbi over the subset sequence of the whole utterance,
+    with the window scores as emissions (an offline choice: it waits for the utterance end).
+    """
+    if log_transitions is None:
+        return scores.argmax(axis=1)
+    t, s = scores.shape
+    delta = scores[0].copy()
+    back = np.zeros((t, s), np.int64)
+    for i in range(1, t):
+        cand = delta[:, None] + log_transitions
+        back[i] = cand.argmax(axis=0)
+        delta = cand.max(axis=0) + scores[i]
+    out = np.zeros(t, np.int64)
+    out[-1] = delta.argmax()
+    for i in range(t - 1, 0, -1):
+        out[i - 1] = back[i, out[i]]
+    return out
+
+
+def subset_transitions(assignments, subsets: np.ndarray) -> np.ndarray:
+    """Log transition matrix (S, S) between the subsets of consecutive training windows.
+
+    assignments: table with utterance, frame (window centre) and subset (the clustering's
+    output); windows one frame apart in one utterance are consecutive. Add-one smoothing
+    keeps every transition possible.
+    """
+    pos = {int(s): i for i, s in enumerate(subsets)}
+    counts = np.ones((len(subsets), len(subsets)))
+    for _, grp in assignments.sort_values(["utterance", "frame"]).groupby("utterance"):
+        idx = np.array([pos.get(int(s), -1) for s in grp["subset"]])
+        step = np.diff(grp["frame"].to_numpy()) == 1
+        a, b = idx[:-1], idx[1:]
+        ok = step & (a >= 0) & (b >= 0)
+        np.add.at(counts, (a[ok], b[ok]), 1.0)
+    return np.log(counts / counts.sum(axis=1, keepdims=True))
+
+
+@dataclass
+class Inversion:
+    """Inverted windows (N, W, Dv), objective L per EM iteration (iters + 1, N), iterations."""
+
+    windows: np.ndarray
+    objective: np.ndarray
+    iterations: np.ndarray
+
+
+def _visual_posteriors(bank, chosen, o):
+    """Forward-backward of each window's visual HMM: loglik (N,), H (N, W, Kv, Mv)."""
+    lw = bank.v_logweights[chosen][:, None]                               # (N, 1, Kv, Mv)
+    mu, var = bank.v_means[chosen][:, None], bank.v_vars[chosen][:, None]  # (N,1,Kv,Mv,Dv)
+    comp = lw - 0.5 * ((((o[:, :, None, None] - mu) ** 2) / var).sum(-1)
+                       + np.log(var).sum(-1) + o.shape[-1] * _LOG2PI)     # (N, W, Kv, Mv)
+    b = logsumexp(comp, axis=3)                                           # (N, W, Kv)
+    logtrans = bank.v_logtrans[chosen]
+    n, w, k = b.shape
+    alpha = np.empty((n, w, k))
+    beta = np.zeros((n, w, k))
+    alpha[:, 0] = bank.v_logstart[chosen] + b[:, 0]
+    for j in range(1, w):
+        alpha[:, j] = logsumexp(alpha[:, j - 1, :, None] + logtrans, axis=1) + b[:, j]
+    for j in range(w - 2, -1, -1):
+        beta[:, j] = logsumexp(logtrans + (b[:, j + 1] + beta[:, j + 1])[:, None, :], axis=2)
+    loglik = logsumexp(alpha[:, -1], axis=1)
+    gamma = np.exp(alpha + beta - loglik[:, None, None])
+    return loglik, gamma[..., None] * softmax(comp, axis=3)
+
+
+def _coupling_posteriors(bank, chosen, paths, o):
+    """Coupling GMMs along the paths: loglik (N,), h (N, W, Kc), their means and variances."""
+    lw = bank.c_logweights[chosen[:, None], paths]                        # (N, W, Kc)
+    mu = bank.c_means[chosen[:, None], paths]                             # (N, W, Kc, Dv)
+    var = bank.c_vars[chosen[:, None], paths]
+    comp = lw - 0.5 * ((((o[:, :, None] - mu) ** 2) / var).sum(-1) + np.log(var).sum(-1)
+                       + o.shape[-1] * _LOG2PI)
+    return logsumexp(comp, axis=2).sum(axis=1), softmax(comp, axis=2), mu, var
+
+
+def initial_windows(bank: ModelBank, chosen: np.ndarray, length: int = 13) -> np.ndarray:
+    """Start of the EM: each visual state's mean laid along the window (flat segmentation)."""
+    kv = bank.v_means.shape[1]
+    state_means = np.einsum("nkm,nkmd->nkd", np.exp(bank.v_logweights[chosen]),
+                            bank.v_means[chosen])                          # (N, Kv, Dv)
+    return state_means[:, fhmm.flat_segments(1, length, kv)]               # (N, W, Dv)
+
+
+def invert(bank: ModelBank, chosen: np.ndarray, paths: np.ndarray, k1: float = 0.8,
+           k2: float = 0.2, tol: float = 1e-3, max_iter: int = 20) -> Inversion:
+    """Invert the chosen subsets' Fused HMMs for windows with audio state ``paths`` (N, W).
+
+    EM: E-step h_tk (coupling responsibilities, eqs. 1, 3) and H_til (visual state x mixture
+    posteriors, eqs. 2, 4); M-step the precision-weighted mean of eq. 5. A window stops when
+    no coordinate moves more than ``tol`` (standardised units) or after ``max_iter``.
+    """
+    o = initial_windows(bank, chosen, paths.shape[1])
+    n = len(o)
+    active = np.ones(n, bool)
+    iterations = np.zeros(n, np.int64)
+    history = []
+    vm, vv = bank.v_means[chosen][:, None], bank.v_vars[chosen][:, None]   # (N,1,Kv,Mv,Dv)
+    for _ in range(max_iter + 1):
+        cl, h, cmu, cvar = _coupling_posteriors(bank, chosen, paths, o)
+        vl, hv = _visual_posteriors(bank, chosen, o)
+        history.append(k1 * cl + k2 * vl)
+        if not active.any() or len(history) > max_iter:
+            break
+        num = k1 * (h[..., None] * cmu / cvar).sum(2) \
+            + k2 * (hv[..., None] * vm / vv).sum((2, 3))
+        den = k1 * (h[..., None] / cvar).sum(2) + k2 * (hv[..., None] / vv).sum((2, 3))
+        new = num / den
+        moved = np.abs(new - o).max(axis=(1, 2))
+        o = np.where(active[:, None, None], new, o)
+        iterations += active
+        active &= moved >= tol
+    return Inversion(o, np.array(history), iterations)
+
+
+def coupling_means(bank: ModelBank, chosen: np.ndarray, paths: np.ndarray) -> np.ndarray:
+    """The no-inversion baseline: each frame's coupling mixture mean along the path (N, W, Dv)."""
+    w = np.exp(bank.c_logweights[chosen[:, None], paths])                 # (N, W, Kc)
+    return np.einsum("nwk,nwkd->nwd", w, bank.c_means[chosen[:, None], paths])
+
+
+def assemble(win: np.ndarray, method: str) -> np.ndarray:
+    """Frames (T, Dv) from the windows (T, W, Dv) centred on every frame t = 0..T-1."""
+    if method not in ASSEMBLY:
+        raise ValueError(f"unknown assembly {method!r}; one of {sorted(ASSEMBLY)}")
+    t, w, _ = win.shape
+    h = w // 2
+    if method == "middle":
+        return win[:, h]
+    lo = -h
+    hi = 0 if method == "causal_average" else h
+    total = np.zeros((t, win.shape[2]))
+    count = np.zeros((t, 1))
+    for j in range(lo, hi + 1):          # window centred on c = t + j holds frame t at h - j
+        c = np.arange(t) + j
+        ok = (c >= 0) & (c < t)
+        total[ok] += win[c[ok], h - j]
+        count[ok] += 1
+    return total / count
+
+
+@dataclass
+class SynthesisConfig:
+    """The ``synthesis`` section of config.yaml."""
+
+    k1: float = 0.8
+    k2: float = 0.2
+    tol: float = 1e-3
+    max_iter: int = 20
+    assembly: str = "auto"
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> "SynthesisConfig":
+        cfg = settings.from_mapping(cls, d, "synthesis")
+        if cfg.assembly != "auto" and cfg.assembly not in CANDIDATES:
+            raise ValueError(f"synthesis.assembly {cfg.assembly!r} is not auto or one of "
+                             f"{CANDIDATES}")
+        return cfg
+
+
+#: The variants among which ``assembly: auto`` picks the default (best on validation).
+CANDIDATES = ("fhmmi-middle", "fhmmi-overlap-add", "fhmmi-causal", "fhmmi-smoothed")
+
+#: The synthesis variants computed for every utterance: name -> (what, look-ahead frames as
+#: a function of the half window h; None = waits for the end of the utterance).
+VARIANTS = {
+    "fhmmi-middle": ("FHMM inversion, middle frame of each window (the paper)", lambda h: h),
+    "fhmmi-overlap-add": ("FHMM inversion, mean of all windows covering the frame",
+                          lambda h: 2 * h),
+    "fhmmi-causal": ("FHMM inversion, mean of the windows complete at the paper's deadline",
+                     lambda h: h),
+    "fhmmi-smoothed": ("FHMM inversion, middle frame, subsets chosen by a Viterbi over the "
+                       "utterance with training transition counts", lambda h: None),
+    "fhmmi-k1=1": ("FHMM inversion with k1 = 1, k2 = 0 (coupling only), middle frame",
+                   lambda h: h),
+    "coupling-means": ("no inversion: the chosen subset's coupling means along the audio "
+                       "state path, middle frame", lambda h: h),
+}
+
+
+def synthesize_utterance(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig,
+                         length: int = 13,
+                         log_transitions: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """Every variant's standardised visual frames (T, Dv) for one utterance's audio (T, Da).
+
+    ``fhmmi-smoothed`` needs ``log_transitions`` (see :func:`subset_transitions`).
+    """
+    scores = score_windows(bank, audio, length)
+    chosen = choose_subsets(scores)
+    paths = viterbi_paths(bank, audio, chosen, length)
+    inv = invert(bank, chosen, paths, cfg.k1, cfg.k2, cfg.tol, cfg.max_iter).windows
+    out = {"fhmmi-middle": assemble(inv, "middle"),
+           "fhmmi-overlap-add": assemble(inv, "overlap_add"),
+           "fhmmi-causal": assemble(inv, "causal_average"),
+           "fhmmi-k1=1": invert(bank, chosen, paths, 1.0, 0.0, cfg.tol,
+                                cfg.max_iter).windows[:, length // 2],
+           "coupling-means": coupling_means(bank, chosen, paths)[:, length // 2]}
+    if log_transitions is not None:
+        smooth = choose_subsets(scores, log_transitions)
+        spaths = viterbi_paths(bank, audio, smooth, length)
+        out["fhmmi-smoothed"] = invert(bank, smooth, spaths, cfg.k1, cfg.k2, cfg.tol,
+                                       cfg.max_iter).windows[:, length // 2]
+    return out
+
+
+def synthesize_frames(bank: ModelBank, fs: windows.FrameSet, cfg: SynthesisConfig,
+                      length: int = 13, log_transitions: np.ndarray | None = None):
+    """Every variant for every utterance of ``fs``: a table utterance, frame, method, FAPs."""
+    parts = []
+    for i, audio in enumerate(fs.audio):
+        for method, z in synthesize_utterance(bank, audio, cfg, length, log_transitions).items():
+            parts.append(fs.prediction_table(i, method, z))
+    return pd.concat(parts, ignore_index=True)

@@ -1,0 +1,62 @@
+"""Metrics, baselines and the report on small known data."""
+import numpy as np
+import pandas as pd
+import pytest
+
+from avmap import baselines, evaluate, report
+
+
+def test_nmse_and_acc_as_the_paper_defines_them():
+    v = np.array([0.0, 1.0, 2.0, 3.0])
+    assert evaluate.nmse(v, v) == 0 and evaluate.acc(v, v) == pytest.approx(1)
+    assert evaluate.nmse(np.full(4, v.mean()), v) == pytest.approx(1)   # the mean predictor
+    assert evaluate.nmse(v + 1, v) == pytest.approx(1 / np.var(v))
+    assert evaluate.acc(-v, v) == pytest.approx(-1) and evaluate.acc(2 * v + 5, v) == pytest.approx(1)
+    assert evaluate.delay_ms(6) == pytest.approx(112.5) and np.isinf(evaluate.delay_ms(None))
+
+
+def test_metrics_table_uses_valid_frames_only_and_picks_the_best():
+    truth = pd.DataFrame({"utterance": "u", "frame": range(6), "split": "validation",
+                          "valid": [True] * 5 + [False], "fap51": [0, 1, 2, 3, 4, 100.0]})
+    good = pd.DataFrame({"utterance": "u", "frame": range(6), "method": "a",
+                         "fap51": [0, 1, 2, 3, 4, 0.0]})
+    bad = good.assign(method="b", fap51=[4, 3, 2, 1, 0, 100.0])
+    m = evaluate.metrics(pd.concat([good, bad]), truth, ["fap51"])
+    row = m.set_index(["method", "fap"])
+    assert row.loc[("a", "fap51"), "mse"] == pytest.approx(0)
+    assert row.loc[("b", "fap51"), "acc"] == pytest.approx(-1)
+    assert (m["frames"] == 5).all()
+    assert evaluate.best_method(m, ["a", "b"]) == "a"
+
+
+def test_gmm_regression_recovers_a_nonlinear_map():
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-2, 2, size=(3000, 3))
+    y = np.stack([np.tanh(2 * x[:, 0]), x[:, 1] ** 2], axis=1) + 0.05 * rng.normal(size=(3000, 2))
+    model = baselines.GMMRegression(n_components=12, pca_dims=3).fit(x, y)
+    xt = rng.uniform(-1.8, 1.8, size=(500, 3))
+    yt = np.stack([np.tanh(2 * xt[:, 0]), xt[:, 1] ** 2], axis=1)
+    err = np.sqrt(((model.predict(xt) - yt) ** 2).mean(axis=0))
+    assert (err < 0.2).all(), err
+    assert (err < 0.5 * yt.std(axis=0)).all()
+
+
+def test_report_figures_and_page():
+    frames_ = pd.DataFrame({"utterance": np.repeat(["v1", "t1"], 50), "frame": np.tile(range(50), 2),
+                            "time": np.tile(np.arange(50) * 0.01 + 0.0125, 2),
+                            "split": np.repeat(["validation", "test"], 50), "valid": True,
+                            "fap51": np.sin(np.arange(100) / 5), "fap52": np.cos(np.arange(100) / 5)})
+    preds = frames_[["utterance", "frame", "fap51", "fap52"]].assign(method="fhmmi-middle")
+    preds = pd.concat([preds, preds.assign(method="ridge", fap51=0.0)])
+    metrics = evaluate.metrics(preds, frames_, ["fap51", "fap52"])
+    metrics["delay_ms"] = 112.5
+    fqc = pd.DataFrame({"utterance": ["v1", "t1"], "split": ["validation", "test"],
+                        "status": ["ok", "ok"], "error": "", "frames": 50, "frames_invalid": 0,
+                        "gaps_filled": 1, "long_gaps": 0, "spikes_repaired": 2, "nan_samples": 0,
+                        "markers_dropped": 0})
+    tqc = pd.DataFrame({"status": ["trained", "merged into subset 1"]})
+    page, pngs = report.build({"k1": 0.8}, fqc, tqc, metrics, "fhmmi-middle", frames_, preds,
+                              {"fhmmi-middle": "paper", "ridge": "baseline"})
+    assert pngs["traces"][:4] == b"\x89PNG" and pngs["bars"][:4] == b"\x89PNG"
+    for text in ("What was run", "Fig. 1", "Fig. 2", "fhmmi-middle (default)", "ridge"):
+        assert text in page

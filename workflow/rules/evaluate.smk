@@ -1,0 +1,16 @@
+rule evaluate:
+    input:
+        tables=expand(f"{RESULTS}/frames/{{utt}}.parquet", utt=UTTERANCES),
+        synthesis=expand(f"{RESULTS}/synthesis/{{split}}.parquet", split=["validation", "test"]),
+        baselines=f"{RESULTS}/synthesis/baselines.parquet",
+    output:
+        metrics=report(f"{RESULTS}/metrics.csv", caption="../report/metrics.rst",
+                       category="Results"),
+        default=f"{RESULTS}/default_method.json",
+    params:
+        synthesis=config["synthesis"],
+        window=config["clustering"]["window"],
+    log:
+        "logs/evaluate/evaluate.log",
+    script:
+        "../scripts/evaluate.py"

@@ -1,0 +1,21 @@
+rule report:
+    input:
+        tables=expand(f"{RESULTS}/frames/{{utt}}.parquet", utt=UTTERANCES),
+        frames_qc=f"{RESULTS}/qc/frames.csv",
+        training_qc=f"{RESULTS}/qc/training.csv",
+        metrics=f"{RESULTS}/metrics.csv",
+        default=f"{RESULTS}/default_method.json",
+        synthesis=expand(f"{RESULTS}/synthesis/{{split}}.parquet", split=["validation", "test"]),
+        baselines=f"{RESULTS}/synthesis/baselines.parquet",
+    output:
+        html=f"{RESULTS}/report.html",
+        traces=report(f"{RESULTS}/figures/fig1_traces.png", caption="../report/fig1.rst",
+                      category="Figures"),
+        bars=report(f"{RESULTS}/figures/fig2_bars.png", caption="../report/fig2.rst",
+                    category="Figures"),
+    params:
+        config=config,
+    log:
+        "logs/report/report.log",
+    script:
+        "../scripts/report.py"

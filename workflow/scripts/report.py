@@ -1,0 +1,25 @@
+import json
+import sys
+from pathlib import Path
+
+import pandas as pd
+
+sys.path.insert(0, str(Path(__file__).parent))
+import _log  # noqa: E402
+
+from avmap import inversion, report  # noqa: E402
+
+_log.setup(snakemake)
+notes = {name: what for name, (what, _) in inversion.VARIANTS.items()}
+notes.update(ridge="ridge regression from the 13-frame audio window",
+             gmm="joint-density GMM regression (MMSE) from the audio window's PCA")
+page, pngs = report.build(
+    snakemake.params.config, pd.read_csv(snakemake.input.frames_qc),
+    pd.read_csv(snakemake.input.training_qc), pd.read_csv(snakemake.input.metrics),
+    json.loads(Path(snakemake.input.default).read_text())["default"],
+    pd.concat([pd.read_parquet(p) for p in snakemake.input.tables], ignore_index=True),
+    pd.concat([pd.read_parquet(p) for p in list(snakemake.input.synthesis)
+               + [snakemake.input.baselines]], ignore_index=True), notes)
+Path(snakemake.output.html).write_text(page)
+Path(snakemake.output.traces).write_bytes(pngs["traces"])
+Path(snakemake.output.bars).write_bytes(pngs["bars"])
