@@ -1,6 +1,7 @@
 """Fused HMM: recovery of a known generating model, left-right topology, safe save/load."""
 import numpy as np
 import pytest
+from hmmlearn import hmm
 
 from avmap import fhmm, windows
 
@@ -49,14 +50,40 @@ def test_unknown_covariance_type_is_an_error():
         fhmm.FusedHMM(covariance_type="spherical").fit(audio, visual)
 
 
-def test_small_subsets_give_finite_models():
+@pytest.mark.parametrize("kind", ["diag", "full"])
+def test_small_subsets_give_finite_models(kind):
     rng = np.random.default_rng(1)
     audio, visual, _ = draw(3, rng)
-    model = fhmm.FusedHMM(random_state=0).fit(audio, visual[:, :, :1] * 0 + 1.0)  # constant
+    constant = visual[:, :, :1] * 0 + 1.0
+    model = fhmm.FusedHMM(covariance_type=kind, random_state=0).fit(audio, constant)
     arrays = model.to_arrays()
     assert all(np.isfinite(v).all() for v in arrays.values())
     assert (arrays["v_vars"] > 0).all() and (arrays["c_vars"] > 0).all()
-    assert not model.visual_converged_  # EM failed on constant data: kept its start, said so
+    if kind == "full":   # hmmlearn's EM fails on constant data: the start is kept, and said so
+        assert model.visual_hmm_.em_failed_ and not model.visual_converged_
+
+
+def test_vectorised_gmm_hmm_em_matches_hmmlearn():
+    rng = np.random.default_rng(4)
+    _, visual, _ = draw(200, rng)
+    x = visual.reshape(-1, 2)
+    lengths = np.full(200, 13)
+    models = []
+    for vectorised in (True, False):
+        m = hmm.GMMHMM(3, n_mix=2, covariance_type="diag", n_iter=30, tol=1e-4, min_covar=1e-3,
+                       init_params="", params="stmcw", implementation="scaling")
+        m.startprob_, m.transmat_ = fhmm.left_right(3, 0.7)
+        m.weights_ = np.full((3, 2), 0.5)
+        m.means_ = C_MEANS[[0, 0, 1, 1, 3, 3]].reshape(3, 2, 2) + [[0, 0], [0.1, 0.1]]
+        m.covars_ = np.ones((3, 2, 2))
+        if vectorised:
+            fhmm.baum_welch_gmm(m, visual, 30, 1e-4, 1e-3)
+        else:
+            m.fit(x, lengths)
+        models.append(m)
+    ours, ref = (m.score(x, lengths) / len(x) for m in models)
+    assert ours == pytest.approx(ref, abs=0.02)
+    assert np.allclose(np.tril(models[0].transmat_, -1), 0)
 
 
 @pytest.mark.parametrize("kind", ["diag", "full"])

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 from hmmlearn import hmm
+from scipy.special import logsumexp
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.mixture import GaussianMixture
 
@@ -145,6 +146,10 @@ class FusedHMM:
             var.append(np.concatenate([g.covariances_, np.repeat(g.covariances_[:1], pad, 0)]))
         model.weights_ = np.stack([wi / wi.sum() for wi in w])
         model.means_, model.covars_ = np.stack(mu), np.stack(var)
+        if kind == "diag":  # hmmlearn loops over the N windows in Python: see baum_welch_gmm
+            return _fit_guarded(model, x, lengths,
+                                lambda: baum_welch_gmm(model, x.reshape(n, t, -1), self.n_iter,
+                                                       self.tol, self.var_floor))
         return _fit_guarded(model, x, lengths)
 
     def _coupling(self, x, everything):
@@ -240,27 +245,83 @@ def load(path: str | Path) -> dict[int, FusedHMM]:
 
 
 def _converged(model) -> bool:
-    return bool(model.monitor_.converged) and not model.em_failed_
+    return bool(model.fit_converged_) and not model.em_failed_
+
+
+def baum_welch_gmm(model, x: np.ndarray, n_iter: int, tol: float, floor: float) -> bool:
+    """Baum-Welch of a diagonal GMM-HMM on equal-length windows x (N, W, D), in place.
+
+    The same EM as hmmlearn's GMMHMM (without its priors), vectorised over the windows: hmmlearn
+    handles one sequence at a time in Python, which dominated training time. Variances are
+    floored at ``floor``; zeros of startprob_ / transmat_ stay zero, so a left-right topology
+    is kept. Stops when the total log-likelihood gains less than ``tol``. Returns converged.
+    """
+    prev = -np.inf
+    for _ in range(n_iter):
+        with np.errstate(divide="ignore"):
+            logpi, loga = np.log(model.startprob_), np.log(model.transmat_)
+            logw = np.log(model.weights_)
+        var = model.covars_                                               # (K, M, D)
+        comp = logw - 0.5 * ((((x[:, :, None, None] - model.means_) ** 2) / var).sum(-1)
+                             + np.log(var).sum(-1) + x.shape[-1] * np.log(2 * np.pi))
+        b = logsumexp(comp, axis=3)                                       # (N, W, K)
+        n, w, k = b.shape
+        alpha, beta = np.empty((n, w, k)), np.zeros((n, w, k))
+        alpha[:, 0] = logpi + b[:, 0]
+        for j in range(1, w):
+            alpha[:, j] = logsumexp(alpha[:, j - 1, :, None] + loga, axis=1) + b[:, j]
+        for j in range(w - 2, -1, -1):
+            beta[:, j] = logsumexp(loga + (b[:, j + 1] + beta[:, j + 1])[:, None, :], axis=2)
+        ll = logsumexp(alpha[:, -1], axis=1)                              # (N,)
+        gamma = np.exp(alpha + beta - ll[:, None, None])
+        xi = np.exp(alpha[:, :-1, :, None] + loga + (b + beta)[:, 1:, None, :]
+                    - ll[:, None, None, None]).sum(axis=(0, 1))          # (K, K)
+        resp = gamma[..., None] * np.exp(comp - b[..., None])             # (N, W, K, M)
+        total = ll.sum()
+        rk = resp.sum(axis=(0, 1))                                        # (K, M)
+        model.startprob_ = gamma[:, 0].mean(axis=0)
+        model.transmat_ = xi / np.maximum(xi.sum(axis=1, keepdims=True), 1e-300)
+        model.weights_ = rk / np.maximum(rk.sum(axis=1, keepdims=True), 1e-300)
+        denom = np.maximum(rk, 1e-10)[..., None]
+        means = np.einsum("nwkm,nwd->kmd", resp, x) / denom
+        sq = np.einsum("nwkm,nwd->kmd", resp, x ** 2) / denom
+        model.means_ = means
+        model.covars_ = np.maximum(sq - means ** 2, 0.0) + floor
+        if total - prev < tol:
+            return True
+        prev = total
+    return False
 
 
 _PARAMS = ("startprob_", "transmat_", "means_", "covars_", "weights_")
 
 
-def _fit_guarded(model, x, lengths):
+def _fit_guarded(model, x, lengths, fit=None):
     """Baum-Welch from the model's initial parameters, with guards for small data.
 
-    Zero rows of transmat_ become self-loops; if EM yields non-finite parameters (degenerate
-    data, e.g. constant features), the initial parameters are kept and the model is marked
-    not converged.
+    fit: a callable doing the EM in place and returning whether it converged; hmmlearn's
+    ``model.fit`` by default.
+    Zero rows of transmat_ become self-loops; if EM yields non-finite parameters or fails
+    (degenerate data, e.g. constant features), the initial parameters are kept and the model
+    is marked not converged.
     """
     initial = copy.deepcopy(model)
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        model.fit(x, lengths)
-    finite = all(np.isfinite(getattr(model, k)).all() for k in _PARAMS if hasattr(model, k))
+        try:
+            if fit is None:
+                model.fit(x, lengths)
+                converged = model.monitor_.converged
+            else:
+                converged = fit()
+            finite = all(np.isfinite(getattr(model, k)).all()
+                         for k in _PARAMS if hasattr(model, k))
+        except (ValueError, np.linalg.LinAlgError):  # hmmlearn on degenerate data
+            converged, finite = False, False
     if not finite:
         model = initial
     model.em_failed_ = not finite
+    model.fit_converged_ = bool(converged)
     t = model.transmat_
     bad = t.sum(axis=1) <= 0
     if bad.any():
