@@ -81,6 +81,8 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     assert metrics[["acc", "mse"]].notna().all().all()
     page = (tmp_path / "results" / "report.html").read_text()
     assert "Fig. 1" in page and "data:image/png;base64," in page
+    res = _snakemake(tmp_path, "--report", "smk_report.html")
+    assert res.returncode == 0 and (tmp_path / "smk_report.html").stat().st_size > 10000
 
     # nothing to do when nothing changed
     res = _snakemake(tmp_path, "-n")

@@ -148,8 +148,8 @@ class FusedHMM:
         model.means_, model.covars_ = np.stack(mu), np.stack(var)
         if kind == "diag":  # hmmlearn loops over the N windows in Python: see baum_welch_gmm
             return _fit_guarded(model, x, lengths,
-                                lambda: baum_welch_gmm(model, x.reshape(n, t, -1), self.n_iter,
-                                                       self.tol, self.var_floor))
+                                lambda m: baum_welch_gmm(m, x.reshape(n, t, -1), self.n_iter,
+                                                         self.tol, self.var_floor))
         return _fit_guarded(model, x, lengths)
 
     def _coupling(self, x, everything):
@@ -194,7 +194,9 @@ class FusedHMM:
                             "random_state")},
                 "n_windows": self.n_windows_, "audio_converged": self.audio_converged_,
                 "visual_converged": self.visual_converged_,
-                "audio_loglik": self.audio_loglik_, "visual_loglik": self.visual_loglik_}
+                "audio_loglik": self.audio_loglik_, "visual_loglik": self.visual_loglik_,
+                "implementation": [self.audio_hmm_.implementation,
+                                   self.visual_hmm_.implementation]}
 
     @classmethod
     def from_arrays(cls, arrays: dict, meta: dict) -> "FusedHMM":
@@ -209,6 +211,7 @@ class FusedHMM:
         v.n_features = arrays["v_means"].shape[-1]
         v.startprob_, v.transmat_ = arrays["v_start"], arrays["v_trans"]
         v.weights_, v.means_, v.covars_ = arrays["v_weights"], arrays["v_means"], arrays["v_vars"]
+        a.implementation, v.implementation = meta.get("implementation", ["scaling"] * 2)
         model.audio_hmm_, model.visual_hmm_ = a, v
         model.coupling_ = [(w[w > 0], m[w > 0], s[w > 0]) for w, m, s in
                            zip(arrays["c_weights"], arrays["c_means"], arrays["c_vars"])]
@@ -248,6 +251,29 @@ def _converged(model) -> bool:
     return bool(model.fit_converged_) and not model.em_failed_
 
 
+def log_normal_diag(x: np.ndarray, mean: np.ndarray, var: np.ndarray) -> np.ndarray:
+    """log N(x; mean, diag var) over the last axis, with numpy broadcasting."""
+    return -0.5 * ((((x - mean) ** 2) / var).sum(-1) + np.log(var).sum(-1)
+                   + x.shape[-1] * np.log(2 * np.pi))
+
+
+def forward_backward(logstart: np.ndarray, logtrans: np.ndarray, logb: np.ndarray):
+    """Forward-backward in log space for N windows at once.
+
+    logb: state log-likelihoods (N, W, K); logstart (K,) or (N, K) and logtrans (K, K) or
+    (N, K, K). Returns (loglik (N,), state posteriors gamma (N, W, K), alpha, beta).
+    """
+    n, w, k = logb.shape
+    alpha, beta = np.empty((n, w, k)), np.zeros((n, w, k))
+    alpha[:, 0] = logstart + logb[:, 0]
+    for j in range(1, w):
+        alpha[:, j] = logsumexp(alpha[:, j - 1, :, None] + logtrans, axis=-2) + logb[:, j]
+    for j in range(w - 2, -1, -1):
+        beta[:, j] = logsumexp(logtrans + (logb[:, j + 1] + beta[:, j + 1])[:, None, :], axis=-1)
+    loglik = logsumexp(alpha[:, -1], axis=1)
+    return loglik, np.exp(alpha + beta - loglik[:, None, None]), alpha, beta
+
+
 def baum_welch_gmm(model, x: np.ndarray, n_iter: int, tol: float, floor: float) -> bool:
     """Baum-Welch of a diagonal GMM-HMM on equal-length windows x (N, W, D), in place.
 
@@ -261,19 +287,9 @@ def baum_welch_gmm(model, x: np.ndarray, n_iter: int, tol: float, floor: float) 
         with np.errstate(divide="ignore"):
             logpi, loga = np.log(model.startprob_), np.log(model.transmat_)
             logw = np.log(model.weights_)
-        var = model.covars_                                               # (K, M, D)
-        comp = logw - 0.5 * ((((x[:, :, None, None] - model.means_) ** 2) / var).sum(-1)
-                             + np.log(var).sum(-1) + x.shape[-1] * np.log(2 * np.pi))
+        comp = logw + log_normal_diag(x[:, :, None, None], model.means_, model.covars_)
         b = logsumexp(comp, axis=3)                                       # (N, W, K)
-        n, w, k = b.shape
-        alpha, beta = np.empty((n, w, k)), np.zeros((n, w, k))
-        alpha[:, 0] = logpi + b[:, 0]
-        for j in range(1, w):
-            alpha[:, j] = logsumexp(alpha[:, j - 1, :, None] + loga, axis=1) + b[:, j]
-        for j in range(w - 2, -1, -1):
-            beta[:, j] = logsumexp(loga + (b[:, j + 1] + beta[:, j + 1])[:, None, :], axis=2)
-        ll = logsumexp(alpha[:, -1], axis=1)                              # (N,)
-        gamma = np.exp(alpha + beta - ll[:, None, None])
+        ll, gamma, alpha, beta = forward_backward(logpi, loga, b)
         xi = np.exp(alpha[:, :-1, :, None] + loga + (b + beta)[:, 1:, None, :]
                     - ll[:, None, None, None]).sum(axis=(0, 1))          # (K, K)
         resp = gamma[..., None] * np.exp(comp - b[..., None])             # (N, W, K, M)
@@ -299,32 +315,41 @@ _PARAMS = ("startprob_", "transmat_", "means_", "covars_", "weights_")
 def _fit_guarded(model, x, lengths, fit=None):
     """Baum-Welch from the model's initial parameters, with guards for small data.
 
-    fit: a callable doing the EM in place and returning whether it converged; hmmlearn's
-    ``model.fit`` by default.
-    Zero rows of transmat_ become self-loops; if EM yields non-finite parameters or fails
-    (degenerate data, e.g. constant features), the initial parameters are kept and the model
-    is marked not converged.
+    fit: a callable doing the EM on the model it is given, in place, and returning whether it
+    converged; hmmlearn's ``fit`` by default. When EM fails or yields non-finite parameters
+    with hmmlearn's "scaling" forward pass (it underflows on extreme likelihoods), it is tried
+    again in "log" space; if that fails too (degenerate data, e.g. constant features), the
+    initial parameters are kept, in log space, and the model is marked not converged. Zero
+    rows of transmat_ become self-loops.
     """
-    initial = copy.deepcopy(model)
-    with np.errstate(all="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        try:
-            if fit is None:
-                model.fit(x, lengths)
-                converged = model.monitor_.converged
-            else:
-                converged = fit()
-            finite = all(np.isfinite(getattr(model, k)).all()
-                         for k in _PARAMS if hasattr(model, k))
-        except (ValueError, np.linalg.LinAlgError):  # hmmlearn on degenerate data
-            converged, finite = False, False
-    if not finite:
-        model = initial
-    model.em_failed_ = not finite
-    model.fit_converged_ = bool(converged)
-    t = model.transmat_
+    def hmmlearn_fit(m):
+        m.fit(x, lengths)
+        return m.monitor_.converged
+
+    fit = fit or hmmlearn_fit
+    result, converged = None, False
+    for implementation in dict.fromkeys((model.implementation, "log")):
+        candidate = copy.deepcopy(model)
+        candidate.implementation = implementation
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            try:
+                converged = fit(candidate)
+                if all(np.isfinite(getattr(candidate, k)).all()
+                       for k in _PARAMS if hasattr(candidate, k)):
+                    result = candidate
+                    break
+            except (ValueError, np.linalg.LinAlgError):  # hmmlearn on degenerate data
+                pass
+    failed = result is None
+    if failed:
+        result, converged = copy.deepcopy(model), False
+        result.implementation = "log"
+    result.em_failed_ = failed
+    result.fit_converged_ = bool(converged)
+    t = result.transmat_
     bad = t.sum(axis=1) <= 0
     if bad.any():
         t[bad] = np.eye(len(t))[bad]
-    model.transmat_ = t / t.sum(axis=1, keepdims=True)
-    return model
+    result.transmat_ = t / t.sum(axis=1, keepdims=True)
+    return result

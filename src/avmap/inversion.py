@@ -121,10 +121,8 @@ def viterbi_paths(bank: ModelBank, audio: np.ndarray, chosen: np.ndarray,
     h = length // 2
     t = len(audio)
     x = windows.stack(pad_edges(audio, h), np.arange(t) + h, length)      # (T, W, Da)
-    mu, var = bank.a_means[chosen], bank.a_vars[chosen]                   # (T, Ka, Da)
-    prec = 1.0 / var
-    emis = -0.5 * (((x[:, :, None, :] - mu[:, None]) ** 2 * prec[:, None]).sum(-1)
-                   + np.log(var).sum(-1)[:, None] + x.shape[-1] * _LOG2PI)  # (T, W, Ka)
+    emis = fhmm.log_normal_diag(x[:, :, None, :], bank.a_means[chosen][:, None],
+                                bank.a_vars[chosen][:, None])             # (T, W, Ka)
     logtrans = bank.a_logtrans[chosen]                                    # (T, Ka, Ka)
     delta = bank.a_logstart[chosen] + emis[:, 0]
     back = np.zeros((t, length, delta.shape[1]), np.int64)
@@ -191,22 +189,11 @@ class Inversion:
 
 def _visual_posteriors(bank, chosen, o):
     """Forward-backward of each window's visual HMM: loglik (N,), H (N, W, Kv, Mv)."""
-    lw = bank.v_logweights[chosen][:, None]                               # (N, 1, Kv, Mv)
-    mu, var = bank.v_means[chosen][:, None], bank.v_vars[chosen][:, None]  # (N,1,Kv,Mv,Dv)
-    comp = lw - 0.5 * ((((o[:, :, None, None] - mu) ** 2) / var).sum(-1)
-                       + np.log(var).sum(-1) + o.shape[-1] * _LOG2PI)     # (N, W, Kv, Mv)
-    b = logsumexp(comp, axis=3)                                           # (N, W, Kv)
-    logtrans = bank.v_logtrans[chosen]
-    n, w, k = b.shape
-    alpha = np.empty((n, w, k))
-    beta = np.zeros((n, w, k))
-    alpha[:, 0] = bank.v_logstart[chosen] + b[:, 0]
-    for j in range(1, w):
-        alpha[:, j] = logsumexp(alpha[:, j - 1, :, None] + logtrans, axis=1) + b[:, j]
-    for j in range(w - 2, -1, -1):
-        beta[:, j] = logsumexp(logtrans + (b[:, j + 1] + beta[:, j + 1])[:, None, :], axis=2)
-    loglik = logsumexp(alpha[:, -1], axis=1)
-    gamma = np.exp(alpha + beta - loglik[:, None, None])
+    comp = bank.v_logweights[chosen][:, None] + fhmm.log_normal_diag(
+        o[:, :, None, None], bank.v_means[chosen][:, None],
+        bank.v_vars[chosen][:, None])                                     # (N, W, Kv, Mv)
+    loglik, gamma, _, _ = fhmm.forward_backward(
+        bank.v_logstart[chosen], bank.v_logtrans[chosen], logsumexp(comp, axis=3))
     return loglik, gamma[..., None] * softmax(comp, axis=3)
 
 
@@ -215,8 +202,7 @@ def _coupling_posteriors(bank, chosen, paths, o):
     lw = bank.c_logweights[chosen[:, None], paths]                        # (N, W, Kc)
     mu = bank.c_means[chosen[:, None], paths]                             # (N, W, Kc, Dv)
     var = bank.c_vars[chosen[:, None], paths]
-    comp = lw - 0.5 * ((((o[:, :, None] - mu) ** 2) / var).sum(-1) + np.log(var).sum(-1)
-                       + o.shape[-1] * _LOG2PI)
+    comp = lw + fhmm.log_normal_diag(o[:, :, None], mu, var)
     return logsumexp(comp, axis=2).sum(axis=1), softmax(comp, axis=2), mu, var
 
 

@@ -146,7 +146,9 @@ def build(config: dict, frames_qc: pd.DataFrame, training_qc: pd.DataFrame,
                                               "<p>No utterance failed.</p>")),
         ("Methods", _table(notes) + "<p>Delay: algorithmic look-ahead from a frame's time to "
          "the last audio sample it needs: window look-ahead, plus 40 ms of delta / "
-         "delta-delta context and half the 25 ms analysis window.</p>"),
+         "delta-delta context and half the 25 ms analysis window. The validation split "
+         "repeats the training sentences (the paper's rep 5); the test sentences are new, so "
+         "test is the honest figure for novel speech.</p>"),
         ("Mean over FAPs", _table(summary_table(metrics, default))),
         ("Fig. 1: FAP 51 and 52, synthesis against ground truth",
          _img(pngs["traces"])),
