@@ -48,6 +48,7 @@ fhmm:
   n_segmental: 5           # segmental k-means rounds refining the audio HMM's flat start
   seed: 0
   shard_size: 10           # visual classes per training job
+  max_windows: 5000        # larger subsets train on a seeded sample of this many windows
 
 synthesis:
   k1: 0.8                  # weight of log P(O^v | U^a), the coupling along the audio path

@@ -57,3 +57,18 @@ def test_long_runs():
     lab = np.array([0, 0, 0, 1, 1, 2, 2, 2, 2])
     np.testing.assert_array_equal(clustering.long_runs(lab, 3),
                                   [1, 1, 1, 0, 0, 1, 1, 1, 1])
+
+
+def test_train_shard_trains_every_subset_and_caps_large_ones(frameset):
+    from avmap import training
+    fs, _ = frameset
+    cfg = clustering.SubsetConfig(n_pass1=4, n_pass2=4, n_audio=2, min_windows=15)
+    table, _ = clustering.audio_subclasses(fs, clustering.visual_classes(fs, cfg)[0], cfg)
+    tcfg = training.TrainingConfig(n_iter=5, shard_size=8, max_windows=60)
+    models, qc = training.train_shard(fs, table, 0, tcfg)
+    assert sorted(models) == sorted(table["subset"].unique()) == sorted(qc["subset"])
+    assert (qc["status"] == "trained").all()
+    big = qc["windows"] > 60
+    assert big.any() and (qc.loc[big, "windows_used"] == 60).all()
+    assert (qc.loc[~big, "windows_used"] == qc.loc[~big, "windows"]).all()
+    assert all(models[s].n_windows_ == n for s, n in zip(qc["subset"], qc["windows_used"]))

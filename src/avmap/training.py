@@ -28,6 +28,7 @@ class TrainingConfig:
     n_segmental: int = 5
     seed: int = 0
     shard_size: int = 10
+    max_windows: int = 5000
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "TrainingConfig":
@@ -36,7 +37,7 @@ class TrainingConfig:
     def estimator(self, subset: int) -> fhmm.FusedHMM:
         """An unfitted FusedHMM for ``subset``, seeded by the config seed and the subset id."""
         params = asdict(self)
-        del params["shard_size"]
+        del params["shard_size"], params["max_windows"]
         return fhmm.FusedHMM(random_state=params.pop("seed") + subset, **params)
 
 
@@ -66,8 +67,11 @@ def train_shard(fs: windows.FrameSet, assignments: pd.DataFrame, shard: int,
                 cfg: TrainingConfig, length: int = 13):
     """Fit the Fused HMMs of every subset in one shard.
 
+    A subset with more than ``cfg.max_windows`` windows (the silence class holds tens of
+    thousands) is trained on an even, seeded random sample of that many.
     Returns (models {subset: FusedHMM}, qc DataFrame with one row per subset: windows,
-    per-frame log-likelihoods of both component HMMs, convergence, seconds, status).
+    windows_used, per-frame log-likelihoods of both component HMMs, convergence, seconds,
+    status).
     """
     classes = shard_classes(shard, cfg.shard_size)
     mine = assignments[assignments["visual_class"].isin(classes)]
@@ -77,6 +81,11 @@ def train_shard(fs: windows.FrameSet, assignments: pd.DataFrame, shard: int,
         row = {"subset": int(subset), "visual_class": int(rows["visual_class"].iloc[0]),
                "audio_class": int(rows["audio_class"].iloc[0]),
                "pass": int(rows["pass"].iloc[0]), "windows": len(rows), "shard": shard}
+        if len(rows) > cfg.max_windows:
+            pick = np.random.default_rng(cfg.seed + int(subset)).choice(
+                len(rows), cfg.max_windows, replace=False)
+            rows = rows.iloc[np.sort(pick)]
+        row["windows_used"] = len(rows)
         audio, visual = subset_windows(fs, rows, length)
         try:
             model = cfg.estimator(int(subset)).fit(audio, visual)

@@ -105,6 +105,8 @@ properties:
       seed: {type: integer, default: 0}
       shard_size: {type: integer, minimum: 1, default: 10,
                    description: visual classes per training job}
+      max_windows: {type: integer, minimum: 2, default: 5000,
+                    description: larger subsets train on a seeded sample of this many windows}
   synthesis:
     type: object
     additionalProperties: false
