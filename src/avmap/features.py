@@ -96,3 +96,82 @@ def mfcc39(signal: np.ndarray, rate: float) -> np.ndarray:
     d1 = delta(static, DELTA_N)
     d2 = delta(d1, DELTA_N)
     return np.hstack([static, d1, d2])
+
+
+class StreamingFeatures:
+    """:func:`mfcc39` computed incrementally: push samples as they arrive, get each frame's
+    39-dim feature as soon as it is final (equal to the offline features of the whole signal).
+
+    A frame's static coefficients need its 25 ms window; its deltas need 2 frames ahead and
+    the delta-deltas 4, so frame k is final once the window of frame k + 4 has arrived (or at
+    :meth:`flush`, where the signal end is padded as python_speech_features does).
+    """
+
+    PREEMPH = 0.97
+
+    def __init__(self, rate: float):
+        self.rate = rate
+        self.win = int(math.floor(WIN_S * rate + 0.5))
+        self.step = int(math.floor(STEP_S * rate + 0.5))
+        self._buf = np.zeros(0)        # pre-emphasised samples from frame self._next on
+        self._last = None              # last raw sample, for the pre-emphasis
+        self._n = 0                    # samples pushed
+        self._next = 0                 # next frame whose statics are to be computed
+        self._static, self._delta, self._feat = [], [], []
+        self._done = False
+
+    def _static_of(self, frame: np.ndarray) -> np.ndarray:
+        return mfcc(frame, samplerate=self.rate, winlen=WIN_S, winstep=STEP_S, numcep=N_CEPS,
+                    nfilt=26, nfft=nfft_for(self.rate), preemph=0.0, appendEnergy=True,
+                    winfunc=np.hamming)[0]
+
+    def push(self, samples: np.ndarray) -> list[np.ndarray]:
+        """Add mono float samples; returns the features (39,) that became final, in order."""
+        x = np.asarray(samples, dtype=np.float64)
+        if len(x) == 0:
+            return []
+        prev = x[0] if self._last is None else self._last  # psf keeps the first sample as is
+        pre = np.concatenate([[x[0] - (0.0 if self._last is None else self.PREEMPH * prev)],
+                              x[1:] - self.PREEMPH * x[:-1]])
+        self._last = x[-1]
+        self._n += len(x)
+        self._buf = np.concatenate([self._buf, pre])
+        while len(self._buf) >= self.win:
+            self._static.append(self._static_of(self._buf[:self.win]))
+            self._buf = self._buf[self.step:]
+            self._next += 1
+        return self._advance()
+
+    def flush(self) -> list[np.ndarray]:
+        """End of the signal: the remaining frames (zero-padded like python_speech_features)."""
+        total = frame_count(self._n, self.rate)
+        while self._next < total:
+            frame = np.zeros(self.win)
+            part = self._buf[:self.win]
+            frame[:len(part)] = part
+            self._static.append(self._static_of(frame))
+            self._buf = self._buf[self.step:]
+            self._next += 1
+        self._done = True
+        return self._advance()
+
+    @staticmethod
+    def _delta_at(seq: list[np.ndarray], t: int, last: int) -> np.ndarray:
+        idx = np.clip(np.arange(t - DELTA_N, t + DELTA_N + 1), 0, last)
+        denom = 2 * sum(i ** 2 for i in range(1, DELTA_N + 1))
+        return np.dot(np.arange(-DELTA_N, DELTA_N + 1), np.stack([seq[i] for i in idx])) / denom
+
+    def _advance(self) -> list[np.ndarray]:
+        out = []
+        while len(self._delta) < len(self._static) and (
+                self._done or len(self._delta) + DELTA_N < len(self._static)):
+            self._delta.append(self._delta_at(self._static, len(self._delta),
+                                              len(self._static) - 1))
+        while len(self._feat) < len(self._delta) and (
+                (self._done and len(self._delta) == len(self._static))
+                or len(self._feat) + DELTA_N < len(self._delta)):
+            t = len(self._feat)
+            dd = self._delta_at(self._delta, t, len(self._delta) - 1)
+            self._feat.append(np.concatenate([self._static[t], self._delta[t], dd]))
+            out.append(self._feat[-1])
+        return out

@@ -106,10 +106,19 @@ def score_windows(bank: ModelBank, audio: np.ndarray, length: int = 13):
     states of all subsets at once, then the Viterbi recursion vectorised over windows and
     subsets.
     """
-    h = length // 2
-    emis = log_gauss(pad_edges(audio, h), bank.a_means, bank.a_vars)      # (T+2h, S, Ka)
-    t = len(audio)
-    delta = bank.a_logstart[None] + emis[:t]                              # (T, S, Ka)
+    emis = frame_emissions(bank, pad_edges(audio, length // 2))          # (T+2h, S, Ka)
+    return scores_from_emissions(bank, emis, length)
+
+
+def frame_emissions(bank: ModelBank, audio: np.ndarray) -> np.ndarray:
+    """Log-likelihood of frames (T, Da) under every audio state of every subset: (T, S, Ka)."""
+    return log_gauss(audio, bank.a_means, bank.a_vars)
+
+
+def scores_from_emissions(bank: ModelBank, emis: np.ndarray, length: int = 13) -> np.ndarray:
+    """Viterbi scores (N, S) of the N = len(emis) - length + 1 windows sliding over ``emis``."""
+    t = len(emis) - length + 1
+    delta = bank.a_logstart[None] + emis[:t]                              # (N, S, Ka)
     for j in range(1, length):
         delta = (delta[..., :, None] + bank.a_logtrans[None]).max(axis=2) + emis[j:j + t]
     return delta.max(axis=2)
@@ -119,8 +128,13 @@ def viterbi_paths(bank: ModelBank, audio: np.ndarray, chosen: np.ndarray,
                   length: int = 13) -> np.ndarray:
     """Audio state path (T, W) of each frame's window under its chosen subset index (T,)."""
     h = length // 2
-    t = len(audio)
-    x = windows.stack(pad_edges(audio, h), np.arange(t) + h, length)      # (T, W, Da)
+    x = windows.stack(pad_edges(audio, h), np.arange(len(audio)) + h, length)  # (T, W, Da)
+    return window_paths(bank, x, chosen)
+
+
+def window_paths(bank: ModelBank, x: np.ndarray, chosen: np.ndarray) -> np.ndarray:
+    """Viterbi state paths (N, W) of audio windows x (N, W, Da) under subsets ``chosen`` (N,)."""
+    t, length = x.shape[:2]
     emis = fhmm.log_normal_diag(x[:, :, None, :], bank.a_means[chosen][:, None],
                                 bank.a_vars[chosen][:, None])             # (T, W, Ka)
     logtrans = bank.a_logtrans[chosen]                                    # (T, Ka, Ka)

@@ -1,0 +1,97 @@
+"""Streaming synthesis: audio in chunks as it arrives, FAP frames out as soon as they are final.
+
+The output equals the offline synthesis of the same audio (:func:`avmap.inversion.
+synthesize_utterance`) to floating-point tolerance. Frame t is emitted when the audio of
+frame t + L + 4 has arrived, L being the assembly's look-ahead (6 frames for "fhmmi-middle"
+and "fhmmi-causal", 12 for "fhmmi-overlap-add") and 4 the delta-delta context; nothing else
+waits.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from avmap import features, inversion
+
+STREAMABLE = ("fhmmi-middle", "fhmmi-causal", "fhmmi-overlap-add")
+
+
+class StreamingSynthesizer:
+    """Incremental FHMM-inversion synthesiser for one utterance.
+
+    bank: the subsets' models; norm: the front end's normalisation statistics
+    ({"columns", "mean", "std"}); rate: audio sample rate in Hz; method: one of STREAMABLE.
+    :meth:`push` takes mono float samples and returns the new frames as (frame index,
+    FAP values (Dv,) in FAPU); :meth:`flush` ends the utterance.
+    """
+
+    def __init__(self, bank: inversion.ModelBank, norm: dict, rate: float,
+                 cfg: inversion.SynthesisConfig, method: str = "fhmmi-causal",
+                 length: int = 13):
+        if method not in STREAMABLE:
+            raise ValueError(f"method {method!r} cannot stream; one of {STREAMABLE}")
+        cols = list(norm["columns"])
+        stats = dict(zip(cols, zip(norm["mean"], norm["std"])))
+        self.faps = [c for c in cols if c.startswith("fap")]
+        audio_cols = [c for c in cols if not c.startswith("fap")]
+        self._a_mean, self._a_std = (np.array([stats[c][i] for c in audio_cols]) for i in (0, 1))
+        self._v_mean, self._v_std = (np.array([stats[c][i] for c in self.faps]) for i in (0, 1))
+        self.bank, self.cfg, self.method, self.length = bank, cfg, method, length
+        self.half = length // 2
+        self.lookahead = 2 * self.half if method == "fhmmi-overlap-add" else self.half
+        self._features = features.StreamingFeatures(rate)
+        self._z, self._emis, self._windows = [], [], []
+        self._emitted = 0
+        self._done = False
+
+    def push(self, samples: np.ndarray) -> list[tuple[int, np.ndarray]]:
+        """Feed audio samples; returns the FAP frames that became final."""
+        return self._take(self._features.push(samples))
+
+    def flush(self) -> list[tuple[int, np.ndarray]]:
+        """End of the audio: the remaining frames."""
+        feats = self._features.flush()
+        self._done = True
+        return self._take(feats)
+
+    def _take(self, feats: list[np.ndarray]) -> list[tuple[int, np.ndarray]]:
+        for f in feats:
+            z = (f - self._a_mean) / self._a_std
+            self._z.append(z)
+            self._emis.append(inversion.frame_emissions(self.bank, z[None])[0])
+        n = len(self._z)
+        # a window is ready once its last frame is known (or the utterance has ended)
+        while len(self._windows) < n and (self._done or len(self._windows) + self.half < n):
+            self._windows.append(self._invert(len(self._windows), n))
+        out = []
+        while self._emitted < n and self._ready(self._emitted, n):
+            out.append((self._emitted, self._frame(self._emitted, n)))
+            self._emitted += 1
+        return out
+
+    def _invert(self, c: int, n: int) -> np.ndarray:
+        """The inverted window (W, Dv) centred on frame c (edges repeated, as offline)."""
+        idx = np.clip(np.arange(c - self.half, c + self.half + 1), 0, n - 1)
+        scores = inversion.scores_from_emissions(self.bank, np.stack([self._emis[i] for i in idx]),
+                                                 self.length)
+        chosen = scores.argmax(axis=1)
+        x = np.stack([self._z[i] for i in idx])[None]
+        paths = inversion.window_paths(self.bank, x, chosen)
+        cfg = self.cfg
+        return inversion.invert(self.bank, chosen, paths, cfg.k1, cfg.k2, cfg.tol,
+                                cfg.max_iter).windows[0]
+
+    def _ready(self, t: int, n: int) -> bool:
+        if self.method == "fhmmi-overlap-add":
+            return len(self._windows) > (min(t + self.half, n - 1) if self._done
+                                         else t + self.half)
+        return len(self._windows) > t
+
+    def _frame(self, t: int, n: int) -> np.ndarray:
+        h = self.half
+        if self.method == "fhmmi-middle":
+            z = self._windows[t][h]
+        else:
+            hi = t if self.method == "fhmmi-causal" else min(t + h, n - 1)
+            cs = range(max(0, t - h), hi + 1)
+            z = np.mean([self._windows[c][t - c + h] for c in cs], axis=0)
+        return z * self._v_std + self._v_mean

@@ -1,0 +1,55 @@
+"""Streaming synthesis equals offline synthesis of the same audio; frames leave on time."""
+import numpy as np
+import pytest
+
+from avmap import features, fhmm, inversion, stream, windows
+
+FAPS = [f"fap{n}" for n in range(51, 54)]
+
+
+@pytest.fixture(scope="module")
+def setup(small_corpus):
+    x, rate = features.read_wav(small_corpus / "wav" / "s001_r1.wav")
+    feats = features.mfcc39(x, rate)
+    mean, std = feats.mean(axis=0), feats.std(axis=0)
+    z = (feats - mean) / std
+    rng = np.random.default_rng(0)
+    visual = np.cumsum(rng.normal(size=(len(z), 3)), axis=0) * 0.1
+    c = windows.valid_centres(np.ones(len(z), bool))
+    aw, vw = windows.stack(z, c, 13), windows.stack(visual, c, 13)
+    models = {s: fhmm.FusedHMM(n_iter=5, random_state=s).fit(aw[s::3], vw[s::3])
+              for s in range(3)}
+    norm = {"columns": FAPS + list(features.FEATURE_COLUMNS),
+            "mean": [1.0, 2.0, 3.0] + mean.tolist(), "std": [2.0, 2.0, 2.0] + std.tolist()}
+    return inversion.ModelBank.from_models(models), norm, x, rate, z
+
+
+@pytest.mark.parametrize("method", stream.STREAMABLE)
+def test_streaming_equals_offline(setup, method):
+    bank, norm, x, rate, z = setup
+    cfg = inversion.SynthesisConfig()
+    offline = inversion.synthesize_utterance(bank, z, cfg)[method] * 2.0 + [1.0, 2.0, 3.0]
+    synth = stream.StreamingSynthesizer(bank, norm, rate, cfg, method)
+    rng = np.random.default_rng(1)
+    got, i = [], 0
+    while i < len(x):
+        n = int(rng.integers(1, 3000))          # chunks of any size, down to one sample
+        got += synth.push(x[i:i + n])
+        i += n
+    got += synth.flush()
+    assert [t for t, _ in got] == list(range(len(offline)))
+    np.testing.assert_allclose(np.stack([v for _, v in got]), offline, rtol=0, atol=1e-8)
+
+
+def test_frames_leave_as_soon_as_the_lookahead_allows(setup):
+    bank, norm, x, rate, _ = setup
+    synth = stream.StreamingSynthesizer(bank, norm, rate, inversion.SynthesisConfig(),
+                                        "fhmmi-causal")
+    step, win = synth._features.step, synth._features.win
+    emitted = 0
+    for k in range(60):                          # push exactly one 10 ms hop at a time
+        start = 0 if k == 0 else win + (k - 1) * step
+        end = win + k * step
+        emitted += len(synth.push(x[start:end]))
+        # the audio of frames 0..k is in: frame t is out once t + 6 + 4 <= k
+        assert emitted == max(0, k - 10 + 1)
