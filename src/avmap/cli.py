@@ -27,6 +27,40 @@ def _demo_corpus(args) -> int:
     return 0
 
 
+def _stream(args) -> int:
+    import json
+    from pathlib import Path
+
+    import numpy as np
+
+    from avmap import features, inversion, stream
+
+    results = Path(args.results)
+    bank = inversion.load_bank(results / "models")
+    norm = json.loads((results / "features" / "norm.json").read_text())
+    x, rate = features.read_wav(args.wav)
+    synth = stream.StreamingSynthesizer(bank, norm, rate, inversion.SynthesisConfig(),
+                                        args.method)
+    chunk = max(1, int(round(args.chunk_ms / 1000 * rate)))
+    rows, compute = [], []
+    for i in range(0, len(x), chunk):
+        t0 = time.perf_counter()
+        rows += synth.push(x[i:i + chunk])
+        compute.append(time.perf_counter() - t0)
+    rows += synth.flush()
+    with open(args.out, "w") as h:
+        h.write("frame,time," + ",".join(synth.faps) + "\n")
+        for t, v in rows:
+            h.write(f"{t},{features.frame_times(t + 1)[-1]:.4f}," + ",".join(f"{a:.3f}" for a in v)
+                    + "\n")
+    c = np.array(compute) * 1000
+    ahead = (synth.lookahead + 4) * features.STEP_S * 1000 + features.WIN_S * 500
+    print(f"{len(rows)} frames to {args.out}; algorithmic delay {ahead:.1f} ms; compute per "
+          f"{args.chunk_ms:g} ms chunk p50 {np.percentile(c, 50):.2f} ms, "
+          f"p99 {np.percentile(c, 99):.2f} ms")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="avmap", description=__doc__)
     parser.add_argument("-v", "--verbose", action="store_true", help="log more")
@@ -44,6 +78,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--paper-scale", action="store_true",
                    help="the paper's size: 129 sentences x 5 + 9 test sentences")
     p.set_defaults(func=_demo_corpus)
+    p = sub.add_parser("stream", help="synthesise FAPs from a WAV incrementally, as a live "
+                                      "input would arrive, and report the per-chunk compute")
+    p.add_argument("--results", default="results",
+                   help="a pipeline's results folder (models/ and features/norm.json)")
+    p.add_argument("--wav", required=True)
+    p.add_argument("--out", required=True, help="CSV of frame, time (s) and FAPs (FAPU)")
+    p.add_argument("--method", default="fhmmi-causal",
+                   choices=["fhmmi-middle", "fhmmi-causal", "fhmmi-overlap-add"])
+    p.add_argument("--chunk-ms", type=float, default=10.0, help="audio per push (ms)")
+    p.set_defaults(func=_stream)
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")

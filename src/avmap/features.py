@@ -10,7 +10,9 @@ import warnings
 from pathlib import Path
 
 import numpy as np
-from python_speech_features import delta, mfcc
+from python_speech_features import delta, mfcc, sigproc
+from python_speech_features.base import get_filterbanks, lifter
+from scipy.fftpack import dct
 from scipy.io import wavfile
 
 WIN_S = 0.025
@@ -113,6 +115,9 @@ class StreamingFeatures:
         self.rate = rate
         self.win = int(math.floor(WIN_S * rate + 0.5))
         self.step = int(math.floor(STEP_S * rate + 0.5))
+        self._nfft = nfft_for(rate)
+        self._fb = get_filterbanks(26, self._nfft, rate, 0, rate / 2)
+        self._window = np.hamming(self.win)
         self._buf = np.zeros(0)        # pre-emphasised samples from frame self._next on
         self._last = None              # last raw sample, for the pre-emphasis
         self._n = 0                    # samples pushed
@@ -121,9 +126,16 @@ class StreamingFeatures:
         self._done = False
 
     def _static_of(self, frame: np.ndarray) -> np.ndarray:
-        return mfcc(frame, samplerate=self.rate, winlen=WIN_S, winstep=STEP_S, numcep=N_CEPS,
-                    nfilt=26, nfft=nfft_for(self.rate), preemph=0.0, appendEnergy=True,
-                    winfunc=np.hamming)[0]
+        """python_speech_features' mfcc of one pre-emphasised frame, its steps spelled out so
+        that the filter bank is built once (building it per frame cost 0.7 ms)."""
+        pspec = sigproc.powspec(frame[None] * self._window, self._nfft)
+        energy = np.sum(pspec, 1)
+        energy = np.where(energy == 0, np.finfo(float).eps, energy)
+        feat = pspec @ self._fb.T
+        feat = np.where(feat == 0, np.finfo(float).eps, feat)
+        feat = lifter(dct(np.log(feat), type=2, axis=1, norm="ortho")[:, :N_CEPS], 22)
+        feat[:, 0] = np.log(energy)
+        return feat[0]
 
     def push(self, samples: np.ndarray) -> list[np.ndarray]:
         """Add mono float samples; returns the features (39,) that became final, in order."""

@@ -18,7 +18,6 @@ from pathlib import Path
 
 import numpy as np
 from hmmlearn import hmm
-from scipy.special import logsumexp
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.mixture import GaussianMixture
 
@@ -249,6 +248,15 @@ def load(path: str | Path) -> dict[int, FusedHMM]:
 
 def _converged(model) -> bool:
     return bool(model.fit_converged_) and not model.em_failed_
+
+
+def logsumexp(a: np.ndarray, axis: int) -> np.ndarray:
+    """log(sum(exp(a))) over ``axis``, stable for -inf entries (a single ufunc reduction).
+
+    Replaces scipy.special.logsumexp, whose per-call overhead (~150 us) dominated the
+    per-window EM of streaming synthesis.
+    """
+    return np.logaddexp.reduce(a, axis=axis)
 
 
 def log_normal_diag(x: np.ndarray, mean: np.ndarray, var: np.ndarray) -> np.ndarray:

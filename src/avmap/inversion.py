@@ -14,10 +14,10 @@ Arrays: audio (T, Da) standardised frames of one utterance; windows (N, W, D); S
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from scipy.special import logsumexp, softmax
 
 from avmap import fhmm, settings, windows
 
@@ -207,8 +207,8 @@ def _visual_posteriors(bank, chosen, o):
         o[:, :, None, None], bank.v_means[chosen][:, None],
         bank.v_vars[chosen][:, None])                                     # (N, W, Kv, Mv)
     loglik, gamma, _, _ = fhmm.forward_backward(
-        bank.v_logstart[chosen], bank.v_logtrans[chosen], logsumexp(comp, axis=3))
-    return loglik, gamma[..., None] * softmax(comp, axis=3)
+        bank.v_logstart[chosen], bank.v_logtrans[chosen], fhmm.logsumexp(comp, axis=3))
+    return loglik, gamma[..., None] * np.exp(comp - fhmm.logsumexp(comp, axis=3)[..., None])
 
 
 def _coupling_posteriors(bank, chosen, paths, o):
@@ -217,7 +217,8 @@ def _coupling_posteriors(bank, chosen, paths, o):
     mu = bank.c_means[chosen[:, None], paths]                             # (N, W, Kc, Dv)
     var = bank.c_vars[chosen[:, None], paths]
     comp = lw + fhmm.log_normal_diag(o[:, :, None], mu, var)
-    return logsumexp(comp, axis=2).sum(axis=1), softmax(comp, axis=2), mu, var
+    total = fhmm.logsumexp(comp, axis=2)
+    return total.sum(axis=1), np.exp(comp - total[..., None]), mu, var
 
 
 def initial_windows(bank: ModelBank, chosen: np.ndarray, length: int = 13) -> np.ndarray:
@@ -357,3 +358,14 @@ def synthesize_frames(bank: ModelBank, fs: windows.FrameSet, cfg: SynthesisConfi
         for method, z in synthesize_utterance(bank, audio, cfg, length, log_transitions).items():
             parts.append(fs.prediction_table(i, method, z))
     return pd.concat(parts, ignore_index=True)
+
+
+def load_bank(models_dir) -> ModelBank:
+    """All shards' models in ``models_dir`` (shard*.npz + .json) as one bank."""
+    paths = sorted(Path(models_dir).glob("shard*.npz"))
+    if not paths:
+        raise FileNotFoundError(f"{models_dir}: no model shards (shard*.npz) found")
+    models = {}
+    for p in paths:
+        models.update(fhmm.load(p.with_suffix("")))
+    return ModelBank.from_models(models)
