@@ -79,3 +79,16 @@ def test_subset_smoothing_prefers_trained_transitions():
     trans = inversion.subset_transitions(table, np.array([5, 7]))
     np.testing.assert_allclose(np.exp(trans), [[4 / 5, 1 / 5], [1 / 2, 1 / 2]])
     assert list(inversion.choose_subsets(scores, trans)) == [0, 0, 0]
+
+
+def test_left_right_fast_path_equals_the_general_recursion(bank_and_data):
+    models, bank, rng = bank_and_data
+    assert bank.left_right
+    emis = inversion.frame_emissions(bank, rng.normal(size=(30, 3)))
+    fast = inversion.scores_from_emissions(bank, emis)
+    bank.left_right = False
+    try:
+        general = inversion.scores_from_emissions(bank, emis)
+    finally:
+        bank.left_right = True
+    np.testing.assert_allclose(fast, general, rtol=0, atol=1e-12)

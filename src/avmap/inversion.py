@@ -83,6 +83,14 @@ class ModelBank:
     def __len__(self) -> int:
         return len(self.subsets)
 
+    def __post_init__(self):
+        k = self.a_logtrans.shape[-1]
+        band = np.eye(k, dtype=bool) | np.eye(k, k=1, dtype=bool)
+        #: every audio HMM is left-right (only self-loops and steps to the next state)
+        self.left_right = bool(np.isneginf(self.a_logtrans[:, ~band]).all())
+        self.a_logstay = np.diagonal(self.a_logtrans, axis1=1, axis2=2)          # (S, Ka)
+        self.a_lognext = np.diagonal(self.a_logtrans, offset=1, axis1=1, axis2=2)  # (S, Ka-1)
+
 
 def log_gauss(x: np.ndarray, means: np.ndarray, variances: np.ndarray) -> np.ndarray:
     """log N(x_t; mu_p, diag var_p) for frames x (T, D) and components (..., D): (T, ...)."""
@@ -120,7 +128,12 @@ def scores_from_emissions(bank: ModelBank, emis: np.ndarray, length: int = 13) -
     t = len(emis) - length + 1
     delta = bank.a_logstart[None] + emis[:t]                              # (N, S, Ka)
     for j in range(1, length):
-        delta = (delta[..., :, None] + bank.a_logtrans[None]).max(axis=2) + emis[j:j + t]
+        if bank.left_right:  # max over {stay, come from the previous state} only: 4x fewer ops
+            step = delta + bank.a_logstay
+            np.maximum(step[..., 1:], delta[..., :-1] + bank.a_lognext, out=step[..., 1:])
+            delta = step + emis[j:j + t]
+        else:
+            delta = (delta[..., :, None] + bank.a_logtrans[None]).max(axis=2) + emis[j:j + t]
     return delta.max(axis=2)
 
 
@@ -241,22 +254,28 @@ def invert(bank: ModelBank, chosen: np.ndarray, paths: np.ndarray, k1: float = 0
     n = len(o)
     active = np.ones(n, bool)
     iterations = np.zeros(n, np.int64)
+    objective = np.empty(n)
     history = []
-    vm, vv = bank.v_means[chosen][:, None], bank.v_vars[chosen][:, None]   # (N,1,Kv,Mv,Dv)
-    for _ in range(max_iter + 1):
-        cl, h, cmu, cvar = _coupling_posteriors(bank, chosen, paths, o)
-        vl, hv = _visual_posteriors(bank, chosen, o)
-        history.append(k1 * cl + k2 * vl)
-        if not active.any() or len(history) > max_iter:
+    todo = np.arange(n)          # windows moved by the last M-step: their L is to be evaluated
+    for it in range(max_iter + 1):
+        c, x = chosen[todo], o[todo]
+        cl, h, cmu, cvar = _coupling_posteriors(bank, c, paths[todo], x)
+        vl, hv = _visual_posteriors(bank, c, x)
+        objective[todo] = k1 * cl + k2 * vl
+        history.append(objective.copy())
+        move = active[todo]
+        if it == max_iter or not move.any():
             break
+        c, x, h, cmu, cvar, hv = c[move], x[move], h[move], cmu[move], cvar[move], hv[move]
+        vm, vv = bank.v_means[c][:, None], bank.v_vars[c][:, None]          # (n,1,Kv,Mv,Dv)
         num = k1 * (h[..., None] * cmu / cvar).sum(2) \
             + k2 * (hv[..., None] * vm / vv).sum((2, 3))
         den = k1 * (h[..., None] / cvar).sum(2) + k2 * (hv[..., None] / vv).sum((2, 3))
         new = num / den
-        moved = np.abs(new - o).max(axis=(1, 2))
-        o = np.where(active[:, None, None], new, o)
-        iterations += active
-        active &= moved >= tol
+        todo = todo[move]
+        o[todo] = new
+        iterations[todo] += 1
+        active[todo] = np.abs(new - x).max(axis=(1, 2)) >= tol
     return Inversion(o, np.array(history), iterations)
 
 
