@@ -1,0 +1,61 @@
+"""Streaming synthesis on one core: compute per 10 ms frame (p50 / p99) and delay.
+
+    python benchmarks/streaming.py [--results results] [--method fhmmi-causal]
+
+Feeds the test utterances' WAVs of a finished pipeline run one 10 ms hop at a time.
+"""
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+import _onecore  # noqa: E402,F401
+
+import numpy as np  # noqa: E402
+
+from avmap import corpus, features, inversion, stream  # noqa: E402
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--results", default="results")
+    ap.add_argument("--method", default="fhmmi-causal", choices=stream.STREAMABLE)
+    args = ap.parse_args()
+    results = Path(args.results)
+    bank = inversion.load_bank(results / "models")
+    norm = json.loads((results / "features" / "norm.json").read_text())
+    manifest = results / "corpus" / "manifest.csv"
+    rows = [r for r in corpus.read_manifest(manifest) if r.split == "test"]
+    per_frame = []
+    for r in rows:
+        x, rate = features.read_wav(manifest.parent / r.wav)
+        synth = stream.StreamingSynthesizer(bank, norm, rate, inversion.SynthesisConfig(),
+                                            args.method)
+        f = synth._features
+        hops = [x[:f.win]] + [x[f.win + k * f.step: f.win + (k + 1) * f.step]
+                              for k in range((len(x) - f.win) // f.step)]
+        for hop in hops:
+            t0 = time.perf_counter()
+            out = synth.push(hop)
+            dt = time.perf_counter() - t0
+            if out:
+                per_frame.append(dt / len(out))
+        synth.flush()
+    c = np.array(per_frame) * 1000
+    look = (synth.lookahead + 2 * features.DELTA_N) * features.STEP_S * 1000
+    algorithmic = look + features.WIN_S * 1000 / 2
+    print(f"subsets: {len(bank)}; method {args.method}; {len(c)} frames of {len(rows)} test "
+          f"utterances")
+    print(f"compute per 10 ms frame: p50 {np.percentile(c, 50):.2f} ms, "
+          f"p99 {np.percentile(c, 99):.2f} ms, max {c.max():.2f} ms (target p99 < 2 ms)")
+    print(f"algorithmic delay {algorithmic:.1f} ms ({synth.lookahead} frames of window "
+          f"look-ahead + {2 * features.DELTA_N} of delta context + half the analysis window)")
+    print(f"end-to-end delay (algorithmic + p99 compute): "
+          f"{algorithmic + np.percentile(c, 99):.1f} ms")
+    print(f"real-time factor of the streaming path: {10.0 / np.percentile(c, 50):.1f}x (p50)")
+
+
+if __name__ == "__main__":
+    main()
