@@ -33,9 +33,9 @@ def main():
         x, rate = features.read_wav(manifest.parent / r.wav)
         synth = stream.StreamingSynthesizer(bank, norm, rate, inversion.SynthesisConfig(),
                                             args.method)
-        f = synth._features
-        hops = [x[:f.win]] + [x[f.win + k * f.step: f.win + (k + 1) * f.step]
-                              for k in range((len(x) - f.win) // f.step)]
+        win, step = synth.window_samples, synth.hop_samples
+        hops = [x[:win]] + [x[win + k * step: win + (k + 1) * step]
+                            for k in range((len(x) - win) // step)]
         for hop in hops:
             t0 = time.perf_counter()
             out = synth.push(hop)
@@ -44,8 +44,7 @@ def main():
                 per_frame.append(dt / len(out))
         synth.flush()
     c = np.array(per_frame) * 1000
-    look = (synth.lookahead + 2 * features.DELTA_N) * features.STEP_S * 1000
-    algorithmic = look + features.WIN_S * 1000 / 2
+    algorithmic = synth.delay_ms
     print(f"subsets: {len(bank)}; method {args.method}; {len(c)} frames of {len(rows)} test "
           f"utterances")
     print(f"compute per 10 ms frame: p50 {np.percentile(c, 50):.2f} ms, "

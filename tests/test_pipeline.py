@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from avmap import fhmm
+from avmap import cli, features, fhmm
 from conftest import REPO
 
 SNAKEMAKE = str(Path(sys.executable).with_name("snakemake"))
@@ -81,6 +81,16 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     assert metrics[["acc", "mse"]].notna().all().all()
     page = (tmp_path / "results" / "report.html").read_text()
     assert "Fig. 1" in page and "data:image/png;base64," in page
+    # a trained model set drives a face from a WAV, streaming
+    wav = tmp_path / "results" / "corpus" / "wav" / "t001.wav"
+    out = tmp_path / "t001.csv"
+    assert cli.main(["stream", "--results", str(tmp_path / "results"), "--wav", str(wav),
+                     "--out", str(out)]) == 0
+    streamed = pd.read_csv(out)
+    assert list(streamed.columns[:2]) == ["frame", "time"] and "fap51" in streamed
+    x, rate = features.read_wav(wav)
+    assert len(streamed) == features.frame_count(len(x), rate)
+
     res = _snakemake(tmp_path, "--report", "smk_report.html")
     assert res.returncode == 0 and (tmp_path / "smk_report.html").stat().st_size > 10000
 

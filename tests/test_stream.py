@@ -45,7 +45,8 @@ def test_frames_leave_as_soon_as_the_lookahead_allows(setup):
     bank, norm, x, rate, _ = setup
     synth = stream.StreamingSynthesizer(bank, norm, rate, inversion.SynthesisConfig(),
                                         "fhmmi-causal")
-    step, win = synth._features.step, synth._features.win
+    step, win = synth.hop_samples, synth.window_samples
+    assert synth.delay_ms == pytest.approx(112.5)
     emitted = 0
     for k in range(60):                          # push exactly one 10 ms hop at a time
         start = 0 if k == 0 else win + (k - 1) * step

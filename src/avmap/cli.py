@@ -50,12 +50,12 @@ def _stream(args) -> int:
     rows += synth.flush()
     with open(args.out, "w") as h:
         h.write("frame,time," + ",".join(synth.faps) + "\n")
-        for t, v in rows:
-            h.write(f"{t},{features.frame_times(t + 1)[-1]:.4f}," + ",".join(f"{a:.3f}" for a in v)
-                    + "\n")
+        times = features.frame_times(len(rows))
+        for (t, v), s in zip(rows, times):
+            h.write(f"{t},{s:.4f}," + ",".join(f"{a:.3f}" for a in v) + "\n")
     c = np.array(compute) * 1000
-    ahead = (synth.lookahead + 4) * features.STEP_S * 1000 + features.WIN_S * 500
-    print(f"{len(rows)} frames to {args.out}; algorithmic delay {ahead:.1f} ms; compute per "
+    print(f"{len(rows)} frames to {args.out}; algorithmic delay {synth.delay_ms:.1f} ms; "
+          f"compute per "
           f"{args.chunk_ms:g} ms chunk p50 {np.percentile(c, 50):.2f} ms, "
           f"p99 {np.percentile(c, 99):.2f} ms")
     return 0

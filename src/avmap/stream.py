@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from avmap import features, inversion
+from avmap import evaluate, features, inversion
 
 STREAMABLE = ("fhmmi-middle", "fhmmi-causal", "fhmmi-overlap-add")
 
@@ -42,6 +42,21 @@ class StreamingSynthesizer:
         self._z, self._emis, self._windows = [], [], []
         self._emitted = 0
         self._done = False
+
+    @property
+    def delay_ms(self) -> float:
+        """Algorithmic delay: from a frame's time stamp to the last audio sample it needs."""
+        return evaluate.delay_ms(self.lookahead)
+
+    @property
+    def window_samples(self) -> int:
+        """Samples in one 25 ms analysis window (the first frame needs that many)."""
+        return self._features.win
+
+    @property
+    def hop_samples(self) -> int:
+        """Samples per 10 ms hop (each further frame needs that many more)."""
+        return self._features.step
 
     def push(self, samples: np.ndarray) -> list[tuple[int, np.ndarray]]:
         """Feed audio samples; returns the FAP frames that became final."""
