@@ -217,9 +217,8 @@ def _artefacts(cfg: CorpusConfig, n_frames: int, names: list[str], long_gap: boo
                                start_min=int((cfg.lead_in_s + 0.2) * fs))
     gaps += _disjoint_runs(n_frames, weights, gap_len, rng, taken, start_min=1)
     spikes = []
-    for m, s, length in _disjoint_runs(n_frames, weights,
-                                       [int(rng.integers(1, 3)) for _ in range(cfg.spikes_per_file)],
-                                       rng, taken, start_min=1):
+    spike_len = [int(rng.integers(1, 3)) for _ in range(cfg.spikes_per_file)]
+    for m, s, length in _disjoint_runs(n_frames, weights, spike_len, rng, taken, start_min=1):
         direction = rng.normal(size=3)
         offset = direction / np.linalg.norm(direction) * rng.uniform(*cfg.spike_mm)
         spikes.append((m, s, length, offset))

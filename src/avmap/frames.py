@@ -134,7 +134,8 @@ def process_utterance(utt: str, split: str, c3d_path, wav_path, cfg: FrontEndCon
     """
     qc = {"utterance": utt, "split": split, "status": "ok", "error": "", "mocap_rate": np.nan,
           "mocap_frames": 0, "c3d_frames_missing": 0, "frames": 0, "frames_invalid": 0,
-          "markers_dropped": 0, "nan_samples": 0, "spikes_repaired": 0, "missing_samples": 0, "gaps_filled": 0,
+          "markers_dropped": 0, "nan_samples": 0, "spikes_repaired": 0, "missing_samples": 0,
+          "gaps_filled": 0,
           "longest_gap_frames": 0, "long_gaps": 0, "frames_left_missing": 0,
           "head_compensation": "rigid", "head_fit_rms_mm": np.nan, "head_fit_max_mm": np.nan,
           "length_mismatch_s": np.nan, "mns_source": "", "faps": ""}

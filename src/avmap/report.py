@@ -123,6 +123,8 @@ def build(config: dict, frames_qc: pd.DataFrame, training_qc: pd.DataFrame,
             "bars": png_bytes(bars_figure(metrics, sorted(set(metrics["method"]))))}
     status = training_qc["status"].str.split().str[0].value_counts()
     ok = frames_qc["status"] == "ok"
+    n_frames = int(frames_qc["frames"].sum())
+    n_valid = n_frames - int(frames_qc["frames_invalid"].sum())
     run = pd.DataFrame({
         "item": ["utterances (train / validation / test)", "utterances failed in the front end",
                  "frames (valid)", "subsets trained", "sub-classes merged",
@@ -130,7 +132,7 @@ def build(config: dict, frames_qc: pd.DataFrame, training_qc: pd.DataFrame,
         "value": [" / ".join(str(int((frames_qc["split"] == s).sum()))
                              for s in ("train", "validation", "test")),
                   str(int((~ok).sum())),
-                  f"{int(frames_qc['frames'].sum())} ({int(frames_qc['frames'].sum() - frames_qc['frames_invalid'].sum())})",
+                  f"{n_frames} ({n_valid})",
                   str(int(status.get("trained", 0))), str(int(status.get("merged", 0))),
                   str(int(status.get("class", 0))), str(int(status.get("failed", 0))), default]})
     qc_cols = ["gaps_filled", "long_gaps", "spikes_repaired", "nan_samples", "frames_invalid",
