@@ -1,6 +1,7 @@
 """Subsets: two visual passes, audio sub-classes, the small-data rule."""
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from avmap import clustering, frames, windows
@@ -10,12 +11,11 @@ from conftest import process_corpus
 @pytest.fixture(scope="module")
 def frameset(small_corpus, tmp_path_factory):
     out = tmp_path_factory.mktemp("frames")
-    paths, qcs = [], []
-    for row, table, qc, _ in process_corpus(small_corpus, frames.FrontEndConfig()):
-        frames.write_outputs(table, qc, out / f"{row.utterance}.parquet",
-                             out / f"{row.utterance}.json")
-        paths.append(out / f"{row.utterance}.parquet")
-        qcs.append(out / f"{row.utterance}.json")
+    paths, qcs = [out / "b0.parquet", out / "b1.parquet"], [out / "b0.csv", out / "b1.csv"]
+    done = process_corpus(small_corpus, frames.FrontEndConfig())
+    for batch, table, qc in ((done[:3], paths[0], qcs[0]), (done[3:], paths[1], qcs[1])):
+        pd.concat([t for _, t, _, _ in batch]).to_parquet(table)
+        pd.DataFrame([q for _, _, q, _ in batch]).to_csv(qc, index=False)
     _, norm = frames.summarise(qcs, paths)
     return windows.load_frames(paths, norm), norm
 

@@ -36,6 +36,7 @@ def _config(workdir: Path, **demo) -> Path:
     cfg["corpus"]["demo"].update(demo)
     cfg["clustering"].update(SMALL_CLUSTERS)
     cfg["fhmm"].update(shard_size=4, n_iter=10)
+    cfg["utterances_per_job"] = 3
     (workdir / "config.yaml").write_text(yaml.safe_dump(cfg))
     return workdir / "config.yaml"
 
@@ -45,7 +46,7 @@ def test_dry_run_of_the_default_config_shows_the_dag(tmp_path):
     res = _snakemake(tmp_path, "-n")
     assert res.returncode == 0, res.stderr
     jobs = _jobs(res.stdout + res.stderr)
-    assert jobs["demo_corpus"] == 1 and jobs["prepare_utterance"] == 12 * 5 + 3
+    assert jobs["demo_corpus"] == 1 and jobs["prepare_batch"] == 4  # 63 takes, 16 per job
     assert jobs["prepare_summary"] == 1 and jobs["visual_classes"] == 1
     assert jobs["train_shard"] == 8 and jobs["training_summary"] == 1
 
@@ -56,9 +57,10 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     assert res.returncode == 0, res.stderr[-3000:]
     qc = pd.read_csv(tmp_path / "results" / "qc" / "frames.csv")
     assert len(qc) == 7 and (qc["status"] == "ok").all()
-    table = pd.read_parquet(tmp_path / "results" / "frames" / "s001_r1.parquet")
+    table = pd.read_parquet(tmp_path / "results" / "frames" / "b0000.parquet")
     assert {"utterance", "frame", "time", "valid", "fap51", "a38"} <= set(table.columns)
-    assert (tmp_path / "logs" / "prepare" / "s001_r1.log").exists()
+    assert table["utterance"].nunique() == 3      # 7 takes in batches of 3, 3 and 1
+    assert (tmp_path / "logs" / "prepare" / "b0002.log").exists()
 
     # every subset trained or accounted for, and the stored models are sound
     training = pd.read_csv(tmp_path / "results" / "qc" / "training.csv")
@@ -103,14 +105,14 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     cfg["frontend"]["lowpass_hz"] = 12.0
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
     jobs = _jobs(_snakemake(tmp_path, "-n").stdout)
-    assert "demo_corpus" not in jobs and jobs["prepare_utterance"] == 7
+    assert "demo_corpus" not in jobs and jobs["prepare_batch"] == 3
 
     # k1 / k2 rerun synthesis, evaluation and the report only
     cfg["frontend"]["lowpass_hz"] = 15.0
     cfg["synthesis"].update(k1=0.6, k2=0.4)
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
     jobs = _jobs(_snakemake(tmp_path, "-n").stdout)
-    assert "demo_corpus" not in jobs and "prepare_utterance" not in jobs
+    assert "demo_corpus" not in jobs and "prepare_batch" not in jobs
     assert jobs == {"synthesize": 2, "evaluate": 1, "report": 1, "all": 1}
 
     # the audio sub-cluster count reruns the audio clustering and training only

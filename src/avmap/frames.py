@@ -196,21 +196,33 @@ def _process(utt, split, c3d_path, wav_path, cfg, offset_s, qc):
     return table
 
 
-def write_outputs(table: pd.DataFrame, qc: dict, table_path, qc_path) -> None:
-    """Write one utterance's frame table (Parquet) and QC row (JSON)."""
-    table.to_parquet(table_path, index=False)
-    Path(qc_path).write_text(json.dumps(qc, default=float, indent=1))
+def process_batch(rows, root, cfg: FrontEndConfig):
+    """Front end of several utterances in one job (manifest rows, paths relative to ``root``).
+
+    Returns (table of all their frames, QC table with one row per utterance); an utterance
+    that fails has a QC row with its error and no frames, the others go on.
+    """
+    tables, qcs = [], []
+    for row in rows:
+        table, qc = process_utterance(row.utterance, row.split, Path(root) / row.c3d,
+                                      Path(root) / row.wav, cfg, row.offset_s)
+        tables.append(table)
+        qcs.append(qc)
+        log.info("%s: %s (%d of %d in this job)", row.utterance, qc["status"], len(qcs),
+                 len(rows))
+    return pd.concat(tables, ignore_index=True), pd.DataFrame(qcs)
 
 
 def summarise(qc_paths, table_paths):
     """QC table of all utterances and feature normalisation statistics of the training split.
 
+    qc_paths: QC tables (CSV) and table_paths: frame tables (Parquet) of the batches.
     Returns (qc DataFrame, stats) with stats = {"columns": [...], "mean": [...], "std": [...],
     "frames": n} over the valid frames of training utterances that processed cleanly.
     """
-    qc = pd.DataFrame([json.loads(Path(p).read_text()) for p in qc_paths])
-    train = [pd.read_parquet(p) for p, ok, split in zip(table_paths, qc["status"], qc["split"])
-             if ok == "ok" and split == "train"]
+    qc = pd.concat([pd.read_csv(p) for p in qc_paths], ignore_index=True)
+    good = set(qc.loc[(qc["status"] == "ok") & (qc["split"] == "train"), "utterance"])
+    train = [t[t["utterance"].isin(good)] for t in map(pd.read_parquet, table_paths)]
     if not train:
         raise ValueError("no training utterance was processed cleanly; see the QC table")
     data = pd.concat(train, ignore_index=True)

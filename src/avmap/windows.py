@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -65,9 +64,9 @@ class FrameSet:
 def load_frames(paths, norm: dict, splits=("train",)) -> FrameSet:
     """Read frame tables (Parquet) of the wanted splits and z-score them with ``norm``.
 
-    norm: {"columns", "mean", "std"} from the front end (training split only). A table that is
-    empty (its utterance failed) or lacks a FAP column of ``norm`` is skipped and named in
-    ``skipped``.
+    paths: the front end's batch tables, each holding one or more utterances (one that failed
+    has no rows). norm: {"columns", "mean", "std"} from the front end (training split only).
+    An utterance that lacks a column of ``norm`` is skipped and named in ``skipped``.
     """
     cols = list(norm["columns"])
     mean = dict(zip(cols, norm["mean"]))
@@ -76,15 +75,12 @@ def load_frames(paths, norm: dict, splits=("train",)) -> FrameSet:
     aud_cols = [c for c in cols if not c.startswith("fap")]
     out = FrameSet([], [], [], [], [], vis_cols, aud_cols,
                    np.array([mean[c] for c in vis_cols]), np.array([std[c] for c in vis_cols]))
-    for p in paths:
-        t = pd.read_parquet(p)
-        if t.empty:
-            out.skipped[Path(p).stem] = "front end failed"
-            continue
+    tables = (t for p in paths for _, t in pd.read_parquet(p).groupby("utterance", sort=False))
+    for t in tables:
         utt, split = t["utterance"].iloc[0], t["split"].iloc[0]
         if split not in splits:
             continue
-        missing = [c for c in cols if c not in t.columns]
+        missing = [c for c in cols if c not in t.columns or t[c].isna().all()]
         if missing:
             out.skipped[utt] = f"lacks columns {missing}"
             continue

@@ -3,7 +3,7 @@ _VISUAL_KEYS = ("n_pass1", "n_pass2", "min_run_s", "window", "seed")
 
 rule visual_classes:
     input:
-        tables=expand(f"{RESULTS}/frames/{{utt}}.parquet", utt=UTTERANCES),
+        tables=FRAME_TABLES,
         norm=f"{RESULTS}/features/norm.json",
     output:
         classes=f"{RESULTS}/clusters/visual.parquet",
@@ -21,7 +21,7 @@ rule visual_classes:
 
 rule audio_subclasses:
     input:
-        tables=expand(f"{RESULTS}/frames/{{utt}}.parquet", utt=UTTERANCES),
+        tables=FRAME_TABLES,
         norm=f"{RESULTS}/features/norm.json",
         classes=f"{RESULTS}/clusters/visual.parquet",
     output:

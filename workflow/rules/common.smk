@@ -14,11 +14,24 @@ else:
     UTTERANCES = {r.utterance: r for r in _corpus.read_manifest(MANIFEST)}
 
 
-def utterance_inputs(wildcards):
+#: The front end runs in batches of utterances (one Python start-up per batch, not per take).
+_PER_JOB = config["utterances_per_job"]
+_IDS = list(UTTERANCES)
+BATCHES = {f"b{k // _PER_JOB:04d}": _IDS[k:k + _PER_JOB] for k in range(0, len(_IDS), _PER_JOB)}
+FRAME_TABLES = expand(f"{RESULTS}/frames/{{batch}}.parquet", batch=BATCHES)
+FRAME_QC = expand(f"{RESULTS}/qc/frames/{{batch}}.csv", batch=BATCHES)
+
+
+def _files(utt):
     """C3D and WAV of one utterance (the demo corpus's layout, or the user's manifest)."""
-    row = UTTERANCES[wildcards.utt]
+    row = UTTERANCES[utt]
     if row is None:
-        return {"c3d": f"{DEMO_DIR}/c3d/{wildcards.utt}.c3d",
-                "wav": f"{DEMO_DIR}/wav/{wildcards.utt}.wav"}
+        return f"{DEMO_DIR}/c3d/{utt}.c3d", f"{DEMO_DIR}/wav/{utt}.wav"
     base = Path(MANIFEST).parent
-    return {"c3d": str(base / row.c3d), "wav": str(base / row.wav)}
+    return str(base / row.c3d), str(base / row.wav)
+
+
+def batch_inputs(wildcards):
+    """C3D and WAV files of the utterances of one front-end batch."""
+    files = [_files(u) for u in BATCHES[wildcards.batch]]
+    return {"c3d": [c for c, _ in files], "wav": [w for _, w in files]}

@@ -1,6 +1,6 @@
 rule evaluate:
     input:
-        tables=expand(f"{RESULTS}/frames/{{utt}}.parquet", utt=UTTERANCES),
+        tables=FRAME_TABLES,
         synthesis=expand(f"{RESULTS}/synthesis/{{split}}.parquet", split=["validation", "test"]),
         baselines=f"{RESULTS}/synthesis/baselines.parquet",
     output:

@@ -1,24 +1,25 @@
-rule prepare_utterance:
+rule prepare_batch:
     input:
-        unpack(utterance_inputs),
+        unpack(batch_inputs),
         manifest=MANIFEST,
     output:
-        table=f"{RESULTS}/frames/{{utt}}.parquet",
-        qc=f"{RESULTS}/qc/frames/{{utt}}.json",
+        table=f"{RESULTS}/frames/{{batch}}.parquet",
+        qc=f"{RESULTS}/qc/frames/{{batch}}.csv",
     params:
+        utterances=lambda wc: BATCHES[wc.batch],
         frontend=config["frontend"],
     log:
-        "logs/prepare/{utt}.log",
+        "logs/prepare/{batch}.log",
     benchmark:
-        "logs/benchmarks/prepare/{utt}.tsv"
+        "logs/benchmarks/prepare/{batch}.tsv"
     script:
-        "../scripts/prepare_utterance.py"
+        "../scripts/prepare_batch.py"
 
 
 rule prepare_summary:
     input:
-        tables=expand(f"{RESULTS}/frames/{{utt}}.parquet", utt=UTTERANCES),
-        qc=expand(f"{RESULTS}/qc/frames/{{utt}}.json", utt=UTTERANCES),
+        tables=FRAME_TABLES,
+        qc=FRAME_QC,
     output:
         qc=report(f"{RESULTS}/qc/frames.csv", caption="../report/frames_qc.rst",
                   category="Quality control"),

@@ -1,6 +1,6 @@
 rule report:
     input:
-        tables=expand(f"{RESULTS}/frames/{{utt}}.parquet", utt=UTTERANCES),
+        tables=FRAME_TABLES,
         frames_qc=f"{RESULTS}/qc/frames.csv",
         training_qc=f"{RESULTS}/qc/training.csv",
         metrics=f"{RESULTS}/metrics.csv",

@@ -1,6 +1,6 @@
 rule synthesize:
     input:
-        tables=expand(f"{RESULTS}/frames/{{utt}}.parquet", utt=UTTERANCES),
+        tables=FRAME_TABLES,
         norm=f"{RESULTS}/features/norm.json",
         models=expand(f"{RESULTS}/models/shard{{shard}}.npz", shard=range(N_SHARDS)),
         meta=expand(f"{RESULTS}/models/shard{{shard}}.json", shard=range(N_SHARDS)),
@@ -22,7 +22,7 @@ rule synthesize:
 
 rule baselines:
     input:
-        tables=expand(f"{RESULTS}/frames/{{utt}}.parquet", utt=UTTERANCES),
+        tables=FRAME_TABLES,
         norm=f"{RESULTS}/features/norm.json",
     output:
         f"{RESULTS}/synthesis/baselines.parquet",

@@ -8,7 +8,7 @@ N_SHARDS = _training.n_shards(
 
 rule train_shard:
     input:
-        tables=expand(f"{RESULTS}/frames/{{utt}}.parquet", utt=UTTERANCES),
+        tables=FRAME_TABLES,
         norm=f"{RESULTS}/features/norm.json",
         assignments=f"{RESULTS}/clusters/assignments.parquet",
     output:

@@ -7,6 +7,13 @@ properties:
     type: string
     default: results
     description: folder for every output of the pipeline
+  utterances_per_job:
+    type: integer
+    minimum: 1
+    default: 16
+    description: >-
+      utterances processed by one front-end job (each job pays one Python start-up; a config
+      or input change reruns the batches it touches)
   corpus:
     type: object
     additionalProperties: false

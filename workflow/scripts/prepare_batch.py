@@ -1,0 +1,16 @@
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+import _log  # noqa: E402
+
+from avmap import corpus, frames  # noqa: E402
+
+_log.setup(snakemake)
+wanted = snakemake.params.utterances
+manifest = Path(snakemake.input.manifest)
+rows = {r.utterance: r for r in corpus.read_manifest(manifest)}
+table, qc = frames.process_batch([rows[u] for u in wanted], manifest.parent,
+                                 frames.FrontEndConfig.from_dict(snakemake.params.frontend))
+table.to_parquet(snakemake.output.table, index=False)
+qc.to_csv(snakemake.output.qc, index=False)
