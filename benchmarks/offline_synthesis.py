@@ -16,43 +16,23 @@ import _onecore  # noqa: E402,F401
 
 import numpy as np  # noqa: E402
 
-from avmap import fhmm, inversion, windows  # noqa: E402
+from avmap import fhmm, inversion, reference, windows  # noqa: E402
 
 
 def naive_window(models: dict, audio_win: np.ndarray, cfg) -> np.ndarray:
     """One window the straightforward way: hmmlearn per subset, EM looping over frames."""
-    best = max(models, key=lambda s: models[s].audio_decode(audio_win)[0])
-    m = models[best]
-    _, path = m.audio_decode(audio_win)
-    v = m.visual_hmm_
-    w, mu, var = (np.asarray(a) for a in (v.weights_, v.means_, v.covars_))
-    o = np.stack([np.einsum("m,md->d", w[s], mu[s])
-                  for s in fhmm.flat_segments(1, len(audio_win), len(w))])
-    for _ in range(cfg.max_iter):
-        post = v.predict_proba(o)
-        new = np.empty_like(o)
-        for t in range(len(o)):
-            cw, cm, cv = m.coupling_[path[t]]
-            lc = np.array([np.log(cw[k]) + fhmm.log_normal_diag(o[t], cm[k], cv[k])
-                           for k in range(len(cw))])
-            h = np.exp(lc - lc.max())
-            h /= h.sum()
-            num = sum(cfg.k1 * h[k] * cm[k] / cv[k] for k in range(len(cw)))
-            den = sum(cfg.k1 * h[k] / cv[k] for k in range(len(cw)))
-            for i in range(len(w)):
-                lm = np.array([np.log(w[i, l]) + fhmm.log_normal_diag(o[t], mu[i, l], var[i, l])
-                               for l in range(w.shape[1])])
-                r = np.exp(lm - lm.max())
-                r /= r.sum()
-                for l in range(w.shape[1]):
-                    num = num + cfg.k2 * post[t, i] * r[l] * mu[i, l] / var[i, l]
-                    den = den + cfg.k2 * post[t, i] * r[l] / var[i, l]
-            new[t] = num / den
-        done = np.abs(new - o).max() < cfg.tol
-        o = new
-        if done:
-            break
+    best, path = reference.best_subset(models, audio_win)
+    o = reference.invert_window(models[best], path, cfg.k1, cfg.k2, cfg.tol, cfg.max_iter)
     return o[len(o) // 2]
+
+
+def bulk_middle(bank, audio, cfg):
+    """fhmmi-middle frames (T, Dv) of one utterance the bulk way, and Viterbi runs per window."""
+    emis = inversion.frame_emissions(bank, inversion.pad_edges(audio, 6))
+    chosen, runs = inversion.best_from_emissions(bank, emis)
+    paths = inversion.paths_from_emissions(bank, emis, chosen)
+    inv = inversion.invert(bank, chosen, paths, cfg.k1, cfg.k2, cfg.tol, cfg.max_iter)
+    return inversion.assemble(inv.windows, "middle"), runs
 
 
 def main():
@@ -70,13 +50,9 @@ def main():
                              splits=("test",))
     cfg = inversion.SynthesisConfig()
     frames = sum(len(a) for a in fs.audio)
+    bulk_middle(bank, fs.audio[0][:20], cfg)      # compile the kernels (cached) before timing
     t0 = time.perf_counter()
-    for audio in fs.audio:
-        scores = inversion.score_windows(bank, audio)
-        chosen = inversion.choose_subsets(scores)
-        paths = inversion.viterbi_paths(bank, audio, chosen)
-        inv = inversion.invert(bank, chosen, paths, cfg.k1, cfg.k2, cfg.tol, cfg.max_iter)
-        inversion.assemble(inv.windows, "middle")
+    runs = np.concatenate([bulk_middle(bank, audio, cfg)[1] for audio in fs.audio])
     bulk = time.perf_counter() - t0
     audio = inversion.pad_edges(fs.audio[0], 6)
     t0 = time.perf_counter()
@@ -88,6 +64,8 @@ def main():
     print(f"subsets: {len(bank)}; test audio: {frames * 0.01:.1f} s in {len(fs.audio)} utterances")
     print(f"bulk (avmap.inversion, fhmmi-middle): {bulk:.2f} s -> {rtf_bulk:.1f}x real time "
           f"on one core (target >= 300x)")
+    print(f"branch and bound: {runs.mean():.1f} of {len(bank)} subsets Viterbi-scored per "
+          f"window on average (max {runs.max()})")
     print(f"straightforward (hmmlearn per window and subset, EM in Python): "
           f"{naive * 1000:.1f} ms per 10 ms frame -> {rtf_naive:.2f}x real time "
           f"({args.naive_windows} windows)")

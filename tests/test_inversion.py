@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from avmap import fhmm, inversion
+from avmap import fhmm, inversion, reference
 from test_fhmm import C_MEANS, draw
 
 
@@ -81,14 +81,60 @@ def test_subset_smoothing_prefers_trained_transitions():
     assert list(inversion.choose_subsets(scores, trans)) == [0, 0, 0]
 
 
-def test_left_right_fast_path_equals_the_general_recursion(bank_and_data):
+def _random_bank(rng, n_subsets=60, k=4, d=5):
+    """A bank of random left-right audio HMMs (only the audio part matters for scoring)."""
+    stay = rng.uniform(0.3, 0.9, size=(n_subsets, k))
+    trans = np.zeros((n_subsets, k, k))
+    for i in range(k):
+        trans[:, i, i] = stay[:, i] if i < k - 1 else 1.0
+        if i < k - 1:
+            trans[:, i, i + 1] = 1 - stay[:, i]
+    start = np.zeros((n_subsets, k))
+    start[:, 0] = 1.0
+    means, variances = rng.normal(size=(n_subsets, k, d)), rng.uniform(0.5, 2, (n_subsets, k, d))
+    means[7], variances[7], trans[7] = means[3], variances[3], trans[3]   # a tie: 3 must win
+    one = np.ones((n_subsets, 1, 1))
+    with np.errstate(divide="ignore"):
+        return inversion.ModelBank(np.arange(n_subsets), np.log(start), np.log(trans), means,
+                                   variances, *(np.zeros((n_subsets, 1)),) * 2, one, one, one,
+                                   one, one, one)
+
+
+def test_branch_and_bound_choice_equals_the_argmax_of_all_scores():
+    rng = np.random.default_rng(5)
+    bank = _random_bank(rng)
+    # segments of 20 frames, each walking the 4 states of one subset, with noise
+    src = np.repeat(rng.integers(0, len(bank), size=10), 20)
+    states = np.tile(np.repeat(np.arange(4), 5), 10)
+    audio = bank.a_means[src, states] + 0.5 * rng.normal(size=(200, 5))
+    audio[60:90] = audio[60:61]                                  # a still stretch
+    emis = inversion.frame_emissions(bank, audio)
+    scores = inversion.scores_from_emissions(bank, emis)
+    chosen, runs = inversion.best_from_emissions(bank, emis)
+    np.testing.assert_array_equal(chosen, scores.argmax(axis=1))
+    assert (runs >= 1).all() and runs.mean() < len(bank) / 2     # the bound prunes
+    tie = inversion.frame_emissions(bank, np.repeat(bank.a_means[3, :1], 13, 0))
+    assert inversion.best_from_emissions(bank, tie)[0][0] == 3
+
+
+def test_compiled_inversion_equals_the_straightforward_reference(bank_and_data):
     models, bank, rng = bank_and_data
-    assert bank.left_right
-    emis = inversion.frame_emissions(bank, rng.normal(size=(30, 3)))
-    fast = inversion.scores_from_emissions(bank, emis)
-    bank.left_right = False
-    try:
-        general = inversion.scores_from_emissions(bank, emis)
-    finally:
-        bank.left_right = True
-    np.testing.assert_allclose(fast, general, rtol=0, atol=1e-12)
+    audio, _, _ = draw(8, rng)
+    for sid, model in models.items():
+        s = int(np.flatnonzero(bank.subsets == sid)[0])
+        paths = np.stack([model.audio_decode(w)[1] for w in audio])
+        out = inversion.invert(bank, np.full(len(audio), s), paths, 0.7, 0.3, 1e-6, 30)
+        for q in range(len(audio)):
+            ref = reference.invert_window(model, paths[q], 0.7, 0.3, 1e-6, 30)
+            np.testing.assert_allclose(out.windows[q], ref, rtol=0, atol=1e-9)
+
+
+def test_straightforward_choice_equals_the_bulk_choice(bank_and_data):
+    models, bank, rng = bank_and_data
+    audio = rng.normal(size=(20, 3)) * 2
+    chosen = inversion.choose_subsets(inversion.score_windows(bank, audio))
+    padded = inversion.pad_edges(audio, 6)
+    for t in range(0, 20, 4):
+        sid, path = reference.best_subset(models, padded[t:t + 13])
+        assert sid == bank.subsets[chosen[t]]
+        np.testing.assert_array_equal(path, inversion.viterbi_paths(bank, audio, chosen)[t])

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from avmap import fhmm, settings, windows
+from avmap import fhmm, kernels, settings, windows
 
 _LOG2PI = np.log(2 * np.pi)
 
@@ -84,12 +84,15 @@ class ModelBank:
         return len(self.subsets)
 
     def __post_init__(self):
-        k = self.a_logtrans.shape[-1]
-        band = np.eye(k, dtype=bool) | np.eye(k, k=1, dtype=bool)
-        #: every audio HMM is left-right (only self-loops and steps to the next state)
-        self.left_right = bool(np.isneginf(self.a_logtrans[:, ~band]).all())
-        self.a_logstay = np.diagonal(self.a_logtrans, axis1=1, axis2=2)          # (S, Ka)
-        self.a_lognext = np.diagonal(self.a_logtrans, offset=1, axis1=1, axis2=2)  # (S, Ka-1)
+        self._path_bounds = {}
+
+    def path_bound(self, length: int) -> np.ndarray:
+        """Best log-probability (S,) of any audio state path of ``length`` frames."""
+        if length not in self._path_bounds:
+            zeros = np.zeros((length,) + self.a_logstart.shape)
+            self._path_bounds[length] = kernels.window_scores(zeros, self.a_logstart,
+                                                              self.a_logtrans, length)[0]
+        return self._path_bounds[length]
 
 
 def log_gauss(x: np.ndarray, means: np.ndarray, variances: np.ndarray) -> np.ndarray:
@@ -110,12 +113,11 @@ def pad_edges(x: np.ndarray, half: int) -> np.ndarray:
 def score_windows(bank: ModelBank, audio: np.ndarray, length: int = 13):
     """Viterbi log-likelihood of every frame's audio window under every subset's audio HMM.
 
-    audio: (T, Da). Returns scores (T, S). Done in bulk: emissions of all frames under all
-    states of all subsets at once, then the Viterbi recursion vectorised over windows and
-    subsets.
+    audio: (T, Da). Returns scores (T, S): emissions of all frames under all states of all
+    subsets at once (one matrix product), then the compiled window recursions.
     """
-    emis = frame_emissions(bank, pad_edges(audio, length // 2))          # (T+2h, S, Ka)
-    return scores_from_emissions(bank, emis, length)
+    return scores_from_emissions(bank, frame_emissions(bank, pad_edges(audio, length // 2)),
+                                 length)
 
 
 def frame_emissions(bank: ModelBank, audio: np.ndarray) -> np.ndarray:
@@ -125,43 +127,27 @@ def frame_emissions(bank: ModelBank, audio: np.ndarray) -> np.ndarray:
 
 def scores_from_emissions(bank: ModelBank, emis: np.ndarray, length: int = 13) -> np.ndarray:
     """Viterbi scores (N, S) of the N = len(emis) - length + 1 windows sliding over ``emis``."""
-    t = len(emis) - length + 1
-    delta = bank.a_logstart[None] + emis[:t]                              # (N, S, Ka)
-    for j in range(1, length):
-        if bank.left_right:  # max over {stay, come from the previous state} only: 4x fewer ops
-            step = delta + bank.a_logstay
-            np.maximum(step[..., 1:], delta[..., :-1] + bank.a_lognext, out=step[..., 1:])
-            delta = step + emis[j:j + t]
-        else:
-            delta = (delta[..., :, None] + bank.a_logtrans[None]).max(axis=2) + emis[j:j + t]
-    return delta.max(axis=2)
+    return kernels.window_scores(emis, bank.a_logstart, bank.a_logtrans, length)
+
+
+def best_from_emissions(bank: ModelBank, emis: np.ndarray, length: int = 13):
+    """Best subset index (N,) of each window sliding over ``emis`` (the argmax of
+    :func:`scores_from_emissions`, by branch and bound), and the Viterbi runs it took (N,)."""
+    return kernels.best_windows(emis, bank.a_logstart, bank.a_logtrans, length,
+                                bank.path_bound(length))
+
+
+def paths_from_emissions(bank: ModelBank, emis: np.ndarray, chosen: np.ndarray,
+                         length: int = 13) -> np.ndarray:
+    """Audio state paths (N, W) of the windows sliding over ``emis`` under ``chosen`` (N,)."""
+    return kernels.window_paths(emis, chosen, bank.a_logstart, bank.a_logtrans, length)
 
 
 def viterbi_paths(bank: ModelBank, audio: np.ndarray, chosen: np.ndarray,
                   length: int = 13) -> np.ndarray:
     """Audio state path (T, W) of each frame's window under its chosen subset index (T,)."""
-    h = length // 2
-    x = windows.stack(pad_edges(audio, h), np.arange(len(audio)) + h, length)  # (T, W, Da)
-    return window_paths(bank, x, chosen)
-
-
-def window_paths(bank: ModelBank, x: np.ndarray, chosen: np.ndarray) -> np.ndarray:
-    """Viterbi state paths (N, W) of audio windows x (N, W, Da) under subsets ``chosen`` (N,)."""
-    t, length = x.shape[:2]
-    emis = fhmm.log_normal_diag(x[:, :, None, :], bank.a_means[chosen][:, None],
-                                bank.a_vars[chosen][:, None])             # (T, W, Ka)
-    logtrans = bank.a_logtrans[chosen]                                    # (T, Ka, Ka)
-    delta = bank.a_logstart[chosen] + emis[:, 0]
-    back = np.zeros((t, length, delta.shape[1]), np.int64)
-    for j in range(1, length):
-        cand = delta[:, :, None] + logtrans
-        back[:, j] = cand.argmax(axis=1)
-        delta = cand.max(axis=1) + emis[:, j]
-    path = np.zeros((t, length), np.int64)
-    path[:, -1] = delta.argmax(axis=1)
-    for j in range(length - 1, 0, -1):
-        path[:, j - 1] = back[np.arange(t), j, path[:, j]]
-    return path
+    emis = frame_emissions(bank, pad_edges(audio, length // 2))
+    return paths_from_emissions(bank, emis, chosen, length)
 
 
 def choose_subsets(scores: np.ndarray, log_transitions: np.ndarray | None = None) -> np.ndarray:
@@ -214,26 +200,6 @@ class Inversion:
     iterations: np.ndarray
 
 
-def _visual_posteriors(bank, chosen, o):
-    """Forward-backward of each window's visual HMM: loglik (N,), H (N, W, Kv, Mv)."""
-    comp = bank.v_logweights[chosen][:, None] + fhmm.log_normal_diag(
-        o[:, :, None, None], bank.v_means[chosen][:, None],
-        bank.v_vars[chosen][:, None])                                     # (N, W, Kv, Mv)
-    loglik, gamma, _, _ = fhmm.forward_backward(
-        bank.v_logstart[chosen], bank.v_logtrans[chosen], fhmm.logsumexp(comp, axis=3))
-    return loglik, gamma[..., None] * np.exp(comp - fhmm.logsumexp(comp, axis=3)[..., None])
-
-
-def _coupling_posteriors(bank, chosen, paths, o):
-    """Coupling GMMs along the paths: loglik (N,), h (N, W, Kc), their means and variances."""
-    lw = bank.c_logweights[chosen[:, None], paths]                        # (N, W, Kc)
-    mu = bank.c_means[chosen[:, None], paths]                             # (N, W, Kc, Dv)
-    var = bank.c_vars[chosen[:, None], paths]
-    comp = lw + fhmm.log_normal_diag(o[:, :, None], mu, var)
-    total = fhmm.logsumexp(comp, axis=2)
-    return total.sum(axis=1), np.exp(comp - total[..., None]), mu, var
-
-
 def initial_windows(bank: ModelBank, chosen: np.ndarray, length: int = 13) -> np.ndarray:
     """Start of the EM: each visual state's mean laid along the window (flat segmentation)."""
     kv = bank.v_means.shape[1]
@@ -251,32 +217,11 @@ def invert(bank: ModelBank, chosen: np.ndarray, paths: np.ndarray, k1: float = 0
     no coordinate moves more than ``tol`` (standardised units) or after ``max_iter``.
     """
     o = initial_windows(bank, chosen, paths.shape[1])
-    n = len(o)
-    active = np.ones(n, bool)
-    iterations = np.zeros(n, np.int64)
-    objective = np.empty(n)
-    history = []
-    todo = np.arange(n)          # windows moved by the last M-step: their L is to be evaluated
-    for it in range(max_iter + 1):
-        c, x = chosen[todo], o[todo]
-        cl, h, cmu, cvar = _coupling_posteriors(bank, c, paths[todo], x)
-        vl, hv = _visual_posteriors(bank, c, x)
-        objective[todo] = k1 * cl + k2 * vl
-        history.append(objective.copy())
-        move = active[todo]
-        if it == max_iter or not move.any():
-            break
-        c, x, h, cmu, cvar, hv = c[move], x[move], h[move], cmu[move], cvar[move], hv[move]
-        vm, vv = bank.v_means[c][:, None], bank.v_vars[c][:, None]          # (n,1,Kv,Mv,Dv)
-        num = k1 * (h[..., None] * cmu / cvar).sum(2) \
-            + k2 * (hv[..., None] * vm / vv).sum((2, 3))
-        den = k1 * (h[..., None] / cvar).sum(2) + k2 * (hv[..., None] / vv).sum((2, 3))
-        new = num / den
-        todo = todo[move]
-        o[todo] = new
-        iterations[todo] += 1
-        active[todo] = np.abs(new - x).max(axis=(1, 2)) >= tol
-    return Inversion(o, np.array(history), iterations)
+    objective, iterations = kernels.invert_windows(
+        o, chosen, paths, bank.c_logweights, bank.c_means, bank.c_vars, bank.v_logstart,
+        bank.v_logtrans, bank.v_logweights, bank.v_means, bank.v_vars, float(k1), float(k2),
+        float(tol), int(max_iter))
+    return Inversion(o, objective[:iterations.max(initial=0) + 1], iterations)
 
 
 def coupling_means(bank: ModelBank, chosen: np.ndarray, paths: np.ndarray) -> np.ndarray:
@@ -351,9 +296,9 @@ def synthesize_utterance(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfi
 
     ``fhmmi-smoothed`` needs ``log_transitions`` (see :func:`subset_transitions`).
     """
-    scores = score_windows(bank, audio, length)
-    chosen = choose_subsets(scores)
-    paths = viterbi_paths(bank, audio, chosen, length)
+    emis = frame_emissions(bank, pad_edges(audio, length // 2))
+    chosen = best_from_emissions(bank, emis, length)[0]
+    paths = paths_from_emissions(bank, emis, chosen, length)
     inv = invert(bank, chosen, paths, cfg.k1, cfg.k2, cfg.tol, cfg.max_iter).windows
     out = {"fhmmi-middle": assemble(inv, "middle"),
            "fhmmi-overlap-add": assemble(inv, "overlap_add"),
@@ -362,8 +307,8 @@ def synthesize_utterance(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfi
                                 cfg.max_iter).windows[:, length // 2],
            "coupling-means": coupling_means(bank, chosen, paths)[:, length // 2]}
     if log_transitions is not None:
-        smooth = choose_subsets(scores, log_transitions)
-        spaths = viterbi_paths(bank, audio, smooth, length)
+        smooth = choose_subsets(scores_from_emissions(bank, emis, length), log_transitions)
+        spaths = paths_from_emissions(bank, emis, smooth, length)
         out["fhmmi-smoothed"] = invert(bank, smooth, spaths, cfg.k1, cfg.k2, cfg.tol,
                                        cfg.max_iter).windows[:, length // 2]
     return out

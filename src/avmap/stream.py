@@ -39,7 +39,7 @@ class StreamingSynthesizer:
         self.half = length // 2
         self.lookahead = 2 * self.half if method == "fhmmi-overlap-add" else self.half
         self._features = features.StreamingFeatures(rate)
-        self._z, self._emis, self._windows = [], [], []
+        self._emis, self._windows = [], []
         self._emitted = 0
         self._done = False
 
@@ -71,9 +71,8 @@ class StreamingSynthesizer:
     def _take(self, feats: list[np.ndarray]) -> list[tuple[int, np.ndarray]]:
         for f in feats:
             z = (f - self._a_mean) / self._a_std
-            self._z.append(z)
             self._emis.append(inversion.frame_emissions(self.bank, z[None])[0])
-        n = len(self._z)
+        n = len(self._emis)
         # a window is ready once its last frame is known (or the utterance has ended)
         while len(self._windows) < n and (self._done or len(self._windows) + self.half < n):
             self._windows.append(self._invert(len(self._windows), n))
@@ -86,11 +85,9 @@ class StreamingSynthesizer:
     def _invert(self, c: int, n: int) -> np.ndarray:
         """The inverted window (W, Dv) centred on frame c (edges repeated, as offline)."""
         idx = np.clip(np.arange(c - self.half, c + self.half + 1), 0, n - 1)
-        scores = inversion.scores_from_emissions(self.bank, np.stack([self._emis[i] for i in idx]),
-                                                 self.length)
-        chosen = scores.argmax(axis=1)
-        x = np.stack([self._z[i] for i in idx])[None]
-        paths = inversion.window_paths(self.bank, x, chosen)
+        emis = np.stack([self._emis[i] for i in idx])
+        chosen = inversion.best_from_emissions(self.bank, emis, self.length)[0]
+        paths = inversion.paths_from_emissions(self.bank, emis, chosen, self.length)
         cfg = self.cfg
         return inversion.invert(self.bank, chosen, paths, cfg.k1, cfg.k2, cfg.tol,
                                 cfg.max_iter).windows[0]
