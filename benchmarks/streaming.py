@@ -29,6 +29,10 @@ def main():
     manifest = results / "corpus" / "manifest.csv"
     rows = [r for r in corpus.read_manifest(manifest) if r.split == "test"]
     per_frame = []
+    x, rate = features.read_wav(manifest.parent / rows[0].wav)   # compile the kernels first
+    warm = stream.StreamingSynthesizer(bank, norm, rate, inversion.SynthesisConfig(), args.method)
+    warm.push(x[:rate // 2])
+    warm.flush()
     for r in rows:
         x, rate = features.read_wav(manifest.parent / r.wav)
         synth = stream.StreamingSynthesizer(bank, norm, rate, inversion.SynthesisConfig(),

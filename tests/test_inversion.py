@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from avmap import fhmm, inversion, reference
+from avmap import fhmm, inversion, kernels, reference
 from test_fhmm import C_MEANS, draw
 
 
@@ -138,3 +138,19 @@ def test_straightforward_choice_equals_the_bulk_choice(bank_and_data):
         sid, path = reference.best_subset(models, padded[t:t + 13])
         assert sid == bank.subsets[chosen[t]]
         np.testing.assert_array_equal(path, inversion.viterbi_paths(bank, audio, chosen)[t])
+
+
+def test_scaled_forward_backward_equals_log_space_and_falls_back_on_underflow():
+    rng = np.random.default_rng(2)
+    trans = np.array([[0.6, 0.4, 0.0], [0.0, 0.7, 0.3], [0.0, 0.0, 1.0]])
+    with np.errstate(divide="ignore"):
+        logstart, logtrans = np.log([1.0, 0.0, 0.0]), np.log(trans)
+    logb = rng.normal(scale=20, size=(13, 3)) - 50
+    a1, b1, a2, b2 = (np.empty((13, 3)) for _ in range(4))
+    scaled = kernels._forward_backward_scaled(logstart, trans, logb, a1, b1)
+    logspace = kernels._forward_backward_log(logstart, logtrans, logb, a2, b2)
+    assert scaled == pytest.approx(logspace, rel=1e-12)
+    np.testing.assert_allclose(a1, a2, atol=1e-12)
+    logb[0] = [-2000.0, 0.0, 0.0]        # the only reachable state is 2000 nats below the others
+    assert kernels._forward_backward_scaled(logstart, trans, logb, a1, b1) == -np.inf
+    assert np.isfinite(kernels._forward_backward_log(logstart, logtrans, logb, a2, b2))

@@ -21,8 +21,6 @@ import pandas as pd
 
 from avmap import fhmm, kernels, settings, windows
 
-_LOG2PI = np.log(2 * np.pi)
-
 #: Frame assembly from the inverted windows: "middle" = the middle frame of the window
 #: centred on t (the paper); "overlap_add" = the mean of every window covering t;
 #: "causal_average" = the mean of the windows covering t that are complete at t + h.
@@ -85,6 +83,13 @@ class ModelBank:
 
     def __post_init__(self):
         self._path_bounds = {}
+        self.c_prec, self.c_const = kernels.gauss_terms(self.c_vars)
+        self.v_prec, self.v_const = kernels.gauss_terms(self.v_vars)
+        # audio emissions as one product [x^2, x, 1] @ _a_terms: (Da * 2 + 1, S * Ka)
+        prec, const = kernels.gauss_terms(self.a_vars.reshape(-1, self.a_vars.shape[-1]))
+        mu = self.a_means.reshape(prec.shape)
+        self._a_terms = np.vstack([-0.5 * prec.T, (mu * prec).T,
+                                   (const - 0.5 * (mu ** 2 * prec).sum(1))[None]])
 
     def path_bound(self, length: int) -> np.ndarray:
         """Best log-probability (S,) of any audio state path of ``length`` frames."""
@@ -93,16 +98,6 @@ class ModelBank:
             self._path_bounds[length] = kernels.window_scores(zeros, self.a_logstart,
                                                               self.a_logtrans, length)[0]
         return self._path_bounds[length]
-
-
-def log_gauss(x: np.ndarray, means: np.ndarray, variances: np.ndarray) -> np.ndarray:
-    """log N(x_t; mu_p, diag var_p) for frames x (T, D) and components (..., D): (T, ...)."""
-    shape = means.shape[:-1]
-    mu = means.reshape(-1, means.shape[-1])
-    prec = 1.0 / variances.reshape(-1, means.shape[-1])
-    quad = (x ** 2) @ prec.T - 2.0 * x @ (mu * prec).T + (mu ** 2 * prec).sum(axis=1)
-    const = np.log(variances.reshape(len(mu), -1)).sum(axis=1) + x.shape[1] * _LOG2PI
-    return (-0.5 * (quad + const)).reshape((len(x),) + shape)
 
 
 def pad_edges(x: np.ndarray, half: int) -> np.ndarray:
@@ -122,7 +117,8 @@ def score_windows(bank: ModelBank, audio: np.ndarray, length: int = 13):
 
 def frame_emissions(bank: ModelBank, audio: np.ndarray) -> np.ndarray:
     """Log-likelihood of frames (T, Da) under every audio state of every subset: (T, S, Ka)."""
-    return log_gauss(audio, bank.a_means, bank.a_vars)
+    x = np.hstack([audio ** 2, audio, np.ones((len(audio), 1))])
+    return (x @ bank._a_terms).reshape((len(audio),) + bank.a_means.shape[:2])
 
 
 def scores_from_emissions(bank: ModelBank, emis: np.ndarray, length: int = 13) -> np.ndarray:
@@ -218,9 +214,9 @@ def invert(bank: ModelBank, chosen: np.ndarray, paths: np.ndarray, k1: float = 0
     """
     o = initial_windows(bank, chosen, paths.shape[1])
     objective, iterations = kernels.invert_windows(
-        o, chosen, paths, bank.c_logweights, bank.c_means, bank.c_vars, bank.v_logstart,
-        bank.v_logtrans, bank.v_logweights, bank.v_means, bank.v_vars, float(k1), float(k2),
-        float(tol), int(max_iter))
+        o, chosen, paths, bank.c_logweights, bank.c_means, bank.c_prec, bank.c_const,
+        bank.v_logstart, bank.v_logtrans, bank.v_logweights, bank.v_means, bank.v_prec,
+        bank.v_const, float(k1), float(k2), float(tol), int(max_iter))
     return Inversion(o, objective[:iterations.max(initial=0) + 1], iterations)
 
 

@@ -59,17 +59,21 @@ def best_windows(emis, logstart, logtrans, length, path_bound):
     frame_best = np.empty((emis.shape[0], s_count))
     for t in range(emis.shape[0]):
         for s in range(s_count):
-            frame_best[t, s] = emis[t, s].max()
+            m = emis[t, s, 0]
+            for i in range(1, k):
+                m = max(m, emis[t, s, i])
+            frame_best[t, s] = m
     chosen = np.empty(n, np.int64)
     runs = np.zeros(n, np.int64)
     bound = np.empty(s_count)
     delta, new = np.empty(k), np.empty(k)
     for t in range(n):
-        for s in range(s_count):
-            acc = path_bound[s]
-            for j in range(length):
-                acc += frame_best[t + j, s]
-            bound[s] = acc + 1e-9 * (abs(acc) + 1.0)      # rounding margin: stays an upper bound
+        bound[:] = path_bound
+        for j in range(length):
+            for s in range(s_count):
+                bound[s] += frame_best[t + j, s]
+        for s in range(s_count):                          # rounding margin: stays an upper bound
+            bound[s] += 1e-9 * (abs(bound[s]) + 1.0)
         first = bound.argmax()
         best = _window_score(emis, t, first, logstart, logtrans, length, delta, new)
         best_s = first
@@ -116,24 +120,126 @@ def window_paths(emis, chosen, logstart, logtrans, length):
 
 @njit(cache=True)
 def _logsumexp(v):
-    m = v.max()
+    """log(sum(exp(v))) of a vector, without temporaries."""
+    m = -np.inf
+    for x in v:
+        m = max(m, x)
     if m == -np.inf:
         return m
-    return m + np.log(np.exp(v - m).sum())
+    acc = 0.0
+    for x in v:
+        if x > -np.inf:
+            acc += np.exp(x - m)
+    return m + np.log(acc)
 
 
 @njit(cache=True)
-def _log_gauss(x, mean, var):
-    """log N(x; mean, diag var) for vectors (D,)."""
+def _normalise(v):
+    """Turn log-weights v into their normalised exponentials in place; returns logsumexp(v)."""
+    m = -np.inf
+    for x in v:
+        m = max(m, x)
+    acc = 0.0
+    for i in range(v.shape[0]):
+        v[i] = np.exp(v[i] - m) if v[i] > -np.inf else 0.0
+        acc += v[i]
+    for i in range(v.shape[0]):
+        v[i] /= acc
+    return m + np.log(acc)
+
+
+@njit(cache=True)
+def _log_gauss(x, mean, prec, const):
+    """log N(x; mean, diag 1 / prec) for vectors (D,); const = log normaliser."""
     acc = 0.0
     for d in range(x.shape[0]):
-        acc += (x[d] - mean[d]) ** 2 / var[d] + np.log(var[d])
-    return -0.5 * (acc + x.shape[0] * _LOG2PI)
+        acc += (x[d] - mean[d]) ** 2 * prec[d]
+    return const - 0.5 * acc
+
+
+def gauss_terms(variances: np.ndarray):
+    """Precisions (..., D) and log normalisers (...) of diagonal Gaussians (..., D)."""
+    return 1.0 / variances, -0.5 * (np.log(variances).sum(-1) + variances.shape[-1] * _LOG2PI)
 
 
 @njit(cache=True)
-def _e_step(o, s, path, c_logw, c_means, c_vars, v_logstart, v_logtrans, v_logw, v_means,
-            v_vars, h, hv, comp, logb, alpha, beta):
+def _forward_backward_scaled(logstart, trans, logb, alpha, beta):
+    """Forward-backward with per-frame scaling, in probabilities (few exp / log calls).
+
+    logstart (K,), trans (K, K) probabilities, logb (W, K). Leaves the state posteriors in
+    alpha (W, K); returns the log-likelihood, or -inf if a scale underflowed to zero.
+    """
+    w, k = logb.shape
+    b = np.empty((w, k))
+    loglik = 0.0
+    for t in range(w):
+        mx = logb[t].max()
+        if mx == -np.inf:
+            return -np.inf
+        for i in range(k):
+            b[t, i] = np.exp(logb[t, i] - mx)
+        loglik += mx
+    scale = np.empty(w)
+    for t in range(w):
+        total = 0.0
+        for j in range(k):
+            if t == 0:
+                v = np.exp(logstart[j])
+            else:
+                v = 0.0
+                for i in range(k):
+                    v += alpha[t - 1, i] * trans[i, j]
+            alpha[t, j] = v * b[t, j]
+            total += alpha[t, j]
+        if not total > 0.0:
+            return -np.inf
+        scale[t] = total
+        alpha[t] /= total
+        loglik += np.log(total)
+    beta[w - 1] = 1.0
+    for t in range(w - 2, -1, -1):
+        for i in range(k):
+            v = 0.0
+            for j in range(k):
+                v += trans[i, j] * b[t + 1, j] * beta[t + 1, j]
+            beta[t, i] = v / scale[t + 1]
+    for t in range(w):
+        total = 0.0
+        for i in range(k):
+            alpha[t, i] *= beta[t, i]
+            total += alpha[t, i]
+        alpha[t] /= total
+    return loglik
+
+
+@njit(cache=True)
+def _forward_backward_log(logstart, logtrans, logb, alpha, beta):
+    """Forward-backward in log space; leaves the state posteriors in alpha, returns loglik."""
+    w, k = logb.shape
+    tmp = np.empty(k)
+    for i in range(k):
+        alpha[0, i] = logstart[i] + logb[0, i]
+    for t in range(1, w):
+        for j in range(k):
+            for i in range(k):
+                tmp[i] = alpha[t - 1, i] + logtrans[i, j]
+            alpha[t, j] = _logsumexp(tmp) + logb[t, j]
+    beta[w - 1] = 0.0
+    for t in range(w - 2, -1, -1):
+        for i in range(k):
+            for j in range(k):
+                tmp[j] = logtrans[i, j] + logb[t + 1, j] + beta[t + 1, j]
+            beta[t, i] = _logsumexp(tmp)
+    loglik = _logsumexp(alpha[w - 1])
+    for t in range(w):
+        for i in range(k):
+            alpha[t, i] = np.exp(alpha[t, i] + beta[t, i] - loglik)
+    return loglik
+
+
+@njit(cache=True)
+def _e_step(o, s, path, c_logw, c_means, c_prec, c_const, v_logstart, v_logtrans, v_trans,
+            v_logw, v_means, v_prec, v_const, h, hv, comp, logb, alpha, beta):
     """Posteriors of one window o (W, Dv): coupling h (W, Kc), visual hv (W, Kv, Mv).
 
     Returns (log P(o | audio path), log P(o | visual HMM)).
@@ -141,51 +247,35 @@ def _e_step(o, s, path, c_logw, c_means, c_vars, v_logstart, v_logtrans, v_logw,
     w = o.shape[0]
     kc, kv, mv = h.shape[1], hv.shape[1], hv.shape[2]
     coupling = 0.0
-    lc = np.empty(kc)
     for t in range(w):
         a = path[t]
         for c in range(kc):
-            lc[c] = c_logw[s, a, c] + _log_gauss(o[t], c_means[s, a, c], c_vars[s, a, c])
-        total = _logsumexp(lc)
-        coupling += total
-        for c in range(kc):
-            h[t, c] = np.exp(lc[c] - total)
-    for t in range(w):
+            h[t, c] = c_logw[s, a, c] + _log_gauss(o[t], c_means[s, a, c], c_prec[s, a, c],
+                                                   c_const[s, a, c])
+        coupling += _normalise(h[t])
+    for t in range(w):                    # comp: each state's mixture responsibilities
         for i in range(kv):
             for m in range(mv):
                 comp[t, i, m] = v_logw[s, i, m] + _log_gauss(o[t], v_means[s, i, m],
-                                                             v_vars[s, i, m])
-            logb[t, i] = _logsumexp(comp[t, i])
-    tmp = np.empty(kv)
-    for i in range(kv):
-        alpha[0, i] = v_logstart[s, i] + logb[0, i]
-    for t in range(1, w):
-        for j in range(kv):
-            for i in range(kv):
-                tmp[i] = alpha[t - 1, i] + v_logtrans[s, i, j]
-            alpha[t, j] = _logsumexp(tmp) + logb[t, j]
-    beta[w - 1] = 0.0
-    for t in range(w - 2, -1, -1):
-        for i in range(kv):
-            for j in range(kv):
-                tmp[j] = v_logtrans[s, i, j] + logb[t + 1, j] + beta[t + 1, j]
-            beta[t, i] = _logsumexp(tmp)
-    visual = _logsumexp(alpha[w - 1])
+                                                             v_prec[s, i, m], v_const[s, i, m])
+            logb[t, i] = _normalise(comp[t, i])
+    visual = _forward_backward_scaled(v_logstart[s], v_trans[s], logb, alpha, beta)
+    if not np.isfinite(visual):           # every reachable state underflowed: in log space
+        visual = _forward_backward_log(v_logstart[s], v_logtrans[s], logb, alpha, beta)
     for t in range(w):
         for i in range(kv):
-            g = np.exp(alpha[t, i] + beta[t, i] - visual)
             for m in range(mv):
-                hv[t, i, m] = g * np.exp(comp[t, i, m] - logb[t, i])
+                hv[t, i, m] = alpha[t, i] * comp[t, i, m]
     return coupling, visual
 
 
 @njit(cache=True)
-def invert_windows(o, chosen, paths, c_logw, c_means, c_vars, v_logstart, v_logtrans, v_logw,
-                   v_means, v_vars, k1, k2, tol, max_iter):
+def invert_windows(o, chosen, paths, c_logw, c_means, c_prec, c_const, v_logstart, v_logtrans,
+                   v_logw, v_means, v_prec, v_const, k1, k2, tol, max_iter):
     """EM inversion of every window, in place on the start windows o (N, W, Dv).
 
-    Parameters are the bank's stacked log-weights, means and variances, indexed by the chosen
-    subset (N,) and the audio state path (N, W). Returns (objective (max_iter + 1, N), the L
+    Parameters are the bank's stacked log-weights, means, precisions and log normalisers
+    (:func:`gauss_terms`), indexed by the chosen subset (N,) and the audio state path (N, W). Returns (objective (max_iter + 1, N), the L
     after each iteration, a stopped window keeping its last value; iterations (N,)).
     """
     n, w, dv = o.shape
@@ -195,31 +285,38 @@ def invert_windows(o, chosen, paths, c_logw, c_means, c_vars, v_logstart, v_logt
     h, hv = np.empty((w, kc)), np.empty((w, kv, mv))
     comp, logb = np.empty((w, kv, mv)), np.empty((w, kv))
     alpha, beta = np.empty((w, kv)), np.empty((w, kv))
+    num, den = np.empty(dv), np.empty(dv)
+    c_pm, v_pm = c_prec * c_means, v_prec * v_means
+    v_trans = np.exp(v_logtrans)
     for q in range(n):
         s, path, x = chosen[q], paths[q], o[q]
         active = True
         it = 0
         while True:
-            cl, vl = _e_step(x, s, path, c_logw, c_means, c_vars, v_logstart, v_logtrans,
-                             v_logw, v_means, v_vars, h, hv, comp, logb, alpha, beta)
+            cl, vl = _e_step(x, s, path, c_logw, c_means, c_prec, c_const, v_logstart,
+                             v_logtrans, v_trans, v_logw, v_means, v_prec, v_const, h, hv,
+                             comp, logb, alpha, beta)
             objective[it, q] = k1 * cl + k2 * vl
             if it == max_iter or not active:
                 break
             moved = 0.0
             for t in range(w):
                 a = path[t]
+                num[:] = 0.0
+                den[:] = 0.0
+                for c in range(kc):
+                    p = k1 * h[t, c]
+                    for d in range(dv):
+                        num[d] += p * c_pm[s, a, c, d]
+                        den[d] += p * c_prec[s, a, c, d]
+                for i in range(kv):
+                    for m in range(mv):
+                        p = k2 * hv[t, i, m]
+                        for d in range(dv):
+                            num[d] += p * v_pm[s, i, m, d]
+                            den[d] += p * v_prec[s, i, m, d]
                 for d in range(dv):
-                    num, den = 0.0, 0.0
-                    for c in range(kc):
-                        p = k1 * h[t, c] / c_vars[s, a, c, d]
-                        num += p * c_means[s, a, c, d]
-                        den += p
-                    for i in range(kv):
-                        for m in range(mv):
-                            p = k2 * hv[t, i, m] / v_vars[s, i, m, d]
-                            num += p * v_means[s, i, m, d]
-                            den += p
-                    v = num / den
+                    v = num[d] / den[d]
                     moved = max(moved, abs(v - x[t, d]))
                     x[t, d] = v
             it += 1
