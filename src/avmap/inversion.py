@@ -211,13 +211,23 @@ def invert(bank: ModelBank, chosen: np.ndarray, paths: np.ndarray, k1: float = 0
     EM: E-step h_tk (coupling responsibilities, eqs. 1, 3) and H_til (visual state x mixture
     posteriors, eqs. 2, 4); M-step the precision-weighted mean of eq. 5. A window stops when
     no coordinate moves more than ``tol`` (standardised units) or after ``max_iter``.
+    The result depends on the window only through (subset, path), so each distinct pair is
+    inverted once.
     """
-    o = initial_windows(bank, chosen, paths.shape[1])
+    if len(chosen) == 0:
+        return Inversion(np.empty((0,) + paths.shape[1:] + bank.v_means.shape[-1:]),
+                         np.empty((1, 0)), np.zeros(0, np.int64))
+    key = np.column_stack([chosen, paths])
+    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    inverse = inverse.ravel()
+    c, pth = chosen[first], np.ascontiguousarray(paths[first])
+    o = initial_windows(bank, c, paths.shape[1])
     objective, iterations = kernels.invert_windows(
-        o, chosen, paths, bank.c_logweights, bank.c_means, bank.c_prec, bank.c_const,
+        o, c, pth, bank.c_logweights, bank.c_means, bank.c_prec, bank.c_const,
         bank.v_logstart, bank.v_logtrans, bank.v_logweights, bank.v_means, bank.v_prec,
         bank.v_const, float(k1), float(k2), float(tol), int(max_iter))
-    return Inversion(o, objective[:iterations.max(initial=0) + 1], iterations)
+    rows = iterations.max() + 1
+    return Inversion(o[inverse], objective[:rows, inverse], iterations[inverse])
 
 
 def coupling_means(bank: ModelBank, chosen: np.ndarray, paths: np.ndarray) -> np.ndarray:

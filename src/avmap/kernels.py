@@ -135,17 +135,24 @@ def _logsumexp(v):
 
 @njit(cache=True)
 def _normalise(v):
-    """Turn log-weights v into their normalised exponentials in place; returns logsumexp(v)."""
+    """Turn log-weights v into their normalised exponentials in place.
+
+    Returns (m, acc) with logsumexp(v) = m + log(acc) and 1 <= acc <= len(v), so that products
+    of acc over a window need one log, not one per frame.
+    """
     m = -np.inf
     for x in v:
         m = max(m, x)
     acc = 0.0
     for i in range(v.shape[0]):
-        v[i] = np.exp(v[i] - m) if v[i] > -np.inf else 0.0
+        if v[i] == m:
+            v[i] = 1.0
+        else:
+            v[i] = np.exp(v[i] - m) if v[i] > -np.inf else 0.0
         acc += v[i]
     for i in range(v.shape[0]):
         v[i] /= acc
-    return m + np.log(acc)
+    return m, acc
 
 
 @njit(cache=True)
@@ -163,28 +170,29 @@ def gauss_terms(variances: np.ndarray):
 
 
 @njit(cache=True)
-def _forward_backward_scaled(logstart, trans, logb, alpha, beta):
+def _forward_backward_scaled(start, trans, logm, acc, alpha, beta):
     """Forward-backward with per-frame scaling, in probabilities (few exp / log calls).
 
-    logstart (K,), trans (K, K) probabilities, logb (W, K). Leaves the state posteriors in
-    alpha (W, K); returns the log-likelihood, or -inf if a scale underflowed to zero.
+    start (K,) and trans (K, K) probabilities; state log-likelihoods log b = logm + log(acc),
+    both (W, K). Leaves the state posteriors in alpha (W, K); returns the log-likelihood, or
+    -inf if a scale underflowed to zero.
     """
-    w, k = logb.shape
+    w, k = logm.shape
     b = np.empty((w, k))
-    loglik = 0.0
+    loglik, prod = 0.0, 1.0
     for t in range(w):
-        mx = logb[t].max()
+        mx = logm[t].max()
         if mx == -np.inf:
             return -np.inf
         for i in range(k):
-            b[t, i] = np.exp(logb[t, i] - mx)
+            b[t, i] = acc[t, i] * (1.0 if logm[t, i] == mx else np.exp(logm[t, i] - mx))
         loglik += mx
     scale = np.empty(w)
     for t in range(w):
         total = 0.0
         for j in range(k):
             if t == 0:
-                v = np.exp(logstart[j])
+                v = start[j]
             else:
                 v = 0.0
                 for i in range(k):
@@ -194,8 +202,13 @@ def _forward_backward_scaled(logstart, trans, logb, alpha, beta):
         if not total > 0.0:
             return -np.inf
         scale[t] = total
-        alpha[t] /= total
-        loglik += np.log(total)
+        for j in range(k):
+            alpha[t, j] /= total
+        prod *= total
+        if prod < 1e-250:                 # fold into the log before the product underflows
+            loglik += np.log(prod)
+            prod = 1.0
+    loglik += np.log(prod)
     beta[w - 1] = 1.0
     for t in range(w - 2, -1, -1):
         for i in range(k):
@@ -208,7 +221,8 @@ def _forward_backward_scaled(logstart, trans, logb, alpha, beta):
         for i in range(k):
             alpha[t, i] *= beta[t, i]
             total += alpha[t, i]
-        alpha[t] /= total
+        for i in range(k):
+            alpha[t, i] /= total
     return loglik
 
 
@@ -238,30 +252,34 @@ def _forward_backward_log(logstart, logtrans, logb, alpha, beta):
 
 
 @njit(cache=True)
-def _e_step(o, s, path, c_logw, c_means, c_prec, c_const, v_logstart, v_logtrans, v_trans,
-            v_logw, v_means, v_prec, v_const, h, hv, comp, logb, alpha, beta):
+def _e_step(o, s, path, c_logw, c_means, c_prec, c_const, v_start, v_logstart, v_trans,
+            v_logtrans, v_logw, v_means, v_prec, v_const, h, hv, comp, logm, acc, alpha, beta):
     """Posteriors of one window o (W, Dv): coupling h (W, Kc), visual hv (W, Kv, Mv).
 
     Returns (log P(o | audio path), log P(o | visual HMM)).
     """
     w = o.shape[0]
     kc, kv, mv = h.shape[1], hv.shape[1], hv.shape[2]
-    coupling = 0.0
+    coupling, prod = 0.0, 1.0
     for t in range(w):
         a = path[t]
         for c in range(kc):
             h[t, c] = c_logw[s, a, c] + _log_gauss(o[t], c_means[s, a, c], c_prec[s, a, c],
                                                    c_const[s, a, c])
-        coupling += _normalise(h[t])
+        m, z = _normalise(h[t])
+        coupling += m
+        prod *= z
+    coupling += np.log(prod)
     for t in range(w):                    # comp: each state's mixture responsibilities
         for i in range(kv):
             for m in range(mv):
                 comp[t, i, m] = v_logw[s, i, m] + _log_gauss(o[t], v_means[s, i, m],
                                                              v_prec[s, i, m], v_const[s, i, m])
-            logb[t, i] = _normalise(comp[t, i])
-    visual = _forward_backward_scaled(v_logstart[s], v_trans[s], logb, alpha, beta)
+            logm[t, i], acc[t, i] = _normalise(comp[t, i])
+    visual = _forward_backward_scaled(v_start[s], v_trans[s], logm, acc, alpha, beta)
     if not np.isfinite(visual):           # every reachable state underflowed: in log space
-        visual = _forward_backward_log(v_logstart[s], v_logtrans[s], logb, alpha, beta)
+        visual = _forward_backward_log(v_logstart[s], v_logtrans[s], logm + np.log(acc),
+                                       alpha, beta)
     for t in range(w):
         for i in range(kv):
             for m in range(mv):
@@ -275,27 +293,28 @@ def invert_windows(o, chosen, paths, c_logw, c_means, c_prec, c_const, v_logstar
     """EM inversion of every window, in place on the start windows o (N, W, Dv).
 
     Parameters are the bank's stacked log-weights, means, precisions and log normalisers
-    (:func:`gauss_terms`), indexed by the chosen subset (N,) and the audio state path (N, W). Returns (objective (max_iter + 1, N), the L
-    after each iteration, a stopped window keeping its last value; iterations (N,)).
+    (:func:`gauss_terms`), indexed by the chosen subset (N,) and the audio state path (N, W).
+    Returns (objective (max_iter + 1, N), the L after each iteration, a stopped window
+    keeping its last value; iterations (N,)).
     """
     n, w, dv = o.shape
     kc, kv, mv = c_logw.shape[2], v_logw.shape[1], v_logw.shape[2]
     objective = np.empty((max_iter + 1, n))
     iterations = np.zeros(n, np.int64)
     h, hv = np.empty((w, kc)), np.empty((w, kv, mv))
-    comp, logb = np.empty((w, kv, mv)), np.empty((w, kv))
+    comp, logm, acc = np.empty((w, kv, mv)), np.empty((w, kv)), np.empty((w, kv))
     alpha, beta = np.empty((w, kv)), np.empty((w, kv))
     num, den = np.empty(dv), np.empty(dv)
     c_pm, v_pm = c_prec * c_means, v_prec * v_means
-    v_trans = np.exp(v_logtrans)
+    v_start, v_trans = np.exp(v_logstart), np.exp(v_logtrans)
     for q in range(n):
         s, path, x = chosen[q], paths[q], o[q]
         active = True
         it = 0
         while True:
-            cl, vl = _e_step(x, s, path, c_logw, c_means, c_prec, c_const, v_logstart,
-                             v_logtrans, v_trans, v_logw, v_means, v_prec, v_const, h, hv,
-                             comp, logb, alpha, beta)
+            cl, vl = _e_step(x, s, path, c_logw, c_means, c_prec, c_const, v_start,
+                             v_logstart, v_trans, v_logtrans, v_logw, v_means, v_prec, v_const,
+                             h, hv, comp, logm, acc, alpha, beta)
             objective[it, q] = k1 * cl + k2 * vl
             if it == max_iter or not active:
                 break
