@@ -27,6 +27,7 @@ frontend:
   mns_mm: null             # mouth-nose separation when markers 9.15 / 2.2 are absent
   av_offset_s: 0.0         # audio start minus mocap start, added to a manifest's offset_s
   max_length_mismatch_s: 0.1
+  deltas: centred          # centred (4 frames = 40 ms of audio look-ahead) or causal (none)
 
 clustering:
   n_pass1: 40              # visual k-means classes of single frames (pass 1)

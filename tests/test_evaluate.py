@@ -13,6 +13,9 @@ def test_nmse_and_acc_as_the_paper_defines_them():
     assert evaluate.nmse(v + 1, v) == pytest.approx(1 / np.var(v))
     assert evaluate.acc(-v, v) == pytest.approx(-1) and evaluate.acc(2 * v + 5, v) == pytest.approx(1)
     assert evaluate.delay_ms(6) == pytest.approx(112.5) and np.isinf(evaluate.delay_ms(None))
+    assert evaluate.delay_ms(6, "causal") == pytest.approx(72.5)
+    with pytest.raises(ValueError, match="deltas"):
+        evaluate.delay_ms(6, "future")
 
 
 def test_metrics_table_uses_valid_frames_only_and_picks_the_best():

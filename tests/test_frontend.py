@@ -94,6 +94,22 @@ def test_mfcc_39_dims_every_10ms_without_truncation():
     assert np.isfinite(f).all()
 
 
+def test_causal_deltas_need_no_later_audio_and_are_the_centred_ones_delayed():
+    rng = np.random.default_rng(3)
+    x = rng.normal(size=16000) * 0.1
+    causal, centred = features.mfcc39(x, 16000, "causal"), features.mfcc39(x, 16000, "centred")
+    np.testing.assert_allclose(causal[:, :13], centred[:, :13])
+    np.testing.assert_allclose(causal[10:-10, 13:26], centred[8:-12, 13:26])   # 2 frames late
+    np.testing.assert_allclose(causal[10:-10, 26:], centred[6:-14, 26:])       # 4 frames late
+    y = x.copy()
+    y[8000:] = rng.normal(size=8000)          # change the future of frame 47 (its window ends
+    changed = features.mfcc39(y, 16000, "causal")      # at sample 7520 + 400 = 7920)
+    np.testing.assert_array_equal(changed[:48], causal[:48])
+    assert not np.allclose(changed[48:52], causal[48:52])
+    with pytest.raises(ValueError, match="deltas"):
+        features.mfcc39(x, 16000, "both")
+
+
 def test_fap_units_and_signs():
     neutral = {"8.1": np.array([0.0, -28, 92]), "8.2": np.array([0.0, -40, 90]),
                "8.3": np.array([25.0, -34, 80]), "8.4": np.array([-25.0, -34, 80]),

@@ -156,3 +156,15 @@ def test_scaled_forward_backward_equals_log_space_and_falls_back_on_underflow():
     assert kernels._forward_backward_scaled(np.exp(logstart), trans, logb, ones, a1,
                                             b1) == -np.inf
     assert np.isfinite(kernels._forward_backward_log(logstart, logtrans, logb, a2, b2))
+
+
+@pytest.mark.parametrize("method", inversion.BLOCKWISE)
+def test_blockwise_synthesis_equals_whole_utterance(bank_and_data, method):
+    _, bank, rng = bank_and_data
+    audio = rng.normal(size=(75, 3)) * 2
+    whole = inversion.synthesize_utterance(bank, audio, inversion.SynthesisConfig())[method]
+    seen = []
+    blocks = inversion.synthesize_method(bank, audio, inversion.SynthesisConfig(), method,
+                                         block=16, progress=lambda d, t: seen.append((d, t)))
+    np.testing.assert_allclose(blocks, whole, rtol=0, atol=1e-12)
+    assert seen[-1] == (75, 75) and len(seen) == 5

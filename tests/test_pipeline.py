@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from avmap import cli, features, fhmm
+from avmap import cli, fapfile, features, fhmm
 from conftest import REPO
 
 SNAKEMAKE = str(Path(sys.executable).with_name("snakemake"))
@@ -83,15 +83,25 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     assert metrics[["acc", "mse"]].notna().all().all()
     page = (tmp_path / "results" / "report.html").read_text()
     assert "Fig. 1" in page and "data:image/png;base64," in page
-    # a trained model set drives a face from a WAV, streaming
+    # a trained model set drives a face from a WAV: offline (CSV and .fap) and streaming
     wav = tmp_path / "results" / "corpus" / "wav" / "t001.wav"
-    out = tmp_path / "t001.csv"
-    assert cli.main(["stream", "--results", str(tmp_path / "results"), "--wav", str(wav),
-                     "--out", str(out)]) == 0
-    streamed = pd.read_csv(out)
-    assert list(streamed.columns[:2]) == ["frame", "time"] and "fap51" in streamed
+    models = str(tmp_path / "results" / "models")
     x, rate = features.read_wav(wav)
-    assert len(streamed) == features.frame_count(len(x), rate)
+    out = tmp_path / "t001.csv"
+    assert cli.main(["synthesize", "--models", models, "--wav", str(wav), "--out", str(out),
+                     "--method", "fhmmi-causal"]) == 0
+    offline = pd.read_csv(out)
+    assert list(offline.columns[:2]) == ["frame", "time"] and "fap51" in offline
+    assert len(offline) == features.frame_count(len(x), rate)
+    assert cli.main(["synthesize", "--models", models, "--wav", str(wav),
+                     "--out", str(tmp_path / "t001.fap"), "--fps", "30"]) == 0
+    fap = fapfile.read(tmp_path / "t001.fap")
+    assert fap["fps"] == 30 and abs(len(fap["frames"]) / 30 - len(x) / rate) < 0.05
+    assert cli.main(["stream", "--models", models, "--wav", str(wav),
+                     "--out", str(tmp_path / "t001_stream.csv")]) == 0
+    streamed = pd.read_csv(tmp_path / "t001_stream.csv")
+    np.testing.assert_allclose(streamed.filter(like="fap"), offline.filter(like="fap"),
+                               atol=2e-3)      # equal up to the CSV's 3 decimals
 
     res = _snakemake(tmp_path, "--report", "smk_report.html")
     assert res.returncode == 0 and (tmp_path / "smk_report.html").stat().st_size > 10000

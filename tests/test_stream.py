@@ -7,10 +7,10 @@ from avmap import features, fhmm, inversion, stream, windows
 FAPS = [f"fap{n}" for n in range(51, 54)]
 
 
-@pytest.fixture(scope="module")
-def setup(small_corpus):
+@pytest.fixture(scope="module", params=features.DELTAS)
+def setup(small_corpus, request):
     x, rate = features.read_wav(small_corpus / "wav" / "s001_r1.wav")
-    feats = features.mfcc39(x, rate)
+    feats = features.mfcc39(x, rate, request.param)
     mean, std = feats.mean(axis=0), feats.std(axis=0)
     z = (feats - mean) / std
     rng = np.random.default_rng(0)
@@ -20,7 +20,8 @@ def setup(small_corpus):
     models = {s: fhmm.FusedHMM(n_iter=5, random_state=s).fit(aw[s::3], vw[s::3])
               for s in range(3)}
     norm = {"columns": FAPS + list(features.FEATURE_COLUMNS),
-            "mean": [1.0, 2.0, 3.0] + mean.tolist(), "std": [2.0, 2.0, 2.0] + std.tolist()}
+            "mean": [1.0, 2.0, 3.0] + mean.tolist(), "std": [2.0, 2.0, 2.0] + std.tolist(),
+            "deltas": request.param}
     return inversion.ModelBank.from_models(models), norm, x, rate, z
 
 
@@ -46,11 +47,12 @@ def test_frames_leave_as_soon_as_the_lookahead_allows(setup):
     synth = stream.StreamingSynthesizer(bank, norm, rate, inversion.SynthesisConfig(),
                                         "fhmmi-causal")
     step, win = synth.hop_samples, synth.window_samples
-    assert synth.delay_ms == pytest.approx(112.5)
+    ahead = 6 + features.feature_lookahead(norm["deltas"])      # 10 or 6 frames
+    assert synth.delay_ms == pytest.approx({"centred": 112.5, "causal": 72.5}[norm["deltas"]])
     emitted = 0
     for k in range(60):                          # push exactly one 10 ms hop at a time
         start = 0 if k == 0 else win + (k - 1) * step
         end = win + k * step
         emitted += len(synth.push(x[start:end]))
-        # the audio of frames 0..k is in: frame t is out once t + 6 + 4 <= k
-        assert emitted == max(0, k - 10 + 1)
+        # the audio of frames 0..k is in: frame t is out once t + ahead <= k
+        assert emitted == max(0, k - ahead + 1)

@@ -6,7 +6,7 @@ import logging
 import sys
 import time
 
-from avmap import corpus
+from avmap import corpus, inversion
 
 #: The paper's corpus size: 129 sentences x 5 repetitions + 9 test sentences (about 3000 s).
 PAPER_SCALE = {"sentences": 129, "repetitions": 5, "test_sentences": 9}
@@ -27,17 +27,95 @@ def _demo_corpus(args) -> int:
     return 0
 
 
-def _stream(args) -> int:
+def _model_set(models_dir):
+    """(bank, norm, default method) of a trained model set: ``models_dir`` holds the shards;
+    norm.json sits beside them or in ../features/ (a pipeline's results layout)."""
     import json
     from pathlib import Path
 
+    models_dir = Path(models_dir)
+    bank = inversion.load_bank(models_dir)
+    for norm_path in (models_dir / "norm.json", models_dir.parent / "features" / "norm.json"):
+        if norm_path.exists():
+            break
+    else:
+        raise FileNotFoundError(f"{models_dir}: no norm.json beside the models or in "
+                                f"{models_dir.parent / 'features'}")
+    chosen = models_dir.parent / "default_method.json"
+    default = json.loads(chosen.read_text())["default"] if chosen.exists() else "fhmmi-middle"
+    return bank, json.loads(norm_path.read_text()), default
+
+
+def _save_tracks(path, times, names, values, fps: float | None) -> int:
+    """Write FAP tracks (T, D) stamped ``times`` (s) as CSV, Parquet or .fap, at ``fps``
+    (None: as they are, 100 fps). Returns the frames written."""
+    from pathlib import Path
+
+    import numpy as np
+    import pandas as pd
+
+    from avmap import fapfile
+
+    path = Path(path)
+    kind = path.suffix.lower()
+    if kind not in (".csv", ".parquet", ".fap"):
+        raise ValueError(f"{path}: output must end in .csv, .parquet or .fap")
+    if kind == ".fap" or fps:
+        fps = fps or 25
+        values = fapfile.resample(times, values, fps)
+        times = np.arange(len(values)) / fps
+    if kind == ".fap":
+        fapfile.write(path, {int(n[3:]): values[:, j] for j, n in enumerate(names)}, int(fps))
+        return len(values)
+    table = pd.DataFrame(values, columns=names)
+    table.insert(0, "time", np.round(times, 6))
+    table.insert(0, "frame", np.arange(len(table)))
+    if kind == ".csv":
+        table.to_csv(path, index=False, float_format="%.3f")
+    else:
+        table.to_parquet(path, index=False)
+    return len(table)
+
+
+def _synthesize(args) -> int:
     import numpy as np
 
-    from avmap import features, inversion, stream
+    from avmap import features
 
-    results = Path(args.results)
-    bank = inversion.load_bank(results / "models")
-    norm = json.loads((results / "features" / "norm.json").read_text())
+    bank, norm, default = _model_set(args.models)
+    method = args.method or (default if default in inversion.BLOCKWISE else "fhmmi-middle")
+    deltas = norm.get("deltas", "centred")
+    x, rate = features.read_wav(args.wav)
+    t0 = time.perf_counter()
+    cols = list(norm["columns"])
+    stats = dict(zip(cols, zip(norm["mean"], norm["std"])))
+    faps = [c for c in cols if c.startswith("fap")]
+    a_mean, a_std = (np.array([stats[c][i] for c in features.FEATURE_COLUMNS]) for i in (0, 1))
+    v_mean, v_std = (np.array([stats[c][i] for c in faps]) for i in (0, 1))
+    z = (features.mfcc39(x, rate, deltas) - a_mean) / a_std
+    cfg = inversion.SynthesisConfig(k1=args.k1, k2=args.k2)
+    long_input = len(z) > args.block
+
+    def progress(done, total):
+        if long_input:
+            print(f"synthesising {args.wav}: {done / 100:.1f} of {total / 100:.1f} s of audio "
+                  f"({100 * done / total:.0f} %)", file=sys.stderr, flush=True)
+
+    out = inversion.synthesize_method(bank, z, cfg, method, block=args.block,
+                                      progress=progress) * v_std + v_mean
+    n = _save_tracks(args.out, features.frame_times(len(out)), faps, out, args.fps)
+    took = time.perf_counter() - t0
+    print(f"{n} frames of {len(faps)} FAPs ({', '.join(faps)}) to {args.out}; method {method}; "
+          f"{len(x) / rate:.1f} s of audio in {took:.1f} s")
+    return 0
+
+
+def _stream(args) -> int:
+    import numpy as np
+
+    from avmap import features, stream
+
+    bank, norm, _ = _model_set(args.models)
     x, rate = features.read_wav(args.wav)
     synth = stream.StreamingSynthesizer(bank, norm, rate, inversion.SynthesisConfig(),
                                         args.method)
@@ -48,11 +126,8 @@ def _stream(args) -> int:
         rows += synth.push(x[i:i + chunk])
         compute.append(time.perf_counter() - t0)
     rows += synth.flush()
-    with open(args.out, "w") as h:
-        h.write("frame,time," + ",".join(synth.faps) + "\n")
-        times = features.frame_times(len(rows))
-        for (t, v), s in zip(rows, times):
-            h.write(f"{t},{s:.4f}," + ",".join(f"{a:.3f}" for a in v) + "\n")
+    values = np.stack([v for _, v in rows])
+    _save_tracks(args.out, features.frame_times(len(rows)), synth.faps, values, None)
     c = np.array(compute) * 1000
     print(f"{len(rows)} frames to {args.out}; algorithmic delay {synth.delay_ms:.1f} ms; "
           f"compute per "
@@ -78,12 +153,28 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--paper-scale", action="store_true",
                    help="the paper's size: 129 sentences x 5 + 9 test sentences")
     p.set_defaults(func=_demo_corpus)
+    p = sub.add_parser("synthesize", help="FAP streams from a WAV with a trained model set "
+                                          "(CSV, Parquet or MPEG-4 .fap)")
+    p.add_argument("--models", required=True,
+                   help="folder of trained model shards (a pipeline's results/models)")
+    p.add_argument("--wav", required=True, help="input speech, any rate >= 8 kHz")
+    p.add_argument("--out", required=True,
+                   help="output .csv / .parquet (frame, time in s, FAPs in FAPU) or .fap")
+    p.add_argument("--method", choices=inversion.BLOCKWISE,
+                   help="synthesis variant (default: the pipeline's chosen one)")
+    p.add_argument("--fps", type=int,
+                   help="output frame rate (default 100 for CSV / Parquet, 25 for .fap)")
+    p.add_argument("--k1", type=float, default=0.8, help="weight of the coupling term")
+    p.add_argument("--k2", type=float, default=0.2, help="weight of the visual HMM term")
+    p.add_argument("--block", type=int, default=2000,
+                   help="frames per synthesis block (bounds memory on long inputs)")
+    p.set_defaults(func=_synthesize)
     p = sub.add_parser("stream", help="synthesise FAPs from a WAV incrementally, as a live "
                                       "input would arrive, and report the per-chunk compute")
-    p.add_argument("--results", default="results",
-                   help="a pipeline's results folder (models/ and features/norm.json)")
+    p.add_argument("--models", required=True,
+                   help="folder of trained model shards (a pipeline's results/models)")
     p.add_argument("--wav", required=True)
-    p.add_argument("--out", required=True, help="CSV of frame, time (s) and FAPs (FAPU)")
+    p.add_argument("--out", required=True, help="CSV / Parquet of frame, time (s), FAPs (FAPU)")
     p.add_argument("--method", default="fhmmi-causal",
                    choices=["fhmmi-middle", "fhmmi-causal", "fhmmi-overlap-add"])
     p.add_argument("--chunk-ms", type=float, default=10.0, help="audio per push (ms)")

@@ -8,9 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-#: Extra look-ahead of the audio front end beyond the window: delta-deltas reach 2 x 2 frames
-#: ahead, and a frame's audio window ends half a window (12.5 ms) after its time stamp.
-FEATURE_LOOKAHEAD_MS = 4 * 10.0 + 12.5
+from avmap import features
 
 
 def nmse(pred: np.ndarray, truth: np.ndarray) -> float:
@@ -50,7 +48,14 @@ def best_method(table: pd.DataFrame, candidates, split: str = "validation") -> s
     return str(m.sort_values("mse")["method"].iloc[0])
 
 
-def delay_ms(lookahead_frames: int | None) -> float:
-    """Algorithmic delay of a method whose output at frame t needs features up to t + L."""
-    return float("inf") if lookahead_frames is None else lookahead_frames * 10.0 \
-        + FEATURE_LOOKAHEAD_MS
+def delay_ms(lookahead_frames: int | None, deltas: str = "centred") -> float:
+    """Algorithmic delay (ms) of a method whose output at frame t needs features up to t + L.
+
+    From frame t's time stamp to the last audio sample it depends on: L frames, the features'
+    own look-ahead (4 frames with centred deltas, none with causal ones) and the half
+    analysis window (12.5 ms) after the time stamp.
+    """
+    if lookahead_frames is None:
+        return float("inf")
+    frames = lookahead_frames + features.feature_lookahead(deltas)
+    return frames * features.STEP_S * 1000 + features.WIN_S / 2 * 1000

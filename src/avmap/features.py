@@ -23,6 +23,18 @@ N_FEATURES = 3 * N_CEPS
 MIN_RATE = 8000
 FEATURE_COLUMNS = tuple(f"a{i:02d}" for i in range(N_FEATURES))
 
+#: How deltas are taken: "centred" (the usual regression over frames t-2..t+2, and t-4..t+4
+#: for the delta-deltas: 4 frames of look-ahead) or "causal" (the same regressions delayed,
+#: so the features of frame t need no audio after frame t).
+DELTAS = ("centred", "causal")
+
+
+def feature_lookahead(deltas: str) -> int:
+    """Frames of audio beyond frame t that frame t's features need."""
+    if deltas not in DELTAS:
+        raise ValueError(f"deltas {deltas!r} is not one of {DELTAS}")
+    return 2 * DELTA_N if deltas == "centred" else 0
+
 
 class AudioError(ValueError):
     """An audio file that cannot be turned into features; the message names the file."""
@@ -87,32 +99,49 @@ def nfft_for(rate: float) -> int:
     return 1 << int(math.ceil(math.log2(WIN_S * rate)))
 
 
-def mfcc39(signal: np.ndarray, rate: float) -> np.ndarray:
+def mfcc39(signal: np.ndarray, rate: float, deltas: str = "centred") -> np.ndarray:
     """39-dim features, shape (frame_count(len(signal), rate), 39).
 
     Columns: log energy + c1..c12 (Hamming window, 26 mel bands, pre-emphasis 0.97), then
-    their deltas and delta-deltas over +-2 frames.
+    their deltas and delta-deltas over +-2 frames, centred or causal (see :data:`DELTAS`).
     """
+    feature_lookahead(deltas)
     static = mfcc(signal, samplerate=rate, winlen=WIN_S, winstep=STEP_S, numcep=N_CEPS,
                   nfilt=26, nfft=nfft_for(rate), appendEnergy=True, winfunc=np.hamming)
-    d1 = delta(static, DELTA_N)
-    d2 = delta(d1, DELTA_N)
-    return np.hstack([static, d1, d2])
+    step = _delta if deltas == "centred" else _causal_delta
+    d1 = step(static)
+    return np.hstack([static, d1, step(d1)])
+
+
+def _delta(seq: np.ndarray) -> np.ndarray:
+    """python_speech_features' delta over +-DELTA_N frames (edges repeated): (T, D)."""
+    return delta(seq, DELTA_N)
+
+
+def _causal_delta(seq: np.ndarray) -> np.ndarray:
+    """The delta of frame t - DELTA_N, the first frame repeated before the start: (T, D).
+
+    Uses frames t - 2 DELTA_N .. t only.
+    """
+    return delta(np.concatenate([np.repeat(seq[:1], DELTA_N, 0), seq]), DELTA_N)[:len(seq)]
 
 
 class StreamingFeatures:
     """:func:`mfcc39` computed incrementally: push samples as they arrive, get each frame's
     39-dim feature as soon as it is final (equal to the offline features of the whole signal).
 
-    A frame's static coefficients need its 25 ms window; its deltas need 2 frames ahead and
-    the delta-deltas 4, so frame k is final once the window of frame k + 4 has arrived (or at
-    :meth:`flush`, where the signal end is padded as python_speech_features does).
+    A frame's static coefficients need its 25 ms window; with centred deltas its deltas need
+    2 frames ahead and the delta-deltas 4, so frame k is final once the window of frame k + 4
+    has arrived (or at :meth:`flush`, where the signal end is padded as python_speech_features
+    does); with causal deltas frame k is final with its own window.
     """
 
     PREEMPH = 0.97
 
-    def __init__(self, rate: float):
+    def __init__(self, rate: float, deltas: str = "centred"):
         self.rate = rate
+        self.ahead = feature_lookahead(deltas) // 2      # frames ahead per delta stage
+        self._lag = DELTA_N - self.ahead                 # a causal delta is centred earlier
         self.win = int(math.floor(WIN_S * rate + 0.5))
         self.step = int(math.floor(STEP_S * rate + 0.5))
         self._nfft = nfft_for(rate)
@@ -176,14 +205,14 @@ class StreamingFeatures:
     def _advance(self) -> list[np.ndarray]:
         out = []
         while len(self._delta) < len(self._static) and (
-                self._done or len(self._delta) + DELTA_N < len(self._static)):
-            self._delta.append(self._delta_at(self._static, len(self._delta),
+                self._done or len(self._delta) + self.ahead < len(self._static)):
+            self._delta.append(self._delta_at(self._static, len(self._delta) - self._lag,
                                               len(self._static) - 1))
         while len(self._feat) < len(self._delta) and (
                 (self._done and len(self._delta) == len(self._static))
-                or len(self._feat) + DELTA_N < len(self._delta)):
+                or len(self._feat) + self.ahead < len(self._delta)):
             t = len(self._feat)
-            dd = self._delta_at(self._delta, t, len(self._delta) - 1)
+            dd = self._delta_at(self._delta, t - self._lag, len(self._delta) - 1)
             self._feat.append(np.concatenate([self._static[t], self._delta[t], dd]))
             out.append(self._feat[-1])
         return out

@@ -36,11 +36,13 @@ class FrontEndConfig:
     mns_mm: float | None = None
     av_offset_s: float = 0.0
     max_length_mismatch_s: float = 0.1
+    deltas: str = "centred"
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "FrontEndConfig":
         cfg = settings.from_mapping(cls, d, "frontend")
         cfg.labels = dict(cfg.labels or {})
+        features.feature_lookahead(cfg.deltas)          # a clear error for an unknown value
         return cfg
 
 
@@ -132,7 +134,8 @@ def process_utterance(utt: str, split: str, c3d_path, wav_path, cfg: FrontEndCon
     the FAP columns the markers allow (FAPU), a00..a38; empty when the utterance failed, in
     which case qc["status"] is "failed" and qc["error"] says why.
     """
-    qc = {"utterance": utt, "split": split, "status": "ok", "error": "", "mocap_rate": np.nan,
+    qc = {"utterance": utt, "split": split, "status": "ok", "error": "", "deltas": cfg.deltas,
+          "mocap_rate": np.nan,
           "mocap_frames": 0, "c3d_frames_missing": 0, "frames": 0, "frames_invalid": 0,
           "markers_dropped": 0, "nan_samples": 0, "spikes_repaired": 0, "missing_samples": 0,
           "gaps_filled": 0,
@@ -162,7 +165,7 @@ def _process(utt, split, c3d_path, wav_path, cfg, offset_s, qc):
     qc["faps"] = " ".join(faps)
 
     signal, rate = features.read_wav(wav_path)
-    feats = features.mfcc39(signal, rate)
+    feats = features.mfcc39(signal, rate, cfg.deltas)
     audio_dur = len(signal) / rate
     mocap_dur = m.points.shape[0] / m.rate
     offset = cfg.av_offset_s + offset_s
@@ -218,7 +221,7 @@ def summarise(qc_paths, table_paths):
 
     qc_paths: QC tables (CSV) and table_paths: frame tables (Parquet) of the batches.
     Returns (qc DataFrame, stats) with stats = {"columns": [...], "mean": [...], "std": [...],
-    "frames": n} over the valid frames of training utterances that processed cleanly.
+    "frames": n, "deltas": the front end's delta mode} over the valid frames of training utterances that processed cleanly.
     """
     qc = pd.concat([pd.read_csv(p) for p in qc_paths], ignore_index=True)
     good = set(qc.loc[(qc["status"] == "ok") & (qc["split"] == "train"), "utterance"])
@@ -230,5 +233,5 @@ def summarise(qc_paths, table_paths):
     cols = [c for c in data.columns if c.startswith("fap") or c in features.FEATURE_COLUMNS]
     std = data[cols].std(ddof=0).clip(lower=1e-6)
     stats = {"columns": cols, "mean": data[cols].mean().tolist(), "std": std.tolist(),
-             "frames": int(len(data))}
+             "frames": int(len(data)), "deltas": str(qc["deltas"].iloc[0])}
     return qc, stats

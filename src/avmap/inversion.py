@@ -320,6 +320,36 @@ def synthesize_utterance(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfi
     return out
 
 
+#: The variants :func:`synthesize_method` computes block by block (all but the smoothed one,
+#: whose subset Viterbi runs over the whole utterance with the training transitions).
+BLOCKWISE = ("fhmmi-middle", "fhmmi-overlap-add", "fhmmi-causal", "fhmmi-k1=1", "coupling-means")
+
+
+def synthesize_method(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig, method: str,
+                      length: int = 13, block: int = 2000, progress=None) -> np.ndarray:
+    """One variant's standardised visual frames (T, Dv) for audio (T, Da) of any length.
+
+    Works through blocks of ``block`` window centres, so memory stays bounded on long inputs;
+    equal to :func:`synthesize_utterance`. ``progress(done, total)`` is called per block.
+    """
+    if method not in BLOCKWISE:
+        raise ValueError(f"method {method!r} is not one of {BLOCKWISE}")
+    k1, k2 = (1.0, 0.0) if method == "fhmmi-k1=1" else (cfg.k1, cfg.k2)
+    h, t = length // 2, len(audio)
+    win = np.empty((t, length, bank.v_means.shape[-1]))
+    for a in range(0, t, block):
+        b = min(t, a + block)
+        emis = frame_emissions(bank, audio[np.clip(np.arange(a - h, b + h), 0, t - 1)])
+        chosen = best_from_emissions(bank, emis, length)[0]
+        paths = paths_from_emissions(bank, emis, chosen, length)
+        win[a:b] = (coupling_means(bank, chosen, paths) if method == "coupling-means" else
+                    invert(bank, chosen, paths, k1, k2, cfg.tol, cfg.max_iter).windows)
+        if progress is not None:
+            progress(b, t)
+    assembly = {"fhmmi-overlap-add": "overlap_add", "fhmmi-causal": "causal_average"}
+    return assemble(win, assembly.get(method, "middle"))
+
+
 def synthesize_frames(bank: ModelBank, fs: windows.FrameSet, cfg: SynthesisConfig,
                       length: int = 13, log_transitions: np.ndarray | None = None):
     """Every variant for every utterance of ``fs``: a table utterance, frame, method, FAPs."""

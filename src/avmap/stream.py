@@ -2,8 +2,9 @@
 
 The output equals the offline synthesis of the same audio (:func:`avmap.inversion.
 synthesize_utterance`) to floating-point tolerance. Frame t is emitted when the audio of
-frame t + L + 4 has arrived, L being the assembly's look-ahead (6 frames for "fhmmi-middle"
-and "fhmmi-causal", 12 for "fhmmi-overlap-add") and 4 the delta-delta context; nothing else
+frame t + L + F has arrived, L being the assembly's look-ahead (6 frames for "fhmmi-middle"
+and "fhmmi-causal", 12 for "fhmmi-overlap-add") and F the features' own (4 frames of
+delta-delta context with centred deltas, 0 with ``frontend.deltas: causal``); nothing else
 waits.
 """
 from __future__ import annotations
@@ -38,7 +39,8 @@ class StreamingSynthesizer:
         self.bank, self.cfg, self.method, self.length = bank, cfg, method, length
         self.half = length // 2
         self.lookahead = 2 * self.half if method == "fhmmi-overlap-add" else self.half
-        self._features = features.StreamingFeatures(rate)
+        self.deltas = norm.get("deltas", "centred")
+        self._features = features.StreamingFeatures(rate, self.deltas)
         self._emis, self._windows = [], []
         self._emitted = 0
         self._done = False
@@ -46,7 +48,7 @@ class StreamingSynthesizer:
     @property
     def delay_ms(self) -> float:
         """Algorithmic delay: from a frame's time stamp to the last audio sample it needs."""
-        return evaluate.delay_ms(self.lookahead)
+        return evaluate.delay_ms(self.lookahead, self.deltas)
 
     @property
     def window_samples(self) -> int:

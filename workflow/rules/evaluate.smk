@@ -10,6 +10,7 @@ rule evaluate:
     params:
         synthesis=config["synthesis"],
         window=config["clustering"]["window"],
+        deltas=config["frontend"]["deltas"],
     log:
         "logs/evaluate/evaluate.log",
     script:

@@ -81,6 +81,13 @@ properties:
         description: mouth-nose separation when markers 9.15 / 2.2 are absent
       av_offset_s: {type: number, default: 0.0}
       max_length_mismatch_s: {type: number, minimum: 0, default: 0.1}
+      deltas:
+        type: string
+        enum: [centred, causal]
+        default: centred
+        description: >-
+          audio deltas and delta-deltas over +-2 frames around t (centred: 4 frames of
+          look-ahead, 40 ms of delay) or delayed so that frame t needs no later audio (causal)
   clustering:
     type: object
     additionalProperties: false

@@ -22,6 +22,7 @@ default = (evaluate.best_method(table, inversion.CANDIDATES) if cfg.assembly == 
 half = snakemake.params.window // 2
 look = {name: ahead(half) for name, (_, ahead) in inversion.VARIANTS.items()}
 look.update(ridge=half, gmm=half)
-table["delay_ms"] = table["method"].map(lambda m: evaluate.delay_ms(look[m]))
+table["delay_ms"] = table["method"].map(lambda m: evaluate.delay_ms(look[m],
+                                                                     snakemake.params.deltas))
 table.to_csv(snakemake.output.metrics, index=False)
 Path(snakemake.output.default).write_text(json.dumps({"default": default}, indent=1))

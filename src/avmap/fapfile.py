@@ -1,0 +1,119 @@
+"""MPEG-4 FAP files (``.fap``, the text format of the MPEG-4 face animation reference software).
+
+Layout (version 2.1)::
+
+    # comment lines start with '#'
+    2.1 <sequence name> <frame rate (fps, integer)> <number of frames>
+    <68 mask bits, 0 or 1, one per FAP 1..68>          \\ repeated for
+    <frame number> <values of the FAPs whose bit is 1>  / every frame
+
+Values are integers in FAP units (FAPU), in increasing FAP order. FAPs 1 (viseme) and 2
+(expression) take several values each (4 and 6) when their bit is set; avmap writes only
+low-level FAPs, and its reader accepts both.
+"""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+
+VERSION = "2.1"
+N_FAPS = 68
+#: Values a set mask bit stands for: FAP 1 = viseme_select1, viseme_select2, viseme_blend,
+#: viseme_def; FAP 2 = expression_select1, intensity1, select2, intensity2, init_face, def.
+VALUES_PER_FAP = {1: 4, 2: 6}
+
+
+class FapFileError(ValueError):
+    """A FAP file that does not follow the format; the message names the file and line."""
+
+
+def resample(times: np.ndarray, values: np.ndarray, fps: float) -> np.ndarray:
+    """Values (T, D) at ``times`` (s) linearly interpolated to frames k / fps covering them."""
+    n = int(np.floor(times[-1] * fps + 1e-9)) + 1
+    grid = np.arange(n) / fps
+    return np.column_stack([np.interp(grid, times, values[:, j]) for j in range(values.shape[1])])
+
+
+def write(path, faps: dict[int, np.ndarray], fps: int, name: str | None = None) -> None:
+    """Write FAP tracks {FAP number (3..68): values (T,) in FAPU at ``fps``} as a .fap file.
+
+    Values are rounded to whole FAPU (1 FAPU is 1/1024 of a face distance, ~0.03 mm of lip
+    motion). A NaN leaves that FAP's mask bit unset in that frame.
+    """
+    path = Path(path)
+    if not faps:
+        raise ValueError(f"{path}: no FAP track to write")
+    bad = [n for n in faps if not 3 <= n <= N_FAPS]
+    if bad:
+        raise ValueError(f"{path}: FAP numbers {bad} are not low-level FAPs 3..68")
+    if int(fps) != fps or fps <= 0:
+        raise ValueError(f"{path}: the frame rate must be a positive whole number, not {fps}")
+    numbers = sorted(faps)
+    table = np.column_stack([np.asarray(faps[n], dtype=float) for n in numbers])
+    name = re.sub(r"\s+", "_", name or path.stem)
+    lines = [f"# MPEG-4 FAP file written by avmap: FAPs {numbers[0]}-{numbers[-1]} in FAPU",
+             f"{VERSION} {name} {int(fps)} {len(table)}"]
+    for k, row in enumerate(table):
+        have = ~np.isnan(row)
+        mask = np.zeros(N_FAPS, int)
+        mask[np.array(numbers)[have] - 1] = 1
+        lines.append(" ".join(map(str, mask)))
+        lines.append(" ".join([str(k)] + [str(int(v)) for v in np.rint(row[have])]))
+    path.write_text("\n".join(lines) + "\n")
+
+
+def read(path) -> dict:
+    """Read a .fap file: {"name", "fps", "frames" (n,), "faps": {number: (n,) float, NaN where
+    the frame's mask bit is unset}}, plus "viseme" / "expression" (n, 4) / (n, 6) if present."""
+    path = Path(path)
+    lines = [(i + 1, ln.split()) for i, ln in enumerate(path.read_text().splitlines())]
+    lines = [(i, tok) for i, tok in lines if tok and not tok[0].startswith("#")]
+    if not lines:
+        raise FapFileError(f"{path}: empty FAP file")
+    i, head = lines[0]
+    if len(head) != 4:
+        raise FapFileError(f"{path}:{i}: header must be 'version name fps frames', got {head}")
+    version, name, fps, count = head
+    if version != VERSION:
+        raise FapFileError(f"{path}:{i}: FAP file version {version}, expected {VERSION}")
+    try:
+        fps, count = float(fps), int(count)
+    except ValueError:
+        raise FapFileError(f"{path}:{i}: frame rate and frame count must be numbers") from None
+    body = lines[1:]
+    if len(body) != 2 * count:
+        raise FapFileError(f"{path}: header announces {count} frames but the file holds "
+                           f"{len(body) / 2:g} (mask, values) line pairs")
+    faps = np.full((count, N_FAPS), np.nan)
+    high = {1: np.full((count, 4), np.nan), 2: np.full((count, 6), np.nan)}
+    frames = np.zeros(count, int)
+    for k in range(count):
+        (im, mask), (iv, vals) = body[2 * k], body[2 * k + 1]
+        if len(mask) != N_FAPS or set(mask) - {"0", "1"}:
+            raise FapFileError(f"{path}:{im}: a mask line holds {N_FAPS} bits 0/1")
+        on = [j + 1 for j, bit in enumerate(mask) if bit == "1"]
+        need = 1 + sum(VALUES_PER_FAP.get(n, 1) for n in on)
+        if len(vals) != need:
+            raise FapFileError(f"{path}:{iv}: {need - 1} values expected after the frame "
+                               f"number for the {len(on)} FAPs of the mask, got {len(vals) - 1}")
+        try:
+            numbers = [int(v) for v in vals]
+        except ValueError:
+            raise FapFileError(f"{path}:{iv}: FAP values must be integers") from None
+        frames[k], pos = numbers[0], 1
+        for n in on:
+            width = VALUES_PER_FAP.get(n, 1)
+            if n in high:
+                high[n][k] = numbers[pos:pos + width]
+            else:
+                faps[k, n - 1] = numbers[pos]
+            pos += width
+    used = ~np.isnan(faps).all(axis=0)
+    out = {"name": name, "fps": fps, "frames": frames,
+           "faps": {j + 1: faps[:, j] for j in np.flatnonzero(used)}}
+    for n, key in ((1, "viseme"), (2, "expression")):
+        if not np.isnan(high[n]).all():
+            out[key] = high[n]
+    return out

@@ -1,0 +1,61 @@
+"""MPEG-4 .fap files: writer and reader round trip; the reader against a hand-written file."""
+import numpy as np
+import pytest
+
+from avmap import fapfile
+
+
+def test_round_trip_keeps_whole_fapu_values_and_masks(tmp_path):
+    rng = np.random.default_rng(0)
+    tracks = {n: rng.normal(scale=200, size=40) for n in range(51, 61)}
+    tracks[55][5:9] = np.nan                      # absent in some frames: mask bit unset
+    path = tmp_path / "take one.fap"
+    fapfile.write(path, tracks, fps=25)
+    back = fapfile.read(path)
+    assert back["name"] == "take_one" and back["fps"] == 25
+    np.testing.assert_array_equal(back["frames"], np.arange(40))
+    assert sorted(back["faps"]) == list(range(51, 61))
+    for n, v in tracks.items():
+        np.testing.assert_array_equal(back["faps"][n], np.rint(v))
+    lines = path.read_text().splitlines()
+    assert lines[1] == "2.1 take_one 25 40"
+    mask = lines[2].split()
+    assert len(mask) == 68 and mask[50:60] == ["1"] * 10 and set(mask[:50] + mask[60:]) == {"0"}
+    assert lines[2 * 5 + 2].split()[54] == "0"    # frame 5's mask lacks FAP 55
+
+
+def test_reader_follows_the_format_definition(tmp_path):
+    # written by hand: a comment, FAP 1 (viseme: 4 values) and FAPs 3 and 51 set
+    mask = ["0"] * 68
+    mask[0] = mask[2] = mask[50] = "1"
+    text = "\n".join(["# hand-written", "2.1 hello 30 2", " ".join(mask), "0 3 7 40 1 120 -15",
+                      " ".join(mask), "1 3 7 60 1 130 -20"]) + "\n"
+    path = tmp_path / "hello.fap"
+    path.write_text(text)
+    out = fapfile.read(path)
+    assert out["fps"] == 30 and list(out["frames"]) == [0, 1]
+    np.testing.assert_array_equal(out["viseme"], [[3, 7, 40, 1], [3, 7, 60, 1]])
+    np.testing.assert_array_equal(out["faps"][3], [120, 130])
+    np.testing.assert_array_equal(out["faps"][51], [-15, -20])
+
+
+@pytest.mark.parametrize("text, message", [
+    ("2.0 x 25 0\n", "version 2.0"),
+    ("2.1 x 25 2\n" + "0 " * 68 + "\n0\n", "announces 2 frames"),
+    ("2.1 x 25 1\n" + "1 " * 68 + "\n0 1 2\n", "values expected"),
+])
+def test_malformed_files_are_named_with_the_problem(tmp_path, text, message):
+    path = tmp_path / "bad.fap"
+    path.write_text(text)
+    with pytest.raises(fapfile.FapFileError, match=message) as err:
+        fapfile.read(path)
+    assert "bad.fap" in str(err.value)
+
+
+def test_resample_to_a_chosen_frame_rate():
+    times = np.arange(100) * 0.01 + 0.0125          # avmap's 100 fps frame stamps
+    values = np.column_stack([times * 10, -times])
+    out = fapfile.resample(times, values, 25)
+    assert len(out) == 26                            # frames at 0, 0.04, ..., 1.0 s
+    np.testing.assert_allclose(out[1:, 0], np.arange(1, 26) * 0.4)
+    assert out[0, 0] == pytest.approx(0.125)         # before the first stamp: held
