@@ -18,6 +18,7 @@ include: "workflow/rules/cluster.smk"
 include: "workflow/rules/train.smk"
 include: "workflow/rules/synthesize.smk"
 include: "workflow/rules/evaluate.smk"
+include: "workflow/rules/render.smk"
 include: "workflow/rules/report.smk"
 
 

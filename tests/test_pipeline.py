@@ -83,6 +83,7 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     assert metrics[["acc", "mse"]].notna().all().all()
     page = (tmp_path / "results" / "report.html").read_text()
     assert "Fig. 1" in page and "data:image/png;base64," in page
+    assert page.count("data:image/gif;base64,") == 2            # one animation per split
     # a trained model set drives a face from a WAV: offline (CSV and .fap) and streaming
     wav = tmp_path / "results" / "corpus" / "wav" / "t001.wav"
     models = str(tmp_path / "results" / "models")
@@ -102,6 +103,11 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     streamed = pd.read_csv(tmp_path / "t001_stream.csv")
     np.testing.assert_allclose(streamed.filter(like="fap"), offline.filter(like="fap"),
                                atol=2e-3)      # equal up to the CSV's 3 decimals
+    assert cli.main(["render", "--faps", str(tmp_path / "t001.fap"), "--wav", str(wav),
+                     "--truth", str(tmp_path / "results" / "frames" / "b0002.parquet"),
+                     "--truth-utterance", "t001", "--out", str(tmp_path / "t001.gif"),
+                     "--strip", str(tmp_path / "t001.png")]) == 0
+    assert (tmp_path / "t001.gif").stat().st_size > 10000
 
     res = _snakemake(tmp_path, "--report", "smk_report.html")
     assert res.returncode == 0 and (tmp_path / "smk_report.html").stat().st_size > 10000
@@ -123,14 +129,14 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
     jobs = _jobs(_snakemake(tmp_path, "-n").stdout)
     assert "demo_corpus" not in jobs and "prepare_batch" not in jobs
-    assert jobs == {"synthesize": 2, "evaluate": 1, "report": 1, "all": 1}
+    assert jobs == {"synthesize": 2, "evaluate": 1, "animate": 2, "report": 1, "all": 1}
 
     # the audio sub-cluster count reruns the audio clustering and training only
     cfg["clustering"]["n_audio"] = 2
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
     jobs = _jobs(_snakemake(tmp_path, "-n").stdout)
     assert jobs == {"audio_subclasses": 1, "train_shard": 3, "training_summary": 1,
-                    "synthesize": 2, "evaluate": 1, "report": 1, "all": 1}
+                    "synthesize": 2, "evaluate": 1, "animate": 2, "report": 1, "all": 1}
 
 
 def test_one_bad_utterance_does_not_stop_the_others(tmp_path):

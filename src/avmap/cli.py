@@ -136,6 +136,29 @@ def _stream(args) -> int:
     return 0
 
 
+def _render(args) -> int:
+    import numpy as np
+
+    from avmap import features, render
+
+    tracks = [("synthesis", *render.load_tracks(args.faps, args.utterance))]
+    if args.truth:
+        truth_utt = args.truth_utterance or (args.utterance or "").partition(":")[0] or None
+        tracks.insert(0, ("ground truth", *render.load_tracks(args.truth, truth_utt)))
+    wav = features.read_wav(args.wav) if args.wav else None
+    if args.out:
+        n = render.animate(tracks, args.out, args.fps, wav, args.start, args.end)
+        print(f"{n} frames at {args.fps} fps to {args.out}")
+    if args.strip:
+        end = args.end or min(t[-1] for _, t, _ in tracks)
+        times = np.linspace(args.start, end, args.strip_frames + 2)[1:-1]
+        render.strip(tracks, args.strip, times)
+        print(f"frame strip of {len(times)} frames to {args.strip}")
+    if not (args.out or args.strip):
+        raise ValueError("nothing to do: give --out (GIF / MP4) and/or --strip (PNG)")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="avmap", description=__doc__)
     parser.add_argument("-v", "--verbose", action="store_true", help="log more")
@@ -179,6 +202,23 @@ def main(argv: list[str] | None = None) -> int:
                    choices=["fhmmi-middle", "fhmmi-causal", "fhmmi-overlap-add"])
     p.add_argument("--chunk-ms", type=float, default=10.0, help="audio per push (ms)")
     p.set_defaults(func=_stream)
+    p = sub.add_parser("render", help="2D outer-lip animation (GIF / MP4) or frame strip (PNG) "
+                                      "of FAP streams, optionally beside the ground truth")
+    p.add_argument("--faps", required=True,
+                   help="FAP streams: avmap synthesize / stream output (.csv, .parquet, .fap) "
+                        "or a pipeline synthesis table with --utterance UTT:METHOD")
+    p.add_argument("--utterance", help="utterance (and :method) within a pipeline table")
+    p.add_argument("--truth", help="ground-truth FAPs to show beside them (same formats, or "
+                                   "a pipeline frames table)")
+    p.add_argument("--truth-utterance", help="utterance within --truth (default: --utterance)")
+    p.add_argument("--wav", help="the audio, drawn as a waveform with a moving cursor")
+    p.add_argument("--out", help="animation: .gif, or .mp4 when ffmpeg is installed")
+    p.add_argument("--strip", help="frame strip .png (like the paper's Fig. 3)")
+    p.add_argument("--strip-frames", type=int, default=8, help="frames in the strip")
+    p.add_argument("--fps", type=int, default=25, help="animation frame rate")
+    p.add_argument("--start", type=float, default=0.0, help="start time (s)")
+    p.add_argument("--end", type=float, help="end time (s; default: the end)")
+    p.set_defaults(func=_render)
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")

@@ -221,7 +221,8 @@ def summarise(qc_paths, table_paths):
 
     qc_paths: QC tables (CSV) and table_paths: frame tables (Parquet) of the batches.
     Returns (qc DataFrame, stats) with stats = {"columns": [...], "mean": [...], "std": [...],
-    "frames": n, "deltas": the front end's delta mode} over the valid frames of training utterances that processed cleanly.
+    "frames": n, "deltas": the front end's delta mode} over the valid frames of training
+    utterances that processed cleanly.
     """
     qc = pd.concat([pd.read_csv(p) for p in qc_paths], ignore_index=True)
     good = set(qc.loc[(qc["status"] == "ok") & (qc["split"] == "train"), "utterance"])

@@ -74,6 +74,10 @@ def png_bytes(fig) -> bytes:
     return buf.getvalue()
 
 
+def _gif(gif: bytes) -> str:
+    return f"<img src='data:image/gif;base64,{base64.b64encode(gif).decode()}'>"
+
+
 def _img(png: bytes) -> str:
     return f"<img src='data:image/png;base64,{base64.b64encode(png).decode()}'>"
 
@@ -110,8 +114,13 @@ def html_page(sections: list[tuple[str, str]], title: str) -> str:
 
 def build(config: dict, frames_qc: pd.DataFrame, training_qc: pd.DataFrame,
           metrics: pd.DataFrame, default: str, truth: pd.DataFrame, preds: pd.DataFrame,
-          method_notes: dict[str, str]):
-    """The report: (HTML page, {"traces": PNG bytes, "bars": PNG bytes}) for a run."""
+          method_notes: dict[str, str], animations: dict[str, bytes] | None = None,
+          strips: dict[str, bytes] | None = None):
+    """The report: (HTML page, {"traces": PNG bytes, "bars": PNG bytes}) for a run.
+
+    animations / strips: {split: GIF / PNG bytes} of :mod:`avmap.render`, embedded per split.
+    """
+    deltas = config.get("frontend", {}).get("deltas", "centred")
     shown = [default, "fhmmi-middle", "ridge"]
     shown = list(dict.fromkeys(m for m in shown if m in set(preds["method"])))
     picks = {}
@@ -147,14 +156,19 @@ def build(config: dict, frames_qc: pd.DataFrame, training_qc: pd.DataFrame,
         ("Quality control", _table(qc_sum) + (_table(failed) if len(failed) else
                                               "<p>No utterance failed.</p>")),
         ("Methods", _table(notes) + "<p>Delay: algorithmic look-ahead from a frame's time to "
-         "the last audio sample it needs: window look-ahead, plus 40 ms of delta / "
-         "delta-delta context and half the 25 ms analysis window. The validation split "
+         "the last audio sample it needs: window look-ahead, plus the features' own (40 ms of "
+         "delta / delta-delta context with centred deltas, none with causal ones; this run: "
+         f"{html.escape(str(deltas))} deltas) and half the 25 ms analysis window. "
+         "The validation split "
          "repeats the training sentences (the paper's rep 5); the test sentences are new, so "
          "test is the honest figure for novel speech.</p>"),
         ("Mean over FAPs", _table(summary_table(metrics, default))),
         ("Fig. 1: FAP 51 and 52, synthesis against ground truth",
          _img(pngs["traces"])),
         ("Fig. 2: ACC and MSE per FAP", _img(pngs["bars"])),
+        *[(f"Lip animation, first {split} sentence: ground truth and the default method",
+           _gif(gif) + (_img(strips[split]) if strips and split in strips else ""))
+          for split, gif in (animations or {}).items()],
         ("Normalised MSE per FAP", _table(per_fap.reset_index())),
     ]
     return html_page(sections, "avmap: speech-driven lips by Fused HMM inversion"), pngs

@@ -7,6 +7,9 @@ rule report:
         default=f"{RESULTS}/default_method.json",
         synthesis=expand(f"{RESULTS}/synthesis/{{split}}.parquet", split=["validation", "test"]),
         baselines=f"{RESULTS}/synthesis/baselines.parquet",
+        animations=expand(f"{RESULTS}/animations/{{split}}.gif", split=["validation", "test"]),
+        strips=expand(f"{RESULTS}/figures/fig3_strip_{{split}}.png",
+                      split=["validation", "test"]),
     output:
         html=f"{RESULTS}/report.html",
         traces=report(f"{RESULTS}/figures/fig1_traces.png", caption="../report/fig1.rst",

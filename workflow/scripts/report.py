@@ -19,7 +19,9 @@ page, pngs = report.build(
     json.loads(Path(snakemake.input.default).read_text())["default"],
     pd.concat([pd.read_parquet(p) for p in snakemake.input.tables], ignore_index=True),
     pd.concat([pd.read_parquet(p) for p in list(snakemake.input.synthesis)
-               + [snakemake.input.baselines]], ignore_index=True), notes)
+               + [snakemake.input.baselines]], ignore_index=True), notes,
+    {Path(p).stem: Path(p).read_bytes() for p in snakemake.input.animations},
+    {Path(p).stem.rsplit("_", 1)[-1]: Path(p).read_bytes() for p in snakemake.input.strips})
 Path(snakemake.output.html).write_text(page)
 Path(snakemake.output.traces).write_bytes(pngs["traces"])
 Path(snakemake.output.bars).write_bytes(pngs["bars"])

@@ -1,0 +1,196 @@
+"""2D lip animation from FAP streams: the outer-lip contour deformed from a neutral shape.
+
+The contour runs through the eight outer-lip FDPs (8.1-8.8) of a neutral face (default: the
+demo face, :data:`avmap.face.NEUTRAL`), each moved by its group-8 FAPs (:func:`avmap.fap.
+positions_from_faps`) and joined by a closed cubic spline, seen from the front (x, y in mm).
+A point whose FAP is not in the stream (a reduced marker set) moves with the mean of its
+two contour neighbours. Output: animated GIF (Pillow), MP4 (when ffmpeg is installed) or a
+frame strip PNG like the paper's Fig. 3.
+"""
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+from matplotlib import animation  # noqa: E402
+from scipy.interpolate import CubicSpline  # noqa: E402
+
+from avmap import face, fap, fapfile, features  # noqa: E402
+
+#: Outer-lip FDPs in contour order (around the mouth, from the subject's right corner).
+_NEUTRAL_XY = {n: np.asarray(face.NEUTRAL[n][:2]) for n in face.OUTER_LIP}
+_CENTRE = np.mean(list(_NEUTRAL_XY.values()), axis=0)
+CONTOUR = tuple(sorted(face.OUTER_LIP,
+                       key=lambda n: np.arctan2(*(_NEUTRAL_XY[n] - _CENTRE)[::-1])))
+
+
+def load_tracks(path, utterance: str | None = None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """FAP tracks of a file: (times (T,) in s, {"fap51": (T,) FAPU, ...}).
+
+    Reads avmap's CSV / Parquet outputs (columns time and fapNN; a pipeline frame or
+    synthesis table needs ``utterance``, "utterance:method" for a synthesis table) or an
+    MPEG-4 .fap file.
+    """
+    path = Path(path)
+    if path.suffix.lower() == ".fap":
+        f = fapfile.read(path)
+        faps = {f"fap{n}": v for n, v in f["faps"].items() if 51 <= n <= 60}
+        return np.arange(len(f["frames"])) / f["fps"], faps
+    if path.suffix.lower() not in (".csv", ".parquet"):
+        raise ValueError(f"{path}: FAP tracks must be .csv, .parquet or .fap")
+    table = pd.read_csv(path) if path.suffix.lower() == ".csv" else pd.read_parquet(path)
+    return table_tracks(table, utterance, str(path))
+
+
+def table_tracks(table: pd.DataFrame, utterance: str | None = None, source: str = "table"):
+    """FAP tracks (times (T,) s, {column: (T,)}) of a frame, synthesis or output table."""
+    if "utterance" in table.columns:
+        if utterance is None:
+            raise ValueError(f"{source} holds several utterances: name one (--utterance)")
+        utt, _, method = utterance.partition(":")
+        table = table[table["utterance"] == utt]
+        if "method" in table.columns:
+            if not method:
+                names = ", ".join(sorted(table["method"].unique()))
+                raise ValueError(f"{source} holds several methods: name one as "
+                                 f"utterance:method ({names})")
+            table = table[table["method"] == method]
+        if table.empty:
+            raise ValueError(f"{source}: no rows for {utterance!r}")
+        table = table.sort_values("frame")
+    cols = [c for c in table.columns if c.startswith("fap")]
+    if not cols:
+        raise ValueError(f"{source}: no FAP columns (fap51 ... fap60)")
+    if "time" in table.columns:
+        times = table["time"].to_numpy(float)
+    else:
+        times = features.frame_times(len(table))
+    return times, {c: table[c].to_numpy(float) for c in cols}
+
+
+def contour(faps: dict[str, np.ndarray], n_points: int = 60) -> np.ndarray:
+    """Closed outer-lip curves (T, n_points + 1, 2), x and y in mm, from FAP tracks (T,).
+
+    A frame where a FAP is NaN (an invalid motion-capture frame) gets a NaN curve (not drawn).
+    """
+    neutral = {n: np.asarray(p, float) for n, p in face.NEUTRAL.items()}
+    units = fap.fapu(neutral)
+    pos = fap.positions_from_faps(faps, neutral, units)
+    moved = {f.fdp for f in fap.GROUP8 if f.column in faps}
+    xy = np.stack([pos[n][:, :2] for n in CONTOUR], axis=1)          # (T, 8, 2)
+    base = np.stack([_NEUTRAL_XY[n] for n in CONTOUR])
+    disp = xy - base
+    k = len(CONTOUR)
+    for i, name in enumerate(CONTOUR):
+        if name not in moved:
+            nb = [j for j in ((i - 1) % k, (i + 1) % k) if CONTOUR[j] in moved]
+            disp[:, i] = disp[:, nb].mean(axis=1) if nb else 0.0
+    xy = base + disp
+    closed = np.concatenate([xy, xy[:, :1]], axis=1)
+    s = np.linspace(0, 1, k + 1)
+    fine = np.linspace(0, 1, n_points + 1)
+    out = np.full((len(closed), n_points + 1, 2), np.nan)     # frames with a NaN FAP: blank
+    for k in np.flatnonzero(np.isfinite(closed).all(axis=(1, 2))):
+        out[k] = CubicSpline(s, closed[k], axis=0, bc_type="periodic")(fine)
+    return out
+
+
+#: The neutral outer-lip curve (n_points + 1, 2) in mm.
+NEUTRAL_CURVE = contour({"fap51": np.zeros(1)})[0]
+
+
+def _resample(times, faps, fps, start, end):
+    grid = np.arange(start, end, 1.0 / fps)
+    return grid, {c: np.interp(grid, times, v) for c, v in faps.items()}
+
+
+def _axes(n_panels, wav):
+    rows = 2 if wav is not None else 1
+    fig = plt.figure(figsize=(2.6 * n_panels, 2.4 + (0.9 if wav is not None else 0)), dpi=70)
+    grid = fig.add_gridspec(rows, n_panels, height_ratios=[3, 1][:rows])
+    faces = [fig.add_subplot(grid[0, j]) for j in range(n_panels)]
+    for ax in faces:
+        ax.set_aspect("equal")
+        ax.set_xlim(-40, 40)
+        ax.set_ylim(-58, -12)
+        ax.set_xticks([])
+        ax.set_yticks([])
+    wave = fig.add_subplot(grid[1, :]) if wav is not None else None
+    return fig, faces, wave
+
+
+def animate(tracks: list[tuple[str, np.ndarray, dict]], out, fps: int = 25, wav=None,
+            start: float = 0.0, end: float | None = None) -> int:
+    """Animate lip contours side by side: tracks [(label, times (T,), faps)], into ``out``
+    (.gif, or .mp4 with ffmpeg). wav: optional (samples, rate) drawn below with a cursor.
+    Returns the number of frames written."""
+    out = Path(out)
+    kind = out.suffix.lower()
+    if kind not in (".gif", ".mp4"):
+        raise ValueError(f"{out}: animation must be .gif or .mp4")
+    if kind == ".mp4" and shutil.which("ffmpeg") is None:
+        raise ValueError(f"{out}: MP4 needs ffmpeg on the PATH; write a .gif instead")
+    end = min(t[-1] for _, t, _ in tracks) if end is None else end
+    curves = []
+    for _, times, faps in tracks:
+        grid, res = _resample(times, faps, fps, start, end)
+        curves.append(contour(res))
+    fig, faces, wave = _axes(len(tracks), wav)
+    lines = []
+    for ax, (label, _, _) in zip(faces, tracks):
+        ax.plot(*NEUTRAL_CURVE.T, color="0.8", lw=1)                 # the neutral shape
+        lines.append(ax.plot([], [], lw=2.5, color="firebrick")[0])
+        ax.set_title(label, fontsize=9)
+    cursor = None
+    if wave is not None:
+        x, rate = wav
+        t = np.arange(len(x)) / rate
+        keep = (t >= start) & (t <= end)
+        wave.plot(t[keep], x[keep], lw=0.4, color="0.3")
+        wave.set_xlim(start, end)
+        wave.set_yticks([])
+        wave.set_xlabel("time (s)", fontsize=8)
+        cursor = wave.axvline(start, color="firebrick")
+    fig.tight_layout()
+
+    def draw(k):
+        for line, c in zip(lines, curves):
+            line.set_data(c[k, :, 0], c[k, :, 1])
+        if cursor is not None:
+            cursor.set_xdata([grid[k]] * 2)
+        return lines
+
+    n = len(grid)
+    anim = animation.FuncAnimation(fig, draw, frames=n, interval=1000 / fps, blit=False)
+    writer = animation.PillowWriter(fps=fps) if kind == ".gif" else animation.FFMpegWriter(fps)
+    anim.save(out, writer=writer)
+    plt.close(fig)
+    return n
+
+
+def strip(tracks: list[tuple[str, np.ndarray, dict]], out, times: np.ndarray) -> None:
+    """Frame strip PNG like the paper's Fig. 3: one row per track, one column per time (s)."""
+    fig, axes = plt.subplots(len(tracks), len(times), squeeze=False,
+                             figsize=(1.3 * len(times), 0.8 * len(tracks) + 0.4), dpi=100)
+    for i, (label, t, faps) in enumerate(tracks):
+        curves = contour({c: np.interp(times, t, v) for c, v in faps.items()})
+        for j, ax in enumerate(axes[i]):
+            ax.plot(*NEUTRAL_CURVE.T, color="0.8", lw=0.8)
+            ax.plot(*curves[j].T, color="firebrick", lw=1.8)
+            ax.set_aspect("equal")
+            ax.set_xlim(-38, 38)
+            ax.set_ylim(-56, -14)
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if i == len(tracks) - 1:
+                ax.set_xlabel(f"{times[j]:.2f} s", fontsize=7)
+        axes[i, 0].set_ylabel(label, fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out)
+    plt.close(fig)

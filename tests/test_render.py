@@ -1,0 +1,63 @@
+"""Lip drawing from FAP streams: the contour, animations and frame strips."""
+import numpy as np
+import pandas as pd
+import pytest
+from PIL import Image
+
+from avmap import render
+
+
+def _height(curves):
+    return curves[..., 1].max(axis=-1) - curves[..., 1].min(axis=-1)
+
+
+def test_contour_is_the_neutral_lip_without_motion_and_opens_with_the_lower_lip():
+    still = render.contour({"fap52": np.zeros(3)})
+    np.testing.assert_allclose(still, np.repeat(render.NEUTRAL_CURVE[None], 3, 0))
+    assert np.allclose(still[:, 0], still[:, -1])                      # closed
+    open_ = render.contour({"fap52": np.array([0.0, -300.0])})        # lower lip down
+    assert _height(open_)[1] > _height(open_)[0] + 5                   # mm
+
+
+def test_points_without_a_fap_follow_their_neighbours():
+    # only the mid-lips and corners (a reduced marker set): the lip still opens as a whole
+    full = render.contour({"fap52": np.array([-300.0]), "fap57": np.array([-300.0]),
+                           "fap58": np.array([-300.0])})
+    reduced = render.contour({"fap52": np.array([-300.0]), "fap53": np.zeros(1)})
+    assert _height(reduced)[0] > _height(render.contour({"fap53": np.zeros(1)}))[0] + 3
+    assert abs(_height(reduced)[0] - _height(full)[0]) < 3
+
+
+def test_animation_and_strip_files(tmp_path):
+    t = np.arange(60) * 0.01 + 0.0125
+    tracks = [("a", t, {"fap51": np.zeros(60), "fap52": -200 * np.sin(t * 10)}),
+              ("b", t, {"fap51": np.zeros(60), "fap52": np.zeros(60)})]
+    wav = (np.sin(np.arange(8000) * 0.1), 16000)
+    n = render.animate(tracks, tmp_path / "a.gif", fps=20, wav=wav)
+    gif = Image.open(tmp_path / "a.gif")
+    assert n == gif.n_frames == 13                 # 0, 0.05, ..., 0.6 s at 20 fps
+    render.strip(tracks, tmp_path / "s.png", np.array([0.1, 0.2, 0.3]))
+    assert Image.open(tmp_path / "s.png").size[0] > 200
+    with pytest.raises(ValueError, match="gif or .mp4"):
+        render.animate(tracks, tmp_path / "a.avi")
+
+
+def test_tracks_from_tables_name_what_is_missing(tmp_path):
+    table = pd.DataFrame({"utterance": ["u1"] * 3 + ["u2"] * 3, "method": "m", "frame":
+                          [0, 1, 2] * 2, "fap51": np.arange(6.0)})
+    path = tmp_path / "synth.parquet"
+    table.to_parquet(path)
+    times, faps = render.load_tracks(path, "u2:m")
+    np.testing.assert_allclose(faps["fap51"], [3, 4, 5])
+    np.testing.assert_allclose(times, [0.0125, 0.0225, 0.0325])
+    with pytest.raises(ValueError, match="several methods"):
+        render.load_tracks(path, "u2")
+    with pytest.raises(ValueError, match="several utterances"):
+        render.load_tracks(path)
+    with pytest.raises(ValueError, match="no rows"):
+        render.load_tracks(path, "u9:m")
+
+
+def test_invalid_frames_are_left_blank():
+    curves = render.contour({"fap52": np.array([0.0, np.nan, -100.0])})
+    assert np.isnan(curves[1]).all() and np.isfinite(curves[[0, 2]]).all()
