@@ -1,6 +1,12 @@
 # avmap: speech-driven lip animation by Fused HMM inversion.
 # Rules only wire files; the logic lives in src/avmap/.
+from pathlib import Path
+
+import yaml
+from snakemake.exceptions import WorkflowError
 from snakemake.utils import min_version, validate
+
+from avmap.settings import config_errors
 
 min_version("9.0")
 
@@ -8,7 +14,12 @@ min_version("9.0")
 configfile: "config.yaml"
 
 
-validate(config, "workflow/schemas/config.schema.yaml")
+# one line per problem, naming the key; then snakemake's own validation fills in defaults
+SCHEMA = Path(workflow.basedir) / "workflow" / "schemas" / "config.schema.yaml"
+_problems = config_errors(config, yaml.safe_load(SCHEMA.read_text()))
+if _problems:
+    raise WorkflowError("invalid config: " + "; ".join(_problems))
+validate(config, str(SCHEMA))
 
 
 include: "workflow/rules/common.smk"

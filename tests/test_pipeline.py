@@ -6,11 +6,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import c3d
 import numpy as np
 import pandas as pd
 import yaml
 
-from avmap import cli, fapfile, features, fhmm
+from avmap import cli, corpus, fapfile, features, fhmm
 from conftest import REPO
 
 SNAKEMAKE = str(Path(sys.executable).with_name("snakemake"))
@@ -150,3 +151,32 @@ def test_one_bad_utterance_does_not_stop_the_others(tmp_path):
     assert "s001_r2.wav" in qc.loc["s001_r2", "error"]
     assert (qc.drop("s001_r2")["status"] == "ok").all()
     assert "s001_r2" in res.stderr and "1 failed" in res.stderr
+
+
+def test_own_corpus_unlike_the_demo_end_to_end(tmp_path):
+    """examples/own_corpus.yaml on a corpus with other labels, 4 markers, no head markers,
+    120 Hz motion capture and 16 kHz audio, in a layout of its own."""
+    labels = {"8.1": "UpperLip", "8.2": "LowerLip", "8.3": "LMouth", "8.4": "RMouth"}
+    manifest = corpus.generate(tmp_path / "my_corpus", corpus.CorpusConfig(
+        sentences=2, repetitions=3, test_sentences=1, marker_set="reduced", mocap_rate=120.0,
+        audio_rate=16000, labels=labels))
+    reader = c3d.Reader(open(tmp_path / "my_corpus" / "c3d" / "s001_r1.c3d", "rb"))
+    assert [lb.strip() for lb in reader.point_labels] == list(labels.values())
+    assert reader.header.frame_rate == 120.0
+    own = yaml.safe_load((REPO / "examples" / "own_corpus.yaml").read_text())
+    own["corpus"]["manifest"] = str(manifest)
+    own.update(clustering=SMALL_CLUSTERS, fhmm={"shard_size": 4, "n_iter": 10})
+    (tmp_path / "own.yaml").write_text(yaml.safe_dump(own))
+    shutil.copy(REPO / "config.yaml", tmp_path / "config.yaml")
+    res = _snakemake(tmp_path, "--configfile", str(tmp_path / "own.yaml"))
+    assert res.returncode == 0, res.stderr[-3000:]
+    out = tmp_path / "results_own"
+    qc = pd.read_csv(out / "qc" / "frames.csv")
+    assert len(qc) == 7 and (qc["status"] == "ok").all()
+    assert (qc["head_compensation"] == "skipped").all() and (qc["mocap_rate"] == 120).all()
+    assert set(qc["faps"]) == {"fap51 fap52 fap53 fap54 fap59 fap60"}
+    metrics = pd.read_csv(out / "metrics.csv")
+    mean = metrics[(metrics["fap"] == "mean") & (metrics["split"] == "test")]
+    assert {"fhmmi-middle", "ridge", "gmm"} <= set(mean["method"])
+    assert mean[["acc", "mse"]].notna().all().all()
+    assert (out / "report.html").exists() and not (tmp_path / "results").exists()

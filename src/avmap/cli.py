@@ -19,6 +19,12 @@ def _demo_corpus(args) -> int:
         value = getattr(args, key)
         if value is not None:
             settings[key] = value
+    if args.label:
+        pairs = [item.partition("=") for item in args.label]
+        bad = [a for a, eq, b in pairs if not (eq and a and b)]
+        if bad:
+            raise ValueError(f"--label takes FDP=LABEL, e.g. 8.1=UpperLip; got {bad}")
+        settings["labels"] = {a: b for a, _, b in pairs}
     cfg = corpus.CorpusConfig.from_dict(settings)
     t0 = time.perf_counter()
     manifest = corpus.generate(args.out_dir, cfg)
@@ -173,6 +179,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--audio-rate", type=int, help="WAV sample rate in Hz (default 44100)")
     p.add_argument("--marker-set", choices=["full", "reduced"],
                    help="full: 50 FDP markers with head markers; reduced: 8.1-8.4 only")
+    p.add_argument("--label", action="append", metavar="FDP=LABEL",
+                   help="write this marker label for an FDP in the C3D files (repeatable)")
     p.add_argument("--paper-scale", action="store_true",
                    help="the paper's size: 129 sentences x 5 + 9 test sentences")
     p.set_defaults(func=_demo_corpus)

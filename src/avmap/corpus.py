@@ -15,7 +15,7 @@ import logging
 import multiprocessing
 import warnings
 import zipfile
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import c3d
@@ -69,6 +69,7 @@ class CorpusConfig:
     mocap_rate: float = 75.0
     audio_rate: int = 44100
     marker_set: str = "full"
+    labels: dict = field(default_factory=dict)   # FDP -> label written in the C3D files
     voice: str = "en-us"
     lead_in_s: float = 0.5
     lead_out_s: float = 0.5
@@ -380,7 +381,8 @@ def _make_utterance(task):
     names = markers_for(cfg.marker_set)
     u = synthesize_utterance(text, cfg, np.random.default_rng([cfg.seed, i]), Espeak(cfg.voice),
                              long_gap)
-    write_c3d(out / "c3d" / f"{utt}.c3d", names, u["points"], u["valid"], cfg.mocap_rate)
+    write_c3d(out / "c3d" / f"{utt}.c3d", [cfg.labels.get(n, n) for n in names], u["points"],
+              u["valid"], cfg.mocap_rate)
     write_wav(out / "wav" / f"{utt}.wav", u["audio"], u["rate"])
     _write_npz(out / "truth" / f"{utt}.npz", times=u["times"], params=u["params"], **u["faps"])
     meta = {"utterance": utt, "lead_s": u["lead_s"], "phonemes": u["phonemes"],

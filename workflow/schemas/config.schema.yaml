@@ -1,147 +1,368 @@
-$schema: "https://json-schema.org/draft/2020-12/schema"
-description: avmap pipeline configuration
+# The avmap config: every key, its type, default and meaning. Validated by the Snakefile
+# (one line per problem, naming the key), defaults filled in by snakemake.utils.validate.
+$schema: https://json-schema.org/draft/2020-12/schema
 type: object
+description: avmap pipeline configuration
 additionalProperties: false
 properties:
   results:
     type: string
-    default: results
     description: folder for every output of the pipeline
+    default: results
   utterances_per_job:
     type: integer
+    description: utterances processed by one front-end job (each job pays one Python start-up; a config
+      or input change reruns the batches it touches)
     minimum: 1
     default: 16
-    description: >-
-      utterances processed by one front-end job (each job pays one Python start-up; a config
-      or input change reruns the batches it touches)
   corpus:
     type: object
+    description: 'where the utterances come from: a manifest of your own, or the generated demo corpus'
     additionalProperties: false
     default: {}
     properties:
       manifest:
         type: string
-        default: ""
         description: path of a corpus manifest.csv; empty = generate the demo corpus
+        default: ''
       demo:
         type: object
+        description: settings of the demo corpus generator (avmap.corpus.CorpusConfig)
         additionalProperties: false
         default: {}
-        description: settings of the demo corpus generator (avmap.corpus.CorpusConfig)
         properties:
-          seed: {type: integer, default: 1}
-          sentences: {type: integer, minimum: 1, default: 12}
-          repetitions: {type: integer, minimum: 2, default: 5}
-          test_sentences: {type: integer, minimum: 0, default: 3}
-          mocap_rate: {type: number, exclusiveMinimum: 20, default: 75.0}
-          audio_rate: {type: integer, minimum: 8000, default: 44100}
-          marker_set: {type: string, enum: [full, reduced], default: full}
-          noise_mm: {type: number, minimum: 0}
-          head_rotation_deg: {type: number, minimum: 0}
-          head_translation_mm: {type: number, minimum: 0}
-          gaps_per_file: {type: integer, minimum: 0}
-          long_gap_fraction: {type: number, minimum: 0, maximum: 1}
-          spikes_per_file: {type: integer, minimum: 0}
+          seed:
+            type: integer
+            description: seed of everything random in the demo corpus (same seed, same bytes)
+            default: 1
+          sentences:
+            type: integer
+            description: 'phoneme-balanced training sentences S (the paper: 129)'
+            minimum: 1
+            default: 12
+          repetitions:
+            type: integer
+            description: takes of each sentence; the last is the validation split, the others train
+            minimum: 2
+            default: 5
+          test_sentences:
+            type: integer
+            description: 'other sentences M, one take each, for the test split (the paper: 9)'
+            minimum: 0
+            default: 3
+          mocap_rate:
+            type: number
+            description: marker sampling rate of the C3D files (Hz)
+            exclusiveMinimum: 20
+            default: 75.0
+          audio_rate:
+            type: integer
+            description: sample rate of the WAV files (Hz)
+            minimum: 8000
+            default: 44100
+          marker_set:
+            type: string
+            description: 'full: 50 FDP markers with head markers; reduced: only 8.1-8.4, no head markers'
+            enum:
+            - full
+            - reduced
+            default: full
+          labels:
+            type: object
+            description: FDP -> marker label to write in the C3D files (default the FDP names)
+            additionalProperties:
+              type: string
+            default: {}
+          noise_mm:
+            type: number
+            description: marker noise, standard deviation in mm (default 0.03)
+            minimum: 0
+          head_rotation_deg:
+            type: number
+            description: largest head rotation in degrees (default 2)
+            minimum: 0
+          head_translation_mm:
+            type: number
+            description: largest head translation in mm (default 3)
+            minimum: 0
+          gaps_per_file:
+            type: integer
+            description: marker dropouts per take (default 4)
+            minimum: 0
+          long_gap_fraction:
+            type: number
+            description: share of dropouts longer than frontend.max_gap_s (default 0.25)
+            minimum: 0
+            maximum: 1
+          spikes_per_file:
+            type: integer
+            description: single-frame marker spikes per take (default 3)
+            minimum: 0
   frontend:
     type: object
+    description: motion-capture preprocessing and audio features (avmap.frames.FrontEndConfig)
     additionalProperties: false
     default: {}
     properties:
       labels:
         type: object
-        additionalProperties: {type: string}
-        default: {}
         description: FDP name -> marker label in the C3D files, where they differ
+        additionalProperties:
+          type: string
+        default: {}
       required:
         type: array
-        items: {type: string}
-        minItems: 1
-        default: ["8.1", "8.2", "8.3", "8.4"]
         description: FDPs a take must have (8.3 and 8.4 give the mouth width)
+        items:
+          type: string
+        minItems: 1
+        default:
+        - '8.1'
+        - '8.2'
+        - '8.3'
+        - '8.4'
       head_markers:
         type: array
-        items: {type: string}
-        default: ["11.1", "11.2", "11.3", "11.4", "11.5"]
         description: rigid head markers; fewer than 3 present skips head compensation
+        items:
+          type: string
+        default:
+        - '11.1'
+        - '11.2'
+        - '11.3'
+        - '11.4'
+        - '11.5'
       up_axis:
         type: string
-        enum: [x, y, z, -x, -y, -z]
-        default: z
         description: the capture volume's vertical axis
-      neutral_s: {type: number, exclusiveMinimum: 0, default: 0.25,
-                  description: leading seconds of each take that show the neutral face}
-      max_gap_s: {type: number, minimum: 0, default: 0.2,
-                  description: longest marker gap that is filled}
-      spike_threshold_mm: {type: number, exclusiveMinimum: 0, default: 5.0}
-      lowpass_hz: {type: number, exclusiveMinimum: 0, default: 15.0}
+        enum:
+        - x
+        - y
+        - z
+        - -x
+        - -y
+        - -z
+        default: z
+      neutral_s:
+        type: number
+        description: leading seconds of each take that show the neutral face
+        exclusiveMinimum: 0
+        default: 0.25
+      max_gap_s:
+        type: number
+        description: longest marker gap that is filled
+        minimum: 0
+        default: 0.2
+      spike_threshold_mm:
+        type: number
+        description: a sample further than this from its running median (mm) is a spike, repaired
+          by interpolation
+        exclusiveMinimum: 0
+        default: 5.0
+      lowpass_hz:
+        type: number
+        description: zero-phase low-pass of the FAP tracks (Hz) before resampling to 100 fps
+        exclusiveMinimum: 0
+        default: 15.0
       mns_mm:
-        type: [number, "null"]
+        type:
+        - number
+        - 'null'
+        description: mouth-nose separation when markers 9.15 / 2.2 are absent
         exclusiveMinimum: 0
         default: null
-        description: mouth-nose separation when markers 9.15 / 2.2 are absent
-      av_offset_s: {type: number, default: 0.0}
-      max_length_mismatch_s: {type: number, minimum: 0, default: 0.1}
+      av_offset_s:
+        type: number
+        description: audio start minus mocap start (s), added to every manifest row's offset_s
+        default: 0.0
+      max_length_mismatch_s:
+        type: number
+        description: a take whose audio and mocap durations differ by more (s) fails, named in the
+          QC table
+        minimum: 0
+        default: 0.1
       deltas:
         type: string
-        enum: [centred, causal]
+        description: 'audio deltas and delta-deltas over +-2 frames around t (centred: 4 frames of
+          look-ahead, 40 ms of delay) or delayed so that frame t needs no later audio (causal)'
+        enum:
+        - centred
+        - causal
         default: centred
-        description: >-
-          audio deltas and delta-deltas over +-2 frames around t (centred: 4 frames of
-          look-ahead, 40 ms of delay) or delayed so that frame t needs no later audio (causal)
   clustering:
     type: object
+    description: subsets by visual k-means (passes 1 and 2) and audio sub-clusters
     additionalProperties: false
     default: {}
-    description: subsets by visual k-means (passes 1 and 2) and audio sub-clusters
     properties:
-      n_pass1: {type: integer, minimum: 1, default: 40}
-      n_pass2: {type: integer, minimum: 1, default: 40}
-      n_audio: {type: integer, minimum: 1, default: 6}
-      min_run_s: {type: number, exclusiveMinimum: 0, default: 0.05}
-      window: {type: integer, minimum: 3, default: 13, description: odd number of frames}
-      min_windows: {type: integer, minimum: 2, default: 20}
-      seed: {type: integer, default: 0}
+      n_pass1:
+        type: integer
+        description: visual k-means classes of single frames (pass 1)
+        minimum: 1
+        default: 40
+      n_pass2:
+        type: integer
+        description: visual k-means classes of the transition windows (pass 2)
+        minimum: 1
+        default: 40
+      n_audio:
+        type: integer
+        description: audio k-means sub-classes per visual class (n_pass1 x n_audio or so subsets)
+        minimum: 1
+        default: 6
+      min_run_s:
+        type: number
+        description: a pass-1 class owns the windows centred in its runs at least this long (s)
+        exclusiveMinimum: 0
+        default: 0.05
+      window:
+        type: integer
+        description: odd number of frames
+        minimum: 3
+        default: 13
+      min_windows:
+        type: integer
+        description: a class with fewer windows is left out, a smaller sub-class merged into its nearest
+        minimum: 2
+        default: 20
+      seed:
+        type: integer
+        description: seed of the k-means runs
+        default: 0
   fhmm:
     type: object
+    description: Fused HMM of each subset and the training shards
     additionalProperties: false
     default: {}
-    description: Fused HMM of each subset and the training shards
     properties:
-      n_audio_states: {type: integer, minimum: 1, default: 4}
-      n_visual_states: {type: integer, minimum: 1, default: 3}
-      n_visual_mix: {type: integer, minimum: 1, default: 2}
-      n_coupling_mix: {type: integer, minimum: 1, default: 2}
-      covariance_type: {type: string, enum: [diag, full], default: diag}
-      n_iter: {type: integer, minimum: 1, default: 20}
-      tol: {type: number, exclusiveMinimum: 0, default: 0.01}
-      var_floor: {type: number, exclusiveMinimum: 0, default: 0.01}
-      n_segmental: {type: integer, minimum: 0, default: 5}
-      seed: {type: integer, default: 0}
-      shard_size: {type: integer, minimum: 1, default: 10,
-                   description: visual classes per training job}
-      max_windows: {type: integer, minimum: 2, default: 5000,
-                    description: larger subsets train on a seeded sample of this many windows}
+      n_audio_states:
+        type: integer
+        description: states of the left-right audio component HMM
+        minimum: 1
+        default: 4
+      n_visual_states:
+        type: integer
+        description: states of the left-right visual component HMM
+        minimum: 1
+        default: 3
+      n_visual_mix:
+        type: integer
+        description: Gaussians per visual state
+        minimum: 1
+        default: 2
+      n_coupling_mix:
+        type: integer
+        description: Gaussians of the coupling distribution per audio state
+        minimum: 1
+        default: 2
+      covariance_type:
+        type: string
+        description: diag or full covariances (inversion needs diag)
+        enum:
+        - diag
+        - full
+        default: diag
+      n_iter:
+        type: integer
+        description: Baum-Welch iterations of each component HMM
+        minimum: 1
+        default: 20
+      tol:
+        type: number
+        description: Baum-Welch stops when the total log-likelihood gains less
+        exclusiveMinimum: 0
+        default: 0.01
+      var_floor:
+        type: number
+        description: variance floor in units of the standardised features
+        exclusiveMinimum: 0
+        default: 0.01
+      n_segmental:
+        type: integer
+        description: segmental k-means rounds refining the audio HMM's flat start
+        minimum: 0
+        default: 5
+      seed:
+        type: integer
+        description: seed of model initialisation and of the sample of oversized subsets
+        default: 0
+      shard_size:
+        type: integer
+        description: visual classes per training job
+        minimum: 1
+        default: 10
+      max_windows:
+        type: integer
+        description: larger subsets train on a seeded sample of this many windows
+        minimum: 2
+        default: 5000
   synthesis:
     type: object
+    description: synthesis by Fused HMM inversion
     additionalProperties: false
     default: {}
-    description: synthesis by Fused HMM inversion
     properties:
-      k1: {type: number, minimum: 0, default: 0.8}
-      k2: {type: number, minimum: 0, default: 0.2}
-      tol: {type: number, exclusiveMinimum: 0, default: 0.001}
-      max_iter: {type: integer, minimum: 1, default: 20}
+      k1:
+        type: number
+        description: weight of log P(O^v | U^a), the coupling along the audio state path
+        minimum: 0
+        default: 0.8
+      k2:
+        type: number
+        description: weight of log P(O^v | visual HMM)
+        minimum: 0
+        default: 0.2
+      tol:
+        type: number
+        description: a window's EM stops when no coordinate moves more (standardised units)
+        exclusiveMinimum: 0
+        default: 0.001
+      max_iter:
+        type: integer
+        description: EM iterations per window at most
+        minimum: 1
+        default: 20
       assembly:
         type: string
-        enum: [auto, fhmmi-middle, fhmmi-overlap-add, fhmmi-causal, fhmmi-smoothed]
+        description: 'the default method: auto = the candidate with the lowest validation MSE'
+        enum:
+        - auto
+        - fhmmi-middle
+        - fhmmi-overlap-add
+        - fhmmi-causal
+        - fhmmi-smoothed
         default: auto
   baselines:
     type: object
+    description: the regression baselines every FHMM variant is compared with
     additionalProperties: false
     default: {}
     properties:
-      ridge_alphas: {type: array, items: {type: number, exclusiveMinimum: 0}, minItems: 1,
-                     default: [0.1, 1.0, 10.0, 100.0, 1000.0, 10000.0]}
-      gmm_components: {type: integer, minimum: 1, default: 16}
-      gmm_pca_dims: {type: integer, minimum: 1, default: 24}
-      seed: {type: integer, default: 0}
+      ridge_alphas:
+        type: array
+        description: ridge penalties tried by RidgeCV on the 13-frame audio window
+        items:
+          type: number
+          exclusiveMinimum: 0
+        minItems: 1
+        default:
+        - 0.1
+        - 1.0
+        - 10.0
+        - 100.0
+        - 1000.0
+        - 10000.0
+      gmm_components:
+        type: integer
+        description: full-covariance components of the joint-density GMM regression
+        minimum: 1
+        default: 16
+      gmm_pca_dims:
+        type: integer
+        description: PCA dimensions of the audio window fed to the GMM
+        minimum: 1
+        default: 24
+      seed:
+        type: integer
+        description: seed of the GMM fit
+        default: 0

@@ -1,0 +1,79 @@
+"""The config schema: every key documented, defaults equal to the code's, one-line errors."""
+import dataclasses
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from avmap import baselines, clustering, corpus, frames, inversion, settings, training
+
+REPO = Path(__file__).resolve().parents[1]
+SCHEMA = yaml.safe_load((REPO / "workflow" / "schemas" / "config.schema.yaml").read_text())
+SECTIONS = {"frontend": frames.FrontEndConfig, "clustering": clustering.SubsetConfig,
+            "fhmm": training.TrainingConfig, "synthesis": inversion.SynthesisConfig,
+            "baselines": baselines.BaselineConfig, "corpus.demo": corpus.CorpusConfig}
+
+
+def _keys(node, path=()):
+    for key, sub in node.get("properties", {}).items():
+        yield path + (key,), sub
+        yield from _keys(sub, path + (key,))
+
+
+def _section(path):
+    node = SCHEMA
+    for part in path.split("."):
+        node = node["properties"][part]
+    return node
+
+
+def test_every_key_is_described_and_in_the_readme():
+    readme = (REPO / "README.md").read_text()
+    for path, node in _keys(SCHEMA):
+        assert node.get("description"), f"{'.'.join(path)} has no description"
+        if node.get("type") != "object":
+            assert f"`{path[-1]}`" in readme, f"README does not document {'.'.join(path)}"
+
+
+@pytest.mark.parametrize("section", SECTIONS)
+def test_schema_defaults_are_the_code_defaults(section):
+    props = _section(section)["properties"]
+    for f in dataclasses.fields(SECTIONS[section]):
+        if f.name in props and "default" in props[f.name]:
+            default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+            want = list(default) if isinstance(default, tuple) else default
+            assert props[f.name]["default"] == want, (section, f.name)
+    for name in props:                       # and the schema knows no key the code lacks
+        assert name in {f.name for f in dataclasses.fields(SECTIONS[section])}, (section, name)
+
+
+def test_shipped_config_is_valid():
+    assert settings.config_errors(yaml.safe_load((REPO / "config.yaml").read_text()), SCHEMA) == []
+
+
+@pytest.mark.parametrize("change, message", [
+    (("clustering", "n_pass11", 40), "clustering: unknown key 'n_pass11'"),
+    (("frontend", "lowpass_hz", "fast"), "frontend.lowpass_hz: 'fast' is not of type 'number'"),
+    (("synthesis", "assembly", "nearest"), "synthesis.assembly: 'nearest' is not one of"),
+    (("fhmm", "n_audio_states", 0), "fhmm.n_audio_states: 0 is less than the minimum of 1"),
+])
+def test_wrong_keys_types_and_values_give_one_line_naming_the_key(change, message):
+    cfg = yaml.safe_load((REPO / "config.yaml").read_text())
+    section, key, value = change
+    cfg[section][key] = value
+    errors = settings.config_errors(cfg, SCHEMA)
+    assert len(errors) == 1 and errors[0].startswith(message) and "\n" not in errors[0]
+
+
+def test_the_pipeline_stops_at_once_on_a_bad_value(tmp_path):
+    cfg = yaml.safe_load((REPO / "config.yaml").read_text())
+    cfg["frontend"]["deltas"] = "both"
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
+    snakemake = str(Path(sys.executable).with_name("snakemake"))
+    res = subprocess.run([snakemake, "-s", str(REPO / "Snakefile"), "-d", str(tmp_path), "-n"],
+                         capture_output=True, text=True)
+    assert res.returncode != 0
+    assert "invalid config: frontend.deltas: 'both' is not one of ['centred', 'causal']" \
+        in res.stderr + res.stdout
