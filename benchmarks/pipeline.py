@@ -1,6 +1,6 @@
 """The whole pipeline from scratch on 2 cores: wall time, per-rule time and peak memory.
 
-    python benchmarks/pipeline.py [--paper-scale] [--workdir DIR]
+    python benchmarks/pipeline.py [--paper-scale] [--workdir DIR] [--set frontend.deltas=causal]
 
 Runs `snakemake --cores 2` on the demo corpus (default size, or the paper's 129 x 5 + 9) in
 a fresh working directory, then sums Snakemake's per-job benchmark files by rule.
@@ -23,12 +23,21 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--paper-scale", action="store_true")
     ap.add_argument("--workdir", help="where to run (default: a new temporary folder)")
+    ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                    help="change one config value (YAML syntax), e.g. frontend.deltas=causal")
     args = ap.parse_args()
     work = Path(args.workdir or tempfile.mkdtemp(prefix="avmap-bench-"))
     work.mkdir(parents=True, exist_ok=True)
     cfg = yaml.safe_load((REPO / "config.yaml").read_text())
     if args.paper_scale:
         cfg["corpus"]["demo"].update(sentences=129, repetitions=5, test_sentences=9)
+    for item in args.set:
+        path, _, value = item.partition("=")
+        *parents, key = path.split(".")
+        node = cfg
+        for part in parents:
+            node = node[part]
+        node[key] = yaml.safe_load(value)
     (work / "config.yaml").write_text(yaml.safe_dump(cfg))
     snakemake = str(Path(sys.executable).with_name("snakemake"))
     t0 = time.perf_counter()

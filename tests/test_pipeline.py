@@ -9,6 +9,7 @@ from pathlib import Path
 import c3d
 import numpy as np
 import pandas as pd
+import pytest
 import yaml
 
 from avmap import cli, corpus, fapfile, features, fhmm
@@ -50,6 +51,23 @@ def test_dry_run_of_the_default_config_shows_the_dag(tmp_path):
     assert jobs["demo_corpus"] == 1 and jobs["prepare_batch"] == 4  # 63 takes, 16 per job
     assert jobs["prepare_summary"] == 1 and jobs["visual_classes"] == 1
     assert jobs["train_shard"] == 8 and jobs["training_summary"] == 1
+
+
+@pytest.mark.parametrize("profile", ["slurm", "cluster-generic"])
+def test_cluster_profiles_build_the_dag(tmp_path, profile):
+    shutil.copy(REPO / "config.yaml", tmp_path / "config.yaml")
+    res = subprocess.run([SNAKEMAKE, "-s", str(REPO / "Snakefile"), "-d", str(tmp_path),
+                          "--profile", str(REPO / "workflow" / "profiles" / profile), "-n"],
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-3000:]
+    out = res.stdout + res.stderr
+    jobs = _jobs(out)
+    assert jobs["train_shard"] == 8 and jobs["prepare_batch"] == 4     # the parallel units
+    shard = out[out.index("rule train_shard:"):]
+    shard = shard[:shard.index("\n\n")]
+    assert "runtime=120" in shard and "mem_mb=3000" in shard        # the profile's resources
+    if profile == "slurm":
+        assert "slurm_partition=main" in shard
 
 
 def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):

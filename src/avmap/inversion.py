@@ -351,12 +351,18 @@ def synthesize_method(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig, 
 
 
 def synthesize_frames(bank: ModelBank, fs: windows.FrameSet, cfg: SynthesisConfig,
-                      length: int = 13, log_transitions: np.ndarray | None = None):
-    """Every variant for every utterance of ``fs``: a table utterance, frame, method, FAPs."""
+                      length: int = 13, log_transitions: np.ndarray | None = None,
+                      progress=None):
+    """Every variant for every utterance of ``fs``: a table utterance, frame, method, FAPs.
+
+    ``progress(done, total, utterance)`` is called after each utterance.
+    """
     parts = []
     for i, audio in enumerate(fs.audio):
         for method, z in synthesize_utterance(bank, audio, cfg, length, log_transitions).items():
             parts.append(fs.prediction_table(i, method, z))
+        if progress is not None:
+            progress(i + 1, len(fs.audio), fs.utterances[i])
     return pd.concat(parts, ignore_index=True)
 
 

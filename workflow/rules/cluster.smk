@@ -11,6 +11,9 @@ rule visual_classes:
     params:
         # only the keys the visual passes use, so that other changes do not rerun them
         clustering={k: config["clustering"][k] for k in _VISUAL_KEYS},
+    resources:
+        mem_mb=3000,
+        runtime=30,
     log:
         "logs/cluster/visual_classes.log",
     benchmark:
@@ -29,6 +32,9 @@ rule audio_subclasses:
         qc=f"{RESULTS}/qc/clusters.csv",
     params:
         clustering=config["clustering"],
+    resources:
+        mem_mb=3000,
+        runtime=30,
     log:
         "logs/cluster/audio_subclasses.log",
     benchmark:

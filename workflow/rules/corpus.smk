@@ -8,6 +8,9 @@ if DEMO:
         params:
             settings=config["corpus"]["demo"],
         threads: 2
+        resources:
+            mem_mb=2000,
+            runtime=60,
         log:
             "logs/corpus/demo_corpus.log",
         benchmark:

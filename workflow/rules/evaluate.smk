@@ -11,7 +11,12 @@ rule evaluate:
         synthesis=config["synthesis"],
         window=config["clustering"]["window"],
         deltas=config["frontend"]["deltas"],
+    resources:
+        mem_mb=2000,
+        runtime=15,
     log:
         "logs/evaluate/evaluate.log",
+    benchmark:
+        "logs/benchmarks/evaluate.tsv"
     script:
         "../scripts/evaluate.py"

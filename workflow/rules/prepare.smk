@@ -8,6 +8,9 @@ rule prepare_batch:
     params:
         utterances=lambda wc: BATCHES[wc.batch],
         frontend=config["frontend"],
+    resources:
+        mem_mb=1000,
+        runtime=30,
     log:
         "logs/prepare/{batch}.log",
     benchmark:
@@ -24,7 +27,12 @@ rule prepare_summary:
         qc=report(f"{RESULTS}/qc/frames.csv", caption="../report/frames_qc.rst",
                   category="Quality control"),
         norm=f"{RESULTS}/features/norm.json",
+    resources:
+        mem_mb=2000,
+        runtime=15,
     log:
         "logs/prepare/summary.log",
+    benchmark:
+        "logs/benchmarks/prepare_summary.tsv"
     script:
         "../scripts/prepare_summary.py"

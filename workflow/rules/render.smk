@@ -13,6 +13,9 @@ rule animate:
         split="validation|test",
     params:
         fps=25,
+    resources:
+        mem_mb=1000,
+        runtime=15,
     log:
         "logs/render/{split}.log",
     benchmark:

@@ -18,7 +18,12 @@ rule report:
                     category="Figures"),
     params:
         config=config,
+    resources:
+        mem_mb=2000,
+        runtime=15,
     log:
         "logs/report/report.log",
+    benchmark:
+        "logs/benchmarks/report.tsv"
     script:
         "../scripts/report.py"

@@ -12,6 +12,9 @@ rule synthesize:
     params:
         synthesis=config["synthesis"],
         window=config["clustering"]["window"],
+    resources:
+        mem_mb=3000,
+        runtime=60,
     log:
         "logs/synthesize/{split}.log",
     benchmark:
@@ -29,6 +32,9 @@ rule baselines:
     params:
         baselines=config["baselines"],
         window=config["clustering"]["window"],
+    resources:
+        mem_mb=6000,
+        runtime=60,
     log:
         "logs/synthesize/baselines.log",
     benchmark:

@@ -20,6 +20,7 @@ rule train_shard:
         window=config["clustering"]["window"],
     resources:
         mem_mb=2000,
+        runtime=120,
     log:
         "logs/train/shard{shard}.log",
     benchmark:
@@ -35,7 +36,12 @@ rule training_summary:
     output:
         qc=report(f"{RESULTS}/qc/training.csv", caption="../report/training_qc.rst",
                   category="Quality control"),
+    resources:
+        mem_mb=500,
+        runtime=5,
     log:
         "logs/train/summary.log",
+    benchmark:
+        "logs/benchmarks/training_summary.tsv"
     script:
         "../scripts/training_summary.py"

@@ -1,8 +1,19 @@
 """Logging set-up shared by the workflow scripts: the rule's log file gets every message."""
 import logging
+import sys
+import time
+
+_START = time.perf_counter()
 
 
 def setup(snakemake):
     path = snakemake.log[0] if snakemake.log else None
     logging.basicConfig(filename=path, level=logging.INFO, force=True,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+
+
+def progress(snakemake, message: str) -> None:
+    """One progress line on the console (stderr, shown by Snakemake) and in the rule's log."""
+    line = f"[{snakemake.rule}] {message} ({time.perf_counter() - _START:.1f} s)"
+    logging.info(line)
+    print(line, file=sys.stderr, flush=True)

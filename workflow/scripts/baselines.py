@@ -11,6 +11,7 @@ _log.setup(snakemake)
 fitted = baselines.fit(_frames.training_frames(snakemake),
                        baselines.BaselineConfig.from_dict(snakemake.params.baselines),
                        snakemake.params.window)
+_log.progress(snakemake, "ridge and GMM regression fitted; predicting validation and test")
 table = baselines.predict_frames(fitted, _frames.frames(snakemake, ("validation", "test")),
                                  snakemake.params.window)
 table.to_parquet(snakemake.output[0], index=False)

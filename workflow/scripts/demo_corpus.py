@@ -7,6 +7,7 @@ import _log  # noqa: E402
 from avmap import corpus  # noqa: E402
 
 _log.setup(snakemake)
-corpus.generate(Path(snakemake.output.manifest).parent,
-                corpus.CorpusConfig.from_dict(snakemake.params.settings),
-                processes=snakemake.threads)
+manifest = corpus.generate(Path(snakemake.output.manifest).parent,
+                           corpus.CorpusConfig.from_dict(snakemake.params.settings),
+                           processes=snakemake.threads)
+_log.progress(snakemake, f"{len(corpus.read_manifest(manifest))} utterances written")

@@ -14,3 +14,6 @@ table, qc = frames.process_batch([rows[u] for u in wanted], manifest.parent,
                                  frames.FrontEndConfig.from_dict(snakemake.params.frontend))
 table.to_parquet(snakemake.output.table, index=False)
 qc.to_csv(snakemake.output.qc, index=False)
+ok = int((qc["status"] == "ok").sum())
+_log.progress(snakemake, f"{snakemake.wildcards.batch}: {len(qc)} takes, {ok} ok, "
+                         f"{len(qc) - ok} failed, {len(table)} frames")

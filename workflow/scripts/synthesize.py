@@ -16,5 +16,6 @@ transitions = inversion.subset_transitions(pd.read_parquet(snakemake.input.assig
 table = inversion.synthesize_frames(
     bank, _frames.frames(snakemake, (snakemake.wildcards.split,)),
     inversion.SynthesisConfig.from_dict(snakemake.params.synthesis), snakemake.params.window,
-    transitions)
+    transitions, lambda done, total, utt: _log.progress(
+        snakemake, f"{snakemake.wildcards.split}: {utt} synthesised, {done} of {total}"))
 table.to_parquet(snakemake.output[0], index=False)

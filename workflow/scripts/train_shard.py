@@ -16,3 +16,6 @@ models, qc = training.train_shard(
     snakemake.params.window)
 fhmm.save(models, Path(snakemake.output.npz).with_suffix(""))
 qc.to_csv(snakemake.output.qc, index=False)
+status = qc["status"].str.split().str[0].value_counts().to_dict() if len(qc) else {}
+_log.progress(snakemake, f"shard {snakemake.wildcards.shard}: {len(models)} subsets trained; "
+                         f"QC status counts {status}")
