@@ -46,7 +46,7 @@ def main():
     wall = time.perf_counter() - t0
     if res.returncode:
         sys.exit(f"pipeline failed:\n{res.stderr[-3000:]}")
-    per_rule = defaultdict(lambda: [0, 0.0, 0.0])   # jobs, seconds, max RSS (MB)
+    per_rule = defaultdict(lambda: [0, 0.0, 0.0, [], []])   # jobs, s, max RSS MB, starts, ends
     for tsv in (work / "logs" / "benchmarks").rglob("*.tsv"):
         rule = tsv.parent.name if tsv.parent.name != "benchmarks" else tsv.stem
         with open(tsv) as h:
@@ -55,11 +55,16 @@ def main():
         entry[0] += 1
         entry[1] += float(row["s"])
         entry[2] = max(entry[2], float(row["max_rss"]) if row["max_rss"] != "NA" else 0.0)
+        end = tsv.stat().st_mtime                  # written when the job ends
+        entry[3].append(end - float(row["s"]))
+        entry[4].append(end)
     print(f"pipeline ({'paper scale' if args.paper_scale else 'default demo corpus'}) in "
           f"{work}: {wall:.0f} s wall on 2 cores (target {'20' if args.paper_scale else '5'} min)")
-    print(f"{'rule':<20}{'jobs':>6}{'job-seconds':>14}{'peak RSS MB':>14}")
-    for rule, (jobs, secs, rss) in sorted(per_rule.items(), key=lambda kv: -kv[1][1]):
-        print(f"{rule:<20}{jobs:>6}{secs:>14.1f}{rss:>14.0f}")
+    print(f"{'rule':<20}{'jobs':>6}{'job-seconds':>14}{'wall span s':>13}{'peak RSS MB':>14}")
+    for rule, (jobs, secs, rss, starts, ends) in sorted(per_rule.items(),
+                                                         key=lambda kv: -kv[1][1]):
+        span = max(ends) - min(starts)             # first start to last end of the stage
+        print(f"{rule:<20}{jobs:>6}{secs:>14.1f}{span:>13.1f}{rss:>14.0f}")
 
 
 if __name__ == "__main__":
