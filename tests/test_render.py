@@ -1,4 +1,6 @@
 """Lip drawing from FAP streams: the contour, animations and frame strips."""
+import shutil
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -40,6 +42,12 @@ def test_animation_and_strip_files(tmp_path):
     assert Image.open(tmp_path / "s.png").size[0] > 200
     with pytest.raises(ValueError, match="gif or .mp4"):
         render.animate(tracks, tmp_path / "a.avi")
+    if shutil.which("ffmpeg") is None:           # MP4 needs ffmpeg: a clear error without it
+        with pytest.raises(ValueError, match="ffmpeg"):
+            render.animate(tracks, tmp_path / "a.mp4")
+    else:
+        render.animate(tracks, tmp_path / "a.mp4")
+        assert (tmp_path / "a.mp4").stat().st_size > 1000
 
 
 def test_tracks_from_tables_name_what_is_missing(tmp_path):
