@@ -85,6 +85,8 @@ class ModelBank:
         self._path_bounds = {}
         self.c_prec, self.c_const = kernels.gauss_terms(self.c_vars)
         self.v_prec, self.v_const = kernels.gauss_terms(self.v_vars)
+        self.c_pm, self.v_pm = self.c_prec * self.c_means, self.v_prec * self.v_means
+        self.v_start, self.v_trans = np.exp(self.v_logstart), np.exp(self.v_logtrans)
         # audio emissions as one product [x^2, x, 1] @ _a_terms: (Da * 2 + 1, S * Ka)
         prec, const = kernels.gauss_terms(self.a_vars.reshape(-1, self.a_vars.shape[-1]))
         mu = self.a_means.reshape(prec.shape)
@@ -223,9 +225,10 @@ def invert(bank: ModelBank, chosen: np.ndarray, paths: np.ndarray, k1: float = 0
     c, pth = chosen[first], np.ascontiguousarray(paths[first])
     o = initial_windows(bank, c, paths.shape[1])
     objective, iterations = kernels.invert_windows(
-        o, c, pth, bank.c_logweights, bank.c_means, bank.c_prec, bank.c_const,
-        bank.v_logstart, bank.v_logtrans, bank.v_logweights, bank.v_means, bank.v_prec,
-        bank.v_const, float(k1), float(k2), float(tol), int(max_iter))
+        o, c, pth, bank.c_logweights, bank.c_means, bank.c_prec, bank.c_pm, bank.c_const,
+        bank.v_start, bank.v_logstart, bank.v_trans, bank.v_logtrans, bank.v_logweights,
+        bank.v_means, bank.v_prec, bank.v_pm, bank.v_const, float(k1), float(k2), float(tol),
+        int(max_iter))
     rows = iterations.max() + 1
     return Inversion(o[inverse], objective[:rows, inverse], iterations[inverse])
 

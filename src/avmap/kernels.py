@@ -253,7 +253,8 @@ def _forward_backward_log(logstart, logtrans, logb, alpha, beta):
 
 @njit(cache=True)
 def _e_step(o, s, path, c_logw, c_means, c_prec, c_const, v_start, v_logstart, v_trans,
-            v_logtrans, v_logw, v_means, v_prec, v_const, h, hv, comp, logm, acc, alpha, beta):
+            v_logtrans, v_logw, v_means, v_prec, v_const, h, hv, comp, logm, acc, logb, alpha,
+            beta):
     """Posteriors of one window o (W, Dv): coupling h (W, Kc), visual hv (W, Kv, Mv).
 
     Returns (log P(o | audio path), log P(o | visual HMM)).
@@ -278,8 +279,10 @@ def _e_step(o, s, path, c_logw, c_means, c_prec, c_const, v_start, v_logstart, v
             logm[t, i], acc[t, i] = _normalise(comp[t, i])
     visual = _forward_backward_scaled(v_start[s], v_trans[s], logm, acc, alpha, beta)
     if not np.isfinite(visual):           # every reachable state underflowed: in log space
-        visual = _forward_backward_log(v_logstart[s], v_logtrans[s], logm + np.log(acc),
-                                       alpha, beta)
+        for t in range(w):
+            for i in range(kv):
+                logb[t, i] = logm[t, i] + np.log(acc[t, i])
+        visual = _forward_backward_log(v_logstart[s], v_logtrans[s], logb, alpha, beta)
     for t in range(w):
         for i in range(kv):
             for m in range(mv):
@@ -288,12 +291,16 @@ def _e_step(o, s, path, c_logw, c_means, c_prec, c_const, v_start, v_logstart, v
 
 
 @njit(cache=True)
-def invert_windows(o, chosen, paths, c_logw, c_means, c_prec, c_const, v_logstart, v_logtrans,
-                   v_logw, v_means, v_prec, v_const, k1, k2, tol, max_iter):
+def invert_windows(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_start,
+                   v_logstart, v_trans, v_logtrans, v_logw, v_means, v_prec, v_pm, v_const, k1,
+                   k2, tol, max_iter):
     """EM inversion of every window, in place on the start windows o (N, W, Dv).
 
-    Parameters are the bank's stacked log-weights, means, precisions and log normalisers
-    (:func:`gauss_terms`), indexed by the chosen subset (N,) and the audio state path (N, W).
+    Parameters are the bank's stacked log-weights, means, precisions, precision x mean and
+    log normalisers (:func:`gauss_terms`) of the coupling (c_) and visual (v_) Gaussians, and
+    the visual HMMs' start / transition probabilities and their logs, indexed by the chosen
+    subset (N,) and the audio state path (N, W). Array expressions are kept out of this
+    function: each one multiplies numba's compile time.
     Returns (objective (max_iter + 1, N), the L after each iteration, a stopped window
     keeping its last value; iterations (N,)).
     """
@@ -302,11 +309,10 @@ def invert_windows(o, chosen, paths, c_logw, c_means, c_prec, c_const, v_logstar
     objective = np.empty((max_iter + 1, n))
     iterations = np.zeros(n, np.int64)
     h, hv = np.empty((w, kc)), np.empty((w, kv, mv))
-    comp, logm, acc = np.empty((w, kv, mv)), np.empty((w, kv)), np.empty((w, kv))
+    comp, logm, acc, logb = (np.empty((w, kv, mv)), np.empty((w, kv)), np.empty((w, kv)),
+                             np.empty((w, kv)))
     alpha, beta = np.empty((w, kv)), np.empty((w, kv))
     num, den = np.empty(dv), np.empty(dv)
-    c_pm, v_pm = c_prec * c_means, v_prec * v_means
-    v_start, v_trans = np.exp(v_logstart), np.exp(v_logtrans)
     for q in range(n):
         s, path, x = chosen[q], paths[q], o[q]
         active = True
@@ -314,7 +320,7 @@ def invert_windows(o, chosen, paths, c_logw, c_means, c_prec, c_const, v_logstar
         while True:
             cl, vl = _e_step(x, s, path, c_logw, c_means, c_prec, c_const, v_start,
                              v_logstart, v_trans, v_logtrans, v_logw, v_means, v_prec, v_const,
-                             h, hv, comp, logm, acc, alpha, beta)
+                             h, hv, comp, logm, acc, logb, alpha, beta)
             objective[it, q] = k1 * cl + k2 * vl
             if it == max_iter or not active:
                 break
@@ -341,5 +347,6 @@ def invert_windows(o, chosen, paths, c_logw, c_means, c_prec, c_const, v_logstar
             it += 1
             active = moved >= tol
         iterations[q] = it
-        objective[it + 1:, q] = objective[it, q]
+        for later in range(it + 1, max_iter + 1):
+            objective[later, q] = objective[it, q]
     return objective, iterations
