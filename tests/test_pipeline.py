@@ -117,6 +117,12 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
                      "--out", str(tmp_path / "t001.fap"), "--fps", "30"]) == 0
     fap = fapfile.read(tmp_path / "t001.fap")
     assert fap["fps"] == 30 and abs(len(fap["frames"]) / 30 - len(x) / rate) < 0.05
+    # a WAV at another rate is resampled to the models' (MFCCs depend on the rate)
+    wav16 = tmp_path / "t001_16k.wav"
+    corpus.write_wav(wav16, features.to_rate(x, rate, 16000)[0] * 32000, 16000)
+    assert cli.main(["synthesize", "--models", models, "--wav", str(wav16),
+                     "--out", str(tmp_path / "t001_16k.csv")]) == 0
+    assert abs(len(pd.read_csv(tmp_path / "t001_16k.csv")) - len(offline)) <= 1
     assert cli.main(["stream", "--models", models, "--wav", str(wav),
                      "--out", str(tmp_path / "t001_stream.csv")]) == 0
     streamed = pd.read_csv(tmp_path / "t001_stream.csv")

@@ -56,3 +56,13 @@ def test_frames_leave_as_soon_as_the_lookahead_allows(setup):
         emitted += len(synth.push(x[start:end]))
         # the audio of frames 0..k is in: frame t is out once t + ahead <= k
         assert emitted == max(0, k - ahead + 1)
+
+
+def test_audio_at_another_rate_than_the_models_is_refused(setup):
+    bank, norm, x, rate, _ = setup
+    with pytest.raises(ValueError, match="trained on 16000 Hz"):
+        stream.StreamingSynthesizer(bank, {**norm, "audio_rate": 16000}, rate,
+                                    inversion.SynthesisConfig())
+    y, new = features.to_rate(x, rate, 16000)
+    assert new == 16000 and abs(len(y) - len(x) * 16000 / rate) <= 1
+    assert features.to_rate(x, rate, None)[1] == rate

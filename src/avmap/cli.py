@@ -52,6 +52,17 @@ def _model_set(models_dir):
     return bank, json.loads(norm_path.read_text()), default
 
 
+def _read_at_model_rate(wav, norm: dict):
+    """A WAV's samples at the sample rate the models were trained on (resampled if needed)."""
+    from avmap import features
+
+    x, rate = features.read_wav(wav)
+    y, new = features.to_rate(x, rate, norm.get("audio_rate"))
+    if new != rate:
+        print(f"{wav}: resampled from {rate} Hz to the models' {new} Hz", file=sys.stderr)
+    return y, new
+
+
 def _save_tracks(path, times, names, values, fps: float | None) -> int:
     """Write FAP tracks (T, D) stamped ``times`` (s) as CSV, Parquet or .fap, at ``fps``
     (None: as they are, 100 fps). Returns the frames written."""
@@ -91,7 +102,7 @@ def _synthesize(args) -> int:
     bank, norm, default = _model_set(args.models)
     method = args.method or (default if default in inversion.BLOCKWISE else "fhmmi-middle")
     deltas = norm.get("deltas", "centred")
-    x, rate = features.read_wav(args.wav)
+    x, rate = _read_at_model_rate(args.wav, norm)
     t0 = time.perf_counter()
     cols = list(norm["columns"])
     stats = dict(zip(cols, zip(norm["mean"], norm["std"])))
@@ -122,7 +133,7 @@ def _stream(args) -> int:
     from avmap import features, stream
 
     bank, norm, _ = _model_set(args.models)
-    x, rate = features.read_wav(args.wav)
+    x, rate = _read_at_model_rate(args.wav, norm)
     synth = stream.StreamingSynthesizer(bank, norm, rate, inversion.SynthesisConfig(),
                                         args.method)
     chunk = max(1, int(round(args.chunk_ms / 1000 * rate)))

@@ -14,6 +14,7 @@ from python_speech_features import delta, mfcc, sigproc
 from python_speech_features.base import get_filterbanks, lifter
 from scipy.fftpack import dct
 from scipy.io import wavfile
+from scipy.signal import resample_poly
 
 WIN_S = 0.025
 STEP_S = 0.01
@@ -92,6 +93,18 @@ def read_wav(path: str | Path, min_seconds: float = 0.2) -> tuple[np.ndarray, in
     if np.abs(x).max() == 0:
         raise AudioError(f"{path}: WAV file is silent (all samples are zero)")
     return x, int(rate)
+
+
+def to_rate(x: np.ndarray, rate: int, target: int | None) -> tuple[np.ndarray, int]:
+    """Samples (N,) at ``rate`` Hz resampled to ``target`` Hz (polyphase; None: unchanged).
+
+    MFCCs depend on the sample rate (the mel bands reach half of it), so audio synthesised
+    with a model set must be at the rate the models were trained on.
+    """
+    if not target or target == rate:
+        return x, rate
+    g = math.gcd(int(rate), int(target))
+    return resample_poly(x, int(target) // g, int(rate) // g), int(target)
 
 
 def nfft_for(rate: float) -> int:

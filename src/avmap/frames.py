@@ -165,6 +165,7 @@ def _process(utt, split, c3d_path, wav_path, cfg, offset_s, qc):
     qc["faps"] = " ".join(faps)
 
     signal, rate = features.read_wav(wav_path)
+    qc["audio_rate"] = rate
     feats = features.mfcc39(signal, rate, cfg.deltas)
     audio_dur = len(signal) / rate
     mocap_dur = m.points.shape[0] / m.rate
@@ -221,8 +222,9 @@ def summarise(qc_paths, table_paths):
 
     qc_paths: QC tables (CSV) and table_paths: frame tables (Parquet) of the batches.
     Returns (qc DataFrame, stats) with stats = {"columns": [...], "mean": [...], "std": [...],
-    "frames": n, "deltas": the front end's delta mode} over the valid frames of training
-    utterances that processed cleanly.
+    "frames": n, "deltas": the front end's delta mode, "audio_rate": the training audio's
+    (most common) sample rate in Hz} over the valid frames of training utterances that
+    processed cleanly.
     """
     qc = pd.concat([pd.read_csv(p) for p in qc_paths], ignore_index=True)
     good = set(qc.loc[(qc["status"] == "ok") & (qc["split"] == "train"), "utterance"])
@@ -234,5 +236,6 @@ def summarise(qc_paths, table_paths):
     cols = [c for c in data.columns if c.startswith("fap") or c in features.FEATURE_COLUMNS]
     std = data[cols].std(ddof=0).clip(lower=1e-6)
     stats = {"columns": cols, "mean": data[cols].mean().tolist(), "std": std.tolist(),
-             "frames": int(len(data)), "deltas": str(qc["deltas"].iloc[0])}
+             "frames": int(len(data)), "deltas": str(qc["deltas"].iloc[0]),
+             "audio_rate": int(qc.loc[qc["utterance"].isin(good), "audio_rate"].mode().iloc[0])}
     return qc, stats

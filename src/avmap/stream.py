@@ -39,6 +39,10 @@ class StreamingSynthesizer:
         self.bank, self.cfg, self.method, self.length = bank, cfg, method, length
         self.half = length // 2
         self.lookahead = 2 * self.half if method == "fhmmi-overlap-add" else self.half
+        trained = norm.get("audio_rate")
+        if trained and trained != rate:
+            raise ValueError(f"the models were trained on {trained} Hz audio, not {rate} Hz: "
+                             f"resample the input (MFCCs depend on the rate)")
         self.deltas = norm.get("deltas", "centred")
         self._features = features.StreamingFeatures(rate, self.deltas)
         self._emis, self._windows = [], []
