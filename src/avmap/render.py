@@ -190,7 +190,8 @@ def strip(tracks: list[tuple[str, np.ndarray, dict]], out, times: np.ndarray) ->
             ax.set_yticks([])
             if i == len(tracks) - 1:
                 ax.set_xlabel(f"{times[j]:.2f} s", fontsize=7)
-        axes[i, 0].set_ylabel(label, fontsize=8)
+        axes[i, 0].set_ylabel(label.replace(" (", "\n("), fontsize=8, rotation=0, ha="right",
+                              va="center")
     fig.tight_layout()
     fig.savefig(out)
     plt.close(fig)
