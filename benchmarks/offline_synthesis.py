@@ -16,7 +16,7 @@ import _onecore  # noqa: E402,F401
 
 import numpy as np  # noqa: E402
 
-from avmap import fhmm, inversion, reference, windows  # noqa: E402
+from avmap import inversion, reference, windows  # noqa: E402
 
 
 def naive_window(models: dict, audio_win: np.ndarray, cfg) -> np.ndarray:
@@ -41,9 +41,7 @@ def main():
     ap.add_argument("--naive-windows", type=int, default=20)
     args = ap.parse_args()
     results = Path(args.results)
-    models = {}
-    for p in sorted((results / "models").glob("shard*.npz")):
-        models.update(fhmm.load(p.with_suffix("")))
+    models = inversion.load_models(results / "models")
     bank = inversion.ModelBank.from_models(models)
     norm = json.loads((results / "features" / "norm.json").read_text())
     fs = windows.load_frames(sorted((results / "frames").glob("*.parquet")), norm,

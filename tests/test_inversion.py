@@ -148,13 +148,15 @@ def test_scaled_forward_backward_equals_log_space_and_falls_back_on_underflow():
     logb = rng.normal(scale=20, size=(13, 3)) - 50
     a1, b1, a2, b2 = (np.empty((13, 3)) for _ in range(4))
     ones = np.ones_like(logb)
-    scaled = kernels._forward_backward_scaled(np.exp(logstart), trans, logb, ones, a1, b1)
+    scratch = np.empty((13, 3)), np.empty(13)
+    scaled = kernels._forward_backward_scaled(np.exp(logstart), trans, logb, ones, a1, b1,
+                                              *scratch)
     logspace = kernels._forward_backward_log(logstart, logtrans, logb, a2, b2)
     assert scaled == pytest.approx(logspace, rel=1e-12)
     np.testing.assert_allclose(a1, a2, atol=1e-12)
     logb[0] = [-2000.0, 0.0, 0.0]        # the only reachable state is 2000 nats below the others
-    assert kernels._forward_backward_scaled(np.exp(logstart), trans, logb, ones, a1,
-                                            b1) == -np.inf
+    assert kernels._forward_backward_scaled(np.exp(logstart), trans, logb, ones, a1, b1,
+                                            *scratch) == -np.inf
     assert np.isfinite(kernels._forward_backward_log(logstart, logtrans, logb, a2, b2))
 
 

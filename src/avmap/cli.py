@@ -95,21 +95,16 @@ def _save_tracks(path, times, names, values, fps: float | None) -> int:
 
 
 def _synthesize(args) -> int:
-    import numpy as np
-
-    from avmap import features
+    from avmap import features, windows
 
     bank, norm, default = _model_set(args.models)
     method = args.method or (default if default in inversion.BLOCKWISE else "fhmmi-middle")
     deltas = norm.get("deltas", "centred")
     x, rate = _read_at_model_rate(args.wav, norm)
     t0 = time.perf_counter()
-    cols = list(norm["columns"])
-    stats = dict(zip(cols, zip(norm["mean"], norm["std"])))
-    faps = [c for c in cols if c.startswith("fap")]
-    a_mean, a_std = (np.array([stats[c][i] for c in features.FEATURE_COLUMNS]) for i in (0, 1))
-    v_mean, v_std = (np.array([stats[c][i] for c in faps]) for i in (0, 1))
-    z = (features.mfcc39(x, rate, deltas) - a_mean) / a_std
+    st = windows.Standardiser.from_norm(norm)
+    faps = st.visual_columns
+    z = (features.mfcc39(x, rate, deltas) - st.audio_mean) / st.audio_std
     cfg = inversion.SynthesisConfig(k1=args.k1, k2=args.k2)
     long_input = len(z) > args.block
 
@@ -119,7 +114,7 @@ def _synthesize(args) -> int:
                   f"({100 * done / total:.0f} %)", file=sys.stderr, flush=True)
 
     out = inversion.synthesize_method(bank, z, cfg, method, block=args.block,
-                                      progress=progress) * v_std + v_mean
+                                      progress=progress) * st.visual_std + st.visual_mean
     n = _save_tracks(args.out, features.frame_times(len(out)), faps, out, args.fps)
     took = time.perf_counter() - t0
     print(f"{n} frames of {len(faps)} FAPs ({', '.join(faps)}) to {args.out}; method {method}; "

@@ -141,6 +141,13 @@ def paths_from_emissions(bank: ModelBank, emis: np.ndarray, chosen: np.ndarray,
     return kernels.window_paths(emis, chosen, bank.a_logstart, bank.a_logtrans, length)
 
 
+def subset_paths(bank: ModelBank, emis: np.ndarray, length: int = 13):
+    """The best subset (N,) of each window sliding over ``emis`` and its audio state path
+    (N, W): what the inversion of each window needs."""
+    chosen = best_from_emissions(bank, emis, length)[0]
+    return chosen, paths_from_emissions(bank, emis, chosen, length)
+
+
 def viterbi_paths(bank: ModelBank, audio: np.ndarray, chosen: np.ndarray,
                   length: int = 13) -> np.ndarray:
     """Audio state path (T, W) of each frame's window under its chosen subset index (T,)."""
@@ -306,8 +313,7 @@ def synthesize_utterance(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfi
     ``fhmmi-smoothed`` needs ``log_transitions`` (see :func:`subset_transitions`).
     """
     emis = frame_emissions(bank, pad_edges(audio, length // 2))
-    chosen = best_from_emissions(bank, emis, length)[0]
-    paths = paths_from_emissions(bank, emis, chosen, length)
+    chosen, paths = subset_paths(bank, emis, length)
     inv = invert(bank, chosen, paths, cfg.k1, cfg.k2, cfg.tol, cfg.max_iter).windows
     out = {"fhmmi-middle": assemble(inv, "middle"),
            "fhmmi-overlap-add": assemble(inv, "overlap_add"),
@@ -343,8 +349,7 @@ def synthesize_method(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig, 
     for a in range(0, t, block):
         b = min(t, a + block)
         emis = frame_emissions(bank, audio[np.clip(np.arange(a - h, b + h), 0, t - 1)])
-        chosen = best_from_emissions(bank, emis, length)[0]
-        paths = paths_from_emissions(bank, emis, chosen, length)
+        chosen, paths = subset_paths(bank, emis, length)
         win[a:b] = (coupling_means(bank, chosen, paths) if method == "coupling-means" else
                     invert(bank, chosen, paths, k1, k2, cfg.tol, cfg.max_iter).windows)
         if progress is not None:
@@ -369,12 +374,17 @@ def synthesize_frames(bank: ModelBank, fs: windows.FrameSet, cfg: SynthesisConfi
     return pd.concat(parts, ignore_index=True)
 
 
-def load_bank(models_dir) -> ModelBank:
-    """All shards' models in ``models_dir`` (shard*.npz + .json) as one bank."""
+def load_models(models_dir) -> dict[int, fhmm.FusedHMM]:
+    """All shards' models in ``models_dir`` (shard*.npz + .json): {subset id: model}."""
     paths = sorted(Path(models_dir).glob("shard*.npz"))
     if not paths:
         raise FileNotFoundError(f"{models_dir}: no model shards (shard*.npz) found")
     models = {}
     for p in paths:
         models.update(fhmm.load(p.with_suffix("")))
-    return ModelBank.from_models(models)
+    return models
+
+
+def load_bank(models_dir) -> ModelBank:
+    """All shards' models in ``models_dir`` as one bank."""
+    return ModelBank.from_models(load_models(models_dir))

@@ -17,19 +17,26 @@ _LOG2PI = np.log(2.0 * np.pi)
 
 
 @njit(cache=True)
-def _window_score(emis, t, s, logstart, logtrans, length, delta, new):
-    """Viterbi log-likelihood of the window starting at frame t under subset s."""
+def _viterbi(emis, t, s, logstart, logtrans, length, delta, new, back):
+    """Viterbi recursion over the window starting at frame t under subset s.
+
+    Leaves the final state scores in delta (K,) and returns the window's log-likelihood;
+    back (length, K) receives the back pointers, or pass a (0, K) array to skip them.
+    """
     k = emis.shape[2]
+    keep = back.shape[0] > 0
     for i in range(k):
         delta[i] = logstart[s, i] + emis[t, s, i]
     for j in range(1, length):
         for b in range(k):
-            best = -np.inf
+            best, arg = -np.inf, 0
             for a in range(k):
                 v = delta[a] + logtrans[s, a, b]
                 if v > best:
-                    best = v
+                    best, arg = v, a
             new[b] = best + emis[t + j, s, b]
+            if keep:
+                back[j, b] = arg
         delta[:] = new
     return delta.max()
 
@@ -39,10 +46,10 @@ def window_scores(emis, logstart, logtrans, length):
     """Viterbi scores (N, S) of every window under every subset's audio HMM."""
     n, s_count, k = emis.shape[0] - length + 1, emis.shape[1], emis.shape[2]
     out = np.empty((n, s_count))
-    delta, new = np.empty(k), np.empty(k)
+    delta, new, none = np.empty(k), np.empty(k), np.empty((0, k), np.int64)
     for t in range(n):
         for s in range(s_count):
-            out[t, s] = _window_score(emis, t, s, logstart, logtrans, length, delta, new)
+            out[t, s] = _viterbi(emis, t, s, logstart, logtrans, length, delta, new, none)
     return out
 
 
@@ -66,7 +73,7 @@ def best_windows(emis, logstart, logtrans, length, path_bound):
     chosen = np.empty(n, np.int64)
     runs = np.zeros(n, np.int64)
     bound = np.empty(s_count)
-    delta, new = np.empty(k), np.empty(k)
+    delta, new, none = np.empty(k), np.empty(k), np.empty((0, k), np.int64)
     for t in range(n):
         bound[:] = path_bound
         for j in range(length):
@@ -75,13 +82,13 @@ def best_windows(emis, logstart, logtrans, length, path_bound):
         for s in range(s_count):                          # rounding margin: stays an upper bound
             bound[s] += 1e-9 * (abs(bound[s]) + 1.0)
         first = bound.argmax()
-        best = _window_score(emis, t, first, logstart, logtrans, length, delta, new)
+        best = _viterbi(emis, t, first, logstart, logtrans, length, delta, new, none)
         best_s = first
         runs[t] = 1
         for s in range(s_count):
             if s == first or bound[s] < best:
                 continue
-            v = _window_score(emis, t, s, logstart, logtrans, length, delta, new)
+            v = _viterbi(emis, t, s, logstart, logtrans, length, delta, new, none)
             runs[t] += 1
             if v > best or (v == best and s < best_s):
                 best, best_s = v, s
@@ -97,19 +104,7 @@ def window_paths(emis, chosen, logstart, logtrans, length):
     back = np.empty((length, k), np.int64)
     delta, new = np.empty(k), np.empty(k)
     for t in range(n):
-        s = chosen[t]
-        for i in range(k):
-            delta[i] = logstart[s, i] + emis[t, s, i]
-        for j in range(1, length):
-            for b in range(k):
-                best, arg = -np.inf, 0
-                for a in range(k):
-                    v = delta[a] + logtrans[s, a, b]
-                    if v > best:
-                        best, arg = v, a
-                new[b] = best + emis[t + j, s, b]
-                back[j, b] = arg
-            delta[:] = new
+        _viterbi(emis, t, chosen[t], logstart, logtrans, length, delta, new, back)
         state = delta.argmax()
         paths[t, length - 1] = state
         for j in range(length - 1, 0, -1):
@@ -170,15 +165,14 @@ def gauss_terms(variances: np.ndarray):
 
 
 @njit(cache=True)
-def _forward_backward_scaled(start, trans, logm, acc, alpha, beta):
+def _forward_backward_scaled(start, trans, logm, acc, alpha, beta, b, scale):
     """Forward-backward with per-frame scaling, in probabilities (few exp / log calls).
 
     start (K,) and trans (K, K) probabilities; state log-likelihoods log b = logm + log(acc),
     both (W, K). Leaves the state posteriors in alpha (W, K); returns the log-likelihood, or
-    -inf if a scale underflowed to zero.
+    -inf if a scale underflowed to zero. b (W, K) and scale (W,) are scratch.
     """
     w, k = logm.shape
-    b = np.empty((w, k))
     loglik, prod = 0.0, 1.0
     for t in range(w):
         mx = logm[t].max()
@@ -187,7 +181,6 @@ def _forward_backward_scaled(start, trans, logm, acc, alpha, beta):
         for i in range(k):
             b[t, i] = acc[t, i] * (1.0 if logm[t, i] == mx else np.exp(logm[t, i] - mx))
         loglik += mx
-    scale = np.empty(w)
     for t in range(w):
         total = 0.0
         for j in range(k):
@@ -254,10 +247,11 @@ def _forward_backward_log(logstart, logtrans, logb, alpha, beta):
 @njit(cache=True)
 def _e_step(o, s, path, c_logw, c_means, c_prec, c_const, v_start, v_logstart, v_trans,
             v_logtrans, v_logw, v_means, v_prec, v_const, h, hv, comp, logm, acc, logb, alpha,
-            beta):
+            beta, scale):
     """Posteriors of one window o (W, Dv): coupling h (W, Kc), visual hv (W, Kv, Mv).
 
-    Returns (log P(o | audio path), log P(o | visual HMM)).
+    comp, logm, acc, logb, alpha, beta, scale: scratch of the visual part. Returns
+    (log P(o | audio path), log P(o | visual HMM)).
     """
     w = o.shape[0]
     kc, kv, mv = h.shape[1], hv.shape[1], hv.shape[2]
@@ -267,8 +261,8 @@ def _e_step(o, s, path, c_logw, c_means, c_prec, c_const, v_start, v_logstart, v
         for c in range(kc):
             h[t, c] = c_logw[s, a, c] + _log_gauss(o[t], c_means[s, a, c], c_prec[s, a, c],
                                                    c_const[s, a, c])
-        m, z = _normalise(h[t])
-        coupling += m
+        top, z = _normalise(h[t])
+        coupling += top
         prod *= z
     coupling += np.log(prod)
     for t in range(w):                    # comp: each state's mixture responsibilities
@@ -277,7 +271,8 @@ def _e_step(o, s, path, c_logw, c_means, c_prec, c_const, v_start, v_logstart, v
                 comp[t, i, m] = v_logw[s, i, m] + _log_gauss(o[t], v_means[s, i, m],
                                                              v_prec[s, i, m], v_const[s, i, m])
             logm[t, i], acc[t, i] = _normalise(comp[t, i])
-    visual = _forward_backward_scaled(v_start[s], v_trans[s], logm, acc, alpha, beta)
+    visual = _forward_backward_scaled(v_start[s], v_trans[s], logm, acc, alpha, beta, logb,
+                                      scale)
     if not np.isfinite(visual):           # every reachable state underflowed: in log space
         for t in range(w):
             for i in range(kv):
@@ -311,7 +306,7 @@ def invert_windows(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_s
     h, hv = np.empty((w, kc)), np.empty((w, kv, mv))
     comp, logm, acc, logb = (np.empty((w, kv, mv)), np.empty((w, kv)), np.empty((w, kv)),
                              np.empty((w, kv)))
-    alpha, beta = np.empty((w, kv)), np.empty((w, kv))
+    alpha, beta, scale = np.empty((w, kv)), np.empty((w, kv)), np.empty(w)
     num, den = np.empty(dv), np.empty(dv)
     for q in range(n):
         s, path, x = chosen[q], paths[q], o[q]
@@ -320,7 +315,7 @@ def invert_windows(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_s
         while True:
             cl, vl = _e_step(x, s, path, c_logw, c_means, c_prec, c_const, v_start,
                              v_logstart, v_trans, v_logtrans, v_logw, v_means, v_prec, v_const,
-                             h, hv, comp, logm, acc, logb, alpha, beta)
+                             h, hv, comp, logm, acc, logb, alpha, beta, scale)
             objective[it, q] = k1 * cl + k2 * vl
             if it == max_iter or not active:
                 break

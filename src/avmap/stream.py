@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from avmap import evaluate, features, inversion
+from avmap import evaluate, features, inversion, windows
 
 STREAMABLE = ("fhmmi-middle", "fhmmi-causal", "fhmmi-overlap-add")
 
@@ -30,12 +30,8 @@ class StreamingSynthesizer:
                  length: int = 13):
         if method not in STREAMABLE:
             raise ValueError(f"method {method!r} cannot stream; one of {STREAMABLE}")
-        cols = list(norm["columns"])
-        stats = dict(zip(cols, zip(norm["mean"], norm["std"])))
-        self.faps = [c for c in cols if c.startswith("fap")]
-        audio_cols = [c for c in cols if not c.startswith("fap")]
-        self._a_mean, self._a_std = (np.array([stats[c][i] for c in audio_cols]) for i in (0, 1))
-        self._v_mean, self._v_std = (np.array([stats[c][i] for c in self.faps]) for i in (0, 1))
+        self._st = windows.Standardiser.from_norm(norm)
+        self.faps = self._st.visual_columns
         self.bank, self.cfg, self.method, self.length = bank, cfg, method, length
         self.half = length // 2
         self.lookahead = 2 * self.half if method == "fhmmi-overlap-add" else self.half
@@ -76,7 +72,7 @@ class StreamingSynthesizer:
 
     def _take(self, feats: list[np.ndarray]) -> list[tuple[int, np.ndarray]]:
         for f in feats:
-            z = (f - self._a_mean) / self._a_std
+            z = (f - self._st.audio_mean) / self._st.audio_std
             self._emis.append(inversion.frame_emissions(self.bank, z[None])[0])
         n = len(self._emis)
         # a window is ready once its last frame is known (or the utterance has ended)
@@ -92,8 +88,7 @@ class StreamingSynthesizer:
         """The inverted window (W, Dv) centred on frame c (edges repeated, as offline)."""
         idx = np.clip(np.arange(c - self.half, c + self.half + 1), 0, n - 1)
         emis = np.stack([self._emis[i] for i in idx])
-        chosen = inversion.best_from_emissions(self.bank, emis, self.length)[0]
-        paths = inversion.paths_from_emissions(self.bank, emis, chosen, self.length)
+        chosen, paths = inversion.subset_paths(self.bank, emis, self.length)
         cfg = self.cfg
         return inversion.invert(self.bank, chosen, paths, cfg.k1, cfg.k2, cfg.tol,
                                 cfg.max_iter).windows[0]
@@ -112,4 +107,4 @@ class StreamingSynthesizer:
             hi = t if self.method == "fhmmi-causal" else min(t + h, n - 1)
             cs = range(max(0, t - h), hi + 1)
             z = np.mean([self._windows[c][t - c + h] for c in cs], axis=0)
-        return z * self._v_std + self._v_mean
+        return z * self._st.visual_std + self._st.visual_mean

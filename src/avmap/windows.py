@@ -29,6 +29,31 @@ def stack(x: np.ndarray, centres: np.ndarray, length: int = 13) -> np.ndarray:
     return x[np.asarray(centres)[:, None] + offsets[None, :]]
 
 
+@dataclass(frozen=True)
+class Standardiser:
+    """The front end's normalisation statistics (norm.json), split into FAPs and audio.
+
+    Columns in norm.json order; means and standard deviations (D,) in FAPU / feature units.
+    """
+
+    visual_columns: list[str]
+    audio_columns: list[str]
+    visual_mean: np.ndarray
+    visual_std: np.ndarray
+    audio_mean: np.ndarray
+    audio_std: np.ndarray
+
+    @classmethod
+    def from_norm(cls, norm: dict) -> "Standardiser":
+        """From norm.json's {"columns", "mean", "std"} (FAP columns start with "fap")."""
+        cols = list(norm["columns"])
+        mean, std = dict(zip(cols, norm["mean"])), dict(zip(cols, norm["std"]))
+        vis = [c for c in cols if c.startswith("fap")]
+        aud = [c for c in cols if not c.startswith("fap")]
+        pick = lambda d, names: np.array([d[c] for c in names], dtype=np.float64)
+        return cls(vis, aud, pick(mean, vis), pick(std, vis), pick(mean, aud), pick(std, aud))
+
+
 @dataclass
 class FrameSet:
     """Standardised frames of several utterances, one array per utterance.
@@ -68,13 +93,10 @@ def load_frames(paths, norm: dict, splits=("train",)) -> FrameSet:
     has no rows). norm: {"columns", "mean", "std"} from the front end (training split only).
     An utterance that lacks a column of ``norm`` is skipped and named in ``skipped``.
     """
-    cols = list(norm["columns"])
-    mean = dict(zip(cols, norm["mean"]))
-    std = dict(zip(cols, norm["std"]))
-    vis_cols = [c for c in cols if c.startswith("fap")]
-    aud_cols = [c for c in cols if not c.startswith("fap")]
-    out = FrameSet([], [], [], [], [], vis_cols, aud_cols,
-                   np.array([mean[c] for c in vis_cols]), np.array([std[c] for c in vis_cols]))
+    st = Standardiser.from_norm(norm)
+    cols = st.visual_columns + st.audio_columns
+    out = FrameSet([], [], [], [], [], st.visual_columns, st.audio_columns, st.visual_mean,
+                   st.visual_std)
     tables = (t for p in paths for _, t in pd.read_parquet(p).groupby("utterance", sort=False))
     for t in tables:
         utt, split = t["utterance"].iloc[0], t["split"].iloc[0]
@@ -86,8 +108,9 @@ def load_frames(paths, norm: dict, splits=("train",)) -> FrameSet:
             continue
         out.utterances.append(utt)
         out.splits.append(split)
-        for names, dest in ((vis_cols, out.visual), (aud_cols, out.audio)):
-            dest.append((t[names].to_numpy(np.float64) - [mean[c] for c in names])
-                        / [std[c] for c in names])
+        out.visual.append((t[st.visual_columns].to_numpy(np.float64) - st.visual_mean)
+                          / st.visual_std)
+        out.audio.append((t[st.audio_columns].to_numpy(np.float64) - st.audio_mean)
+                         / st.audio_std)
         out.valid.append(t["valid"].to_numpy(bool))
     return out
