@@ -55,7 +55,8 @@ def test_malformed_files_are_named_with_the_problem(tmp_path, text, message):
 def test_resample_to_a_chosen_frame_rate():
     times = np.arange(100) * 0.01 + 0.0125          # avmap's 100 fps frame stamps
     values = np.column_stack([times * 10, -times])
-    out = fapfile.resample(times, values, 25)
+    grid, out = fapfile.resample(times, values, 25)
+    np.testing.assert_allclose(grid, np.arange(26) / 25)
     assert len(out) == 26                            # frames at 0, 0.04, ..., 1.0 s
     np.testing.assert_allclose(out[1:, 0], np.arange(1, 26) * 0.4)
     assert out[0, 0] == pytest.approx(0.125)         # before the first stamp: held

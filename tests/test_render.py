@@ -38,6 +38,8 @@ def test_animation_and_strip_files(tmp_path):
     n = render.animate(tracks, tmp_path / "a.gif", fps=20, wav=wav)
     gif = Image.open(tmp_path / "a.gif")
     assert n == gif.n_frames == 13                 # 0, 0.05, ..., 0.6 s at 20 fps
+    on_grid = [("c", np.arange(10) / 20, {"fap52": np.zeros(10)})]      # a .fap's frame times
+    assert render.animate(on_grid, tmp_path / "c.gif", fps=20) == 10      # the last one kept
     render.strip(tracks, tmp_path / "s.png", np.array([0.1, 0.2, 0.3]))
     assert Image.open(tmp_path / "s.png").size[0] > 200
     with pytest.raises(ValueError, match="gif or .mp4"):

@@ -79,8 +79,7 @@ def _save_tracks(path, times, names, values, fps: float | None) -> int:
         raise ValueError(f"{path}: output must end in .csv, .parquet or .fap")
     if kind == ".fap" or fps:
         fps = fps or 25
-        values = fapfile.resample(times, values, fps)
-        times = np.arange(len(values)) / fps
+        times, values = fapfile.resample(times, values, fps)
     if kind == ".fap":
         fapfile.write(path, {int(n[3:]): values[:, j] for j, n in enumerate(names)}, int(fps))
         return len(values)

@@ -29,11 +29,14 @@ class FapFileError(ValueError):
     """A FAP file that does not follow the format; the message names the file and line."""
 
 
-def resample(times: np.ndarray, values: np.ndarray, fps: float) -> np.ndarray:
-    """Values (T, D) at ``times`` (s) linearly interpolated to frames k / fps covering them."""
-    n = int(np.floor(times[-1] * fps + 1e-9)) + 1
-    grid = np.arange(n) / fps
-    return np.column_stack([np.interp(grid, times, values[:, j]) for j in range(values.shape[1])])
+def resample(times: np.ndarray, values: np.ndarray, fps: float, start: float = 0.0,
+             end: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Values (T, D) at ``times`` (s) linearly interpolated to the frames start + k / fps up
+    to ``end`` (default the last time), ends included: (frame times (n,), values (n, D))."""
+    end = times[-1] if end is None else end
+    grid = start + np.arange(int(np.floor((end - start) * fps + 1e-9)) + 1) / fps
+    return grid, np.column_stack([np.interp(grid, times, values[:, j])
+                                  for j in range(values.shape[1])])
 
 
 def write(path, faps: dict[int, np.ndarray], fps: int, name: str | None = None) -> None:

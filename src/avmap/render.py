@@ -105,11 +105,6 @@ def contour(faps: dict[str, np.ndarray], n_points: int = 60) -> np.ndarray:
 NEUTRAL_CURVE = contour({"fap51": np.zeros(1)})[0]
 
 
-def _resample(times, faps, fps, start, end):
-    grid = np.arange(start, end, 1.0 / fps)
-    return grid, {c: np.interp(grid, times, v) for c, v in faps.items()}
-
-
 def _axes(n_panels, wav):
     rows = 2 if wav is not None else 1
     fig = plt.figure(figsize=(2.6 * n_panels, 2.4 + (0.9 if wav is not None else 0)), dpi=70)
@@ -139,8 +134,9 @@ def animate(tracks: list[tuple[str, np.ndarray, dict]], out, fps: int = 25, wav=
     end = min(t[-1] for _, t, _ in tracks) if end is None else end
     curves = []
     for _, times, faps in tracks:
-        grid, res = _resample(times, faps, fps, start, end)
-        curves.append(contour(res))
+        grid, values = fapfile.resample(times, np.column_stack(list(faps.values())), fps,
+                                        start, end)
+        curves.append(contour(dict(zip(faps, values.T))))
     fig, faces, wave = _axes(len(tracks), wav)
     lines = []
     for ax, (label, _, _) in zip(faces, tracks):
