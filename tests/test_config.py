@@ -33,8 +33,9 @@ def test_every_key_is_described_and_in_the_readme():
     readme = (REPO / "README.md").read_text()
     for path, node in _keys(SCHEMA):
         assert node.get("description"), f"{'.'.join(path)} has no description"
-        if node.get("type") != "object":
-            assert f"`{path[-1]}`" in readme, f"README does not document {'.'.join(path)}"
+        if node.get("type") != "object":          # the README's table row: section.`key`
+            row = f"| {'.'.join(path[:-1] + (f'`{path[-1]}`',))} |"
+            assert row in readme, f"README does not document {'.'.join(path)}"
 
 
 @pytest.mark.parametrize("section", SECTIONS)

@@ -2,11 +2,16 @@
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import sys
 import time
+from pathlib import Path
 
-from avmap import corpus, inversion
+import numpy as np
+import pandas as pd
+
+from avmap import corpus, fapfile, features, inversion, render, stream, windows
 
 #: The paper's corpus size: 129 sentences x 5 repetitions + 9 test sentences (about 3000 s).
 PAPER_SCALE = {"sentences": 129, "repetitions": 5, "test_sentences": 9}
@@ -36,9 +41,6 @@ def _demo_corpus(args) -> int:
 def _model_set(models_dir):
     """(bank, norm, default method) of a trained model set: ``models_dir`` holds the shards;
     norm.json sits beside them or in ../features/ (a pipeline's results layout)."""
-    import json
-    from pathlib import Path
-
     models_dir = Path(models_dir)
     bank = inversion.load_bank(models_dir)
     for norm_path in (models_dir / "norm.json", models_dir.parent / "features" / "norm.json"):
@@ -54,8 +56,6 @@ def _model_set(models_dir):
 
 def _read_at_model_rate(wav, norm: dict):
     """A WAV's samples at the sample rate the models were trained on (resampled if needed)."""
-    from avmap import features
-
     x, rate = features.read_wav(wav)
     y, new = features.to_rate(x, rate, norm.get("audio_rate"))
     if new != rate:
@@ -66,13 +66,6 @@ def _read_at_model_rate(wav, norm: dict):
 def _save_tracks(path, times, names, values, fps: float | None) -> int:
     """Write FAP tracks (T, D) stamped ``times`` (s) as CSV, Parquet or .fap, at ``fps``
     (None: as they are, 100 fps). Returns the frames written."""
-    from pathlib import Path
-
-    import numpy as np
-    import pandas as pd
-
-    from avmap import fapfile
-
     path = Path(path)
     kind = path.suffix.lower()
     if kind not in (".csv", ".parquet", ".fap"):
@@ -94,8 +87,6 @@ def _save_tracks(path, times, names, values, fps: float | None) -> int:
 
 
 def _synthesize(args) -> int:
-    from avmap import features, windows
-
     bank, norm, default = _model_set(args.models)
     method = args.method or (default if default in inversion.BLOCKWISE else "fhmmi-middle")
     deltas = norm.get("deltas", "centred")
@@ -122,10 +113,6 @@ def _synthesize(args) -> int:
 
 
 def _stream(args) -> int:
-    import numpy as np
-
-    from avmap import features, stream
-
     bank, norm, _ = _model_set(args.models)
     x, rate = _read_at_model_rate(args.wav, norm)
     synth = stream.StreamingSynthesizer(bank, norm, rate, inversion.SynthesisConfig(),
@@ -148,10 +135,6 @@ def _stream(args) -> int:
 
 
 def _render(args) -> int:
-    import numpy as np
-
-    from avmap import features, render
-
     tracks = [("synthesis", *render.load_tracks(args.faps, args.utterance))]
     if args.truth:
         truth_utt = args.truth_utterance or (args.utterance or "").partition(":")[0] or None

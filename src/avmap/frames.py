@@ -1,7 +1,6 @@
 """One utterance: C3D + WAV -> aligned 100 fps frame table (FAPs + 39-dim audio) + QC row."""
 from __future__ import annotations
 
-import json
 import logging
 import traceback
 from dataclasses import dataclass, field

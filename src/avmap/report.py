@@ -74,12 +74,9 @@ def png_bytes(fig) -> bytes:
     return buf.getvalue()
 
 
-def _gif(gif: bytes) -> str:
-    return f"<img src='data:image/gif;base64,{base64.b64encode(gif).decode()}'>"
-
-
-def _img(png: bytes) -> str:
-    return f"<img src='data:image/png;base64,{base64.b64encode(png).decode()}'>"
+def _img(data: bytes, kind: str = "png") -> str:
+    """An <img> holding PNG or GIF bytes inline."""
+    return f"<img src='data:image/{kind};base64,{base64.b64encode(data).decode()}'>"
 
 
 def _table(df: pd.DataFrame) -> str:
@@ -167,7 +164,7 @@ def build(config: dict, frames_qc: pd.DataFrame, training_qc: pd.DataFrame,
          _img(pngs["traces"])),
         ("Fig. 2: ACC and MSE per FAP", _img(pngs["bars"])),
         *[(f"Lip animation, first {split} sentence: ground truth and the default method",
-           _gif(gif) + (_img(strips[split]) if strips and split in strips else ""))
+           _img(gif, "gif") + (_img(strips[split]) if strips and split in strips else ""))
           for split, gif in (animations or {}).items()],
         ("Normalised MSE per FAP", _table(per_fap.reset_index())),
     ]
