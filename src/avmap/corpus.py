@@ -24,7 +24,7 @@ from scipy.io import wavfile
 from scipy.signal import resample_poly
 from scipy.spatial.transform import Rotation
 
-from avmap import articulation, face, fap, features, settings
+from avmap import articulation, face, fap, features, realism, settings
 from avmap.tts import Espeak
 
 log = logging.getLogger(__name__)
@@ -82,10 +82,24 @@ class CorpusConfig:
     spikes_per_file: int = 3
     spike_mm: tuple = (8.0, 20.0)
     candidate_pool: int = 10
+    realism: str = "realistic"    # realistic (the mechanisms below) or clean (none of them)
+    styles: bool = True
+    take_variation: bool = True
+    independent_articulators: bool = True
+    anticipation: bool = True
+    posture: bool = True
+    loose_coupling: bool = True
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "CorpusConfig":
-        return settings.from_mapping(cls, d, "demo_corpus")
+        cfg = settings.from_mapping(cls, d, "demo_corpus")
+        cfg.realism_switches()              # a clear error for an unknown realism level
+        return cfg
+
+    def realism_switches(self) -> realism.Realism:
+        """The realism mechanisms in force (:mod:`avmap.realism`)."""
+        return realism.Realism.from_settings(
+            self.realism, {m: getattr(self, m) for m in realism.MECHANISMS})
 
 
 @dataclass
@@ -226,38 +240,61 @@ def _artefacts(cfg: CorpusConfig, n_frames: int, names: list[str], long_gap: boo
     return gaps, spikes
 
 
-def synthesize_utterance(text: str, cfg: CorpusConfig, rng: np.random.Generator, tts: Espeak,
-                         long_gap: bool) -> dict:
-    """Audio, lab-frame marker tracks with artefacts, and the truth of one utterance.
+def synthesize_take(text: str, cfg: CorpusConfig, rng: np.random.Generator, long_gap: bool,
+                    style: str = "neutral", realism_rng: np.random.Generator | None = None) -> dict:
+    """Audio, lab-frame marker tracks with artefacts, and the truth of one take.
 
-    Returns a dict with: audio (int16, (N,)), points (F, M, 3) mm lab frame, valid (F, M) bool,
-    names (M FDP names), phonemes, truth arrays and the artefact lists.
+    rng drives what the clean corpus has (speech settings, noise, head motion, artefacts);
+    realism_rng the realism mechanisms (:mod:`avmap.realism`), so that the clean corpus does
+    not change when they are switched off. Returns a dict with: audio (int16, (N,)), points
+    (F, M, 3) mm lab frame, valid (F, M) bool, names (M FDP names), phonemes, truth arrays and
+    the artefact lists.
     """
-    speech = tts.synthesize(text, words_per_minute=int(rng.uniform(150, 190)),
-                            pitch=int(rng.uniform(38, 62)), pitch_range=int(rng.uniform(35, 65)))
+    r = cfg.realism_switches()
+    rr = realism_rng if realism_rng is not None else np.random.default_rng(0)
+    st = realism.STYLES[style]
+    wpm, pitch, pitch_range = rng.uniform(150, 190), rng.uniform(38, 62), rng.uniform(35, 65)
+    tts = Espeak(cfg.voice + (f"+{st.variant}" if st.variant else ""))
+    if r.styles:
+        wpm, pitch, pitch_range = wpm * st.rate, pitch - 50 + st.pitch, pitch_range - 50 + st.pitch_range
+    markup = realism.speech_markup(text, rr) if r.take_variation else None
+    speech = tts.synthesize(markup or text, words_per_minute=int(wpm), pitch=int(pitch),
+                            pitch_range=int(np.clip(pitch_range, 0, 100)), ssml=bool(markup))
     audio = speech.audio.astype(float)
     if cfg.audio_rate != speech.rate:
         g = np.gcd(int(cfg.audio_rate), speech.rate)
         audio = resample_poly(audio, cfg.audio_rate // g, speech.rate // g)
     sr = cfg.audio_rate
-    lead = int(cfg.lead_in_s * sr)
-    audio = np.concatenate([np.zeros(lead), audio, np.zeros(int(cfg.lead_out_s * sr))])
+    lead_in_s, lead_out_s = realism.silences(r, rr, cfg.lead_in_s, cfg.lead_out_s, wpm / 170.0)
+    lead = int(lead_in_s * sr)
+    audio = np.concatenate([np.zeros(lead), audio, np.zeros(int(lead_out_s * sr))])
     gain = rng.uniform(0.6, 0.9) * 32767 / max(np.abs(audio).max(), 1.0)
     audio = audio * gain + rng.normal(scale=rng.uniform(3.0, 12.0), size=len(audio))
     audio = np.clip(np.rint(audio), -32768, 32767).astype(np.int16)
     total = len(audio) / sr
     speech_end = len(speech.audio) / speech.rate
 
-    segments = articulation.segments_from_events(speech.phonemes, speech_end, cfg.lead_in_s, total)
+    segments = articulation.segments_from_events(speech.phonemes, speech_end, lead_in_s, total)
     lead_s = float(np.clip(rng.normal(0.04, 0.008), 0.02, 0.06))
-    scale = np.clip(rng.normal(1.0, 0.07, size=len(articulation.PARAMS)), 0.8, 1.2)
+    scale5 = np.clip(rng.normal(1.0, 0.07, size=5), 0.8, 1.2)  # jaw, aperture, spread, prot, corner
+    scale = scale5[[1, 0, 0, 2, 2, 4, 4, 3]]
+    if any(getattr(r, m) for m in realism.MECHANISMS):
+        leads, gains = realism.gesture_timing_and_gains(segments, r, st, rr)
+        gains = gains * scale
+        motion = realism.Motion(r, segments, st, rr)
+    else:
+        leads, gains, motion = lead_s, scale, None
+
+    def tracks(times):
+        p = articulation.lip_parameters(segments, times, leads, gains,
+                                        r.independent_articulators)
+        return p if motion is None else p + motion(times)
 
     fs = cfg.mocap_rate
     n_frames = int(round(total * fs))
     t_mocap = np.arange(n_frames) / fs
     names = markers_for(cfg.marker_set)
-    params = articulation.lip_parameters(segments, t_mocap, lead_s, scale)
-    clean_face = face.marker_positions(names, params)
+    clean_face = face.marker_positions(names, tracks(t_mocap))
 
     moving_head = cfg.marker_set == "full"
     if moving_head:
@@ -280,7 +317,7 @@ def synthesize_utterance(text: str, cfg: CorpusConfig, rng: np.random.Generator,
     # Truth at the pipeline's 100 fps frame times.
     n100 = features.frame_count(len(audio), sr)
     t100 = features.frame_times(n100)
-    params100 = articulation.lip_parameters(segments, t100, lead_s, scale)
+    params100 = tracks(t100)
     full = face.marker_names()
     units = fap.fapu({n: np.asarray(p) for n, p in face.NEUTRAL.items()})
     pos100 = face.marker_positions(full, params100)
@@ -290,8 +327,10 @@ def synthesize_utterance(text: str, cfg: CorpusConfig, rng: np.random.Generator,
     allowed = {f.column for f in fap.available_faps(names)}
     return {
         "audio": audio, "rate": sr, "points": points, "valid": valid, "names": names,
-        "phonemes": [(p, t + cfg.lead_in_s) for p, t in speech.phonemes],
-        "times": t100, "params": params100, "lead_s": lead_s,
+        "phonemes": [(p, t + lead_in_s) for p, t in speech.phonemes],
+        "times": t100, "params": params100,
+        "leads": np.broadcast_to(np.asarray(leads, float), (len(segments),)).tolist(),
+        "style": style, "speech_start": lead_in_s,
         "faps": {k: v for k, v in truth_faps.items() if k in allowed},
         "gaps": gaps, "spikes": spikes,
     }
@@ -377,15 +416,16 @@ def _phoneme_lists(args):
 
 def _make_utterance(task):
     """Generate and write one utterance (runs in a fresh worker); returns its manifest row."""
-    out, cfg, i, utt, (sent, rep, split, text), long_gap = task
+    out, cfg, i, utt, (sent, rep, split, text), long_gap, style = task
     names = markers_for(cfg.marker_set)
-    u = synthesize_utterance(text, cfg, np.random.default_rng([cfg.seed, i]), Espeak(cfg.voice),
-                             long_gap)
+    u = synthesize_take(text, cfg, np.random.default_rng([cfg.seed, i]), long_gap, style,
+                        np.random.default_rng([cfg.seed, i, 1]))
     write_c3d(out / "c3d" / f"{utt}.c3d", [cfg.labels.get(n, n) for n in names], u["points"],
               u["valid"], cfg.mocap_rate)
     write_wav(out / "wav" / f"{utt}.wav", u["audio"], u["rate"])
     _write_npz(out / "truth" / f"{utt}.npz", times=u["times"], params=u["params"], **u["faps"])
-    meta = {"utterance": utt, "lead_s": u["lead_s"], "phonemes": u["phonemes"],
+    meta = {"utterance": utt, "style": u["style"], "speech_start_s": u["speech_start"],
+            "leads_s": u["leads"], "phonemes": u["phonemes"],
             "gaps": [{"marker": names[m], "start": s, "length": n} for m, s, n in u["gaps"]],
             "spikes": [{"marker": names[m], "start": s, "length": n,
                         "offset_mm": [round(float(v), 4) for v in off]}
@@ -429,7 +469,10 @@ def generate(out_dir: str | Path, cfg: CorpusConfig, processes: int = 2) -> Path
              for m in range(cfg.test_sentences)]
     n_long = int(round(cfg.long_gap_fraction * len(plan)))
     long_files = set(rng.choice(len(plan), size=n_long, replace=False).tolist())
-    tasks = [(out, cfg, i, utt, p, i in long_files) for i, (utt, p) in enumerate(zip(ids, plan))]
+    styles = realism.assign_styles([p[:3] for p in plan], np.random.default_rng([cfg.seed, 2]),
+                                   cfg.realism_switches().styles)
+    tasks = [(out, cfg, i, utt, p, i in long_files, style)
+             for i, (utt, p, style) in enumerate(zip(ids, plan, styles))]
     rows = _isolated(_make_utterance, tasks, processes)
     write_manifest(out / "manifest.csv", rows)
     units = fap.fapu({n: np.asarray(p) for n, p in face.NEUTRAL.items()})

@@ -2,7 +2,8 @@
 
 Neutral positions are in mm in the MPEG-4 neutral-face frame (x to the subject's left, y up,
 z toward the viewer, origin near the nose). Each marker moves linearly with the articulatory
-parameters of :mod:`avmap.articulation` (aperture, jaw, spread, protrusion, corner).
+articulators of :mod:`avmap.articulation` (jaw, upper and lower lip, each corner's spread
+and raise, protrusion).
 """
 from __future__ import annotations
 
@@ -42,22 +43,27 @@ NEUTRAL = {
 
 OUTER_LIP = ("8.1", "8.2", "8.3", "8.4", "8.5", "8.6", "8.7", "8.8")
 
-# Displacement (mm per mm of parameter) of each moving marker: param -> (dx, dy, dz).
-_UPPER = {"aperture": (0, 0.3, 0), "protrusion": (0, 0, 1.0)}
-_LOWER = {"aperture": (0, -0.7, 0), "protrusion": (0, 0, 0.8), "jaw": (0, 0, -0.05)}
+# Displacement (mm per mm of articulator) of each moving marker: articulator -> (dx, dy, dz).
+# Left markers (x > 0) follow the left corner's articulators, right ones the right corner's.
+_UPPER = {"upper": (0, 1.0, 0), "protrusion": (0, 0, 1.0)}
+_LOWER = {"lower": (0, -1.0, 0), "protrusion": (0, 0, 0.8), "jaw": (0, 0, -0.05)}
 
 
 def _side(sign: float, upper: bool, outer: bool = True) -> dict:
     """Basis of a lip marker between the midline and a corner (sign +1 left, -1 right)."""
     base = dict(_UPPER if upper else _LOWER)
-    base["aperture"] = (0, (0.27 if upper else -0.6) * (1 if outer else 1.1), 0)
-    base["spread"] = (0.5 * sign, 0, 0)
+    if upper:
+        base["upper"] = (0, 0.9 * (1 if outer else 1.1), 0)
+    else:
+        base["lower"] = (0, -6 / 7 * (1 if outer else 1.1), 0)
+    base["spread_l" if sign > 0 else "spread_r"] = (0.5 * sign, 0, 0)
     return base
 
 
 def _corner(sign: float, scale: float = 1.0) -> dict:
-    return {"spread": (sign * scale, 0, -0.2), "aperture": (0, -0.35, 0),
-            "corner": (0, scale, 0), "protrusion": (0, 0, 0.3)}
+    side = "l" if sign > 0 else "r"
+    return {f"spread_{side}": (sign * scale, 0, -0.2), "lower": (0, -0.5, 0),
+            f"corner_{side}": (0, scale, 0), "protrusion": (0, 0, 0.3)}
 
 
 _BASIS = {
@@ -65,20 +71,20 @@ _BASIS = {
     "8.3": _corner(+1), "8.4": _corner(-1),
     "8.5": _side(+1, True), "8.6": _side(-1, True), "8.7": _side(+1, False),
     "8.8": _side(-1, False),
-    "8.9": {"aperture": (0, 0.25, 0), "protrusion": (0, 0, 0.9)},
-    "8.10": {"aperture": (0, 0.25, 0), "protrusion": (0, 0, 0.9)},
-    "2.2": {"aperture": (0, 0.35, 0), "protrusion": (0, 0, 0.7)},
-    "2.3": {"aperture": (0, -0.75, 0), "protrusion": (0, 0, 0.6)},
+    "8.9": {"upper": (0, 5 / 6, 0), "protrusion": (0, 0, 0.9)},
+    "8.10": {"upper": (0, 5 / 6, 0), "protrusion": (0, 0, 0.9)},
+    "2.2": {"upper": (0, 7 / 6, 0), "protrusion": (0, 0, 0.7)},
+    "2.3": {"lower": (0, -15 / 14, 0), "protrusion": (0, 0, 0.6)},
     "2.4": _corner(+1, 0.9), "2.5": _corner(-1, 0.9),
     "2.6": _side(+1, True, False), "2.7": _side(-1, True, False),
     "2.8": _side(+1, False, False), "2.9": _side(-1, False, False),
     "2.1": {"jaw": (0, -1.0, -0.15)}, "2.10": {"jaw": (0, -0.95, -0.1)},
-    "2.11": {"jaw": (0, -0.9, -0.1), "spread": (0.1, 0, 0)},
-    "2.12": {"jaw": (0, -0.9, -0.1), "spread": (-0.1, 0, 0)},
+    "2.11": {"jaw": (0, -0.9, -0.1), "spread_l": (0.1, 0, 0)},
+    "2.12": {"jaw": (0, -0.9, -0.1), "spread_r": (-0.1, 0, 0)},
     "2.13": {"jaw": (0, -0.3, -0.2)}, "2.14": {"jaw": (0, -0.3, -0.2)},
-    "5.1": {"spread": (0.3, 0, 0), "jaw": (0, -0.2, 0), "corner": (0, 0.3, 0)},
-    "5.2": {"spread": (-0.3, 0, 0), "jaw": (0, -0.2, 0), "corner": (0, 0.3, 0)},
-    "5.3": {"corner": (0, 0.15, 0)}, "5.4": {"corner": (0, 0.15, 0)},
+    "5.1": {"spread_l": (0.3, 0, 0), "jaw": (0, -0.2, 0), "corner_l": (0, 0.3, 0)},
+    "5.2": {"spread_r": (-0.3, 0, 0), "jaw": (0, -0.2, 0), "corner_r": (0, 0.3, 0)},
+    "5.3": {"corner_l": (0, 0.15, 0)}, "5.4": {"corner_r": (0, 0.15, 0)},
 }
 
 

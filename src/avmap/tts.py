@@ -19,6 +19,7 @@ _INIT_PHONEME_EVENTS = 0x0001
 _INIT_DONT_EXIT = 0x8000
 _POS_CHARACTER = 1
 _CHARS_UTF8 = 1
+_SSML = 0x10
 _PARAM_RATE = 1
 _PARAM_PITCH = 3
 _PARAM_RANGE = 4
@@ -99,8 +100,10 @@ class Espeak:
         return _split_phoneme_string(" ".join(out))
 
     def synthesize(self, text: str, words_per_minute: int = 170, pitch: int = 50,
-                   pitch_range: int = 50) -> Speech:
-        """Speak ``text``; returns the audio and each phoneme's start time."""
+                   pitch_range: int = 50, ssml: bool = False) -> Speech:
+        """Speak ``text``; returns the audio and each phoneme's start time (pauses are
+        phonemes "_" / "_:"). ssml: ``text`` is SSML (e.g. ``<prosody rate='80%'>``,
+        ``<break time='200ms'/>``), as espeak-ng understands it."""
         lib = Espeak._lib
         chunks: list[np.ndarray] = []
         events: list[tuple[str, int]] = []
@@ -123,8 +126,8 @@ class Espeak:
             lib.espeak_SetParameter(_PARAM_PITCH, int(pitch), 0)
             lib.espeak_SetParameter(_PARAM_RANGE, int(pitch_range), 0)
             lib.espeak_SetSynthCallback(callback)
-            err = lib.espeak_Synth(data, len(data) + 1, 0, _POS_CHARACTER, 0, _CHARS_UTF8,
-                                   None, None)
+            err = lib.espeak_Synth(data, len(data) + 1, 0, _POS_CHARACTER, 0,
+                                   _CHARS_UTF8 | (_SSML if ssml else 0), None, None)
             lib.espeak_Synchronize()
         if err != 0 or not chunks:
             raise RuntimeError(f"espeak-ng could not synthesise {text!r} (error {err})")
