@@ -14,7 +14,7 @@ Each phoneme class has a target per articulator and a dominance function (Cohen 
 1993) ``D(t) = alpha * exp(-theta * |tau| ** c)``, with its own ``theta`` before the segment's
 centre (anticipation) and after it (carry-over). A track is the dominance-weighted mean of the
 targets. Every segment's articulatory centre leads its acoustic centre by a lead of its own, so
-lips move before the sound, as real lips do.
+lips move before the sound, as real lips do (in the clean corpus silences have no lead).
 
 The class table is written in five parameters (aperture = vertical opening of the lips, jaw,
 spread, protrusion, corner). With ``independent=False`` they map onto the articulators as one
@@ -35,9 +35,10 @@ SIDES = {"spread_l": "spread_r", "corner_l": "corner_r"}
 
 #: Phoneme classes: (target, dominance alpha) per (aperture, jaw, spread, protrusion, corner),
 #: theta before and after the centre (1/s), and how far (s) the gesture leads its sound in the
-#: realistic corpus (closure and rounding lead more than opening).
+#: realistic corpus (closure and rounding lead more than opening; the lips also head for rest
+#: before the sound ends).
 _CLASSES = {
-    "neutral": ((0.0, 0.0, 0.0, 0.0, 0.0), (2.0, 2.0, 2.0, 2.0, 2.0), 25.0, 25.0, 0.0),
+    "neutral": ((0.0, 0.0, 0.0, 0.0, 0.0), (2.0, 2.0, 2.0, 2.0, 2.0), 25.0, 25.0, 0.10),
     "bilabial": ((-1.0, 2.0, 0.0, 0.5, 0.0), (8.0, 1.0, 0.4, 0.6, 0.4), 30.0, 30.0, 0.10),
     "labiodental": ((1.5, 3.0, 0.0, -0.5, 0.3), (4.0, 1.0, 0.4, 0.6, 0.4), 25.0, 25.0, 0.09),
     "open": ((14.0, 12.0, 1.0, 0.0, 0.6), (1.0, 1.0, 0.6, 0.4, 0.5), 14.0, 16.0, 0.05),
@@ -137,16 +138,20 @@ def segments_from_events(phonemes: list[tuple[str, float]], speech_end: float,
 
 
 def lip_parameters(segments: list[Segment], times: np.ndarray, leads, gains=None,
-                   independent: bool = False) -> np.ndarray:
+                   independent: bool = False, rest=None, speed: float = 1.0) -> np.ndarray:
     """Articulator tracks at ``times`` (s), shape (len(times), len(PARAMS)), in mm.
 
-    leads: how far (s) the articulatory centre of each segment precedes its acoustic centre,
-    one number for all segments or one per segment (len(segments),).
+    leads: how far (s) the articulatory centre (and extent) of each segment precedes its
+    acoustic one, per segment (len(segments),).
     gains: gain on the targets of each phoneme, shape (len(PARAMS),) for all segments or
     (len(segments), len(PARAMS)) per segment (silences keep the neutral target 0).
     independent: the upper lip's own targets (see the module docstring).
+    rest: the target of silences (len(PARAMS),) mm, the rest posture of the take (default 0:
+    the neutral face, lips closed and relaxed).
+    speed: factor on every dominance rate theta (faster, sharper transitions above 1).
     """
     times = np.asarray(times, dtype=float)
+    rest = np.zeros(len(PARAMS)) if rest is None else np.asarray(rest, float)
     leads = np.broadcast_to(np.asarray(leads, float), (len(segments),))
     gains = np.broadcast_to(np.ones(len(PARAMS)) if gains is None else np.asarray(gains, float),
                             (len(segments), len(PARAMS)))
@@ -156,13 +161,13 @@ def lip_parameters(segments: list[Segment], times: np.ndarray, leads, gains=None
         cls = phoneme_class(seg.name)
         target, alpha = class_targets(cls, independent)
         _, _, th_before, th_after, _ = _CLASSES[cls]
-        centre = 0.5 * (seg.start + seg.end) - (0.0 if seg.silence else lead)
+        centre = 0.5 * (seg.start + seg.end) - lead
         half = 0.5 * (seg.end - seg.start)
         tau = times - centre
         # Silence dominates its whole extent; a phoneme dominates around its centre.
         dist = np.maximum(np.abs(tau) - (half if seg.silence else 0.0), 0.0)
-        theta = np.where(tau < 0, th_before, th_after)
+        theta = speed * np.where(tau < 0, th_before, th_after)
         d = np.exp(-theta * dist ** DOMINANCE_EXPONENT)[:, None] * alpha[None, :]
-        num += d * (target * (1.0 if seg.silence else gain))[None, :]
+        num += d * (rest if seg.silence else target * gain)[None, :]
         den += d
     return num / np.maximum(den, 1e-300)

@@ -282,12 +282,16 @@ def synthesize_take(text: str, cfg: CorpusConfig, rng: np.random.Generator, long
         leads, gains = realism.gesture_timing_and_gains(segments, r, st, rr)
         gains = gains * scale
         motion = realism.Motion(r, segments, st, rr)
+        rest = realism.rest_posture(r, rr)
     else:
-        leads, gains, motion = lead_s, scale, None
+        leads = np.array([0.0 if seg.silence else lead_s for seg in segments])
+        gains, motion, rest = scale, None, None
 
     def tracks(times):
         p = articulation.lip_parameters(segments, times, leads, gains,
-                                        r.independent_articulators)
+                                        r.independent_articulators, rest,
+                                        realism.GESTURE_SPEED if r.independent_articulators
+                                        else 1.0)
         return p if motion is None else p + motion(times)
 
     fs = cfg.mocap_rate

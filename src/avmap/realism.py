@@ -62,21 +62,24 @@ TRAIN_STYLES = ("neutral", "emphatic", "fast", "slow")
 HELD_OUT_STYLE = "subdued"
 
 # Sizes of the mechanisms (documented in the module docstring).
-TAKE_GAIN_SD = 0.22            # log-normal SD of the gain of a take
+TAKE_GAIN_SD = 0.12            # log-normal SD of the gain of a take
 GESTURE_GAIN_SD = 0.20         # log-normal SD of one gesture's gain (all articulators)
-ARTICULATOR_GAIN_SD = 0.25     # log-normal SD of one gesture's gain per articulator
+ARTICULATOR_GAIN_SD = 0.2     # log-normal SD of one gesture's gain per articulator
 SIDE_GAIN_SD = 0.15            # log-normal SD of the left / right corner gain of a take
-GESTURE_JITTER_S = 0.035       # SD of a gesture's timing jitter
-WORD_RATE_SD = 0.08            # SD of the word-to-word speaking-rate factor
+GESTURE_SPEED = 1.5            # factor on the dominance rates: lips faster than the jaw
+GESTURE_JITTER_S = 0.03       # SD of a gesture's timing jitter
+WORD_RATE_SD = 0.06            # SD of the word-to-word speaking-rate factor
 PAUSE_P, PAUSE_S = 0.05, (0.06, 0.2)  # chance of a pause at a word boundary, its length
-LEAD_SCALE = (0.8, 1.2)        # per-take factor on the anticipation leads
-EARLY_SPEECH_P, EARLY_SPEECH_S = 0.15, (0.06, 0.22)
-LEAD_IN_S, LEAD_OUT_S = (0.4, 0.55), (0.4, 0.7)
+LEAD_SCALE = (0.5, 0.8)        # per-take factor on the anticipation leads
+EARLY_SPEECH_P, EARLY_SPEECH_S = 0.2, (0.06, 0.22)
+LEAD_IN_S, LEAD_OUT_S = (0.42, 0.52), (0.4, 0.7)
 #: mm per articulator (PARAMS order): drift amplitude, end-posture SD, tremor amplitude.
 DRIFT_MM = np.array([1.0, 0.8, 1.0, 1.4, 1.4, 0.5, 0.5, 0.6])
-END_POSTURE_MM = np.array([3.0, 1.0, 3.0, 1.4, 1.4, 0.9, 0.9, 1.4])
-TREMOR_MM = np.array([0.13, 0.1, 0.15, 0.1, 0.1, 0.08, 0.08, 0.08])
-GESTURE_RATE_HZ = 0.5          # non-speech gestures per second of silence
+END_POSTURE_MM = np.array([4.0, 1.3, 4.0, 1.8, 1.8, 1.2, 1.2, 1.8])
+TREMOR_MM = np.array([0.2, 0.16, 0.24, 0.16, 0.16, 0.12, 0.12, 0.12])
+GESTURE_RATE_HZ = 1.0          # non-speech gestures per second of silence
+REST_OPEN_MM = (0.0, 6.0)     # lower-lip drop of a take's rest posture (lips apart at rest)
+SETTLING_P, SETTLING_GAIN = 0.6, 1.8             # takes whose lips still move in the first 0.25 s
 LATERAL_SHIFT_MM = 1.5         # sideways shift of the whole mouth (both corners one way)
 
 
@@ -164,7 +167,8 @@ def gesture_timing_and_gains(segments: list[Segment], r: Realism, style: Style,
     if r.anticipation:
         leads = np.array([class_lead(c) for c in classes]) * rng.uniform(*LEAD_SCALE)
     else:
-        leads = np.full(n, float(np.clip(rng.normal(0.04, 0.008), 0.02, 0.06)))
+        lead = float(np.clip(rng.normal(0.04, 0.008), 0.02, 0.06))
+        leads = np.array([0.0 if s.silence else lead for s in segments])
     gains = np.full((n, len(PARAMS)), style.gain)
     if r.take_variation:
         leads = leads + rng.normal(0.0, GESTURE_JITTER_S, n)
@@ -221,7 +225,7 @@ class Motion:
             a = np.zeros(len(PARAMS))
             if kind == "breath":
                 a[[idx["jaw"], idx["lower"], idx["upper"]]] = rng.uniform(0.5, 1.0) * np.array(
-                    [2.5, 3.0, 0.6])
+                    [3.5, 4.5, 1.0])
             elif kind == "press":
                 a[[idx["lower"], idx["upper"], idx["protrusion"]]] = rng.uniform(0.5, 1.0) * \
                     np.array([-1.5, -0.6, 1.0])
@@ -232,7 +236,11 @@ class Motion:
                 a[[idx["spread_r"], idx["corner_r"]]] = right * np.array([1.8, 1.2])
             return a
 
-        if rng.random() < 0.4:    # a breath ending about when speech starts
+        if rng.random() < SETTLING_P:   # the lips still settling at the start of the take
+            kind = rng.choice(["breath", "press", "smile"])
+            self.bumps.append((SETTLING_GAIN * bump(kind), rng.uniform(0.05, 0.2),
+                               rng.uniform(0.1, 0.25)))
+        if rng.random() < 0.25:   # a breath ending about when speech starts
             half = rng.uniform(0.15, 0.3)
             self.bumps.append((bump("breath"), speech_start - half * rng.uniform(0.6, 1.2),
                                half))
@@ -258,3 +266,14 @@ class Motion:
             x = np.clip((t - centre) / half, -1.0, 1.0)
             out += amp * 0.5 * (1 + np.cos(np.pi * x))
         return out
+
+
+def rest_posture(r: Realism, rng: np.random.Generator) -> np.ndarray:
+    """The articulators' target in the silences of a take (len(PARAMS),) mm: lips closed and
+    relaxed (0) without the posture mechanism, else lips apart by a drawn amount at rest."""
+    rest = np.zeros(len(PARAMS))
+    if r.posture:
+        drop = rng.uniform(*REST_OPEN_MM)
+        rest[PARAMS.index("lower")] = drop
+        rest[PARAMS.index("jaw")] = 0.8 * drop
+    return rest
