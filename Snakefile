@@ -36,6 +36,7 @@ include: "workflow/rules/report.smk"
 rule all:
     input:
         f"{RESULTS}/qc/frames.csv",
+        f"{RESULTS}/qc/corpus_stats.csv",
         f"{RESULTS}/features/norm.json",
         f"{RESULTS}/qc/training.csv",
         f"{RESULTS}/metrics.csv",

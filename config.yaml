@@ -14,6 +14,7 @@ corpus:
     mocap_rate: 75.0       # Hz
     audio_rate: 44100      # Hz
     marker_set: full       # full (50 FDP markers) or reduced (8.1-8.4, no head markers)
+    realism: realistic     # realistic (styles, take variation, ... below) or clean (none)
 
 frontend:
   labels: {}               # FDP name -> marker label in the C3D files, where they differ

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from avmap import corpus, fapfile, features, inversion, render, stream, windows
+from avmap import corpus, corpus_stats, fapfile, features, inversion, render, stream, windows
 
 #: The paper's corpus size: 129 sentences x 5 repetitions + 9 test sentences (about 3000 s).
 PAPER_SCALE = {"sentences": 129, "repetitions": 5, "test_sentences": 9}
@@ -20,7 +20,7 @@ PAPER_SCALE = {"sentences": 129, "repetitions": 5, "test_sentences": 9}
 def _demo_corpus(args) -> int:
     settings = dict(PAPER_SCALE) if args.paper_scale else {}
     for key in ("seed", "sentences", "repetitions", "test_sentences", "mocap_rate",
-                "audio_rate", "marker_set"):
+                "audio_rate", "marker_set", "realism"):
         value = getattr(args, key)
         if value is not None:
             settings[key] = value
@@ -153,6 +153,16 @@ def _render(args) -> int:
     return 0
 
 
+def _corpus_stats(args) -> int:
+    table = corpus_stats.from_files(args.frames, args.manifest)
+    print(corpus_stats.format_table(table))
+    print(f"{int(table['close'].sum())} of {len(table)} statistics close to real speech "
+          "(within the range over the reference speakers, or 25 % of their mean)")
+    if args.out:
+        table.to_csv(args.out, index=False)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="avmap", description=__doc__)
     parser.add_argument("-v", "--verbose", action="store_true", help="log more")
@@ -171,7 +181,17 @@ def main(argv: list[str] | None = None) -> int:
                    help="write this marker label for an FDP in the C3D files (repeatable)")
     p.add_argument("--paper-scale", action="store_true",
                    help="the paper's size: 129 sentences x 5 + 9 test sentences")
+    p.add_argument("--realism", choices=["realistic", "clean"],
+                   help="realistic (default): styles, take variation, independent "
+                        "articulators, anticipation, posture, loose coupling; clean: none")
     p.set_defaults(func=_demo_corpus)
+    p = sub.add_parser("corpus-stats", help="how much a corpus behaves like real speech: its "
+                                            "statistics beside real-speech reference figures")
+    p.add_argument("--frames", nargs="+", required=True,
+                   help="the front end's frame tables (a pipeline's results/frames folder)")
+    p.add_argument("--manifest", required=True, help="the corpus manifest.csv")
+    p.add_argument("--out", help="also write the table as CSV")
+    p.set_defaults(func=_corpus_stats)
     p = sub.add_parser("synthesize", help="FAP streams from a WAV with a trained model set "
                                           "(CSV, Parquet or MPEG-4 .fap)")
     p.add_argument("--models", required=True,

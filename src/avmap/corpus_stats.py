@@ -339,3 +339,22 @@ def format_table(table: pd.DataFrame) -> str:
         lines.append(f"| {r.description} | {r.value:.3f} | {rng} | "
                      f"{'yes' if r.close else 'NO'} |")
     return "\n".join(lines)
+
+
+def from_files(frame_paths, manifest) -> pd.DataFrame:
+    """The comparison table (:func:`compare`) of a corpus from the front end's frame tables
+    (Parquet paths, or folders of them) and the corpus manifest (for the sentence ids)."""
+    from pathlib import Path
+
+    from avmap import corpus
+
+    paths = []
+    for p in map(Path, frame_paths):
+        paths += sorted(p.glob("*.parquet")) if p.is_dir() else [p]
+    if not paths:
+        raise ValueError(f"no frame tables (.parquet) in {', '.join(map(str, frame_paths))}")
+    frames = pd.concat([pd.read_parquet(p) for p in paths], ignore_index=True)
+    if frames.empty:
+        raise ValueError("the frame tables hold no frames (every take failed?)")
+    rows = corpus.read_manifest(manifest)
+    return compare(corpus_statistics(frames, {r.utterance: r.sentence for r in rows}))

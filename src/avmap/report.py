@@ -97,6 +97,17 @@ def summary_table(metrics: pd.DataFrame, default: str) -> pd.DataFrame:
     return m.sort_values(sort or ["method"])
 
 
+def _realism_section(stats: pd.DataFrame) -> str:
+    """The corpus statistics beside the real-speech reference (avmap.corpus_stats)."""
+    t = stats[["description", "value", "real_mean", "real_low", "real_high", "close"]].copy()
+    t["close"] = t["close"].map({True: "yes", False: "NO"})
+    t.columns = ["statistic", "this corpus", "real speech", "real low", "real high", "close"]
+    return (f"<p>{int(stats['close'].sum())} of {len(stats)} statistics of this corpus fall "
+            "within the range measured on real lip recordings (three speakers of an EMA "
+            "corpus; within 25 % of the real mean where no range is known). A corpus far from "
+            "real speech ranks methods differently than real speech does.</p>" + _table(t))
+
+
 def html_page(sections: list[tuple[str, str]], title: str) -> str:
     """A single self-contained page from (heading, HTML body) sections."""
     style = ("body{font-family:sans-serif;max-width:1300px;margin:2em auto;line-height:1.4}"
@@ -112,8 +123,10 @@ def html_page(sections: list[tuple[str, str]], title: str) -> str:
 def build(config: dict, frames_qc: pd.DataFrame, training_qc: pd.DataFrame,
           metrics: pd.DataFrame, default: str, truth: pd.DataFrame, preds: pd.DataFrame,
           method_notes: dict[str, str], animations: dict[str, bytes] | None = None,
-          strips: dict[str, bytes] | None = None):
+          strips: dict[str, bytes] | None = None, corpus_stats: pd.DataFrame | None = None):
     """The report: (HTML page, {"traces": PNG bytes, "bars": PNG bytes}) for a run.
+
+    corpus_stats: the corpus's comparison with real speech (:func:`avmap.corpus_stats.compare`).
 
     animations / strips: {split: GIF / PNG bytes} of :mod:`avmap.render`, embedded per split.
     """
@@ -150,6 +163,8 @@ def build(config: dict, frames_qc: pd.DataFrame, training_qc: pd.DataFrame,
     sections = [
         ("What was run", _table(run) + "<pre>" + html.escape(json.dumps(config, indent=1))
          + "</pre>"),
+        *([("How real is the corpus", _realism_section(corpus_stats))]
+          if corpus_stats is not None else []),
         ("Quality control", _table(qc_sum) + (_table(failed) if len(failed) else
                                               "<p>No utterance failed.</p>")),
         ("Methods", _table(notes) + "<p>Delay: algorithmic look-ahead from a frame's time to "

@@ -36,3 +36,21 @@ rule prepare_summary:
         "logs/benchmarks/prepare_summary.tsv"
     script:
         "../scripts/prepare_summary.py"
+
+
+rule corpus_stats:
+    input:
+        tables=FRAME_TABLES,
+        manifest=MANIFEST,
+    output:
+        report(f"{RESULTS}/qc/corpus_stats.csv", caption="../report/corpus_stats.rst",
+               category="Quality control"),
+    resources:
+        mem_mb=2000,
+        runtime=15,
+    log:
+        "logs/prepare/corpus_stats.log",
+    benchmark:
+        "logs/benchmarks/corpus_stats.tsv"
+    script:
+        "../scripts/corpus_stats.py"

@@ -2,6 +2,7 @@ rule report:
     input:
         tables=FRAME_TABLES,
         frames_qc=f"{RESULTS}/qc/frames.csv",
+        corpus_stats=f"{RESULTS}/qc/corpus_stats.csv",
         training_qc=f"{RESULTS}/qc/training.csv",
         metrics=f"{RESULTS}/metrics.csv",
         default=f"{RESULTS}/default_method.json",

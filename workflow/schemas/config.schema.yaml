@@ -98,6 +98,37 @@ properties:
             type: integer
             description: single-frame marker spikes per take (default 3)
             minimum: 0
+          realism:
+            type: string
+            description: 'realistic: the realism mechanisms below (avmap.realism), each switchable; clean: none of them (the earlier, much too regular corpus)'
+            enum:
+            - realistic
+            - clean
+            default: realistic
+          styles:
+            type: boolean
+            description: 'five speaking styles (gain, rate, pitch, voice variant); validation takes in a style never trained on (with realism realistic)'
+            default: true
+          take_variation:
+            type: boolean
+            description: 'per-take and per-gesture gain, gesture timing jitter, word-by-word speaking rate, pauses, silences of varying length (with realism realistic)'
+            default: true
+          independent_articulators:
+            type: boolean
+            description: 'upper lip with its own targets, per-articulator and per-corner gains, sideways mouth shift, faster lip gestures, tremor (with realism realistic)'
+            default: true
+          anticipation:
+            type: boolean
+            description: 'gestures lead their sound by a lead per phoneme class (50-110 ms) scaled per take; off: 40 +- 8 ms (with realism realistic)'
+            default: true
+          posture:
+            type: boolean
+            description: 'rest posture with lips apart, slow drift, a different posture at the end of the take, speech starting inside the first 0.25 s in some takes (with realism realistic)'
+            default: true
+          loose_coupling:
+            type: boolean
+            description: 'lips moving without sound: breaths, lip presses and smiles in silences, lips settling at the start (with realism realistic)'
+            default: true
   frontend:
     type: object
     description: motion-capture preprocessing and audio features (avmap.frames.FrontEndConfig)
