@@ -10,7 +10,7 @@ from avmap import corpus, frames
 REPO = Path(__file__).resolve().parents[1]
 VENDOR = REPO.parent / "shared" / "fixtures" / "c3d-vendor"
 
-SMALL = dict(seed=7, sentences=2, repetitions=3, test_sentences=1)
+SMALL = dict(seed=7, sentences=2, repetitions=3, test_sentences=1, realism="clean")
 
 
 @pytest.fixture(scope="session")

@@ -87,18 +87,20 @@ def _segments_and_params(root):
 
 
 def test_lips_close_on_bilabials_round_on_rounded_open_on_open(small_corpus):
-    ap, sp, pr = (articulation.PARAMS.index(p) for p in ("aperture", "spread", "protrusion"))
+    up, lo, sp, pr = (articulation.PARAMS.index(p)
+                      for p in ("upper", "lower", "spread_l", "protrusion"))
     closed, opened, rounded = [], [], []
     for name, t0, t1, params, times, meta in _segments_and_params(small_corpus):
         # the articulatory gesture of a segment precedes its sound by the lead
-        inside = (times >= t0 - meta["lead_s"]) & (times < t1)
+        inside = (times >= t0 - max(meta["leads_s"])) & (times < t1)
+        aperture = params[:, up] + params[:, lo]
         if not inside.any():
             continue
         cls = articulation.phoneme_class(name)
         if cls == "bilabial":
-            closed.append(params[inside, ap].min())
+            closed.append(aperture[inside].min())
         elif cls == "open":
-            opened.append(params[inside, ap].max())
+            opened.append(aperture[inside].max())
         elif cls in ("round_close", "round_mid"):
             rounded.append((params[inside, sp].min(), params[inside, pr].max()))
     assert len(closed) >= 3 and len(opened) >= 3 and len(rounded) >= 3

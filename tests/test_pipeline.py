@@ -102,6 +102,10 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     assert metrics[["acc", "mse"]].notna().all().all()
     page = (tmp_path / "results" / "report.html").read_text()
     assert "Fig. 1" in page and "data:image/png;base64," in page
+    # the run is on the realistic demo corpus; its realism is measured and reported
+    stats = pd.read_csv(tmp_path / "results" / "qc" / "corpus_stats.csv")
+    assert len(stats) == 18 and stats.loc[stats["statistic"] == "r_51_52", "value"].iloc[0] < 0.5
+    assert "How real is the corpus" in page
     assert page.count("data:image/gif;base64,") == 2            # one animation per split
     # a trained model set drives a face from a WAV: offline (CSV and .fap) and streaming
     wav = tmp_path / "results" / "corpus" / "wav" / "t001.wav"

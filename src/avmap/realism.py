@@ -28,13 +28,12 @@ of them off (the earlier, much too regular corpus).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from avmap.articulation import PARAMS, SIDES, Segment, class_lead, phoneme_class
 
-MECHANISMS = ("styles", "take_variation", "independent_articulators", "anticipation",
-              "posture", "loose_coupling")
 LEVELS = ("realistic", "clean")
 
 
@@ -83,25 +82,27 @@ SETTLING_P, SETTLING_GAIN = 0.6, 1.8             # takes whose lips still move i
 LATERAL_SHIFT_MM = 1.5         # sideways shift of the whole mouth (both corners one way)
 
 
-@dataclass(frozen=True)
-class Realism:
+class Realism(NamedTuple):
     """Which mechanisms are on (the realism keys of the demo corpus settings)."""
 
-    styles: bool = True
-    take_variation: bool = True
-    independent_articulators: bool = True
-    anticipation: bool = True
-    posture: bool = True
-    loose_coupling: bool = True
+    styles: bool
+    take_variation: bool
+    independent_articulators: bool
+    anticipation: bool
+    posture: bool
+    loose_coupling: bool
 
     @classmethod
     def from_settings(cls, level: str, switches: dict) -> "Realism":
-        """``level`` "clean" turns every mechanism off; "realistic" takes ``switches``."""
+        """``level`` "clean" turns every mechanism off; "realistic" takes ``switches``
+        ({mechanism: bool}, a missing one is on)."""
         if level not in LEVELS:
             raise ValueError(f"realism {level!r} is not one of {LEVELS}")
-        if level == "clean":
-            return cls(**dict.fromkeys(MECHANISMS, False))
-        return cls(**{k: bool(switches.get(k, True)) for k in MECHANISMS})
+        return cls(**{k: level == "realistic" and bool(switches.get(k, True))
+                      for k in MECHANISMS})
+
+
+MECHANISMS = Realism._fields
 
 
 def assign_styles(plan_reps: list[tuple[int, int, str]], rng: np.random.Generator,
