@@ -14,6 +14,9 @@ min_version("9.0")
 configfile: "config.yaml"
 
 
+report: "workflow/report/workflow.rst"
+
+
 # one line per problem, naming the key; then snakemake's own validation fills in defaults
 SCHEMA = Path(workflow.basedir) / "workflow" / "schemas" / "config.schema.yaml"
 _problems = config_errors(config, yaml.safe_load(SCHEMA.read_text()))

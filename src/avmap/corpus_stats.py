@@ -29,7 +29,8 @@ start_motion        std in the first 0.25 s / corpus std, mean over takes and FA
 hf_pct              FAP variance above 8 Hz (% of the variance, periodogram pooled over takes)
 step_p95            95th percentile of |frame-to-frame change| / corpus std, mean over FAPs
 ridge_test_acc      test ACC (mean over the FAPs) of ridge regression from the 13-frame window of
-                    z-scored audio features, trained on the training split
+                    z-scored audio features, trained on the training split (a seeded sample
+                    of 20 000 windows when it has more)
 ==================  ================================================================================
 
 :data:`REAL_SPEECH` holds the same statistics measured on real recordings, for comparison.
@@ -51,6 +52,7 @@ ENERGY = features.FEATURE_COLUMNS[0]
 MAX_LAG = 30              # frames (300 ms) searched for the cross-correlation peaks
 EDGE = 25                 # frames (0.25 s) at the start / end of a take
 ONSET_REF = 15            # frames (150 ms) of a take's initial lip posture
+MAX_RIDGE_WINDOWS = 20000  # training windows of the ridge statistic (a seeded sample above)
 
 #: Real-speech reference: (mean, low, high) over three speakers of an EMA lip corpus (4 outer-lip
 #: sensors at 250 Hz, ~6 min of read speech each in several emotions, one emotion held out as
@@ -232,17 +234,24 @@ def _ridge_test_acc(frames: pd.DataFrame, faps: list[str], window: int) -> float
             "std": ok[cols].std(ddof=0).clip(lower=1e-6).tolist()}
     st = windows.Standardiser.from_norm(norm)
 
-    def pairs(split):
+    def pairs(split, limit=None):
+        takes = [t.sort_values("frame") for _, t in
+                 frames[frames["split"] == split].groupby("utterance", sort=True)]
+        centres = [windows.valid_centres(t["valid"].to_numpy(bool), window) for t in takes]
+        total = sum(map(len, centres))
+        if limit and total > limit:     # bounded memory on large corpora: a seeded sample
+            keep = np.zeros(total, bool)
+            keep[np.random.default_rng(0).choice(total, limit, replace=False)] = True
+            parts = np.split(keep, np.cumsum(list(map(len, centres)))[:-1])
+            centres = [c[k] for c, k in zip(centres, parts)]
         xs, ys = [], []
-        for _, t in frames[frames["split"] == split].groupby("utterance", sort=True):
-            t = t.sort_values("frame")
-            c = windows.valid_centres(t["valid"].to_numpy(bool), window)
+        for t, c in zip(takes, centres):
             a = (t[st.audio_columns].to_numpy(np.float64) - st.audio_mean) / st.audio_std
             xs.append(windows.stack(a, c, window).reshape(len(c), -1))
             ys.append(t[faps].to_numpy(np.float64)[c])
         return np.concatenate(xs), np.concatenate(ys)
 
-    x, y = pairs("train")
+    x, y = pairs("train", MAX_RIDGE_WINDOWS)
     model = RidgeCV(alphas=np.logspace(-1, 4, 6)).fit(x, y)
     xt, yt = pairs("test")
     pred = model.predict(xt)

@@ -8,16 +8,18 @@ rule visual_classes:
     output:
         classes=f"{RESULTS}/clusters/visual.parquet",
         qc=f"{RESULTS}/qc/visual_classes.json",
-    params:
-        # only the keys the visual passes use, so that other changes do not rerun them
-        clustering={k: config["clustering"][k] for k in _VISUAL_KEYS},
-    resources:
-        mem_mb=3000,
-        runtime=30,
     log:
         "logs/cluster/visual_classes.log",
     benchmark:
         "logs/benchmarks/visual_classes.tsv"
+    conda:
+        "../envs/avmap.yaml"
+    resources:
+        mem_mb=3000,
+        runtime=30,
+    params:
+        # only the keys the visual passes use, so that other changes do not rerun them
+        clustering={k: config["clustering"][k] for k in _VISUAL_KEYS},
     script:
         "../scripts/visual_classes.py"
 
@@ -30,14 +32,16 @@ rule audio_subclasses:
     output:
         assignments=f"{RESULTS}/clusters/assignments.parquet",
         qc=f"{RESULTS}/qc/clusters.csv",
-    params:
-        clustering=config["clustering"],
-    resources:
-        mem_mb=3000,
-        runtime=30,
     log:
         "logs/cluster/audio_subclasses.log",
     benchmark:
         "logs/benchmarks/audio_subclasses.tsv"
+    conda:
+        "../envs/avmap.yaml"
+    resources:
+        mem_mb=3000,
+        runtime=30,
+    params:
+        clustering=config["clustering"],
     script:
         "../scripts/audio_subclasses.py"

@@ -17,7 +17,10 @@ else:
 #: The front end runs in batches of utterances (one Python start-up per batch, not per take).
 _PER_JOB = config["utterances_per_job"]
 _IDS = list(UTTERANCES)
-BATCHES = {f"b{k // _PER_JOB:04d}": _IDS[k:k + _PER_JOB] for k in range(0, len(_IDS), _PER_JOB)}
+BATCHES = {
+    f"b{k // _PER_JOB:04d}": _IDS[k : k + _PER_JOB]
+    for k in range(0, len(_IDS), _PER_JOB)
+}
 FRAME_TABLES = expand(f"{RESULTS}/frames/{{batch}}.parquet", batch=BATCHES)
 FRAME_QC = expand(f"{RESULTS}/qc/frames/{{batch}}.csv", batch=BATCHES)
 

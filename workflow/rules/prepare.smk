@@ -5,16 +5,18 @@ rule prepare_batch:
     output:
         table=f"{RESULTS}/frames/{{batch}}.parquet",
         qc=f"{RESULTS}/qc/frames/{{batch}}.csv",
-    params:
-        utterances=lambda wc: BATCHES[wc.batch],
-        frontend=config["frontend"],
-    resources:
-        mem_mb=1000,
-        runtime=30,
     log:
         "logs/prepare/{batch}.log",
     benchmark:
         "logs/benchmarks/prepare/{batch}.tsv"
+    conda:
+        "../envs/avmap.yaml"
+    resources:
+        mem_mb=1000,
+        runtime=30,
+    params:
+        utterances=lambda wc: BATCHES[wc.batch],
+        frontend=config["frontend"],
     script:
         "../scripts/prepare_batch.py"
 
@@ -24,16 +26,21 @@ rule prepare_summary:
         tables=FRAME_TABLES,
         qc=FRAME_QC,
     output:
-        qc=report(f"{RESULTS}/qc/frames.csv", caption="../report/frames_qc.rst",
-                  category="Quality control"),
+        qc=report(
+            f"{RESULTS}/qc/frames.csv",
+            caption="../report/frames_qc.rst",
+            category="Quality control",
+        ),
         norm=f"{RESULTS}/features/norm.json",
-    resources:
-        mem_mb=2000,
-        runtime=15,
     log:
         "logs/prepare/summary.log",
     benchmark:
         "logs/benchmarks/prepare_summary.tsv"
+    conda:
+        "../envs/avmap.yaml"
+    resources:
+        mem_mb=2000,
+        runtime=15,
     script:
         "../scripts/prepare_summary.py"
 
@@ -43,14 +50,19 @@ rule corpus_stats:
         tables=FRAME_TABLES,
         manifest=MANIFEST,
     output:
-        report(f"{RESULTS}/qc/corpus_stats.csv", caption="../report/corpus_stats.rst",
-               category="Quality control"),
-    resources:
-        mem_mb=2000,
-        runtime=15,
+        report(
+            f"{RESULTS}/qc/corpus_stats.csv",
+            caption="../report/corpus_stats.rst",
+            category="Quality control",
+        ),
     log:
         "logs/prepare/corpus_stats.log",
     benchmark:
         "logs/benchmarks/corpus_stats.tsv"
+    conda:
+        "../envs/avmap.yaml"
+    resources:
+        mem_mb=2000,
+        runtime=15,
     script:
         "../scripts/corpus_stats.py"

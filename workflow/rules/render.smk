@@ -5,20 +5,29 @@ rule animate:
         default=f"{RESULTS}/default_method.json",
         manifest=MANIFEST,
     output:
-        gif=report(f"{RESULTS}/animations/{{split}}.gif", caption="../report/animation.rst",
-                   category="Animations", subcategory="{split}"),
-        strip=report(f"{RESULTS}/figures/fig3_strip_{{split}}.png",
-                     caption="../report/fig3.rst", category="Figures"),
-    wildcard_constraints:
-        split="validation|test",
-    params:
-        fps=25,
-    resources:
-        mem_mb=1000,
-        runtime=15,
+        gif=report(
+            f"{RESULTS}/animations/{{split}}.gif",
+            caption="../report/animation.rst",
+            category="Animations",
+            subcategory="{split}",
+        ),
+        strip=report(
+            f"{RESULTS}/figures/fig3_strip_{{split}}.png",
+            caption="../report/fig3.rst",
+            category="Figures",
+        ),
     log:
         "logs/render/{split}.log",
     benchmark:
         "logs/benchmarks/render/{split}.tsv"
+    wildcard_constraints:
+        split="validation|test",
+    conda:
+        "../envs/avmap.yaml"
+    resources:
+        mem_mb=1000,
+        runtime=15,
+    params:
+        fps=25,
     script:
         "../scripts/animate.py"

@@ -6,25 +6,38 @@ rule report:
         training_qc=f"{RESULTS}/qc/training.csv",
         metrics=f"{RESULTS}/metrics.csv",
         default=f"{RESULTS}/default_method.json",
-        synthesis=expand(f"{RESULTS}/synthesis/{{split}}.parquet", split=["validation", "test"]),
+        synthesis=expand(
+            f"{RESULTS}/synthesis/{{split}}.parquet", split=["validation", "test"]
+        ),
         baselines=f"{RESULTS}/synthesis/baselines.parquet",
-        animations=expand(f"{RESULTS}/animations/{{split}}.gif", split=["validation", "test"]),
-        strips=expand(f"{RESULTS}/figures/fig3_strip_{{split}}.png",
-                      split=["validation", "test"]),
+        animations=expand(
+            f"{RESULTS}/animations/{{split}}.gif", split=["validation", "test"]
+        ),
+        strips=expand(
+            f"{RESULTS}/figures/fig3_strip_{{split}}.png", split=["validation", "test"]
+        ),
     output:
         html=f"{RESULTS}/report.html",
-        traces=report(f"{RESULTS}/figures/fig1_traces.png", caption="../report/fig1.rst",
-                      category="Figures"),
-        bars=report(f"{RESULTS}/figures/fig2_bars.png", caption="../report/fig2.rst",
-                    category="Figures"),
-    params:
-        config=config,
-    resources:
-        mem_mb=2000,
-        runtime=15,
+        traces=report(
+            f"{RESULTS}/figures/fig1_traces.png",
+            caption="../report/fig1.rst",
+            category="Figures",
+        ),
+        bars=report(
+            f"{RESULTS}/figures/fig2_bars.png",
+            caption="../report/fig2.rst",
+            category="Figures",
+        ),
     log:
         "logs/report/report.log",
     benchmark:
         "logs/benchmarks/report.tsv"
+    conda:
+        "../envs/avmap.yaml"
+    resources:
+        mem_mb=2000,
+        runtime=15,
+    params:
+        config=config,
     script:
         "../scripts/report.py"

@@ -7,18 +7,20 @@ rule synthesize:
         assignments=f"{RESULTS}/clusters/assignments.parquet",
     output:
         f"{RESULTS}/synthesis/{{split}}.parquet",
-    wildcard_constraints:
-        split="validation|test",
-    params:
-        synthesis=config["synthesis"],
-        window=config["clustering"]["window"],
-    resources:
-        mem_mb=3000,
-        runtime=60,
     log:
         "logs/synthesize/{split}.log",
     benchmark:
         "logs/benchmarks/synthesize/{split}.tsv"
+    wildcard_constraints:
+        split="validation|test",
+    conda:
+        "../envs/avmap.yaml"
+    resources:
+        mem_mb=3000,
+        runtime=60,
+    params:
+        synthesis=config["synthesis"],
+        window=config["clustering"]["window"],
     script:
         "../scripts/synthesize.py"
 
@@ -29,15 +31,17 @@ rule baselines:
         norm=f"{RESULTS}/features/norm.json",
     output:
         f"{RESULTS}/synthesis/baselines.parquet",
-    params:
-        baselines=config["baselines"],
-        window=config["clustering"]["window"],
-    resources:
-        mem_mb=6000,
-        runtime=60,
     log:
         "logs/synthesize/baselines.log",
     benchmark:
         "logs/benchmarks/synthesize/baselines.tsv"
+    conda:
+        "../envs/avmap.yaml"
+    resources:
+        mem_mb=6000,
+        runtime=60,
+    params:
+        baselines=config["baselines"],
+        window=config["clustering"]["window"],
     script:
         "../scripts/baselines.py"

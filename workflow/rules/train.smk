@@ -3,7 +3,8 @@ from avmap import training as _training
 
 N_SHARDS = _training.n_shards(
     _clustering.SubsetConfig.from_dict(config["clustering"]).n_classes,
-    config["fhmm"]["shard_size"])
+    config["fhmm"]["shard_size"],
+)
 
 
 rule train_shard:
@@ -15,16 +16,18 @@ rule train_shard:
         npz=f"{RESULTS}/models/shard{{shard}}.npz",
         meta=f"{RESULTS}/models/shard{{shard}}.json",
         qc=f"{RESULTS}/qc/training/shard{{shard}}.csv",
-    params:
-        fhmm=config["fhmm"],
-        window=config["clustering"]["window"],
-    resources:
-        mem_mb=2000,
-        runtime=120,
     log:
         "logs/train/shard{shard}.log",
     benchmark:
         "logs/benchmarks/train/shard{shard}.tsv"
+    conda:
+        "../envs/avmap.yaml"
+    resources:
+        mem_mb=2000,
+        runtime=120,
+    params:
+        fhmm=config["fhmm"],
+        window=config["clustering"]["window"],
     script:
         "../scripts/train_shard.py"
 
@@ -34,14 +37,19 @@ rule training_summary:
         qc=expand(f"{RESULTS}/qc/training/shard{{shard}}.csv", shard=range(N_SHARDS)),
         clusters=f"{RESULTS}/qc/clusters.csv",
     output:
-        qc=report(f"{RESULTS}/qc/training.csv", caption="../report/training_qc.rst",
-                  category="Quality control"),
-    resources:
-        mem_mb=500,
-        runtime=5,
+        qc=report(
+            f"{RESULTS}/qc/training.csv",
+            caption="../report/training_qc.rst",
+            category="Quality control",
+        ),
     log:
         "logs/train/summary.log",
     benchmark:
         "logs/benchmarks/training_summary.tsv"
+    conda:
+        "../envs/avmap.yaml"
+    resources:
+        mem_mb=500,
+        runtime=5,
     script:
         "../scripts/training_summary.py"
