@@ -6,7 +6,6 @@ ratio against a straightforward one (hmmlearn decode per window and subset, EM i
 Uses the models and frames of a finished pipeline run (results/models, results/frames).
 """
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -16,7 +15,7 @@ import _onecore  # noqa: E402,F401
 
 import numpy as np  # noqa: E402
 
-from avmap import inversion, reference, windows  # noqa: E402
+from avmap import assembly, inversion, modelset, reference, subsets, windows  # noqa: E402
 
 
 def naive_window(models: dict, audio_win: np.ndarray, cfg) -> np.ndarray:
@@ -28,11 +27,11 @@ def naive_window(models: dict, audio_win: np.ndarray, cfg) -> np.ndarray:
 
 def bulk_middle(bank, audio, cfg):
     """fhmmi-middle frames (T, Dv) of one utterance the bulk way, and Viterbi runs per window."""
-    emis = inversion.frame_emissions(bank, inversion.pad_edges(audio, 6))
-    chosen, runs = inversion.best_from_emissions(bank, emis)
-    paths = inversion.paths_from_emissions(bank, emis, chosen)
+    emis = subsets.frame_emissions(bank, windows.pad_edges(audio, 6))
+    chosen, runs = subsets.best_subsets(bank, emis)
+    paths = subsets.state_paths(bank, emis, chosen)
     inv = inversion.invert(bank, chosen, paths, cfg.k1, cfg.k2, cfg.tol, cfg.max_iter)
-    return inversion.assemble(inv.windows, "middle"), runs
+    return assembly.assemble(inv.windows, "middle"), runs
 
 
 def main():
@@ -41,18 +40,17 @@ def main():
     ap.add_argument("--naive-windows", type=int, default=20)
     args = ap.parse_args()
     results = Path(args.results)
-    models = inversion.load_models(results / "models")
-    bank = inversion.ModelBank.from_models(models)
-    norm = json.loads((results / "features" / "norm.json").read_text())
-    fs = windows.load_frames(sorted((results / "frames").glob("*.parquet")), norm,
+    ms = modelset.open_model_set(results / "models")
+    models, bank = ms.models, ms.bank()
+    fs = windows.load_frames(sorted((results / "frames").glob("*.parquet")), ms.norm,
                              splits=("test",))
-    cfg = inversion.SynthesisConfig()
+    cfg = ms.synthesis
     frames = sum(len(a) for a in fs.audio)
     bulk_middle(bank, fs.audio[0][:20], cfg)      # compile the kernels (cached) before timing
     t0 = time.perf_counter()
     runs = np.concatenate([bulk_middle(bank, audio, cfg)[1] for audio in fs.audio])
     bulk = time.perf_counter() - t0
-    audio = inversion.pad_edges(fs.audio[0], 6)
+    audio = windows.pad_edges(fs.audio[0], 6)
     t0 = time.perf_counter()
     for c in range(args.naive_windows):
         naive_window(models, audio[c:c + 13], cfg)

@@ -5,7 +5,6 @@
 Feeds the test utterances' WAVs of a finished pipeline run one 10 ms hop at a time.
 """
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -15,7 +14,7 @@ import _onecore  # noqa: E402,F401
 
 import numpy as np  # noqa: E402
 
-from avmap import corpus, features, inversion, stream  # noqa: E402
+from avmap import corpus, features, modelset, stream  # noqa: E402
 
 
 def main():
@@ -24,18 +23,18 @@ def main():
     ap.add_argument("--method", default="fhmmi-causal", choices=stream.STREAMABLE)
     args = ap.parse_args()
     results = Path(args.results)
-    bank = inversion.load_bank(results / "models")
-    norm = json.loads((results / "features" / "norm.json").read_text())
+    ms = modelset.open_model_set(results / "models")
+    bank, norm = ms.bank(), ms.norm
     manifest = results / "corpus" / "manifest.csv"
     rows = [r for r in corpus.read_manifest(manifest) if r.split == "test"]
     per_frame = []
     x, rate = features.read_wav(manifest.parent / rows[0].wav)   # compile the kernels first
-    warm = stream.StreamingSynthesizer(bank, norm, rate, inversion.SynthesisConfig(), args.method)
+    warm = stream.StreamingSynthesizer(bank, norm, rate, ms.synthesis, args.method)
     warm.push(x[:rate // 2])
     warm.flush()
     for r in rows:
         x, rate = features.read_wav(manifest.parent / r.wav)
-        synth = stream.StreamingSynthesizer(bank, norm, rate, inversion.SynthesisConfig(),
+        synth = stream.StreamingSynthesizer(bank, norm, rate, ms.synthesis,
                                             args.method)
         win, step = synth.window_samples, synth.hop_samples
         hops = [x[:win]] + [x[win + k * step: win + (k + 1) * step]

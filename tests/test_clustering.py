@@ -31,7 +31,7 @@ def test_load_frames_standardises_with_training_statistics(frameset):
 
 def test_subsets_cover_every_valid_window_or_count_it(frameset):
     fs, _ = frameset
-    cfg = clustering.SubsetConfig(n_pass1=8, n_pass2=8, n_audio=3, min_windows=15)
+    cfg = clustering.ClusteringConfig(n_pass1=8, n_pass2=8, n_audio=3, min_windows=15)
     visual, qc = clustering.visual_classes(fs, cfg)
     n_windows = sum(len(windows.valid_centres(v)) for v in fs.valid)
     assert qc["windows"] == n_windows == len(visual)
@@ -62,9 +62,9 @@ def test_long_runs():
 def test_train_shard_trains_every_subset_and_caps_large_ones(frameset):
     from avmap import training
     fs, _ = frameset
-    cfg = clustering.SubsetConfig(n_pass1=4, n_pass2=4, n_audio=2, min_windows=15)
+    cfg = clustering.ClusteringConfig(n_pass1=4, n_pass2=4, n_audio=2, min_windows=15)
     table, _ = clustering.audio_subclasses(fs, clustering.visual_classes(fs, cfg)[0], cfg)
-    tcfg = training.TrainingConfig(n_iter=5, shard_size=8, max_windows=60)
+    tcfg = training.FhmmConfig(n_iter=5, shard_size=8, max_windows=60)
     models, qc = training.train_shard(fs, table, 0, tcfg)
     assert sorted(models) == sorted(table["subset"].unique()) == sorted(qc["subset"])
     assert (qc["status"] == "trained").all()

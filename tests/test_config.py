@@ -7,12 +7,12 @@ from pathlib import Path
 import pytest
 import yaml
 
-from avmap import baselines, clustering, corpus, frames, inversion, settings, training
+from avmap import baselines, clustering, corpus, frames, settings, synthesis, training
 
 REPO = Path(__file__).resolve().parents[1]
 SCHEMA = yaml.safe_load((REPO / "workflow" / "schemas" / "config.schema.yaml").read_text())
-SECTIONS = {"frontend": frames.FrontEndConfig, "clustering": clustering.SubsetConfig,
-            "fhmm": training.TrainingConfig, "synthesis": inversion.SynthesisConfig,
+SECTIONS = {"frontend": frames.FrontEndConfig, "clustering": clustering.ClusteringConfig,
+            "fhmm": training.FhmmConfig, "synthesis": synthesis.SynthesisConfig,
             "baselines": baselines.BaselineConfig, "corpus.demo": corpus.CorpusConfig}
 
 

@@ -1,9 +1,18 @@
-"""Fused HMM inversion: bulk scoring against hmmlearn, EM monotonicity, recovery, assembly."""
+"""Subset choice against hmmlearn, the inversion EM (monotone, recovering), assembly, synthesis."""
 import numpy as np
 import pytest
 
-from avmap import fhmm, inversion, kernels, reference
+from avmap import assembly, fhmm, inversion, kernels, reference, subsets, synthesis, windows
 from test_fhmm import C_MEANS, draw
+
+
+def _scores_and_paths(bank, audio, chosen=None):
+    """Viterbi scores (T, S) of every frame's window, and the paths (T, W) under ``chosen``
+    (default: the best subsets)."""
+    emis = subsets.frame_emissions(bank, windows.pad_edges(audio, 6))
+    scores = subsets.window_scores(bank, emis)
+    chosen = scores.argmax(axis=1) if chosen is None else chosen
+    return scores, subsets.state_paths(bank, emis, chosen)
 
 
 @pytest.fixture(scope="module")
@@ -18,14 +27,13 @@ def bank_and_data():
 def test_bulk_scores_and_paths_equal_hmmlearn(bank_and_data):
     models, bank, rng = bank_and_data
     audio = rng.normal(size=(40, 3)) * 2
-    scores = inversion.score_windows(bank, audio)
-    padded = inversion.pad_edges(audio, 6)
+    scores, paths = _scores_and_paths(bank, audio)
+    padded = windows.pad_edges(audio, 6)
     for t in (0, 7, 20, 39):
         for s, sid in enumerate(bank.subsets):
             ref, _ = models[sid].audio_decode(padded[t:t + 13])
             assert scores[t, s] == pytest.approx(ref, rel=1e-9, abs=1e-6)
     chosen = scores.argmax(axis=1)
-    paths = inversion.viterbi_paths(bank, audio, chosen)
     for t in (0, 7, 20, 39):
         _, ref = models[bank.subsets[chosen[t]]].audio_decode(padded[t:t + 13])
         np.testing.assert_array_equal(paths[t], ref)
@@ -60,25 +68,25 @@ def test_assembly_variants():
     win = np.zeros((t, w, 1))
     for c in range(t):                       # window c predicts frame c + j as c + j
         win[c, :, 0] = c + np.arange(-6, 7)
-    for method in inversion.ASSEMBLY:
-        np.testing.assert_allclose(inversion.assemble(win, method)[:, 0], np.arange(t))
+    for method in assembly.ASSEMBLY:
+        np.testing.assert_allclose(assembly.assemble(win, method)[:, 0], np.arange(t))
     win[:, :, 0] += np.arange(t)[:, None]    # now window c is off by c
-    mid = inversion.assemble(win, "middle")[:, 0]
-    causal = inversion.assemble(win, "causal_average")[:, 0]
+    mid = assembly.assemble(win, "middle")[:, 0]
+    causal = assembly.assemble(win, "causal_average")[:, 0]
     np.testing.assert_allclose(mid, 2 * np.arange(t))
     assert causal[10] == pytest.approx(10 + np.mean(np.arange(4, 11)))
     with pytest.raises(ValueError):
-        inversion.assemble(win, "nearest")
+        assembly.assemble(win, "nearest")
 
 
 def test_subset_smoothing_prefers_trained_transitions():
     scores = np.array([[0.0, -0.1], [-0.05, 0.0], [0.0, -0.1]])
-    assert list(inversion.choose_subsets(scores)) == [0, 1, 0]
+    assert list(scores.argmax(axis=1)) == [0, 1, 0]
     import pandas as pd
     table = pd.DataFrame({"utterance": "u", "frame": [1, 2, 3, 4, 9], "subset": [5, 5, 5, 5, 7]})
-    trans = inversion.subset_transitions(table, np.array([5, 7]))
+    trans = subsets.subset_transitions(table, np.array([5, 7]))
     np.testing.assert_allclose(np.exp(trans), [[4 / 5, 1 / 5], [1 / 2, 1 / 2]])
-    assert list(inversion.choose_subsets(scores, trans)) == [0, 0, 0]
+    assert list(subsets.smoothed_subsets(scores, trans)) == [0, 0, 0]
 
 
 def _random_bank(rng, n_subsets=60, k=4, d=5):
@@ -108,13 +116,13 @@ def test_branch_and_bound_choice_equals_the_argmax_of_all_scores():
     states = np.tile(np.repeat(np.arange(4), 5), 10)
     audio = bank.a_means[src, states] + 0.5 * rng.normal(size=(200, 5))
     audio[60:90] = audio[60:61]                                  # a still stretch
-    emis = inversion.frame_emissions(bank, audio)
-    scores = inversion.scores_from_emissions(bank, emis)
-    chosen, runs = inversion.best_from_emissions(bank, emis)
+    emis = subsets.frame_emissions(bank, audio)
+    scores = subsets.window_scores(bank, emis)
+    chosen, runs = subsets.best_subsets(bank, emis)
     np.testing.assert_array_equal(chosen, scores.argmax(axis=1))
     assert (runs >= 1).all() and runs.mean() < len(bank) / 2     # the bound prunes
-    tie = inversion.frame_emissions(bank, np.repeat(bank.a_means[3, :1], 13, 0))
-    assert inversion.best_from_emissions(bank, tie)[0][0] == 3
+    tie = subsets.frame_emissions(bank, np.repeat(bank.a_means[3, :1], 13, 0))
+    assert subsets.best_subsets(bank, tie)[0][0] == 3
 
 
 def test_compiled_inversion_equals_the_straightforward_reference(bank_and_data):
@@ -132,12 +140,13 @@ def test_compiled_inversion_equals_the_straightforward_reference(bank_and_data):
 def test_straightforward_choice_equals_the_bulk_choice(bank_and_data):
     models, bank, rng = bank_and_data
     audio = rng.normal(size=(20, 3)) * 2
-    chosen = inversion.choose_subsets(inversion.score_windows(bank, audio))
-    padded = inversion.pad_edges(audio, 6)
+    scores, paths = _scores_and_paths(bank, audio)
+    chosen = scores.argmax(axis=1)
+    padded = windows.pad_edges(audio, 6)
     for t in range(0, 20, 4):
         sid, path = reference.best_subset(models, padded[t:t + 13])
         assert sid == bank.subsets[chosen[t]]
-        np.testing.assert_array_equal(path, inversion.viterbi_paths(bank, audio, chosen)[t])
+        np.testing.assert_array_equal(path, paths[t])
 
 
 def test_scaled_forward_backward_equals_log_space_and_falls_back_on_underflow():
@@ -160,13 +169,13 @@ def test_scaled_forward_backward_equals_log_space_and_falls_back_on_underflow():
     assert np.isfinite(kernels._forward_backward_log(logstart, logtrans, logb, a2, b2))
 
 
-@pytest.mark.parametrize("method", inversion.BLOCKWISE)
+@pytest.mark.parametrize("method", synthesis.BLOCKWISE)
 def test_blockwise_synthesis_equals_whole_utterance(bank_and_data, method):
     _, bank, rng = bank_and_data
     audio = rng.normal(size=(75, 3)) * 2
-    whole = inversion.synthesize_utterance(bank, audio, inversion.SynthesisConfig())[method]
+    whole = synthesis.synthesize_all(bank, audio, synthesis.SynthesisConfig())[method]
     seen = []
-    blocks = inversion.synthesize_method(bank, audio, inversion.SynthesisConfig(), method,
+    blocks = synthesis.synthesize_method(bank, audio, synthesis.SynthesisConfig(), method,
                                          block=16, progress=lambda d, t: seen.append((d, t)))
     np.testing.assert_allclose(blocks, whole, rtol=0, atol=1e-12)
     assert seen[-1] == (75, 75) and len(seen) == 5

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from avmap import features, fhmm, inversion, stream, windows
+from avmap import features, fhmm, inversion, stream, synthesis, windows
 
 FAPS = [f"fap{n}" for n in range(51, 54)]
 
@@ -28,8 +28,8 @@ def setup(small_corpus, request):
 @pytest.mark.parametrize("method", stream.STREAMABLE)
 def test_streaming_equals_offline(setup, method):
     bank, norm, x, rate, z = setup
-    cfg = inversion.SynthesisConfig()
-    offline = inversion.synthesize_utterance(bank, z, cfg)[method] * 2.0 + [1.0, 2.0, 3.0]
+    cfg = synthesis.SynthesisConfig()
+    offline = synthesis.synthesize_all(bank, z, cfg)[method] * 2.0 + [1.0, 2.0, 3.0]
     synth = stream.StreamingSynthesizer(bank, norm, rate, cfg, method)
     rng = np.random.default_rng(1)
     got, i = [], 0
@@ -44,7 +44,7 @@ def test_streaming_equals_offline(setup, method):
 
 def test_frames_leave_as_soon_as_the_lookahead_allows(setup):
     bank, norm, x, rate, _ = setup
-    synth = stream.StreamingSynthesizer(bank, norm, rate, inversion.SynthesisConfig(),
+    synth = stream.StreamingSynthesizer(bank, norm, rate, synthesis.SynthesisConfig(),
                                         "fhmmi-causal")
     step, win = synth.hop_samples, synth.window_samples
     ahead = 6 + features.feature_lookahead(norm["deltas"])      # 10 or 6 frames
@@ -62,7 +62,7 @@ def test_audio_at_another_rate_than_the_models_is_refused(setup):
     bank, norm, x, rate, _ = setup
     with pytest.raises(ValueError, match="trained on 16000 Hz"):
         stream.StreamingSynthesizer(bank, {**norm, "audio_rate": 16000}, rate,
-                                    inversion.SynthesisConfig())
+                                    synthesis.SynthesisConfig())
     y, new = features.to_rate(x, rate, 16000)
     assert new == 16000 and abs(len(y) - len(x) * 16000 / rate) <= 1
     assert features.to_rate(x, rate, None)[1] == rate

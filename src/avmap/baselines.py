@@ -18,7 +18,7 @@ from sklearn.decomposition import PCA
 from sklearn.linear_model import RidgeCV
 from sklearn.mixture import GaussianMixture
 
-from avmap import inversion, settings, windows
+from avmap import settings, windows
 
 
 @dataclass
@@ -48,7 +48,7 @@ def training_pairs(fs: windows.FrameSet, length: int = 13):
 def audio_windows(audio: np.ndarray, length: int = 13) -> np.ndarray:
     """The window around every frame of one utterance (edges repeated): (T, W * Da)."""
     h = length // 2
-    return windows.stack(inversion.pad_edges(audio, h), np.arange(len(audio)) + h,
+    return windows.stack(windows.pad_edges(audio, h), np.arange(len(audio)) + h,
                          length).reshape(len(audio), -1)
 
 

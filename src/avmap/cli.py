@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import argparse
-import json
+import dataclasses
 import logging
 import sys
 import time
@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from avmap import corpus, corpus_stats, fapfile, features, inversion, render, stream, windows
+from avmap import corpus, corpus_stats, fapfile, features, modelset, render, stream, synthesis
 
 #: The paper's corpus size: 129 sentences x 5 repetitions + 9 test sentences (about 3000 s).
 PAPER_SCALE = {"sentences": 129, "repetitions": 5, "test_sentences": 9}
@@ -36,22 +36,6 @@ def _demo_corpus(args) -> int:
     n = len(corpus.read_manifest(manifest))
     print(f"{n} utterances written to {manifest} in {time.perf_counter() - t0:.1f} s")
     return 0
-
-
-def _model_set(models_dir):
-    """(bank, norm, default method) of a trained model set: ``models_dir`` holds the shards;
-    norm.json sits beside them or in ../features/ (a pipeline's results layout)."""
-    models_dir = Path(models_dir)
-    bank = inversion.load_bank(models_dir)
-    for norm_path in (models_dir / "norm.json", models_dir.parent / "features" / "norm.json"):
-        if norm_path.exists():
-            break
-    else:
-        raise FileNotFoundError(f"{models_dir}: no norm.json beside the models or in "
-                                f"{models_dir.parent / 'features'}")
-    chosen = models_dir.parent / "default_method.json"
-    default = json.loads(chosen.read_text())["default"] if chosen.exists() else "fhmmi-middle"
-    return bank, json.loads(norm_path.read_text()), default
 
 
 def _read_at_model_rate(wav, norm: dict):
@@ -86,16 +70,25 @@ def _save_tracks(path, times, names, values, fps: float | None) -> int:
     return len(table)
 
 
+def _synthesis_settings(ms: modelset.ModelSet, args) -> synthesis.SynthesisConfig:
+    """The model set's synthesis settings (the pipeline's), with the flags given overriding."""
+    cfg = dataclasses.replace(ms.synthesis)
+    for key in ("k1", "k2"):
+        if getattr(args, key, None) is not None:
+            setattr(cfg, key, getattr(args, key))
+    return cfg
+
+
 def _synthesize(args) -> int:
-    bank, norm, default = _model_set(args.models)
-    method = args.method or (default if default in inversion.BLOCKWISE else "fhmmi-middle")
-    deltas = norm.get("deltas", "centred")
-    x, rate = _read_at_model_rate(args.wav, norm)
+    ms = modelset.open_model_set(args.models)
+    default = ms.default_method
+    method = args.method or (default if default in synthesis.BLOCKWISE else "fhmmi-middle")
+    x, rate = _read_at_model_rate(args.wav, ms.norm)
     t0 = time.perf_counter()
-    st = windows.Standardiser.from_norm(norm)
+    st = ms.standardiser
     faps = st.visual_columns
-    z = (features.mfcc39(x, rate, deltas) - st.audio_mean) / st.audio_std
-    cfg = inversion.SynthesisConfig(k1=args.k1, k2=args.k2)
+    z = (features.mfcc39(x, rate, ms.deltas) - st.audio_mean) / st.audio_std
+    cfg = _synthesis_settings(ms, args)
     long_input = len(z) > args.block
 
     def progress(done, total):
@@ -103,7 +96,7 @@ def _synthesize(args) -> int:
             print(f"synthesising {args.wav}: {done / 100:.1f} of {total / 100:.1f} s of audio "
                   f"({100 * done / total:.0f} %)", file=sys.stderr, flush=True)
 
-    out = inversion.synthesize_method(bank, z, cfg, method, block=args.block,
+    out = synthesis.synthesize_method(ms.bank(), z, cfg, method, ms.window, block=args.block,
                                       progress=progress) * st.visual_std + st.visual_mean
     n = _save_tracks(args.out, features.frame_times(len(out)), faps, out, args.fps)
     took = time.perf_counter() - t0
@@ -113,10 +106,10 @@ def _synthesize(args) -> int:
 
 
 def _stream(args) -> int:
-    bank, norm, _ = _model_set(args.models)
-    x, rate = _read_at_model_rate(args.wav, norm)
-    synth = stream.StreamingSynthesizer(bank, norm, rate, inversion.SynthesisConfig(),
-                                        args.method)
+    ms = modelset.open_model_set(args.models)
+    x, rate = _read_at_model_rate(args.wav, ms.norm)
+    synth = stream.StreamingSynthesizer(ms.bank(), ms.norm, rate, ms.synthesis, args.method,
+                                        ms.window)
     chunk = max(1, int(round(args.chunk_ms / 1000 * rate)))
     rows, compute = [], []
     for i in range(0, len(x), chunk):
@@ -195,23 +188,25 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("synthesize", help="FAP streams from a WAV with a trained model set "
                                           "(CSV, Parquet or MPEG-4 .fap)")
     p.add_argument("--models", required=True,
-                   help="folder of trained model shards (a pipeline's results/models)")
+                   help="a trained model set (a pipeline's results/models)")
     p.add_argument("--wav", required=True, help="input speech, any rate >= 8 kHz")
     p.add_argument("--out", required=True,
                    help="output .csv / .parquet (frame, time in s, FAPs in FAPU) or .fap")
-    p.add_argument("--method", choices=inversion.BLOCKWISE,
+    p.add_argument("--method", choices=synthesis.BLOCKWISE,
                    help="synthesis variant (default: the pipeline's chosen one)")
     p.add_argument("--fps", type=int,
                    help="output frame rate (default 100 for CSV / Parquet, 25 for .fap)")
-    p.add_argument("--k1", type=float, default=0.8, help="weight of the coupling term")
-    p.add_argument("--k2", type=float, default=0.2, help="weight of the visual HMM term")
+    p.add_argument("--k1", type=float,
+                   help="weight of the coupling term (default: the pipeline's synthesis.k1)")
+    p.add_argument("--k2", type=float,
+                   help="weight of the visual HMM term (default: the pipeline's synthesis.k2)")
     p.add_argument("--block", type=int, default=2000,
                    help="frames per synthesis block (bounds memory on long inputs)")
     p.set_defaults(func=_synthesize)
     p = sub.add_parser("stream", help="synthesise FAPs from a WAV incrementally, as a live "
                                       "input would arrive, and report the per-chunk compute")
     p.add_argument("--models", required=True,
-                   help="folder of trained model shards (a pipeline's results/models)")
+                   help="a trained model set (a pipeline's results/models)")
     p.add_argument("--wav", required=True)
     p.add_argument("--out", required=True, help="CSV / Parquet of frame, time (s), FAPs (FAPU)")
     p.add_argument("--method", default="fhmmi-causal",

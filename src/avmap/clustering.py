@@ -24,7 +24,7 @@ from avmap import features, mocap, settings, windows
 
 
 @dataclass
-class SubsetConfig:
+class ClusteringConfig:
     """Settings of the subset construction (the ``clustering`` section of config.yaml)."""
 
     n_pass1: int = 40
@@ -36,7 +36,7 @@ class SubsetConfig:
     seed: int = 0
 
     @classmethod
-    def from_dict(cls, d: dict | None) -> "SubsetConfig":
+    def from_dict(cls, d: dict | None) -> "ClusteringConfig":
         return settings.from_mapping(cls, d, "clustering")
 
     @property
@@ -70,7 +70,7 @@ def _flat_windows(frames: list[np.ndarray], table: pd.DataFrame, length: int) ->
     return out
 
 
-def visual_classes(fs: windows.FrameSet, cfg: SubsetConfig) -> tuple[pd.DataFrame, dict]:
+def visual_classes(fs: windows.FrameSet, cfg: ClusteringConfig) -> tuple[pd.DataFrame, dict]:
     """Visual passes 1 and 2 over every valid training window.
 
     Returns (table with utterance, frame (window centre), pass (1 or 2), visual_class;
@@ -103,7 +103,7 @@ def visual_classes(fs: windows.FrameSet, cfg: SubsetConfig) -> tuple[pd.DataFram
 
 
 def audio_subclasses(fs: windows.FrameSet, visual: pd.DataFrame,
-                     cfg: SubsetConfig) -> tuple[pd.DataFrame, pd.DataFrame]:
+                     cfg: ClusteringConfig) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Audio sub-clusters inside each visual class, with the small-data rule.
 
     Returns (assignments: ``visual`` plus audio_class and subset, without the windows left

@@ -1,7 +1,7 @@
 """Streaming synthesis: audio in chunks as it arrives, FAP frames out as soon as they are final.
 
-The output equals the offline synthesis of the same audio (:func:`avmap.inversion.
-synthesize_utterance`) to floating-point tolerance. Frame t is emitted when the audio of
+The output equals the offline synthesis of the same audio (:func:`avmap.synthesis.
+synthesize_all`) to floating-point tolerance. Frame t is emitted when the audio of
 frame t + L + F has arrived, L being the assembly's look-ahead (6 frames for "fhmmi-middle"
 and "fhmmi-causal", 12 for "fhmmi-overlap-add") and F the features' own (4 frames of
 delta-delta context with centred deltas, 0 with ``frontend.deltas: causal``); nothing else
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from avmap import evaluate, features, inversion, windows
+from avmap import assembly, evaluate, features, inversion, subsets, synthesis, windows
 
 STREAMABLE = ("fhmmi-middle", "fhmmi-causal", "fhmmi-overlap-add")
 
@@ -26,7 +26,7 @@ class StreamingSynthesizer:
     """
 
     def __init__(self, bank: inversion.ModelBank, norm: dict, rate: float,
-                 cfg: inversion.SynthesisConfig, method: str = "fhmmi-causal",
+                 cfg: synthesis.SynthesisConfig, method: str = "fhmmi-causal",
                  length: int = 13):
         if method not in STREAMABLE:
             raise ValueError(f"method {method!r} cannot stream; one of {STREAMABLE}")
@@ -34,7 +34,8 @@ class StreamingSynthesizer:
         self.faps = self._st.visual_columns
         self.bank, self.cfg, self.method, self.length = bank, cfg, method, length
         self.half = length // 2
-        self.lookahead = 2 * self.half if method == "fhmmi-overlap-add" else self.half
+        self._assembly = synthesis.ASSEMBLY_OF.get(method, "middle")
+        self.lookahead = assembly.lookahead(self._assembly, self.half)
         trained = norm.get("audio_rate")
         if trained and trained != rate:
             raise ValueError(f"the models were trained on {trained} Hz audio, not {rate} Hz: "
@@ -73,7 +74,7 @@ class StreamingSynthesizer:
     def _take(self, feats: list[np.ndarray]) -> list[tuple[int, np.ndarray]]:
         for f in feats:
             z = (f - self._st.audio_mean) / self._st.audio_std
-            self._emis.append(inversion.frame_emissions(self.bank, z[None])[0])
+            self._emis.append(subsets.frame_emissions(self.bank, z[None])[0])
         n = len(self._emis)
         # a window is ready once its last frame is known (or the utterance has ended)
         while len(self._windows) < n and (self._done or len(self._windows) + self.half < n):
@@ -86,25 +87,19 @@ class StreamingSynthesizer:
 
     def _invert(self, c: int, n: int) -> np.ndarray:
         """The inverted window (W, Dv) centred on frame c (edges repeated, as offline)."""
-        idx = np.clip(np.arange(c - self.half, c + self.half + 1), 0, n - 1)
+        idx = windows.edge_index(c - self.half, c + self.half + 1, n)
         emis = np.stack([self._emis[i] for i in idx])
-        chosen, paths = inversion.subset_paths(self.bank, emis, self.length)
+        chosen, paths = subsets.subset_paths(self.bank, emis, self.length)
         cfg = self.cfg
         return inversion.invert(self.bank, chosen, paths, cfg.k1, cfg.k2, cfg.tol,
                                 cfg.max_iter).windows[0]
 
     def _ready(self, t: int, n: int) -> bool:
-        if self.method == "fhmmi-overlap-add":
-            return len(self._windows) > (min(t + self.half, n - 1) if self._done
-                                         else t + self.half)
-        return len(self._windows) > t
+        """Whether every window that frame t's assembly needs is inverted."""
+        last = assembly.centres(self._assembly, t, n if self._done else t + self.half + 1,
+                                self.half)[-1]
+        return len(self._windows) > last
 
     def _frame(self, t: int, n: int) -> np.ndarray:
-        h = self.half
-        if self.method == "fhmmi-middle":
-            z = self._windows[t][h]
-        else:
-            hi = t if self.method == "fhmmi-causal" else min(t + h, n - 1)
-            cs = range(max(0, t - h), hi + 1)
-            z = np.mean([self._windows[c][t - c + h] for c in cs], axis=0)
+        z = assembly.frame(self._windows, self._assembly, t, n, self.half)
         return z * self._st.visual_std + self._st.visual_mean

@@ -14,7 +14,7 @@ log = logging.getLogger(__name__)
 
 
 @dataclass
-class TrainingConfig:
+class FhmmConfig:
     """The ``fhmm`` section of config.yaml: FusedHMM hyper-parameters and the shard size."""
 
     n_audio_states: int = 4
@@ -31,7 +31,7 @@ class TrainingConfig:
     max_windows: int = 5000
 
     @classmethod
-    def from_dict(cls, d: dict | None) -> "TrainingConfig":
+    def from_dict(cls, d: dict | None) -> "FhmmConfig":
         return settings.from_mapping(cls, d, "fhmm")
 
     def estimator(self, subset: int) -> fhmm.FusedHMM:
@@ -64,7 +64,7 @@ def subset_windows(fs: windows.FrameSet, rows: pd.DataFrame, length: int):
 
 
 def train_shard(fs: windows.FrameSet, assignments: pd.DataFrame, shard: int,
-                cfg: TrainingConfig, length: int = 13):
+                cfg: FhmmConfig, length: int = 13):
     """Fit the Fused HMMs of every subset in one shard.
 
     A subset with more than ``cfg.max_windows`` windows (the silence class holds tens of

@@ -29,6 +29,22 @@ def stack(x: np.ndarray, centres: np.ndarray, length: int = 13) -> np.ndarray:
     return x[np.asarray(centres)[:, None] + offsets[None, :]]
 
 
+def edge_index(start: int, stop: int, n: int) -> np.ndarray:
+    """Frame indices start..stop-1 of an utterance of n frames, edges repeated (clipped)."""
+    return np.clip(np.arange(start, stop), 0, n - 1)
+
+
+def edge_frames(x: np.ndarray, start: int, stop: int) -> np.ndarray:
+    """Frames start..stop-1 of x (T, D), the first / last frame repeated beyond the edges."""
+    return x[edge_index(start, stop, len(x))]
+
+
+def pad_edges(x: np.ndarray, half: int) -> np.ndarray:
+    """x (T, D) with its first and last frame repeated ``half`` times: (T + 2 half, D), so
+    that every frame has a whole window."""
+    return edge_frames(x, -half, len(x) + half)
+
+
 @dataclass(frozen=True)
 class Standardiser:
     """The front end's normalisation statistics (norm.json), split into FAPs and audio.

@@ -12,6 +12,7 @@ rule evaluate:
             category="Results",
         ),
         default=f"{RESULTS}/default_method.json",
+        synthesis=f"{RESULTS}/models/synthesis.json",
     log:
         "logs/evaluate/evaluate.log",
     benchmark:

@@ -4,6 +4,7 @@ rule synthesize:
         norm=f"{RESULTS}/features/norm.json",
         models=expand(f"{RESULTS}/models/shard{{shard}}.npz", shard=range(N_SHARDS)),
         meta=expand(f"{RESULTS}/models/shard{{shard}}.json", shard=range(N_SHARDS)),
+        manifest=f"{RESULTS}/models/manifest.json",
         assignments=f"{RESULTS}/clusters/assignments.parquet",
     output:
         f"{RESULTS}/synthesis/{{split}}.parquet",

@@ -2,7 +2,7 @@ from avmap import clustering as _clustering
 from avmap import training as _training
 
 N_SHARDS = _training.n_shards(
-    _clustering.SubsetConfig.from_dict(config["clustering"]).n_classes,
+    _clustering.ClusteringConfig.from_dict(config["clustering"]).n_classes,
     config["fhmm"]["shard_size"],
 )
 
@@ -36,12 +36,15 @@ rule training_summary:
     input:
         qc=expand(f"{RESULTS}/qc/training/shard{{shard}}.csv", shard=range(N_SHARDS)),
         clusters=f"{RESULTS}/qc/clusters.csv",
+        meta=expand(f"{RESULTS}/models/shard{{shard}}.json", shard=range(N_SHARDS)),
+        norm=f"{RESULTS}/features/norm.json",
     output:
         qc=report(
             f"{RESULTS}/qc/training.csv",
             caption="../report/training_qc.rst",
             category="Quality control",
         ),
+        manifest=f"{RESULTS}/models/manifest.json",
     log:
         "logs/train/summary.log",
     benchmark:
@@ -51,5 +54,8 @@ rule training_summary:
     resources:
         mem_mb=500,
         runtime=5,
+    params:
+        fhmm=config["fhmm"],
+        window=config["clustering"]["window"],
     script:
         "../scripts/training_summary.py"

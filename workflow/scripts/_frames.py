@@ -1,8 +1,8 @@
-"""Loading of frames and models shared by the workflow scripts."""
+"""Loading of the frames shared by the workflow scripts."""
 import json
 from pathlib import Path
 
-from avmap import fhmm, windows
+from avmap import windows
 
 
 def frames(snakemake, splits) -> windows.FrameSet:
@@ -12,10 +12,3 @@ def frames(snakemake, splits) -> windows.FrameSet:
 
 def training_frames(snakemake) -> windows.FrameSet:
     return frames(snakemake, ("train",))
-
-
-def models(snakemake) -> dict:
-    out = {}
-    for path in snakemake.input.models:
-        out.update(fhmm.load(Path(path).with_suffix("")))
-    return out

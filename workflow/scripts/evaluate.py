@@ -7,7 +7,7 @@ import pandas as pd
 sys.path.insert(0, str(Path(__file__).parent))
 import _log  # noqa: E402
 
-from avmap import evaluate, inversion  # noqa: E402
+from avmap import evaluate, modelset, synthesis  # noqa: E402
 
 _log.setup(snakemake)
 truth = pd.concat([pd.read_parquet(p) for p in snakemake.input.tables], ignore_index=True)
@@ -16,13 +16,15 @@ preds = pd.concat([pd.read_parquet(p) for p in
                   ignore_index=True)
 faps = [c for c in preds.columns if c.startswith("fap")]
 table = evaluate.metrics(preds, truth, faps)
-cfg = inversion.SynthesisConfig.from_dict(snakemake.params.synthesis)
-default = (evaluate.best_method(table, inversion.CANDIDATES) if cfg.assembly == "auto"
+cfg = synthesis.SynthesisConfig.from_dict(snakemake.params.synthesis)
+default = (evaluate.best_method(table, synthesis.CANDIDATES) if cfg.assembly == "auto"
            else cfg.assembly)
 half = snakemake.params.window // 2
-look = {name: ahead(half) for name, (_, ahead) in inversion.VARIANTS.items()}
+look = {name: ahead(half) for name, (_, ahead) in synthesis.VARIANTS.items()}
 look.update(ridge=half, gmm=half)
 table["delay_ms"] = table["method"].map(lambda m: evaluate.delay_ms(look[m],
                                                                      snakemake.params.deltas))
 table.to_csv(snakemake.output.metrics, index=False)
 Path(snakemake.output.default).write_text(json.dumps({"default": default}, indent=1))
+modelset.write_synthesis(Path(snakemake.output.synthesis).parent, snakemake.params.synthesis,
+                         default)

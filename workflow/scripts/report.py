@@ -7,10 +7,10 @@ import pandas as pd
 sys.path.insert(0, str(Path(__file__).parent))
 import _log  # noqa: E402
 
-from avmap import inversion, report  # noqa: E402
+from avmap import report, synthesis  # noqa: E402
 
 _log.setup(snakemake)
-notes = {name: what for name, (what, _) in inversion.VARIANTS.items()}
+notes = {name: what for name, (what, _) in synthesis.VARIANTS.items()}
 notes.update(ridge="ridge regression from the 13-frame audio window",
              gmm="joint-density GMM regression (MMSE) from the audio window's PCA")
 page, pngs = report.build(

@@ -12,7 +12,7 @@ from avmap import fhmm, training  # noqa: E402
 _log.setup(snakemake)
 models, qc = training.train_shard(
     _frames.training_frames(snakemake), pd.read_parquet(snakemake.input.assignments),
-    int(snakemake.wildcards.shard), training.TrainingConfig.from_dict(snakemake.params.fhmm),
+    int(snakemake.wildcards.shard), training.FhmmConfig.from_dict(snakemake.params.fhmm),
     snakemake.params.window)
 fhmm.save(models, Path(snakemake.output.npz).with_suffix(""))
 qc.to_csv(snakemake.output.qc, index=False)

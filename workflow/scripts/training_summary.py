@@ -1,3 +1,4 @@
+import json
 import sys
 from pathlib import Path
 
@@ -7,7 +8,7 @@ from pandas.errors import EmptyDataError
 sys.path.insert(0, str(Path(__file__).parent))
 import _log  # noqa: E402
 
-from avmap import training  # noqa: E402
+from avmap import modelset, training  # noqa: E402
 
 _log.setup(snakemake)
 
@@ -24,3 +25,7 @@ qc = training.summarise([_read(p) for p in snakemake.input.qc],
 qc.to_csv(snakemake.output.qc, index=False)
 counts = qc["status"].str.split().str[0].value_counts().to_dict()
 print(f"training: {counts}", file=sys.stderr)
+shards = {Path(p).stem: [int(k) for k in json.loads(Path(p).read_text())]
+          for p in snakemake.input.meta}
+modelset.write_manifest(Path(snakemake.output.manifest).parent, shards, snakemake.params.fhmm,
+                        snakemake.params.window, json.loads(Path(snakemake.input.norm).read_text()))

@@ -10,7 +10,7 @@ from avmap import clustering  # noqa: E402
 
 _log.setup(snakemake)
 fs = _frames.training_frames(snakemake)
-table, qc = clustering.visual_classes(fs, clustering.SubsetConfig.from_dict(
+table, qc = clustering.visual_classes(fs, clustering.ClusteringConfig.from_dict(
     snakemake.params.clustering))
 qc["utterances"] = len(fs.utterances)
 qc["utterances_skipped"] = fs.skipped

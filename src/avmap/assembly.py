@@ -1,0 +1,60 @@
+"""Frame streams from inverted windows: every frame t is covered by the windows centred on
+t - h .. t + h (h = W // 2); an assembly says which of them make frame t and how.
+
+- ``middle``: the middle frame of the window centred on t (the paper; look-ahead h);
+- ``overlap_add``: the mean of every window covering t (look-ahead 2 h);
+- ``causal_average``: the mean of the windows covering t that are complete at t + h, those
+  centred on t - h .. t (look-ahead h).
+
+Offline synthesis assembles a whole utterance at once (:func:`assemble`); streaming synthesis
+one frame at a time as its windows arrive (:func:`frame`); both use :func:`centres`.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+ASSEMBLY = ("middle", "overlap_add", "causal_average")
+
+
+def lookahead(method: str, half: int) -> int:
+    """Frames after t that frame t's assembly waits for."""
+    _check(method)
+    return 2 * half if method == "overlap_add" else half
+
+
+def centres(method: str, t: int, n: int, half: int) -> range:
+    """Centres of the windows whose frames make frame t of an utterance of n frames."""
+    _check(method)
+    if method == "middle":
+        return range(t, t + 1)
+    hi = t if method == "causal_average" else min(t + half, n - 1)
+    return range(max(0, t - half), hi + 1)
+
+
+def frame(win, method: str, t: int, n: int, half: int) -> np.ndarray:
+    """Frame t (Dv,) of an utterance of n frames from the inverted windows win[c] (W, Dv)
+    centred on the frames c of :func:`centres` (a list or array indexed by centre)."""
+    return np.mean([win[c][t - c + half] for c in centres(method, t, n, half)], axis=0)
+
+
+def assemble(win: np.ndarray, method: str) -> np.ndarray:
+    """Frames (T, Dv) from the windows (T, W, Dv) centred on every frame t = 0..T-1."""
+    _check(method)
+    t, w, _ = win.shape
+    h = w // 2
+    if method == "middle":
+        return win[:, h]
+    lo, hi = -h, (0 if method == "causal_average" else h)
+    total = np.zeros((t, win.shape[2]))
+    count = np.zeros((t, 1))
+    for j in range(lo, hi + 1):          # window centred on c = t + j holds frame t at h - j
+        c = np.arange(t) + j
+        ok = (c >= 0) & (c < t)
+        total[ok] += win[c[ok], h - j]
+        count[ok] += 1
+    return total / count
+
+
+def _check(method: str) -> None:
+    if method not in ASSEMBLY:
+        raise ValueError(f"unknown assembly {method!r}; one of {sorted(ASSEMBLY)}")

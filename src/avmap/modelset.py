@@ -1,0 +1,107 @@
+"""A trained model set: the subsets' Fused HMMs with everything needed to use them.
+
+Training writes ``manifest.json`` beside the shards: the shard files and their subsets, the
+training settings, the window length, the feature normalisation (norm.json: columns, means,
+standard deviations, delta mode, audio sample rate) and the frame rate. The evaluation adds
+``synthesis.json``: the synthesis settings and the method the pipeline chose. Every consumer
+(the pipeline's synthesis, ``avmap synthesize`` / ``stream``, the benchmarks) opens a model
+set with :func:`open_model_set`, which loads the shards the manifest names and nothing else,
+so stale shards of an earlier ``fhmm.shard_size`` are never read.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from avmap import features, fhmm, windows
+from avmap.inversion import ModelBank
+from avmap.synthesis import SynthesisConfig
+
+FORMAT = "avmap-model-set"
+VERSION = 1
+MANIFEST = "manifest.json"
+SYNTHESIS = "synthesis.json"
+
+
+def write_manifest(directory, shards: dict[str, list[int]], training: dict, window: int,
+                   norm: dict) -> Path:
+    """Write ``directory``/manifest.json. shards: {file stem: [subset ids]} (e.g. "shard0");
+    training: the ``fhmm`` settings; norm: the front end's normalisation (norm.json)."""
+    path = Path(directory) / MANIFEST
+    path.write_text(json.dumps({
+        "format": FORMAT, "version": VERSION,
+        "shards": [{"file": f, "subsets": sorted(map(int, s))} for f, s in shards.items()],
+        "training": training, "window": int(window), "frame_rate_hz": 1.0 / features.STEP_S,
+        "deltas": norm.get("deltas", "centred"), "audio_rate": norm.get("audio_rate"),
+        "norm": norm}, indent=1))
+    return path
+
+
+def write_synthesis(directory, synthesis: dict, default_method: str) -> Path:
+    """Write ``directory``/synthesis.json: the synthesis settings and the chosen method."""
+    path = Path(directory) / SYNTHESIS
+    path.write_text(json.dumps({"synthesis": synthesis, "default_method": default_method},
+                               indent=1))
+    return path
+
+
+@dataclass
+class ModelSet:
+    """An opened model set: the bank, the normalisation and the settings it was made with."""
+
+    directory: Path
+    models: dict[int, fhmm.FusedHMM]
+    manifest: dict
+    synthesis: SynthesisConfig = field(default_factory=SynthesisConfig)
+    default_method: str = "fhmmi-middle"
+
+    @property
+    def norm(self) -> dict:
+        """The front end's normalisation statistics (norm.json)."""
+        return self.manifest["norm"]
+
+    @property
+    def standardiser(self) -> windows.Standardiser:
+        return windows.Standardiser.from_norm(self.norm)
+
+    @property
+    def window(self) -> int:
+        return int(self.manifest["window"])
+
+    @property
+    def deltas(self) -> str:
+        return self.manifest["deltas"]
+
+    def bank(self) -> ModelBank:
+        """All subsets as one bank for synthesis."""
+        return ModelBank.from_models(self.models)
+
+
+def open_model_set(directory) -> ModelSet:
+    """Open the model set in ``directory`` (a pipeline's results/models) through its
+    manifest; the synthesis settings and chosen method come from synthesis.json when the
+    evaluation has written it (else the defaults and the paper's fhmmi-middle)."""
+    directory = Path(directory)
+    path = directory / MANIFEST
+    if not path.exists():
+        raise FileNotFoundError(f"{directory}: no {MANIFEST}: not a model set (the pipeline's "
+                                "training_summary writes it; rerun it for an older results "
+                                "folder)")
+    manifest = json.loads(path.read_text())
+    if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
+        raise ValueError(f"{path}: not an avmap model-set manifest")
+    models = {}
+    for shard in manifest["shards"]:
+        loaded = fhmm.load(directory / shard["file"])
+        if sorted(loaded) != shard["subsets"]:
+            raise ValueError(f"{directory / shard['file']}: holds subsets {sorted(loaded)}, "
+                             f"the manifest says {shard['subsets']}")
+        models.update(loaded)
+    out = ModelSet(directory, models, manifest)
+    synth = directory / SYNTHESIS
+    if synth.exists():
+        s = json.loads(synth.read_text())
+        out.synthesis = SynthesisConfig.from_dict(s["synthesis"])
+        out.default_method = s["default_method"]
+    return out

@@ -1,0 +1,148 @@
+"""The named synthesis methods and their per-utterance orchestration, offline and blockwise.
+
+Every method starts from the audio of one utterance (T, Da), standardised: the subsets and
+audio state paths of its windows (:mod:`avmap.subsets`), the inverted windows
+(:mod:`avmap.inversion`), then frames (:mod:`avmap.assembly`). Outputs are standardised
+visual frames (T, Dv); :meth:`avmap.windows.FrameSet.prediction_table` turns them into FAPU.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from avmap import assembly, settings, subsets, windows
+from avmap.inversion import ModelBank, coupling_means, invert
+
+
+@dataclass
+class SynthesisConfig:
+    """The ``synthesis`` section of config.yaml.
+
+    Only the ratio k1 : k2 matters to the EM (k1 = 8, k2 = 2 inverts like 0.8, 0.2).
+    """
+
+    k1: float = 0.8
+    k2: float = 0.2
+    tol: float = 1e-3
+    max_iter: int = 20
+    assembly: str = "auto"
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> "SynthesisConfig":
+        cfg = settings.from_mapping(cls, d, "synthesis")
+        if cfg.assembly != "auto" and cfg.assembly not in CANDIDATES:
+            raise ValueError(f"synthesis.assembly {cfg.assembly!r} is not auto or one of "
+                             f"{CANDIDATES}")
+        return cfg
+
+
+#: The variants among which ``assembly: auto`` picks the default (best on validation).
+CANDIDATES = ("fhmmi-middle", "fhmmi-overlap-add", "fhmmi-causal", "fhmmi-smoothed")
+
+#: The synthesis variants computed for every utterance: name -> (what, look-ahead frames as
+#: a function of the half window h; None = waits for the end of the utterance).
+VARIANTS = {
+    "fhmmi-middle": ("FHMM inversion, middle frame of each window (the paper)", lambda h: h),
+    "fhmmi-overlap-add": ("FHMM inversion, mean of all windows covering the frame",
+                          lambda h: 2 * h),
+    "fhmmi-causal": ("FHMM inversion, mean of the windows complete at the paper's deadline",
+                     lambda h: h),
+    "fhmmi-smoothed": ("FHMM inversion, middle frame, subsets chosen by a Viterbi over the "
+                       "utterance with training transition counts", lambda h: None),
+    "fhmmi-coupling-only": ("FHMM inversion with k1 = 1, k2 = 0 (the coupling term only), "
+                            "middle frame", lambda h: h),
+    "coupling-means": ("no inversion: the chosen subset's coupling means along the audio "
+                       "state path, middle frame", lambda h: h),
+}
+
+#: The variants :func:`synthesize_method` computes block by block (all but the smoothed one,
+#: whose subset Viterbi runs over the whole utterance with the training transitions).
+BLOCKWISE = ("fhmmi-middle", "fhmmi-overlap-add", "fhmmi-causal", "fhmmi-coupling-only",
+             "coupling-means")
+
+#: The assembly of each method's frames from its inverted windows.
+ASSEMBLY_OF = {"fhmmi-overlap-add": "overlap_add", "fhmmi-causal": "causal_average"}
+
+
+def synthesize_all(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig,
+                   length: int = 13,
+                   log_transitions: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """Every variant's standardised visual frames for one utterance.
+
+    Parameters
+    ----------
+    bank : the subsets' Fused HMMs.
+    audio : (T, Da) standardised audio features.
+    cfg : EM weights and stopping rule.
+    length : window length W (odd).
+    log_transitions : (S, S) subset transitions (:func:`avmap.subsets.subset_transitions`);
+        ``fhmmi-smoothed`` is computed only when given.
+
+    Returns
+    -------
+    {method: (T, Dv) standardised visual frames}
+    """
+    emis = subsets.frame_emissions(bank, windows.pad_edges(audio, length // 2))
+    chosen, paths = subsets.subset_paths(bank, emis, length)
+    inv = invert(bank, chosen, paths, cfg.k1, cfg.k2, cfg.tol, cfg.max_iter).windows
+    out = {"fhmmi-middle": assembly.assemble(inv, "middle"),
+           "fhmmi-overlap-add": assembly.assemble(inv, "overlap_add"),
+           "fhmmi-causal": assembly.assemble(inv, "causal_average"),
+           "fhmmi-coupling-only": invert(bank, chosen, paths, 1.0, 0.0, cfg.tol,
+                                         cfg.max_iter).windows[:, length // 2],
+           "coupling-means": coupling_means(bank, chosen, paths)[:, length // 2]}
+    if log_transitions is not None:
+        smooth = subsets.smoothed_subsets(subsets.window_scores(bank, emis, length),
+                                          log_transitions)
+        spaths = subsets.state_paths(bank, emis, smooth, length)
+        out["fhmmi-smoothed"] = invert(bank, smooth, spaths, cfg.k1, cfg.k2, cfg.tol,
+                                       cfg.max_iter).windows[:, length // 2]
+    return out
+
+
+def synthesize_method(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig, method: str,
+                      length: int = 13, block: int = 2000, progress=None) -> np.ndarray:
+    """One variant's standardised visual frames for audio of any length, block by block.
+
+    Parameters
+    ----------
+    bank, cfg, length : as for :func:`synthesize_all`.
+    audio : (T, Da) standardised audio features.
+    method : one of :data:`BLOCKWISE`.
+    block : window centres per block (bounds memory on long inputs).
+    progress : called as ``progress(done, total)`` after each block.
+
+    Returns
+    -------
+    (T, Dv) standardised visual frames, equal to ``synthesize_all(...)[method]``.
+    """
+    if method not in BLOCKWISE:
+        raise ValueError(f"method {method!r} is not one of {BLOCKWISE}")
+    k1, k2 = (1.0, 0.0) if method == "fhmmi-coupling-only" else (cfg.k1, cfg.k2)
+    h, t = length // 2, len(audio)
+    win = np.empty((t, length, bank.v_means.shape[-1]))
+    for a in range(0, t, block):
+        b = min(t, a + block)
+        emis = subsets.frame_emissions(bank, windows.edge_frames(audio, a - h, b + h))
+        chosen, paths = subsets.subset_paths(bank, emis, length)
+        win[a:b] = (coupling_means(bank, chosen, paths) if method == "coupling-means" else
+                    invert(bank, chosen, paths, k1, k2, cfg.tol, cfg.max_iter).windows)
+        if progress is not None:
+            progress(b, t)
+    return assembly.assemble(win, ASSEMBLY_OF.get(method, "middle"))
+
+
+def synthesize_frames(bank: ModelBank, fs: windows.FrameSet, cfg: SynthesisConfig,
+                      length: int = 13, log_transitions: np.ndarray | None = None,
+                      progress=None) -> pd.DataFrame:
+    """Every variant for every utterance of ``fs``: a table utterance, frame, method, FAPs
+    (FAPU). ``progress(done, total, utterance)`` is called after each utterance."""
+    parts = []
+    for i, audio in enumerate(fs.audio):
+        for method, z in synthesize_all(bank, audio, cfg, length, log_transitions).items():
+            parts.append(fs.prediction_table(i, method, z))
+        if progress is not None:
+            progress(i + 1, len(fs.audio), fs.utterances[i])
+    return pd.concat(parts, ignore_index=True)
