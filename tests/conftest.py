@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from avmap import corpus, frames
+from avmap.demo import generator
 
 REPO = Path(__file__).resolve().parents[1]
 VENDOR = REPO.parent / "shared" / "fixtures" / "c3d-vendor"
@@ -17,7 +18,7 @@ SMALL = dict(seed=7, sentences=2, repetitions=3, test_sentences=1, realism="clea
 def small_corpus(tmp_path_factory):
     """7 utterances, full marker set, 75 Hz mocap, 44.1 kHz audio."""
     out = tmp_path_factory.mktemp("corpus_full")
-    corpus.generate(out, corpus.CorpusConfig(**SMALL, long_gap_fraction=0.5))
+    generator.generate(out, generator.DemoConfig(**SMALL, long_gap_fraction=0.5))
     return out
 
 
@@ -25,7 +26,7 @@ def small_corpus(tmp_path_factory):
 def reduced_corpus(tmp_path_factory):
     """Reduced marker set (8.1-8.4, no head markers), 250 Hz mocap, 48 kHz audio."""
     out = tmp_path_factory.mktemp("corpus_reduced")
-    corpus.generate(out, corpus.CorpusConfig(**SMALL, marker_set="reduced", mocap_rate=250.0,
+    generator.generate(out, generator.DemoConfig(**SMALL, marker_set="reduced", mocap_rate=250.0,
                                              audio_rate=48000))
     return out
 

@@ -7,13 +7,14 @@ from pathlib import Path
 import pytest
 import yaml
 
-from avmap import baselines, clustering, corpus, frames, settings, synthesis, training
+from avmap import baselines, clustering, frames, settings, synthesis, training
+from avmap.demo import generator
 
 REPO = Path(__file__).resolve().parents[1]
 SCHEMA = yaml.safe_load((REPO / "workflow" / "schemas" / "config.schema.yaml").read_text())
 SECTIONS = {"frontend": frames.FrontEndConfig, "clustering": clustering.ClusteringConfig,
             "fhmm": training.FhmmConfig, "synthesis": synthesis.SynthesisConfig,
-            "baselines": baselines.BaselineConfig, "corpus.demo": corpus.CorpusConfig}
+            "baselines": baselines.BaselineConfig, "corpus.demo": generator.DemoConfig}
 
 
 def _keys(node, path=()):

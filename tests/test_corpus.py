@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 from scipy.io import wavfile
 
-from avmap import articulation, corpus, mocap
+from avmap import corpus, mocap
+from avmap.demo import articulation, generator
 from conftest import SMALL, truth_meta
 
 
@@ -17,7 +18,7 @@ def _rows(root):
 
 def test_manifest_and_splits(small_corpus):
     rows = _rows(small_corpus)
-    assert [r.utterance for r in rows] == corpus.utterance_ids(corpus.CorpusConfig(**SMALL))
+    assert [r.utterance for r in rows] == generator.utterance_ids(generator.DemoConfig(**SMALL))
     splits = [r.split for r in rows]
     assert splits.count("train") == 2 * 2 and splits.count("validation") == 2
     assert splits.count("test") == 1
@@ -60,8 +61,8 @@ def test_wav_is_what_the_manifest_says_and_lengths_agree(small_corpus):
 
 
 def test_same_seed_same_bytes_other_seed_other_corpus(small_corpus, tmp_path):
-    cfg = corpus.CorpusConfig(**SMALL, long_gap_fraction=0.5)
-    corpus.generate(tmp_path / "again", cfg)
+    cfg = generator.DemoConfig(**SMALL, long_gap_fraction=0.5)
+    generator.generate(tmp_path / "again", cfg)
     for sub in ("c3d", "wav", "truth"):
         names = sorted(p.name for p in (small_corpus / sub).iterdir())
         match, mismatch, errors = filecmp.cmpfiles(small_corpus / sub, tmp_path / "again" / sub,
@@ -70,7 +71,7 @@ def test_same_seed_same_bytes_other_seed_other_corpus(small_corpus, tmp_path):
     assert filecmp.cmp(small_corpus / "manifest.csv", tmp_path / "again" / "manifest.csv",
                        shallow=False)
     cfg.seed = 8
-    corpus.generate(tmp_path / "other", cfg)
+    generator.generate(tmp_path / "other", cfg)
     assert not filecmp.cmp(small_corpus / "c3d" / "s001_r1.c3d",
                            tmp_path / "other" / "c3d" / "s001_r1.c3d", shallow=False)
     assert _rows(small_corpus)[0].text != _rows(tmp_path / "other")[0].text
@@ -125,7 +126,7 @@ def test_lip_movement_leads_the_acoustic_onset(small_corpus):
 
 
 def test_gap_and_spike_counts_match_what_was_asked(small_corpus):
-    cfg = corpus.CorpusConfig(**SMALL, long_gap_fraction=0.5)
+    cfg = generator.DemoConfig(**SMALL, long_gap_fraction=0.5)
     rows = _rows(small_corpus)
     n_long = 0
     for r in rows:

@@ -7,7 +7,8 @@ import pytest
 from python_speech_features import mfcc
 from scipy.io import wavfile
 
-from avmap import corpus, fap, features, frames, mocap
+from avmap import fap, features, frames, mocap
+from avmap.demo import generator
 from conftest import VENDOR, process_corpus
 
 
@@ -60,7 +61,7 @@ def test_configured_head_markers_and_labels_are_used(one_take):
     c, w = one_take
     renamed = {"11.1": "HEAD_F", "11.2": "HEAD_R", "11.3": "HEAD_L", "11.4": "HEAD_T"}
     m = mocap.read_c3d(c)
-    corpus.write_c3d(c, [renamed.get(lab, lab) for lab in m.labels], np.nan_to_num(m.points),
+    generator.write_c3d(c, [renamed.get(lab, lab) for lab in m.labels], np.nan_to_num(m.points),
                      m.valid, m.rate)
     _, qc = _run(c, w, labels=renamed, head_markers=("11.1", "11.2", "11.3", "11.4"))
     assert qc["status"] == "ok" and qc["head_compensation"] == "rigid"
@@ -156,7 +157,7 @@ def test_truncated_and_non_c3d_files_are_named(one_take):
 def _rewrite(c, fn):
     m = mocap.read_c3d(c)
     labels, pts, ok = fn(list(m.labels), m.points.copy(), m.valid.copy())
-    corpus.write_c3d(c, labels, np.nan_to_num(pts), ok, m.rate)
+    generator.write_c3d(c, labels, np.nan_to_num(pts), ok, m.rate)
     return m
 
 
@@ -194,7 +195,7 @@ def test_nan_coordinates_are_masked_counted_and_repaired(one_take):
     m = mocap.read_c3d(c)  # NaN bytes go into the file with residual >= 0
     block = m.points.copy()
     block[100:103, j] = np.nan
-    corpus.write_c3d(c, m.labels, np.where(np.isnan(block), np.nan, np.nan_to_num(block)),
+    generator.write_c3d(c, m.labels, np.where(np.isnan(block), np.nan, np.nan_to_num(block)),
                      m.valid | np.isnan(block).any(axis=2), m.rate)
     raw = np.fromfile(c, dtype=np.float32)
     assert np.isnan(raw).sum() >= 9

@@ -13,6 +13,7 @@ import pytest
 import yaml
 
 from avmap import cli, corpus, fapfile, features, fhmm
+from avmap.demo import generator
 from conftest import REPO
 
 SNAKEMAKE = str(Path(sys.executable).with_name("snakemake"))
@@ -123,7 +124,7 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     assert fap["fps"] == 30 and abs(len(fap["frames"]) / 30 - len(x) / rate) < 0.05
     # a WAV at another rate is resampled to the models' (MFCCs depend on the rate)
     wav16 = tmp_path / "t001_16k.wav"
-    corpus.write_wav(wav16, features.to_rate(x, rate, 16000)[0] * 32000, 16000)
+    generator.write_wav(wav16, features.to_rate(x, rate, 16000)[0] * 32000, 16000)
     assert cli.main(["synthesize", "--models", models, "--wav", str(wav16),
                      "--out", str(tmp_path / "t001_16k.csv")]) == 0
     assert abs(len(pd.read_csv(tmp_path / "t001_16k.csv")) - len(offline)) <= 1
@@ -185,7 +186,7 @@ def test_own_corpus_unlike_the_demo_end_to_end(tmp_path):
     """examples/own_corpus.yaml on a corpus with other labels, 4 markers, no head markers,
     120 Hz motion capture and 16 kHz audio, in a layout of its own."""
     labels = {"8.1": "UpperLip", "8.2": "LowerLip", "8.3": "LMouth", "8.4": "RMouth"}
-    manifest = corpus.generate(tmp_path / "my_corpus", corpus.CorpusConfig(
+    manifest = generator.generate(tmp_path / "my_corpus", generator.DemoConfig(
         sentences=2, repetitions=3, test_sentences=1, marker_set="reduced", mocap_rate=120.0,
         audio_rate=16000, labels=labels))
     reader = c3d.Reader(open(tmp_path / "my_corpus" / "c3d" / "s001_r1.c3d", "rb"))

@@ -3,14 +3,15 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from avmap import corpus, corpus_stats, frames, realism
+from avmap import corpus, corpus_stats, frames
+from avmap.demo import generator, realism
 
 SIZE = dict(seed=3, sentences=4, repetitions=5, test_sentences=2, gaps_per_file=0,
             spikes_per_file=0, long_gap_fraction=0.0)
 
 
 def _stats(root, **settings):
-    corpus.generate(root, corpus.CorpusConfig(**SIZE, **settings))
+    generator.generate(root, generator.DemoConfig(**SIZE, **settings))
     rows = corpus.read_manifest(root / "manifest.csv")
     table, qc = frames.process_batch(rows, root, frames.FrontEndConfig())
     assert (qc["status"] == "ok").all(), qc["error"].tolist()
@@ -54,10 +55,10 @@ def test_the_realistic_corpus_is_further_from_a_time_warp_than_the_clean_one(sta
 
 
 def test_clean_realism_turns_every_mechanism_off():
-    cfg = corpus.CorpusConfig(realism="clean", styles=True)
+    cfg = generator.DemoConfig(realism="clean", styles=True)
     assert not any(getattr(cfg.realism_switches(), m) for m in realism.MECHANISMS)
     with pytest.raises(ValueError, match="realism 'dirty' is not one of"):
-        corpus.CorpusConfig.from_dict({"realism": "dirty"})
+        generator.DemoConfig.from_dict({"realism": "dirty"})
 
 
 def test_styles_hold_out_one_style_for_validation():

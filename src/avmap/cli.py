@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 
 from avmap import corpus, corpus_stats, fapfile, features, modelset, render, stream, synthesis
+from avmap.demo import generator
 
 #: The paper's corpus size: 129 sentences x 5 repetitions + 9 test sentences (about 3000 s).
 PAPER_SCALE = {"sentences": 129, "repetitions": 5, "test_sentences": 9}
@@ -30,9 +31,9 @@ def _demo_corpus(args) -> int:
         if bad:
             raise ValueError(f"--label takes FDP=LABEL, e.g. 8.1=UpperLip; got {bad}")
         settings["labels"] = {a: b for a, _, b in pairs}
-    cfg = corpus.CorpusConfig.from_dict(settings)
+    cfg = generator.DemoConfig.from_dict(settings)
     t0 = time.perf_counter()
-    manifest = corpus.generate(args.out_dir, cfg)
+    manifest = generator.generate(args.out_dir, cfg)
     n = len(corpus.read_manifest(manifest))
     print(f"{n} utterances written to {manifest} in {time.perf_counter() - t0:.1f} s")
     return 0

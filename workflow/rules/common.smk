@@ -1,6 +1,7 @@
 from pathlib import Path
 
 from avmap import corpus as _corpus
+from avmap.demo import generator as _generator
 
 RESULTS = config["results"]
 DEMO = not config["corpus"]["manifest"]
@@ -8,8 +9,8 @@ DEMO_DIR = f"{RESULTS}/corpus"
 MANIFEST = f"{DEMO_DIR}/manifest.csv" if DEMO else config["corpus"]["manifest"]
 
 if DEMO:
-    DEMO_CFG = _corpus.CorpusConfig.from_dict(config["corpus"]["demo"])
-    UTTERANCES = {u: None for u in _corpus.utterance_ids(DEMO_CFG)}
+    DEMO_CFG = _generator.DemoConfig.from_dict(config["corpus"]["demo"])
+    UTTERANCES = {u: None for u in _generator.utterance_ids(DEMO_CFG)}
 else:
     UTTERANCES = {r.utterance: r for r in _corpus.read_manifest(MANIFEST)}
 

@@ -27,7 +27,7 @@ properties:
         default: ''
       demo:
         type: object
-        description: settings of the demo corpus generator (avmap.corpus.CorpusConfig)
+        description: settings of the demo corpus generator (avmap.demo.generator.DemoConfig)
         additionalProperties: false
         default: {}
         properties:
@@ -100,7 +100,7 @@ properties:
             minimum: 0
           realism:
             type: string
-            description: 'realistic: the realism mechanisms below (avmap.realism), each switchable; clean: none of them (the earlier, much too regular corpus)'
+            description: 'realistic: the realism mechanisms below (avmap.demo.realism), each switchable; clean: none of them (the earlier, much too regular corpus)'
             enum:
             - realistic
             - clean

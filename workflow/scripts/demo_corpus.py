@@ -5,9 +5,10 @@ sys.path.insert(0, str(Path(__file__).parent))
 import _log  # noqa: E402
 
 from avmap import corpus  # noqa: E402
+from avmap.demo import generator  # noqa: E402
 
 _log.setup(snakemake)
-manifest = corpus.generate(Path(snakemake.output.manifest).parent,
-                           corpus.CorpusConfig.from_dict(snakemake.params.settings),
+manifest = generator.generate(Path(snakemake.output.manifest).parent,
+                           generator.DemoConfig.from_dict(snakemake.params.settings),
                            processes=snakemake.threads)
 _log.progress(snakemake, f"{len(corpus.read_manifest(manifest))} utterances written")

@@ -1,0 +1,440 @@
+"""The demo corpus generator: espeak-ng speech with coarticulated lip markers in C3D.
+
+Mirrors the paper's recording set-up: S phoneme-balanced sentences x R repetitions (reps 1..R-1
+train, rep R validation) plus M other sentences for test; audio as 16-bit mono WAV; 50 markers
+at MPEG-4 FDPs captured at 75 Hz with rigid head motion, measurement noise, dropouts and spikes.
+Beside every C3D the generator writes the noise-free truth (``truth/{utterance}.npz`` and
+``.json``) for tests, and ``manifest.csv``, the corpus contract (:mod:`avmap.corpus`) that users'
+corpora follow too.
+"""
+from __future__ import annotations
+
+import io
+import json
+import logging
+import multiprocessing
+import warnings
+import zipfile
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import c3d
+import numpy as np
+from scipy.io import wavfile
+from scipy.signal import resample_poly
+from scipy.spatial.transform import Rotation
+
+from avmap import fap, features, settings
+from avmap.corpus import Utterance, write_manifest
+from avmap.demo import articulation, face, realism
+from avmap.demo.tts import Espeak
+
+log = logging.getLogger(__name__)
+
+_WORDS = {
+    "det": "the a this that my your his her our their every one some no".split(),
+    "adj": ("big small red blue green old new warm cold quiet loud happy sad bright dark "
+            "smooth rough heavy light quick slow young proud calm tired clever gentle brave "
+            "pale deep round sharp shiny wooden purple yellow").split(),
+    "noun": ("boy girl man woman dog cat horse bird fish tree house car boat train ship "
+             "book pen chair table window door garden river mountain village city road "
+             "bridge apple orange banana bread cheese milk water coffee tea teacher doctor "
+             "farmer baby mother father brother sister friend king queen shoe hat coat "
+             "voice music picture letter phone box ball cup spoon moon sun star cloud "
+             "rain snow wind fire stone paper money job plan idea story").split(),
+    "verb": ("sees takes brings finds wants loves hates moves pushes pulls opens closes "
+             "watches follows helps builds breaks paints reads writes buys sells throws "
+             "catches carries keeps leaves meets joins wakes").split(),
+    "prep": "near behind under over beside into from with without through across".split(),
+    "adv": "quickly slowly gently happily quietly often always never soon today".split(),
+}
+_TEMPLATES = (
+    "det adj noun verb det noun prep det noun",
+    "det noun verb det adj noun adv",
+    "det adj noun adv verb det noun prep det adj noun",
+    "det noun prep det noun verb det adj noun",
+    "adv det adj noun verb det noun",
+)
+
+
+@dataclass
+class DemoConfig:
+    """The ``corpus.demo`` section of config.yaml: settings of the demo corpus generator."""
+
+    seed: int = 1
+    sentences: int = 12
+    repetitions: int = 5
+    test_sentences: int = 3
+    mocap_rate: float = 75.0
+    audio_rate: int = 44100
+    marker_set: str = "full"
+    labels: dict = field(default_factory=dict)   # FDP -> label written in the C3D files
+    voice: str = "en-us"
+    lead_in_s: float = 0.5
+    lead_out_s: float = 0.5
+    noise_mm: float = 0.03
+    head_rotation_deg: float = 2.0
+    head_translation_mm: float = 3.0
+    gaps_per_file: int = 4
+    long_gap_fraction: float = 0.25
+    long_gap_s: tuple = (0.3, 0.6)
+    spikes_per_file: int = 3
+    spike_mm: tuple = (8.0, 20.0)
+    candidate_pool: int = 10
+    realism: str = "realistic"    # realistic (the mechanisms below) or clean (none of them)
+    styles: bool = True
+    take_variation: bool = True
+    independent_articulators: bool = True
+    anticipation: bool = True
+    posture: bool = True
+    loose_coupling: bool = True
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> "DemoConfig":
+        cfg = settings.from_mapping(cls, d, "corpus.demo")
+        cfg.realism_switches()              # a clear error for an unknown realism level
+        return cfg
+
+    def realism_switches(self) -> realism.Realism:
+        """The realism mechanisms in force (:mod:`avmap.demo.realism`)."""
+        return realism.Realism.from_settings(
+            self.realism, {m: getattr(self, m) for m in realism.MECHANISMS})
+
+
+def utterance_ids(cfg: DemoConfig) -> list[str]:
+    """Utterance ids of a demo corpus, known before it is generated (for the workflow's DAG)."""
+    ids = [f"s{s:03d}_r{r}" for s in range(1, cfg.sentences + 1)
+           for r in range(1, cfg.repetitions + 1)]
+    return ids + [f"t{m:03d}" for m in range(1, cfg.test_sentences + 1)]
+
+
+def markers_for(marker_set: str) -> list[str]:
+    """FDP names of a marker set: "full" (50 markers) or "reduced" (8.1-8.4 only)."""
+    if marker_set == "full":
+        return face.marker_names()
+    if marker_set == "reduced":
+        return ["8.1", "8.2", "8.3", "8.4"]
+    raise ValueError(f"unknown marker_set {marker_set!r} (full or reduced)")
+
+
+# ---------------------------------------------------------------- sentences
+
+def _diphones(phones: list[str]) -> set[str]:
+    return {f"{a}-{b}" for a, b in zip(phones, phones[1:])}
+
+
+def candidate_sentences(n: int, rng: np.random.Generator) -> list[str]:
+    """``n`` distinct random sentences from the word list and templates."""
+    pool, seen = [], set()
+    while len(pool) < n:
+        words = [rng.choice(_WORDS[slot]) for slot in rng.choice(_TEMPLATES).split()]
+        text = " ".join(words).capitalize() + "."
+        if text not in seen:
+            seen.add(text)
+            pool.append(text)
+    return pool
+
+
+def select_sentences(pool: list[str], phones: list[list[str]], n: int) -> list[str]:
+    """``n`` sentences of ``pool`` chosen greedily for phoneme and diphone coverage.
+
+    phones: the phoneme list of each pool sentence. Each pick maximises the number of
+    phonemes (weight 4) and diphones (weight 1) not yet covered.
+    """
+    units = [(set(p), _diphones(p)) for p in phones]
+    chosen, have_p, have_d = [], set(), set()
+    remaining = list(range(len(pool)))
+    for _ in range(n):
+        gains = [4 * len(units[i][0] - have_p) + len(units[i][1] - have_d) for i in remaining]
+        best = remaining.pop(int(np.argmax(gains)))
+        chosen.append(pool[best])
+        have_p |= units[best][0]
+        have_d |= units[best][1]
+    return chosen
+
+
+# ---------------------------------------------------------------- one utterance
+
+def _head_motion(times: np.ndarray, rng: np.random.Generator, deg: float, mm: float):
+    """Slow rigid head motion: rotations (T,) scipy Rotation and translations (T, 3) in mm."""
+    def slow(amp):
+        f = rng.uniform(0.1, 0.6, size=2)
+        ph = rng.uniform(0, 2 * np.pi, size=2)
+        w = rng.uniform(0.4, 1.0, size=2)
+        s = sum(wi * np.sin(2 * np.pi * fi * times + pi) for wi, fi, pi in zip(w, f, ph))
+        return amp * (s - s[0]) / w.sum()  # the recording starts upright, at rest
+    angles = np.stack([slow(deg) for _ in range(3)], axis=1)
+    trans = np.stack([slow(mm) for _ in range(3)], axis=1)
+    return Rotation.from_euler("xyz", angles, degrees=True), trans
+
+
+#: Lab frame of the (simulated) capture volume: lab = LAB_ROTATION @ face + LAB_OFFSET. The
+#: subject faces the lab's -x axis, lab z is up, as in many Vicon set-ups.
+LAB_ROTATION = np.array([[0.0, 0.0, -1.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+LAB_OFFSET = np.array([1200.0, 350.0, 1500.0])
+_HEAD_PIVOT = np.array([0.0, -110.0, -40.0])
+
+
+def _disjoint_runs(n_frames: int, weights: np.ndarray, lengths: list[int], rng,
+                   taken: np.ndarray, start_min: int = 0,
+                   margin: int = 4) -> list[tuple[int, int, int]]:
+    """Place runs (marker, start, length) that do not touch each other on the same marker.
+
+    weights: probability of each marker to be hit, shape (M,).
+    """
+    runs = []
+    for length in lengths:
+        for _ in range(1000):
+            m = int(rng.choice(len(weights), p=weights))
+            s = int(rng.integers(start_min, max(start_min + 1, n_frames - length - margin)))
+            lo, hi = max(0, s - margin), min(n_frames, s + length + margin)
+            if s + length < n_frames - 1 and not taken[lo:hi, m].any():
+                taken[lo:hi, m] = True
+                runs.append((m, s, length))
+                break
+        else:
+            raise RuntimeError("could not place a marker dropout; the file is too short")
+    return runs
+
+
+def _artefacts(cfg: DemoConfig, n_frames: int, names: list[str], long_gap: bool, rng):
+    """Gaps (marker, start, length) and spikes (marker, start, length, offset xyz) of a file.
+
+    Half of them hit the outer-lip markers, which occlude most in real face capture.
+    """
+    n_markers = len(names)
+    taken = np.zeros((n_frames, n_markers), bool)
+    lip = np.isin(names, face.OUTER_LIP)
+    weights = np.where(lip, 0.5 / max(1, lip.sum()), 0.5 / max(1, (~lip).sum()))
+    weights /= weights.sum()
+    fs = cfg.mocap_rate
+    gap_len = [int(np.clip(2 + rng.geometric(1 / 5.0), 2, int(0.12 * fs) + 2))
+               for _ in range(cfg.gaps_per_file)]
+    gaps = []
+    if long_gap:
+        length = int(rng.uniform(*cfg.long_gap_s) * fs)
+        gaps += _disjoint_runs(n_frames, weights, [length], rng, taken,
+                               start_min=int((cfg.lead_in_s + 0.2) * fs))
+    gaps += _disjoint_runs(n_frames, weights, gap_len, rng, taken, start_min=1)
+    spikes = []
+    spike_len = [int(rng.integers(1, 3)) for _ in range(cfg.spikes_per_file)]
+    for m, s, length in _disjoint_runs(n_frames, weights, spike_len, rng, taken, start_min=1):
+        direction = rng.normal(size=3)
+        offset = direction / np.linalg.norm(direction) * rng.uniform(*cfg.spike_mm)
+        spikes.append((m, s, length, offset))
+    return gaps, spikes
+
+
+def synthesize_take(text: str, cfg: DemoConfig, rng: np.random.Generator, long_gap: bool,
+                    style: str = "neutral", realism_rng: np.random.Generator | None = None) -> dict:
+    """Audio, lab-frame marker tracks with artefacts, and the truth of one take.
+
+    rng drives what the clean corpus has (speech settings, noise, head motion, artefacts);
+    realism_rng the realism mechanisms (:mod:`avmap.demo.realism`), so that the clean corpus does
+    not change when they are switched off. Returns a dict with: audio (int16, (N,)), points
+    (F, M, 3) mm lab frame, valid (F, M) bool, names (M FDP names), phonemes, truth arrays and
+    the artefact lists.
+    """
+    r = cfg.realism_switches()
+    rr = realism_rng if realism_rng is not None else np.random.default_rng(0)
+    st = realism.STYLES[style]
+    wpm, pitch, pitch_range = rng.uniform(150, 190), rng.uniform(38, 62), rng.uniform(35, 65)
+    tts = Espeak(cfg.voice + (f"+{st.variant}" if st.variant else ""))
+    if r.styles:
+        wpm, pitch, pitch_range = wpm * st.rate, pitch - 50 + st.pitch, pitch_range - 50 + st.pitch_range
+    markup = realism.speech_markup(text, rr) if r.take_variation else None
+    speech = tts.synthesize(markup or text, words_per_minute=int(wpm), pitch=int(pitch),
+                            pitch_range=int(np.clip(pitch_range, 0, 100)), ssml=bool(markup))
+    audio = speech.audio.astype(float)
+    if cfg.audio_rate != speech.rate:
+        g = np.gcd(int(cfg.audio_rate), speech.rate)
+        audio = resample_poly(audio, cfg.audio_rate // g, speech.rate // g)
+    sr = cfg.audio_rate
+    lead_in_s, lead_out_s = realism.silences(r, rr, cfg.lead_in_s, cfg.lead_out_s, wpm / 170.0)
+    lead = int(lead_in_s * sr)
+    audio = np.concatenate([np.zeros(lead), audio, np.zeros(int(lead_out_s * sr))])
+    gain = rng.uniform(0.6, 0.9) * 32767 / max(np.abs(audio).max(), 1.0)
+    audio = audio * gain + rng.normal(scale=rng.uniform(3.0, 12.0), size=len(audio))
+    audio = np.clip(np.rint(audio), -32768, 32767).astype(np.int16)
+    total = len(audio) / sr
+    speech_end = len(speech.audio) / speech.rate
+
+    segments = articulation.segments_from_events(speech.phonemes, speech_end, lead_in_s, total)
+    lead_s = float(np.clip(rng.normal(0.04, 0.008), 0.02, 0.06))
+    scale5 = np.clip(rng.normal(1.0, 0.07, size=5), 0.8, 1.2)  # jaw, aperture, spread, prot, corner
+    scale = scale5[[1, 0, 0, 2, 2, 4, 4, 3]]
+    if any(getattr(r, m) for m in realism.MECHANISMS):
+        leads, gains = realism.gesture_timing_and_gains(segments, r, st, rr)
+        gains = gains * scale
+        motion = realism.Motion(r, segments, st, rr)
+        rest = realism.rest_posture(r, rr)
+    else:
+        leads = np.array([0.0 if seg.silence else lead_s for seg in segments])
+        gains, motion, rest = scale, None, None
+
+    def tracks(times):
+        p = articulation.lip_parameters(segments, times, leads, gains,
+                                        r.independent_articulators, rest,
+                                        realism.GESTURE_SPEED if r.independent_articulators
+                                        else 1.0)
+        return p if motion is None else p + motion(times)
+
+    fs = cfg.mocap_rate
+    n_frames = int(round(total * fs))
+    t_mocap = np.arange(n_frames) / fs
+    names = markers_for(cfg.marker_set)
+    clean_face = face.marker_positions(names, tracks(t_mocap))
+
+    moving_head = cfg.marker_set == "full"
+    if moving_head:
+        rot, trans = _head_motion(t_mocap, rng, cfg.head_rotation_deg, cfg.head_translation_mm)
+        rel = clean_face - _HEAD_PIVOT
+        head = np.stack([rot[i].apply(rel[i]) for i in range(n_frames)]) + _HEAD_PIVOT
+        head += trans[:, None, :]
+    else:
+        head = clean_face
+    points = head @ LAB_ROTATION.T + LAB_OFFSET
+    points = points + rng.normal(scale=cfg.noise_mm, size=points.shape)
+
+    gaps, spikes = _artefacts(cfg, n_frames, names, long_gap, rng)
+    valid = np.ones((n_frames, len(names)), bool)
+    for m, s, length in gaps:
+        valid[s:s + length, m] = False
+    for m, s, length, offset in spikes:
+        points[s:s + length, m] += offset
+
+    # Truth at the pipeline's 100 fps frame times.
+    n100 = features.frame_count(len(audio), sr)
+    t100 = features.frame_times(n100)
+    params100 = tracks(t100)
+    full = face.marker_names()
+    units = fap.fapu({n: np.asarray(p) for n, p in face.NEUTRAL.items()})
+    pos100 = face.marker_positions(full, params100)
+    truth_faps = fap.faps_from_positions({n: pos100[:, i] for i, n in enumerate(full)},
+                                         {n: np.asarray(p) for n, p in face.NEUTRAL.items()},
+                                         units)
+    allowed = {f.column for f in fap.available_faps(names)}
+    return {
+        "audio": audio, "rate": sr, "points": points, "valid": valid, "names": names,
+        "phonemes": [(p, t + lead_in_s) for p, t in speech.phonemes],
+        "times": t100, "params": params100,
+        "leads": np.broadcast_to(np.asarray(leads, float), (len(segments),)).tolist(),
+        "style": style, "speech_start": lead_in_s,
+        "faps": {k: v for k, v in truth_faps.items() if k in allowed},
+        "gaps": gaps, "spikes": spikes,
+    }
+
+
+# ---------------------------------------------------------------- files
+
+def write_c3d(path: Path, labels: list[str], points: np.ndarray, valid: np.ndarray,
+              rate: float) -> None:
+    """Write marker tracks (F, M, 3) mm with a validity mask (F, M) as a float C3D file.
+
+    Missing samples get residual -1 (the C3D convention); valid ones residual 1.
+    """
+    writer = c3d.Writer(point_rate=float(rate), analog_rate=0.0)
+    writer.set_point_labels(labels)
+    empty = np.zeros((0, 0), np.float32)
+    frames = []
+    for f in range(points.shape[0]):
+        block = np.zeros((points.shape[1], 5), np.float32)
+        block[:, :3] = points[f]
+        block[:, 3] = np.where(valid[f], 1.0, -1.0)
+        frames.append((block, empty))
+    writer.add_frames(frames)
+    with open(path, "wb") as h, warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # "No analog data found in file."
+        writer.write(h)
+
+
+def write_wav(path: Path, audio: np.ndarray, rate: int) -> None:
+    """Write int16 samples as a mono 16-bit PCM WAV file."""
+    wavfile.write(path, int(rate), np.asarray(audio, np.int16))
+
+
+def _isolated(fn, tasks, processes: int):
+    """Run ``fn`` over ``tasks``, each in a freshly forked worker process.
+
+    espeak-ng keeps state between syntheses (the same text comes out a few samples different
+    on a second call), so each task starts from a process that never synthesised anything:
+    the parent never calls espeak-ng itself. This also spreads the work over the cores.
+    """
+    ctx = multiprocessing.get_context("fork")
+    with ctx.Pool(processes, maxtasksperchild=1) as pool:
+        return pool.map(fn, tasks, chunksize=1)
+
+
+def _phoneme_lists(args):
+    voice, texts = args
+    tts = Espeak(voice)
+    return [tts.phonemes(t) for t in texts]
+
+
+def _make_utterance(task):
+    """Generate and write one utterance (runs in a fresh worker); returns its manifest row."""
+    out, cfg, i, utt, (sent, rep, split, text), long_gap, style = task
+    names = markers_for(cfg.marker_set)
+    u = synthesize_take(text, cfg, np.random.default_rng([cfg.seed, i]), long_gap, style,
+                        np.random.default_rng([cfg.seed, i, 1]))
+    write_c3d(out / "c3d" / f"{utt}.c3d", [cfg.labels.get(n, n) for n in names], u["points"],
+              u["valid"], cfg.mocap_rate)
+    write_wav(out / "wav" / f"{utt}.wav", u["audio"], u["rate"])
+    _write_npz(out / "truth" / f"{utt}.npz", times=u["times"], params=u["params"], **u["faps"])
+    meta = {"utterance": utt, "style": u["style"], "speech_start_s": u["speech_start"],
+            "leads_s": u["leads"], "phonemes": u["phonemes"],
+            "gaps": [{"marker": names[m], "start": s, "length": n} for m, s, n in u["gaps"]],
+            "spikes": [{"marker": names[m], "start": s, "length": n,
+                        "offset_mm": [round(float(v), 4) for v in off]}
+                       for m, s, n, off in u["spikes"]]}
+    (out / "truth" / f"{utt}.json").write_text(json.dumps(meta, indent=1))
+    return Utterance(utt, sent, rep, split, f"c3d/{utt}.c3d", f"wav/{utt}.wav", text)
+
+
+def _write_npz(path: Path, **arrays) -> None:
+    """Like numpy.savez, with fixed zip timestamps so that the bytes are reproducible."""
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_STORED) as z:
+        for name, arr in arrays.items():
+            buf = io.BytesIO()
+            np.lib.format.write_array(buf, np.asarray(arr), allow_pickle=False)
+            z.writestr(zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0)),
+                       buf.getvalue())
+
+
+def generate(out_dir: str | Path, cfg: DemoConfig, processes: int = 2) -> Path:
+    """Generate the demo corpus in ``out_dir``; returns the manifest path.
+
+    Layout: ``c3d/{utt}.c3d``, ``wav/{utt}.wav``, ``truth/{utt}.npz`` + ``.json``,
+    ``manifest.csv`` and ``corpus.json`` (the settings and the face's FAPU).
+    Deterministic: the same settings give the same bytes, whatever ran before in the process.
+    """
+    out = Path(out_dir)
+    for sub in ("c3d", "wav", "truth"):
+        (out / sub).mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(cfg.seed)
+    n_texts = cfg.sentences + cfg.test_sentences
+    pool = candidate_sentences(cfg.candidate_pool * n_texts, rng)
+    phones = _isolated(_phoneme_lists, [(cfg.voice, pool)], 1)[0]
+    texts = select_sentences(pool, phones, n_texts)
+    ids = utterance_ids(cfg)
+    plan = []
+    for s in range(cfg.sentences):
+        for r in range(1, cfg.repetitions + 1):
+            split = "validation" if r == cfg.repetitions else "train"
+            plan.append((s + 1, r, split, texts[s]))
+    plan += [(cfg.sentences + m + 1, 1, "test", texts[cfg.sentences + m])
+             for m in range(cfg.test_sentences)]
+    n_long = int(round(cfg.long_gap_fraction * len(plan)))
+    long_files = set(rng.choice(len(plan), size=n_long, replace=False).tolist())
+    styles = realism.assign_styles([p[:3] for p in plan], np.random.default_rng([cfg.seed, 2]),
+                                   cfg.realism_switches().styles)
+    tasks = [(out, cfg, i, utt, p, i in long_files, style)
+             for i, (utt, p, style) in enumerate(zip(ids, plan, styles))]
+    rows = _isolated(_make_utterance, tasks, processes)
+    write_manifest(out / "manifest.csv", rows)
+    units = fap.fapu({n: np.asarray(p) for n, p in face.NEUTRAL.items()})
+    info = {"settings": asdict(cfg), "markers": markers_for(cfg.marker_set),
+            "mns_mm": units["MNS"] * 1024, "mw_mm": units["MW"] * 1024}
+    (out / "corpus.json").write_text(json.dumps(info, indent=1))
+    log.info("demo corpus: %d utterances in %s", len(rows), out)
+    return out / "manifest.csv"
