@@ -71,6 +71,36 @@ def test_cluster_profiles_build_the_dag(tmp_path, profile):
         assert "slurm_partition=main" in shard
 
 
+def test_jobs_submitted_through_the_cluster_generic_executor(tmp_path):
+    """The small pipeline through the cluster-generic profile, with a local scheduler
+    (tests/local_scheduler.sh) instead of qsub: every job a detached process, its resources
+    passed to the submit command, its log written, a failed job retried."""
+    _config(tmp_path, sentences=2, repetitions=3, test_sentences=1)
+    sched = tmp_path / "scheduler"
+    sched.mkdir()
+    (sched / "fail_once").write_text("prepare_summary")
+    script = REPO / "tests" / "local_scheduler.sh"
+    res = subprocess.run(
+        [SNAKEMAKE, "-s", str(REPO / "Snakefile"), "-d", str(tmp_path),
+         "--profile", str(REPO / "workflow" / "profiles" / "cluster-generic"),
+         "--cluster-generic-submit-cmd",
+         f"{script} submit {sched} {{rule}} {{resources.mem_mb}} {{resources.runtime}}",
+         "--cluster-generic-status-cmd", f"{script} status {sched}",
+         "--latency-wait", "5", "--jobs", "2", "--seconds-between-status-checks", "1",
+         "--until", "evaluate"],
+        capture_output=True, text=True, timeout=900)
+    assert res.returncode == 0, (res.stdout + res.stderr)[-3000:]
+    assert (tmp_path / "results" / "metrics.csv").exists()
+    sub = pd.read_csv(sched / "submitted.tsv", sep="\t", names=["id", "rule", "mem", "runtime"])
+    assert (sub["rule"] == "prepare_summary").sum() == 2            # failed once, retried
+    shard = sub[sub["rule"] == "train_shard"]
+    assert len(shard) == 3 and (shard["mem"] == 3000).all() and (shard["runtime"] == 120).all()
+    assert (sub.loc[sub["rule"] == "prepare_batch", "mem"] == 1000).all()   # the rule's own
+    logs = list(sched.glob("*.log"))
+    assert len(logs) == len(sub) - 1                                # every job that ran
+    assert (tmp_path / "logs" / "train" / "shard0.log").exists()
+
+
 def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     _config(tmp_path, sentences=2, repetitions=3, test_sentences=1)
     res = _snakemake(tmp_path)
@@ -118,6 +148,15 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     offline = pd.read_csv(out)
     assert list(offline.columns[:2]) == ["frame", "time"] and "fap51" in offline
     assert len(offline) == features.frame_count(len(x), rate)
+    # the CLI synthesises a take as the pipeline did (same models, settings and features;
+    # the pipeline's frame tables store the features as float32, hence the tolerance; its
+    # take ends with the mocap, up to a frame earlier, so the last windows differ)
+    piped = pd.read_parquet(tmp_path / "results" / "synthesis" / "test.parquet")
+    piped = piped[(piped["utterance"] == "t001") & (piped["method"] == "fhmmi-causal")]
+    inner = len(piped) - 13
+    assert inner > 300 and abs(len(piped) - len(offline)) <= 1
+    np.testing.assert_allclose(offline.filter(like="fap")[:inner],
+                               piped.filter(like="fap")[:inner], atol=2e-3)
     assert cli.main(["synthesize", "--models", models, "--wav", str(wav),
                      "--out", str(tmp_path / "t001.fap"), "--fps", "30"]) == 0
     fap = fapfile.read(tmp_path / "t001.fap")

@@ -13,12 +13,12 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
-from scipy.special import logsumexp
 from sklearn.decomposition import PCA
 from sklearn.linear_model import RidgeCV
 from sklearn.mixture import GaussianMixture
 
 from avmap import settings, windows
+from avmap.fhmm import logsumexp
 
 
 @dataclass
@@ -82,7 +82,7 @@ class GMMRegression:
         diff = z[:, None, :] - mu[None, :, :dz]                          # (N, K, Dz)
         maha = np.einsum("nkz,kzw,nkw->nk", diff, self.szz_inv_, diff)
         post = np.exp((self.log_norm_ - 0.5 * maha)
-                      - logsumexp(self.log_norm_ - 0.5 * maha, axis=1, keepdims=True))
+                      - logsumexp(self.log_norm_ - 0.5 * maha, axis=1)[:, None])
         cond = mu[None, :, dz:] + np.einsum("kyz,nkz->nky", self.gain_, diff)
         return np.einsum("nk,nky->ny", post, cond)
 

@@ -18,8 +18,10 @@ from pathlib import Path
 
 import numpy as np
 from hmmlearn import hmm
+from sklearn.base import BaseEstimator
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.mixture import GaussianMixture
+from sklearn.utils.validation import check_is_fitted
 
 
 def left_right(n: int, stay: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
@@ -63,15 +65,40 @@ def _fit_gmm(x: np.ndarray, n_mix: int, floor: float, seed: int,
     return gmm
 
 
-class FusedHMM:
-    """Fused HMM estimator (scikit-learn conventions: hyper-parameters here, fit returns self).
+class FusedHMM(BaseEstimator):
+    """Fused HMM of one subset: audio HMM, visual GMM-HMM and coupling GMMs (structure 1).
 
-    Parameters: n_audio_states (4), n_visual_states (3), n_visual_mix (2, mixture components per
-    visual state), n_coupling_mix (2, per audio state), covariance_type ("diag" or "full"),
-    n_iter (EM iterations of each
-    component HMM), tol (EM tolerance), var_floor (variance floor in units of the standardised
-    features), n_segmental (rounds of segmental k-means that refine the flat start of the
-    audio HMM before Baum-Welch), random_state.
+    Parameters
+    ----------
+    n_audio_states : int, default 4
+        States of the left-right audio component HMM.
+    n_visual_states : int, default 3
+        States of the left-right visual component HMM.
+    n_visual_mix : int, default 2
+        Gaussians per visual state.
+    n_coupling_mix : int, default 2
+        Gaussians of the coupling distribution b^av_j per audio state j.
+    covariance_type : {"diag", "full"}, default "diag"
+        Covariances of all three parts (inversion needs "diag").
+    n_iter : int, default 20
+        Baum-Welch iterations of each component HMM.
+    tol : float, default 0.01
+        Baum-Welch stops when the total log-likelihood gains less.
+    var_floor : float, default 0.01
+        Variance floor, in units of the standardised features.
+    n_segmental : int, default 5
+        Rounds of segmental k-means refining the audio HMM's flat start.
+    random_state : int, default 0
+        Seed of the mixture initialisations.
+
+    Attributes
+    ----------
+    audio_hmm_ : hmmlearn.hmm.GaussianHMM
+    visual_hmm_ : hmmlearn.hmm.GMMHMM
+    coupling_ : list of (weights (K,), means (K, Dv), covariances) per audio state
+    audio_converged_, visual_converged_ : bool
+    audio_loglik_, visual_loglik_ : float, per-frame training log-likelihoods
+    n_windows_ : int, windows fitted on
     """
 
     def __init__(self, n_audio_states=4, n_visual_states=3, n_visual_mix=2, n_coupling_mix=2,
@@ -90,7 +117,17 @@ class FusedHMM:
 
     # ------------------------------------------------------------------ fitting
     def fit(self, audio: np.ndarray, visual: np.ndarray) -> "FusedHMM":
-        """Fit on paired windows: audio (N, T, Da), visual (N, T, Dv)."""
+        """Fit on paired windows.
+
+        Parameters
+        ----------
+        audio : (N, T, Da) audio windows, standardised.
+        visual : (N, T, Dv) the visual windows of the same frames.
+
+        Returns
+        -------
+        self
+        """
         if self.covariance_type not in COVARIANCE_TYPES:
             raise ValueError(f"covariance_type {self.covariance_type!r} is not one of "
                              f"{COVARIANCE_TYPES}")
@@ -162,12 +199,14 @@ class FusedHMM:
 
     # ------------------------------------------------------------------ inference
     def audio_decode(self, audio: np.ndarray) -> tuple[float, np.ndarray]:
-        """Viterbi log-likelihood and state path of one audio window (T, Da)."""
+        """Viterbi log-likelihood and state path (T,) of one audio window (T, Da)."""
+        check_is_fitted(self, "audio_hmm_")
         return self.audio_hmm_.decode(audio, algorithm="viterbi")
 
     # ------------------------------------------------------------------ storage
     def to_arrays(self) -> dict[str, np.ndarray]:
         """All fitted parameters as plain arrays (names are stable; see from_arrays)."""
+        check_is_fitted(self, "audio_hmm_")
         a, v = self.audio_hmm_, self.visual_hmm_
         out = {"a_start": a.startprob_, "a_trans": a.transmat_, "a_means": a.means_,
                "a_vars": (np.diagonal(a.covars_, axis1=1, axis2=2)
@@ -186,11 +225,9 @@ class FusedHMM:
         return out
 
     def metadata(self) -> dict:
-        return {"params": {k: getattr(self, k) for k in
-                           ("n_audio_states", "n_visual_states", "n_visual_mix",
-                            "n_coupling_mix", "covariance_type", "n_iter", "tol",
-                            "var_floor", "n_segmental",
-                            "random_state")},
+        """The hyper-parameters (``get_params``) and fit statistics, for the .json file."""
+        check_is_fitted(self, "audio_hmm_")
+        return {"params": self.get_params(),
                 "n_windows": self.n_windows_, "audio_converged": self.audio_converged_,
                 "visual_converged": self.visual_converged_,
                 "audio_loglik": self.audio_loglik_, "visual_loglik": self.visual_loglik_,

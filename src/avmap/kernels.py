@@ -1,8 +1,14 @@
 """Compiled inner loops of synthesis (numba): window Viterbi scoring and the EM inversion.
 
+The paper's symbols, once: o (W, Dv) is the visual window O^v; path (W,) the audio state
+path U^a; s the subset; c_* the coupling Gaussians b^av_j (weights c_jk, means mu_jk,
+precisions P_jk = S_jk^-1); v_* the visual HMM's state-mixture Gaussians (c_il, mu_il, S_il);
+h (W, Kc) the responsibilities h_tk; hv (W, Kv, Mv) the posteriors H_til; k1, k2 the weights
+of the objective L = k1 log P(O^v | U^a) + k2 log P(O^v | visual HMM).
+
 These 13-step recursions over 3-4 states are too small for numpy to vectorise well: per-call
 overhead dominated both bulk synthesis and, above all, streaming (one window at a time). The
-callers in :mod:`avmap.inversion` pass plain float64 / int64 arrays; log-probabilities use
+callers in :mod:`avmap.subsets` and :mod:`avmap.inversion` pass plain float64 / int64 arrays; log-probabilities use
 -inf for impossible transitions. Functions are compiled on first use and cached on disk.
 
 Shapes: emis (T, S, K) frame log-likelihoods under state K of subset S; windows of
@@ -248,10 +254,14 @@ def _forward_backward_log(logstart, logtrans, logb, alpha, beta):
 def _e_step(o, s, path, c_logw, c_means, c_prec, c_const, v_start, v_logstart, v_trans,
             v_logtrans, v_logw, v_means, v_prec, v_const, h, hv, comp, logm, acc, logb, alpha,
             beta, scale):
-    """Posteriors of one window o (W, Dv): coupling h (W, Kc), visual hv (W, Kv, Mv).
+    """E-step of the inversion for one window o (W, Dv) of subset s with audio path (W,).
 
+    Paper eqs. 1 and 3: h[t, k] = c_k N(o_t; mu_k, S_k) / sum_k' (...), the posterior of
+    coupling component k of the audio state path[t]'s GMM b^av. Paper eqs. 2 and 4:
+    hv[t, i, l] = H_til = P(visual state i at t | o) * c_il N(o_t; mu_il, S_il) / b_i(o_t),
+    by forward-backward on the visual HMM (eq. 4 prints b_il(o^a_t): it is o^v_t).
     comp, logm, acc, logb, alpha, beta, scale: scratch of the visual part. Returns
-    (log P(o | audio path), log P(o | visual HMM)).
+    (log P(o | audio path), log P(o | visual HMM)), the two terms of the objective L.
     """
     w = o.shape[0]
     kc, kv, mv = h.shape[1], hv.shape[1], hv.shape[2]
@@ -283,6 +293,43 @@ def _e_step(o, s, path, c_logw, c_means, c_prec, c_const, v_start, v_logstart, v
             for m in range(mv):
                 hv[t, i, m] = alpha[t, i] * comp[t, i, m]
     return coupling, visual
+
+
+@njit(cache=True)
+def _m_step(o, s, path, h, hv, c_pm, c_prec, v_pm, v_prec, k1, k2, num, den):
+    """Paper eq. 5: every frame t of the window o (W, Dv) becomes, in place,
+
+        o_t = [k1 sum_k h_tk P_k mu_k + k2 sum_il H_til P_il mu_il]
+              / [k1 sum_k h_tk P_k + k2 sum_il H_til P_il],
+
+    P = diagonal precisions, (P_k, mu_k) the coupling Gaussians of audio state u_t = path[t]
+    of subset s, (P_il, mu_il) the visual Gaussians; h (W, Kc) and hv (W, Kv, Mv) from the
+    E-step. c_pm / v_pm hold P mu. num, den (Dv,) are scratch. Returns the largest change
+    of a coordinate.
+    """
+    w, dv = o.shape
+    kc, kv, mv = h.shape[1], hv.shape[1], hv.shape[2]
+    moved = 0.0
+    for t in range(w):
+        a = path[t]
+        num[:] = 0.0
+        den[:] = 0.0
+        for c in range(kc):
+            p = k1 * h[t, c]
+            for d in range(dv):
+                num[d] += p * c_pm[s, a, c, d]
+                den[d] += p * c_prec[s, a, c, d]
+        for i in range(kv):
+            for m in range(mv):
+                p = k2 * hv[t, i, m]
+                for d in range(dv):
+                    num[d] += p * v_pm[s, i, m, d]
+                    den[d] += p * v_prec[s, i, m, d]
+        for d in range(dv):
+            v = num[d] / den[d]
+            moved = max(moved, abs(v - o[t, d]))
+            o[t, d] = v
+    return moved
 
 
 @njit(cache=True)
@@ -319,26 +366,7 @@ def invert_windows(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_s
             objective[it, q] = k1 * cl + k2 * vl
             if it == max_iter or not active:
                 break
-            moved = 0.0
-            for t in range(w):
-                a = path[t]
-                num[:] = 0.0
-                den[:] = 0.0
-                for c in range(kc):
-                    p = k1 * h[t, c]
-                    for d in range(dv):
-                        num[d] += p * c_pm[s, a, c, d]
-                        den[d] += p * c_prec[s, a, c, d]
-                for i in range(kv):
-                    for m in range(mv):
-                        p = k2 * hv[t, i, m]
-                        for d in range(dv):
-                            num[d] += p * v_pm[s, i, m, d]
-                            den[d] += p * v_prec[s, i, m, d]
-                for d in range(dv):
-                    v = num[d] / den[d]
-                    moved = max(moved, abs(v - x[t, d]))
-                    x[t, d] = v
+            moved = _m_step(x, s, path, h, hv, c_pm, c_prec, v_pm, v_prec, k1, k2, num, den)
             it += 1
             active = moved >= tol
         iterations[q] = it

@@ -1,7 +1,14 @@
-"""Logging set-up shared by the workflow scripts: the rule's log file gets every message."""
+"""Logging set-up shared by the workflow scripts: the rule's log file gets every message.
+
+Importing it also puts the repository's src/ first on the module path, so that the scripts
+find avmap in a rule's conda environment (workflow/envs/avmap.yaml) as in the venv.
+"""
 import logging
 import sys
 import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "src"))
 
 _START = time.perf_counter()
 
