@@ -129,7 +129,8 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     metrics = pd.read_csv(tmp_path / "results" / "metrics.csv")
     assert set(metrics["split"]) == {"validation", "test"}
     assert {"fhmmi-middle", "fhmmi-overlap-add", "fhmmi-causal", "fhmmi-smoothed",
-            "fhmmi-coupling-only", "coupling-means", "ridge", "gmm"} == set(metrics["method"])
+            "fhmmi-coupling-only", "coupling-means", "fhmmi-trajectory", "fhmmi-trajectory-lag",
+            "ridge", "gmm"} == set(metrics["method"])
     assert metrics[["acc", "mse"]].notna().all().all()
     page = (tmp_path / "results" / "report.html").read_text()
     assert "Fig. 1" in page and "data:image/png;base64," in page

@@ -236,5 +236,21 @@ def summarise(qc_paths, table_paths):
     std = data[cols].std(ddof=0).clip(lower=1e-6)
     stats = {"columns": cols, "mean": data[cols].mean().tolist(), "std": std.tolist(),
              "frames": int(len(data)), "deltas": str(qc["deltas"].iloc[0]),
-             "audio_rate": int(qc.loc[qc["utterance"].isin(good), "audio_rate"].mode().iloc[0])}
+             "audio_rate": int(qc.loc[qc["utterance"].isin(good), "audio_rate"].mode().iloc[0]),
+             "visual_dynamics": visual_dynamics(train, [c for c in cols if c.startswith("fap")])}
     return qc, stats
+
+
+def visual_dynamics(tables: list[pd.DataFrame], faps: list[str]) -> dict:
+    """Variances (FAPU^2) of each FAP's delta (x[t+1] - x[t-1]) / 2 and delta-delta
+    x[t+1] - 2 x[t] + x[t-1] over the frames whose neighbours are valid, pooled over the
+    utterances of ``tables``: the smoothness of real lips, for trajectory generation."""
+    d1, d2 = [], []
+    for table in tables:
+        for _, t in table.groupby("utterance", sort=False):
+            x, ok = t[faps].to_numpy(np.float64), t["valid"].to_numpy(bool)
+            inner = ok[1:-1] & ok[:-2] & ok[2:]
+            d1.append(((x[2:] - x[:-2]) / 2)[inner])
+            d2.append((x[2:] - 2 * x[1:-1] + x[:-2])[inner])
+    v1, v2 = np.concatenate(d1).var(0), np.concatenate(d2).var(0)
+    return {"delta_var": dict(zip(faps, v1.tolist())), "delta2_var": dict(zip(faps, v2.tolist()))}

@@ -97,11 +97,14 @@ class ModelBank:
 
 @dataclass
 class Inversion:
-    """Inverted windows (N, W, Dv), objective L per EM iteration (iters + 1, N), iterations."""
+    """Inverted windows (N, W, Dv), objective L per EM iteration (iters + 1, N), iterations
+    (N,), and the precision (N, W, Dv) of each frame's Gaussian (eq. 5's denominator over
+    k1 + k2): how sure the EM is of each coordinate."""
 
     windows: np.ndarray
     objective: np.ndarray
     iterations: np.ndarray
+    precisions: np.ndarray
 
 
 def initial_windows(bank: ModelBank, chosen: np.ndarray, length: int = 13) -> np.ndarray:
@@ -123,20 +126,21 @@ def invert(bank: ModelBank, chosen: np.ndarray, paths: np.ndarray, k1: float = 0
     inverted once.
     """
     if len(chosen) == 0:
-        return Inversion(np.empty((0,) + paths.shape[1:] + bank.v_means.shape[-1:]),
-                         np.empty((1, 0)), np.zeros(0, np.int64))
+        empty = np.empty((0,) + paths.shape[1:] + bank.v_means.shape[-1:])
+        return Inversion(empty, np.empty((1, 0)), np.zeros(0, np.int64), empty.copy())
     key = np.column_stack([chosen, paths])
     _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
     inverse = inverse.ravel()
     c, pth = chosen[first], np.ascontiguousarray(paths[first])
     o = initial_windows(bank, c, paths.shape[1])
-    objective, iterations = kernels.invert_windows(
+    objective, iterations, prec = kernels.invert_windows(
         o, c, pth, bank.c_logweights, bank.c_means, bank.c_prec, bank.c_pm, bank.c_const,
         bank.v_start, bank.v_logstart, bank.v_trans, bank.v_logtrans, bank.v_logweights,
         bank.v_means, bank.v_prec, bank.v_pm, bank.v_const, float(k1), float(k2), float(tol),
         int(max_iter))
     rows = iterations.max() + 1
-    return Inversion(o[inverse], objective[:rows, inverse], iterations[inverse])
+    return Inversion(o[inverse], objective[:rows, inverse], iterations[inverse],
+                     prec[inverse] / (k1 + k2))
 
 
 def coupling_means(bank: ModelBank, chosen: np.ndarray, paths: np.ndarray) -> np.ndarray:

@@ -296,7 +296,7 @@ def _e_step(o, s, path, c_logw, c_means, c_prec, c_const, v_start, v_logstart, v
 
 
 @njit(cache=True)
-def _m_step(o, s, path, h, hv, c_pm, c_prec, v_pm, v_prec, k1, k2, num, den):
+def _m_step(o, s, path, h, hv, c_pm, c_prec, v_pm, v_prec, k1, k2, num, den, prec):
     """Paper eq. 5: every frame t of the window o (W, Dv) becomes, in place,
 
         o_t = [k1 sum_k h_tk P_k mu_k + k2 sum_il H_til P_il mu_il]
@@ -304,8 +304,9 @@ def _m_step(o, s, path, h, hv, c_pm, c_prec, v_pm, v_prec, k1, k2, num, den):
 
     P = diagonal precisions, (P_k, mu_k) the coupling Gaussians of audio state u_t = path[t]
     of subset s, (P_il, mu_il) the visual Gaussians; h (W, Kc) and hv (W, Kv, Mv) from the
-    E-step. c_pm / v_pm hold P mu. num, den (Dv,) are scratch. Returns the largest change
-    of a coordinate.
+    E-step. c_pm / v_pm hold P mu. The denominator, the precision of frame t's Gaussian
+    (times k1 + k2), goes to prec (W, Dv); num, den (Dv,) are scratch. Returns the largest
+    change of a coordinate.
     """
     w, dv = o.shape
     kc, kv, mv = h.shape[1], hv.shape[1], hv.shape[2]
@@ -329,6 +330,7 @@ def _m_step(o, s, path, h, hv, c_pm, c_prec, v_pm, v_prec, k1, k2, num, den):
             v = num[d] / den[d]
             moved = max(moved, abs(v - o[t, d]))
             o[t, d] = v
+            prec[t, d] = den[d]
     return moved
 
 
@@ -344,12 +346,14 @@ def invert_windows(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_s
     subset (N,) and the audio state path (N, W). Array expressions are kept out of this
     function: each one multiplies numba's compile time.
     Returns (objective (max_iter + 1, N), the L after each iteration, a stopped window
-    keeping its last value; iterations (N,)).
+    keeping its last value; iterations (N,); precisions (N, W, Dv) of each frame's Gaussian
+    in the last M-step, times k1 + k2, zero without one).
     """
     n, w, dv = o.shape
     kc, kv, mv = c_logw.shape[2], v_logw.shape[1], v_logw.shape[2]
     objective = np.empty((max_iter + 1, n))
     iterations = np.zeros(n, np.int64)
+    prec = np.zeros((n, w, dv))
     h, hv = np.empty((w, kc)), np.empty((w, kv, mv))
     comp, logm, acc, logb = (np.empty((w, kv, mv)), np.empty((w, kv)), np.empty((w, kv)),
                              np.empty((w, kv)))
@@ -366,10 +370,11 @@ def invert_windows(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_s
             objective[it, q] = k1 * cl + k2 * vl
             if it == max_iter or not active:
                 break
-            moved = _m_step(x, s, path, h, hv, c_pm, c_prec, v_pm, v_prec, k1, k2, num, den)
+            moved = _m_step(x, s, path, h, hv, c_pm, c_prec, v_pm, v_prec, k1, k2, num, den,
+                            prec[q])
             it += 1
             active = moved >= tol
         iterations[q] = it
         for later in range(it + 1, max_iter + 1):
             objective[later, q] = objective[it, q]
-    return objective, iterations
+    return objective, iterations, prec

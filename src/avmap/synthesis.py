@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from avmap import assembly, settings, subsets, windows
+from avmap import assembly, settings, subsets, trajectory, windows
 from avmap.inversion import ModelBank, coupling_means, invert
 
 
@@ -39,7 +39,8 @@ class SynthesisConfig:
 
 
 #: The variants among which ``assembly: auto`` picks the default (best on validation).
-CANDIDATES = ("fhmmi-middle", "fhmmi-overlap-add", "fhmmi-causal", "fhmmi-smoothed")
+CANDIDATES = ("fhmmi-middle", "fhmmi-overlap-add", "fhmmi-causal", "fhmmi-smoothed",
+              "fhmmi-trajectory", "fhmmi-trajectory-lag")
 
 #: The synthesis variants computed for every utterance: name -> (what, look-ahead frames as
 #: a function of the half window h; None = waits for the end of the utterance).
@@ -55,6 +56,11 @@ VARIANTS = {
                             "middle frame", lambda h: h),
     "coupling-means": ("no inversion: the chosen subset's coupling means along the audio "
                        "state path, middle frame", lambda h: h),
+    "fhmmi-trajectory": ("FHMM inversion, the windows' Gaussians combined by precision, "
+                         "smooth trajectory by MLPG over the utterance", lambda h: None),
+    "fhmmi-trajectory-lag": ("FHMM inversion, MLPG trajectory with a fixed lag within the "
+                             "paper's look-ahead (only windows complete by t + h)",
+                             lambda h: h),
 }
 
 #: The variants :func:`synthesize_method` computes block by block (all but the smoothed one,
@@ -67,8 +73,8 @@ ASSEMBLY_OF = {"fhmmi-overlap-add": "overlap_add", "fhmmi-causal": "causal_avera
 
 
 def synthesize_all(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig,
-                   length: int = 13,
-                   log_transitions: np.ndarray | None = None) -> dict[str, np.ndarray]:
+                   length: int = 13, log_transitions: np.ndarray | None = None,
+                   dynamics: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Every variant's standardised visual frames for one utterance.
 
     Parameters
@@ -79,6 +85,8 @@ def synthesize_all(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig,
     length : window length W (odd).
     log_transitions : (S, S) subset transitions (:func:`avmap.subsets.subset_transitions`);
         ``fhmmi-smoothed`` is computed only when given.
+    dynamics : (2, Dv) precisions of the visual deltas (:func:`avmap.trajectory.dynamics`);
+        the ``fhmmi-trajectory`` methods are computed only when given.
 
     Returns
     -------
@@ -86,13 +94,18 @@ def synthesize_all(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig,
     """
     emis = subsets.frame_emissions(bank, windows.pad_edges(audio, length // 2))
     chosen, paths = subsets.subset_paths(bank, emis, length)
-    inv = invert(bank, chosen, paths, cfg.k1, cfg.k2, cfg.tol, cfg.max_iter).windows
+    result = invert(bank, chosen, paths, cfg.k1, cfg.k2, cfg.tol, cfg.max_iter)
+    inv = result.windows
     out = {"fhmmi-middle": assembly.assemble(inv, "middle"),
            "fhmmi-overlap-add": assembly.assemble(inv, "overlap_add"),
            "fhmmi-causal": assembly.assemble(inv, "causal_average"),
            "fhmmi-coupling-only": invert(bank, chosen, paths, 1.0, 0.0, cfg.tol,
                                          cfg.max_iter).windows[:, length // 2],
            "coupling-means": coupling_means(bank, chosen, paths)[:, length // 2]}
+    if dynamics is not None:
+        out["fhmmi-trajectory"] = trajectory.offline(inv, result.precisions, dynamics)
+        out["fhmmi-trajectory-lag"] = trajectory.fixed_lag(inv, result.precisions, dynamics,
+                                                           length // 2)
     if log_transitions is not None:
         smooth = subsets.smoothed_subsets(subsets.window_scores(bank, emis, length),
                                           log_transitions)
@@ -136,12 +149,13 @@ def synthesize_method(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig, 
 
 def synthesize_frames(bank: ModelBank, fs: windows.FrameSet, cfg: SynthesisConfig,
                       length: int = 13, log_transitions: np.ndarray | None = None,
-                      progress=None) -> pd.DataFrame:
+                      progress=None, dynamics: np.ndarray | None = None) -> pd.DataFrame:
     """Every variant for every utterance of ``fs``: a table utterance, frame, method, FAPs
     (FAPU). ``progress(done, total, utterance)`` is called after each utterance."""
     parts = []
     for i, audio in enumerate(fs.audio):
-        for method, z in synthesize_all(bank, audio, cfg, length, log_transitions).items():
+        for method, z in synthesize_all(bank, audio, cfg, length, log_transitions,
+                                        dynamics).items():
             parts.append(fs.prediction_table(i, method, z))
         if progress is not None:
             progress(i + 1, len(fs.audio), fs.utterances[i])

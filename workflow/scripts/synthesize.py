@@ -7,15 +7,18 @@ sys.path.insert(0, str(Path(__file__).parent))
 import _frames  # noqa: E402
 import _log  # noqa: E402
 
-from avmap import modelset, subsets, synthesis  # noqa: E402
+from avmap import modelset, subsets, synthesis, trajectory  # noqa: E402
 
 _log.setup(snakemake)
-bank = modelset.open_model_set(Path(snakemake.input.manifest).parent).bank()
+ms = modelset.open_model_set(Path(snakemake.input.manifest).parent)
+bank = ms.bank()
 transitions = subsets.subset_transitions(pd.read_parquet(snakemake.input.assignments),
                                          bank.subsets)
+fs = _frames.frames(snakemake, (snakemake.wildcards.split,))
 table = synthesis.synthesize_frames(
-    bank, _frames.frames(snakemake, (snakemake.wildcards.split,)),
+    bank, fs,
     synthesis.SynthesisConfig.from_dict(snakemake.params.synthesis), snakemake.params.window,
     transitions, lambda done, total, utt: _log.progress(
-        snakemake, f"{snakemake.wildcards.split}: {utt} synthesised, {done} of {total}"))
+        snakemake, f"{snakemake.wildcards.split}: {utt} synthesised, {done} of {total}"),
+    trajectory.dynamics(ms.norm, fs.visual_columns))
 table.to_parquet(snakemake.output[0], index=False)

@@ -1,0 +1,115 @@
+"""Trajectory-level output: smooth FAP streams from the inverted windows' Gaussians (MLPG).
+
+Every inverted window gives, for each of its frames, a Gaussian: the EM's mean (eq. 5) and the
+precision in eq. 5's denominator, k1 sum_k h_tk P_k + k2 sum_il H_til P_il (normalised by
+k1 + k2). A frame is covered by up to W windows; their Gaussians are combined by precision
+(mean = precision-weighted mean; precision = the mean of theirs, since the windows share their
+audio and are far from independent experts). Real lips are smooth, so the trajectory c (T, D)
+maximises, per dimension, the combined static Gaussians together with Gaussians on its
+dynamic features (maximum-likelihood parameter generation, Tokuda et al. 2000):
+
+    sum_t p_t (c_t - m_t)^2 + q1 sum_t (delta c_t)^2 + q2 sum_t (delta^2 c_t)^2  ->  min,
+
+delta c_t = (c_{t+1} - c_{t-1}) / 2, delta^2 c_t = c_{t+1} - 2 c_t + c_{t-1}, with q1, q2 the
+precisions of the visual deltas in the training data (mean 0). The normal equations are a
+symmetric positive-definite band system of bandwidth 2 (``scipy.linalg.solveh_banded``).
+
+- offline: one system over the utterance;
+- fixed lag: frame t from a system over frames t - history .. t + lag, using only the windows
+  that are complete by then (centred at most at t + lag - h), so the output at t needs no
+  audio beyond what those windows need.
+
+Arrays: means, precisions (T, D) per frame; windows (T, W, D) centred on every frame.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import solveh_banded
+
+#: Frames of history in a fixed-lag system (beyond ~3 s the past no longer moves frame t).
+HISTORY = 30
+
+
+def dynamics(norm: dict, columns: list[str]) -> np.ndarray:
+    """Precisions (2, D) of the standardised visual deltas and delta-deltas, from the training
+    statistics in norm.json (``visual_dynamics``: their variances in FAPU^2)."""
+    dyn = norm["visual_dynamics"]
+    std = dict(zip(norm["columns"], norm["std"]))
+    var = np.array([[dyn["delta_var"][c], dyn["delta2_var"][c]] for c in columns]).T
+    return np.array([std[c] ** 2 for c in columns])[None] / np.maximum(var, 1e-12)
+
+
+def combine(means: np.ndarray, precisions: np.ndarray, lo: int = 0, hi: int | None = None,
+            last_centre: int | None = None):
+    """Per-frame Gaussians (mean, precision, each (hi - lo, D)) of frames lo..hi-1 from the
+    windows (T, W, D) centred on every frame: for frame t the windows centred on c in
+    t - h .. t + h (and c <= ``last_centre`` when given) are combined by precision, their
+    precisions averaged."""
+    t_count, w, d = means.shape
+    hi = t_count if hi is None else hi
+    h = w // 2
+    t = np.arange(lo, hi)
+    num = np.zeros((hi - lo, d))
+    den = np.zeros((hi - lo, d))
+    n = np.zeros((hi - lo, 1))
+    for j in range(-h, h + 1):             # window centred on c = t + j holds t at h - j
+        c = t + j
+        ok = (c >= 0) & (c < t_count)
+        if last_centre is not None:
+            ok &= c <= last_centre
+        p = precisions[c[ok], h - j]
+        num[ok] += p * means[c[ok], h - j]
+        den[ok] += p
+        n[ok] += 1
+    return num / np.maximum(den, 1e-300), den / np.maximum(n, 1)
+
+
+def _band(prec: np.ndarray, q1: float, q2: float) -> np.ndarray:
+    """Upper band form (3, T) of diag(prec) + q1 D1'D1 + q2 D2'D2 (rows t = 1..T-2)."""
+    t = len(prec)
+    main, off1, off2 = prec.astype(float).copy(), np.zeros(t), np.zeros(t)
+    for q, (a, b, c) in ((q1, (-0.5, 0.0, 0.5)), (q2, (1.0, -2.0, 1.0))):
+        main[:-2] += q * a * a
+        main[1:-1] += q * b * b
+        main[2:] += q * c * c
+        off1[:-2] += q * a * b           # (t-1, t)
+        off1[1:-1] += q * b * c          # (t, t+1)
+        off2[:-2] += q * a * c           # (t-1, t+1)
+    ab = np.zeros((3, t))
+    ab[2] = main
+    ab[1, 1:] = off1[:-1]
+    ab[0, 2:] = off2[:-2]
+    return ab
+
+
+def mlpg(mean: np.ndarray, prec: np.ndarray, dyn: np.ndarray) -> np.ndarray:
+    """The most likely trajectory (T, D) given static Gaussians (mean, prec (T, D)) and the
+    dynamic-feature precisions dyn (2, D) (see the module docstring)."""
+    if len(mean) < 3:
+        return mean.copy()
+    out = np.empty_like(mean, dtype=float)
+    for k in range(mean.shape[1]):
+        out[:, k] = solveh_banded(_band(prec[:, k], dyn[0, k], dyn[1, k]),
+                                  prec[:, k] * mean[:, k])
+    return out
+
+
+def offline(means: np.ndarray, precisions: np.ndarray, dyn: np.ndarray) -> np.ndarray:
+    """MLPG over the whole utterance from every window covering each frame: (T, D)."""
+    return mlpg(*combine(means, precisions), dyn)
+
+
+def fixed_lag(means: np.ndarray, precisions: np.ndarray, dyn: np.ndarray, lag: int,
+              history: int = HISTORY) -> np.ndarray:
+    """Frame t of the MLPG over frames t - history .. t + lag, from the windows complete by
+    frame t + lag (centred at most at t + lag - h): (T, D). Needs no audio beyond frame
+    t + lag (plus the features' own look-ahead); equal to :func:`offline` when ``lag`` and
+    ``history`` reach the utterance's ends."""
+    t_count, w, _ = means.shape
+    h = w // 2
+    out = np.empty((t_count, means.shape[2]))
+    for t in range(t_count):
+        lo, hi = max(0, t - history), min(t_count, t + lag + 1)
+        m, p = combine(means, precisions, lo, hi, t + lag - h)
+        out[t] = mlpg(m, p, dyn)[t - lo]
+    return out

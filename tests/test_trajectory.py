@@ -1,0 +1,64 @@
+"""Trajectory generation (MLPG) from the inverted windows' Gaussians."""
+import numpy as np
+import pandas as pd
+
+from avmap import frames, trajectory
+
+
+def _dense(mean, prec, q1, q2):
+    """The MLPG solution of one dimension by a dense solve of the normal equations."""
+    t = len(mean)
+    d1, d2 = np.zeros((t - 2, t)), np.zeros((t - 2, t))
+    for r, c in enumerate(range(1, t - 1)):
+        d1[r, [c - 1, c + 1]] = [-0.5, 0.5]
+        d2[r, [c - 1, c, c + 1]] = [1.0, -2.0, 1.0]
+    a = np.diag(prec) + q1 * d1.T @ d1 + q2 * d2.T @ d2
+    return np.linalg.solve(a, prec * mean)
+
+
+def test_mlpg_equals_a_dense_solve_and_smooths():
+    rng = np.random.default_rng(0)
+    mean, prec = rng.normal(size=(40, 3)), rng.uniform(0.2, 3.0, size=(40, 3))
+    dyn = np.array([[5.0, 0.5, 50.0], [2.0, 0.1, 20.0]])
+    out = trajectory.mlpg(mean, prec, dyn)
+    for k in range(3):
+        np.testing.assert_allclose(out[:, k], _dense(mean[:, k], prec[:, k], *dyn[:, k]),
+                                   atol=1e-10)
+    rough = lambda x: np.abs(np.diff(x, axis=0)).mean(0)
+    assert np.all(rough(out) < rough(mean))
+    assert rough(out)[2] < rough(out)[1]                 # stronger dynamics, smoother
+    np.testing.assert_allclose(trajectory.mlpg(mean, prec, dyn * 0), mean, atol=1e-12)
+
+
+def test_windows_combine_by_precision():
+    means = np.zeros((5, 3, 1))
+    prec = np.ones((5, 3, 1))
+    means[:, 0], prec[:, 0] = 1.0, 3.0       # the first frame of every window: mean 1, prec 3
+    m, p = trajectory.combine(means, prec)
+    # frame 2 is covered by the windows centred on 1, 2 (mean 0, prec 1) and 3 (its first)
+    assert m[2, 0] == np.float64(3.0 * 1.0) / (3.0 + 1.0 + 1.0)
+    assert p[2, 0] == (3.0 + 1.0 + 1.0) / 3
+
+
+def test_fixed_lag_equals_offline_when_it_sees_everything_and_uses_no_later_window():
+    rng = np.random.default_rng(1)
+    win, prec = rng.normal(size=(60, 13, 2)), rng.uniform(0.5, 2.0, size=(60, 13, 2))
+    dyn = np.array([[4.0, 1.0], [1.0, 0.5]])
+    off = trajectory.offline(win, prec, dyn)
+    np.testing.assert_allclose(trajectory.fixed_lag(win, prec, dyn, 60, 60), off, atol=1e-8)
+    lag = trajectory.fixed_lag(win, prec, dyn, 6)
+    later = win.copy()
+    later[40:] += 10.0                                   # windows centred from frame 40 on
+    np.testing.assert_array_equal(trajectory.fixed_lag(later, prec, dyn, 6)[:34], lag[:34])
+    assert not np.allclose(trajectory.fixed_lag(later, prec, dyn, 6)[34:], lag[34:])
+
+
+def test_visual_dynamics_of_a_known_signal():
+    t = np.arange(200)
+    table = pd.DataFrame({"utterance": "u", "valid": True, "fap51": np.sin(0.1 * t)})
+    dyn = frames.visual_dynamics([table], ["fap51"])
+    x = np.sin(0.1 * t)
+    assert np.isclose(dyn["delta_var"]["fap51"], (((x[2:] - x[:-2]) / 2)).var())
+    table.loc[50, "valid"] = False                       # its neighbours' deltas are left out
+    assert frames.visual_dynamics([table], ["fap51"])["delta_var"]["fap51"] != \
+        dyn["delta_var"]["fap51"]
