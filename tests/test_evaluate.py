@@ -63,3 +63,18 @@ def test_report_figures_and_page():
     assert pngs["traces"][:4] == b"\x89PNG" and pngs["bars"][:4] == b"\x89PNG"
     for text in ("What was run", "Fig. 1", "Fig. 2", "fhmmi-middle (default)", "ridge"):
         assert text in page
+
+
+def test_amplitude_and_step_ratios_show_flat_and_jumpy_output():
+    t = np.arange(200)
+    wave = np.sin(2 * np.pi * t / 50)
+    truth = pd.DataFrame({"utterance": "u", "frame": t, "split": "test", "valid": True,
+                          "fap51": wave})
+    flat = pd.DataFrame({"utterance": "u", "frame": t, "method": "flat", "fap51": 0.3 * wave})
+    jumpy = flat.assign(method="jumpy", fap51=np.repeat(wave[::10], 10))   # holds, then jumps
+    m = evaluate.metrics(pd.concat([flat, jumpy]), truth, ["fap51"]).set_index(["method", "fap"])
+    assert m.loc[("flat", "fap51"), "amplitude"] == pytest.approx(0.3)
+    assert m.loc[("flat", "fap51"), "step_ratio"] == pytest.approx(0.3)
+    assert m.loc[("flat", "fap51"), "acc"] == pytest.approx(1)           # ACC cannot tell
+    assert m.loc[("jumpy", "fap51"), "step_ratio"] > 3
+    assert m.loc[("jumpy", "mean"), "step_ratio"] == m.loc[("jumpy", "fap51"), "step_ratio"]

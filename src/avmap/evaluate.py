@@ -2,6 +2,11 @@
 
 - normalised MSE: e = 1 / (T var(v)) sum_t (v^_t - v_t)^2;
 - ACC: the Pearson correlation of v^ and v.
+
+Beside them, two shape figures that ACC and MSE do not show: the amplitude ratio (std of v^
+over std of v: smooth-but-flat output is well below 1) and the step ratio (95th percentile
+of |v^_t - v^_{t-1}| over that of the truth, on consecutive valid frames: jumpy output is
+well above 1).
 """
 from __future__ import annotations
 
@@ -21,6 +26,16 @@ def acc(pred: np.ndarray, truth: np.ndarray) -> float:
     return float(np.corrcoef(pred, truth)[0, 1])
 
 
+def step_ratio(g: pd.DataFrame, fap: str) -> float:
+    """95th percentile of the frame-to-frame change of the prediction ``fap`` over that of
+    ``fap``_true, on consecutive frames of each utterance of the joined table ``g``."""
+    g = g.sort_values(["utterance", "frame"])
+    step = (g["frame"].diff() == 1) & (g["utterance"] == g["utterance"].shift())
+    pred = g[fap].diff().abs()[step]
+    true = g[fap + "_true"].diff().abs()[step]
+    return float(np.percentile(pred, 95) / max(np.percentile(true, 95), 1e-12))
+
+
 def metrics(predictions: pd.DataFrame, truth: pd.DataFrame, faps: list[str]) -> pd.DataFrame:
     """ACC and MSE per method, split and FAP, plus their mean over FAPs (fap = "mean").
 
@@ -32,11 +47,13 @@ def metrics(predictions: pd.DataFrame, truth: pd.DataFrame, faps: list[str]) -> 
     rows = []
     for (method, split), g in joined.groupby(["method", "split"]):
         per = [(f, acc(g[f].to_numpy(), g[f + "_true"].to_numpy()),
-                nmse(g[f].to_numpy(), g[f + "_true"].to_numpy())) for f in faps]
-        rows += [(method, split, f, a, e, len(g)) for f, a, e in per]
-        rows.append((method, split, "mean", np.mean([p[1] for p in per]),
-                     np.mean([p[2] for p in per]), len(g)))
-    return pd.DataFrame(rows, columns=["method", "split", "fap", "acc", "mse", "frames"])
+                nmse(g[f].to_numpy(), g[f + "_true"].to_numpy()),
+                float(g[f].std(ddof=0) / max(g[f + "_true"].std(ddof=0), 1e-12)),
+                step_ratio(g, f)) for f in faps]
+        rows += [(method, split, *p, len(g)) for p in per]
+        rows.append((method, split, "mean", *np.mean([p[1:] for p in per], axis=0), len(g)))
+    return pd.DataFrame(rows, columns=["method", "split", "fap", "acc", "mse", "amplitude",
+                                       "step_ratio", "frames"])
 
 
 def best_method(table: pd.DataFrame, candidates, split: str = "validation") -> str:

@@ -85,10 +85,13 @@ def _table(df: pd.DataFrame) -> str:
 
 
 def summary_table(metrics: pd.DataFrame, default: str) -> pd.DataFrame:
-    """Mean ACC / MSE over FAPs of every method, validation and test side by side."""
+    """Mean ACC / MSE over FAPs of every method, validation and test side by side, with the
+    amplitude and step ratios (:mod:`avmap.evaluate`) where the metrics have them."""
+    values = [v for v in ("acc", "mse", "amplitude", "step_ratio") if v in metrics]
     m = metrics[metrics["fap"] == "mean"].pivot_table(index="method", columns="split",
-                                                      values=["acc", "mse"])
-    m.columns = [f"{a.upper()} {s}" for a, s in m.columns]
+                                                      values=values)
+    names = {"acc": "ACC", "mse": "MSE", "amplitude": "amplitude", "step_ratio": "step ratio"}
+    m.columns = [f"{names[a]} {s}" for a, s in m.columns]
     delay = metrics.groupby("method")["delay_ms"].first()
     m["delay (ms)"] = delay.reindex(m.index).map(lambda d: "offline" if np.isinf(d) else f"{d:.1f}")
     m = m.reset_index()
@@ -174,7 +177,10 @@ def build(config: dict, frames_qc: pd.DataFrame, training_qc: pd.DataFrame,
          "The validation split "
          "repeats the training sentences (the paper's rep 5); the test sentences are new, so "
          "test is the honest figure for novel speech.</p>"),
-        ("Mean over FAPs", _table(summary_table(metrics, default))),
+        ("Mean over FAPs", _table(summary_table(metrics, default)) + "<p>Amplitude: std of "
+         "the output over std of the truth (flat output is well below 1). Step ratio: 95th "
+         "percentile of the frame-to-frame change over the truth's (jumpy output is well "
+         "above 1).</p>"),
         ("Fig. 1: FAP 51 and 52, synthesis against ground truth",
          _img(pngs["traces"])),
         ("Fig. 2: ACC and MSE per FAP", _img(pngs["bars"])),
