@@ -78,3 +78,27 @@ def test_amplitude_and_step_ratios_show_flat_and_jumpy_output():
     assert m.loc[("flat", "fap51"), "acc"] == pytest.approx(1)           # ACC cannot tell
     assert m.loc[("jumpy", "fap51"), "step_ratio"] > 3
     assert m.loc[("jumpy", "mean"), "step_ratio"] == m.loc[("jumpy", "fap51"), "step_ratio"]
+
+
+def test_gmm_mlpg_recovers_a_known_linear_gaussian_mapping():
+    rng = np.random.default_rng(3)
+    a = np.array([[1.0, -0.5, 0.2], [0.3, 0.8, -1.0]])
+
+    def utterance(n=300):
+        t = np.arange(n)[:, None]
+        x = np.sin(2 * np.pi * t * rng.uniform(0.005, 0.03, 3) + rng.uniform(0, 6, 3))
+        return x + 0.02 * rng.normal(size=x.shape), x @ a.T
+
+    xs, ys = zip(*[utterance() for _ in range(8)])
+    x = np.concatenate([u[1:-1] for u in xs])
+    y = np.concatenate([np.hstack([v[1:-1], (v[2:] - v[:-2]) / 2, v[2:] - 2 * v[1:-1] + v[:-2]])
+                        for v in ys])
+    model = baselines.GMMMLPG(n_components=1, pca_dims=3).fit(x, y)
+    xt, yt = utterance()
+    pred = model.predict(xt)
+    assert pred.shape == yt.shape
+    assert np.abs(pred - yt).max() < 0.1 and min(np.corrcoef(pred[:, k], yt[:, k])[0, 1]
+                                                 for k in range(2)) > 0.99
+    # smoother than the frame-wise conditional means of the same model
+    framewise = model.gaussians(xt)[0][:, :2]
+    assert np.abs(np.diff(pred, axis=0)).mean() < np.abs(np.diff(framewise, axis=0)).mean()

@@ -3,7 +3,11 @@
 - ridge: ridge regression from the flattened W-frame audio window to the centre FAP frame
   (regularisation chosen by generalised cross-validation on the training split);
 - gmm: joint-density GMM regression (MMSE): a full-covariance GMM over [PCA of the audio
-  window, FAP frame]; the estimate is the posterior-weighted conditional mean.
+  window, FAP frame]; the estimate is the posterior-weighted conditional mean;
+- gmm-mlpg: the GMM mapping with dynamic features (Toda, Black & Tokuda 2007/2008): a joint
+  GMM over [PCA of the audio window, FAP frame, its delta and delta-delta]; per frame the
+  conditional mixture's mean and (diagonal) variance of the three, then the most likely
+  trajectory over the utterance (MLPG, :func:`avmap.trajectory.mlpg_dynamic`). Offline.
 
 All arrays are standardised features; audio windows (N, W * Da), visual frames (N, Dv).
 """
@@ -17,7 +21,7 @@ from sklearn.decomposition import PCA
 from sklearn.linear_model import RidgeCV
 from sklearn.mixture import GaussianMixture
 
-from avmap import settings, windows
+from avmap import settings, trajectory, windows
 from avmap.fhmm import logsumexp
 
 
@@ -35,13 +39,18 @@ class BaselineConfig:
         return settings.from_mapping(cls, d, "baselines")
 
 
-def training_pairs(fs: windows.FrameSet, length: int = 13):
-    """Every valid training window: audio windows (N, W * Da) and centre FAP frames (N, Dv)."""
+def training_pairs(fs: windows.FrameSet, length: int = 13, dynamic: bool = False):
+    """Every valid training window: audio windows (N, W * Da) and centre FAP frames (N, Dv);
+    with ``dynamic``, the centre frames with their delta and delta-delta, (N, 3 Dv)."""
     xa, yv = [], []
     for audio, visual, ok in zip(fs.audio, fs.visual, fs.valid):
         c = windows.valid_centres(ok, length)
         xa.append(windows.stack(audio, c, length).reshape(len(c), -1))
-        yv.append(visual[c])
+        y = visual[c]
+        if dynamic:
+            before, after = visual[c - 1], visual[c + 1]
+            y = np.hstack([y, (after - before) / 2, after - 2 * y + before])
+        yv.append(y)
     return np.concatenate(xa), np.concatenate(yv)
 
 
@@ -75,7 +84,9 @@ class GMMRegression:
         self.log_norm_ = np.log(self.gmm_.weights_) - 0.5 * (logdet + dz * np.log(2 * np.pi))
         return self
 
-    def predict(self, x: np.ndarray) -> np.ndarray:
+    def _posterior_and_conditional(self, x: np.ndarray):
+        """Component posteriors (N, K) given the audio and each component's conditional
+        mean of y (N, K, Dy)."""
         z = self.pca_.transform(x)
         mu = self.gmm_.means_
         dz = self.dz_
@@ -83,16 +94,49 @@ class GMMRegression:
         maha = np.einsum("nkz,kzw,nkw->nk", diff, self.szz_inv_, diff)
         post = np.exp((self.log_norm_ - 0.5 * maha)
                       - logsumexp(self.log_norm_ - 0.5 * maha, axis=1)[:, None])
-        cond = mu[None, :, dz:] + np.einsum("kyz,nkz->nky", self.gain_, diff)
+        return post, mu[None, :, dz:] + np.einsum("kyz,nkz->nky", self.gain_, diff)
+
+    def predict(self, x: np.ndarray) -> np.ndarray:
+        post, cond = self._posterior_and_conditional(x)
         return np.einsum("nk,nky->ny", post, cond)
+
+
+class GMMMLPG(GMMRegression):
+    """GMM mapping with dynamic features and MLPG, from the audio windows x (T, Dx) of one
+    utterance to its visual trajectory (T, Dv); fitted on y = [frame, delta, delta-delta]
+    (N, 3 Dv) of :func:`training_pairs` with ``dynamic=True``."""
+
+    def fit(self, x: np.ndarray, y: np.ndarray) -> "GMMMLPG":
+        super().fit(x, y)
+        cov = self.gmm_.covariances_
+        dz = self.dz_
+        cond = cov[:, dz:, dz:] - np.einsum("kyz,kzw->kyw", self.gain_, cov[:, :dz, dz:])
+        self.cond_var_ = np.maximum(np.diagonal(cond, axis1=1, axis2=2), 1e-6)    # (K, 3 Dv)
+        return self
+
+    def gaussians(self, x: np.ndarray):
+        """Per-frame mean and variance (T, 3 Dv) of [frame, delta, delta-delta] under the
+        conditional mixture (its first two moments, diagonal)."""
+        post, cond = self._posterior_and_conditional(x)
+        mean = np.einsum("nk,nky->ny", post, cond)
+        second = np.einsum("nk,nky->ny", post, cond ** 2 + self.cond_var_[None])
+        return mean, np.maximum(second - mean ** 2, 1e-6)
+
+    def predict(self, x: np.ndarray) -> np.ndarray:
+        mean, var = self.gaussians(x)
+        dv = mean.shape[1] // 3
+        m, p = np.split(mean, 3, axis=1), np.split(1.0 / var, 3, axis=1)
+        return trajectory.mlpg_dynamic((m[0], p[0]), (m[1], p[1]), (m[2], p[2]))[:, :dv]
 
 
 def fit(fs: windows.FrameSet, cfg: BaselineConfig, length: int = 13) -> dict:
     """Fit the baselines on the training frames; returns {name: fitted regressor}."""
-    x, y = training_pairs(fs, length)
-    ridge = RidgeCV(alphas=np.asarray(cfg.ridge_alphas)).fit(x, y)
-    gmm = GMMRegression(cfg.gmm_components, cfg.gmm_pca_dims, cfg.seed).fit(x, y)
-    return {"ridge": ridge, "gmm": gmm}
+    x, y = training_pairs(fs, length, dynamic=True)
+    dv = y.shape[1] // 3
+    ridge = RidgeCV(alphas=np.asarray(cfg.ridge_alphas)).fit(x, y[:, :dv])
+    gmm = GMMRegression(cfg.gmm_components, cfg.gmm_pca_dims, cfg.seed).fit(x, y[:, :dv])
+    mlpg = GMMMLPG(cfg.gmm_components, cfg.gmm_pca_dims, cfg.seed).fit(x, y)
+    return {"ridge": ridge, "gmm": gmm, "gmm-mlpg": mlpg}
 
 
 def predict_frames(fitted: dict, fs: windows.FrameSet, length: int = 13):

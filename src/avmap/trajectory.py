@@ -64,34 +64,44 @@ def combine(means: np.ndarray, precisions: np.ndarray, lo: int = 0, hi: int | No
     return num / np.maximum(den, 1e-300), den / np.maximum(n, 1)
 
 
-def _band(prec: np.ndarray, q1: float, q2: float) -> np.ndarray:
-    """Upper band form (3, T) of diag(prec) + q1 D1'D1 + q2 D2'D2 (rows t = 1..T-2)."""
-    t = len(prec)
-    main, off1, off2 = prec.astype(float).copy(), np.zeros(t), np.zeros(t)
-    for q, (a, b, c) in ((q1, (-0.5, 0.0, 0.5)), (q2, (1.0, -2.0, 1.0))):
-        main[:-2] += q * a * a
-        main[1:-1] += q * b * b
-        main[2:] += q * c * c
-        off1[:-2] += q * a * b           # (t-1, t)
-        off1[1:-1] += q * b * c          # (t, t+1)
-        off2[:-2] += q * a * c           # (t-1, t+1)
-    ab = np.zeros((3, t))
-    ab[2] = main
-    ab[1, 1:] = off1[:-1]
-    ab[0, 2:] = off2[:-2]
-    return ab
+def mlpg_dynamic(static: tuple, delta: tuple, delta2: tuple) -> np.ndarray:
+    """The most likely trajectory (T, D) under per-frame Gaussians on the statics and on the
+    dynamic features: each argument is (mean, precision), arrays (T, D) (or broadcastable);
+    delta and delta-delta rows exist for frames 1..T-2. Per dimension it solves the band
+    system (P0 + D1' P1 D1 + D2' P2 D2) c = P0 m0 + D1' P1 m1 + D2' P2 m2."""
+    m0, p0 = (np.asarray(a, float) for a in static)
+    t_count, d = m0.shape
+    if t_count < 3:
+        return m0.copy()
+    full = lambda a: np.broadcast_to(np.asarray(a, float), (t_count, d))[1:-1]
+    rows = [(full(delta[0]), full(delta[1]), (-0.5, 0.0, 0.5)),
+            (full(delta2[0]), full(delta2[1]), (1.0, -2.0, 1.0))]
+    p0 = np.broadcast_to(p0, (t_count, d))
+    out = np.empty((t_count, d))
+    for k in range(d):
+        main, off1, off2 = p0[:, k].copy(), np.zeros(t_count), np.zeros(t_count)
+        rhs = p0[:, k] * m0[:, k]
+        for mean, prec, (a, b, c) in rows:
+            q, qm = prec[:, k], prec[:, k] * mean[:, k]
+            main[:-2] += q * a * a
+            main[1:-1] += q * b * b
+            main[2:] += q * c * c
+            off1[:-2] += q * a * b       # (t-1, t)
+            off1[1:-1] += q * b * c      # (t, t+1)
+            off2[:-2] += q * a * c       # (t-1, t+1)
+            rhs[:-2] += a * qm
+            rhs[1:-1] += b * qm
+            rhs[2:] += c * qm
+        ab = np.zeros((3, t_count))
+        ab[2], ab[1, 1:], ab[0, 2:] = main, off1[:-1], off2[:-2]
+        out[:, k] = solveh_banded(ab, rhs)
+    return out
 
 
 def mlpg(mean: np.ndarray, prec: np.ndarray, dyn: np.ndarray) -> np.ndarray:
     """The most likely trajectory (T, D) given static Gaussians (mean, prec (T, D)) and the
-    dynamic-feature precisions dyn (2, D) (see the module docstring)."""
-    if len(mean) < 3:
-        return mean.copy()
-    out = np.empty_like(mean, dtype=float)
-    for k in range(mean.shape[1]):
-        out[:, k] = solveh_banded(_band(prec[:, k], dyn[0, k], dyn[1, k]),
-                                  prec[:, k] * mean[:, k])
-    return out
+    dynamic-feature precisions dyn (2, D), their means 0 (see the module docstring)."""
+    return mlpg_dynamic((mean, prec), (0.0, dyn[0]), (0.0, dyn[1]))
 
 
 def offline(means: np.ndarray, precisions: np.ndarray, dyn: np.ndarray) -> np.ndarray:

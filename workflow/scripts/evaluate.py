@@ -21,7 +21,7 @@ default = (evaluate.best_method(table, synthesis.CANDIDATES) if cfg.assembly == 
            else cfg.assembly)
 half = snakemake.params.window // 2
 look = {name: ahead(half) for name, (_, ahead) in synthesis.VARIANTS.items()}
-look.update(ridge=half, gmm=half)
+look.update({"ridge": half, "gmm": half, "gmm-mlpg": None})
 table["delay_ms"] = table["method"].map(lambda m: evaluate.delay_ms(look[m],
                                                                      snakemake.params.deltas))
 table.to_csv(snakemake.output.metrics, index=False)

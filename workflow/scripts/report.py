@@ -12,7 +12,9 @@ from avmap import report, synthesis  # noqa: E402
 _log.setup(snakemake)
 notes = {name: what for name, (what, _) in synthesis.VARIANTS.items()}
 notes.update(ridge="ridge regression from the 13-frame audio window",
-             gmm="joint-density GMM regression (MMSE) from the audio window's PCA")
+             gmm="joint-density GMM regression (MMSE) from the audio window's PCA",
+             **{"gmm-mlpg": "GMM mapping with dynamic features: conditional Gaussians of "
+                            "[frame, delta, delta-delta], MLPG over the utterance"})
 page, pngs = report.build(
     snakemake.params.config, pd.read_csv(snakemake.input.frames_qc),
     pd.read_csv(snakemake.input.training_qc), pd.read_csv(snakemake.input.metrics),
