@@ -102,3 +102,37 @@ def test_gmm_mlpg_recovers_a_known_linear_gaussian_mapping():
     # smoother than the frame-wise conditional means of the same model
     framewise = model.gaussians(xt)[0][:, :2]
     assert np.abs(np.diff(pred, axis=0)).mean() < np.abs(np.diff(framewise, axis=0)).mean()
+
+
+def test_bootstrap_intervals_hold_the_estimate_and_pair_the_draws():
+    rng = np.random.default_rng(4)
+    truth, preds = [], []
+    for u in range(12):
+        v = rng.normal(size=80)
+        truth.append(pd.DataFrame({"utterance": f"u{u}", "frame": range(80), "split": "test",
+                                   "valid": True, "fap51": v}))
+        noise = rng.normal(size=80)
+        preds.append(pd.DataFrame({"utterance": f"u{u}", "frame": range(80), "method": "good",
+                                   "fap51": v + 0.5 * noise}))
+        preds.append(preds[-1].assign(method="worse", fap51=v + 0.5 * noise + rng.normal(size=80)))
+    truth, preds = pd.concat(truth), pd.concat(preds)
+    ci = evaluate.bootstrap(preds, truth, ["fap51"], {"test": "worse"}, n_boot=300)
+    row = ci.set_index("method")
+    m = evaluate.metrics(preds, truth, ["fap51"]).set_index(["method", "fap"])
+    assert row.loc["good", "acc"] == pytest.approx(m.loc[("good", "mean"), "acc"])
+    assert row.loc["good", "mse"] == pytest.approx(m.loc[("good", "mean"), "mse"])
+    for key in ("acc", "mse"):
+        assert (ci[f"{key}_lo"] <= ci[key]).all() and (ci[key] <= ci[f"{key}_hi"]).all()
+    assert row.loc["good", "d_acc_lo"] > 0                 # clearly better, paired
+    assert row.loc["worse", "d_acc"] == 0 and row.loc["worse", "d_acc_hi"] == 0
+
+
+def test_by_budget_keeps_each_familys_best_within_the_delay():
+    rows = [("fhmmi-middle", 112.5, 0.3), ("fhmmi-overlap-add", 172.5, 0.5),
+            ("ridge", 112.5, 0.4), ("gmm-mlpg", np.inf, 0.6), ("gmm", 112.5, 0.35)]
+    m = pd.DataFrame([{"method": n, "split": s, "fap": "mean", "acc": a, "mse": 1 - a,
+                       "delay_ms": d} for n, d, a in rows for s in ("validation", "test")])
+    t = evaluate.by_budget(m, budgets=(112.5, np.inf)).set_index(["budget_ms", "family"])
+    assert t.loc[(112.5, "FHMM"), "method"] == "fhmmi-middle"
+    assert t.loc[(np.inf, "FHMM"), "method"] == "fhmmi-overlap-add"
+    assert t.loc[(112.5, "GMM"), "method"] == "gmm" and t.loc[(np.inf, "GMM"), "method"] == "gmm-mlpg"

@@ -56,13 +56,19 @@ def metrics(predictions: pd.DataFrame, truth: pd.DataFrame, faps: list[str]) -> 
                                        "step_ratio", "frames"])
 
 
-def best_method(table: pd.DataFrame, candidates, split: str = "validation") -> str:
-    """The candidate with the lowest mean normalised MSE on ``split``."""
+#: The baselines: what a user would try instead of Fused HMM inversion.
+BASELINES = ("ridge", "gmm", "gmm-mlpg")
+
+
+def best_method(table: pd.DataFrame, candidates, split: str = "validation",
+                by: str = "mse") -> str:
+    """The candidate with the lowest mean normalised MSE (``by="mse"``) or the highest mean
+    ACC (``by="acc"``) on ``split``."""
     m = table[(table["fap"] == "mean") & (table["split"] == split)
               & table["method"].isin(candidates)]
     if m.empty:
         raise ValueError(f"no candidate method was evaluated on the {split} split")
-    return str(m.sort_values("mse")["method"].iloc[0])
+    return str(m.sort_values(by, ascending=by == "mse")["method"].iloc[0])
 
 
 def delay_ms(lookahead_frames: int | None, deltas: str = "centred") -> float:
@@ -76,3 +82,96 @@ def delay_ms(lookahead_frames: int | None, deltas: str = "centred") -> float:
         return float("inf")
     frames = lookahead_frames + features.feature_lookahead(deltas)
     return frames * features.STEP_S * 1000 + features.WIN_S / 2 * 1000
+
+
+def family(method: str) -> str:
+    """"FHMM", "GMM" or "regression" for a method name."""
+    if method.startswith("fhmmi") or method == "coupling-means":
+        return "FHMM"
+    return "GMM" if method.startswith("gmm") else "regression"
+
+
+def _take_sums(predictions: pd.DataFrame, truth: pd.DataFrame, faps: list[str]):
+    """Per (method, split): utterances and their sufficient statistics (U, F, 6): n, sums of
+    prediction, truth, their squares and product, over each take's valid frames."""
+    t = truth.loc[truth["valid"], ["utterance", "frame", "split"] + faps]
+    joined = predictions.merge(t, on=["utterance", "frame"], suffixes=("", "_true"))
+    out = {}
+    for (method, split), g in joined.groupby(["method", "split"]):
+        utts, stats = [], []
+        for utt, u in g.groupby("utterance", sort=True):
+            p, v = u[faps].to_numpy(float), u[[f + "_true" for f in faps]].to_numpy(float)
+            stats.append(np.stack([np.full(len(faps), len(u)), p.sum(0), v.sum(0),
+                                   (p ** 2).sum(0), (v ** 2).sum(0), (p * v).sum(0)], -1))
+            utts.append(utt)
+        out[(method, split)] = (utts, np.stack(stats))
+    return out
+
+
+def _acc_mse(sums: np.ndarray):
+    """Mean over FAPs of ACC and normalised MSE from summed statistics (..., F, 6)."""
+    n, sp, sv, spp, svv, spv = np.moveaxis(sums, -1, 0)
+    cov = spv / n - sp * sv / n ** 2
+    var_p, var_v = spp / n - (sp / n) ** 2, svv / n - (sv / n) ** 2
+    acc_ = cov / np.sqrt(np.maximum(var_p * var_v, 1e-300))
+    mse_ = (spp - 2 * spv + svv) / n / np.maximum(var_v, 1e-300)
+    return acc_.mean(-1), mse_.mean(-1)
+
+
+def bootstrap(predictions: pd.DataFrame, truth: pd.DataFrame, faps: list[str],
+              reference: dict[str, str] | None = None, n_boot: int = 1000,
+              seed: int = 0) -> pd.DataFrame:
+    """95 % bootstrap intervals over takes of each method's mean ACC and MSE, per split, and
+    of its paired difference to a reference method (``reference``: {split: method}, e.g.
+    the best baseline): takes are resampled with replacement, the same draws for every
+    method of a split, and the metrics recomputed over the drawn takes' frames.
+
+    Returns one row per (method, split): acc, acc_lo, acc_hi, mse, mse_lo, mse_hi and, with a
+    reference, d_acc, d_acc_lo, d_acc_hi, d_mse, d_mse_lo, d_mse_hi (method - reference).
+    """
+    sums = _take_sums(predictions, truth, faps)
+    rng = np.random.default_rng(seed)
+    draws = {}
+    rows = []
+    for (method, split), (utts, stats) in sorted(sums.items()):
+        if split not in draws:
+            draws[split] = (utts, rng.integers(0, len(utts), size=(n_boot, len(utts))))
+        ref_utts, idx = draws[split]
+        if utts != ref_utts:
+            raise ValueError(f"{method} on {split} covers other takes than the other methods")
+        acc_, mse_ = _acc_mse(stats.sum(0))
+        boot = _acc_mse(stats[idx].sum(1))
+        row = {"method": method, "split": split, "acc": acc_, "mse": mse_,
+               "acc_lo": np.percentile(boot[0], 2.5), "acc_hi": np.percentile(boot[0], 97.5),
+               "mse_lo": np.percentile(boot[1], 2.5), "mse_hi": np.percentile(boot[1], 97.5)}
+        ref = (reference or {}).get(split)
+        if ref is not None and (ref, split) in sums:
+            rs = sums[(ref, split)][1]
+            r_acc, r_mse = _acc_mse(rs.sum(0))
+            r_boot = _acc_mse(rs[idx].sum(1))
+            for key, d, db in (("d_acc", acc_ - r_acc, boot[0] - r_boot[0]),
+                               ("d_mse", mse_ - r_mse, boot[1] - r_boot[1])):
+                row.update({key: d, f"{key}_lo": np.percentile(db, 2.5),
+                            f"{key}_hi": np.percentile(db, 97.5)})
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def by_budget(metrics_table: pd.DataFrame, budgets=(72.5, 112.5, 172.5, np.inf)) -> pd.DataFrame:
+    """The best method of each family (by validation ACC) whose delay is within each budget
+    (ms; inf = offline): budget, family, method, delay_ms and test / validation ACC and MSE."""
+    m = metrics_table[metrics_table["fap"] == "mean"]
+    wide = m.pivot_table(index="method", columns="split", values=["acc", "mse"])
+    wide.columns = [f"{a}_{s}" for a, s in wide.columns]
+    wide["delay_ms"] = m.groupby("method")["delay_ms"].first()
+    rows = []
+    for budget in budgets:
+        within = wide[wide["delay_ms"] <= budget + 1e-9]
+        for fam in ("FHMM", "regression", "GMM"):
+            cand = within[[family(x) == fam for x in within.index]]
+            if len(cand):
+                score = cand["acc_validation"] if "acc_validation" in cand else cand["acc_test"]
+                best = score.fillna(-np.inf).idxmax()
+                rows.append({"budget_ms": budget, "family": fam, "method": best,
+                             **cand.loc[best].to_dict()})
+    return pd.DataFrame(rows)

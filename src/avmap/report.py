@@ -13,7 +13,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from avmap import features  # noqa: E402
+from avmap import evaluate, features  # noqa: E402
 
 
 def traces_figure(truth: pd.DataFrame, preds: pd.DataFrame, utterances: dict[str, str],
@@ -100,6 +100,29 @@ def summary_table(metrics: pd.DataFrame, default: str) -> pd.DataFrame:
     return m.sort_values(sort or ["method"])
 
 
+def _budget_table(metrics: pd.DataFrame) -> pd.DataFrame:
+    """evaluate.by_budget with readable budgets and delays."""
+    t = evaluate.by_budget(metrics)
+    ms = lambda d: "offline" if np.isinf(d) else f"{d:.1f}"
+    t["budget_ms"], t["delay_ms"] = t["budget_ms"].map(ms), t["delay_ms"].map(ms)
+    return t.rename(columns={"budget_ms": "budget (ms)", "delay_ms": "delay (ms)"})
+
+
+def _interval_table(ci: pd.DataFrame) -> str:
+    """Mean ACC with its interval, and the paired ACC difference to the reference."""
+    ref = ci["reference"].iloc[0]
+    f = lambda v, lo, hi: f"{v:.3f} [{lo:.3f}, {hi:.3f}]"
+    t = pd.DataFrame({"method": ci["method"], "split": ci["split"],
+                      "ACC [95 %]": [f(*r) for r in ci[["acc", "acc_lo", "acc_hi"]].to_numpy()],
+                      "MSE [95 %]": [f(*r) for r in ci[["mse", "mse_lo", "mse_hi"]].to_numpy()],
+                      f"ACC - {ref} [95 %]": [f(*r) for r in
+                                             ci[["d_acc", "d_acc_lo", "d_acc_hi"]].to_numpy()]})
+    return ("<p>Takes resampled with replacement (the same draws for every method of a "
+            f"split); the last column is each method's paired difference to {html.escape(ref)},"
+            " the best baseline on validation ACC. An interval that holds 0 is a difference "
+            "this corpus does not show.</p>" + _table(t.sort_values(["split", "method"])))
+
+
 def _realism_section(stats: pd.DataFrame) -> str:
     """The corpus statistics beside the real-speech reference (avmap.corpus_stats)."""
     t = stats[["description", "value", "real_mean", "real_low", "real_high", "close"]].copy()
@@ -126,10 +149,12 @@ def html_page(sections: list[tuple[str, str]], title: str) -> str:
 def build(config: dict, frames_qc: pd.DataFrame, training_qc: pd.DataFrame,
           metrics: pd.DataFrame, default: str, truth: pd.DataFrame, preds: pd.DataFrame,
           method_notes: dict[str, str], animations: dict[str, bytes] | None = None,
-          strips: dict[str, bytes] | None = None, corpus_stats: pd.DataFrame | None = None):
+          strips: dict[str, bytes] | None = None, corpus_stats: pd.DataFrame | None = None,
+          intervals: pd.DataFrame | None = None):
     """The report: (HTML page, {"traces": PNG bytes, "bars": PNG bytes}) for a run.
 
-    corpus_stats: the corpus's comparison with real speech (:func:`avmap.corpus_stats.compare`).
+    corpus_stats: the corpus's comparison with real speech (:func:`avmap.corpus_stats.compare`);
+    intervals: bootstrap intervals (:func:`avmap.evaluate.bootstrap`, with a reference).
 
     animations / strips: {split: GIF / PNG bytes} of :mod:`avmap.render`, embedded per split.
     """
@@ -177,6 +202,10 @@ def build(config: dict, frames_qc: pd.DataFrame, training_qc: pd.DataFrame,
          "The validation split "
          "repeats the training sentences (the paper's rep 5); the test sentences are new, so "
          "test is the honest figure for novel speech.</p>"),
+        ("By delay budget: the best method of each family (on validation ACC)",
+         _table(_budget_table(metrics))),
+        *([("Uncertainty: 95 % bootstrap intervals over takes", _interval_table(intervals))]
+          if intervals is not None else []),
         ("Mean over FAPs", _table(summary_table(metrics, default)) + "<p>Amplitude: std of "
          "the output over std of the truth (flat output is well below 1). Step ratio: 95th "
          "percentile of the frame-to-frame change over the truth's (jumpy output is well "

@@ -11,6 +11,11 @@ rule evaluate:
             caption="../report/metrics.rst",
             category="Results",
         ),
+        ci=report(
+            f"{RESULTS}/metrics_ci.csv",
+            caption="../report/metrics_ci.rst",
+            category="Results",
+        ),
         default=f"{RESULTS}/default_method.json",
         synthesis=f"{RESULTS}/models/synthesis.json",
     log:

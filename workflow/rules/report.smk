@@ -5,6 +5,7 @@ rule report:
         corpus_stats=f"{RESULTS}/qc/corpus_stats.csv",
         training_qc=f"{RESULTS}/qc/training.csv",
         metrics=f"{RESULTS}/metrics.csv",
+        ci=f"{RESULTS}/metrics_ci.csv",
         default=f"{RESULTS}/default_method.json",
         synthesis=expand(
             f"{RESULTS}/synthesis/{{split}}.parquet", split=["validation", "test"]

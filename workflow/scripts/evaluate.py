@@ -25,6 +25,10 @@ look.update({"ridge": half, "gmm": half, "gmm-mlpg": None})
 table["delay_ms"] = table["method"].map(lambda m: evaluate.delay_ms(look[m],
                                                                      snakemake.params.deltas))
 table.to_csv(snakemake.output.metrics, index=False)
+baseline = evaluate.best_method(table, evaluate.BASELINES, by="acc")
+ci = evaluate.bootstrap(preds, truth, faps, {"validation": baseline, "test": baseline})
+ci.insert(2, "reference", baseline)
+ci.to_csv(snakemake.output.ci, index=False)
 Path(snakemake.output.default).write_text(json.dumps({"default": default}, indent=1))
 modelset.write_synthesis(Path(snakemake.output.synthesis).parent, snakemake.params.synthesis,
                          default)

@@ -24,7 +24,7 @@ page, pngs = report.build(
                + [snakemake.input.baselines]], ignore_index=True), notes,
     {Path(p).stem: Path(p).read_bytes() for p in snakemake.input.animations},
     {Path(p).stem.rsplit("_", 1)[-1]: Path(p).read_bytes() for p in snakemake.input.strips},
-    pd.read_csv(snakemake.input.corpus_stats))
+    pd.read_csv(snakemake.input.corpus_stats), pd.read_csv(snakemake.input.ci))
 Path(snakemake.output.html).write_text(page)
 Path(snakemake.output.traces).write_bytes(pngs["traces"])
 Path(snakemake.output.bars).write_bytes(pngs["bars"])
