@@ -130,7 +130,7 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     assert set(metrics["split"]) == {"validation", "test"}
     assert {"fhmmi-middle", "fhmmi-overlap-add", "fhmmi-causal", "fhmmi-smoothed",
             "fhmmi-coupling-only", "coupling-means", "fhmmi-trajectory", "fhmmi-trajectory-lag",
-            "ridge", "gmm"} == set(metrics["method"])
+            "ridge", "gmm", "gmm-mlpg"} == set(metrics["method"])
     assert metrics[["acc", "mse"]].notna().all().all()
     page = (tmp_path / "results" / "report.html").read_text()
     assert "Fig. 1" in page and "data:image/png;base64," in page
