@@ -173,9 +173,12 @@ def test_scaled_forward_backward_equals_log_space_and_falls_back_on_underflow():
 def test_blockwise_synthesis_equals_whole_utterance(bank_and_data, method):
     _, bank, rng = bank_and_data
     audio = rng.normal(size=(75, 3)) * 2
-    whole = synthesis.synthesize_all(bank, audio, synthesis.SynthesisConfig())[method]
+    dyn = np.array([[4.0, 3.0], [1.0, 1.0]])           # (2, Dv) delta precisions
+    whole = synthesis.synthesize_all(bank, audio, synthesis.SynthesisConfig(),
+                                     dynamics=dyn)[method]
     seen = []
     blocks = synthesis.synthesize_method(bank, audio, synthesis.SynthesisConfig(), method,
-                                         block=16, progress=lambda d, t: seen.append((d, t)))
+                                         block=16, progress=lambda d, t: seen.append((d, t)),
+                                         dynamics=dyn)
     np.testing.assert_allclose(blocks, whole, rtol=0, atol=1e-12)
     assert seen[-1] == (75, 75) and len(seen) == 5

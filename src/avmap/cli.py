@@ -98,7 +98,8 @@ def _synthesize(args) -> int:
                   f"({100 * done / total:.0f} %)", file=sys.stderr, flush=True)
 
     out = synthesis.synthesize_method(ms.bank(), z, cfg, method, ms.window, block=args.block,
-                                      progress=progress) * st.visual_std + st.visual_mean
+                                      progress=progress, dynamics=ms.dynamics())
+    out = out * st.visual_std + st.visual_mean
     n = _save_tracks(args.out, features.frame_times(len(out)), faps, out, args.fps)
     took = time.perf_counter() - t0
     print(f"{n} frames of {len(faps)} FAPs ({', '.join(faps)}) to {args.out}; method {method}; "

@@ -14,7 +14,7 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from avmap import features, fhmm, windows
+from avmap import features, fhmm, trajectory, windows
 from avmap.inversion import ModelBank
 from avmap.synthesis import SynthesisConfig
 
@@ -72,6 +72,13 @@ class ModelSet:
     @property
     def deltas(self) -> str:
         return self.manifest["deltas"]
+
+    def dynamics(self):
+        """Precisions (2, Dv) of the visual deltas for the trajectory methods, None when the
+        model set predates them (:func:`avmap.trajectory.dynamics`)."""
+        if "visual_dynamics" not in self.norm:
+            return None
+        return trajectory.dynamics(self.norm, self.standardiser.visual_columns)
 
     def bank(self) -> ModelBank:
         """All subsets as one bank for synthesis."""

@@ -28,6 +28,7 @@ class SynthesisConfig:
     tol: float = 1e-3
     max_iter: int = 20
     assembly: str = "auto"
+    max_delay_ms: float | None = None
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "SynthesisConfig":
@@ -66,7 +67,7 @@ VARIANTS = {
 #: The variants :func:`synthesize_method` computes block by block (all but the smoothed one,
 #: whose subset Viterbi runs over the whole utterance with the training transitions).
 BLOCKWISE = ("fhmmi-middle", "fhmmi-overlap-add", "fhmmi-causal", "fhmmi-coupling-only",
-             "coupling-means")
+             "coupling-means", "fhmmi-trajectory", "fhmmi-trajectory-lag")
 
 #: The assembly of each method's frames from its inverted windows.
 ASSEMBLY_OF = {"fhmmi-overlap-add": "overlap_add", "fhmmi-causal": "causal_average"}
@@ -116,15 +117,17 @@ def synthesize_all(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig,
 
 
 def synthesize_method(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig, method: str,
-                      length: int = 13, block: int = 2000, progress=None) -> np.ndarray:
+                      length: int = 13, block: int = 2000, progress=None,
+                      dynamics: np.ndarray | None = None) -> np.ndarray:
     """One variant's standardised visual frames for audio of any length, block by block.
 
     Parameters
     ----------
-    bank, cfg, length : as for :func:`synthesize_all`.
+    bank, cfg, length, dynamics : as for :func:`synthesize_all` (``dynamics`` needed by the
+        trajectory methods).
     audio : (T, Da) standardised audio features.
     method : one of :data:`BLOCKWISE`.
-    block : window centres per block (bounds memory on long inputs).
+    block : window centres per block (bounds the inversion's memory on long inputs).
     progress : called as ``progress(done, total)`` after each block.
 
     Returns
@@ -133,17 +136,30 @@ def synthesize_method(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig, 
     """
     if method not in BLOCKWISE:
         raise ValueError(f"method {method!r} is not one of {BLOCKWISE}")
+    smooth = method.startswith("fhmmi-trajectory")
+    if smooth and dynamics is None:
+        raise ValueError(f"{method} needs the visual dynamics of the training data")
     k1, k2 = (1.0, 0.0) if method == "fhmmi-coupling-only" else (cfg.k1, cfg.k2)
     h, t = length // 2, len(audio)
     win = np.empty((t, length, bank.v_means.shape[-1]))
+    prec = np.empty_like(win) if smooth else None
     for a in range(0, t, block):
         b = min(t, a + block)
         emis = subsets.frame_emissions(bank, windows.edge_frames(audio, a - h, b + h))
         chosen, paths = subsets.subset_paths(bank, emis, length)
-        win[a:b] = (coupling_means(bank, chosen, paths) if method == "coupling-means" else
-                    invert(bank, chosen, paths, k1, k2, cfg.tol, cfg.max_iter).windows)
+        if method == "coupling-means":
+            win[a:b] = coupling_means(bank, chosen, paths)
+        else:
+            result = invert(bank, chosen, paths, k1, k2, cfg.tol, cfg.max_iter)
+            win[a:b] = result.windows
+            if smooth:
+                prec[a:b] = result.precisions
         if progress is not None:
             progress(b, t)
+    if method == "fhmmi-trajectory":
+        return trajectory.offline(win, prec, dynamics)
+    if method == "fhmmi-trajectory-lag":
+        return trajectory.fixed_lag(win, prec, dynamics, h)
     return assembly.assemble(win, ASSEMBLY_OF.get(method, "middle"))
 
 

@@ -355,14 +355,23 @@ properties:
         default: 20
       assembly:
         type: string
-        description: 'the default method: auto = the candidate with the lowest validation MSE'
+        description: 'the default method: auto = the candidate with the lowest validation MSE within max_delay_ms'
         enum:
         - auto
         - fhmmi-middle
         - fhmmi-overlap-add
         - fhmmi-causal
         - fhmmi-smoothed
+        - fhmmi-trajectory
+        - fhmmi-trajectory-lag
         default: auto
+      max_delay_ms:
+        type:
+        - number
+        - 'null'
+        description: 'delay budget of assembly: auto (ms; e.g. 112.5 for the paper''s look-ahead with centred deltas); null = any, offline methods too'
+        exclusiveMinimum: 0
+        default: null
   baselines:
     type: object
     description: the regression baselines every FHMM variant is compared with

@@ -2,6 +2,7 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -17,13 +18,17 @@ preds = pd.concat([pd.read_parquet(p) for p in
 faps = [c for c in preds.columns if c.startswith("fap")]
 table = evaluate.metrics(preds, truth, faps)
 cfg = synthesis.SynthesisConfig.from_dict(snakemake.params.synthesis)
-default = (evaluate.best_method(table, synthesis.CANDIDATES) if cfg.assembly == "auto"
-           else cfg.assembly)
 half = snakemake.params.window // 2
 look = {name: ahead(half) for name, (_, ahead) in synthesis.VARIANTS.items()}
 look.update({"ridge": half, "gmm": half, "gmm-mlpg": None})
 table["delay_ms"] = table["method"].map(lambda m: evaluate.delay_ms(look[m],
                                                                      snakemake.params.deltas))
+budget = np.inf if cfg.max_delay_ms is None else cfg.max_delay_ms
+within = [m for m in synthesis.CANDIDATES
+          if evaluate.delay_ms(look[m], snakemake.params.deltas) <= budget + 1e-9]
+if cfg.assembly == "auto" and not within:
+    raise ValueError(f"synthesis.max_delay_ms = {budget} ms: no FHMM variant is that fast")
+default = evaluate.best_method(table, within) if cfg.assembly == "auto" else cfg.assembly
 table.to_csv(snakemake.output.metrics, index=False)
 baseline = evaluate.best_method(table, evaluate.BASELINES, by="acc")
 ci = evaluate.bootstrap(preds, truth, faps, {"validation": baseline, "test": baseline})
