@@ -262,3 +262,20 @@ def test_vendor_c3d_is_read_and_label_error_lists_labels(name, n_labels, rate, n
         mocap.map_labels(m, {}, frames.REQUIRED_FDPS)
     msg = str(err.value)
     assert str(path) in msg and "8.1" in msg and m.labels[0] in msg and m.labels[-1] in msg
+
+
+def test_neutral_window_with_speech_or_lip_motion_is_flagged():
+    t = np.arange(300)
+    energy = np.where((t > 60) & (t < 250), 5.0, -5.0)          # speech from 0.6 s
+    faps = np.column_stack([np.where(t > 60, np.sin(t / 5.0), 0.0)] * 2)
+    window = t < 25
+    assert frames.neutral_check(energy, faps, window)["neutral_flag"] == ""
+    early = np.where((t > 10) & (t < 250), 5.0, -5.0)           # speech from 0.1 s
+    got = frames.neutral_check(early, faps, window)
+    assert got["neutral_flag"] == "speech" and got["neutral_speech_s"] == pytest.approx(0.14)
+    moving = faps.copy()
+    moving[:25] = np.sin(t[:25] / 2.0)[:, None]                  # lips busy at the start
+    assert frames.neutral_check(energy, moving, window)["neutral_flag"] == "motion"
+    faps_nan = faps.copy()
+    faps_nan[:25, 0] = np.nan                                    # a FAP missing there
+    assert frames.neutral_check(energy, faps_nan, window)["neutral_flag"] == ""

@@ -140,7 +140,8 @@ def process_utterance(utt: str, split: str, c3d_path, wav_path, cfg: FrontEndCon
           "gaps_filled": 0,
           "longest_gap_frames": 0, "long_gaps": 0, "frames_left_missing": 0,
           "head_compensation": "rigid", "head_fit_rms_mm": np.nan, "head_fit_max_mm": np.nan,
-          "length_mismatch_s": np.nan, "mns_source": "", "faps": ""}
+          "length_mismatch_s": np.nan, "mns_source": "", "faps": "",
+          "neutral_speech_s": np.nan, "neutral_motion": np.nan, "neutral_flag": ""}
     try:
         table = _process(utt, split, Path(c3d_path), Path(wav_path), cfg, offset_s, qc)
     except (mocap.MocapError, features.AudioError, ValueError) as exc:
@@ -196,7 +197,35 @@ def _process(utt, split, c3d_path, wav_path, cfg, offset_s, qc):
                                            columns=list(features.FEATURE_COLUMNS))], axis=1)
     qc["frames"] = len(table)
     qc["frames_invalid"] = int((~valid).sum())
+    qc.update(neutral_check(feats[:, 0], np.column_stack(list(cols.values())),
+                            mocap_times < cfg.neutral_s))
     return table
+
+
+#: A neutral window whose FAPs move, on average over the FAPs, with more than this share of
+#: their std in the take is flagged (the clean demo corpus: ~0.04; real read speech: 0.17
+#: on average, see avmap.corpus_stats start_motion).
+NEUTRAL_MOTION_MAX = 0.25
+
+
+def neutral_check(log_energy: np.ndarray, faps: np.ndarray, neutral: np.ndarray) -> dict:
+    """Does the neutral window (``neutral``, (T,) bool) of a take show a face at rest?
+
+    log_energy (T,): the take's log frame energy; faps (T, F) with NaN where invalid.
+    Speech: frames above the take's speech threshold p5 + 0.5 (p95 - p5) of its log energy
+    (the onset rule of :mod:`avmap.corpus_stats`). Motion: the std of each FAP inside the
+    window over its std in the take, averaged over the FAPs. Returns the QC entries neutral_speech_s (s),
+    neutral_motion and neutral_flag ("", "speech", "motion" or "speech+motion").
+    """
+    p5, p95 = np.percentile(log_energy, [5, 95])
+    speech = float((log_energy[neutral] > p5 + 0.5 * (p95 - p5)).sum() * features.STEP_S)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratio = np.nanstd(faps[neutral], 0) / np.nanstd(faps, 0)
+    motion = float(np.nanmean(ratio)) if np.isfinite(ratio).any() else np.nan
+    flag = "+".join(k for k, bad in (("speech", speech > 0),
+                                     ("motion", motion > NEUTRAL_MOTION_MAX)) if bad)
+    return {"neutral_speech_s": round(speech, 3), "neutral_motion": round(motion, 4),
+            "neutral_flag": flag}
 
 
 def process_batch(rows, root, cfg: FrontEndConfig):

@@ -100,6 +100,18 @@ def summary_table(metrics: pd.DataFrame, default: str) -> pd.DataFrame:
     return m.sort_values(sort or ["method"])
 
 
+def _neutral_note(frames_qc: pd.DataFrame) -> str:
+    """How many takes' neutral windows hold speech or lip motion (frames.neutral_check)."""
+    if "neutral_flag" not in frames_qc:
+        return ""
+    flag = frames_qc["neutral_flag"].fillna("")
+    speech, motion = flag.str.contains("speech").sum(), flag.str.contains("motion").sum()
+    return (f"<p>Neutral window (<code>frontend.neutral_s</code>, assumed to show a face at "
+            f"rest): speech in {speech} and lip motion in {motion} of {len(flag)} takes "
+            "(<code>neutral_flag</code> in <code>qc/frames.csv</code>). FAPs are measured "
+            "from that window, so such takes carry an offset no method can predict.</p>")
+
+
 def _budget_table(metrics: pd.DataFrame) -> pd.DataFrame:
     """evaluate.by_budget with readable budgets and delays."""
     t = evaluate.by_budget(metrics)
@@ -194,7 +206,8 @@ def build(config: dict, frames_qc: pd.DataFrame, training_qc: pd.DataFrame,
         *([("How real is the corpus", _realism_section(corpus_stats))]
           if corpus_stats is not None else []),
         ("Quality control", _table(qc_sum) + (_table(failed) if len(failed) else
-                                              "<p>No utterance failed.</p>")),
+                                              "<p>No utterance failed.</p>")
+         + _neutral_note(frames_qc)),
         ("Methods", _table(notes) + "<p>Delay: algorithmic look-ahead from a frame's time to "
          "the last audio sample it needs: window look-ahead, plus the features' own (40 ms of "
          "delta / delta-delta context with centred deltas, none with causal ones; this run: "
