@@ -47,7 +47,7 @@ def main():
     if res.returncode:
         sys.exit(f"pipeline failed:\n{res.stderr[-3000:]}")
     per_rule = defaultdict(lambda: [0, 0.0, 0.0, [], []])   # jobs, s, max RSS MB, starts, ends
-    for tsv in (work / "logs" / "benchmarks").rglob("*.tsv"):
+    for tsv in (work / cfg["results"] / "logs" / "benchmarks").rglob("*.tsv"):
         rule = tsv.parent.name if tsv.parent.name != "benchmarks" else tsv.stem
         with open(tsv) as h:
             row = next(csv.DictReader(h, delimiter="\t"))

@@ -60,11 +60,16 @@ def test_shipped_config_is_valid():
     (("frontend", "lowpass_hz", "fast"), "frontend.lowpass_hz: 'fast' is not of type 'number'"),
     (("synthesis", "assembly", "nearest"), "synthesis.assembly: 'nearest' is not one of"),
     (("fhmm", "n_audio_states", 0), "fhmm.n_audio_states: 0 is less than the minimum of 1"),
+    ((None, "results", ""), "results: '' names no folder"),
+    (("clustering", "window", 12), "clustering.window: 12 is even"),
+    (("synthesis", "k1", float("nan")), "synthesis.k1 / k2: nan / 0.2 must be finite"),
+    (("fhmm", "covariance_type", "full"), "fhmm.covariance_type: 'full' is not one of ['diag']"),
+    (("synthesis", "max_delay_ms", 0), "synthesis.max_delay_ms: 0 is less than or equal to"),
 ])
 def test_wrong_keys_types_and_values_give_one_line_naming_the_key(change, message):
     cfg = yaml.safe_load((REPO / "config.yaml").read_text())
     section, key, value = change
-    cfg[section][key] = value
+    (cfg[section] if section else cfg)[key] = value
     errors = settings.config_errors(cfg, SCHEMA)
     assert len(errors) == 1 and errors[0].startswith(message) and "\n" not in errors[0]
 
@@ -79,3 +84,12 @@ def test_the_pipeline_stops_at_once_on_a_bad_value(tmp_path):
     assert res.returncode != 0
     assert "invalid config: frontend.deltas: 'both' is not one of ['centred', 'causal']" \
         in res.stderr + res.stdout
+
+
+def test_em_weights_need_a_positive_sum_and_only_their_ratio_matters():
+    cfg = yaml.safe_load((REPO / "config.yaml").read_text())
+    cfg["synthesis"].update(k1=0.0, k2=0.0)
+    errors = settings.config_errors(cfg, SCHEMA)
+    assert len(errors) == 1 and errors[0].startswith("synthesis.k1 + k2 is 0.0")
+    cfg["synthesis"].update(k1=8.0, k2=2.0)                       # the same EM as 0.8 / 0.2
+    assert settings.config_errors(cfg, SCHEMA) == []

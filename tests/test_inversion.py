@@ -182,3 +182,14 @@ def test_blockwise_synthesis_equals_whole_utterance(bank_and_data, method):
                                          dynamics=dyn)
     np.testing.assert_allclose(blocks, whole, rtol=0, atol=1e-12)
     assert seen[-1] == (75, 75) and len(seen) == 5
+
+
+def test_only_the_ratio_of_k1_to_k2_matters(bank_and_data):
+    models, bank, rng = bank_and_data
+    audio, _, _ = draw(8, rng)
+    paths = np.stack([models[3].audio_decode(w)[1] for w in audio])
+    chosen = np.zeros(len(audio), np.int64)
+    a = inversion.invert(bank, chosen, paths, 0.8, 0.2, 1e-6, 30)
+    b = inversion.invert(bank, chosen, paths, 8.0, 2.0, 1e-6, 30)
+    np.testing.assert_allclose(b.windows, a.windows, atol=1e-9)
+    np.testing.assert_allclose(b.precisions, a.precisions, rtol=1e-9)

@@ -98,7 +98,7 @@ def test_jobs_submitted_through_the_cluster_generic_executor(tmp_path):
     assert (sub.loc[sub["rule"] == "prepare_batch", "mem"] == 1000).all()   # the rule's own
     logs = list(sched.glob("*.log"))
     assert len(logs) == len(sub) - 1                                # every job that ran
-    assert (tmp_path / "logs" / "train" / "shard0.log").exists()
+    assert (tmp_path / "results" / "logs" / "train" / "shard0.log").exists()
 
 
 def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
@@ -110,7 +110,7 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     table = pd.read_parquet(tmp_path / "results" / "frames" / "b0000.parquet")
     assert {"utterance", "frame", "time", "valid", "fap51", "a38"} <= set(table.columns)
     assert table["utterance"].nunique() == 3      # 7 takes in batches of 3, 3 and 1
-    assert (tmp_path / "logs" / "prepare" / "b0002.log").exists()
+    assert (tmp_path / "results" / "logs" / "prepare" / "b0002.log").exists()
 
     # every subset trained or accounted for, and the stored models are sound
     training = pd.read_csv(tmp_path / "results" / "qc" / "training.csv")

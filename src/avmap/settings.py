@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 
 def from_mapping(cls, section: dict | None, name: str):
@@ -40,4 +41,28 @@ def config_errors(config: dict, schema: dict) -> list[str]:
                        f"{', '.join(known)})")
         else:
             out.append(f"{where}: {err.message}")
+    return out + value_errors(config)
+
+
+def value_errors(config: dict) -> list[str]:
+    """The pipeline's rules that a JSON schema cannot say, one line each, naming the key: a
+    results folder that is not empty, an odd window, EM weights that are finite with a
+    positive sum (only k1 : k2 matters)."""
+    out = []
+    results = config.get("results")
+    if isinstance(results, str) and not results.strip():
+        out.append(f"results: {results!r} names no folder (every output would go to the "
+                   "filesystem root); give a folder, e.g. results")
+    window = config.get("clustering", {}).get("window")
+    if isinstance(window, int) and window % 2 == 0:
+        out.append(f"clustering.window: {window} is even; a window is 6 frames back, the "
+                   "current one and 6 ahead, so its length must be odd (e.g. 13)")
+    synth = config.get("synthesis", {})
+    k1, k2 = synth.get("k1", 0.8), synth.get("k2", 0.2)
+    if all(isinstance(k, (int, float)) for k in (k1, k2)):
+        if not (math.isfinite(k1) and math.isfinite(k2)):
+            out.append(f"synthesis.k1 / k2: {k1} / {k2} must be finite numbers")
+        elif k1 + k2 <= 0:
+            out.append(f"synthesis.k1 + k2 is {k1 + k2}: the EM weighs the coupling and the "
+                       "visual HMM by k1 : k2, so at least one must be positive")
     return out

@@ -9,9 +9,9 @@ rule visual_classes:
         classes=f"{RESULTS}/clusters/visual.parquet",
         qc=f"{RESULTS}/qc/visual_classes.json",
     log:
-        "logs/cluster/visual_classes.log",
+        f"{LOGS}/cluster/visual_classes.log",
     benchmark:
-        "logs/benchmarks/visual_classes.tsv"
+        f"{LOGS}/benchmarks/visual_classes.tsv"
     conda:
         "../envs/avmap.yaml"
     resources:
@@ -33,9 +33,9 @@ rule audio_subclasses:
         assignments=f"{RESULTS}/clusters/assignments.parquet",
         qc=f"{RESULTS}/qc/clusters.csv",
     log:
-        "logs/cluster/audio_subclasses.log",
+        f"{LOGS}/cluster/audio_subclasses.log",
     benchmark:
-        "logs/benchmarks/audio_subclasses.tsv"
+        f"{LOGS}/benchmarks/audio_subclasses.tsv"
     conda:
         "../envs/avmap.yaml"
     resources:

@@ -4,6 +4,7 @@ from avmap import corpus as _corpus
 from avmap.demo import generator as _generator
 
 RESULTS = config["results"]
+LOGS = f"{RESULTS}/logs"  # every rule's log and benchmark file, beside its outputs
 DEMO = not config["corpus"]["manifest"]
 DEMO_DIR = f"{RESULTS}/corpus"
 MANIFEST = f"{DEMO_DIR}/manifest.csv" if DEMO else config["corpus"]["manifest"]

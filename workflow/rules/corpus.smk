@@ -6,9 +6,9 @@ if DEMO:
             c3d=expand(f"{DEMO_DIR}/c3d/{{utt}}.c3d", utt=UTTERANCES),
             wav=expand(f"{DEMO_DIR}/wav/{{utt}}.wav", utt=UTTERANCES),
         log:
-            "logs/corpus/demo_corpus.log",
+            f"{LOGS}/corpus/demo_corpus.log",
         benchmark:
-            "logs/benchmarks/demo_corpus.tsv"
+            f"{LOGS}/benchmarks/demo_corpus.tsv"
         conda:
             "../envs/avmap.yaml"
         threads: 2

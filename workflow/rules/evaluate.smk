@@ -19,9 +19,9 @@ rule evaluate:
         default=f"{RESULTS}/default_method.json",
         synthesis=f"{RESULTS}/models/synthesis.json",
     log:
-        "logs/evaluate/evaluate.log",
+        f"{LOGS}/evaluate/evaluate.log",
     benchmark:
-        "logs/benchmarks/evaluate.tsv"
+        f"{LOGS}/benchmarks/evaluate.tsv"
     conda:
         "../envs/avmap.yaml"
     resources:

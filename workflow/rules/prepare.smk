@@ -6,9 +6,9 @@ rule prepare_batch:
         table=f"{RESULTS}/frames/{{batch}}.parquet",
         qc=f"{RESULTS}/qc/frames/{{batch}}.csv",
     log:
-        "logs/prepare/{batch}.log",
+        f"{LOGS}/prepare/{{batch}}.log",
     benchmark:
-        "logs/benchmarks/prepare/{batch}.tsv"
+        f"{LOGS}/benchmarks/prepare/{{batch}}.tsv"
     conda:
         "../envs/avmap.yaml"
     resources:
@@ -33,9 +33,9 @@ rule prepare_summary:
         ),
         norm=f"{RESULTS}/features/norm.json",
     log:
-        "logs/prepare/summary.log",
+        f"{LOGS}/prepare/summary.log",
     benchmark:
-        "logs/benchmarks/prepare_summary.tsv"
+        f"{LOGS}/benchmarks/prepare_summary.tsv"
     conda:
         "../envs/avmap.yaml"
     resources:
@@ -56,9 +56,9 @@ rule corpus_stats:
             category="Quality control",
         ),
     log:
-        "logs/prepare/corpus_stats.log",
+        f"{LOGS}/prepare/corpus_stats.log",
     benchmark:
-        "logs/benchmarks/corpus_stats.tsv"
+        f"{LOGS}/benchmarks/corpus_stats.tsv"
     conda:
         "../envs/avmap.yaml"
     resources:

@@ -17,9 +17,9 @@ rule animate:
             category="Figures",
         ),
     log:
-        "logs/render/{split}.log",
+        f"{LOGS}/render/{{split}}.log",
     benchmark:
-        "logs/benchmarks/render/{split}.tsv"
+        f"{LOGS}/benchmarks/render/{{split}}.tsv"
     wildcard_constraints:
         split="validation|test",
     conda:

@@ -30,9 +30,9 @@ rule report:
             category="Figures",
         ),
     log:
-        "logs/report/report.log",
+        f"{LOGS}/report/report.log",
     benchmark:
-        "logs/benchmarks/report.tsv"
+        f"{LOGS}/benchmarks/report.tsv"
     conda:
         "../envs/avmap.yaml"
     resources:

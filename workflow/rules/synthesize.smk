@@ -9,9 +9,9 @@ rule synthesize:
     output:
         f"{RESULTS}/synthesis/{{split}}.parquet",
     log:
-        "logs/synthesize/{split}.log",
+        f"{LOGS}/synthesize/{{split}}.log",
     benchmark:
-        "logs/benchmarks/synthesize/{split}.tsv"
+        f"{LOGS}/benchmarks/synthesize/{{split}}.tsv"
     wildcard_constraints:
         split="validation|test",
     conda:
@@ -33,9 +33,9 @@ rule baselines:
     output:
         f"{RESULTS}/synthesis/baselines.parquet",
     log:
-        "logs/synthesize/baselines.log",
+        f"{LOGS}/synthesize/baselines.log",
     benchmark:
-        "logs/benchmarks/synthesize/baselines.tsv"
+        f"{LOGS}/benchmarks/synthesize/baselines.tsv"
     conda:
         "../envs/avmap.yaml"
     resources:

@@ -17,9 +17,9 @@ rule train_shard:
         meta=f"{RESULTS}/models/shard{{shard}}.json",
         qc=f"{RESULTS}/qc/training/shard{{shard}}.csv",
     log:
-        "logs/train/shard{shard}.log",
+        f"{LOGS}/train/shard{{shard}}.log",
     benchmark:
-        "logs/benchmarks/train/shard{shard}.tsv"
+        f"{LOGS}/benchmarks/train/shard{{shard}}.tsv"
     conda:
         "../envs/avmap.yaml"
     resources:
@@ -46,9 +46,9 @@ rule training_summary:
         ),
         manifest=f"{RESULTS}/models/manifest.json",
     log:
-        "logs/train/summary.log",
+        f"{LOGS}/train/summary.log",
     benchmark:
-        "logs/benchmarks/training_summary.tsv"
+        f"{LOGS}/benchmarks/training_summary.tsv"
     conda:
         "../envs/avmap.yaml"
     resources:

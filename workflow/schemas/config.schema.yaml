@@ -7,7 +7,7 @@ additionalProperties: false
 properties:
   results:
     type: string
-    description: folder for every output of the pipeline
+    description: folder for every output of the pipeline (and its logs)
     default: results
   utterances_per_job:
     type: integer
@@ -288,10 +288,9 @@ properties:
         default: 2
       covariance_type:
         type: string
-        description: diag or full covariances (inversion needs diag)
+        description: covariances of the Fused HMMs; the inversion needs diag (the estimator also fits full ones, outside the pipeline)
         enum:
         - diag
-        - full
         default: diag
       n_iter:
         type: integer
