@@ -143,3 +143,45 @@ def test_gap_and_spike_counts_match_what_was_asked(small_corpus):
         asked = sorted((g["marker"], g["start"], g["length"]) for g in meta["spikes"])
         assert found == asked and len(asked) == cfg.spikes_per_file
     assert n_long == round(cfg.long_gap_fraction * len(rows))
+
+
+GOOD_ROWS = [("a1", "DP-01", "1", "train"), ("a2", "DP-01", "2", "validation"),
+             ("b1", "DP-02", "1", "test")]
+
+
+def _write(tmp_path, rows, extra=""):
+    lines = ["utterance,sentence,repetition,split,c3d,wav,text,offset_s"]
+    lines += [f"{u},{s},{r},{sp},c3d/{u}.c3d,wav/{u}.wav,hello,0.0" for u, s, r, sp in rows]
+    path = tmp_path / "manifest.csv"
+    path.write_text("\n".join(lines) + "\n" + extra)
+    return path
+
+
+def test_manifest_accepts_string_sentence_ids(tmp_path):
+    rows = corpus.read_manifest(_write(tmp_path, GOOD_ROWS))
+    assert [r.sentence for r in rows] == ["DP-01", "DP-01", "DP-02"]
+
+
+@pytest.mark.parametrize("line, message", [
+    ("c1,S,one,train,c3d/c1.c3d,wav/c1.wav,x,0", "line 5, column repetition: 'one' is not an integer"),
+    ("c1,S,1,train,c3d/c1.c3d,wav/c1.wav,x,soon", "line 5, column offset_s: 'soon' is not a number"),
+    ("c1,S,1,train,c3d/c1.c3d,wav/c1.wav,x,nan", "line 5, column offset_s: 'nan' is not finite"),
+    ("../c1,S,1,train,c3d/c1.c3d,wav/c1.wav,x,0", "line 5, column utterance: '../c1' is not a safe id"),
+    (",S,1,train,c3d/c1.c3d,wav/c1.wav,x,0", "line 5, column utterance: '' is not a safe id"),
+    ("c1,S,1,train,../../etc/c1.c3d,wav/c1.wav,x,0", "line 5, column c3d: '../../etc/c1.c3d' is not"),
+    ("c1,S,1,train,c3d/c1.c3d,/tmp/c1.wav,x,0", "line 5, column wav: '/tmp/c1.wav' is not"),
+    ("a1,S,1,train,c3d/c1.c3d,wav/c1.wav,x,0", "line 5, column utterance: 'a1' is already the id of line 2"),
+    ("c1,S,1,dev,c3d/c1.c3d,wav/c1.wav,x,0", "line 5, column split: 'dev' is not one of"),
+])
+def test_manifest_errors_name_file_line_and_column(tmp_path, line, message):
+    path = _write(tmp_path, GOOD_ROWS, line + "\n")
+    with pytest.raises(corpus.ManifestError) as err:
+        corpus.read_manifest(path)
+    assert str(path) in str(err.value) and message in str(err.value)
+
+
+@pytest.mark.parametrize("rows, split", [(GOOD_ROWS[:2], "test"), (GOOD_ROWS[1:], "train"),
+                                         ([], "train")])
+def test_manifest_without_a_split_is_refused_at_once(tmp_path, rows, split):
+    with pytest.raises(corpus.ManifestError, match=f"no {split} take"):
+        corpus.read_manifest(_write(tmp_path, rows))

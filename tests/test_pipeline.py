@@ -222,6 +222,32 @@ def test_one_bad_utterance_does_not_stop_the_others(tmp_path):
     assert "s001_r2" in res.stderr and "1 failed" in res.stderr
 
 
+def test_damaged_corpus_fails_exactly_its_bad_takes(tmp_path):
+    """A user's corpus with a missing WAV, a missing C3D, a truncated C3D and a silent WAV:
+    the run goes on, the QC table names exactly those takes and why."""
+    root = tmp_path / "my_corpus"
+    manifest = generator.generate(root, generator.DemoConfig(seed=5, sentences=3, repetitions=3,
+                                                             test_sentences=1))
+    (root / "wav" / "s001_r1.wav").unlink()
+    (root / "c3d" / "s002_r1.c3d").unlink()
+    c3d_bytes = (root / "c3d" / "s001_r2.c3d").read_bytes()
+    (root / "c3d" / "s001_r2.c3d").write_bytes(c3d_bytes[:700])
+    generator.write_wav(root / "wav" / "s002_r2.wav", np.zeros(44100, np.int16), 44100)
+    _config(tmp_path)
+    cfg = yaml.safe_load((tmp_path / "config.yaml").read_text())
+    cfg["corpus"]["manifest"] = str(manifest)
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
+    res = _snakemake(tmp_path, "--until", "prepare_summary")
+    assert res.returncode == 0, res.stderr[-3000:]
+    qc = pd.read_csv(tmp_path / "results" / "qc" / "frames.csv").set_index("utterance")
+    bad = {"s001_r1": "WAV file not found", "s002_r1": "C3D file not found",
+           "s001_r2": "s001_r2.c3d", "s002_r2": "silent"}
+    assert set(qc.index[qc["status"] == "failed"]) == set(bad)
+    for utt, why in bad.items():
+        assert why in qc.loc[utt, "error"], (utt, qc.loc[utt, "error"])
+    assert len(qc) == 10 and (qc.drop(list(bad))["status"] == "ok").all()
+
+
 def test_own_corpus_unlike_the_demo_end_to_end(tmp_path):
     """examples/own_corpus.yaml on a corpus with other labels, 4 markers, no head markers,
     120 Hz motion capture and 16 kHz audio, in a layout of its own."""

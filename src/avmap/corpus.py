@@ -4,6 +4,8 @@ repetition and split. Shared by the demo corpus (:mod:`avmap.demo`) and any user
 from __future__ import annotations
 
 import csv
+import math
+import re
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -16,7 +18,7 @@ class Utterance:
     """One row of the manifest (paths relative to the manifest)."""
 
     utterance: str
-    sentence: int
+    sentence: str        # an id shared by the repetitions of a sentence (any text, e.g. DP-01)
     repetition: int
     split: str
     c3d: str
@@ -25,27 +27,75 @@ class Utterance:
     offset_s: float = 0.0  # optional manifest column: audio start minus mocap start (s)
 
 
+#: Utterance ids become file names: letters, digits, ".", "_" and "-", not starting with ".".
+SAFE_ID = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]*")
+
+
+class ManifestError(ValueError):
+    """A manifest that cannot be used; the message names the file, line and column."""
+
+
+def _value(path, line, column, text, kind):
+    """``text`` of ``column`` on ``line`` as ``kind`` (int or float), or a named error."""
+    try:
+        value = kind(text)
+    except (TypeError, ValueError):
+        raise ManifestError(f"{path}, line {line}, column {column}: {text!r} is not "
+                            f"{'an integer' if kind is int else 'a number'}") from None
+    if kind is float and not math.isfinite(value):
+        raise ManifestError(f"{path}, line {line}, column {column}: {text!r} is not finite")
+    return value
+
+
+def _inside(path, line, column, rel: str, root: Path) -> str:
+    """A file path of the manifest, refused when empty, absolute or outside its folder."""
+    if not rel or Path(rel).is_absolute() or \
+            not (root / rel).resolve().is_relative_to(root.resolve()):
+        raise ManifestError(f"{path}, line {line}, column {column}: {rel!r} is not a path "
+                            "inside the corpus folder (paths are relative to the manifest)")
+    return rel
+
+
 def read_manifest(path: str | Path) -> list[Utterance]:
-    """Read and check a corpus manifest; paths in the result stay relative to the manifest."""
+    """Read and check a corpus manifest; paths in the result stay relative to the manifest.
+
+    Refused, naming file, line and column: missing columns, a split other than train /
+    validation / test, a repetition that is no integer or an offset_s that is no number,
+    utterance ids that are not safe as file names or not unique, paths that are absolute
+    or leave the corpus folder; and a manifest without a train, validation or test take.
+    """
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"{path}: no such manifest")
+    root = path.parent
     with open(path, newline="") as h:
         reader = csv.DictReader(h)
         missing = [c for c in MANIFEST_COLUMNS if c not in (reader.fieldnames or [])]
         if missing:
-            raise ValueError(f"{path}: manifest lacks columns {missing}; it has "
-                             f"{reader.fieldnames}")
-        rows = []
+            raise ManifestError(f"{path}: manifest lacks columns {missing}; it has "
+                                f"{reader.fieldnames}")
+        rows, seen = [], {}
         for i, r in enumerate(reader, start=2):
             if r["split"] not in SPLITS:
-                raise ValueError(f"{path}, line {i}: split {r['split']!r} is not one of {SPLITS}")
-            rows.append(Utterance(r["utterance"], int(r["sentence"]), int(r["repetition"]),
-                                  r["split"], r["c3d"], r["wav"], r["text"],
-                                  float(r.get("offset_s") or 0.0)))
-    ids = [r.utterance for r in rows]
-    if len(set(ids)) != len(ids):
-        raise ValueError(f"{path}: utterance ids are not unique")
+                raise ManifestError(f"{path}, line {i}, column split: {r['split']!r} is not "
+                                    f"one of {SPLITS}")
+            utt = r["utterance"] or ""
+            if not SAFE_ID.fullmatch(utt):
+                raise ManifestError(f"{path}, line {i}, column utterance: {utt!r} is not a "
+                                    "safe id (letters, digits, '.', '_', '-'; it names files)")
+            if utt in seen:
+                raise ManifestError(f"{path}, line {i}, column utterance: {utt!r} is already "
+                                    f"the id of line {seen[utt]}")
+            seen[utt] = i
+            rows.append(Utterance(
+                utt, str(r["sentence"]).strip(), _value(path, i, "repetition", r["repetition"], int),
+                r["split"], _inside(path, i, "c3d", r["c3d"], root),
+                _inside(path, i, "wav", r["wav"], root), r["text"],
+                _value(path, i, "offset_s", r.get("offset_s") or 0.0, float)))
+    for split in SPLITS:
+        if not any(r.split == split for r in rows):
+            raise ManifestError(f"{path}: no {split} take ({len(rows)} rows); the pipeline "
+                                "needs train, validation and test takes")
     return rows
 
 

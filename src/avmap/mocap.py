@@ -54,6 +54,8 @@ def read_c3d(path: str | Path) -> Mocap:
     path = Path(path)
     try:
         data = path.read_bytes()
+    except FileNotFoundError:
+        raise MocapError(f"{path}: C3D file not found") from None
     except OSError as exc:
         raise MocapError(f"{path}: cannot read the file ({exc.strerror})") from None
     try:

@@ -1,5 +1,7 @@
 from pathlib import Path
 
+from snakemake.exceptions import WorkflowError
+
 from avmap import corpus as _corpus
 from avmap.demo import generator as _generator
 
@@ -13,7 +15,10 @@ if DEMO:
     DEMO_CFG = _generator.DemoConfig.from_dict(config["corpus"]["demo"])
     UTTERANCES = {u: None for u in _generator.utterance_ids(DEMO_CFG)}
 else:
-    UTTERANCES = {r.utterance: r for r in _corpus.read_manifest(MANIFEST)}
+    try:
+        UTTERANCES = {r.utterance: r for r in _corpus.read_manifest(MANIFEST)}
+    except (OSError, ValueError) as _err:
+        raise WorkflowError(f"corpus.manifest: {_err}")
 
 
 #: The front end runs in batches of utterances (one Python start-up per batch, not per take).
@@ -37,6 +42,9 @@ def _files(utt):
 
 
 def batch_inputs(wildcards):
-    """C3D and WAV files of the utterances of one front-end batch."""
+    """C3D and WAV files of the utterances of one front-end batch. A user's file that does
+    not exist is left out of the inputs (it would stop the whole DAG): the front end then
+    records its take as failed ("file not found") and processes the others."""
     files = [_files(u) for u in BATCHES[wildcards.batch]]
-    return {"c3d": [c for c, _ in files], "wav": [w for _, w in files]}
+    keep = lambda f: DEMO or Path(f).exists()
+    return {"c3d": [c for c, _ in files if keep(c)], "wav": [w for _, w in files if keep(w)]}

@@ -388,7 +388,7 @@ def _make_utterance(task):
                         "offset_mm": [round(float(v), 4) for v in off]}
                        for m, s, n, off in u["spikes"]]}
     (out / "truth" / f"{utt}.json").write_text(json.dumps(meta, indent=1))
-    return Utterance(utt, sent, rep, split, f"c3d/{utt}.c3d", f"wav/{utt}.wav", text)
+    return Utterance(utt, str(sent), rep, split, f"c3d/{utt}.c3d", f"wav/{utt}.wav", text)
 
 
 def _write_npz(path: Path, **arrays) -> None:
