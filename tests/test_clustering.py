@@ -4,7 +4,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from avmap import clustering, frames, windows
+from avmap import clustering, frames, training, windows
 from conftest import process_corpus
 
 
@@ -72,3 +72,12 @@ def test_train_shard_trains_every_subset_and_caps_large_ones(frameset):
     assert big.any() and (qc.loc[big, "windows_used"] == 60).all()
     assert (qc.loc[~big, "windows_used"] == qc.loc[~big, "windows"]).all()
     assert all(models[s].n_windows_ == n for s, n in zip(qc["subset"], qc["windows_used"]))
+
+
+def test_unconverged_component_hmms_are_counted():
+    import pandas as pd
+    qc = pd.DataFrame({"status": ["trained", "trained", "merged into subset 1"],
+                       "audio_converged": [True, False, None],
+                       "visual_converged": [False, False, None]})
+    assert training.unconverged(qc) == "1 / 2 of 2"
+    assert training.unconverged(pd.DataFrame({"status": ["class left out"]})) == "-"

@@ -13,7 +13,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from avmap import evaluate, features  # noqa: E402
+from avmap import evaluate, features, training  # noqa: E402
 
 
 def traces_figure(truth: pd.DataFrame, preds: pd.DataFrame, utterances: dict[str, str],
@@ -187,13 +187,16 @@ def build(config: dict, frames_qc: pd.DataFrame, training_qc: pd.DataFrame,
     run = pd.DataFrame({
         "item": ["utterances (train / validation / test)", "utterances failed in the front end",
                  "frames (valid)", "subsets trained", "sub-classes merged",
-                 "visual classes left out", "subsets failed", "default method"],
+                 "visual classes left out", "subsets failed",
+                 "component HMMs stopped at fhmm.n_iter unconverged (audio / visual)",
+                 "default method"],
         "value": [" / ".join(str(int((frames_qc["split"] == s).sum()))
                              for s in ("train", "validation", "test")),
                   str(int((~ok).sum())),
                   f"{n_frames} ({n_valid})",
                   str(int(status.get("trained", 0))), str(int(status.get("merged", 0))),
-                  str(int(status.get("class", 0))), str(int(status.get("failed", 0))), default]})
+                  str(int(status.get("class", 0))), str(int(status.get("failed", 0))),
+                  training.unconverged(training_qc), default]})
     qc_cols = ["gaps_filled", "long_gaps", "spikes_repaired", "nan_samples", "frames_invalid",
                "markers_dropped"]
     qc_sum = frames_qc[qc_cols].sum().to_frame("total").T

@@ -115,3 +115,12 @@ def summarise(shard_qc: list[pd.DataFrame], cluster_qc: pd.DataFrame) -> pd.Data
     other = cluster_qc[cluster_qc["status"] != "kept"].copy()
     return pd.concat([trained, other], ignore_index=True).sort_values(
         ["visual_class", "audio_class"], kind="stable").reset_index(drop=True)
+
+
+def unconverged(training_qc: pd.DataFrame) -> str:
+    """"A / V of N": trained subsets whose audio / visual component HMM did not converge."""
+    if "audio_converged" not in training_qc:
+        return "-"
+    t = training_qc[training_qc["status"] == "trained"]
+    no = lambda c: int((~t[c].astype(str).str.lower().eq("true")).sum())
+    return f"{no('audio_converged')} / {no('visual_converged')} of {len(t)}"
