@@ -47,4 +47,7 @@ def batch_inputs(wildcards):
     records its take as failed ("file not found") and processes the others."""
     files = [_files(u) for u in BATCHES[wildcards.batch]]
     keep = lambda f: DEMO or Path(f).exists()
-    return {"c3d": [c for c, _ in files if keep(c)], "wav": [w for _, w in files if keep(w)]}
+    return {
+        "c3d": [c for c, _ in files if keep(c)],
+        "wav": [w for _, w in files if keep(w)],
+    }
