@@ -115,3 +115,69 @@ def test_valid_centres_need_a_whole_valid_window():
     x = np.arange(30)[:, None].astype(float)
     w = windows.stack(x, np.array([6]), 13)
     assert w.shape == (1, 13, 1) and w[0, 0, 0] == 0 and w[0, -1, 0] == 12
+
+
+@pytest.mark.parametrize("kind", ["diag", "full"])
+def test_every_fitted_covariance_is_floored(kind):
+    rng = np.random.default_rng(5)
+    audio, visual, _ = draw(40, rng)
+    audio[:, :, 0] = 0.5                                   # a constant audio feature
+    visual[:, :, 1] = -1.0                                 # and a constant visual one
+    m = fhmm.FusedHMM(covariance_type=kind, var_floor=0.05).fit(audio, visual)
+    for name, v in m.to_arrays().items():
+        if name.endswith("_vars"):
+            var = v if kind == "diag" else np.linalg.eigvalsh(v)
+            assert var.min() >= 0.05 - 1e-9, (name, var.min())
+
+
+@pytest.fixture(scope="module")
+def saved(tmp_path_factory):
+    rng = np.random.default_rng(6)
+    audio, visual, _ = draw(40, rng)
+    path = tmp_path_factory.mktemp("models") / "shard0"
+    fhmm.save({3: fhmm.FusedHMM().fit(audio, visual)}, path)
+    return path
+
+
+def _damage(saved, tmp_path, array=None, change=None, npz_bytes=None, meta_text=None):
+    path = tmp_path / "shard0"
+    arrays = dict(np.load(saved.with_suffix(".npz"), allow_pickle=False))
+    if array:
+        arrays[f"s3/{array}"] = change(arrays[f"s3/{array}"])
+    np.savez(path.with_suffix(".npz"), **arrays)
+    if npz_bytes is not None:
+        path.with_suffix(".npz").write_bytes(npz_bytes)
+    path.with_suffix(".json").write_text(meta_text if meta_text is not None
+                                         else saved.with_suffix(".json").read_text())
+    return path
+
+
+def _nan_first(a):
+    a = a.copy()
+    a.flat[0] = np.nan
+    return a
+
+
+def _bad_rows(a):
+    a = a.copy()
+    a[0] *= 0.5
+    return a
+
+
+@pytest.mark.parametrize("damage, message", [
+    (dict(array="a_means", change=_nan_first), "subset 3: array a_means holds NaN"),
+    (dict(array="a_means", change=lambda a: a[:, :-1]), "subset 3: array a_vars has shape"),
+    (dict(array="a_trans", change=_bad_rows), "array a_trans is not a probability"),
+    (dict(array="c_vars", change=lambda a: -a), "array c_vars holds variances <= 0"),
+    (dict(npz_bytes=b""), "shard0.npz: not a readable .npz model file"),
+    (dict(npz_bytes=b"PK\x03\x04truncated"), "shard0.npz: not a readable .npz model file"),
+    (dict(meta_text="[1, 2]"), "shard0.json: model metadata must be an object"),
+    (dict(meta_text="{"), "shard0.json: not readable model metadata"),
+    (dict(meta_text='{"3": {"params": {}}}'), "shard0.json: subset 3 lacks"),
+])
+def test_damaged_model_files_are_refused_naming_file_and_array(saved, tmp_path, damage,
+                                                                 message):
+    path = _damage(saved, tmp_path, **damage)
+    with pytest.raises(fhmm.ModelError) as err:
+        fhmm.load(path)
+    assert message in str(err.value), str(err.value)

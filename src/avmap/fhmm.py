@@ -269,17 +269,89 @@ def save(models: dict[int, FusedHMM], path: str | Path) -> None:
     path.with_suffix(".json").write_text(json.dumps(meta, indent=1))
 
 
+class ModelError(ValueError):
+    """A model file that cannot be used; the message names the file, subset and array."""
+
+
+#: The arrays of one subset in a shard file, as :meth:`FusedHMM.to_arrays` names them.
+ARRAYS = ("a_start", "a_trans", "a_means", "a_vars", "v_start", "v_trans", "v_weights",
+          "v_means", "v_vars", "c_weights", "c_means", "c_vars")
+_META_KEYS = ("params", "n_windows", "audio_converged", "visual_converged", "audio_loglik",
+              "visual_loglik")
+
+
+def check_arrays(arrays: dict, params: dict, where: str) -> None:
+    """Refuse a subset's arrays that a fitted FusedHMM cannot have: missing, non-finite, of
+    shapes that disagree with ``params`` (state and mixture counts) or with each other,
+    non-positive variances, probability rows that do not sum to one. ``where`` starts every
+    message (file and subset)."""
+    missing = [k for k in ARRAYS if k not in arrays]
+    if missing:
+        raise ModelError(f"{where}: arrays {missing} are missing")
+    ka, kv, mv = params["n_audio_states"], params["n_visual_states"], params["n_visual_mix"]
+    da, dv = arrays["a_means"].shape[-1], arrays["v_means"].shape[-1]
+    kc = arrays["c_weights"].shape[-1]
+    diag = params.get("covariance_type", "diag") == "diag"
+    shapes = {"a_start": (ka,), "a_trans": (ka, ka), "a_means": (ka, da),
+              "a_vars": (ka, da) if diag else (ka, da, da), "v_start": (kv,),
+              "v_trans": (kv, kv), "v_weights": (kv, mv), "v_means": (kv, mv, dv),
+              "v_vars": (kv, mv, dv) if diag else (kv, mv, dv, dv), "c_weights": (ka, kc),
+              "c_means": (ka, kc, dv), "c_vars": (ka, kc, dv) if diag else (ka, kc, dv, dv)}
+    for name, shape in shapes.items():
+        a = arrays[name]
+        if a.shape != shape:
+            raise ModelError(f"{where}: array {name} has shape {a.shape}, expected {shape}")
+        if not np.isfinite(a).all():
+            raise ModelError(f"{where}: array {name} holds NaN or infinite values")
+    for name in ("a_vars", "v_vars", "c_vars"):
+        v = arrays[name] if diag else np.diagonal(arrays[name], axis1=-2, axis2=-1)
+        if (v <= 0).any():
+            raise ModelError(f"{where}: array {name} holds variances <= 0")
+    for name in ("a_start", "a_trans", "v_start", "v_trans", "v_weights", "c_weights"):
+        a = arrays[name]
+        sums = a.sum(-1)
+        if (a < 0).any() or not np.allclose(sums, 1.0, atol=1e-6):
+            raise ModelError(f"{where}: array {name} is not a probability distribution per "
+                             f"row (rows sum to {np.round(np.ravel(sums), 6).tolist()})")
+
+
 def load(path: str | Path) -> dict[int, FusedHMM]:
-    """Load models saved by :func:`save` (arrays read with allow_pickle=False)."""
+    """Load models saved by :func:`save` (arrays read with allow_pickle=False), checking every
+    array (:func:`check_arrays`); a damaged file is a :class:`ModelError` naming it."""
     path = Path(path)
-    meta = json.loads(path.with_suffix(".json").read_text())
-    with np.load(path.with_suffix(".npz"), allow_pickle=False) as z:
-        arrays = {k: z[k] for k in z.files}
+    meta_path, npz_path = path.with_suffix(".json"), path.with_suffix(".npz")
+    try:
+        meta = json.loads(meta_path.read_text())
+    except FileNotFoundError:
+        raise ModelError(f"{meta_path}: model metadata not found") from None
+    except (OSError, ValueError) as exc:
+        raise ModelError(f"{meta_path}: not readable model metadata ({exc})") from None
+    if not isinstance(meta, dict):
+        raise ModelError(f"{meta_path}: model metadata must be an object of subsets, "
+                         f"not a {type(meta).__name__}")
+    try:
+        with np.load(npz_path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except FileNotFoundError:
+        raise ModelError(f"{npz_path}: model arrays not found") from None
+    except Exception as exc:       # BadZipFile, EOFError, ValueError (pickled data), ...
+        raise ModelError(f"{npz_path}: not a readable .npz model file "
+                         f"({type(exc).__name__}: {exc})") from None
     out = {}
     for sid, m in meta.items():
+        where = f"{npz_path}: subset {sid}"
+        if not (isinstance(sid, str) and sid.isdigit()) or not isinstance(m, dict):
+            raise ModelError(f"{meta_path}: entry {sid!r} is not a subset id with its metadata")
+        lacking = [k for k in _META_KEYS if k not in m]
+        if lacking:
+            raise ModelError(f"{meta_path}: subset {sid} lacks {lacking}")
+        unknown = sorted(set(m["params"]) - set(FusedHMM().get_params()))
+        if unknown:
+            raise ModelError(f"{meta_path}: subset {sid}: unknown parameters {unknown}")
         pre = f"s{sid}/"
-        out[int(sid)] = FusedHMM.from_arrays(
-            {k[len(pre):]: v for k, v in arrays.items() if k.startswith(pre)}, m)
+        mine = {k[len(pre):]: v for k, v in arrays.items() if k.startswith(pre)}
+        check_arrays(mine, {**FusedHMM().get_params(), **m["params"]}, where)
+        out[int(sid)] = FusedHMM.from_arrays(mine, m)
     return out
 
 
@@ -397,4 +469,20 @@ def _fit_guarded(model, x, lengths, fit=None):
     if bad.any():
         t[bad] = np.eye(len(t))[bad]
     result.transmat_ = t / t.sum(axis=1, keepdims=True)
+    floor_covariances(result, result.min_covar)
     return result
+
+
+def floor_covariances(model, floor: float) -> None:
+    """Floor a fitted hmmlearn model's covariances at ``floor``, in place: diagonal variances
+    below it are raised to it; full matrices get ``floor`` added where their smallest
+    eigenvalue is below it. (hmmlearn applies ``min_covar`` only when it initialises the
+    covariances, never after EM; with ``init_params=""`` nothing floors them.)"""
+    attr = "_covars_" if hasattr(model, "_covars_") else "covars_"   # GaussianHMM / GMMHMM
+    cov = np.array(getattr(model, attr), dtype=float)
+    if model.covariance_type == "diag":
+        cov = np.maximum(cov, floor)
+    elif model.covariance_type == "full":
+        low = np.linalg.eigvalsh(cov)[..., 0] < floor
+        cov[low] += floor * np.eye(cov.shape[-1])
+    setattr(model, attr, cov)

@@ -99,11 +99,22 @@ def open_model_set(directory) -> ModelSet:
     if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
         raise ValueError(f"{path}: not an avmap model-set manifest")
     models = {}
+    norm = manifest.get("norm", {})
+    columns = norm.get("columns", [])
+    dv = sum(c.startswith("fap") for c in columns)
     for shard in manifest["shards"]:
         loaded = fhmm.load(directory / shard["file"])
         if sorted(loaded) != shard["subsets"]:
             raise ValueError(f"{directory / shard['file']}: holds subsets {sorted(loaded)}, "
                              f"the manifest says {shard['subsets']}")
+        for sid, m in loaded.items():
+            arrays = m.to_arrays()
+            widths = (arrays["a_means"].shape[-1], arrays["v_means"].shape[-1])
+            if widths != (len(columns) - dv, dv):
+                raise fhmm.ModelError(
+                    f"{directory / shard['file']}.npz: subset {sid}: {widths[0]} audio and "
+                    f"{widths[1]} visual features, the model set's normalisation has "
+                    f"{len(columns) - dv} and {dv}")
         models.update(loaded)
     out = ModelSet(directory, models, manifest)
     synth = directory / SYNTHESIS
