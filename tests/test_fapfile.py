@@ -60,3 +60,20 @@ def test_resample_to_a_chosen_frame_rate():
     assert len(out) == 26                            # frames at 0, 0.04, ..., 1.0 s
     np.testing.assert_allclose(out[1:, 0], np.arange(1, 26) * 0.4)
     assert out[0, 0] == pytest.approx(0.125)         # before the first stamp: held
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--fps", "-5"], "--fps -5: the frame rate must be 1..1000"),
+    (["--fps", "0"], "--fps 0: the frame rate must be 1..1000"),
+    (["--block", "0"], "--block 0: a block holds at least 1 frame"),
+    (["--out", "{tmp}/x.txt"], "output must end in .csv, .parquet or .fap"),
+    (["--out", "{tmp}/no/such/x.csv"], "does not exist"),
+])
+def test_synthesize_options_are_checked_before_any_work(tmp_path, capsys, args, message):
+    from avmap import cli
+    args = [a.replace("{tmp}", str(tmp_path)) for a in args]
+    out = [] if "--out" in args else ["--out", str(tmp_path / "x.csv")]
+    # no model set and no WAV exist: the options must be refused first
+    code = cli.main(["synthesize", "--models", str(tmp_path / "none"), "--wav",
+                     str(tmp_path / "none.wav"), *out, *args])
+    assert code == 2 and message in capsys.readouterr().err

@@ -48,13 +48,25 @@ def _read_at_model_rate(wav, norm: dict):
     return y, new
 
 
+def _check_output(path, fps: int | None = None, block: int | None = None) -> None:
+    """Refuse output options before any work: an output that is not .csv / .parquet / .fap
+    or whose folder does not exist, a frame rate outside 1..1000, a block below 1."""
+    path = Path(path)
+    if path.suffix.lower() not in (".csv", ".parquet", ".fap"):
+        raise ValueError(f"--out {path}: output must end in .csv, .parquet or .fap")
+    if not path.parent.is_dir():
+        raise ValueError(f"--out {path}: folder {path.parent} does not exist")
+    if fps is not None and not 1 <= fps <= 1000:
+        raise ValueError(f"--fps {fps}: the frame rate must be 1..1000 frames per second")
+    if block is not None and block < 1:
+        raise ValueError(f"--block {block}: a block holds at least 1 frame")
+
+
 def _save_tracks(path, times, names, values, fps: float | None) -> int:
     """Write FAP tracks (T, D) stamped ``times`` (s) as CSV, Parquet or .fap, at ``fps``
     (None: as they are, 100 fps). Returns the frames written."""
     path = Path(path)
     kind = path.suffix.lower()
-    if kind not in (".csv", ".parquet", ".fap"):
-        raise ValueError(f"{path}: output must end in .csv, .parquet or .fap")
     if kind == ".fap" or fps:
         fps = fps or 25
         times, values = fapfile.resample(times, values, fps)
@@ -81,6 +93,7 @@ def _synthesis_settings(ms: modelset.ModelSet, args) -> synthesis.SynthesisConfi
 
 
 def _synthesize(args) -> int:
+    _check_output(args.out, args.fps, args.block)
     ms = modelset.open_model_set(args.models)
     default = ms.default_method
     method = args.method or (default if default in synthesis.BLOCKWISE else "fhmmi-middle")
@@ -108,6 +121,9 @@ def _synthesize(args) -> int:
 
 
 def _stream(args) -> int:
+    _check_output(args.out)
+    if not args.chunk_ms > 0:
+        raise ValueError(f"--chunk-ms {args.chunk_ms}: a chunk holds some audio (> 0 ms)")
     ms = modelset.open_model_set(args.models)
     x, rate = _read_at_model_rate(args.wav, ms.norm)
     synth = stream.StreamingSynthesizer(ms.bank(), ms.norm, rate, ms.synthesis, args.method,
