@@ -8,20 +8,31 @@ from avmap import fapfile
 def test_round_trip_keeps_whole_fapu_values_and_masks(tmp_path):
     rng = np.random.default_rng(0)
     tracks = {n: rng.normal(scale=200, size=40) for n in range(51, 61)}
-    tracks[55][5:9] = np.nan                      # absent in some frames: mask bit unset
+    tracks[55][5:20] = np.nan                     # a long gap: mask bit unset
+    tracks[56][5:9] = np.nan                      # a short one: interpolated, counted
     path = tmp_path / "take one.fap"
-    fapfile.write(path, tracks, fps=25)
+    assert fapfile.write(path, tracks, fps=25) == 4
     back = fapfile.read(path)
     assert back["name"] == "take_one" and back["fps"] == 25
     np.testing.assert_array_equal(back["frames"], np.arange(40))
     assert sorted(back["faps"]) == list(range(51, 61))
-    for n, v in tracks.items():
+    filled = tracks[56].copy()
+    filled[5:9] = np.interp(np.arange(5, 9), [4, 9], [filled[4], filled[9]])
+    for n, v in {**tracks, 56: filled}.items():
         np.testing.assert_array_equal(back["faps"][n], np.rint(v))
     lines = path.read_text().splitlines()
     assert lines[1] == "2.1 take_one 25 40"
     mask = lines[2].split()
     assert len(mask) == 68 and mask[50:60] == ["1"] * 10 and set(mask[:50] + mask[60:]) == {"0"}
     assert lines[2 * 5 + 2].split()[54] == "0"    # frame 5's mask lacks FAP 55
+    assert lines[2 * 5 + 2].split()[55] == "1"    # and has FAP 56, filled
+
+
+@pytest.mark.parametrize("fps, frames, message", [(0, 5, "1..1000"), (40000, 5, "1..1000"),
+                                                  (25, 0, "no frame to write")])
+def test_writer_refuses_what_players_cannot_read(tmp_path, fps, frames, message):
+    with pytest.raises(ValueError, match=message):
+        fapfile.write(tmp_path / "x.fap", {51: np.zeros(frames)}, fps)
 
 
 def test_reader_follows_the_format_definition(tmp_path):

@@ -71,7 +71,12 @@ def _save_tracks(path, times, names, values, fps: float | None) -> int:
         fps = fps or 25
         times, values = fapfile.resample(times, values, fps)
     if kind == ".fap":
-        fapfile.write(path, {int(n[3:]): values[:, j] for j, n in enumerate(names)}, int(fps))
+        filled = fapfile.write(path, {int(n[3:]): values[:, j] for j, n in enumerate(names)},
+                               int(fps))
+        if filled:
+            print(f"{path}: {filled} FAP values in gaps of up to {fapfile.MAX_FILL_FRAMES} "
+                  "frames interpolated (players read a missing value as neutral)",
+                  file=sys.stderr)
         return len(values)
     table = pd.DataFrame(values, columns=names)
     table.insert(0, "time", np.round(times, 6))

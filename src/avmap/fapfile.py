@@ -39,11 +39,40 @@ def resample(times: np.ndarray, values: np.ndarray, fps: float, start: float = 0
                                   for j in range(values.shape[1])])
 
 
-def write(path, faps: dict[int, np.ndarray], fps: int, name: str | None = None) -> None:
+#: Players read the frame rate as a 16-bit integer; avmap writes 1..1000 fps.
+MAX_FPS = 1000
+#: NaN runs up to this many frames are filled by linear interpolation before writing
+#: (players take an unset mask bit as the neutral value 0, not as "hold").
+MAX_FILL_FRAMES = 10
+
+
+def fill_short_gaps(values: np.ndarray, longest: int = MAX_FILL_FRAMES):
+    """Values (T,) with NaN runs of at most ``longest`` frames between valid frames filled
+    linearly; returns (filled (T,), frames filled). Longer runs and the ends stay NaN."""
+    v = np.asarray(values, dtype=float).copy()
+    nan = np.isnan(v)
+    if not nan.any() or nan.all():
+        return v, 0
+    idx = np.arange(len(v))
+    filled = 0
+    starts = np.flatnonzero(nan & ~np.concatenate([[False], nan[:-1]]))
+    for a in starts:
+        b = a
+        while b < len(v) and nan[b]:
+            b += 1
+        if a > 0 and b < len(v) and b - a <= longest:
+            v[a:b] = np.interp(idx[a:b], [a - 1, b], [v[a - 1], v[b]])
+            filled += b - a
+    return v, filled
+
+
+def write(path, faps: dict[int, np.ndarray], fps: int, name: str | None = None) -> int:
     """Write FAP tracks {FAP number (3..68): values (T,) in FAPU at ``fps``} as a .fap file.
 
     Values are rounded to whole FAPU (1 FAPU is 1/1024 of a face distance, ~0.03 mm of lip
-    motion). A NaN leaves that FAP's mask bit unset in that frame.
+    motion). NaN runs of up to :data:`MAX_FILL_FRAMES` frames are interpolated (a player reads
+    an unset mask bit as the neutral value 0); a longer NaN run leaves the mask bit unset.
+    Refuses fps outside 1..:data:`MAX_FPS` and zero frames. Returns the frames filled.
     """
     path = Path(path)
     if not faps:
@@ -51,10 +80,14 @@ def write(path, faps: dict[int, np.ndarray], fps: int, name: str | None = None) 
     bad = [n for n in faps if not 3 <= n <= N_FAPS]
     if bad:
         raise ValueError(f"{path}: FAP numbers {bad} are not low-level FAPs 3..68")
-    if int(fps) != fps or fps <= 0:
-        raise ValueError(f"{path}: the frame rate must be a positive whole number, not {fps}")
+    if int(fps) != fps or not 1 <= fps <= MAX_FPS:
+        raise ValueError(f"{path}: the frame rate must be a whole number 1..{MAX_FPS}, "
+                         f"not {fps}")
     numbers = sorted(faps)
-    table = np.column_stack([np.asarray(faps[n], dtype=float) for n in numbers])
+    tracks = [fill_short_gaps(faps[n]) for n in numbers]
+    table = np.column_stack([t for t, _ in tracks]) if tracks else np.zeros((0, 0))
+    if len(table) == 0:
+        raise ValueError(f"{path}: no frame to write (players fail on a zero-frame file)")
     name = re.sub(r"\s+", "_", name or path.stem)
     lines = [f"# MPEG-4 FAP file written by avmap: FAPs {numbers[0]}-{numbers[-1]} in FAPU",
              f"{VERSION} {name} {int(fps)} {len(table)}"]
@@ -65,6 +98,7 @@ def write(path, faps: dict[int, np.ndarray], fps: int, name: str | None = None) 
         lines.append(" ".join(map(str, mask)))
         lines.append(" ".join([str(k)] + [str(int(v)) for v in np.rint(row[have])]))
     path.write_text("\n".join(lines) + "\n")
+    return sum(n for _, n in tracks)
 
 
 def read(path) -> dict:
