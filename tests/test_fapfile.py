@@ -88,3 +88,28 @@ def test_synthesize_options_are_checked_before_any_work(tmp_path, capsys, args, 
     code = cli.main(["synthesize", "--models", str(tmp_path / "none"), "--wav",
                      str(tmp_path / "none.wav"), *out, *args])
     assert code == 2 and message in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("text, message", [
+    ("2.1 x 0 1\n" + "0 " * 68 + "\n0\n", "frame rate 0 is not a positive number"),
+    ("2.1 x -25 1\n" + "0 " * 68 + "\n0\n", "frame rate -25 is not a positive number"),
+    ("2.1 x nan 1\n" + "0 " * 68 + "\n0\n", "frame rate nan is not a positive number"),
+    ("2.1 x 25 0\n", "the header announces 0 frames"),
+])
+def test_reader_explains_bad_headers(tmp_path, text, message):
+    path = tmp_path / "bad.fap"
+    path.write_text(text)
+    with pytest.raises(fapfile.FapFileError, match=message):
+        fapfile.read(path)
+
+
+def test_render_explains_binary_files_and_files_without_lip_faps(tmp_path):
+    from avmap import render
+    binary = tmp_path / "bin.fap"
+    binary.write_bytes(bytes(range(256)))
+    with pytest.raises(fapfile.FapFileError, match="not a text FAP file"):
+        render.load_tracks(binary)
+    other = tmp_path / "brows.fap"
+    fapfile.write(other, {31: np.zeros(5)}, 25)
+    with pytest.raises(ValueError, match="no outer-lip FAP .51-60. to draw; the file sets FAPs .31."):
+        render.load_tracks(other)

@@ -105,7 +105,11 @@ def read(path) -> dict:
     """Read a .fap file: {"name", "fps", "frames" (n,), "faps": {number: (n,) float, NaN where
     the frame's mask bit is unset}}, plus "viseme" / "expression" (n, 4) / (n, 6) if present."""
     path = Path(path)
-    lines = [(i + 1, ln.split()) for i, ln in enumerate(path.read_text().splitlines())]
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError:
+        raise FapFileError(f"{path}: not a text FAP file (binary data)") from None
+    lines = [(i + 1, ln.split()) for i, ln in enumerate(text.splitlines())]
     lines = [(i, tok) for i, tok in lines if tok and not tok[0].startswith("#")]
     if not lines:
         raise FapFileError(f"{path}: empty FAP file")
@@ -119,6 +123,10 @@ def read(path) -> dict:
         fps, count = float(fps), int(count)
     except ValueError:
         raise FapFileError(f"{path}:{i}: frame rate and frame count must be numbers") from None
+    if not (np.isfinite(fps) and fps > 0):
+        raise FapFileError(f"{path}:{i}: frame rate {fps:g} is not a positive number")
+    if count < 1:
+        raise FapFileError(f"{path}:{i}: the header announces {count} frames")
     body = lines[1:]
     if len(body) != 2 * count:
         raise FapFileError(f"{path}: header announces {count} frames but the file holds "

@@ -42,6 +42,9 @@ def load_tracks(path, utterance: str | None = None) -> tuple[np.ndarray, dict[st
     if path.suffix.lower() == ".fap":
         f = fapfile.read(path)
         faps = {f"fap{n}": v for n, v in f["faps"].items() if 51 <= n <= 60}
+        if not faps:
+            raise ValueError(f"{path}: no outer-lip FAP (51-60) to draw; the file sets FAPs "
+                             f"{[int(n) for n in sorted(f['faps'])] or 'none'}")
         return np.arange(len(f["frames"])) / f["fps"], faps
     if path.suffix.lower() not in (".csv", ".parquet"):
         raise ValueError(f"{path}: FAP tracks must be .csv, .parquet or .fap")
