@@ -37,6 +37,20 @@ def frame(win, method: str, t: int, n: int, half: int) -> np.ndarray:
     return np.mean([win[c][t - c + half] for c in centres(method, t, n, half)], axis=0)
 
 
+def covering(frames: np.ndarray, n: int, half: int, ahead: int | None = None,
+             last_centre: int | None = None):
+    """The windows covering each of ``frames`` (F,) in an utterance of n frames, one offset
+    at a time: yields (j, ok (F,) bool, centres c = frames + j where ok, position half - j
+    of those frames in their windows), for j = -half .. ``ahead`` (default half), windows
+    centred inside the utterance and, when given, at most at ``last_centre``."""
+    for j in range(-half, (half if ahead is None else ahead) + 1):
+        c = frames + j
+        ok = (c >= 0) & (c < n)
+        if last_centre is not None:
+            ok &= c <= last_centre
+        yield j, ok, c[ok], half - j
+
+
 def assemble(win: np.ndarray, method: str) -> np.ndarray:
     """Frames (T, Dv) from the windows (T, W, Dv) centred on every frame t = 0..T-1."""
     _check(method)
@@ -44,13 +58,10 @@ def assemble(win: np.ndarray, method: str) -> np.ndarray:
     h = w // 2
     if method == "middle":
         return win[:, h]
-    lo, hi = -h, (0 if method == "causal_average" else h)
     total = np.zeros((t, win.shape[2]))
     count = np.zeros((t, 1))
-    for j in range(lo, hi + 1):          # window centred on c = t + j holds frame t at h - j
-        c = np.arange(t) + j
-        ok = (c >= 0) & (c < t)
-        total[ok] += win[c[ok], h - j]
+    for _, ok, c, pos in covering(np.arange(t), t, h, 0 if method == "causal_average" else h):
+        total[ok] += win[c, pos]
         count[ok] += 1
     return total / count
 

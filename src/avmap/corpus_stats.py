@@ -194,9 +194,7 @@ def _pair_stats(takes: dict[str, _Take], sentences: dict[str, str], n_pairs: int
 
 def _onset_lead(take: _Take) -> float:
     """Speech onset minus lip onset of one take (ms), NaN when either is not found."""
-    e = take.energy
-    p5, p95 = np.percentile(e, [5, 95])
-    speech = np.flatnonzero(e > p5 + 0.5 * (p95 - p5))
+    speech = np.flatnonzero(features.speech_frames(take.energy))
     lips = []
     for f in range(take.faps.shape[1]):
         x = take.faps[:, f]

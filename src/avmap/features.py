@@ -55,6 +55,13 @@ def frame_times(n_frames: int) -> np.ndarray:
     return np.arange(n_frames) * STEP_S + WIN_S / 2
 
 
+def speech_frames(log_energy: np.ndarray) -> np.ndarray:
+    """Which frames (T,) of a take hold speech: log energy (feature a00) above
+    p5 + 0.5 (p95 - p5) of the take's own (robust to its recording level and noise floor)."""
+    p5, p95 = np.percentile(log_energy, [5, 95])
+    return np.asarray(log_energy) > p5 + 0.5 * (p95 - p5)
+
+
 def read_wav(path: str | Path, min_seconds: float = 0.2) -> tuple[np.ndarray, int]:
     """Read a WAV file as mono float samples in [-1, 1]; returns (samples (N,), rate in Hz).
 

@@ -212,13 +212,12 @@ def neutral_check(log_energy: np.ndarray, faps: np.ndarray, neutral: np.ndarray)
     """Does the neutral window (``neutral``, (T,) bool) of a take show a face at rest?
 
     log_energy (T,): the take's log frame energy; faps (T, F) with NaN where invalid.
-    Speech: frames above the take's speech threshold p5 + 0.5 (p95 - p5) of its log energy
-    (the onset rule of :mod:`avmap.corpus_stats`). Motion: the std of each FAP inside the
+    Speech: :func:`avmap.features.speech_frames` (the onset rule of
+    :mod:`avmap.corpus_stats` too). Motion: the std of each FAP inside the
     window over its std in the take, averaged over the FAPs. Returns the QC entries neutral_speech_s (s),
     neutral_motion and neutral_flag ("", "speech", "motion" or "speech+motion").
     """
-    p5, p95 = np.percentile(log_energy, [5, 95])
-    speech = float((log_energy[neutral] > p5 + 0.5 * (p95 - p5)).sum() * features.STEP_S)
+    speech = float(features.speech_frames(log_energy)[neutral].sum() * features.STEP_S)
     with np.errstate(invalid="ignore", divide="ignore"):
         ratio = np.nanstd(faps[neutral], 0) / np.nanstd(faps, 0)
     motion = float(np.nanmean(ratio)) if np.isfinite(ratio).any() else np.nan

@@ -108,8 +108,7 @@ def open_model_set(directory) -> ModelSet:
             raise ValueError(f"{directory / shard['file']}: holds subsets {sorted(loaded)}, "
                              f"the manifest says {shard['subsets']}")
         for sid, m in loaded.items():
-            arrays = m.to_arrays()
-            widths = (arrays["a_means"].shape[-1], arrays["v_means"].shape[-1])
+            widths = (m.audio_hmm_.means_.shape[-1], m.visual_hmm_.means_.shape[-1])
             if widths != (len(columns) - dv, dv):
                 raise fhmm.ModelError(
                     f"{directory / shard['file']}.npz: subset {sid}: {widths[0]} audio and "

@@ -26,6 +26,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import solveh_banded
 
+from avmap import assembly
+
 #: Frames of history in a fixed-lag system (beyond ~3 s the past no longer moves frame t).
 HISTORY = 30
 
@@ -47,18 +49,13 @@ def combine(means: np.ndarray, precisions: np.ndarray, lo: int = 0, hi: int | No
     precisions averaged."""
     t_count, w, d = means.shape
     hi = t_count if hi is None else hi
-    h = w // 2
-    t = np.arange(lo, hi)
     num = np.zeros((hi - lo, d))
     den = np.zeros((hi - lo, d))
     n = np.zeros((hi - lo, 1))
-    for j in range(-h, h + 1):             # window centred on c = t + j holds t at h - j
-        c = t + j
-        ok = (c >= 0) & (c < t_count)
-        if last_centre is not None:
-            ok &= c <= last_centre
-        p = precisions[c[ok], h - j]
-        num[ok] += p * means[c[ok], h - j]
+    for _, ok, c, pos in assembly.covering(np.arange(lo, hi), t_count, w // 2,
+                                           last_centre=last_centre):
+        p = precisions[c, pos]
+        num[ok] += p * means[c, pos]
         den[ok] += p
         n[ok] += 1
     return num / np.maximum(den, 1e-300), den / np.maximum(n, 1)

@@ -260,6 +260,8 @@ def synthesize_take(text: str, cfg: DemoConfig, rng: np.random.Generator, long_g
     speech_end = len(speech.audio) / speech.rate
 
     segments = articulation.segments_from_events(speech.phonemes, speech_end, lead_in_s, total)
+    # the clean corpus's lead and gains, drawn in every mode so that rng's stream (noise, head
+    # motion, artefacts) is the same whatever the realism mechanisms do
     lead_s = float(np.clip(rng.normal(0.04, 0.008), 0.02, 0.06))
     scale5 = np.clip(rng.normal(1.0, 0.07, size=5), 0.8, 1.2)  # jaw, aperture, spread, prot, corner
     scale = scale5[[1, 0, 0, 2, 2, 4, 4, 3]]
@@ -318,7 +320,7 @@ def synthesize_take(text: str, cfg: DemoConfig, rng: np.random.Generator, long_g
         "audio": audio, "rate": sr, "points": points, "valid": valid, "names": names,
         "phonemes": [(p, t + lead_in_s) for p, t in speech.phonemes],
         "times": t100, "params": params100,
-        "leads": np.broadcast_to(np.asarray(leads, float), (len(segments),)).tolist(),
+        "leads": np.asarray(leads, float).tolist(),
         "style": style, "speech_start": lead_in_s,
         "faps": {k: v for k, v in truth_faps.items() if k in allowed},
         "gaps": gaps, "spikes": spikes,
