@@ -1,7 +1,10 @@
 """Front end: recovered FAPs against the generator's truth, features, and bad input."""
 import json
 import shutil
+import struct
+import warnings
 
+import c3d
 import numpy as np
 import pytest
 from python_speech_features import mfcc
@@ -144,14 +147,48 @@ def _run(c, w, **cfg):
     return frames.process_utterance("u", "train", c, w, frames.FrontEndConfig(**cfg))
 
 
-def test_truncated_and_non_c3d_files_are_named(one_take):
+def test_truncated_c3d_is_named(one_take):
     c, w = one_take
     c.write_bytes(c.read_bytes()[: 512 * 6 + 1000])
     table, qc = _run(c, w)
     assert qc["status"] == "failed" and str(c) in qc["error"] and "truncated" in qc["error"]
-    c.write_text("this is not a c3d file\n")
+
+
+def _analog_only(c):
+    writer = c3d.Writer(point_rate=100.0, analog_rate=1000.0)
+    writer.add_frames([(np.zeros((0, 5), np.float32), np.zeros((1, 10), np.float32))] * 5)
+    with open(c, "wb") as h, warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        writer.write(h)
+
+
+@pytest.mark.parametrize("damage, message", [
+    (lambda c: c.write_bytes(b""), "the file is empty (0 bytes)"),
+    (lambda c: c.write_bytes(b"C3D"), "only 3 bytes, shorter than the 512-byte C3D header"),
+    (lambda c: c.write_text("frame,x,y,z\n" * 100), "it is a text file without the C3D"),
+    (lambda c: c.write_bytes(bytes(range(256)) * 4), "it is binary data without the C3D"),
+    (_analog_only, "holds no marker data (POINT:USED is 0"),
+])
+def test_files_that_are_not_usable_c3d_say_why(one_take, damage, message):
+    c, w = one_take
+    damage(c)
     table, qc = _run(c, w)
-    assert qc["status"] == "failed" and "not a readable C3D" in qc["error"] and table.empty
+    assert qc["status"] == "failed" and str(c) in qc["error"] and message in qc["error"]
+    assert table.empty
+
+
+@pytest.mark.parametrize("header_frames", [20, 1149])
+def test_c3d_parameters_win_over_a_disagreeing_header(one_take, header_frames, caplog):
+    """The header's 16-bit frame count disagrees with the parameter section (as in some
+    vendors' files): the parameters are right, no false truncation warning."""
+    c, w = one_take
+    n = mocap.read_c3d(c).points.shape[0]
+    raw = bytearray(c.read_bytes())
+    raw[8:10] = struct.pack("<H", header_frames)              # header word 5: last frame
+    c.write_bytes(bytes(raw))
+    m = mocap.read_c3d(c)
+    assert m.points.shape[0] == n and m.frames_announced == n and m.frames_missing == 0
+    assert not [r for r in caplog.records if r.levelname == "WARNING"]
 
 
 def _rewrite(c, fn):
@@ -235,6 +272,51 @@ def test_unusual_rate_bit_depth_and_stereo_are_handled(one_take):
     wavfile.write(w, 22050, resample_poly(x.astype(float), 1, 2).astype(np.int16))
     table, qc = _run(c, w)
     assert qc["status"] == "ok" and abs(len(table) - len(ref)) <= 1
+
+
+def test_take_at_another_rate_is_resampled_to_the_corpus_rate(one_take):
+    """A 48 kHz take in a 44.1 kHz corpus: resampled back, its MFCCs match the 44.1 kHz take's
+    (used at 48 kHz they do not: the mel bands reach half the rate), and the QC row says so."""
+    from scipy.signal import resample_poly
+    c, w = one_take
+    rate, x = wavfile.read(w)
+    ref, _ = _run(c, w)
+    wavfile.write(w, 48000, resample_poly(x.astype(float), 160, 147).astype(np.int16))
+    used_as_is, qc_as_is = _run(c, w)
+    table, qc = _run(c, w, audio_rate=rate)
+    assert qc["status"] == "ok" and qc["wav_rate"] == 48000 and qc["audio_rate"] == rate
+    assert "resampled from 48000 Hz to the corpus rate 44100 Hz" in qc["wav_notes"]
+    assert qc_as_is["audio_rate"] == 48000 and qc_as_is["wav_notes"] == ""
+    cols = [f"a{i:02d}" for i in range(13)]
+    std = ref[cols].std().to_numpy()
+    n = min(len(ref), len(table), len(used_as_is))
+    err = lambda t: np.abs(t[cols].to_numpy()[:n] - ref[cols].to_numpy()[:n]).mean(0) / std
+    assert err(table).max() < 0.05 < err(used_as_is).max()
+
+
+def test_corpus_rate_is_the_training_takes_usual_rate(tmp_path):
+    from avmap.corpus import Utterance
+    rows = []
+    for i, (rate, split) in enumerate([(16000, "train"), (44100, "train"), (44100, "train"),
+                                       (22050, "test"), (22050, "test"), (22050, "test")]):
+        wavfile.write(tmp_path / f"{i}.wav", rate, np.ones(rate // 2, np.int16))
+        rows.append(Utterance(f"u{i}", "1", 1, split, f"{i}.c3d", f"{i}.wav", ""))
+    rows.append(Utterance("gone", "1", 1, "train", "x.c3d", "missing.wav", ""))
+    assert frames.corpus_rate(rows, tmp_path) == 44100
+    assert frames.corpus_rate(rows[3:], tmp_path) is None
+
+
+@pytest.mark.parametrize("damage, note", [
+    (lambda w: w.write_bytes(w.read_bytes()[:-2000]), "truncated WAV"),
+    (lambda w: wavfile.write(w, 44100, wavfile.read(w)[1].astype(np.float32) / 3000.0),
+     "beyond +/-1"),
+])
+def test_truncated_and_out_of_range_wavs_are_used_and_noted(one_take, damage, note, caplog):
+    c, w = one_take
+    damage(w)
+    _, qc = _run(c, w)
+    assert qc["status"] == "ok" and note in qc["wav_notes"]
+    assert any(str(w) in r.getMessage() and note in r.getMessage() for r in caplog.records)
 
 
 def test_audio_and_mocap_lengths_that_disagree(one_take):

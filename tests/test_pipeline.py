@@ -1,4 +1,5 @@
 """The Snakemake workflow: DAG, a small end-to-end run, and reruns limited to what changed."""
+import json
 import os
 import re
 import shutil
@@ -11,6 +12,8 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
+from scipy.io import wavfile
+from scipy.signal import resample_poly
 
 from avmap import cli, corpus, fapfile, features, fhmm
 from avmap.demo import generator
@@ -223,8 +226,9 @@ def test_one_bad_utterance_does_not_stop_the_others(tmp_path):
 
 
 def test_damaged_corpus_fails_exactly_its_bad_takes(tmp_path):
-    """A user's corpus with a missing WAV, a missing C3D, a truncated C3D and a silent WAV:
-    the run goes on, the QC table names exactly those takes and why."""
+    """A user's corpus with a missing WAV, a missing C3D, a truncated C3D and a silent WAV,
+    and a take at another audio rate: the run goes on, the QC table names exactly the bad takes
+    and why, and the other-rate take is resampled to the corpus rate and counted."""
     root = tmp_path / "my_corpus"
     manifest = generator.generate(root, generator.DemoConfig(seed=5, sentences=3, repetitions=3,
                                                              test_sentences=1))
@@ -233,6 +237,8 @@ def test_damaged_corpus_fails_exactly_its_bad_takes(tmp_path):
     c3d_bytes = (root / "c3d" / "s001_r2.c3d").read_bytes()
     (root / "c3d" / "s001_r2.c3d").write_bytes(c3d_bytes[:700])
     generator.write_wav(root / "wav" / "s002_r2.wav", np.zeros(44100, np.int16), 44100)
+    x = wavfile.read(root / "wav" / "s003_r1.wav")[1].astype(float)
+    generator.write_wav(root / "wav" / "s003_r1.wav", resample_poly(x, 160, 147), 48000)
     _config(tmp_path)
     cfg = yaml.safe_load((tmp_path / "config.yaml").read_text())
     cfg["corpus"]["manifest"] = str(manifest)
@@ -246,6 +252,11 @@ def test_damaged_corpus_fails_exactly_its_bad_takes(tmp_path):
     for utt, why in bad.items():
         assert why in qc.loc[utt, "error"], (utt, qc.loc[utt, "error"])
     assert len(qc) == 10 and (qc.drop(list(bad))["status"] == "ok").all()
+    assert qc.loc["s003_r1", "wav_rate"] == 48000 and qc.loc["s003_r1", "audio_rate"] == 44100
+    assert qc["wav_notes"].fillna("").str.contains("resampled").sum() == 1
+    assert "1 with WAV notes" in res.stderr
+    norm = json.loads((tmp_path / "results" / "features" / "norm.json").read_text())
+    assert norm["audio_rate"] == 44100
 
 
 def test_own_corpus_unlike_the_demo_end_to_end(tmp_path):

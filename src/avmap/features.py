@@ -5,6 +5,7 @@ that window, ``k * STEP_S + WIN_S / 2`` seconds. Visual frames are resampled to 
 """
 from __future__ import annotations
 
+import logging
 import math
 import warnings
 from pathlib import Path
@@ -15,6 +16,8 @@ from python_speech_features.base import get_filterbanks, lifter
 from scipy.fftpack import dct
 from scipy.io import wavfile
 from scipy.signal import resample_poly
+
+log = logging.getLogger(__name__)
 
 WIN_S = 0.025
 STEP_S = 0.01
@@ -62,18 +65,23 @@ def speech_frames(log_energy: np.ndarray) -> np.ndarray:
     return np.asarray(log_energy) > p5 + 0.5 * (p95 - p5)
 
 
-def read_wav(path: str | Path, min_seconds: float = 0.2) -> tuple[np.ndarray, int]:
-    """Read a WAV file as mono float samples in [-1, 1]; returns (samples (N,), rate in Hz).
+def read_wav(path: str | Path, min_seconds: float = 0.2,
+             notes: list[str] | None = None) -> tuple[np.ndarray, int]:
+    """Read a WAV file as mono float samples; returns (samples (N,), rate in Hz).
 
-    Any PCM bit depth (8, 16, 24, 32 bit) or float WAV is accepted. Multi-channel files are
-    averaged to mono (the documented rule: all channels carry the same voice).
-    Raises AudioError naming the file when it is unreadable, empty, shorter than
-    ``min_seconds``, silent, or sampled below 8 kHz.
+    Any PCM bit depth (8, 16, 24, 32 bit) or float WAV is accepted; PCM is scaled to [-1, 1].
+    Multi-channel files are averaged to mono (the documented rule: all channels carry the same
+    voice). Raises AudioError naming the file when it is unreadable, empty, shorter than
+    ``min_seconds``, silent, or sampled below 8 kHz. Two problems are repaired or tolerated,
+    logged as warnings and appended to ``notes`` (one line each, for a QC table): a truncated
+    file (its header announces more samples than it holds: the samples present are used) and
+    float samples beyond +/-1 (used as is; they shift the log energy, not the cepstra).
     """
     path = Path(path)
+    notes = [] if notes is None else notes
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", wavfile.WavFileWarning)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", wavfile.WavFileWarning)
             rate, data = wavfile.read(path)
     except FileNotFoundError:
         raise AudioError(f"{path}: WAV file not found") from None
@@ -84,6 +92,9 @@ def read_wav(path: str | Path, min_seconds: float = 0.2) -> tuple[np.ndarray, in
     if rate < MIN_RATE:
         raise AudioError(f"{path}: sample rate {rate} Hz is below {MIN_RATE} Hz; the 26-band "
                          "mel filter bank needs at least 8 kHz")
+    if any("EOF prematurely" in str(w.message) for w in caught):
+        notes.append(f"truncated WAV: the header announces more data than the file holds; "
+                     f"the {data.shape[0] / rate:.3f} s present are used")
     if data.dtype == np.uint8:
         x = (data.astype(np.float64) - 128.0) / 128.0
     elif np.issubdtype(data.dtype, np.integer):
@@ -99,7 +110,26 @@ def read_wav(path: str | Path, min_seconds: float = 0.2) -> tuple[np.ndarray, in
         raise AudioError(f"{path}: WAV samples contain NaN or infinity")
     if np.abs(x).max() == 0:
         raise AudioError(f"{path}: WAV file is silent (all samples are zero)")
+    over = int((np.abs(x) > 1.0).sum())
+    if over:
+        notes.append(f"{over} float samples beyond +/-1 (peak {np.abs(x).max():.3g}); used as is")
+    for note in notes:
+        log.warning("%s: %s", path, note)
     return x, int(rate)
+
+
+def wav_rate(path: str | Path) -> int | None:
+    """Sample rate (Hz) in a WAV file's header, without reading its samples; None when the
+    file is missing or unreadable (its own take reports that)."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", wavfile.WavFileWarning)
+            try:
+                return int(wavfile.read(path, mmap=True)[0])
+            except ValueError:                      # 24-bit PCM cannot be memory-mapped
+                return int(wavfile.read(path)[0])
+    except Exception:  # noqa: BLE001 - any unreadable file: its take fails with the reason
+        return None
 
 
 def to_rate(x: np.ndarray, rate: int, target: int | None) -> tuple[np.ndarray, int]:

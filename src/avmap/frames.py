@@ -36,6 +36,7 @@ class FrontEndConfig:
     av_offset_s: float = 0.0
     max_length_mismatch_s: float = 0.1
     deltas: str = "centred"
+    audio_rate: int | None = None
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "FrontEndConfig":
@@ -43,6 +44,21 @@ class FrontEndConfig:
         cfg.labels = dict(cfg.labels or {})
         features.feature_lookahead(cfg.deltas)          # a clear error for an unknown value
         return cfg
+
+
+def corpus_rate(rows, root) -> int | None:
+    """The corpus's audio rate (Hz): the most common sample rate of the training takes' WAV
+    headers (ties: the higher rate), None when no training WAV is readable.
+
+    rows: manifest rows (:class:`avmap.corpus.Utterance`), paths relative to ``root``. Takes at
+    another rate are resampled to it by the front end (MFCCs depend on the rate: the mel
+    bands reach half of it), so one model set sees one rate.
+    """
+    rates = [features.wav_rate(Path(root) / r.wav) for r in rows if r.split == "train"]
+    counts = pd.Series([r for r in rates if r is not None], dtype="int64").value_counts()
+    if counts.empty:
+        return None
+    return int(max(counts.index, key=lambda r: (counts[r], r)))
 
 
 def resample_track(values: np.ndarray, ok: np.ndarray, rate: float, times: np.ndarray,
@@ -141,7 +157,8 @@ def process_utterance(utt: str, split: str, c3d_path, wav_path, cfg: FrontEndCon
           "longest_gap_frames": 0, "long_gaps": 0, "frames_left_missing": 0,
           "head_compensation": "rigid", "head_fit_rms_mm": np.nan, "head_fit_max_mm": np.nan,
           "length_mismatch_s": np.nan, "mns_source": "", "faps": "",
-          "neutral_speech_s": np.nan, "neutral_motion": np.nan, "neutral_flag": ""}
+          "neutral_speech_s": np.nan, "neutral_motion": np.nan, "neutral_flag": "",
+          "wav_rate": np.nan, "audio_rate": np.nan, "wav_notes": ""}
     try:
         table = _process(utt, split, Path(c3d_path), Path(wav_path), cfg, offset_s, qc)
     except (mocap.MocapError, features.AudioError, ValueError) as exc:
@@ -164,8 +181,13 @@ def _process(utt, split, c3d_path, wav_path, cfg, offset_s, qc):
     fap_ok = {f.column: ok[:, names.index(f.fdp)] for f in fap.available_faps(names)}
     qc["faps"] = " ".join(faps)
 
-    signal, rate = features.read_wav(wav_path)
-    qc["audio_rate"] = rate
+    notes: list[str] = []
+    signal, qc["wav_rate"] = features.read_wav(wav_path, notes=notes)
+    signal, rate = features.to_rate(signal, qc["wav_rate"], cfg.audio_rate)
+    if rate != qc["wav_rate"]:
+        notes.append(f"resampled from {qc['wav_rate']} Hz to the corpus rate {rate} Hz")
+        log.warning("%s: %s", wav_path, notes[-1])
+    qc["audio_rate"], qc["wav_notes"] = rate, "; ".join(notes)
     feats = features.mfcc39(signal, rate, cfg.deltas)
     audio_dur = len(signal) / rate
     mocap_dur = m.points.shape[0] / m.rate

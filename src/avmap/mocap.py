@@ -58,22 +58,29 @@ def read_c3d(path: str | Path) -> Mocap:
         raise MocapError(f"{path}: C3D file not found") from None
     except OSError as exc:
         raise MocapError(f"{path}: cannot read the file ({exc.strerror})") from None
+    _check_signature(path, data)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             reader = c3d.Reader(io.BytesIO(data))
+            if reader.point_used == 0:
+                raise MocapError(f"{path}: C3D file holds no marker data (POINT:USED is 0; "
+                                 "an analog- or force-plate-only capture?)")
             labels = [str(s).strip() for s in reader.point_labels]
             rate = float(reader.point_rate)
-            expected = int(reader.header.last_frame) - int(reader.header.first_frame) + 1
+            expected = announced_frames(reader, path)
             frames = [p[:, :4].copy() for _, p, _ in reader.read_frames(copy=False)]
             units = reader.get("POINT:UNITS")
             unit = units.string_value.strip().lower() if units is not None else "mm"
+    except MocapError:
+        raise
     except Exception as exc:  # the c3d package raises assorted errors on bad bytes
         raise MocapError(f"{path}: not a readable C3D file ({type(exc).__name__}: {exc})") from None
     if not frames or not labels:
         raise MocapError(f"{path}: C3D file holds no marker frames")
+    frames = frames[:expected]
     if len(frames) < expected:
-        log.warning("%s: truncated C3D file: its header announces %d frames, the file holds %d; "
+        log.warning("%s: truncated C3D file: it announces %d frames, the file holds %d; "
                     "using those", path, expected, len(frames))
     if rate <= 0:
         raise MocapError(f"{path}: C3D point rate {rate} is not positive")
@@ -84,6 +91,45 @@ def read_c3d(path: str | Path) -> Mocap:
     nan_samples = int((~finite & (raw[:, :, 3] >= 0)).sum())
     points[~valid] = np.nan
     return Mocap(str(path), labels, rate, points, valid, nan_samples, expected)
+
+
+def _check_signature(path: Path, data: bytes) -> None:
+    """Refuse, in words, bytes that cannot be a C3D file (empty, short, or no 0x50 signature)."""
+    if not data:
+        raise MocapError(f"{path}: the file is empty (0 bytes), not a C3D file")
+    if len(data) < 512:
+        raise MocapError(f"{path}: only {len(data)} bytes, shorter than the 512-byte C3D header")
+    if data[1] != 0x50:
+        kind = "a text file" if all(32 <= b < 127 or b in (9, 10, 13) for b in data[:512]) \
+            else "binary data"
+        raise MocapError(f"{path}: not a C3D file: it is {kind} without the C3D signature "
+                         f"(byte 2 is 0x{data[1]:02x}, a C3D header has 0x50)")
+
+
+def announced_frames(reader: c3d.Reader, path: str | Path = "") -> int:
+    """Number of point frames a C3D file announces.
+
+    The parameter section wins over the 16-bit header field when they disagree, as ezc3d
+    reads it: TRIAL:ACTUAL_START/END_FIELD (32-bit, for files of more than 65535 frames), else
+    POINT:LONG_FRAMES, else POINT:FRAMES, else the header's first and last frame.
+    """
+    header = int(reader.header.last_frame) - int(reader.header.first_frame) + 1
+    n = header
+    end = reader.get("TRIAL:ACTUAL_END_FIELD")
+    if end is not None:
+        words = end.uint16_array
+        n = int(words[0]) + int(words[1]) * 65536 - int(reader.first_frame) + 1
+    else:
+        for key in ("POINT:LONG_FRAMES", "POINT:FRAMES"):
+            param = reader.get(key)
+            if param is not None:
+                n = int(param.float_value) if param.bytes_per_element == 4 \
+                    else int(param.uint16_value)
+                break
+    if n != header:
+        log.info("%s: C3D header announces %d frames, its parameters %d: using the parameters",
+                 path, header, n)
+    return n
 
 
 def _bare(label: str) -> str:

@@ -112,6 +112,18 @@ def _neutral_note(frames_qc: pd.DataFrame) -> str:
             "from that window, so such takes carry an offset no method can predict.</p>")
 
 
+def _audio_note(frames_qc: pd.DataFrame) -> str:
+    """How many takes' WAV files were resampled, truncated or beyond +/-1 (frames wav_notes)."""
+    if "wav_notes" not in frames_qc:
+        return ""
+    notes = frames_qc["wav_notes"].fillna("")
+    counts = [(n, int(notes.str.contains(key).sum())) for n, key in
+              (("resampled to the corpus rate", "resampled"), ("truncated", "truncated"),
+               ("with float samples beyond +/-1", "beyond"))]
+    return ("<p>Audio: " + ", ".join(f"{c} of {len(notes)} takes {n}" for n, c in counts)
+            + " (<code>wav_notes</code> in <code>qc/frames.csv</code>).</p>")
+
+
 def _budget_table(metrics: pd.DataFrame) -> pd.DataFrame:
     """evaluate.by_budget with readable budgets and delays."""
     t = evaluate.by_budget(metrics)
@@ -210,7 +222,7 @@ def build(config: dict, frames_qc: pd.DataFrame, training_qc: pd.DataFrame,
           if corpus_stats is not None else []),
         ("Quality control", _table(qc_sum) + (_table(failed) if len(failed) else
                                               "<p>No utterance failed.</p>")
-         + _neutral_note(frames_qc)),
+         + _neutral_note(frames_qc) + _audio_note(frames_qc)),
         ("Methods", _table(notes) + "<p>Delay: algorithmic look-ahead from a frame's time to "
          "the last audio sample it needs: window look-ahead, plus the features' own (40 ms of "
          "delta / delta-delta context with centred deltas, none with causal ones; this run: "

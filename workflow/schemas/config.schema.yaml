@@ -220,6 +220,15 @@ properties:
         - centred
         - causal
         default: centred
+      audio_rate:
+        type:
+        - integer
+        - 'null'
+        description: 'sample rate (Hz) every take is resampled to before its MFCCs; null: the
+          most common rate of the training WAVs. Takes at another rate are resampled and counted
+          (QC columns wav_rate, audio_rate, wav_notes)'
+        minimum: 8000
+        default: null
   clustering:
     type: object
     description: subsets by visual k-means (passes 1 and 2) and audio sub-clusters

@@ -10,8 +10,9 @@ _log.setup(snakemake)
 wanted = snakemake.params.utterances
 manifest = Path(snakemake.input.manifest)
 rows = {r.utterance: r for r in corpus.read_manifest(manifest)}
-table, qc = frames.process_batch([rows[u] for u in wanted], manifest.parent,
-                                 frames.FrontEndConfig.from_dict(snakemake.params.frontend))
+cfg = frames.FrontEndConfig.from_dict(snakemake.params.frontend)
+cfg.audio_rate = cfg.audio_rate or frames.corpus_rate(rows.values(), manifest.parent)
+table, qc = frames.process_batch([rows[u] for u in wanted], manifest.parent, cfg)
 table.to_parquet(snakemake.output.table, index=False)
 qc.to_csv(snakemake.output.qc, index=False)
 ok = int((qc["status"] == "ok").sum())

@@ -15,5 +15,7 @@ Path(snakemake.output.norm).write_text(json.dumps(stats, indent=1))
 failed = qc[qc["status"] != "ok"]
 for _, row in failed.iterrows():
     logging.error("utterance %s failed: %s", row["utterance"], row["error"])
+noted = qc["wav_notes"].fillna("").ne("")
 print(f"front end: {len(qc) - len(failed)} of {len(qc)} utterances processed, "
-      f"{len(failed)} failed (listed in {snakemake.output.qc})", file=sys.stderr)
+      f"{len(failed)} failed, {int(noted.sum())} with WAV notes (resampled, truncated, "
+      f"beyond +/-1; listed in {snakemake.output.qc})", file=sys.stderr)
