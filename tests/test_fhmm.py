@@ -181,3 +181,28 @@ def test_damaged_model_files_are_refused_naming_file_and_array(saved, tmp_path, 
     with pytest.raises(fhmm.ModelError) as err:
         fhmm.load(path)
     assert message in str(err.value), str(err.value)
+
+
+@pytest.mark.parametrize("audio_cols, faps, ok", [
+    (["a00", "a01", "a02"], ["fap51", "fap52"], True),
+    (["a00", "a01", "a02", "a03"], ["fap51", "fap52"], False),     # 4 audio columns, model 3
+    (["a00", "a01", "a02"], ["fap51"], False),                     # 1 FAP, model 2
+])
+def test_model_set_refuses_models_of_another_width(saved, tmp_path, audio_cols, faps, ok):
+    """A model set whose models do not match its normalisation's columns is refused on load,
+    naming the shard, the subset and both widths (a model of 3 audio features would be fed
+    39, or the wrong FAPs)."""
+    from avmap import modelset
+    for ext in (".npz", ".json"):
+        (tmp_path / f"shard0{ext}").write_bytes(saved.with_suffix(ext).read_bytes())
+    cols = faps + audio_cols
+    norm = {"columns": cols, "mean": [0.0] * len(cols), "std": [1.0] * len(cols)}
+    modelset.write_manifest(tmp_path, {"shard0": [3]}, {}, 13, norm)
+    if ok:
+        assert sorted(modelset.open_model_set(tmp_path).models) == [3]
+        return
+    with pytest.raises(fhmm.ModelError) as err:
+        modelset.open_model_set(tmp_path)
+    msg = str(err.value)
+    assert "shard0.npz: subset 3: 3 audio and 2 visual features" in msg
+    assert f"has {len(audio_cols)} and {len(faps)}" in msg
