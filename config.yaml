@@ -59,8 +59,9 @@ synthesis:
   k2: 0.2                  # weight of log P(O^v | visual HMM)
   tol: 0.001               # EM stops when no coordinate moves more (standardised units)
   max_iter: 20
-  assembly: auto           # auto (best on validation), fhmmi-middle, fhmmi-overlap-add,
-                           # fhmmi-causal or fhmmi-smoothed
+  assembly: auto           # auto (best on validation) or a method, e.g. fhmmi-middle
+  n_best: 3                # fhmmi-soft-*: candidate subsets per window, mixed by posterior
+  subset_scale: 0.02       # their posterior: softmax(subset_scale x window Viterbi score)
 
 baselines:
   ridge_alphas: [0.1, 1.0, 10.0, 100.0, 1000.0, 10000.0]

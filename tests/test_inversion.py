@@ -123,6 +123,22 @@ def test_branch_and_bound_choice_equals_the_argmax_of_all_scores():
     assert (runs >= 1).all() and runs.mean() < len(bank) / 2     # the bound prunes
     tie = subsets.frame_emissions(bank, np.repeat(bank.a_means[3, :1], 13, 0))
     assert subsets.best_subsets(bank, tie)[0][0] == 3
+    top, top_scores, top_runs = subsets.top_subsets(bank, emis, n_best=3)
+    order = np.argsort(-scores, axis=1, kind="stable")[:, :3]
+    np.testing.assert_array_equal(top, order)
+    np.testing.assert_allclose(top_scores, np.take_along_axis(scores, order, 1))
+    assert (top_runs >= 3).all() and (top_runs >= runs).all()
+
+
+def test_subset_posteriors_and_their_mixture():
+    scores = np.array([[-100.0, -110.0, -150.0]])
+    np.testing.assert_allclose(subsets.posteriors(scores, 0.0), [[1 / 3] * 3])
+    w = subsets.posteriors(scores, 0.1)
+    np.testing.assert_allclose(w[0], np.exp([0, -1, -5]) / np.exp([0, -1, -5]).sum())
+    # two candidates of one frame: N(0, 1) and N(2, 1) mixed 1:1 -> mean 1, variance 2
+    win = np.array([0.0, 2.0]).reshape(1, 2, 1, 1)
+    mean, prec = inversion.mix(win, np.ones_like(win), np.array([[0.5, 0.5]]))
+    np.testing.assert_allclose([mean.item(), 1 / prec.item()], [1.0, 2.0])
 
 
 def test_compiled_inversion_equals_the_straightforward_reference(bank_and_data):

@@ -29,6 +29,7 @@ class FrontEndConfig:
     head_markers: tuple = HEAD_FDPS
     up_axis: str = "z"
     neutral_s: float = 0.25
+    neutral: str = "start"
     max_gap_s: float = 0.2
     spike_threshold_mm: float = 5.0
     lowpass_hz: float = 15.0
@@ -43,7 +44,47 @@ class FrontEndConfig:
         cfg = settings.from_mapping(cls, d, "frontend")
         cfg.labels = dict(cfg.labels or {})
         features.feature_lookahead(cfg.deltas)          # a clear error for an unknown value
+        if cfg.neutral not in NEUTRAL_RULES:
+            raise ValueError(f"frontend.neutral: {cfg.neutral!r} is not one of {NEUTRAL_RULES}")
         return cfg
+
+
+#: Where the neutral face is measured: "start" (the first ``neutral_s`` of every take) or
+#: "silence" (the first ``neutral_s`` of the earliest stretch the audio says is silent, away
+#: from speech by NEUTRAL_GUARD_S, falling back to the start when a take has none).
+NEUTRAL_RULES = ("start", "silence")
+#: Lips move before the sound starts and after it stops (real read speech: lip onsets lead
+#: the audio by ~0.1 s): a silent stretch this close (s) to speech is not at rest.
+NEUTRAL_GUARD_S = 0.2
+#: The shortest silent stretch (s) the "silence" rule uses.
+NEUTRAL_MIN_S = 0.1
+
+
+def neutral_frames(speech_times: np.ndarray, n_frames: int, rate: float,
+                   cfg: FrontEndConfig) -> tuple[np.ndarray, str]:
+    """Motion-capture frames (indices) that show the neutral face, and where they came from.
+
+    speech_times: times (s, mocap clock) of the audio frames that hold speech
+    (:func:`avmap.features.speech_frames`); n_frames, rate: the take's mocap frames and Hz.
+    Returns (indices, source), source "start", "silence" or "start (no silent stretch)".
+    """
+    n_ref = max(1, min(n_frames, int(round(cfg.neutral_s * rate))))
+    start = np.arange(n_ref)
+    if cfg.neutral == "start":
+        return start, "start"
+    t = np.arange(n_frames) / rate
+    speech = np.sort(np.asarray(speech_times, np.float64))
+    if len(speech):
+        i = np.clip(np.searchsorted(speech, t), 1, len(speech)) - 1
+        j = np.clip(i + 1, 0, len(speech) - 1)
+        nearest = np.minimum(np.abs(t - speech[i]), np.abs(t - speech[j]))
+    else:
+        nearest = np.full(n_frames, np.inf)
+    need = max(1, int(round(min(cfg.neutral_s, NEUTRAL_MIN_S) * rate)))
+    for a, n in mocap.runs(nearest > NEUTRAL_GUARD_S):
+        if n >= need:
+            return np.arange(a, a + min(n, n_ref)), "silence"
+    return start, "start (no silent stretch)"
 
 
 def corpus_rate(rows, root) -> int | None:
@@ -87,8 +128,9 @@ def resample_track(values: np.ndarray, ok: np.ndarray, rate: float, times: np.nd
     return out, out_ok
 
 
-def _fdp_tracks(m: mocap.Mocap, cfg: FrontEndConfig, qc: dict):
-    """Repaired, head-compensated FDP tracks in the MPEG-4 frame, and their neutral."""
+def _fdp_tracks(m: mocap.Mocap, cfg: FrontEndConfig, qc: dict, ref: np.ndarray):
+    """Repaired, head-compensated FDP tracks in the MPEG-4 frame, and their neutral measured
+    over the mocap frames ``ref`` (indices, :func:`neutral_frames`)."""
     wanted = dict.fromkeys(list(cfg.required) + list(OPTIONAL_FDPS) + list(cfg.head_markers)
                            + list(cfg.labels))
     cols = mocap.map_labels(m, {f: cfg.labels.get(f, f) for f in wanted}, cfg.required)
@@ -115,7 +157,6 @@ def _fdp_tracks(m: mocap.Mocap, cfg: FrontEndConfig, qc: dict):
     pts, ok, gap_stats = mocap.fill_gaps(pts, ok, int(round(cfg.max_gap_s * m.rate)))
     qc.update(gap_stats)
 
-    ref = slice(0, max(1, int(round(cfg.neutral_s * m.rate))))
     head = [names.index(h) for h in cfg.head_markers if h in names]
     if len(head) >= 3:
         try:
@@ -130,8 +171,9 @@ def _fdp_tracks(m: mocap.Mocap, cfg: FrontEndConfig, qc: dict):
     neutral = mocap.neutral_positions(pts, ok, ref)
     for req in cfg.required:
         if not np.isfinite(neutral[names.index(req)]).all():
-            raise mocap.MocapError(f"{m.path}: marker {req} has no valid sample in the first "
-                                   f"{cfg.neutral_s} s (the neutral face)")
+            raise mocap.MocapError(f"{m.path}: marker {req} has no valid sample in the neutral "
+                                   f"frames {ref[0] / m.rate:.2f}-{(ref[-1] + 1) / m.rate:.2f} s"
+                                   f" ({qc['neutral_source']})")
     rot = mocap.face_frame({n: neutral[i] for i, n in enumerate(names)}, cfg.up_axis)
     face = pts @ rot.T
     face_neutral = neutral @ rot.T
@@ -157,6 +199,7 @@ def process_utterance(utt: str, split: str, c3d_path, wav_path, cfg: FrontEndCon
           "longest_gap_frames": 0, "long_gaps": 0, "frames_left_missing": 0,
           "head_compensation": "rigid", "head_fit_rms_mm": np.nan, "head_fit_max_mm": np.nan,
           "length_mismatch_s": np.nan, "mns_source": "", "faps": "",
+          "neutral_source": "", "neutral_from_s": np.nan, "neutral_to_s": np.nan,
           "neutral_speech_s": np.nan, "neutral_motion": np.nan, "neutral_flag": "",
           "wav_rate": np.nan, "audio_rate": np.nan, "wav_notes": ""}
     try:
@@ -173,14 +216,6 @@ def _process(utt, split, c3d_path, wav_path, cfg, offset_s, qc):
     m = mocap.read_c3d(c3d_path)
     qc.update(mocap_rate=m.rate, mocap_frames=m.points.shape[0], nan_samples=m.nan_samples,
               c3d_frames_missing=m.frames_missing)
-    names, face, ok, neutral = _fdp_tracks(m, cfg, qc)
-    neutral_d = {n: neutral[i] for i, n in enumerate(names)}
-    units = fap.fapu(neutral_d, cfg.mns_mm)
-    qc["mns_source"] = units["mns_source"]
-    faps = fap.faps_from_positions({n: face[:, i] for i, n in enumerate(names)}, neutral_d, units)
-    fap_ok = {f.column: ok[:, names.index(f.fdp)] for f in fap.available_faps(names)}
-    qc["faps"] = " ".join(faps)
-
     notes: list[str] = []
     signal, qc["wav_rate"] = features.read_wav(wav_path, notes=notes)
     signal, rate = features.to_rate(signal, qc["wav_rate"], cfg.audio_rate)
@@ -189,9 +224,9 @@ def _process(utt, split, c3d_path, wav_path, cfg, offset_s, qc):
         log.warning("%s: %s", wav_path, notes[-1])
     qc["audio_rate"], qc["wav_notes"] = rate, "; ".join(notes)
     feats = features.mfcc39(signal, rate, cfg.deltas)
+    offset = cfg.av_offset_s + offset_s
     audio_dur = len(signal) / rate
     mocap_dur = m.points.shape[0] / m.rate
-    offset = cfg.av_offset_s + offset_s
     mismatch = audio_dur + offset - mocap_dur
     qc["length_mismatch_s"] = round(float(mismatch), 4)
     if abs(mismatch) > cfg.max_length_mismatch_s:
@@ -201,6 +236,18 @@ def _process(utt, split, c3d_path, wav_path, cfg, offset_s, qc):
                          + (f"; the C3D file is truncated: its header announces "
                             f"{m.frames_announced} frames, it holds {m.points.shape[0]}"
                             if m.frames_missing else ""))
+    speech = features.frame_times(len(feats))[features.speech_frames(feats[:, 0])] + offset
+    ref, qc["neutral_source"] = neutral_frames(speech, m.points.shape[0], m.rate, cfg)
+    qc["neutral_from_s"] = round(ref[0] / m.rate, 3)
+    qc["neutral_to_s"] = round((ref[-1] + 1) / m.rate, 3)
+    names, face, ok, neutral = _fdp_tracks(m, cfg, qc, ref)
+    neutral_d = {n: neutral[i] for i, n in enumerate(names)}
+    units = fap.fapu(neutral_d, cfg.mns_mm)
+    qc["mns_source"] = units["mns_source"]
+    faps = fap.faps_from_positions({n: face[:, i] for i, n in enumerate(names)}, neutral_d, units)
+    fap_ok = {f.column: ok[:, names.index(f.fdp)] for f in fap.available_faps(names)}
+    qc["faps"] = " ".join(faps)
+
     times = features.frame_times(len(feats))
     mocap_times = times + offset
     keep = (mocap_times >= 0) & (mocap_times <= (m.points.shape[0] - 1) / m.rate)
@@ -220,7 +267,8 @@ def _process(utt, split, c3d_path, wav_path, cfg, offset_s, qc):
     qc["frames"] = len(table)
     qc["frames_invalid"] = int((~valid).sum())
     qc.update(neutral_check(feats[:, 0], np.column_stack(list(cols.values())),
-                            mocap_times < cfg.neutral_s))
+                            (mocap_times >= ref[0] / m.rate)
+                            & (mocap_times < (ref[-1] + 1) / m.rate)))
     return table
 
 

@@ -143,6 +143,16 @@ def invert(bank: ModelBank, chosen: np.ndarray, paths: np.ndarray, k1: float = 0
                      prec[inverse] / (k1 + k2))
 
 
+def mix(windows: np.ndarray, precisions: np.ndarray, weights: np.ndarray):
+    """One Gaussian per frame from each window's candidate inversions, a mixture with
+    ``weights`` (N, n): windows and precisions (N, n, W, Dv). Returns the mixture's mean
+    (N, W, Dv) and the precision of its variance (within plus between candidates)."""
+    w = weights[:, :, None, None]
+    mean = (w * windows).sum(axis=1)
+    second = (w * (1.0 / precisions + windows ** 2)).sum(axis=1)
+    return mean, 1.0 / np.maximum(second - mean ** 2, 1e-12)
+
+
 def coupling_means(bank: ModelBank, chosen: np.ndarray, paths: np.ndarray) -> np.ndarray:
     """The no-inversion baseline: each frame's coupling mixture mean along the path (N, W, Dv)."""
     w = np.exp(bank.c_logweights[chosen[:, None], paths])                 # (N, W, Kc)

@@ -60,15 +60,18 @@ def window_scores(emis, logstart, logtrans, length):
 
 
 @njit(cache=True)
-def best_windows(emis, logstart, logtrans, length, path_bound):
-    """Index (N,) of the best-scoring subset of every window, and the Viterbi runs done (N,).
+def best_windows(emis, logstart, logtrans, length, path_bound, n_best):
+    """The ``n_best`` best-scoring subsets of every window, best first: indices (N, n_best),
+    their Viterbi scores (N, n_best), and the Viterbi runs done (N,).
 
-    Exactly ``window_scores(...).argmax(axis=1)`` (first index on ties), found by branch and
-    bound: a subset's score is at most ``path_bound[s]`` (its best transition path, (S,))
-    plus the sum over the window of each frame's best state log-likelihood, so only subsets
-    whose bound reaches the best score so far are scored.
+    Exactly the first ``n_best`` of ``window_scores(...)`` sorted by descending score (lower
+    index first on ties), found by branch and bound: a subset's score is at most
+    ``path_bound[s]`` (its best transition path, (S,)) plus the sum over the window of each
+    frame's best state log-likelihood, so subsets are scored in order of that bound until it
+    falls below the n_best-th best score so far.
     """
     n, s_count, k = emis.shape[0] - length + 1, emis.shape[1], emis.shape[2]
+    n_best = min(n_best, s_count)
     frame_best = np.empty((emis.shape[0], s_count))
     for t in range(emis.shape[0]):
         for s in range(s_count):
@@ -76,7 +79,8 @@ def best_windows(emis, logstart, logtrans, length, path_bound):
             for i in range(1, k):
                 m = max(m, emis[t, s, i])
             frame_best[t, s] = m
-    chosen = np.empty(n, np.int64)
+    chosen = np.empty((n, n_best), np.int64)
+    scores = np.empty((n, n_best))
     runs = np.zeros(n, np.int64)
     bound = np.empty(s_count)
     delta, new, none = np.empty(k), np.empty(k), np.empty((0, k), np.int64)
@@ -87,19 +91,22 @@ def best_windows(emis, logstart, logtrans, length, path_bound):
                 bound[s] += frame_best[t + j, s]
         for s in range(s_count):                          # rounding margin: stays an upper bound
             bound[s] += 1e-9 * (abs(bound[s]) + 1.0)
-        first = bound.argmax()
-        best = _viterbi(emis, t, first, logstart, logtrans, length, delta, new, none)
-        best_s = first
-        runs[t] = 1
-        for s in range(s_count):
-            if s == first or bound[s] < best:
-                continue
+        top_s = np.full(n_best, s_count)
+        top_v = np.full(n_best, -np.inf)
+        for s in np.argsort(-bound, kind="mergesort"):
+            if runs[t] >= n_best and bound[s] < top_v[n_best - 1]:
+                break
             v = _viterbi(emis, t, s, logstart, logtrans, length, delta, new, none)
             runs[t] += 1
-            if v > best or (v == best and s < best_s):
-                best, best_s = v, s
-        chosen[t] = best_s
-    return chosen, runs
+            i = n_best                                     # insert, keeping (score desc, index)
+            while i > 0 and (v > top_v[i - 1] or (v == top_v[i - 1] and s < top_s[i - 1])):
+                i -= 1
+            if i < n_best:
+                top_v[i + 1:] = top_v[i:n_best - 1].copy()
+                top_s[i + 1:] = top_s[i:n_best - 1].copy()
+                top_v[i], top_s[i] = v, s
+        chosen[t], scores[t] = top_s, top_v
+    return chosen, scores, runs
 
 
 @njit(cache=True)

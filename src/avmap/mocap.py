@@ -240,14 +240,14 @@ def kabsch(src: np.ndarray, dst: np.ndarray, weights: np.ndarray):
 
 
 def compensate_head(points: np.ndarray, valid: np.ndarray, head: list[int],
-                    reference_frames: slice):
+                    reference_frames: slice | np.ndarray):
     """Remove rigid head motion by fitting the head markers of each frame to their reference.
 
     head: column indices of the head markers; reference: median positions over
-    ``reference_frames``. Frames with fewer than 3 valid head markers become invalid.
+    ``reference_frames`` (a slice or frame indices). Frames with fewer than 3 valid head markers become invalid.
     Returns (points, valid, residual_rms (F,) in mm, NaN where not fitted).
     """
-    ref = np.nanmedian(np.where(valid[reference_frames, head][..., None],
+    ref = np.nanmedian(np.where(valid[reference_frames][:, head][..., None],
                                 points[reference_frames][:, head], np.nan), axis=0)
     if not np.isfinite(ref).all():
         raise ValueError("a head marker has no valid sample in the neutral frames")
@@ -283,8 +283,10 @@ def face_frame(neutral: dict[str, np.ndarray], up_axis: str = "z") -> np.ndarray
     return np.stack([x, y, np.cross(x, y)])
 
 
-def neutral_positions(points: np.ndarray, valid: np.ndarray, frames: slice) -> np.ndarray:
-    """Neutral face: median position of each marker over ``frames`` (M, 3), NaN if never valid."""
+def neutral_positions(points: np.ndarray, valid: np.ndarray,
+                      frames: slice | np.ndarray) -> np.ndarray:
+    """Neutral face: median position of each marker over ``frames`` (a slice or frame
+    indices): (M, 3), NaN if never valid."""
     sel = np.where(valid[frames][..., None], points[frames], np.nan)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)

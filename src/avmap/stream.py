@@ -13,7 +13,8 @@ import numpy as np
 
 from avmap import assembly, evaluate, features, inversion, subsets, synthesis, windows
 
-STREAMABLE = ("fhmmi-middle", "fhmmi-causal", "fhmmi-overlap-add")
+STREAMABLE = ("fhmmi-middle", "fhmmi-causal", "fhmmi-overlap-add", "fhmmi-soft-middle",
+              "fhmmi-soft-causal", "fhmmi-soft-overlap-add")
 
 
 class StreamingSynthesizer:
@@ -34,7 +35,8 @@ class StreamingSynthesizer:
         self.faps = self._st.visual_columns
         self.bank, self.cfg, self.method, self.length = bank, cfg, method, length
         self.half = length // 2
-        self._assembly = synthesis.ASSEMBLY_OF.get(method, "middle")
+        self._assembly = synthesis.OUTPUT_OF[method]
+        self._n_best = cfg.n_best if method.startswith("fhmmi-soft") else 1
         self.lookahead = assembly.lookahead(self._assembly, self.half)
         trained = norm.get("audio_rate")
         if trained and trained != rate:
@@ -89,10 +91,9 @@ class StreamingSynthesizer:
         """The inverted window (W, Dv) centred on frame c (edges repeated, as offline)."""
         idx = windows.edge_index(c - self.half, c + self.half + 1, n)
         emis = np.stack([self._emis[i] for i in idx])
-        chosen, paths = subsets.subset_paths(self.bank, emis, self.length)
-        cfg = self.cfg
-        return inversion.invert(self.bank, chosen, paths, cfg.k1, cfg.k2, cfg.tol,
-                                cfg.max_iter).windows[0]
+        _, _, win, prec, weights = synthesis.candidate_windows(self.bank, emis, self.cfg,
+                                                               self.length, self._n_best)
+        return inversion.mix(win, prec, weights)[0][0] if self._n_best > 1 else win[0, 0]
 
     def _ready(self, t: int, n: int) -> bool:
         """Whether every window that frame t's assembly needs is inverted."""

@@ -30,8 +30,24 @@ def window_scores(bank: ModelBank, emis: np.ndarray, length: int = 13) -> np.nda
 def best_subsets(bank: ModelBank, emis: np.ndarray, length: int = 13):
     """Best subset index (N,) of each window sliding over ``emis`` (the argmax of
     :func:`window_scores`, found by branch and bound), and the Viterbi runs it took (N,)."""
+    chosen, _, runs = top_subsets(bank, emis, length, 1)
+    return chosen[:, 0], runs
+
+
+def top_subsets(bank: ModelBank, emis: np.ndarray, length: int = 13, n_best: int = 3):
+    """The ``n_best`` best subsets (N, n_best) of each window sliding over ``emis``, best
+    first, their Viterbi scores (N, n_best) and the Viterbi runs it took (N,)."""
     return kernels.best_windows(emis, bank.a_logstart, bank.a_logtrans, length,
-                                bank.path_bound(length))
+                                bank.path_bound(length), int(n_best))
+
+
+def posteriors(scores: np.ndarray, scale: float) -> np.ndarray:
+    """Weights (N, n) of each window's candidate subsets from their Viterbi scores (N, n):
+    softmax of ``scale`` x score. The scores treat the 13 x 39 feature values of a window as
+    independent, which they are not (deltas, overlapping frames), so they are far too sure:
+    ``scale`` < 1 tempers them (0: equal weights), as ASR tempers acoustic scores."""
+    w = np.exp(scale * (scores - scores[:, :1]))
+    return w / w.sum(axis=1, keepdims=True)
 
 
 def state_paths(bank: ModelBank, emis: np.ndarray, chosen: np.ndarray,

@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 
 from avmap import assembly, settings, subsets, trajectory, windows
-from avmap.inversion import ModelBank, coupling_means, invert
+from avmap.inversion import ModelBank, coupling_means, invert, mix
 
 
 @dataclass
@@ -29,6 +29,8 @@ class SynthesisConfig:
     max_iter: int = 20
     assembly: str = "auto"
     max_delay_ms: float | None = None
+    n_best: int = 3
+    subset_scale: float = 0.02
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "SynthesisConfig":
@@ -36,12 +38,17 @@ class SynthesisConfig:
         if cfg.assembly != "auto" and cfg.assembly not in CANDIDATES:
             raise ValueError(f"synthesis.assembly {cfg.assembly!r} is not auto or one of "
                              f"{CANDIDATES}")
+        if cfg.n_best < 1 or not cfg.subset_scale >= 0:
+            raise ValueError(f"synthesis.n_best {cfg.n_best} must be >= 1 and subset_scale "
+                             f"{cfg.subset_scale} >= 0")
         return cfg
 
 
 #: The variants among which ``assembly: auto`` picks the default (best on validation).
 CANDIDATES = ("fhmmi-middle", "fhmmi-overlap-add", "fhmmi-causal", "fhmmi-smoothed",
-              "fhmmi-trajectory", "fhmmi-trajectory-lag")
+              "fhmmi-trajectory", "fhmmi-trajectory-lag", "fhmmi-soft-middle",
+              "fhmmi-soft-causal", "fhmmi-soft-overlap-add", "fhmmi-soft-trajectory",
+              "fhmmi-soft-trajectory-lag")
 
 #: The synthesis variants computed for every utterance: name -> (what, look-ahead frames as
 #: a function of the half window h; None = waits for the end of the utterance).
@@ -62,15 +69,59 @@ VARIANTS = {
     "fhmmi-trajectory-lag": ("FHMM inversion, MLPG trajectory with a fixed lag within the "
                              "paper's look-ahead (only windows complete by t + h)",
                              lambda h: h),
+    "fhmmi-soft-middle": ("FHMM inversion of each window's n_best best subsets, mixed by "
+                          "their tempered posteriors (soft subset choice), middle frame",
+                          lambda h: h),
+    "fhmmi-soft-causal": ("soft subset choice, mean of the windows complete at the paper's "
+                          "deadline", lambda h: h),
+    "fhmmi-soft-overlap-add": ("soft subset choice, mean of all windows covering the frame",
+                               lambda h: 2 * h),
+    "fhmmi-soft-trajectory": ("soft subset choice, MLPG trajectory over the utterance",
+                              lambda h: None),
+    "fhmmi-soft-trajectory-lag": ("soft subset choice, MLPG trajectory with a fixed lag "
+                                  "within the paper's look-ahead", lambda h: h),
 }
 
 #: The variants :func:`synthesize_method` computes block by block (all but the smoothed one,
 #: whose subset Viterbi runs over the whole utterance with the training transitions).
-BLOCKWISE = ("fhmmi-middle", "fhmmi-overlap-add", "fhmmi-causal", "fhmmi-coupling-only",
-             "coupling-means", "fhmmi-trajectory", "fhmmi-trajectory-lag")
+BLOCKWISE = tuple(m for m in VARIANTS if m != "fhmmi-smoothed")
 
-#: The assembly of each method's frames from its inverted windows.
-ASSEMBLY_OF = {"fhmmi-overlap-add": "overlap_add", "fhmmi-causal": "causal_average"}
+#: How each method makes frames from its inverted windows: an assembly of
+#: :func:`avmap.assembly.assemble` or an MLPG trajectory (offline or with a fixed lag).
+OUTPUT_OF = {m: ("overlap_add" if m.endswith("overlap-add") else
+                 "causal_average" if m.endswith("causal") else
+                 "trajectory-lag" if m.endswith("trajectory-lag") else
+                 "trajectory" if m.endswith("trajectory") else "middle") for m in VARIANTS}
+
+
+def _output(kind: str, win: np.ndarray, prec: np.ndarray | None, dynamics, half: int):
+    """Frames (T, Dv) from inverted windows (T, W, Dv) and their precisions by ``kind``
+    (a value of :data:`OUTPUT_OF`)."""
+    if kind == "trajectory":
+        return trajectory.offline(win, prec, dynamics)
+    if kind == "trajectory-lag":
+        return trajectory.fixed_lag(win, prec, dynamics, half)
+    return assembly.assemble(win, kind)
+
+
+def candidate_windows(bank: ModelBank, emis: np.ndarray, cfg: SynthesisConfig, length: int,
+                      n_best: int, k1: float | None = None, k2: float | None = None):
+    """Each window's ``n_best`` best subsets and their inversions.
+
+    emis: frame emissions (T, S, Ka) of the windows (N = T - length + 1). Returns (chosen
+    (N, n), paths (N, n, W), windows (N, n, W, Dv), precisions (N, n, W, Dv), weights
+    (N, n) from :func:`avmap.subsets.posteriors`); rank 0 is the per-window best subset.
+    """
+    top, scores, _ = subsets.top_subsets(bank, emis, length, n_best)
+    n, r = top.shape
+    paths = np.stack([subsets.state_paths(bank, emis, np.ascontiguousarray(top[:, i]), length)
+                      for i in range(r)], axis=1)                          # (N, n, W)
+    res = invert(bank, top.reshape(-1), paths.reshape(n * r, length),
+                 cfg.k1 if k1 is None else k1, cfg.k2 if k2 is None else k2, cfg.tol,
+                 cfg.max_iter)
+    shape = (n, r) + res.windows.shape[1:]
+    return (top, paths.reshape(n, r, length), res.windows.reshape(shape),
+            res.precisions.reshape(shape), subsets.posteriors(scores, cfg.subset_scale))
 
 
 def synthesize_all(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig,
@@ -93,20 +144,20 @@ def synthesize_all(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig,
     -------
     {method: (T, Dv) standardised visual frames}
     """
-    emis = subsets.frame_emissions(bank, windows.pad_edges(audio, length // 2))
-    chosen, paths = subsets.subset_paths(bank, emis, length)
-    result = invert(bank, chosen, paths, cfg.k1, cfg.k2, cfg.tol, cfg.max_iter)
-    inv = result.windows
-    out = {"fhmmi-middle": assembly.assemble(inv, "middle"),
-           "fhmmi-overlap-add": assembly.assemble(inv, "overlap_add"),
-           "fhmmi-causal": assembly.assemble(inv, "causal_average"),
-           "fhmmi-coupling-only": invert(bank, chosen, paths, 1.0, 0.0, cfg.tol,
-                                         cfg.max_iter).windows[:, length // 2],
-           "coupling-means": coupling_means(bank, chosen, paths)[:, length // 2]}
-    if dynamics is not None:
-        out["fhmmi-trajectory"] = trajectory.offline(inv, result.precisions, dynamics)
-        out["fhmmi-trajectory-lag"] = trajectory.fixed_lag(inv, result.precisions, dynamics,
-                                                           length // 2)
+    h = length // 2
+    emis = subsets.frame_emissions(bank, windows.pad_edges(audio, h))
+    top, paths, win, prec, weights = candidate_windows(bank, emis, cfg, length, cfg.n_best)
+    chosen, paths, inv, inv_prec = top[:, 0], paths[:, 0], win[:, 0], prec[:, 0]
+    soft, soft_prec = mix(win, prec, weights)
+    out = {"fhmmi-coupling-only": invert(bank, chosen, paths, 1.0, 0.0, cfg.tol,
+                                         cfg.max_iter).windows[:, h],
+           "coupling-means": coupling_means(bank, chosen, paths)[:, h]}
+    for method, kind in OUTPUT_OF.items():
+        if method in out or method == "fhmmi-smoothed" or \
+                (kind.startswith("trajectory") and dynamics is None):
+            continue
+        w, p = (soft, soft_prec) if method.startswith("fhmmi-soft") else (inv, inv_prec)
+        out[method] = _output(kind, w, p, dynamics, h)
     if log_transitions is not None:
         smooth = subsets.smoothed_subsets(subsets.window_scores(bank, emis, length),
                                           log_transitions)
@@ -136,31 +187,26 @@ def synthesize_method(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig, 
     """
     if method not in BLOCKWISE:
         raise ValueError(f"method {method!r} is not one of {BLOCKWISE}")
-    smooth = method.startswith("fhmmi-trajectory")
-    if smooth and dynamics is None:
+    kind = OUTPUT_OF[method]
+    if kind.startswith("trajectory") and dynamics is None:
         raise ValueError(f"{method} needs the visual dynamics of the training data")
     k1, k2 = (1.0, 0.0) if method == "fhmmi-coupling-only" else (cfg.k1, cfg.k2)
+    n_best = cfg.n_best if method.startswith("fhmmi-soft") else 1
     h, t = length // 2, len(audio)
     win = np.empty((t, length, bank.v_means.shape[-1]))
-    prec = np.empty_like(win) if smooth else None
+    prec = np.empty_like(win)
     for a in range(0, t, block):
         b = min(t, a + block)
         emis = subsets.frame_emissions(bank, windows.edge_frames(audio, a - h, b + h))
-        chosen, paths = subsets.subset_paths(bank, emis, length)
         if method == "coupling-means":
+            chosen, paths = subsets.subset_paths(bank, emis, length)
             win[a:b] = coupling_means(bank, chosen, paths)
         else:
-            result = invert(bank, chosen, paths, k1, k2, cfg.tol, cfg.max_iter)
-            win[a:b] = result.windows
-            if smooth:
-                prec[a:b] = result.precisions
+            _, _, w, p, weights = candidate_windows(bank, emis, cfg, length, n_best, k1, k2)
+            win[a:b], prec[a:b] = mix(w, p, weights) if n_best > 1 else (w[:, 0], p[:, 0])
         if progress is not None:
             progress(b, t)
-    if method == "fhmmi-trajectory":
-        return trajectory.offline(win, prec, dynamics)
-    if method == "fhmmi-trajectory-lag":
-        return trajectory.fixed_lag(win, prec, dynamics, h)
-    return assembly.assemble(win, ASSEMBLY_OF.get(method, "middle"))
+    return _output(kind, win, prec, dynamics, h)
 
 
 def synthesize_frames(bank: ModelBank, fs: windows.FrameSet, cfg: SynthesisConfig,

@@ -372,7 +372,25 @@ properties:
         - fhmmi-smoothed
         - fhmmi-trajectory
         - fhmmi-trajectory-lag
+        - fhmmi-soft-middle
+        - fhmmi-soft-causal
+        - fhmmi-soft-overlap-add
+        - fhmmi-soft-trajectory
+        - fhmmi-soft-trajectory-lag
         default: auto
+      n_best:
+        type: integer
+        description: 'the fhmmi-soft methods invert the n_best best-scoring subsets of each
+          window and mix them by their posteriors'
+        minimum: 1
+        default: 3
+      subset_scale:
+        type: number
+        description: 'posterior of a candidate subset: softmax of subset_scale x its window
+          Viterbi score (0: equal weights; the scores treat correlated features as
+          independent and are far too sure)'
+        minimum: 0
+        default: 0.02
       max_delay_ms:
         type:
         - number
