@@ -21,7 +21,8 @@ frontend:
   required: ["8.1", "8.2", "8.3", "8.4"]
   head_markers: ["11.1", "11.2", "11.3", "11.4", "11.5"]
   up_axis: z               # the capture volume's vertical axis (x, y, z, -x, -y, -z)
-  neutral_s: 0.25          # leading seconds of every take that show the neutral face
+  neutral_s: 0.25          # seconds of every take that show the neutral face
+  neutral: start           # measured at the start of each take, or in its first silence
   max_gap_s: 0.2           # longer marker gaps are not filled; their frames become invalid
   spike_threshold_mm: 5.0
   lowpass_hz: 15.0         # zero-phase low-pass of FAP tracks before resampling to 100 fps

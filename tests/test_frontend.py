@@ -361,3 +361,40 @@ def test_neutral_window_with_speech_or_lip_motion_is_flagged():
     faps_nan = faps.copy()
     faps_nan[:25, 0] = np.nan                                    # a FAP missing there
     assert frames.neutral_check(energy, faps_nan, window)["neutral_flag"] == ""
+
+
+def test_neutral_frames_are_found_in_silence_when_speech_starts_at_once():
+    """Speech from 0.1 s to 3.0 s of a 3.6 s take at 100 Hz: the "silence" rule measures the
+    neutral face in the silence after it (0.2 s away from speech); "start" keeps 0-0.25 s."""
+    speech = np.arange(0.1, 3.0, 0.01)
+    silence = frames.FrontEndConfig(neutral="silence")
+    idx, source = frames.neutral_frames(speech, 360, 100.0, silence)
+    assert source == "silence" and 319 <= idx[0] <= 320 and len(idx) == 25
+    assert np.min(np.abs(idx[:, None] / 100.0 - speech[None])) > frames.NEUTRAL_GUARD_S
+    idx, source = frames.neutral_frames(speech, 360, 100.0, frames.FrontEndConfig())
+    assert source == "start" and list(idx) == list(range(25))
+    idx, source = frames.neutral_frames(np.arange(0.0, 3.6, 0.01), 360, 100.0, silence)
+    assert source == "start (no silent stretch)" and len(idx) == 25
+    # a take that starts silent keeps its start
+    idx, source = frames.neutral_frames(np.arange(0.6, 3.0, 0.01), 360, 100.0, silence)
+    assert source == "silence" and idx[0] == 0
+
+
+def test_take_speaking_at_once_gets_its_neutral_from_silence(one_take):
+    """A generated take cut so that its speech starts at ~0.1 s: the start window is flagged
+    for speech, the "silence" rule moves the neutral frames out of the speech."""
+    c, w = one_take
+    rate, x = wavfile.read(w)
+    m = mocap.read_c3d(c)
+    t = np.arange(len(x)) / rate
+    energy = features.mfcc39(x / 32768.0, rate)[:, 0]
+    first = features.frame_times(len(energy))[features.speech_frames(energy)][0]
+    cut = first - 0.1                                 # speech then starts 0.1 s in
+    wavfile.write(w, rate, x[t >= cut])
+    keep = np.arange(m.points.shape[0]) / m.rate >= cut
+    generator.write_c3d(c, m.labels, np.nan_to_num(m.points[keep]), m.valid[keep], m.rate)
+    _, start = _run(c, w)
+    assert "speech" in start["neutral_flag"] and start["neutral_source"] == "start"
+    _, qc = _run(c, w, neutral="silence")
+    assert qc["status"] == "ok" and qc["neutral_source"] == "silence"
+    assert qc["neutral_from_s"] > 0.5 and qc["neutral_speech_s"] == 0

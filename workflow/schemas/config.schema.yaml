@@ -176,9 +176,19 @@ properties:
         default: z
       neutral_s:
         type: number
-        description: leading seconds of each take that show the neutral face
+        description: seconds of each take that show the neutral face (see neutral)
         exclusiveMinimum: 0
         default: 0.25
+      neutral:
+        type: string
+        description: 'where the neutral face is measured: start (the first neutral_s of each
+          take) or silence (the first neutral_s of the earliest stretch of at least 0.1 s that
+          the audio says is silent, 0.2 s away from speech; the start when a take has none).
+          QC columns neutral_source, neutral_from_s, neutral_to_s'
+        enum:
+        - start
+        - silence
+        default: start
       max_gap_s:
         type: number
         description: longest marker gap that is filled
