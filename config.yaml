@@ -30,6 +30,7 @@ frontend:
   av_offset_s: 0.0         # audio start minus mocap start, added to a manifest's offset_s
   max_length_mismatch_s: 0.1
   deltas: centred          # centred (4 frames = 40 ms of audio look-ahead) or causal (none)
+  cmvn: none               # per-utterance feature normalisation: none, mean, meanvar
   audio_rate: null         # Hz every WAV is resampled to; null: the training WAVs' usual rate
 
 clustering:

@@ -136,3 +136,22 @@ def test_by_budget_keeps_each_familys_best_within_the_delay():
     assert t.loc[(112.5, "FHMM"), "method"] == "fhmmi-middle"
     assert t.loc[(np.inf, "FHMM"), "method"] == "fhmmi-overlap-add"
     assert t.loc[(112.5, "GMM"), "method"] == "gmm" and t.loc[(np.inf, "GMM"), "method"] == "gmm-mlpg"
+
+
+def test_utterance_ridge_picks_the_penalty_by_held_out_utterances():
+    """Windows one frame apart are near copies: a smooth input with a noisy target. CV over
+    utterances prefers more regularisation than the noise-fitting smallest penalty, and its
+    fit equals sklearn's Ridge at the chosen penalty."""
+    from sklearn.linear_model import Ridge
+    from avmap.baselines import UtteranceRidge
+    rng = np.random.default_rng(0)
+    n, d = 40, 30
+    x = np.cumsum(rng.normal(size=(8 * n, d)), axis=0) * 0.1        # autocorrelated input
+    w = np.zeros((d, 2))
+    w[:3] = rng.normal(size=(3, 2))
+    y = x @ w + rng.normal(size=(8 * n, 2)) * 2.0
+    groups = np.repeat(np.arange(8), n)
+    m = UtteranceRidge(alphas=(1e-3, 1.0, 10.0, 100.0, 1e4)).fit(x, y, groups)
+    assert m.alpha_ > 1e-3 and np.argmin(m.cv_mse_) == list(m.alphas).index(m.alpha_)
+    ref = Ridge(alpha=m.alpha_).fit(x, y)
+    np.testing.assert_allclose(m.predict(x), ref.predict(x), rtol=1e-6, atol=1e-8)

@@ -1,7 +1,8 @@
 """Baselines a user would try instead of Fused HMM inversion, on the same windows and splits.
 
 - ridge: ridge regression from the flattened W-frame audio window to the centre FAP frame
-  (regularisation chosen by generalised cross-validation on the training split);
+  (regularisation chosen by 5-fold cross-validation over training utterances,
+  :class:`UtteranceRidge`);
 - gmm: joint-density GMM regression (MMSE): a full-covariance GMM over [PCA of the audio
   window, FAP frame]; the estimate is the posterior-weighted conditional mean;
 - gmm-mlpg: the GMM mapping with dynamic features (Toda, Black & Tokuda 2007/2008): a joint
@@ -18,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 from sklearn.decomposition import PCA
-from sklearn.linear_model import RidgeCV
+from sklearn.base import BaseEstimator, RegressorMixin
 from sklearn.mixture import GaussianMixture
 
 from avmap import settings, trajectory, windows
@@ -40,10 +41,11 @@ class BaselineConfig:
 
 
 def training_pairs(fs: windows.FrameSet, length: int = 13, dynamic: bool = False):
-    """Every valid training window: audio windows (N, W * Da) and centre FAP frames (N, Dv);
-    with ``dynamic``, the centre frames with their delta and delta-delta, (N, 3 Dv)."""
-    xa, yv = [], []
-    for audio, visual, ok in zip(fs.audio, fs.visual, fs.valid):
+    """Every valid training window: audio windows (N, W * Da), centre FAP frames (N, Dv)
+    (with ``dynamic``, with their delta and delta-delta, (N, 3 Dv)) and the index of the
+    utterance each comes from (N,)."""
+    xa, yv, groups = [], [], []
+    for i, (audio, visual, ok) in enumerate(zip(fs.audio, fs.visual, fs.valid)):
         c = windows.valid_centres(ok, length)
         xa.append(windows.stack(audio, c, length).reshape(len(c), -1))
         y = visual[c]
@@ -51,7 +53,8 @@ def training_pairs(fs: windows.FrameSet, length: int = 13, dynamic: bool = False
             before, after = visual[c - 1], visual[c + 1]
             y = np.hstack([y, (after - before) / 2, after - 2 * y + before])
         yv.append(y)
-    return np.concatenate(xa), np.concatenate(yv)
+        groups.append(np.full(len(c), i))
+    return np.concatenate(xa), np.concatenate(yv), np.concatenate(groups)
 
 
 def audio_windows(audio: np.ndarray, length: int = 13) -> np.ndarray:
@@ -59,6 +62,49 @@ def audio_windows(audio: np.ndarray, length: int = 13) -> np.ndarray:
     h = length // 2
     return windows.stack(windows.pad_edges(audio, h), np.arange(len(audio)) + h,
                          length).reshape(len(audio), -1)
+
+
+class UtteranceRidge(BaseEstimator, RegressorMixin):
+    """Ridge regression whose penalty is chosen by cross-validation over utterances.
+
+    Leave-one-out / generalised cross-validation (sklearn's RidgeCV) leaves out one window,
+    whose neighbours one frame away are near copies of it, so it rewards fitting noise: on
+    the demo corpus with ``frontend.cmvn: mean`` it picked the smallest penalty and the fit
+    exploded at utterance edges (up to 17 000 FAPU). Here each fold leaves out whole
+    utterances (utterance i in fold i mod ``n_folds``); the errors of all penalties come from
+    per-fold Gram matrices (Dx, Dx), so x is never copied whole. With one utterance the
+    largest penalty is used.
+    """
+
+    def __init__(self, alphas=(0.1, 1.0, 10.0, 100.0, 1000.0, 10000.0), n_folds: int = 5):
+        self.alphas = alphas
+        self.n_folds = n_folds
+
+    def fit(self, x: np.ndarray, y: np.ndarray, groups: np.ndarray) -> "UtteranceRidge":
+        """x (N, Dx), y (N, Dy), groups (N,) utterance of each row."""
+        alphas = np.sort(np.asarray(self.alphas, np.float64))
+        self.x_mean_, y_mean = x.mean(axis=0), y.mean(axis=0)
+        ids = np.unique(groups, return_inverse=True)[1]
+        folds = ids % max(1, min(self.n_folds, ids.max() + 1))
+        stats = []
+        for f in np.unique(folds):
+            xf, yf = x[folds == f] - self.x_mean_, y[folds == f] - y_mean
+            stats.append((xf.T @ xf, xf.T @ yf, float((yf ** 2).sum())))
+        gram, cross = sum(s[0] for s in stats), sum(s[1] for s in stats)
+        eye = np.eye(len(gram))
+        self.cv_mse_ = np.zeros(len(alphas))
+        for a, alpha in enumerate(alphas):
+            for g, c, yy in stats if len(stats) > 1 else ():
+                w = np.linalg.solve(gram - g + alpha * eye, cross - c)
+                self.cv_mse_[a] += yy - 2 * np.sum(w * c) + np.sum(w * (g @ w))
+        self.cv_mse_ /= len(x) * y.shape[1]
+        self.alpha_ = float(alphas[np.argmin(self.cv_mse_)] if len(stats) > 1 else alphas[-1])
+        self.coef_ = np.linalg.solve(gram + self.alpha_ * eye, cross)           # (Dx, Dy)
+        self.intercept_ = y_mean - self.x_mean_ @ self.coef_
+        return self
+
+    def predict(self, x: np.ndarray) -> np.ndarray:
+        return x @ self.coef_ + self.intercept_
 
 
 class GMMRegression:
@@ -131,9 +177,9 @@ class GMMMLPG(GMMRegression):
 
 def fit(fs: windows.FrameSet, cfg: BaselineConfig, length: int = 13) -> dict:
     """Fit the baselines on the training frames; returns {name: fitted regressor}."""
-    x, y = training_pairs(fs, length, dynamic=True)
+    x, y, groups = training_pairs(fs, length, dynamic=True)
     dv = y.shape[1] // 3
-    ridge = RidgeCV(alphas=np.asarray(cfg.ridge_alphas)).fit(x, y[:, :dv])
+    ridge = UtteranceRidge(cfg.ridge_alphas).fit(x, y[:, :dv], groups)
     gmm = GMMRegression(cfg.gmm_components, cfg.gmm_pca_dims, cfg.seed).fit(x, y[:, :dv])
     mlpg = GMMMLPG(cfg.gmm_components, cfg.gmm_pca_dims, cfg.seed).fit(x, y)
     return {"ridge": ridge, "gmm": gmm, "gmm-mlpg": mlpg}

@@ -32,6 +32,11 @@ FEATURE_COLUMNS = tuple(f"a{i:02d}" for i in range(N_FEATURES))
 #: so the features of frame t need no audio after frame t).
 DELTAS = ("centred", "causal")
 
+#: Per-utterance feature normalisation: "none", "mean" (cepstral mean normalisation: each of
+#: the 39 columns minus its mean over the utterance) or "meanvar" (also divided by its std).
+#: Either needs the whole utterance, so it is for offline synthesis only.
+CMVN = ("none", "mean", "meanvar")
+
 
 def feature_lookahead(deltas: str) -> int:
     """Frames of audio beyond frame t that frame t's features need."""
@@ -142,6 +147,16 @@ def to_rate(x: np.ndarray, rate: int, target: int | None) -> tuple[np.ndarray, i
         return x, rate
     g = math.gcd(int(rate), int(target))
     return resample_poly(x, int(target) // g, int(rate) // g), int(target)
+
+
+def normalise_utterance(feats: np.ndarray, mode: str = "none") -> np.ndarray:
+    """Features (T, 39) of one utterance after per-utterance normalisation ``mode`` (CMVN)."""
+    if mode not in CMVN:
+        raise ValueError(f"cmvn {mode!r} is not one of {CMVN}")
+    if mode == "none":
+        return feats
+    out = feats - feats.mean(axis=0)
+    return out / np.maximum(feats.std(axis=0), 1e-6) if mode == "meanvar" else out
 
 
 def nfft_for(rate: float) -> int:

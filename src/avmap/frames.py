@@ -38,12 +38,14 @@ class FrontEndConfig:
     max_length_mismatch_s: float = 0.1
     deltas: str = "centred"
     audio_rate: int | None = None
+    cmvn: str = "none"
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "FrontEndConfig":
         cfg = settings.from_mapping(cls, d, "frontend")
         cfg.labels = dict(cfg.labels or {})
         features.feature_lookahead(cfg.deltas)          # a clear error for an unknown value
+        features.normalise_utterance(np.zeros((1, 1)), cfg.cmvn)   # a clear error if unknown
         if cfg.neutral not in NEUTRAL_RULES:
             raise ValueError(f"frontend.neutral: {cfg.neutral!r} is not one of {NEUTRAL_RULES}")
         return cfg
@@ -191,7 +193,7 @@ def process_utterance(utt: str, split: str, c3d_path, wav_path, cfg: FrontEndCon
     the FAP columns the markers allow (FAPU), a00..a38; empty when the utterance failed, in
     which case qc["status"] is "failed" and qc["error"] says why.
     """
-    qc = {"utterance": utt, "split": split, "status": "ok", "error": "", "deltas": cfg.deltas,
+    qc = {"utterance": utt, "split": split, "status": "ok", "error": "", "deltas": cfg.deltas, "cmvn": cfg.cmvn,
           "mocap_rate": np.nan,
           "mocap_frames": 0, "c3d_frames_missing": 0, "frames": 0, "frames_invalid": 0,
           "markers_dropped": 0, "nan_samples": 0, "spikes_repaired": 0, "missing_samples": 0,
@@ -238,6 +240,7 @@ def _process(utt, split, c3d_path, wav_path, cfg, offset_s, qc):
                             if m.frames_missing else ""))
     speech = features.frame_times(len(feats))[features.speech_frames(feats[:, 0])] + offset
     ref, qc["neutral_source"] = neutral_frames(speech, m.points.shape[0], m.rate, cfg)
+    feats = features.normalise_utterance(feats, cfg.cmvn)
     qc["neutral_from_s"] = round(ref[0] / m.rate, 3)
     qc["neutral_to_s"] = round((ref[-1] + 1) / m.rate, 3)
     names, face, ok, neutral = _fdp_tracks(m, cfg, qc, ref)
@@ -334,6 +337,7 @@ def summarise(qc_paths, table_paths):
     std = data[cols].std(ddof=0).clip(lower=1e-6)
     stats = {"columns": cols, "mean": data[cols].mean().tolist(), "std": std.tolist(),
              "frames": int(len(data)), "deltas": str(qc["deltas"].iloc[0]),
+             "cmvn": str(qc["cmvn"].iloc[0]) if "cmvn" in qc else "none",
              "audio_rate": int(qc.loc[qc["utterance"].isin(good), "audio_rate"].mode().iloc[0]),
              "visual_dynamics": visual_dynamics(train, [c for c in cols if c.startswith("fap")])}
     return qc, stats

@@ -42,6 +42,10 @@ class StreamingSynthesizer:
         if trained and trained != rate:
             raise ValueError(f"the models were trained on {trained} Hz audio, not {rate} Hz: "
                              f"resample the input (MFCCs depend on the rate)")
+        if norm.get("cmvn", "none") != "none":
+            raise ValueError(f"the models were trained with per-utterance normalisation "
+                             f"(frontend.cmvn: {norm['cmvn']}), which needs the whole "
+                             "utterance: synthesise offline (avmap synthesize) instead")
         self.deltas = norm.get("deltas", "centred")
         self._features = features.StreamingFeatures(rate, self.deltas)
         self._emis, self._windows = [], []

@@ -230,6 +230,16 @@ properties:
         - centred
         - causal
         default: centred
+      cmvn:
+        type: string
+        description: 'per-utterance normalisation of the 39 audio features: none, mean
+          (cepstral mean normalisation) or meanvar (also unit variance); needs the whole
+          utterance, so streaming refuses models trained with it'
+        enum:
+        - none
+        - mean
+        - meanvar
+        default: none
       audio_rate:
         type:
         - integer
@@ -416,7 +426,7 @@ properties:
     properties:
       ridge_alphas:
         type: array
-        description: ridge penalties tried by RidgeCV on the 13-frame audio window
+        description: ridge penalties tried on the 13-frame audio window, chosen by 5-fold cross-validation over training utterances
         items:
           type: number
           exclusiveMinimum: 0
