@@ -1,5 +1,5 @@
 """Lip drawing from FAP streams: the contour, animations and frame strips."""
-import shutil
+import subprocess
 
 import numpy as np
 import pandas as pd
@@ -44,12 +44,38 @@ def test_animation_and_strip_files(tmp_path):
     assert Image.open(tmp_path / "s.png").size[0] > 200
     with pytest.raises(ValueError, match="gif or .mp4"):
         render.animate(tracks, tmp_path / "a.avi")
-    if shutil.which("ffmpeg") is None:           # MP4 needs ffmpeg: a clear error without it
-        with pytest.raises(ValueError, match="ffmpeg"):
-            render.animate(tracks, tmp_path / "a.mp4")
-    else:
-        render.animate(tracks, tmp_path / "a.mp4")
-        assert (tmp_path / "a.mp4").stat().st_size > 1000
+
+
+def _probe(path):
+    """ffmpeg's description of a media file's streams (it prints them to stderr)."""
+    return subprocess.run([render.ffmpeg(), "-hide_banner", "-i", str(path)],
+                          capture_output=True, text=True).stderr
+
+
+def test_mp4_carries_h264_video_and_the_audio_in_sync(tmp_path):
+    """The MP4 a browser plays: H.264 yuv420p video, AAC sound; decoded back, the sound is the
+    input's segment [start, end] without a shift (lips are judged against it)."""
+    rate = 16000
+    t = np.arange(100) * 0.01 + 0.0125
+    tracks = [("a", t, {"fap52": -200 * np.sin(t * 10)})]
+    rng = np.random.default_rng(0)
+    x = np.zeros(rate)
+    for k in range(5):                                     # clicks every 0.2 s: easy to align
+        x[int((0.1 + 0.2 * k) * rate):][:80] = rng.normal(0, 0.5, 80)
+    n = render.animate(tracks, tmp_path / "a.mp4", fps=25, wav=(x, rate), start=0.2, end=1.0)
+    info = _probe(tmp_path / "a.mp4")
+    assert "Video: h264" in info and "yuv420p" in info and "Audio: aac" in info, info
+    assert n == 21
+    raw = subprocess.run([render.ffmpeg(), "-loglevel", "error", "-i", str(tmp_path / "a.mp4"),
+                          "-f", "s16le", "-ac", "1", "-ar", str(rate), "-"],
+                         capture_output=True, check=True).stdout
+    back = np.frombuffer(raw, np.int16) / 32768.0
+    seg = x[int(0.2 * rate):int(1.0 * rate)]
+    m = min(len(back), len(seg))
+    assert m > 0.75 * len(seg)
+    lags = np.arange(-800, 801)
+    corr = [np.dot(back[max(0, k):m + min(0, k)], seg[max(0, -k):m - max(0, k)]) for k in lags]
+    assert abs(lags[int(np.argmax(corr))]) <= rate // 100               # within 10 ms
 
 
 def test_tracks_from_tables_name_what_is_missing(tmp_path):

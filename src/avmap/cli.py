@@ -247,7 +247,7 @@ def main(argv: list[str] | None = None) -> int:
                                    "a pipeline frames table)")
     p.add_argument("--truth-utterance", help="utterance within --truth (default: --utterance)")
     p.add_argument("--wav", help="the audio, drawn as a waveform with a moving cursor")
-    p.add_argument("--out", help="animation: .gif, or .mp4 when ffmpeg is installed")
+    p.add_argument("--out", help="animation: .gif, or .mp4 (H.264 with the --wav sound in AAC)")
     p.add_argument("--strip", help="frame strip .png (like the paper's Fig. 3)")
     p.add_argument("--strip-frames", type=int, default=8, help="frames in the strip")
     p.add_argument("--fps", type=int, default=25, help="animation frame rate")

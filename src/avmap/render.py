@@ -4,12 +4,15 @@ The contour runs through the eight outer-lip FDPs (8.1-8.8) of a neutral face (d
 demo face, :data:`avmap.demo.face.NEUTRAL`), each moved by its group-8 FAPs (:func:`avmap.fap.
 positions_from_faps`) and joined by a closed cubic spline, seen from the front (x, y in mm).
 A point whose FAP is not in the stream (a reduced marker set) moves with the mean of its
-two contour neighbours. Output: animated GIF (Pillow), MP4 (when ffmpeg is installed) or a
-frame strip PNG like the paper's Fig. 3.
+two contour neighbours. Output: animated GIF (Pillow), MP4 (H.264 video and, given the
+audio, its sound in AAC: plays in a browser) or a frame strip PNG like the paper's Fig. 3.
+MP4 uses the ffmpeg of the ``imageio-ffmpeg`` package (a static binary in its wheel; set
+IMAGEIO_FFMPEG_EXE to use another).
 """
 from __future__ import annotations
 
-import shutil
+import subprocess
+import tempfile
 from pathlib import Path
 
 import matplotlib
@@ -20,6 +23,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib import animation  # noqa: E402
 from scipy.interpolate import CubicSpline  # noqa: E402
+from scipy.io import wavfile  # noqa: E402
 
 from avmap import fap, fapfile, features  # noqa: E402
 from avmap.demo import face  # noqa: E402
@@ -127,14 +131,13 @@ def _axes(n_panels, wav):
 def animate(tracks: list[tuple[str, np.ndarray, dict]], out, fps: int = 25, wav=None,
             start: float = 0.0, end: float | None = None) -> int:
     """Animate lip contours side by side: tracks [(label, times (T,), faps)], into ``out``
-    (.gif, or .mp4 with ffmpeg). wav: optional (samples, rate) drawn below with a cursor.
+    (.gif, or .mp4). wav: optional (samples in [-1, 1], rate) drawn below with a cursor, and
+    the MP4's sound track (the samples from ``start`` to ``end`` s, in sync with frame 0).
     Returns the number of frames written."""
     out = Path(out)
     kind = out.suffix.lower()
     if kind not in (".gif", ".mp4"):
         raise ValueError(f"{out}: animation must be .gif or .mp4")
-    if kind == ".mp4" and shutil.which("ffmpeg") is None:
-        raise ValueError(f"{out}: MP4 needs ffmpeg on the PATH; write a .gif instead")
     end = min(t[-1] for _, t, _ in tracks) if end is None else end
     curves = []
     for _, times, faps in tracks:
@@ -168,10 +171,42 @@ def animate(tracks: list[tuple[str, np.ndarray, dict]], out, fps: int = 25, wav=
 
     n = len(grid)
     anim = animation.FuncAnimation(fig, draw, frames=n, interval=1000 / fps, blit=False)
-    writer = animation.PillowWriter(fps=fps) if kind == ".gif" else animation.FFMpegWriter(fps)
-    anim.save(out, writer=writer)
+    if kind == ".gif":
+        anim.save(out, writer=animation.PillowWriter(fps=fps))
+    else:
+        _save_mp4(anim, out, fps, wav, start, end)
     plt.close(fig)
     return n
+
+
+def ffmpeg() -> str:
+    """Path of the ffmpeg binary (imageio-ffmpeg's, or IMAGEIO_FFMPEG_EXE)."""
+    import imageio_ffmpeg
+    return imageio_ffmpeg.get_ffmpeg_exe()
+
+
+def _save_mp4(anim, out: Path, fps: int, wav, start: float, end: float) -> None:
+    """H.264 (yuv420p, for browsers) video of ``anim``, muxed with the audio segment
+    [start, end] s of ``wav`` in AAC when given."""
+    exe = ffmpeg()
+    matplotlib.rcParams["animation.ffmpeg_path"] = exe
+    writer = animation.FFMpegWriter(fps=fps, codec="h264",
+                                    extra_args=["-pix_fmt", "yuv420p", "-preset", "medium"])
+    if wav is None:
+        anim.save(out, writer=writer)
+        return
+    x, rate = wav
+    seg = np.asarray(x)[int(round(start * rate)):int(round(end * rate))]
+    with tempfile.TemporaryDirectory() as tmp:
+        video, audio = Path(tmp) / "video.mp4", Path(tmp) / "audio.wav"
+        anim.save(video, writer=writer)
+        wavfile.write(audio, int(rate), (np.clip(seg, -1, 1) * 32767).astype(np.int16))
+        run = subprocess.run([exe, "-y", "-loglevel", "error", "-i", str(video), "-i", str(audio),
+                              "-map", "0:v", "-map", "1:a", "-c:v", "copy", "-c:a", "aac",
+                              "-b:a", "128k", "-shortest", "-movflags", "+faststart", str(out)],
+                             capture_output=True, text=True)
+        if run.returncode != 0:
+            raise ValueError(f"{out}: ffmpeg could not write the MP4: {run.stderr.strip()}")
 
 
 def strip(tracks: list[tuple[str, np.ndarray, dict]], out, times: np.ndarray) -> None:

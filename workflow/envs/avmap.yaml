@@ -15,6 +15,7 @@ dependencies:
   - jsonschema >=4,<5
   - matplotlib-base >=3.8,<4
   - numba >=0.60,<1
+  - imageio-ffmpeg >=0.5,<0.7
   - pip
   - pip:
       - python_speech_features==0.6

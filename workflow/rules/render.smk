@@ -11,6 +11,12 @@ rule animate:
             category="Animations",
             subcategory="{split}",
         ),
+        mp4=report(
+            f"{RESULTS}/animations/{{split}}.mp4",
+            caption="../report/animation.rst",
+            category="Animations",
+            subcategory="{split}",
+        ),
         strip=report(
             f"{RESULTS}/figures/fig3_strip_{{split}}.png",
             caption="../report/fig3.rst",

@@ -19,8 +19,10 @@ manifest = Path(snakemake.input.manifest)
 row = next(r for r in corpus.read_manifest(manifest) if r.utterance == utt)
 tracks = [("ground truth", *render.table_tracks(truth, utt)),
           (f"synthesis ({method})", *render.table_tracks(preds, f"{utt}:{method}"))]
-n = render.animate(tracks, snakemake.output.gif, snakemake.params.fps,
-                   features.read_wav(manifest.parent / row.wav))
+wav = features.read_wav(manifest.parent / row.wav)
+n = render.animate(tracks, snakemake.output.gif, snakemake.params.fps, wav)
+render.animate(tracks, snakemake.output.mp4, snakemake.params.fps, wav)
 end = min(t[-1] for _, t, _ in tracks)
 render.strip(tracks, snakemake.output.strip, np.linspace(0.4, min(end, 1.6), 10))
-print(f"{utt}: {n} animation frames to {snakemake.output.gif}", file=sys.stderr)
+print(f"{utt}: {n} animation frames to {snakemake.output.gif} and, with its sound, "
+      f"{snakemake.output.mp4}", file=sys.stderr)
