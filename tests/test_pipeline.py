@@ -15,7 +15,7 @@ import yaml
 from scipy.io import wavfile
 from scipy.signal import resample_poly
 
-from avmap import cli, corpus, fapfile, features, fhmm
+from avmap import cli, corpus, exports, fapfile, features, fhmm
 from avmap.demo import generator
 from conftest import REPO
 
@@ -161,6 +161,15 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     assert inner > 300 and abs(len(piped) - len(offline)) <= 1
     np.testing.assert_allclose(offline.filter(like="fap")[:inner],
                                piped.filter(like="fap")[:inner], atol=2e-3)
+    for out_file, kind in (("t001.tsv", "rhubarb"), ("t001.json", "rhubarb"),
+                           ("t001_arkit.csv", "arkit")):
+        assert cli.main(["synthesize", "--models", models, "--wav", str(wav), "--format", kind,
+                         "--out", str(tmp_path / out_file)]) == 0
+    cues = exports.read_rhubarb_tsv(tmp_path / "t001.tsv")
+    assert cues[0] == (0.0, "X") and abs(cues[-1][0] - len(x) / rate) < 0.02
+    arkit = pd.read_csv(tmp_path / "t001_arkit.csv")
+    assert list(arkit.columns[:2]) == ["Timecode", "BlendShapeCount"]
+    assert abs(len(arkit) / 60 - len(x) / rate) < 0.05 and arkit["JawOpen"].max() > 0
     assert cli.main(["synthesize", "--models", models, "--wav", str(wav),
                      "--out", str(tmp_path / "t001.fap"), "--fps", "30"]) == 0
     fap = fapfile.read(tmp_path / "t001.fap")

@@ -11,8 +11,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from avmap import corpus, corpus_stats, fapfile, features, modelset, render, stream, synthesis
-from avmap.demo import generator
+from avmap import (corpus, corpus_stats, exports, fapfile, features, modelset, render, stream,
+                   synthesis)
+from avmap.demo import generator, tts
 
 #: The paper's corpus size: 129 sentences x 5 repetitions + 9 test sentences (about 3000 s).
 PAPER_SCALE = {"sentences": 129, "repetitions": 5, "test_sentences": 9}
@@ -48,12 +49,19 @@ def _read_at_model_rate(wav, norm: dict):
     return y, new
 
 
-def _check_output(path, fps: int | None = None, block: int | None = None) -> None:
-    """Refuse output options before any work: an output that is not .csv / .parquet / .fap
-    or whose folder does not exist, a frame rate outside 1..1000, a block below 1."""
+#: Output extensions of each ``avmap synthesize --format``.
+FORMATS = {"faps": (".csv", ".parquet", ".fap"), "rhubarb": (".tsv", ".txt", ".json"),
+           "arkit": (".csv",)}
+
+
+def _check_output(path, fps: int | None = None, block: int | None = None,
+                  kind: str = "faps") -> None:
+    """Refuse output options before any work: an extension the format does not write (FAP
+    streams: .csv / .parquet / .fap; Rhubarb cues: .tsv / .txt / .json; ARKit: .csv), a
+    folder that does not exist, a frame rate outside 1..1000, a block below 1."""
     path = Path(path)
-    if path.suffix.lower() not in (".csv", ".parquet", ".fap"):
-        raise ValueError(f"--out {path}: output must end in .csv, .parquet or .fap")
+    if path.suffix.lower() not in FORMATS[kind]:
+        raise ValueError(f"--out {path}: --format {kind} writes {' / '.join(FORMATS[kind])}")
     if not path.parent.is_dir():
         raise ValueError(f"--out {path}: folder {path.parent} does not exist")
     if fps is not None and not 1 <= fps <= 1000:
@@ -98,7 +106,7 @@ def _synthesis_settings(ms: modelset.ModelSet, args) -> synthesis.SynthesisConfi
 
 
 def _synthesize(args) -> int:
-    _check_output(args.out, args.fps, args.block)
+    _check_output(args.out, args.fps, args.block, args.format)
     ms = modelset.open_model_set(args.models)
     default = ms.default_method
     method = args.method or (default if default in synthesis.BLOCKWISE else "fhmmi-middle")
@@ -119,10 +127,24 @@ def _synthesize(args) -> int:
     out = synthesis.synthesize_method(ms.bank(), z, cfg, method, ms.window, block=args.block,
                                       progress=progress, dynamics=ms.dynamics())
     out = out * st.visual_std + st.visual_mean
-    n = _save_tracks(args.out, features.frame_times(len(out)), faps, out, args.fps)
+    times = features.frame_times(len(out))
+    if args.format == "rhubarb":
+        cues = exports.mouth_cues(dict(zip(faps, out.T)), features.speech_frames(z[:, 0]),
+                                  args.extended_shapes)
+        exports.write_rhubarb(args.out, cues, len(x) / rate, str(args.wav), args.extended_shapes)
+        what = f"{len(cues)} Rhubarb mouth cues"
+    elif args.format == "arkit":
+        fps = args.fps or 60
+        _, values = fapfile.resample(times, out, fps)
+        n = exports.write_live_link_csv(args.out, exports.arkit_weights(dict(zip(faps,
+                                                                              values.T))), fps)
+        what = f"{n} frames of ARKit blendshape weights at {fps} fps"
+    else:
+        n = _save_tracks(args.out, times, faps, out, args.fps)
+        what = f"{n} frames of {len(faps)} FAPs ({', '.join(faps)})"
     took = time.perf_counter() - t0
-    print(f"{n} frames of {len(faps)} FAPs ({', '.join(faps)}) to {args.out}; method {method}; "
-          f"{len(x) / rate:.1f} s of audio in {took:.1f} s")
+    print(f"{what} to {args.out}; method {method}; {len(x) / rate:.1f} s of audio in "
+          f"{took:.1f} s")
     return 0
 
 
@@ -167,6 +189,17 @@ def _render(args) -> int:
         print(f"frame strip of {len(times)} frames to {args.strip}")
     if not (args.out or args.strip):
         raise ValueError("nothing to do: give --out (GIF / MP4) and/or --strip (PNG)")
+    return 0
+
+
+def _say(args) -> int:
+    """Speak a text with espeak-ng into a WAV: new audio to drive a face with, in any of
+    espeak-ng's languages."""
+    speech = tts.Espeak(args.voice).synthesize(args.text, args.wpm)
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    generator.write_wav(Path(args.out), speech.audio, speech.rate)
+    print(f"{len(speech.audio) / speech.rate:.2f} s of {args.voice} speech at {speech.rate} Hz "
+          f"to {args.out}")
     return 0
 
 
@@ -215,7 +248,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="a trained model set (a pipeline's results/models)")
     p.add_argument("--wav", required=True, help="input speech, any rate >= 8 kHz")
     p.add_argument("--out", required=True,
-                   help="output .csv / .parquet (frame, time in s, FAPs in FAPU) or .fap")
+                   help="output .csv / .parquet (frame, time in s, FAPs in FAPU) or .fap; "
+                        "with --format rhubarb .tsv / .json, with --format arkit .csv")
     p.add_argument("--method", choices=synthesis.BLOCKWISE,
                    help="synthesis variant (default: the pipeline's chosen one)")
     p.add_argument("--fps", type=int,
@@ -226,7 +260,22 @@ def main(argv: list[str] | None = None) -> int:
                    help="weight of the visual HMM term (default: the pipeline's synthesis.k2)")
     p.add_argument("--block", type=int, default=2000,
                    help="frames per synthesis block (bounds memory on long inputs)")
+    p.add_argument("--format", choices=tuple(FORMATS), default="faps",
+                   help="faps: FAP streams (.csv / .parquet / .fap); rhubarb: Rhubarb Lip Sync "
+                        "mouth cues (.tsv / .txt / .json); arkit: ARKit blendshape weights as a "
+                        "Live Link Face CSV take (--fps, default 60)")
+    p.add_argument("--extended-shapes", default="X",
+                   help="Rhubarb's optional shapes to use, as its --extendedShapes (default X; "
+                        "add G for /f v/, which a rest-posture offset can fake; H needs the "
+                        "tongue and is never produced)")
     p.set_defaults(func=_synthesize)
+    p = sub.add_parser("say", help="speak a text with espeak-ng into a WAV (any of its voices: "
+                                   "en-us, de, fr, es, ...)")
+    p.add_argument("--text", required=True)
+    p.add_argument("--voice", default="en-us", help="espeak-ng voice (default en-us)")
+    p.add_argument("--wpm", type=int, default=170, help="words per minute (default 170)")
+    p.add_argument("--out", required=True, help="output .wav")
+    p.set_defaults(func=_say)
     p = sub.add_parser("stream", help="synthesise FAPs from a WAV incrementally, as a live "
                                       "input would arrive, and report the per-chunk compute")
     p.add_argument("--models", required=True,
