@@ -44,3 +44,4 @@ rule all:
         f"{RESULTS}/qc/training.csv",
         f"{RESULTS}/metrics.csv",
         f"{RESULTS}/report.html",
+        SCREENSHOTS,

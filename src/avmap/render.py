@@ -82,24 +82,47 @@ def table_tracks(table: pd.DataFrame, utterance: str | None = None, source: str 
     return times, {c: table[c].to_numpy(float) for c in cols}
 
 
-def contour(faps: dict[str, np.ndarray], n_points: int = 60) -> np.ndarray:
-    """Closed outer-lip curves (T, n_points + 1, 2), x and y in mm, from FAP tracks (T,).
+def control_map(columns) -> tuple[np.ndarray, np.ndarray]:
+    """The contour's control points as a linear function of the FAPs ``columns`` (F names):
+    points (8, 2) mm = base (8, 2) + A (8, 2, F) @ faps (F,), in :data:`CONTOUR` order.
 
-    A frame where a FAP is NaN (an invalid motion-capture frame) gets a NaN curve (not drawn).
+    Each FAP moves its FDP along its axis (sign and FAPU of the demo face); a point whose FAP
+    is not among ``columns`` moves with the mean of its two contour neighbours.
     """
     neutral = {n: np.asarray(p, float) for n, p in face.NEUTRAL.items()}
     units = fap.fapu(neutral)
-    pos = fap.positions_from_faps(faps, neutral, units)
-    moved = {f.fdp for f in fap.GROUP8 if f.column in faps}
-    xy = np.stack([pos[n][:, :2] for n in CONTOUR], axis=1)          # (T, 8, 2)
+    defs = {f.column: f for f in fap.GROUP8}
     base = np.stack([_NEUTRAL_XY[n] for n in CONTOUR])
-    disp = xy - base
+    a = np.zeros((len(CONTOUR), 2, len(columns)))
+    for j, col in enumerate(columns):
+        f = defs[col]
+        if f.fdp in CONTOUR and f.axis in ("x", "y"):
+            a[CONTOUR.index(f.fdp), "xy".index(f.axis), j] = f.sign * units[f.unit]
+    moved = {defs[c].fdp for c in columns}
     k = len(CONTOUR)
     for i, name in enumerate(CONTOUR):
         if name not in moved:
             nb = [j for j in ((i - 1) % k, (i + 1) % k) if CONTOUR[j] in moved]
-            disp[:, i] = disp[:, nb].mean(axis=1) if nb else 0.0
-    xy = base + disp
+            a[i] = a[nb].mean(axis=0) if nb else 0.0
+    return base, a
+
+
+def control_points(faps: dict[str, np.ndarray]) -> np.ndarray:
+    """The contour's control points (T, 8, 2) mm of FAP tracks {column: (T,)}."""
+    cols = [c for c in faps if c in {f.column for f in fap.GROUP8}]
+    base, a = control_map(cols)
+    x = np.column_stack([np.asarray(faps[c], float) for c in cols])     # (T, F)
+    return base[None] + np.einsum("pdf,tf->tpd", a, x)
+
+
+def contour(faps: dict[str, np.ndarray], n_points: int = 60) -> np.ndarray:
+    """Closed outer-lip curves (T, n_points + 1, 2), x and y in mm, from FAP tracks (T,):
+    a periodic cubic spline through :func:`control_points`.
+
+    A frame where a FAP is NaN (an invalid motion-capture frame) gets a NaN curve (not drawn).
+    """
+    xy = control_points(faps)
+    k = len(CONTOUR)
     closed = np.concatenate([xy, xy[:, :1]], axis=1)
     s = np.linspace(0, 1, k + 1)
     fine = np.linspace(0, 1, n_points + 1)

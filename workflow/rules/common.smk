@@ -1,7 +1,9 @@
+import sys
 from pathlib import Path
 
 from snakemake.exceptions import WorkflowError
 
+from avmap import browser as _browser
 from avmap import corpus as _corpus
 from avmap.demo import generator as _generator
 
@@ -19,6 +21,19 @@ else:
         UTTERANCES = {r.utterance: r for r in _corpus.read_manifest(MANIFEST)}
     except (OSError, ValueError) as _err:
         raise WorkflowError(f"corpus.manifest: {_err}")
+
+
+#: Browser screenshots of the report, where a headless Chromium is installed (none else).
+SCREENSHOTS = (
+    [f"{RESULTS}/figures/report_top.png", f"{RESULTS}/figures/report_player.png"]
+    if not _browser.available()
+    else []
+)
+if _browser.available():
+    print(
+        f"report screenshots skipped: {_browser.available()} not installed",
+        file=sys.stderr,
+    )
 
 
 #: The front end runs in batches of utterances (one Python start-up per batch, not per take).

@@ -17,6 +17,7 @@ rule report:
         strips=expand(
             f"{RESULTS}/figures/fig3_strip_{{split}}.png", split=["validation", "test"]
         ),
+        manifest=MANIFEST,
     output:
         html=f"{RESULTS}/report.html",
         traces=report(
@@ -42,3 +43,30 @@ rule report:
         config=config,
     script:
         "../scripts/report.py"
+
+
+rule report_screenshots:
+    input:
+        f"{RESULTS}/report.html",
+    output:
+        top=report(
+            f"{RESULTS}/figures/report_top.png",
+            caption="../report/screenshots.rst",
+            category="Report",
+        ),
+        player=report(
+            f"{RESULTS}/figures/report_player.png",
+            caption="../report/screenshots.rst",
+            category="Report",
+        ),
+    log:
+        f"{LOGS}/report/screenshots.log",
+    benchmark:
+        f"{LOGS}/benchmarks/report_screenshots.tsv"
+    conda:
+        "../envs/avmap.yaml"
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    script:
+        "../scripts/report_screenshots.py"

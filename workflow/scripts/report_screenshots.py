@@ -1,0 +1,11 @@
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+import _log  # noqa: E402
+
+from avmap import browser  # noqa: E402
+
+_log.setup(snakemake)
+browser.screenshots(snakemake.input[0], snakemake.output.top, snakemake.output.player)
+_log.progress(snakemake, f"screenshots to {snakemake.output.top}, {snakemake.output.player}")
