@@ -1,4 +1,6 @@
 """Metrics, baselines and the report on small known data."""
+import re
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -50,7 +52,7 @@ def test_report_figures_and_page():
                             "split": np.repeat(["validation", "test"], 50), "valid": True,
                             "fap51": np.sin(np.arange(100) / 5), "fap52": np.cos(np.arange(100) / 5)})
     preds = frames_[["utterance", "frame", "fap51", "fap52"]].assign(method="fhmmi-middle")
-    preds = pd.concat([preds, preds.assign(method="ridge", fap51=0.0)])
+    preds = pd.concat([preds, preds.assign(method="ridge", fap51=np.sin(np.arange(100) / 5 + 1))])
     metrics = evaluate.metrics(preds, frames_, ["fap51", "fap52"])
     metrics["delay_ms"] = 112.5
     fqc = pd.DataFrame({"utterance": ["v1", "t1"], "split": ["validation", "test"],
@@ -58,11 +60,20 @@ def test_report_figures_and_page():
                         "gaps_filled": 1, "long_gaps": 0, "spikes_repaired": 2, "nan_samples": 0,
                         "markers_dropped": 0})
     tqc = pd.DataFrame({"status": ["trained", "merged into subset 1"]})
+    wav = (np.sin(np.arange(8000) / 7) * 0.1, 16000)
     page, pngs = report.build({"k1": 0.8}, fqc, tqc, metrics, "fhmmi-middle", frames_, preds,
-                              {"fhmmi-middle": "paper", "ridge": "baseline"})
+                              {"fhmmi-middle": "paper", "ridge": "baseline"},
+                              wavs={"v1": wav, "t1": wav})
     assert pngs["traces"][:4] == b"\x89PNG" and pngs["bars"][:4] == b"\x89PNG"
-    for text in ("What was run", "Fig. 1", "Fig. 2", "fhmmi-middle (default)", "ridge"):
+    for text in ("Fig. 1", "Fig. 2", "fhmmi-middle (default)", "ridge",
+                 "Within 112.5 ms: the best FHMM method, fhmmi-middle, is ahead of ridge"):
         assert text in page
+    # read top to bottom: results first, the figures, the players, the configuration last
+    order = [page.index(x) for x in ("Results at a glance", "Fig. 1", "Watch and listen",
+                                     "<summary>Configuration")]
+    assert order == sorted(order) and page.count("class='avmap-player'") == 2
+    assert "<script>" in page
+    assert not re.search(r"<(script|link|img)[^>]+(src|href)=['\"]https?:", page)  # no CDN
 
 
 def test_amplitude_and_step_ratios_show_flat_and_jumpy_output():

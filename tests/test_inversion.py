@@ -1,5 +1,6 @@
 """Subset choice against hmmlearn, the inversion EM (monotone, recovering), assembly, synthesis."""
 import numpy as np
+import pandas as pd
 import pytest
 
 from avmap import assembly, fhmm, inversion, kernels, reference, subsets, synthesis, windows
@@ -198,6 +199,25 @@ def test_blockwise_synthesis_equals_whole_utterance(bank_and_data, method):
                                          dynamics=dyn)
     np.testing.assert_allclose(blocks, whole, rtol=0, atol=1e-12)
     assert seen[-1] == (75, 75) and len(seen) == 5
+
+
+def test_synthesis_in_two_processes_gives_the_same_output(bank_and_data):
+    """--jobs 2 (joblib processes over blocks, and over utterances in the pipeline) changes
+    nothing but the speed."""
+    _, bank, rng = bank_and_data
+    audio = rng.normal(size=(120, 3)) * 2
+    dyn = np.array([[4.0, 3.0], [1.0, 1.0]])
+    cfg = synthesis.SynthesisConfig()
+    for method in ("fhmmi-soft-trajectory", "fhmmi-middle"):
+        one = synthesis.synthesize_method(bank, audio, cfg, method, dynamics=dyn)
+        two = synthesis.synthesize_method(bank, audio, cfg, method, dynamics=dyn, jobs=2)
+        np.testing.assert_array_equal(two, one)
+    fs = windows.FrameSet(["u1", "u2"], ["test"] * 2, [np.zeros((60, 2))] * 2,
+                          [audio[:60], audio[60:]], [np.ones(60, bool)] * 2, ["fap51", "fap52"],
+                          ["a00", "a01", "a02"], np.zeros(2), np.ones(2))
+    a = synthesis.synthesize_frames(bank, fs, cfg, dynamics=dyn)
+    b = synthesis.synthesize_frames(bank, fs, cfg, dynamics=dyn, jobs=2)
+    pd.testing.assert_frame_equal(a, b)
 
 
 def test_only_the_ratio_of_k1_to_k2_matters(bank_and_data):

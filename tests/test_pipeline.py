@@ -15,7 +15,7 @@ import yaml
 from scipy.io import wavfile
 from scipy.signal import resample_poly
 
-from avmap import cli, corpus, exports, fapfile, features, fhmm
+from avmap import cli, corpus, exports, fapfile, features, fhmm, synthesis
 from avmap.demo import generator
 from conftest import REPO
 
@@ -131,9 +131,7 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     # synthesis, evaluation and the report
     metrics = pd.read_csv(tmp_path / "results" / "metrics.csv")
     assert set(metrics["split"]) == {"validation", "test"}
-    assert {"fhmmi-middle", "fhmmi-overlap-add", "fhmmi-causal", "fhmmi-smoothed",
-            "fhmmi-coupling-only", "coupling-means", "fhmmi-trajectory", "fhmmi-trajectory-lag",
-            "ridge", "gmm", "gmm-mlpg"} == set(metrics["method"])
+    assert set(synthesis.VARIANTS) | {"ridge", "gmm", "gmm-mlpg"} == set(metrics["method"])
     assert metrics[["acc", "mse"]].notna().all().all()
     page = (tmp_path / "results" / "report.html").read_text()
     assert "Fig. 1" in page and "data:image/png;base64," in page

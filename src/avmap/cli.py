@@ -55,10 +55,10 @@ FORMATS = {"faps": (".csv", ".parquet", ".fap"), "rhubarb": (".tsv", ".txt", ".j
 
 
 def _check_output(path, fps: int | None = None, block: int | None = None,
-                  kind: str = "faps") -> None:
+                  kind: str = "faps", jobs: int | None = None) -> None:
     """Refuse output options before any work: an extension the format does not write (FAP
     streams: .csv / .parquet / .fap; Rhubarb cues: .tsv / .txt / .json; ARKit: .csv), a
-    folder that does not exist, a frame rate outside 1..1000, a block below 1."""
+    folder that does not exist, a frame rate outside 1..1000, a block or jobs below 1."""
     path = Path(path)
     if path.suffix.lower() not in FORMATS[kind]:
         raise ValueError(f"--out {path}: --format {kind} writes {' / '.join(FORMATS[kind])}")
@@ -68,6 +68,8 @@ def _check_output(path, fps: int | None = None, block: int | None = None,
         raise ValueError(f"--fps {fps}: the frame rate must be 1..1000 frames per second")
     if block is not None and block < 1:
         raise ValueError(f"--block {block}: a block holds at least 1 frame")
+    if jobs is not None and jobs < 1:
+        raise ValueError(f"--jobs {jobs}: at least 1 process")
 
 
 def _save_tracks(path, times, names, values, fps: float | None) -> int:
@@ -106,7 +108,7 @@ def _synthesis_settings(ms: modelset.ModelSet, args) -> synthesis.SynthesisConfi
 
 
 def _synthesize(args) -> int:
-    _check_output(args.out, args.fps, args.block, args.format)
+    _check_output(args.out, args.fps, args.block, args.format, args.jobs)
     ms = modelset.open_model_set(args.models)
     default = ms.default_method
     method = args.method or (default if default in synthesis.BLOCKWISE else "fhmmi-middle")
@@ -125,7 +127,8 @@ def _synthesize(args) -> int:
                   f"({100 * done / total:.0f} %)", file=sys.stderr, flush=True)
 
     out = synthesis.synthesize_method(ms.bank(), z, cfg, method, ms.window, block=args.block,
-                                      progress=progress, dynamics=ms.dynamics())
+                                      progress=progress, dynamics=ms.dynamics(),
+                                      jobs=args.jobs)
     out = out * st.visual_std + st.visual_mean
     times = features.frame_times(len(out))
     if args.format == "rhubarb":
@@ -260,6 +263,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="weight of the visual HMM term (default: the pipeline's synthesis.k2)")
     p.add_argument("--block", type=int, default=2000,
                    help="frames per synthesis block (bounds memory on long inputs)")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="processes synthesising blocks at once (default 1; the same output)")
     p.add_argument("--format", choices=tuple(FORMATS), default="faps",
                    help="faps: FAP streams (.csv / .parquet / .fap); rhubarb: Rhubarb Lip Sync "
                         "mouth cues (.tsv / .txt / .json); arkit: ARKit blendshape weights as a "

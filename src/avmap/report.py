@@ -246,9 +246,13 @@ def headline(metrics: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
                                              f"{b.get('acc_validation', np.nan):.3f}",
                          "MSE test ": b["mse_test"],
                          "FHMM - baseline ACC (test / val.)": f"{d_test:+.3f} / {d_val:+.3f}"})
-            side = ("ahead of" if d_test > 0 and d_val > 0 else "behind" if d_test < 0 and
-                    d_val < 0 else f"{'ahead of' if d_val > 0 else 'behind'} (validation) but "
-                    f"{'ahead of' if d_test > 0 else 'behind'} (test)")
+            if not (np.isfinite(d_test) and np.isfinite(d_val)):
+                side = "not comparable (an ACC is undefined) with"
+            elif (d_test > 0) == (d_val > 0):
+                side = "ahead of" if d_test > 0 else "behind"
+            else:
+                side = (f"{'ahead of' if d_val > 0 else 'behind'} (validation) and "
+                        f"{'ahead of' if d_test > 0 else 'behind'} (test)")
             parts.append(f"{side} {b['method']} ({d_test:+.3f} test, {d_val:+.3f} validation)")
         sentences.append(f"{'Offline' if np.isinf(budget) else f'Within {budget:g} ms'}: the "
                          f"best FHMM method, {f['method']}, is " + "; ".join(parts) + ".")

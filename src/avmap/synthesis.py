@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
+from joblib import Parallel, delayed
 
 from avmap import assembly, settings, subsets, trajectory, windows
 from avmap.inversion import ModelBank, coupling_means, invert, mix
@@ -167,9 +168,32 @@ def synthesize_all(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig,
     return out
 
 
+def _run(tasks, jobs: int):
+    """Results, in order, of joblib ``delayed`` tasks: in ``jobs`` processes, or here."""
+    if jobs > 1:
+        return Parallel(n_jobs=jobs, return_as="generator")(tasks)
+    return (fn(*args, **kwargs) for fn, args, kwargs in tasks)
+
+
+def _block(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig, method: str,
+           length: int, a: int, b: int):
+    """Inverted windows and precisions (b - a, W, Dv) of ``method`` centred on frames a..b-1
+    of ``audio`` (edges repeated)."""
+    h = length // 2
+    emis = subsets.frame_emissions(bank, windows.edge_frames(audio, a - h, b + h))
+    if method == "coupling-means":
+        chosen, paths = subsets.subset_paths(bank, emis, length)
+        win = coupling_means(bank, chosen, paths)
+        return win, np.ones_like(win)
+    k1, k2 = (1.0, 0.0) if method == "fhmmi-coupling-only" else (cfg.k1, cfg.k2)
+    n_best = cfg.n_best if method.startswith("fhmmi-soft") else 1
+    _, _, w, p, weights = candidate_windows(bank, emis, cfg, length, n_best, k1, k2)
+    return mix(w, p, weights) if n_best > 1 else (w[:, 0], p[:, 0])
+
+
 def synthesize_method(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig, method: str,
                       length: int = 13, block: int = 2000, progress=None,
-                      dynamics: np.ndarray | None = None) -> np.ndarray:
+                      dynamics: np.ndarray | None = None, jobs: int = 1) -> np.ndarray:
     """One variant's standardised visual frames for audio of any length, block by block.
 
     Parameters
@@ -180,6 +204,8 @@ def synthesize_method(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig, 
     method : one of :data:`BLOCKWISE`.
     block : window centres per block (bounds the inversion's memory on long inputs).
     progress : called as ``progress(done, total)`` after each block.
+    jobs : processes (joblib) inverting blocks at once; blocks shrink to give each at least
+        4 (the output does not depend on the block size).
 
     Returns
     -------
@@ -190,35 +216,34 @@ def synthesize_method(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig, 
     kind = OUTPUT_OF[method]
     if kind.startswith("trajectory") and dynamics is None:
         raise ValueError(f"{method} needs the visual dynamics of the training data")
-    k1, k2 = (1.0, 0.0) if method == "fhmmi-coupling-only" else (cfg.k1, cfg.k2)
-    n_best = cfg.n_best if method.startswith("fhmmi-soft") else 1
-    h, t = length // 2, len(audio)
+    t = len(audio)
+    if jobs > 1:
+        block = max(1, min(block, -(-t // (4 * jobs))))
+    spans = [(a, min(t, a + block)) for a in range(0, t, block)]
+    tasks = (delayed(_block)(bank, audio, cfg, method, length, a, b) for a, b in spans)
+    done = _run(tasks, jobs)
     win = np.empty((t, length, bank.v_means.shape[-1]))
     prec = np.empty_like(win)
-    for a in range(0, t, block):
-        b = min(t, a + block)
-        emis = subsets.frame_emissions(bank, windows.edge_frames(audio, a - h, b + h))
-        if method == "coupling-means":
-            chosen, paths = subsets.subset_paths(bank, emis, length)
-            win[a:b] = coupling_means(bank, chosen, paths)
-        else:
-            _, _, w, p, weights = candidate_windows(bank, emis, cfg, length, n_best, k1, k2)
-            win[a:b], prec[a:b] = mix(w, p, weights) if n_best > 1 else (w[:, 0], p[:, 0])
+    for (a, b), (w, p) in zip(spans, done):
+        win[a:b], prec[a:b] = w, p
         if progress is not None:
             progress(b, t)
-    return _output(kind, win, prec, dynamics, h)
+    return _output(kind, win, prec, dynamics, length // 2)
 
 
 def synthesize_frames(bank: ModelBank, fs: windows.FrameSet, cfg: SynthesisConfig,
                       length: int = 13, log_transitions: np.ndarray | None = None,
-                      progress=None, dynamics: np.ndarray | None = None) -> pd.DataFrame:
+                      progress=None, dynamics: np.ndarray | None = None,
+                      jobs: int = 1) -> pd.DataFrame:
     """Every variant for every utterance of ``fs``: a table utterance, frame, method, FAPs
-    (FAPU). ``progress(done, total, utterance)`` is called after each utterance."""
+    (FAPU). ``progress(done, total, utterance)`` is called after each utterance; ``jobs``
+    processes (joblib) synthesise utterances at once (the same table)."""
+    tasks = (delayed(synthesize_all)(bank, audio, cfg, length, log_transitions, dynamics)
+             for audio in fs.audio)
+    done = _run(tasks, jobs)
     parts = []
-    for i, audio in enumerate(fs.audio):
-        for method, z in synthesize_all(bank, audio, cfg, length, log_transitions,
-                                        dynamics).items():
-            parts.append(fs.prediction_table(i, method, z))
+    for i, result in enumerate(done):
+        parts += [fs.prediction_table(i, method, z) for method, z in result.items()]
         if progress is not None:
             progress(i + 1, len(fs.audio), fs.utterances[i])
     return pd.concat(parts, ignore_index=True)

@@ -16,6 +16,8 @@ dependencies:
   - matplotlib-base >=3.8,<4
   - numba >=0.60,<1
   - imageio-ffmpeg >=0.5,<0.7
+  - selenium >=4.20,<5
+  - joblib >=1.3,<2
   - pip
   - pip:
       - python_speech_features==0.6

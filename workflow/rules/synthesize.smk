@@ -16,6 +16,7 @@ rule synthesize:
         split="validation|test",
     conda:
         "../envs/avmap.yaml"
+    threads: workflow.cores
     resources:
         mem_mb=3000,
         runtime=60,
