@@ -1,5 +1,7 @@
 """Offline synthesis speed on one core: real-time factor of the bulk implementation, and its
-ratio against a straightforward one (hmmlearn decode per window and subset, EM in Python).
+ratio against a straightforward one (hmmlearn decode per window and subset, EM in Python);
+the pipeline's default method on one core; and the speed-up of ``--jobs 2`` on a long input
+(the test audio repeated to at least 300 s; the workers started before timing), with its output compared to one process.
 
     python benchmarks/offline_synthesis.py [--results results] [--naive-windows 20]
 
@@ -15,7 +17,8 @@ import _onecore  # noqa: E402,F401
 
 import numpy as np  # noqa: E402
 
-from avmap import assembly, inversion, modelset, reference, subsets, windows  # noqa: E402
+from avmap import (assembly, inversion, modelset, reference, subsets, synthesis,  # noqa: E402
+                   windows)
 
 
 def naive_window(models: dict, audio_win: np.ndarray, cfg) -> np.ndarray:
@@ -66,6 +69,27 @@ def main():
           f"{naive * 1000:.1f} ms per 10 ms frame -> {rtf_naive:.2f}x real time "
           f"({args.naive_windows} windows)")
     print(f"ratio bulk / straightforward: {rtf_bulk / rtf_naive:.0f}x")
+    default = ms.default_method or "fhmmi-middle"
+    dyn = ms.dynamics()
+    method = lambda audio, jobs=1: synthesis.synthesize_method(bank, audio, cfg, default,
+                                                              ms.window, dynamics=dyn, jobs=jobs)
+    method(fs.audio[0][:50])
+    t0 = time.perf_counter()
+    for audio in fs.audio:
+        method(audio)
+    took = time.perf_counter() - t0
+    print(f"default method {default} (avmap synthesize): {took:.2f} s -> "
+          f"{frames * 0.01 / took:.1f}x real time on one core (target >= 300x)")
+    long = np.concatenate(fs.audio * int(np.ceil(30000 / frames)))
+    method(long[:2000], jobs=2)                 # start the worker processes, load the kernels
+    t0 = time.perf_counter()
+    one = method(long)
+    t1 = time.perf_counter()
+    two = method(long, jobs=2)
+    t2 = time.perf_counter()
+    print(f"--jobs 2 on {len(long) / 100:.0f} s of audio: {t1 - t0:.2f} s with 1 process, "
+          f"{t2 - t1:.2f} s with 2 -> speed-up {(t1 - t0) / (t2 - t1):.2f} (target >= 1.6); "
+          f"outputs identical: {bool(np.array_equal(one, two))}")
 
 
 if __name__ == "__main__":
