@@ -55,6 +55,7 @@ fhmm:
   seed: 0
   shard_size: 10           # visual classes per training job
   max_windows: 5000        # larger subsets train on a seeded sample of this many windows
+  map_tau: 0               # > 0: subsets MAP-adapted from their visual class (frames)
 
 synthesis:
   k1: 0.8                  # weight of log P(O^v | U^a), the coupling along the audio path

@@ -1,4 +1,5 @@
 """Subsets: two visual passes, audio sub-classes, the small-data rule."""
+import dataclasses
 
 import numpy as np
 import pandas as pd
@@ -72,6 +73,20 @@ def test_train_shard_trains_every_subset_and_caps_large_ones(frameset):
     assert big.any() and (qc.loc[big, "windows_used"] == 60).all()
     assert (qc.loc[~big, "windows_used"] == qc.loc[~big, "windows"]).all()
     assert all(models[s].n_windows_ == n for s, n in zip(qc["subset"], qc["windows_used"]))
+    assert not qc["map_adapted"].any()
+    # MAP: every subset is its visual class's pooled model adapted to its windows
+    adapted, qc_map = training.train_shard(fs, table, 0,
+                                           dataclasses.replace(tcfg, map_tau=10.0))
+    assert sorted(adapted) == sorted(models) and qc_map["map_adapted"].all()
+    for s in adapted:
+        a, b = adapted[s].to_arrays(), models[s].to_arrays()
+        assert a["a_means"].shape == b["a_means"].shape and not np.allclose(a["a_means"],
+                                                                            b["a_means"])
+    vc = table.groupby("subset")["visual_class"].first()
+    same = [s for s in adapted if (vc == vc[s]).sum() > 1]
+    s0, s1 = same[0], next(s for s in same[1:] if vc[s] == vc[same[0]])
+    np.testing.assert_array_equal(adapted[s0].to_arrays()["a_vars"],
+                                  adapted[s1].to_arrays()["a_vars"])    # one pooled prior
 
 
 def test_unconverged_component_hmms_are_counted():

@@ -206,3 +206,28 @@ def test_model_set_refuses_models_of_another_width(saved, tmp_path, audio_cols, 
     msg = str(err.value)
     assert "shard0.npz: subset 3: 3 audio and 2 visual features" in msg
     assert f"has {len(audio_cols)} and {len(faps)}" in msg
+
+
+def test_map_adaptation_moves_means_toward_the_data_by_their_weight():
+    """Windows from the generating model shifted by +1.5 in every audio and visual feature:
+    with a small relevance the adapted means move most of the way, with a huge one they stay
+    the pooled model's; variances, weights and transitions stay the prior's."""
+    rng = np.random.default_rng(3)
+    audio, visual, _ = draw(60, rng)
+    prior = fhmm.FusedHMM().fit(audio, visual)
+    shifted_a, shifted_v, _ = draw(30, rng)
+    shifted_a, shifted_v = shifted_a + 1.5, shifted_v + 1.5
+    near = fhmm.map_adapt(prior, shifted_a, shifted_v, tau=1.0)
+    far = fhmm.map_adapt(prior, shifted_a, shifted_v, tau=1e9)
+    before, after, kept = prior.to_arrays(), near.to_arrays(), far.to_arrays()
+    for name in ("a_means", "v_means", "c_means"):
+        np.testing.assert_allclose(kept[name], before[name], atol=1e-6)
+    shift = (after["a_means"] - before["a_means"]).mean()
+    assert 1.0 < shift < 1.6, shift
+    busy = after["c_weights"] > 0.2                     # coupling components the data visit
+    assert (after["c_means"] - before["c_means"])[busy].mean() > 0.8
+    for name in ("a_vars", "a_trans", "v_vars", "v_weights", "c_vars", "c_weights"):
+        np.testing.assert_array_equal(after[name], before[name])
+    assert near.n_windows_ == 30 and prior.n_windows_ == 60
+    assert near.audio_loglik_ > prior.audio_hmm_.score(shifted_a.reshape(-1, 3),
+                                                        np.full(30, 13)) / (30 * 13)

@@ -257,6 +257,48 @@ class FusedHMM(BaseEstimator):
         return model
 
 
+def map_adapt(prior: FusedHMM, audio: np.ndarray, visual: np.ndarray, tau: float) -> FusedHMM:
+    """A copy of ``prior`` whose Gaussian means are MAP-adapted to paired windows.
+
+    One E-step of ``prior`` on the windows (audio (N, T, Da), visual (N, T, Dv)); every mean
+    becomes (tau mu_prior + sum_t gamma_t x_t) / (tau + sum_t gamma_t), gamma the posterior of
+    its state (and mixture component): the relevance-MAP adaptation of speaker-adapted HMM
+    systems (Gauvain & Lee 1994; Reynolds et al. 2000), here from the pooled model of a
+    visual class to one of its subsets. A component the windows hardly visit keeps the prior
+    mean; one they visit much more than ``tau`` frames takes theirs. Weights, variances and
+    transitions stay the prior's. Diagonal covariances only.
+    """
+    if prior.covariance_type != "diag":
+        raise ValueError("MAP adaptation supports covariance_type = diag only")
+    n, t, _ = audio.shape
+    lengths = np.full(n, t)
+    xa, xv = audio.reshape(n * t, -1), visual.reshape(n * t, -1)
+    model = copy.deepcopy(prior)
+    a, v = model.audio_hmm_, model.visual_hmm_
+    adapt = lambda mu, g, x: (tau * mu + g.T @ x) / (tau + g.sum(axis=0))[:, None]
+    a.means_ = adapt(a.means_, a.predict_proba(xa, lengths), xa)
+    post = v.predict_proba(xv, lengths)                                   # (NT, Kv)
+    for i in range(v.n_components):
+        comp = np.log(v.weights_[i])[None] + np.stack(
+            [log_normal_diag(xv, v.means_[i, m], v.covars_[i, m]) for m in range(v.n_mix)], 1)
+        resp = np.exp(comp - logsumexp(comp, axis=1)[:, None]) * post[:, i:i + 1]
+        v.means_[i] = adapt(v.means_[i], resp, xv)
+    states = a.predict(xa, lengths)
+    coupling = []
+    for j, (w, mu, var) in enumerate(model.coupling_):
+        x = xv[states == j]
+        comp = np.log(w)[None] + np.stack([log_normal_diag(x, mu[k], var[k])
+                                           for k in range(len(w))], 1)
+        resp = np.exp(comp - logsumexp(comp, axis=1)[:, None]) if len(x) else \
+            np.zeros((0, len(w)))
+        coupling.append((w, adapt(mu, resp, x), var))
+    model.coupling_ = coupling
+    model.audio_loglik_ = float(a.score(xa, lengths) / (n * t))
+    model.visual_loglik_ = float(v.score(xv, lengths) / (n * t))
+    model.n_windows_ = int(n)
+    return model
+
+
 def save(models: dict[int, FusedHMM], path: str | Path) -> None:
     """Save models keyed by subset id to ``path``.npz (no pickle) and ``path``.json."""
     path = Path(path)

@@ -29,6 +29,7 @@ class FhmmConfig:
     seed: int = 0
     shard_size: int = 10
     max_windows: int = 5000
+    map_tau: float = 0.0
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "FhmmConfig":
@@ -37,7 +38,7 @@ class FhmmConfig:
     def estimator(self, subset: int) -> fhmm.FusedHMM:
         """An unfitted FusedHMM for ``subset``, seeded by the config seed and the subset id."""
         params = asdict(self)
-        del params["shard_size"], params["max_windows"]
+        del params["shard_size"], params["max_windows"], params["map_tau"]
         return fhmm.FusedHMM(random_state=params.pop("seed") + subset, **params)
 
 
@@ -63,32 +64,53 @@ def subset_windows(fs: windows.FrameSet, rows: pd.DataFrame, length: int):
     return np.concatenate(audio), np.concatenate(visual)
 
 
+def _sample(rows: pd.DataFrame, cfg: FhmmConfig, seed: int) -> pd.DataFrame:
+    """At most ``cfg.max_windows`` of ``rows``: an even, seeded random sample."""
+    if len(rows) <= cfg.max_windows:
+        return rows
+    pick = np.random.default_rng(cfg.seed + seed).choice(len(rows), cfg.max_windows,
+                                                         replace=False)
+    return rows.iloc[np.sort(pick)]
+
+
 def train_shard(fs: windows.FrameSet, assignments: pd.DataFrame, shard: int,
                 cfg: FhmmConfig, length: int = 13):
     """Fit the Fused HMMs of every subset in one shard.
 
     A subset with more than ``cfg.max_windows`` windows (the silence class holds tens of
-    thousands) is trained on an even, seeded random sample of that many.
+    thousands) is trained on an even, seeded random sample of that many. With
+    ``cfg.map_tau`` > 0 each visual class first gets a pooled model on all its windows, and
+    its subsets are that model MAP-adapted to theirs (:func:`avmap.fhmm.map_adapt`, relevance
+    ``map_tau`` frames) instead of trained alone.
     Returns (models {subset: FusedHMM}, qc DataFrame with one row per subset: windows,
     windows_used, per-frame log-likelihoods of both component HMMs, convergence, seconds,
     status).
     """
     classes = shard_classes(shard, cfg.shard_size)
     mine = assignments[assignments["visual_class"].isin(classes)]
+    pooled = {}
+    if cfg.map_tau > 0:
+        for vc, rows in mine.groupby("visual_class"):
+            try:
+                pooled[vc] = cfg.estimator(100000 + int(vc)).fit(
+                    *subset_windows(fs, _sample(rows, cfg, 100000 + int(vc)), length))
+            except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
+                log.error("visual class %d: pooled model failed (%s): its subsets are "
+                          "trained alone", vc, exc)
     models, qc = {}, []
     for subset, rows in mine.groupby("subset"):
         t0 = time.perf_counter()
-        row = {"subset": int(subset), "visual_class": int(rows["visual_class"].iloc[0]),
+        vc = int(rows["visual_class"].iloc[0])
+        row = {"subset": int(subset), "visual_class": vc,
                "audio_class": int(rows["audio_class"].iloc[0]),
-               "pass": int(rows["pass"].iloc[0]), "windows": len(rows), "shard": shard}
-        if len(rows) > cfg.max_windows:
-            pick = np.random.default_rng(cfg.seed + int(subset)).choice(
-                len(rows), cfg.max_windows, replace=False)
-            rows = rows.iloc[np.sort(pick)]
+               "pass": int(rows["pass"].iloc[0]), "windows": len(rows), "shard": shard,
+               "map_adapted": vc in pooled}
+        rows = _sample(rows, cfg, int(subset))
         row["windows_used"] = len(rows)
         audio, visual = subset_windows(fs, rows, length)
         try:
-            model = cfg.estimator(int(subset)).fit(audio, visual)
+            model = fhmm.map_adapt(pooled[vc], audio, visual, cfg.map_tau) if vc in pooled \
+                else cfg.estimator(int(subset)).fit(audio, visual)
         except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
             log.error("subset %d: training failed: %s", subset, exc)
             row.update(status=f"failed: {exc}")
@@ -97,13 +119,13 @@ def train_shard(fs: windows.FrameSet, assignments: pd.DataFrame, shard: int,
             row.update(audio_loglik=model.audio_loglik_, visual_loglik=model.visual_loglik_,
                        audio_converged=model.audio_converged_,
                        visual_converged=model.visual_converged_,
-                       status="trained" if finite else "failed: non-finite parameters")
+                       status=("trained" if finite else "failed: non-finite parameters"))
             if finite:
                 models[int(subset)] = model
         row["seconds"] = round(time.perf_counter() - t0, 3)
         qc.append(row)
-        log.info("shard %d: subset %d (%d windows) %s in %.2f s", shard, subset, len(rows),
-                 row["status"], row["seconds"])
+        log.info("shard %d: subset %d (%d windows) %s%s in %.2f s", shard, subset, len(rows),
+                 row["status"], " (MAP)" if vc in pooled else "", row["seconds"])
     return models, pd.DataFrame(qc)
 
 

@@ -355,6 +355,12 @@ properties:
         description: larger subsets train on a seeded sample of this many windows
         minimum: 2
         default: 5000
+      map_tau:
+        type: number
+        description: '0: each subset trained alone (the paper); > 0: a pooled model per visual
+          class, MAP-adapted to each subset (means; relevance map_tau frames)'
+        minimum: 0
+        default: 0
   synthesis:
     type: object
     description: synthesis by Fused HMM inversion
