@@ -70,18 +70,14 @@ VARIANTS = {
     "fhmmi-trajectory-lag": ("FHMM inversion, MLPG trajectory with a fixed lag within the "
                              "paper's look-ahead (only windows complete by t + h)",
                              lambda h: h),
-    "fhmmi-soft-middle": ("FHMM inversion of each window's n_best best subsets, mixed by "
-                          "their tempered posteriors (soft subset choice), middle frame",
-                          lambda h: h),
-    "fhmmi-soft-causal": ("soft subset choice, mean of the windows complete at the paper's "
-                          "deadline", lambda h: h),
-    "fhmmi-soft-overlap-add": ("soft subset choice, mean of all windows covering the frame",
-                               lambda h: 2 * h),
-    "fhmmi-soft-trajectory": ("soft subset choice, MLPG trajectory over the utterance",
-                              lambda h: None),
-    "fhmmi-soft-trajectory-lag": ("soft subset choice, MLPG trajectory with a fixed lag "
-                                  "within the paper's look-ahead", lambda h: h),
 }
+#: Soft subset choice: each window's n_best best subsets inverted and mixed by their tempered
+#: posteriors, then the hard variant's assembly (same delays).
+VARIANTS.update({f"fhmmi-soft-{m[6:]}": (f"soft subset choice (n_best subsets mixed by "
+                                         f"posterior): {VARIANTS[m][0][16:]}".replace(
+                                             " (the paper)", ""), VARIANTS[m][1])
+                 for m in ("fhmmi-middle", "fhmmi-causal", "fhmmi-overlap-add",
+                           "fhmmi-trajectory", "fhmmi-trajectory-lag")})
 
 #: The variants :func:`synthesize_method` computes block by block (all but the smoothed one,
 #: whose subset Viterbi runs over the whole utterance with the training transitions).
