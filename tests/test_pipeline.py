@@ -15,7 +15,7 @@ import yaml
 from scipy.io import wavfile
 from scipy.signal import resample_poly
 
-from avmap import cli, corpus, exports, fapfile, features, fhmm, synthesis
+from avmap import browser, cli, corpus, exports, fapfile, features, fhmm, synthesis
 from avmap.demo import generator
 from conftest import REPO
 
@@ -209,14 +209,17 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
     jobs = _jobs(_snakemake(tmp_path, "-n").stdout)
     assert "demo_corpus" not in jobs and "prepare_batch" not in jobs
-    assert jobs == {"synthesize": 2, "evaluate": 1, "animate": 2, "report": 1, "all": 1}
+    shots = {} if browser.available() else {"report_screenshots": 1}   # where Chromium is
+    assert jobs == {"synthesize": 2, "evaluate": 1, "animate": 2, "report": 1, "all": 1,
+                    **shots}
 
     # the audio sub-cluster count reruns the audio clustering and training only
     cfg["clustering"]["n_audio"] = 2
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
     jobs = _jobs(_snakemake(tmp_path, "-n").stdout)
     assert jobs == {"audio_subclasses": 1, "train_shard": 3, "training_summary": 1,
-                    "synthesize": 2, "evaluate": 1, "animate": 2, "report": 1, "all": 1}
+                    "synthesize": 2, "evaluate": 1, "animate": 2, "report": 1, "all": 1,
+                    **shots}
 
 
 def test_one_bad_utterance_does_not_stop_the_others(tmp_path):

@@ -16,7 +16,7 @@ rule synthesize:
         split="validation|test",
     conda:
         "../envs/avmap.yaml"
-    threads: workflow.cores
+    threads: 2
     resources:
         mem_mb=3000,
         runtime=60,
