@@ -136,9 +136,9 @@ def contour(faps: dict[str, np.ndarray], n_points: int = 60) -> np.ndarray:
 NEUTRAL_CURVE = contour({"fap51": np.zeros(1)})[0]
 
 
-def _axes(n_panels, wav):
+def _axes(n_panels, wav, dpi: int = 70):
     rows = 2 if wav is not None else 1
-    fig = plt.figure(figsize=(2.6 * n_panels, 2.4 + (0.9 if wav is not None else 0)), dpi=70)
+    fig = plt.figure(figsize=(2.6 * n_panels, 2.4 + (0.9 if wav is not None else 0)), dpi=dpi)
     grid = fig.add_gridspec(rows, n_panels, height_ratios=[3, 1][:rows])
     faces = [fig.add_subplot(grid[0, j]) for j in range(n_panels)]
     for ax in faces:
@@ -167,7 +167,7 @@ def animate(tracks: list[tuple[str, np.ndarray, dict]], out, fps: int = 25, wav=
         grid, values = fapfile.resample(times, np.column_stack(list(faps.values())), fps,
                                         start, end)
         curves.append(contour(dict(zip(faps, values.T))))
-    fig, faces, wave = _axes(len(tracks), wav)
+    fig, faces, wave = _axes(len(tracks), wav, 70 if kind == ".gif" else 140)   # MP4: sharp
     lines = []
     for ax, (label, _, _) in zip(faces, tracks):
         ax.plot(*NEUTRAL_CURVE.T, color="0.8", lw=1)                 # the neutral shape
