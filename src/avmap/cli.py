@@ -116,8 +116,8 @@ def _synthesize(args) -> int:
     t0 = time.perf_counter()
     st = ms.standardiser
     faps = st.visual_columns
-    z = (features.normalise_utterance(features.mfcc39(x, rate, ms.deltas),
-                                      ms.norm.get("cmvn", "none")) - st.audio_mean) / st.audio_std
+    z = (features.utterance_features(x, rate, ms.deltas, ms.norm.get("cmvn", "none"))
+         - st.audio_mean) / st.audio_std
     cfg = _synthesis_settings(ms, args)
     long_input = len(z) > args.block
 

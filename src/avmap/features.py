@@ -84,6 +84,7 @@ def read_wav(path: str | Path, min_seconds: float = 0.2,
     """
     path = Path(path)
     notes = [] if notes is None else notes
+    first = len(notes)
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", wavfile.WavFileWarning)
@@ -118,7 +119,7 @@ def read_wav(path: str | Path, min_seconds: float = 0.2,
     over = int((np.abs(x) > 1.0).sum())
     if over:
         notes.append(f"{over} float samples beyond +/-1 (peak {np.abs(x).max():.3g}); used as is")
-    for note in notes:
+    for note in notes[first:]:
         log.warning("%s: %s", path, note)
     return x, int(rate)
 
@@ -157,6 +158,13 @@ def normalise_utterance(feats: np.ndarray, mode: str = "none") -> np.ndarray:
         return feats
     out = feats - feats.mean(axis=0)
     return out / np.maximum(feats.std(axis=0), 1e-6) if mode == "meanvar" else out
+
+
+def utterance_features(signal: np.ndarray, rate: float, deltas: str = "centred",
+                       cmvn: str = "none") -> np.ndarray:
+    """The 39 features (T, 39) of one utterance's samples as the front end computes them:
+    :func:`mfcc39`, then the per-utterance normalisation ``cmvn``."""
+    return normalise_utterance(mfcc39(signal, rate, deltas), cmvn)
 
 
 def nfft_for(rate: float) -> int:

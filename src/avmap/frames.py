@@ -45,7 +45,8 @@ class FrontEndConfig:
         cfg = settings.from_mapping(cls, d, "frontend")
         cfg.labels = dict(cfg.labels or {})
         features.feature_lookahead(cfg.deltas)          # a clear error for an unknown value
-        features.normalise_utterance(np.zeros((1, 1)), cfg.cmvn)   # a clear error if unknown
+        if cfg.cmvn not in features.CMVN:
+            raise ValueError(f"frontend.cmvn: {cfg.cmvn!r} is not one of {features.CMVN}")
         if cfg.neutral not in NEUTRAL_RULES:
             raise ValueError(f"frontend.neutral: {cfg.neutral!r} is not one of {NEUTRAL_RULES}")
         return cfg
@@ -193,7 +194,8 @@ def process_utterance(utt: str, split: str, c3d_path, wav_path, cfg: FrontEndCon
     the FAP columns the markers allow (FAPU), a00..a38; empty when the utterance failed, in
     which case qc["status"] is "failed" and qc["error"] says why.
     """
-    qc = {"utterance": utt, "split": split, "status": "ok", "error": "", "deltas": cfg.deltas, "cmvn": cfg.cmvn,
+    qc = {"utterance": utt, "split": split, "status": "ok", "error": "", "deltas": cfg.deltas,
+          "cmvn": cfg.cmvn,
           "mocap_rate": np.nan,
           "mocap_frames": 0, "c3d_frames_missing": 0, "frames": 0, "frames_invalid": 0,
           "markers_dropped": 0, "nan_samples": 0, "spikes_repaired": 0, "missing_samples": 0,
@@ -225,7 +227,7 @@ def _process(utt, split, c3d_path, wav_path, cfg, offset_s, qc):
         notes.append(f"resampled from {qc['wav_rate']} Hz to the corpus rate {rate} Hz")
         log.warning("%s: %s", wav_path, notes[-1])
     qc["audio_rate"], qc["wav_notes"] = rate, "; ".join(notes)
-    feats = features.mfcc39(signal, rate, cfg.deltas)
+    feats = features.utterance_features(signal, rate, cfg.deltas, cfg.cmvn)
     offset = cfg.av_offset_s + offset_s
     audio_dur = len(signal) / rate
     mocap_dur = m.points.shape[0] / m.rate
@@ -240,7 +242,6 @@ def _process(utt, split, c3d_path, wav_path, cfg, offset_s, qc):
                             if m.frames_missing else ""))
     speech = features.frame_times(len(feats))[features.speech_frames(feats[:, 0])] + offset
     ref, qc["neutral_source"] = neutral_frames(speech, m.points.shape[0], m.rate, cfg)
-    feats = features.normalise_utterance(feats, cfg.cmvn)
     qc["neutral_from_s"] = round(ref[0] / m.rate, 3)
     qc["neutral_to_s"] = round((ref[-1] + 1) / m.rate, 3)
     names, face, ok, neutral = _fdp_tracks(m, cfg, qc, ref)

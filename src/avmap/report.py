@@ -224,7 +224,9 @@ def _fmt_ms(d: float) -> str:
 def headline(metrics: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
     """Per delay budget, the best FHMM method against the best method of each baseline family
     (each chosen by validation ACC within the budget): a table and one sentence per budget."""
-    t = evaluate.by_budget(metrics)
+    t = evaluate.by_budget(metrics).reindex(
+        columns=["budget_ms", "family", "method", "delay_ms", "acc_test", "acc_validation",
+                 "mse_test"])
     rows, sentences = [], []
     for budget, g in t.groupby("budget_ms", sort=True):
         fhmm = g[g["family"] == "FHMM"]
@@ -234,16 +236,13 @@ def headline(metrics: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
         f = fhmm.iloc[0]
         parts = []
         for _, b in base.iterrows():
-            d_test, d_val = f["acc_test"] - b["acc_test"], \
-                f.get("acc_validation", np.nan) - b.get("acc_validation", np.nan)
+            d_test, d_val = (f[c] - b[c] for c in ("acc_test", "acc_validation"))
             rows.append({"budget": _fmt_ms(budget),
                          "best FHMM": f"{f['method']} ({_fmt_ms(f['delay_ms'])})",
-                         "ACC test / val.": f"{f['acc_test']:.3f} / "
-                                            f"{f.get('acc_validation', np.nan):.3f}",
+                         "ACC test / val.": f"{f['acc_test']:.3f} / {f['acc_validation']:.3f}",
                          "MSE test": f["mse_test"],
                          "baseline": f"{b['method']} ({_fmt_ms(b['delay_ms'])})",
-                         "ACC test / val. ": f"{b['acc_test']:.3f} / "
-                                             f"{b.get('acc_validation', np.nan):.3f}",
+                         "ACC test / val. ": f"{b['acc_test']:.3f} / {b['acc_validation']:.3f}",
                          "MSE test ": b["mse_test"],
                          "FHMM - baseline ACC (test / val.)": f"{d_test:+.3f} / {d_val:+.3f}"})
             if not (np.isfinite(d_test) and np.isfinite(d_val)):

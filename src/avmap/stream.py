@@ -36,7 +36,6 @@ class StreamingSynthesizer:
         self.bank, self.cfg, self.method, self.length = bank, cfg, method, length
         self.half = length // 2
         self._assembly = synthesis.OUTPUT_OF[method]
-        self._n_best = cfg.n_best if method.startswith("fhmmi-soft") else 1
         self.lookahead = assembly.lookahead(self._assembly, self.half)
         trained = norm.get("audio_rate")
         if trained and trained != rate:
@@ -95,9 +94,8 @@ class StreamingSynthesizer:
         """The inverted window (W, Dv) centred on frame c (edges repeated, as offline)."""
         idx = windows.edge_index(c - self.half, c + self.half + 1, n)
         emis = np.stack([self._emis[i] for i in idx])
-        _, _, win, prec, weights = synthesis.candidate_windows(self.bank, emis, self.cfg,
-                                                               self.length, self._n_best)
-        return inversion.mix(win, prec, weights)[0][0] if self._n_best > 1 else win[0, 0]
+        return synthesis.method_windows(self.bank, emis, self.cfg, self.method,
+                                        self.length)[0][0]
 
     def _ready(self, t: int, n: int) -> bool:
         """Whether every window that frame t's assembly needs is inverted."""

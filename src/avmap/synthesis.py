@@ -171,12 +171,13 @@ def _run(tasks, jobs: int):
     return (fn(*args, **kwargs) for fn, args, kwargs in tasks)
 
 
-def _block(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig, method: str,
-           length: int, a: int, b: int):
-    """Inverted windows and precisions (b - a, W, Dv) of ``method`` centred on frames a..b-1
-    of ``audio`` (edges repeated)."""
-    h = length // 2
-    emis = subsets.frame_emissions(bank, windows.edge_frames(audio, a - h, b + h))
+def method_windows(bank: ModelBank, emis: np.ndarray, cfg: SynthesisConfig, method: str,
+                   length: int):
+    """The windows a method assembles, and their precisions, (N, W, Dv) each, from frame
+    emissions (T, S, Ka) of N = T - length + 1 windows: the best subset's inversion, the
+    posterior mixture of the ``cfg.n_best`` best for the fhmmi-soft methods, the coupling
+    means for coupling-means (precisions 1), the coupling term alone for
+    fhmmi-coupling-only."""
     if method == "coupling-means":
         chosen, paths = subsets.subset_paths(bank, emis, length)
         win = coupling_means(bank, chosen, paths)
@@ -185,6 +186,15 @@ def _block(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig, method: str
     n_best = cfg.n_best if method.startswith("fhmmi-soft") else 1
     _, _, w, p, weights = candidate_windows(bank, emis, cfg, length, n_best, k1, k2)
     return mix(w, p, weights) if n_best > 1 else (w[:, 0], p[:, 0])
+
+
+def _block(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig, method: str,
+           length: int, a: int, b: int):
+    """:func:`method_windows` of the windows centred on frames a..b-1 of ``audio`` (edges
+    repeated)."""
+    h = length // 2
+    emis = subsets.frame_emissions(bank, windows.edge_frames(audio, a - h, b + h))
+    return method_windows(bank, emis, cfg, method, length)
 
 
 def synthesize_method(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig, method: str,
