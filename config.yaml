@@ -70,4 +70,5 @@ baselines:
   ridge_alphas: [0.1, 1.0, 10.0, 100.0, 1000.0, 10000.0]
   gmm_components: 16
   gmm_pca_dims: 24
+  gmm_max_frames: 40000    # the GMMs fit on an even stride of at most this many frames
   seed: 0

@@ -166,3 +166,10 @@ def test_utterance_ridge_picks_the_penalty_by_held_out_utterances():
     assert m.alpha_ > 1e-3 and np.argmin(m.cv_mse_) == list(m.alphas).index(m.alpha_)
     ref = Ridge(alpha=m.alpha_).fit(x, y)
     np.testing.assert_allclose(m.predict(x), ref.predict(x), rtol=1e-6, atol=1e-8)
+
+
+def test_gmm_baselines_fit_on_an_even_stride_of_at_most_gmm_max_frames():
+    assert len(baselines.even_stride(20911, 40000)) == 20911          # the demo: every frame
+    pick = baselines.even_stride(211282, 40000)                       # paper scale
+    assert len(pick) <= 40000 and np.all(np.diff(pick) == 6) and pick[0] == 0
+    assert len(baselines.even_stride(100, 10)) == 10 and len(baselines.even_stride(101, 10)) == 10

@@ -77,13 +77,38 @@ def test_vectorised_gmm_hmm_em_matches_hmmlearn():
         m.means_ = C_MEANS[[0, 0, 1, 1, 3, 3]].reshape(3, 2, 2) + [[0, 0], [0.1, 0.1]]
         m.covars_ = np.ones((3, 2, 2))
         if vectorised:
-            fhmm.baum_welch_gmm(m, visual, 30, 1e-4, 1e-3)
+            fhmm.baum_welch(m, visual, 30, 1e-4, 1e-3)
         else:
             m.fit(x, lengths)
         models.append(m)
     ours, ref = (m.score(x, lengths) / len(x) for m in models)
     assert ours == pytest.approx(ref, abs=0.02)
     assert np.allclose(np.tril(models[0].transmat_, -1), 0)
+
+
+def test_vectorised_gaussian_hmm_em_decode_and_score_equal_hmmlearn():
+    rng = np.random.default_rng(5)
+    audio, _, _ = draw(150, rng)
+    x, lengths = audio.reshape(-1, 3), np.full(150, 13)
+    models = []
+    for vectorised in (True, False):
+        m = hmm.GaussianHMM(4, covariance_type="diag", n_iter=8, tol=1e-9, min_covar=1e-2,
+                            init_params="", params="stmc", implementation="scaling")
+        m.n_features = 3
+        m.startprob_, m.transmat_ = fhmm.left_right(4, 0.6)
+        m.means_, m.covars_ = A_MEANS + 0.5, np.full((4, 3), 2.0)
+        if vectorised:
+            fhmm.baum_welch(m, audio, 8, 1e-9, 1e-2)
+        else:
+            m.fit(x, lengths)
+        models.append(m)
+    ours, ref = models
+    for name in ("startprob_", "transmat_", "means_", "covars_"):
+        np.testing.assert_allclose(getattr(ours, name), getattr(ref, name), rtol=1e-9,
+                                   atol=1e-12)
+    assert fhmm.score_windows(ref, audio) == pytest.approx(ref.score(x, lengths), rel=1e-12)
+    noisy = audio + rng.normal(size=audio.shape)        # paths with real choices to make
+    assert (fhmm.decode_windows(ref, noisy) == ref.predict(noisy.reshape(-1, 3), lengths)).all()
 
 
 @pytest.mark.parametrize("kind", ["diag", "full"])

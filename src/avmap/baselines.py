@@ -33,6 +33,7 @@ class BaselineConfig:
     ridge_alphas: tuple = (0.1, 1.0, 10.0, 100.0, 1000.0, 10000.0)
     gmm_components: int = 16
     gmm_pca_dims: int = 24
+    gmm_max_frames: int = 40000
     seed: int = 0
 
     @classmethod
@@ -175,11 +176,25 @@ class GMMMLPG(GMMRegression):
         return trajectory.mlpg_dynamic((m[0], p[0]), (m[1], p[1]), (m[2], p[2]))[:, :dv]
 
 
+def even_stride(n: int, max_rows: int) -> np.ndarray:
+    """Indices of every k-th of ``n`` rows, k the smallest stride leaving <= ``max_rows``."""
+    return np.arange(0, n, max(1, -(-n // max_rows)))
+
+
 def fit(fs: windows.FrameSet, cfg: BaselineConfig, length: int = 13) -> dict:
-    """Fit the baselines on the training frames; returns {name: fitted regressor}."""
+    """Fit the baselines on the training frames; returns {name: fitted regressor}.
+
+    Ridge uses every training window; the two full-covariance GMMs (and their PCA) an even
+    stride of at most ``cfg.gmm_max_frames`` of them: frames 10 ms apart are near copies, and
+    EM on all 211 000 frames of the paper-scale corpus took 5 of the pipeline's 12.5 minutes
+    (measured there: every 4th or 8th frame moved their test and validation ACC by at most
+    0.011).
+    """
     x, y, groups = training_pairs(fs, length, dynamic=True)
     dv = y.shape[1] // 3
     ridge = UtteranceRidge(cfg.ridge_alphas).fit(x, y[:, :dv], groups)
+    pick = even_stride(len(x), cfg.gmm_max_frames)
+    x, y = x[pick], y[pick]
     gmm = GMMRegression(cfg.gmm_components, cfg.gmm_pca_dims, cfg.seed).fit(x, y[:, :dv])
     mlpg = GMMMLPG(cfg.gmm_components, cfg.gmm_pca_dims, cfg.seed).fit(x, y)
     return {"ridge": ridge, "gmm": gmm, "gmm-mlpg": mlpg}

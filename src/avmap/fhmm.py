@@ -138,12 +138,17 @@ class FusedHMM(BaseEstimator):
         xa, xv = audio.reshape(n * t, -1), visual.reshape(n * t, -1)
         self.audio_hmm_ = self._fit_audio(xa, lengths, n, t)
         self.visual_hmm_ = self._fit_visual(xv, lengths, n, t)
-        states = self.audio_hmm_.predict(xa, lengths)
+        if self.covariance_type == "diag":    # hmmlearn's decode / score loop over windows
+            states = decode_windows(self.audio_hmm_, audio)
+            self.audio_loglik_ = score_windows(self.audio_hmm_, audio) / (n * t)
+            self.visual_loglik_ = score_windows(self.visual_hmm_, visual) / (n * t)
+        else:
+            states = self.audio_hmm_.predict(xa, lengths)
+            self.audio_loglik_ = float(self.audio_hmm_.score(xa, lengths) / (n * t))
+            self.visual_loglik_ = float(self.visual_hmm_.score(xv, lengths) / (n * t))
         self.coupling_ = [self._coupling(xv[states == j], xv) for j in range(self.n_audio_states)]
         self.audio_converged_ = _converged(self.audio_hmm_)
         self.visual_converged_ = _converged(self.visual_hmm_)
-        self.audio_loglik_ = float(self.audio_hmm_.score(xa, lengths) / (n * t))
-        self.visual_loglik_ = float(self.visual_hmm_.score(xv, lengths) / (n * t))
         self.n_windows_ = int(n)
         return self
 
@@ -154,6 +159,7 @@ class FusedHMM(BaseEstimator):
         model = hmm.GaussianHMM(k, covariance_type=kind, n_iter=self.n_iter, tol=self.tol,
                                 min_covar=self.var_floor, init_params="", params="stmc",
                                 implementation="scaling", random_state=self.random_state)
+        model.n_features = x.shape[1]
         model.startprob_, model.transmat_ = left_right(k, 1 - k / t)
         for _ in range(self.n_segmental):  # segmental k-means from the flat segmentation
             used = [j for j in range(k) if (seg == j).sum() > 1]
@@ -162,7 +168,12 @@ class FusedHMM(BaseEstimator):
             model.means_ = np.stack([x[seg == j].mean(axis=0) for j in range(k)])
             model.covars_ = np.stack([_cov(x[seg == j], kind, self.var_floor)
                                       for j in range(k)])
-            seg = model.predict(x, lengths)
+            seg = decode_windows(model, x.reshape(n, t, -1)) if kind == "diag" \
+                else model.predict(x, lengths)
+        if kind == "diag":
+            return _fit_guarded(model, x, lengths,
+                                lambda m: baum_welch(m, x.reshape(n, t, -1), self.n_iter,
+                                                     self.tol, self.var_floor))
         return _fit_guarded(model, x, lengths)
 
     def _fit_visual(self, x, lengths, n, t):
@@ -182,10 +193,10 @@ class FusedHMM(BaseEstimator):
             var.append(np.concatenate([g.covariances_, np.repeat(g.covariances_[:1], pad, 0)]))
         model.weights_ = np.stack([wi / wi.sum() for wi in w])
         model.means_, model.covars_ = np.stack(mu), np.stack(var)
-        if kind == "diag":  # hmmlearn loops over the N windows in Python: see baum_welch_gmm
+        if kind == "diag":  # hmmlearn loops over the N windows in Python: see baum_welch
             return _fit_guarded(model, x, lengths,
-                                lambda m: baum_welch_gmm(m, x.reshape(n, t, -1), self.n_iter,
-                                                         self.tol, self.var_floor))
+                                lambda m: baum_welch(m, x.reshape(n, t, -1), self.n_iter,
+                                                     self.tol, self.var_floor))
         return _fit_guarded(model, x, lengths)
 
     def _coupling(self, x, everything):
@@ -433,35 +444,103 @@ def forward_backward(logstart: np.ndarray, logtrans: np.ndarray, logb: np.ndarra
     return loglik, np.exp(alpha + beta - loglik[:, None, None]), alpha, beta
 
 
-def baum_welch_gmm(model, x: np.ndarray, n_iter: int, tol: float, floor: float) -> bool:
-    """Baum-Welch of a diagonal GMM-HMM on equal-length windows x (N, W, D), in place.
+def _diag_emissions(model):
+    """Log weights (K, M), means (K, M, D) and variances (K, M, D) of a diagonal hmmlearn
+    GMMHMM, or of a diagonal GaussianHMM as one component per state (M = 1)."""
+    if isinstance(model, hmm.GMMHMM):
+        with np.errstate(divide="ignore"):
+            return np.log(model.weights_), model.means_, model.covars_
+    return np.zeros((model.n_components, 1)), model.means_[:, None], model._covars_[:, None]
 
-    The same EM as hmmlearn's GMMHMM (without its priors), vectorised over the windows: hmmlearn
-    handles one sequence at a time in Python, which dominated training time. Variances are
-    floored at ``floor``; zeros of startprob_ / transmat_ stay zero, so a left-right topology
-    is kept. Stops when the total log-likelihood gains less than ``tol``. Returns converged.
+
+def emission_logliks(model, x: np.ndarray):
+    """Per-component and per-state log-likelihoods of windows x (N, W, D) under a diagonal
+    hmmlearn GaussianHMM or GMMHMM: (N, W, K, M) and (N, W, K).
+
+    The expanded quadratic form, as hmmlearn computes it (one matrix product per term)."""
+    logw, mu, var = _diag_emissions(model)
+    k, m, d = mu.shape
+    mu, var = mu.reshape(k * m, d), var.reshape(k * m, d)
+    flat = x.reshape(-1, d)
+    lpr = -0.5 * (d * np.log(2 * np.pi) + np.log(var).sum(1) + (mu ** 2 / var).sum(1)
+                  - 2 * flat @ (mu / var).T + (flat ** 2) @ (1.0 / var).T)
+    comp = logw + lpr.reshape(x.shape[0], x.shape[1], k, m)
+    return comp, logsumexp(comp, axis=3)
+
+
+def _log_topology(model):
+    with np.errstate(divide="ignore"):
+        return np.log(model.startprob_), np.log(model.transmat_)
+
+
+def viterbi(logstart: np.ndarray, logtrans: np.ndarray, logb: np.ndarray):
+    """Most likely state paths of N windows at once: logb (N, W, K) state log-likelihoods,
+    logstart (K,), logtrans (K, K). Returns (log-likelihoods (N,), paths (N, W))."""
+    n, w, k = logb.shape
+    back = np.zeros((n, w, k), dtype=np.intp)
+    delta = logstart + logb[:, 0]
+    for j in range(1, w):
+        cand = delta[:, :, None] + logtrans                              # (N, K from, K to)
+        back[:, j] = cand.argmax(axis=1)
+        delta = np.take_along_axis(cand, back[:, j, None], axis=1)[:, 0] + logb[:, j]
+    path = np.empty((n, w), dtype=np.intp)
+    path[:, -1] = delta.argmax(axis=1)
+    rows = np.arange(n)
+    for j in range(w - 1, 0, -1):
+        path[:, j - 1] = back[rows, j, path[:, j]]
+    return delta[rows, path[:, -1]], path
+
+
+def decode_windows(model, x: np.ndarray) -> np.ndarray:
+    """Viterbi state of every frame of windows x (N, W, D) under a diagonal hmmlearn model,
+    flattened (N * W,) as ``model.predict(x.reshape(N * W, D), lengths)`` returns it."""
+    return viterbi(*_log_topology(model), emission_logliks(model, x)[1])[1].ravel()
+
+
+def score_windows(model, x: np.ndarray) -> float:
+    """Total log-likelihood of windows x (N, W, D) under a diagonal hmmlearn model, as
+    ``model.score(x.reshape(N * W, D), lengths)``."""
+    return float(forward_backward(*_log_topology(model), emission_logliks(model, x)[1])[0].sum())
+
+
+def baum_welch(model, x: np.ndarray, n_iter: int, tol: float, floor: float) -> bool:
+    """Baum-Welch of a diagonal hmmlearn GaussianHMM or GMMHMM on equal-length windows x
+    (N, W, D), in place, vectorised over the windows (hmmlearn handles one sequence at a time
+    in Python, which dominated training time).
+
+    The schedule is hmmlearn's: E-step, M-step, stop when the total log-likelihood (before
+    the M-step) gained less than ``tol``; zeros of startprob_ / transmat_ stay zero, so a
+    left-right topology is kept. M-step of the variances: GMMHMM, floored at ``floor`` (added);
+    GaussianHMM, hmmlearn's own (its default covars_prior 0.01 over the state occupancy).
+    Returns True when it stopped by ``tol`` (hmmlearn also calls reaching ``n_iter``
+    converged; this does not).
     """
+    gmm = isinstance(model, hmm.GMMHMM)
     prev = -np.inf
     for _ in range(n_iter):
-        with np.errstate(divide="ignore"):
-            logpi, loga = np.log(model.startprob_), np.log(model.transmat_)
-            logw = np.log(model.weights_)
-        comp = logw + log_normal_diag(x[:, :, None, None], model.means_, model.covars_)
-        b = logsumexp(comp, axis=3)                                       # (N, W, K)
+        logpi, loga = _log_topology(model)
+        comp, b = emission_logliks(model, x)
         ll, gamma, alpha, beta = forward_backward(logpi, loga, b)
         xi = np.exp(alpha[:, :-1, :, None] + loga + (b + beta)[:, 1:, None, :]
                     - ll[:, None, None, None]).sum(axis=(0, 1))          # (K, K)
         resp = gamma[..., None] * np.exp(comp - b[..., None])             # (N, W, K, M)
         total = ll.sum()
         rk = resp.sum(axis=(0, 1))                                        # (K, M)
-        model.startprob_ = gamma[:, 0].mean(axis=0)
+        model.startprob_ = gamma[:, 0].sum(axis=0) / len(x)
         model.transmat_ = xi / np.maximum(xi.sum(axis=1, keepdims=True), 1e-300)
-        model.weights_ = rk / np.maximum(rk.sum(axis=1, keepdims=True), 1e-300)
-        denom = np.maximum(rk, 1e-10)[..., None]
-        means = np.einsum("nwkm,nwd->kmd", resp, x) / denom
-        sq = np.einsum("nwkm,nwd->kmd", resp, x ** 2) / denom
-        model.means_ = means
-        model.covars_ = np.maximum(sq - means ** 2, 0.0) + floor
+        obs = np.einsum("nwkm,nwd->kmd", resp, x)
+        sq = np.einsum("nwkm,nwd->kmd", resp, x ** 2)
+        if gmm:
+            denom = np.maximum(rk, 1e-10)[..., None]
+            model.weights_ = rk / np.maximum(rk.sum(axis=1, keepdims=True), 1e-300)
+            model.means_ = obs / denom
+            model.covars_ = np.maximum(sq / denom - model.means_ ** 2, 0.0) + floor
+        else:
+            post, obs, sq = rk[:, 0, None], obs[:, 0], sq[:, 0]
+            means = obs / post
+            model.means_ = means
+            model._covars_ = (model.covars_prior + sq - 2 * means * obs + means ** 2 * post) \
+                / np.maximum(post, 1e-5)
         if total - prev < tol:
             return True
         prev = total

@@ -454,6 +454,11 @@ properties:
         description: PCA dimensions of the audio window fed to the GMM
         minimum: 1
         default: 24
+      gmm_max_frames:
+        type: integer
+        description: the GMM baselines fit on an even stride of at most this many training frames
+        minimum: 100
+        default: 40000
       seed:
         type: integer
         description: seed of the GMM fit
