@@ -2,6 +2,9 @@
 
     python benchmarks/streaming.py [--results results] [--method fhmmi-causal]
 
+Without --method: the model set's streaming default (``avmap stream``'s), the streamable
+method with the lowest validation MSE.
+
 Feeds the test utterances' WAVs of a finished pipeline run one 10 ms hop at a time.
 """
 import argparse
@@ -20,11 +23,12 @@ from avmap import corpus, features, modelset, stream  # noqa: E402
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--results", default="results")
-    ap.add_argument("--method", default="fhmmi-causal", choices=stream.STREAMABLE)
+    ap.add_argument("--method", choices=stream.STREAMABLE)
     args = ap.parse_args()
     results = Path(args.results)
     ms = modelset.open_model_set(results / "models")
     bank, norm = ms.bank(), ms.norm
+    args.method = args.method or ms.stream_method
     manifest = results / "corpus" / "manifest.csv"
     rows = [r for r in corpus.read_manifest(manifest) if r.split == "test"]
     per_frame = []

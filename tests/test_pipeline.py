@@ -15,7 +15,8 @@ import yaml
 from scipy.io import wavfile
 from scipy.signal import resample_poly
 
-from avmap import browser, cli, corpus, exports, fapfile, features, fhmm, synthesis
+from avmap import (browser, cli, corpus, exports, fapfile, features, fhmm, modelset, stream,
+                   synthesis)
 from avmap.demo import generator
 from conftest import REPO
 
@@ -178,10 +179,16 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     assert cli.main(["synthesize", "--models", models, "--wav", str(wav16),
                      "--out", str(tmp_path / "t001_16k.csv")]) == 0
     assert abs(len(pd.read_csv(tmp_path / "t001_16k.csv")) - len(offline)) <= 1
+    # streaming, by default with the model set's best streamable method, equals offline
+    live = modelset.open_model_set(models).stream_method
+    assert live in stream.STREAMABLE
+    assert cli.main(["synthesize", "--models", models, "--wav", str(wav), "--method", live,
+                     "--out", str(tmp_path / "t001_live.csv")]) == 0
     assert cli.main(["stream", "--models", models, "--wav", str(wav),
                      "--out", str(tmp_path / "t001_stream.csv")]) == 0
     streamed = pd.read_csv(tmp_path / "t001_stream.csv")
-    np.testing.assert_allclose(streamed.filter(like="fap"), offline.filter(like="fap"),
+    np.testing.assert_allclose(streamed.filter(like="fap"),
+                               pd.read_csv(tmp_path / "t001_live.csv").filter(like="fap"),
                                atol=2e-3)      # equal up to the CSV's 3 decimals
     assert cli.main(["render", "--faps", str(tmp_path / "t001.fap"), "--wav", str(wav),
                      "--truth", str(tmp_path / "results" / "frames" / "b0002.parquet"),

@@ -44,18 +44,24 @@ class BaselineConfig:
 def training_pairs(fs: windows.FrameSet, length: int = 13, dynamic: bool = False):
     """Every valid training window: audio windows (N, W * Da), centre FAP frames (N, Dv)
     (with ``dynamic``, with their delta and delta-delta, (N, 3 Dv)) and the index of the
-    utterance each comes from (N,)."""
-    xa, yv, groups = [], [], []
-    for i, (audio, visual, ok) in enumerate(zip(fs.audio, fs.visual, fs.valid)):
-        c = windows.valid_centres(ok, length)
-        xa.append(windows.stack(audio, c, length).reshape(len(c), -1))
+    utterance each comes from (N,). Filled in place: the audio windows are the largest array
+    of the baselines (0.86 GB at paper scale), so they are never held twice."""
+    centres = [windows.valid_centres(ok, length) for ok in fs.valid]
+    n, da, dv = sum(map(len, centres)), fs.audio[0].shape[1], fs.visual[0].shape[1]
+    xa = np.empty((n, length * da))
+    yv = np.empty((n, 3 * dv if dynamic else dv))
+    groups = np.empty(n, np.int64)
+    at = 0
+    for i, (audio, visual, c) in enumerate(zip(fs.audio, fs.visual, centres)):
+        rows = slice(at, at + len(c))
+        xa[rows] = windows.stack(audio, c, length).reshape(len(c), -1)
         y = visual[c]
         if dynamic:
             before, after = visual[c - 1], visual[c + 1]
             y = np.hstack([y, (after - before) / 2, after - 2 * y + before])
-        yv.append(y)
-        groups.append(np.full(len(c), i))
-    return np.concatenate(xa), np.concatenate(yv), np.concatenate(groups)
+        yv[rows], groups[rows] = y, i
+        at += len(c)
+    return xa, yv, groups
 
 
 def audio_windows(audio: np.ndarray, length: int = 13) -> np.ndarray:
@@ -89,8 +95,11 @@ class UtteranceRidge(BaseEstimator, RegressorMixin):
         folds = ids % max(1, min(self.n_folds, ids.max() + 1))
         stats = []
         for f in np.unique(folds):
-            xf, yf = x[folds == f] - self.x_mean_, y[folds == f] - y_mean
+            xf = x[folds == f]
+            xf -= self.x_mean_                                  # in place: one copy of a fold
+            yf = y[folds == f] - y_mean
             stats.append((xf.T @ xf, xf.T @ yf, float((yf ** 2).sum())))
+            del xf
         gram, cross = sum(s[0] for s in stats), sum(s[1] for s in stats)
         eye = np.eye(len(gram))
         self.cv_mse_ = np.zeros(len(alphas))

@@ -157,8 +157,8 @@ def _stream(args) -> int:
         raise ValueError(f"--chunk-ms {args.chunk_ms}: a chunk holds some audio (> 0 ms)")
     ms = modelset.open_model_set(args.models)
     x, rate = _read_at_model_rate(args.wav, ms.norm)
-    synth = stream.StreamingSynthesizer(ms.bank(), ms.norm, rate, ms.synthesis, args.method,
-                                        ms.window)
+    synth = stream.StreamingSynthesizer(ms.bank(), ms.norm, rate, ms.synthesis,
+                                        args.method or ms.stream_method, ms.window)
     chunk = max(1, int(round(args.chunk_ms / 1000 * rate)))
     rows, compute = [], []
     for i in range(0, len(x), chunk):
@@ -287,8 +287,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="a trained model set (a pipeline's results/models)")
     p.add_argument("--wav", required=True)
     p.add_argument("--out", required=True, help="CSV / Parquet of frame, time (s), FAPs (FAPU)")
-    p.add_argument("--method", default="fhmmi-causal",
-                   choices=["fhmmi-middle", "fhmmi-causal", "fhmmi-overlap-add"])
+    p.add_argument("--method", choices=stream.STREAMABLE,
+                   help="default: the model set's streamable method with the lowest "
+                        "validation MSE (synthesis.json)")
     p.add_argument("--chunk-ms", type=float, default=10.0, help="audio per push (ms)")
     p.set_defaults(func=_stream)
     p = sub.add_parser("render", help="2D outer-lip animation (GIF / MP4) or frame strip (PNG) "

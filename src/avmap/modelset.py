@@ -38,11 +38,13 @@ def write_manifest(directory, shards: dict[str, list[int]], training: dict, wind
     return path
 
 
-def write_synthesis(directory, synthesis: dict, default_method: str) -> Path:
-    """Write ``directory``/synthesis.json: the synthesis settings and the chosen method."""
+def write_synthesis(directory, synthesis: dict, default_method: str,
+                    stream_method: str) -> Path:
+    """Write ``directory``/synthesis.json: the synthesis settings, the chosen method and the
+    chosen streamable one (``avmap stream``'s default)."""
     path = Path(directory) / SYNTHESIS
-    path.write_text(json.dumps({"synthesis": synthesis, "default_method": default_method},
-                               indent=1))
+    path.write_text(json.dumps({"synthesis": synthesis, "default_method": default_method,
+                                "stream_method": stream_method}, indent=1))
     return path
 
 
@@ -55,6 +57,7 @@ class ModelSet:
     manifest: dict
     synthesis: SynthesisConfig = field(default_factory=SynthesisConfig)
     default_method: str = "fhmmi-middle"
+    stream_method: str = "fhmmi-causal"
 
     @property
     def norm(self) -> dict:
@@ -88,7 +91,8 @@ class ModelSet:
 def open_model_set(directory) -> ModelSet:
     """Open the model set in ``directory`` (a pipeline's results/models) through its
     manifest; the synthesis settings and chosen method come from synthesis.json when the
-    evaluation has written it (else the defaults and the paper's fhmmi-middle)."""
+    evaluation has written it (else the defaults, the paper's fhmmi-middle and, to stream,
+    fhmmi-causal)."""
     directory = Path(directory)
     path = directory / MANIFEST
     if not path.exists():
@@ -121,4 +125,5 @@ def open_model_set(directory) -> ModelSet:
         s = json.loads(synth.read_text())
         out.synthesis = SynthesisConfig.from_dict(s["synthesis"])
         out.default_method = s["default_method"]
+        out.stream_method = s.get("stream_method", out.stream_method)
     return out

@@ -8,7 +8,7 @@ import pandas as pd
 sys.path.insert(0, str(Path(__file__).parent))
 import _log  # noqa: E402
 
-from avmap import evaluate, modelset, synthesis  # noqa: E402
+from avmap import evaluate, modelset, stream, synthesis  # noqa: E402
 
 _log.setup(snakemake)
 truth = pd.concat([pd.read_parquet(p) for p in snakemake.input.tables], ignore_index=True)
@@ -29,6 +29,9 @@ within = [m for m in synthesis.CANDIDATES
 if cfg.assembly == "auto" and not within:
     raise ValueError(f"synthesis.max_delay_ms = {budget} ms: no FHMM variant is that fast")
 default = evaluate.best_method(table, within) if cfg.assembly == "auto" else cfg.assembly
+streamable = [m for m in within if m in stream.STREAMABLE]
+stream_default = default if default in stream.STREAMABLE or not streamable else \
+    evaluate.best_method(table, streamable)
 table.to_csv(snakemake.output.metrics, index=False)
 baseline = evaluate.best_method(table, evaluate.BASELINES, by="acc")
 ci = evaluate.bootstrap(preds, truth, faps, {"validation": baseline, "test": baseline})
@@ -36,4 +39,4 @@ ci.insert(2, "reference", baseline)
 ci.to_csv(snakemake.output.ci, index=False)
 Path(snakemake.output.default).write_text(json.dumps({"default": default}, indent=1))
 modelset.write_synthesis(Path(snakemake.output.synthesis).parent, snakemake.params.synthesis,
-                         default)
+                         default, stream_default)
