@@ -49,9 +49,11 @@ def test_subsets_cover_every_valid_window_or_count_it(frameset):
     # a sub-class that is merged names the subset that took its windows
     for status in subqc.loc[subqc["status"].str.startswith("merged"), "status"]:
         assert int(status.split()[-1]) in sizes.index
-    # deterministic
+    # deterministic, and the same in 2 processes
     again, _ = clustering.audio_subclasses(fs, clustering.visual_classes(fs, cfg)[0], cfg)
     assert again.equals(table)
+    two, two_qc = clustering.audio_subclasses(fs, visual, cfg, jobs=2)
+    assert two.equals(table) and two_qc.equals(subqc)
 
 
 def test_long_runs():

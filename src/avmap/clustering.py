@@ -18,9 +18,10 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
+from joblib import delayed
 from sklearn.cluster import KMeans
 
-from avmap import features, mocap, settings, windows
+from avmap import features, mocap, parallel, settings, windows
 
 
 @dataclass
@@ -103,8 +104,9 @@ def visual_classes(fs: windows.FrameSet, cfg: ClusteringConfig) -> tuple[pd.Data
 
 
 def audio_subclasses(fs: windows.FrameSet, visual: pd.DataFrame,
-                     cfg: ClusteringConfig) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Audio sub-clusters inside each visual class, with the small-data rule.
+                     cfg: ClusteringConfig, jobs: int = 1) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Audio sub-clusters inside each visual class, with the small-data rule; the classes'
+    k-means run in ``jobs`` processes (the same result).
 
     Returns (assignments: ``visual`` plus audio_class and subset, without the windows left
     out; qc: one row per visual class and sub-class with windows and status
@@ -115,12 +117,16 @@ def audio_subclasses(fs: windows.FrameSet, visual: pd.DataFrame,
     table["u"] = table["utterance"].map(index)
     table["audio_class"] = -1
     qc = []
-    for cls, grp in table.groupby("visual_class"):
+    groups = list(table.groupby("visual_class"))
+    for cls, grp in groups:
         if len(grp) < cfg.min_windows:
             qc.append((cls, -1, len(grp), f"class left out ({len(grp)} windows < min_windows)"))
-            continue
-        k = max(1, min(cfg.n_audio, len(grp) // cfg.min_windows))
-        km = _kmeans(_flat_windows(fs.audio, grp, cfg.window), k, cfg.seed + int(cls))
+    kept = [(cls, grp) for cls, grp in groups if len(grp) >= cfg.min_windows]
+    ks = [max(1, min(cfg.n_audio, len(grp) // cfg.min_windows)) for _, grp in kept]
+    fits = parallel.ordered((delayed(_kmeans)(_flat_windows(fs.audio, grp, cfg.window), k,
+                                              cfg.seed + int(cls))
+                             for (cls, grp), k in zip(kept, ks)), jobs)
+    for (cls, grp), k, km in zip(kept, ks, fits):
         lab = km.labels_.copy()
         counts = np.bincount(lab, minlength=k)
         big = [j for j in range(k) if counts[j] >= cfg.min_windows]
@@ -136,7 +142,8 @@ def audio_subclasses(fs: windows.FrameSet, visual: pd.DataFrame,
         table.loc[grp.index, "audio_class"] = lab
     table = table[table["audio_class"] >= 0].drop(columns="u")
     table["subset"] = table["visual_class"] * cfg.n_audio + table["audio_class"]
-    qc = pd.DataFrame(qc, columns=["visual_class", "audio_class", "windows", "status"])
+    qc = pd.DataFrame(qc, columns=["visual_class", "audio_class", "windows", "status"]
+                      ).sort_values("visual_class", kind="stable").reset_index(drop=True)
     qc["subset"] = np.where(qc["audio_class"] >= 0,
                             qc["visual_class"] * cfg.n_audio + qc["audio_class"], -1)
     return table.reset_index(drop=True), qc

@@ -11,9 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
-from joblib import Parallel, delayed
+from joblib import delayed
 
-from avmap import assembly, settings, subsets, trajectory, windows
+from avmap import assembly, parallel, settings, subsets, trajectory, windows
 from avmap.inversion import ModelBank, coupling_means, invert, mix
 
 
@@ -164,13 +164,6 @@ def synthesize_all(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig,
     return out
 
 
-def _run(tasks, jobs: int):
-    """Results, in order, of joblib ``delayed`` tasks: in ``jobs`` processes, or here."""
-    if jobs > 1:
-        return Parallel(n_jobs=jobs, return_as="generator")(tasks)
-    return (fn(*args, **kwargs) for fn, args, kwargs in tasks)
-
-
 def method_windows(bank: ModelBank, emis: np.ndarray, cfg: SynthesisConfig, method: str,
                    length: int):
     """The windows a method assembles, and their precisions, (N, W, Dv) each, from frame
@@ -227,7 +220,7 @@ def synthesize_method(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig, 
         block = max(1, min(block, -(-t // (4 * jobs))))
     spans = [(a, min(t, a + block)) for a in range(0, t, block)]
     tasks = (delayed(_block)(bank, audio, cfg, method, length, a, b) for a, b in spans)
-    done = _run(tasks, jobs)
+    done = parallel.ordered(tasks, jobs)
     win = np.empty((t, length, bank.v_means.shape[-1]))
     prec = np.empty_like(win)
     for (a, b), (w, p) in zip(spans, done):
@@ -246,7 +239,7 @@ def synthesize_frames(bank: ModelBank, fs: windows.FrameSet, cfg: SynthesisConfi
     processes (joblib) synthesise utterances at once (the same table)."""
     tasks = (delayed(synthesize_all)(bank, audio, cfg, length, log_transitions, dynamics)
              for audio in fs.audio)
-    done = _run(tasks, jobs)
+    done = parallel.ordered(tasks, jobs)
     parts = []
     for i, result in enumerate(done):
         parts += [fs.prediction_table(i, method, z) for method, z in result.items()]

@@ -38,6 +38,7 @@ rule audio_subclasses:
         f"{LOGS}/benchmarks/audio_subclasses.tsv"
     conda:
         "../envs/avmap.yaml"
+    threads: 2
     resources:
         mem_mb=3000,
         runtime=30,

@@ -12,6 +12,6 @@ from avmap import clustering  # noqa: E402
 _log.setup(snakemake)
 table, qc = clustering.audio_subclasses(
     _frames.training_frames(snakemake), pd.read_parquet(snakemake.input.classes),
-    clustering.ClusteringConfig.from_dict(snakemake.params.clustering))
+    clustering.ClusteringConfig.from_dict(snakemake.params.clustering), snakemake.threads)
 table.to_parquet(snakemake.output.assignments, index=False)
 qc.to_csv(snakemake.output.qc, index=False)
