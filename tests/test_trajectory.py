@@ -5,15 +5,19 @@ import pandas as pd
 from avmap import frames, trajectory
 
 
-def _dense(mean, prec, q1, q2):
-    """The MLPG solution of one dimension by a dense solve of the normal equations."""
+def _dense(mean, prec, q1, q2, m1=None, m2=None):
+    """The MLPG solution of one dimension by a dense solve of the normal equations (dynamic
+    means m1, m2 (T - 2,) for frames 1..T-2, zero by default)."""
     t = len(mean)
     d1, d2 = np.zeros((t - 2, t)), np.zeros((t - 2, t))
     for r, c in enumerate(range(1, t - 1)):
         d1[r, [c - 1, c + 1]] = [-0.5, 0.5]
         d2[r, [c - 1, c, c + 1]] = [1.0, -2.0, 1.0]
-    a = np.diag(prec) + q1 * d1.T @ d1 + q2 * d2.T @ d2
-    return np.linalg.solve(a, prec * mean)
+    q1, q2 = (np.reshape(q, (-1, 1)) for q in (q1, q2))     # a scalar or one per row
+    a = np.diag(prec) + d1.T @ (q1 * d1) + d2.T @ (q2 * d2)
+    m1 = np.zeros(t - 2) if m1 is None else m1
+    m2 = np.zeros(t - 2) if m2 is None else m2
+    return np.linalg.solve(a, prec * mean + d1.T @ (q1[:, 0] * m1) + d2.T @ (q2[:, 0] * m2))
 
 
 def test_mlpg_equals_a_dense_solve_and_smooths():
@@ -28,6 +32,22 @@ def test_mlpg_equals_a_dense_solve_and_smooths():
     assert np.all(rough(out) < rough(mean))
     assert rough(out)[2] < rough(out)[1]                 # stronger dynamics, smoother
     np.testing.assert_allclose(trajectory.mlpg(mean, prec, dyn * 0), mean, atol=1e-12)
+
+
+def test_mlpg_with_per_frame_dynamic_gaussians_equals_a_dense_solve():
+    rng = np.random.default_rng(3)
+    t = 25
+    m0, p0 = rng.normal(size=(t, 2)), rng.uniform(0.2, 3.0, size=(t, 2))
+    m1, p1 = rng.normal(size=(t, 2)), rng.uniform(0.5, 5.0, size=(t, 2))
+    m2, p2 = rng.normal(size=(t, 2)), rng.uniform(0.5, 5.0, size=(t, 2))
+    out = trajectory.mlpg_dynamic((m0, p0), (m1, p1), (m2, p2))
+    for k in range(2):
+        np.testing.assert_allclose(out[:, k], _dense(m0[:, k], p0[:, k], p1[1:-1, k],
+                                                     p2[1:-1, k], m1[1:-1, k], m2[1:-1, k]),
+                                   atol=1e-10)
+    short = rng.normal(size=(2, 2))
+    np.testing.assert_array_equal(trajectory.mlpg_dynamic((short, 1.0), (0.0, 1.0),
+                                                          (0.0, 1.0)), short)
 
 
 def test_windows_combine_by_precision():
@@ -47,6 +67,10 @@ def test_fixed_lag_equals_offline_when_it_sees_everything_and_uses_no_later_wind
     off = trajectory.offline(win, prec, dyn)
     np.testing.assert_allclose(trajectory.fixed_lag(win, prec, dyn, 60, 60), off, atol=1e-8)
     lag = trajectory.fixed_lag(win, prec, dyn, 6)
+    for t in (0, 5, 31, 59):      # the definition: frame t of the MLPG over t - 30 .. t + 6
+        lo, hi = max(0, t - 30), min(60, t + 7)
+        m, p = trajectory.combine(win, prec, lo, hi, last_centre=t + 6 - 6)
+        np.testing.assert_allclose(lag[t], trajectory.mlpg(m, p, dyn)[t - lo], atol=1e-10)
     later = win.copy()
     later[40:] += 10.0                                   # windows centred from frame 40 on
     np.testing.assert_array_equal(trajectory.fixed_lag(later, prec, dyn, 6)[:34], lag[:34])

@@ -385,3 +385,144 @@ def invert_windows(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_s
         for later in range(it + 1, max_iter + 1):
             objective[later, q] = objective[it, q]
     return objective, iterations, prec
+
+
+@njit(cache=True)
+def _mlpg_band(m0, p0, m1, p1, m2, p2, main, off1, off2, rhs, out, stop):
+    """One dimension's MLPG over n frames (Tokuda et al. 2000): solves, by banded Cholesky,
+
+        (P0 + D1' P1 D1 + D2' P2 D2) c = P0 m0 + D1' P1 m1 + D2' P2 m2,
+
+    static Gaussians (m0, p0) (n,), delta (m1, p1) and delta-delta (m2, p2) (n,) with rows
+    for frames 1..n-2 (entries 0 and n-1 unused); delta c_t = (c_{t+1} - c_{t-1}) / 2,
+    delta^2 c_t = c_{t+1} - 2 c_t + c_{t-1}. main, off1, off2, rhs (n,) are scratch; c[i]
+    for i >= ``stop`` goes to out[i] (back substitution ends there). n < 3: c = m0."""
+    n = m0.shape[0]
+    if n < 3:
+        for i in range(stop, n):
+            out[i] = m0[i]
+        return
+    for i in range(n):
+        main[i] = p0[i]
+        off1[i] = 0.0
+        off2[i] = 0.0
+        rhs[i] = p0[i] * m0[i]
+    for i in range(1, n - 1):
+        q, qm = p1[i], p1[i] * m1[i]            # delta row: -0.5, 0, 0.5
+        main[i - 1] += 0.25 * q
+        main[i + 1] += 0.25 * q
+        off2[i - 1] -= 0.25 * q
+        rhs[i - 1] -= 0.5 * qm
+        rhs[i + 1] += 0.5 * qm
+        q, qm = p2[i], p2[i] * m2[i]            # delta-delta row: 1, -2, 1
+        main[i - 1] += q
+        main[i] += 4.0 * q
+        main[i + 1] += q
+        off1[i - 1] -= 2.0 * q
+        off1[i] -= 2.0 * q
+        off2[i - 1] += q
+        rhs[i - 1] += qm
+        rhs[i] -= 2.0 * qm
+        rhs[i + 1] += qm
+    # L L' with L[i, i] = main, L[i, i-1] = off1[i-1], L[i, i-2] = off2[i-2] (in place);
+    # forward substitution into rhs
+    for i in range(n):
+        g2 = off2[i - 2] / main[i - 2] if i >= 2 else 0.0
+        g1 = (off1[i - 1] - g2 * (off1[i - 2] if i >= 2 else 0.0)) / main[i - 1] \
+            if i >= 1 else 0.0
+        main[i] = np.sqrt(main[i] - g1 * g1 - g2 * g2)
+        if i >= 2:
+            off2[i - 2] = g2
+        if i >= 1:
+            off1[i - 1] = g1
+        y = rhs[i]
+        if i >= 1:
+            y -= g1 * rhs[i - 1]
+        if i >= 2:
+            y -= g2 * rhs[i - 2]
+        rhs[i] = y / main[i]
+    for i in range(n - 1, stop - 1, -1):         # back substitution: L' c = y
+        x = rhs[i]
+        if i + 1 < n:
+            x -= off1[i] * rhs[i + 1]
+        if i + 2 < n:
+            x -= off2[i] * rhs[i + 2]
+        rhs[i] = x / main[i]
+        out[i] = rhs[i]
+
+
+@njit(cache=True)
+def mlpg_columns(m0, p0, m1, p1, m2, p2):
+    """:func:`_mlpg_band` for every column of (T, D) arrays: the trajectory (T, D)."""
+    t, d = m0.shape
+    out = np.empty((t, d))
+    main, off1, off2, rhs, col = (np.empty(t), np.empty(t), np.empty(t), np.empty(t),
+                                  np.empty(t))
+    for k in range(d):
+        _mlpg_band(m0[:, k].copy(), p0[:, k].copy(), m1[:, k].copy(), p1[:, k].copy(),
+                   m2[:, k].copy(), p2[:, k].copy(), main, off1, off2, rhs, col, 0)
+        out[:, k] = col
+    return out
+
+
+@njit(cache=True)
+def fixed_lag_mlpg(means, precisions, q1, q2, lag, history):
+    """Fixed-lag MLPG of every frame (see :func:`avmap.trajectory.fixed_lag`): frame t of
+    the trajectory over frames t - history .. t + lag whose static Gaussians combine, by
+    precision (precisions averaged), the windows (T, W, D) centred on c <= t + lag - h that
+    cover each frame; dynamic-feature precisions q1, q2 (D,), means 0. Returns (T, D)."""
+    t_count, w, d = means.shape
+    h = w // 2
+    out = np.empty((t_count, d))
+    size = history + lag + 1
+    m0, p0, zero, q1s, q2s = (np.empty(size), np.empty(size), np.zeros(size), np.empty(size),
+                              np.empty(size))
+    main, off1, off2, rhs, col = (np.empty(size), np.empty(size), np.empty(size),
+                                  np.empty(size), np.empty(size))
+    for t in range(t_count):
+        lo, hi = max(0, t - history), min(t_count, t + lag + 1)
+        n, last = hi - lo, t + lag - h
+        for k in range(d):
+            for f in range(lo, hi):
+                num, den, cnt = 0.0, 0.0, 0
+                for j in range(-h, h + 1):
+                    c = f + j
+                    if c < 0 or c >= t_count or c > last:
+                        continue
+                    p = precisions[c, h - j, k]
+                    num += p * means[c, h - j, k]
+                    den += p
+                    cnt += 1
+                m0[f - lo] = num / max(den, 1e-300)
+                p0[f - lo] = den / max(cnt, 1)
+                q1s[f - lo], q2s[f - lo] = q1[k], q2[k]
+            _mlpg_band(m0[:n], p0[:n], zero[:n], q1s[:n], zero[:n], q2s[:n], main, off1,
+                       off2, rhs, col, t - lo)
+            out[t, k] = col[t - lo]
+    return out
+
+
+@njit(cache=True)
+def sequence_viterbi(scores, log_transitions):
+    """Best label sequence (T,) under per-frame scores (T, S) and log transitions (S, S)
+    (from row to column); ties go to the lowest index, as numpy's argmax."""
+    t_count, s = scores.shape
+    into = log_transitions.T.copy()             # (to, from): rows read contiguously
+    delta, new = scores[0].copy(), np.empty(s)
+    back = np.zeros((t_count, s), np.int64)
+    for i in range(1, t_count):
+        for b in range(s):
+            best, arg = -np.inf, 0
+            row = into[b]
+            for a in range(s):
+                v = delta[a] + row[a]
+                if v > best:
+                    best, arg = v, a
+            new[b] = best + scores[i, b]
+            back[i, b] = arg
+        delta[:] = new
+    out = np.zeros(t_count, np.int64)
+    out[-1] = np.argmax(delta)
+    for i in range(t_count - 1, 0, -1):
+        out[i - 1] = back[i, out[i]]
+    return out

@@ -67,18 +67,8 @@ def smoothed_subsets(scores: np.ndarray, log_transitions: np.ndarray) -> np.ndar
     """Subset index (T,) of each frame by a Viterbi over the subset sequence of the whole
     utterance: window scores (T, S) as emissions, ``log_transitions`` (S, S) between the
     subsets of consecutive windows (an offline choice: it waits for the utterance end)."""
-    t, s = scores.shape
-    delta = scores[0].copy()
-    back = np.zeros((t, s), np.int64)
-    for i in range(1, t):
-        cand = delta[:, None] + log_transitions
-        back[i] = cand.argmax(axis=0)
-        delta = cand.max(axis=0) + scores[i]
-    out = np.zeros(t, np.int64)
-    out[-1] = delta.argmax()
-    for i in range(t - 1, 0, -1):
-        out[i - 1] = back[i, out[i]]
-    return out
+    return kernels.sequence_viterbi(np.ascontiguousarray(scores, dtype=float),
+                                    np.ascontiguousarray(log_transitions, dtype=float))
 
 
 def subset_transitions(assignments, subsets: np.ndarray) -> np.ndarray:

@@ -12,7 +12,8 @@ dynamic features (maximum-likelihood parameter generation, Tokuda et al. 2000):
 
 delta c_t = (c_{t+1} - c_{t-1}) / 2, delta^2 c_t = c_{t+1} - 2 c_t + c_{t-1}, with q1, q2 the
 precisions of the visual deltas in the training data (mean 0). The normal equations are a
-symmetric positive-definite band system of bandwidth 2 (``scipy.linalg.solveh_banded``).
+symmetric positive-definite band system of bandwidth 2, solved by a banded Cholesky
+(:mod:`avmap.kernels`).
 
 - offline: one system over the utterance;
 - fixed lag: frame t from a system over frames t - history .. t + lag, using only the windows
@@ -24,9 +25,7 @@ Arrays: means, precisions (T, D) per frame; windows (T, W, D) centred on every f
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import solveh_banded
-
-from avmap import assembly
+from avmap import assembly, kernels
 
 #: Frames of history in a fixed-lag system (beyond ~3 s the past no longer moves frame t).
 HISTORY = 30
@@ -65,34 +64,12 @@ def mlpg_dynamic(static: tuple, delta: tuple, delta2: tuple) -> np.ndarray:
     """The most likely trajectory (T, D) under per-frame Gaussians on the statics and on the
     dynamic features: each argument is (mean, precision), arrays (T, D) (or broadcastable);
     delta and delta-delta rows exist for frames 1..T-2. Per dimension it solves the band
-    system (P0 + D1' P1 D1 + D2' P2 D2) c = P0 m0 + D1' P1 m1 + D2' P2 m2."""
-    m0, p0 = (np.asarray(a, float) for a in static)
-    t_count, d = m0.shape
-    if t_count < 3:
-        return m0.copy()
-    full = lambda a: np.broadcast_to(np.asarray(a, float), (t_count, d))[1:-1]
-    rows = [(full(delta[0]), full(delta[1]), (-0.5, 0.0, 0.5)),
-            (full(delta2[0]), full(delta2[1]), (1.0, -2.0, 1.0))]
-    p0 = np.broadcast_to(p0, (t_count, d))
-    out = np.empty((t_count, d))
-    for k in range(d):
-        main, off1, off2 = p0[:, k].copy(), np.zeros(t_count), np.zeros(t_count)
-        rhs = p0[:, k] * m0[:, k]
-        for mean, prec, (a, b, c) in rows:
-            q, qm = prec[:, k], prec[:, k] * mean[:, k]
-            main[:-2] += q * a * a
-            main[1:-1] += q * b * b
-            main[2:] += q * c * c
-            off1[:-2] += q * a * b       # (t-1, t)
-            off1[1:-1] += q * b * c      # (t, t+1)
-            off2[:-2] += q * a * c       # (t-1, t+1)
-            rhs[:-2] += a * qm
-            rhs[1:-1] += b * qm
-            rhs[2:] += c * qm
-        ab = np.zeros((3, t_count))
-        ab[2], ab[1, 1:], ab[0, 2:] = main, off1[:-1], off2[:-2]
-        out[:, k] = solveh_banded(ab, rhs)
-    return out
+    system (P0 + D1' P1 D1 + D2' P2 D2) c = P0 m0 + D1' P1 m1 + D2' P2 m2
+    (:func:`avmap.kernels.mlpg_columns`, a banded Cholesky)."""
+    m0 = np.asarray(static[0], float)
+    full = lambda a: np.ascontiguousarray(np.broadcast_to(np.asarray(a, float), m0.shape))
+    return kernels.mlpg_columns(full(m0), full(static[1]), full(delta[0]), full(delta[1]),
+                                full(delta2[0]), full(delta2[1]))
 
 
 def mlpg(mean: np.ndarray, prec: np.ndarray, dyn: np.ndarray) -> np.ndarray:
@@ -111,12 +88,10 @@ def fixed_lag(means: np.ndarray, precisions: np.ndarray, dyn: np.ndarray, lag: i
     """Frame t of the MLPG over frames t - history .. t + lag, from the windows complete by
     frame t + lag (centred at most at t + lag - h): (T, D). Needs no audio beyond frame
     t + lag (plus the features' own look-ahead); equal to :func:`offline` when ``lag`` and
-    ``history`` reach the utterance's ends."""
-    t_count, w, _ = means.shape
-    h = w // 2
-    out = np.empty((t_count, means.shape[2]))
-    for t in range(t_count):
-        lo, hi = max(0, t - history), min(t_count, t + lag + 1)
-        m, p = combine(means, precisions, lo, hi, t + lag - h)
-        out[t] = mlpg(m, p, dyn)[t - lo]
-    return out
+    ``history`` reach the utterance's ends. Compiled (:func:`avmap.kernels.fixed_lag_mlpg`):
+    one small band system per frame and dimension."""
+    return kernels.fixed_lag_mlpg(np.ascontiguousarray(means, dtype=float),
+                                  np.ascontiguousarray(precisions, dtype=float),
+                                  np.ascontiguousarray(dyn[0], dtype=float),
+                                  np.ascontiguousarray(dyn[1], dtype=float), int(lag),
+                                  int(history))
