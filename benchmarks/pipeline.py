@@ -59,7 +59,7 @@ def main():
         entry[3].append(end - float(row["s"]))
         entry[4].append(end)
     print(f"pipeline ({'paper scale' if args.paper_scale else 'default demo corpus'}) in "
-          f"{work}: {wall:.0f} s wall on 2 cores (target {'20' if args.paper_scale else '5'} min)")
+          f"{work}: {wall:.0f} s wall on 2 cores (target 5 min)")
     print(f"{'rule':<20}{'jobs':>6}{'job-seconds':>14}{'wall span s':>13}{'peak RSS MB':>14}")
     for rule, (jobs, secs, rss, starts, ends) in sorted(per_rule.items(),
                                                          key=lambda kv: -kv[1][1]):

@@ -38,7 +38,9 @@ rule audio_subclasses:
         f"{LOGS}/benchmarks/audio_subclasses.tsv"
     conda:
         "../envs/avmap.yaml"
-    threads: 2
+    # one core: on 2 cores it then runs beside the baselines job instead of waiting for
+    # both (paper scale: 36 s idle); --set-threads audio_subclasses=N runs N k-means at once
+    threads: 1
     resources:
         mem_mb=3000,
         runtime=30,
