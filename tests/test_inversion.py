@@ -229,3 +229,14 @@ def test_only_the_ratio_of_k1_to_k2_matters(bank_and_data):
     b = inversion.invert(bank, chosen, paths, 8.0, 2.0, 1e-6, 30)
     np.testing.assert_allclose(b.windows, a.windows, atol=1e-9)
     np.testing.assert_allclose(b.precisions, a.precisions, rtol=1e-9)
+
+
+def test_pair_keys_group_windows_as_their_subset_and_path_rows_do():
+    rng = np.random.default_rng(0)
+    chosen, paths = rng.integers(0, 5, 300), rng.integers(0, 2, (300, 13))
+    paths[:, :6] = 0                                     # many repeated pairs
+    rows = np.column_stack([chosen, paths])
+    same_rows = (rows[:, None] == rows[None]).all(-1)
+    keys = inversion._pair_keys(chosen, paths, 4)
+    assert keys.ndim == 1 and ((keys[:, None] == keys[None]) == same_rows).all()
+    assert inversion._pair_keys(chosen, paths, 40).ndim == 2      # 40^13 overflows: rows

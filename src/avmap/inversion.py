@@ -115,6 +115,17 @@ def initial_windows(bank: ModelBank, chosen: np.ndarray, length: int = 13) -> np
     return state_means[:, fhmm.flat_segments(1, length, kv)]               # (N, W, Dv)
 
 
+def _pair_keys(chosen: np.ndarray, paths: np.ndarray, n_states: int) -> np.ndarray:
+    """One integer per (subset, audio state path) pair, (N,): the path's states as digits
+    base ``n_states`` after the subset; rows (N, 1 + W) where that would overflow int64.
+    (numpy's unique over rows is ~10x slower than over integers.)"""
+    w = paths.shape[1]
+    if (int(chosen.max(initial=0)) + 1) * n_states ** w >= 2 ** 62:
+        return np.column_stack([chosen, paths])
+    return chosen.astype(np.int64) * n_states ** w + paths.astype(np.int64) @ (
+        n_states ** np.arange(w, dtype=np.int64))
+
+
 def invert(bank: ModelBank, chosen: np.ndarray, paths: np.ndarray, k1: float = 0.8,
            k2: float = 0.2, tol: float = 1e-3, max_iter: int = 20) -> Inversion:
     """Invert the chosen subsets' Fused HMMs for windows with audio state ``paths`` (N, W).
@@ -128,8 +139,9 @@ def invert(bank: ModelBank, chosen: np.ndarray, paths: np.ndarray, k1: float = 0
     if len(chosen) == 0:
         empty = np.empty((0,) + paths.shape[1:] + bank.v_means.shape[-1:])
         return Inversion(empty, np.empty((1, 0)), np.zeros(0, np.int64), empty.copy())
-    key = np.column_stack([chosen, paths])
-    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    key = _pair_keys(chosen, paths, bank.a_means.shape[1])
+    _, first, inverse = np.unique(key, axis=0 if key.ndim == 2 else None, return_index=True,
+                                  return_inverse=True)
     inverse = inverse.ravel()
     c, pth = chosen[first], np.ascontiguousarray(paths[first])
     o = initial_windows(bank, c, paths.shape[1])
