@@ -38,9 +38,10 @@ rule audio_subclasses:
         f"{LOGS}/benchmarks/audio_subclasses.tsv"
     conda:
         "../envs/avmap.yaml"
-    # one core: on 2 cores it then runs beside the baselines job instead of waiting for
-    # both (paper scale: 36 s idle); --set-threads audio_subclasses=N runs N k-means at once
-    threads: 1
+    # k-means of 2 visual classes at once (the same result). On one core it would run
+    # beside the baselines job instead of waiting for both cores, but measured at paper
+    # scale the whole run took longer (333 s against 295 s: 43 s instead of 20 s, contended)
+    threads: 2
     resources:
         mem_mb=3000,
         runtime=30,
