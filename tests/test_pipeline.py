@@ -181,7 +181,10 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     assert abs(len(pd.read_csv(tmp_path / "t001_16k.csv")) - len(offline)) <= 1
     # streaming, by default with the model set's best streamable method, equals offline
     live = modelset.open_model_set(models).stream_method
-    assert live in stream.STREAMABLE
+    assert live == json.loads((tmp_path / "results" / "models" / "synthesis.json").read_text()
+                              )["stream_method"]
+    val = metrics[(metrics["fap"] == "mean") & (metrics["split"] == "validation")]
+    assert live == val[val["method"].isin(stream.STREAMABLE)].sort_values("mse")["method"].iloc[0]
     assert cli.main(["synthesize", "--models", models, "--wav", str(wav), "--method", live,
                      "--out", str(tmp_path / "t001_live.csv")]) == 0
     assert cli.main(["stream", "--models", models, "--wav", str(wav),
