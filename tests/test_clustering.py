@@ -91,6 +91,22 @@ def test_train_shard_trains_every_subset_and_caps_large_ones(frameset):
                                   adapted[s1].to_arrays()["a_vars"])    # one pooled prior
 
 
+def test_class_shards_balance_the_training_windows_and_cover_every_class():
+    from avmap import training
+    import pandas as pd
+    sizes = {0: [5000, 4000], 1: [30, 30], 2: [900], 3: [800], 4: [700], 5: [20] * 5}
+    rows = [(vc, vc * 6 + a) for vc, subs in sizes.items() for a, n in enumerate(subs)
+            for _ in range(n)]
+    table = pd.DataFrame(rows, columns=["visual_class", "subset"])
+    shards = training.class_shards(table, 3, max_windows=3000)
+    assert sorted(shards) == list(sizes) and set(shards.values()) == {0, 1, 2}
+    load = np.zeros(3)
+    for vc, s in shards.items():
+        load[s] += sum(min(n, 3000) for n in sizes[vc])
+    assert sorted(load) == [1060, 1500, 6000]           # the big class alone, the rest spread
+    assert shards == training.class_shards(table.sample(frac=1, random_state=0), 3, 3000)
+
+
 def test_unconverged_component_hmms_are_counted():
     import pandas as pd
     qc = pd.DataFrame({"status": ["trained", "trained", "merged into subset 1"],

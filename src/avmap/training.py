@@ -1,4 +1,4 @@
-"""Training of one Fused HMM per subset, shard by shard (a shard = a range of visual classes)."""
+"""Training of one Fused HMM per subset, shard by shard (a shard = a set of visual classes)."""
 from __future__ import annotations
 
 import logging
@@ -47,9 +47,22 @@ def n_shards(n_classes: int, shard_size: int) -> int:
     return -(-n_classes // shard_size)
 
 
-def shard_classes(shard: int, shard_size: int) -> range:
-    """Visual classes trained by ``shard``."""
-    return range(shard * shard_size, (shard + 1) * shard_size)
+def class_shards(assignments: pd.DataFrame, n: int, max_windows: int) -> dict[int, int]:
+    """Training shard (of ``n``) of every visual class of ``assignments``, balancing the
+    shards' cost: a class costs the windows its subsets train on (each capped at
+    ``max_windows``; training time follows them, r = 0.93 over the paper-scale subsets).
+    Longest-first greedy: each class, costliest first, to the cheapest shard so far (ties:
+    lower class id, lower shard). Every train_shard job computes the same map."""
+    used = assignments.groupby("subset").agg(visual_class=("visual_class", "first"),
+                                             windows=("visual_class", "size"))
+    used["windows"] = used["windows"].clip(upper=max_windows)
+    cost = used.groupby("visual_class")["windows"].sum()
+    load = np.zeros(max(1, n))
+    out = {}
+    for vc, c in sorted(cost.items(), key=lambda kv: (-kv[1], kv[0])):
+        out[int(vc)] = int(np.argmin(load))
+        load[out[int(vc)]] += c
+    return out
 
 
 def subset_windows(fs: windows.FrameSet, rows: pd.DataFrame, length: int):
@@ -74,8 +87,9 @@ def _sample(rows: pd.DataFrame, cfg: FhmmConfig, seed: int) -> pd.DataFrame:
 
 
 def train_shard(fs: windows.FrameSet, assignments: pd.DataFrame, shard: int,
-                cfg: FhmmConfig, length: int = 13):
-    """Fit the Fused HMMs of every subset in one shard.
+                cfg: FhmmConfig, length: int = 13, n: int = 1):
+    """Fit the Fused HMMs of every subset in one shard of ``n`` (the visual classes that
+    :func:`class_shards` gives it).
 
     A subset with more than ``cfg.max_windows`` windows (the silence class holds tens of
     thousands) is trained on an even, seeded random sample of that many. With
@@ -86,7 +100,8 @@ def train_shard(fs: windows.FrameSet, assignments: pd.DataFrame, shard: int,
     windows_used, per-frame log-likelihoods of both component HMMs, convergence, seconds,
     status).
     """
-    classes = shard_classes(shard, cfg.shard_size)
+    classes = [vc for vc, s in class_shards(assignments, n, cfg.max_windows).items()
+               if s == shard]
     mine = assignments[assignments["visual_class"].isin(classes)]
     pooled = {}
     if cfg.map_tau > 0:

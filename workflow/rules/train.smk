@@ -28,6 +28,7 @@ rule train_shard:
     params:
         fhmm=config["fhmm"],
         window=config["clustering"]["window"],
+        n_shards=N_SHARDS,
     script:
         "../scripts/train_shard.py"
 

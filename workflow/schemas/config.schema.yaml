@@ -347,7 +347,7 @@ properties:
         default: 0
       shard_size:
         type: integer
-        description: visual classes per training job
+        description: visual classes per training job on average (the number of jobs is classes / shard_size, rounded up; classes are spread over them by training windows)
         minimum: 1
         default: 10
       max_windows:
