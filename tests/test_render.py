@@ -97,3 +97,16 @@ def test_tracks_from_tables_name_what_is_missing(tmp_path):
 def test_invalid_frames_are_left_blank():
     curves = render.contour({"fap52": np.array([0.0, np.nan, -100.0])})
     assert np.isnan(curves[1]).all() and np.isfinite(curves[[0, 2]]).all()
+
+
+def test_waveform_envelope_keeps_every_peak_of_the_segment():
+    rate = 1000.0
+    x = np.sin(np.arange(5000) / 7.0) * np.linspace(0, 1, 5000)
+    x[2345] = 1.5                                            # a click inside [1, 4] s
+    t, lo, hi = render.waveform_envelope(x, rate, 1.0, 4.0, bins=100)
+    seg = x[1000:4001]
+    assert len(t) == 100 and t[0] == 1.0 and t[-1] < 4.0
+    assert hi.max() == 1.5 == seg.max() and lo.min() == seg.min()
+    assert (lo <= hi).all()
+    t, lo, hi = render.waveform_envelope(x, rate, 1.0, 1.005, bins=100)   # 6 samples
+    assert len(t) == 6 and np.array_equal(lo, hi)

@@ -151,6 +151,20 @@ def _axes(n_panels, wav, dpi: int = 70):
     return fig, faces, wave
 
 
+def waveform_envelope(x: np.ndarray, rate: float, start: float, end: float, bins: int = 1000):
+    """The samples x (N,) at ``rate`` Hz between ``start`` and ``end`` s as a min / max
+    envelope of ``bins`` columns: (times (B,), minima (B,), maxima (B,)). Drawn filled it looks
+    as the dense line does, at a cost that does not grow with the sample rate (a 4 s take at
+    44.1 kHz is 176 000 points, redrawn in every animation frame)."""
+    lo, hi = int(np.ceil(start * rate - 1e-9)), int(np.floor(end * rate + 1e-9)) + 1
+    seg = np.asarray(x, float)[max(0, lo):max(0, min(len(x), hi))]
+    if len(seg) == 0:
+        return np.array([start, end]), np.zeros(2), np.zeros(2)
+    edges = np.linspace(0, len(seg), min(bins, len(seg)) + 1).astype(int)
+    return ((max(0, lo) + edges[:-1]) / rate, np.minimum.reduceat(seg, edges[:-1]),
+            np.maximum.reduceat(seg, edges[:-1]))
+
+
 def animate(tracks: list[tuple[str, np.ndarray, dict]], out, fps: int = 25, wav=None,
             start: float = 0.0, end: float | None = None) -> int:
     """Animate lip contours side by side: tracks [(label, times (T,), faps)], into ``out``
@@ -175,10 +189,7 @@ def animate(tracks: list[tuple[str, np.ndarray, dict]], out, fps: int = 25, wav=
         ax.set_title(label, fontsize=9)
     cursor = None
     if wave is not None:
-        x, rate = wav
-        t = np.arange(len(x)) / rate
-        keep = (t >= start) & (t <= end)
-        wave.plot(t[keep], x[keep], lw=0.4, color="0.3")
+        wave.fill_between(*waveform_envelope(*wav, start, end), lw=0.4, color="0.3")
         wave.set_xlim(start, end)
         wave.set_yticks([])
         wave.set_xlabel("time (s)", fontsize=8)
