@@ -134,25 +134,22 @@ class FusedHMM(BaseEstimator):
         n, t, _ = audio.shape
         if n < 2:
             raise ValueError(f"a Fused HMM needs at least 2 windows, got {n}")
-        lengths = np.full(n, t)
-        xa, xv = audio.reshape(n * t, -1), visual.reshape(n * t, -1)
-        self.audio_hmm_ = self._fit_audio(xa, lengths, n, t)
-        self.visual_hmm_ = self._fit_visual(xv, lengths, n, t)
-        if self.covariance_type == "diag":    # hmmlearn's decode / score loop over windows
-            states = decode_windows(self.audio_hmm_, audio)
-            self.audio_loglik_ = score_windows(self.audio_hmm_, audio) / (n * t)
-            self.visual_loglik_ = score_windows(self.visual_hmm_, visual) / (n * t)
-        else:
-            states = self.audio_hmm_.predict(xa, lengths)
-            self.audio_loglik_ = float(self.audio_hmm_.score(xa, lengths) / (n * t))
-            self.visual_loglik_ = float(self.visual_hmm_.score(xv, lengths) / (n * t))
+        self.audio_hmm_ = self._fit_audio(audio)
+        self.visual_hmm_ = self._fit_visual(visual)
+        states = decode_windows(self.audio_hmm_, audio)
+        self.audio_loglik_ = score_windows(self.audio_hmm_, audio) / (n * t)
+        self.visual_loglik_ = score_windows(self.visual_hmm_, visual) / (n * t)
+        xv = visual.reshape(n * t, -1)
         self.coupling_ = [self._coupling(xv[states == j], xv) for j in range(self.n_audio_states)]
         self.audio_converged_ = _converged(self.audio_hmm_)
         self.visual_converged_ = _converged(self.visual_hmm_)
         self.n_windows_ = int(n)
         return self
 
-    def _fit_audio(self, x, lengths, n, t):
+    def _fit_audio(self, windows):
+        """The audio component HMM on windows (N, T, Da)."""
+        n, t, _ = windows.shape
+        x = windows.reshape(n * t, -1)
         k = self.n_audio_states
         seg = flat_segments(n, t, k)
         kind = self.covariance_type
@@ -168,15 +165,13 @@ class FusedHMM(BaseEstimator):
             model.means_ = np.stack([x[seg == j].mean(axis=0) for j in range(k)])
             model.covars_ = np.stack([_cov(x[seg == j], kind, self.var_floor)
                                       for j in range(k)])
-            seg = decode_windows(model, x.reshape(n, t, -1)) if kind == "diag" \
-                else model.predict(x, lengths)
-        if kind == "diag":
-            return _fit_guarded(model, x, lengths,
-                                lambda m: baum_welch(m, x.reshape(n, t, -1), self.n_iter,
-                                                     self.tol, self.var_floor))
-        return _fit_guarded(model, x, lengths)
+            seg = decode_windows(model, windows)
+        return _fit_guarded(model, windows)
 
-    def _fit_visual(self, x, lengths, n, t):
+    def _fit_visual(self, windows):
+        """The visual component HMM on windows (N, T, Dv)."""
+        n, t, _ = windows.shape
+        x = windows.reshape(n * t, -1)
         k, m = self.n_visual_states, self.n_visual_mix
         seg = flat_segments(n, t, k)
         kind = self.covariance_type
@@ -193,11 +188,7 @@ class FusedHMM(BaseEstimator):
             var.append(np.concatenate([g.covariances_, np.repeat(g.covariances_[:1], pad, 0)]))
         model.weights_ = np.stack([wi / wi.sum() for wi in w])
         model.means_, model.covars_ = np.stack(mu), np.stack(var)
-        if kind == "diag":  # hmmlearn loops over the N windows in Python: see baum_welch
-            return _fit_guarded(model, x, lengths,
-                                lambda m: baum_welch(m, x.reshape(n, t, -1), self.n_iter,
-                                                     self.tol, self.var_floor))
-        return _fit_guarded(model, x, lengths)
+        return _fit_guarded(model, windows)
 
     def _coupling(self, x, everything):
         """Coupling GMM of one audio state: weights (K,), means (K, Dv), covariances (K, Dv)
@@ -282,19 +273,15 @@ def map_adapt(prior: FusedHMM, audio: np.ndarray, visual: np.ndarray, tau: float
     if prior.covariance_type != "diag":
         raise ValueError("MAP adaptation supports covariance_type = diag only")
     n, t, _ = audio.shape
-    lengths = np.full(n, t)
     xa, xv = audio.reshape(n * t, -1), visual.reshape(n * t, -1)
     model = copy.deepcopy(prior)
     a, v = model.audio_hmm_, model.visual_hmm_
     adapt = lambda mu, g, x: (tau * mu + g.T @ x) / (tau + g.sum(axis=0))[:, None]
-    a.means_ = adapt(a.means_, a.predict_proba(xa, lengths), xa)
-    post = v.predict_proba(xv, lengths)                                   # (NT, Kv)
-    for i in range(v.n_components):
-        comp = np.log(v.weights_[i])[None] + np.stack(
-            [log_normal_diag(xv, v.means_[i, m], v.covars_[i, m]) for m in range(v.n_mix)], 1)
-        resp = np.exp(comp - logsumexp(comp, axis=1)[:, None]) * post[:, i:i + 1]
-        v.means_[i] = adapt(v.means_[i], resp, xv)
-    states = a.predict(xa, lengths)
+    a.means_ = adapt(a.means_, posteriors_windows(a, audio)[0].reshape(n * t, -1), xa)
+    post, within = posteriors_windows(v, visual)                          # (N, T, Kv[, Mv])
+    resp = (post[..., None] * within).reshape(n * t, v.n_components, v.n_mix)
+    v.means_ = np.stack([adapt(v.means_[i], resp[:, i], xv) for i in range(v.n_components)])
+    states = decode_windows(a, audio)                     # along the adapted audio HMM
     coupling = []
     for j, (w, mu, var) in enumerate(model.coupling_):
         x = xv[states == j]
@@ -304,8 +291,8 @@ def map_adapt(prior: FusedHMM, audio: np.ndarray, visual: np.ndarray, tau: float
             np.zeros((0, len(w)))
         coupling.append((w, adapt(mu, resp, x), var))
     model.coupling_ = coupling
-    model.audio_loglik_ = float(a.score(xa, lengths) / (n * t))
-    model.visual_loglik_ = float(v.score(xv, lengths) / (n * t))
+    model.audio_loglik_ = score_windows(a, audio) / (n * t)
+    model.visual_loglik_ = score_windows(v, visual) / (n * t)
     model.n_windows_ = int(n)
     return model
 
@@ -491,16 +478,34 @@ def viterbi(logstart: np.ndarray, logtrans: np.ndarray, logb: np.ndarray):
     return delta[rows, path[:, -1]], path
 
 
+def _flat(x: np.ndarray):
+    """Windows (N, W, D) as hmmlearn takes them: frames (N * W, D) and lengths (N,)."""
+    return x.reshape(-1, x.shape[-1]), np.full(x.shape[0], x.shape[1])
+
+
 def decode_windows(model, x: np.ndarray) -> np.ndarray:
-    """Viterbi state of every frame of windows x (N, W, D) under a diagonal hmmlearn model,
-    flattened (N * W,) as ``model.predict(x.reshape(N * W, D), lengths)`` returns it."""
+    """Viterbi state of every frame of windows x (N, W, D) under an hmmlearn GaussianHMM or
+    GMMHMM, flattened (N * W,) as ``model.predict(x.reshape(N * W, D), lengths)`` returns it
+    (vectorised over the windows for diagonal covariances, hmmlearn's loop otherwise)."""
+    if model.covariance_type != "diag":
+        return model.predict(*_flat(x))
     return viterbi(*_log_topology(model), emission_logliks(model, x)[1])[1].ravel()
 
 
 def score_windows(model, x: np.ndarray) -> float:
-    """Total log-likelihood of windows x (N, W, D) under a diagonal hmmlearn model, as
-    ``model.score(x.reshape(N * W, D), lengths)``."""
+    """Total log-likelihood of windows x (N, W, D), as ``model.score(x.reshape(N * W, D),
+    lengths)`` (vectorised for diagonal covariances)."""
+    if model.covariance_type != "diag":
+        return float(model.score(*_flat(x)))
     return float(forward_backward(*_log_topology(model), emission_logliks(model, x)[1])[0].sum())
+
+
+def posteriors_windows(model, x: np.ndarray):
+    """State posteriors (N, W, K) and, within each state, mixture-component
+    responsibilities (N, W, K, M) of windows x (N, W, D) under a diagonal hmmlearn model."""
+    comp, b = emission_logliks(model, x)
+    gamma = forward_backward(*_log_topology(model), b)[1]
+    return gamma, np.exp(comp - b[..., None])
 
 
 def baum_welch(model, x: np.ndarray, n_iter: int, tol: float, floor: float) -> bool:
@@ -550,21 +555,23 @@ def baum_welch(model, x: np.ndarray, n_iter: int, tol: float, floor: float) -> b
 _PARAMS = ("startprob_", "transmat_", "means_", "covars_", "weights_")
 
 
-def _fit_guarded(model, x, lengths, fit=None):
-    """Baum-Welch from the model's initial parameters, with guards for small data.
+def _fit_guarded(model, windows: np.ndarray):
+    """Baum-Welch from the model's initial parameters on windows (N, W, D), with guards for
+    small data.
 
-    fit: a callable doing the EM on the model it is given, in place, and returning whether it
-    converged; hmmlearn's ``fit`` by default. When EM fails or yields non-finite parameters
-    with hmmlearn's "scaling" forward pass (it underflows on extreme likelihoods), it is tried
-    again in "log" space; if that fails too (degenerate data, e.g. constant features), the
+    Diagonal covariances: :func:`baum_welch` (vectorised over the windows); full ones:
+    hmmlearn's ``fit`` (it loops over the windows in Python). When EM fails or yields
+    non-finite parameters with hmmlearn's "scaling" forward pass (it underflows on extreme
+    likelihoods), it is tried again in "log" space; if that fails too (degenerate data, e.g. constant features), the
     initial parameters are kept, in log space, and the model is marked not converged. Zero
     rows of transmat_ become self-loops.
     """
-    def hmmlearn_fit(m):
-        m.fit(x, lengths)
+    def fit(m):
+        if m.covariance_type == "diag":
+            return baum_welch(m, windows, m.n_iter, m.tol, m.min_covar)
+        m.fit(*_flat(windows))
         return m.monitor_.converged
 
-    fit = fit or hmmlearn_fit
     result, converged = None, False
     for implementation in dict.fromkeys((model.implementation, "log")):
         candidate = copy.deepcopy(model)

@@ -483,6 +483,8 @@ def fixed_lag_mlpg(means, precisions, q1, q2, lag, history):
         lo, hi = max(0, t - history), min(t_count, t + lag + 1)
         n, last = hi - lo, t + lag - h
         for k in range(d):
+            q1s[:n] = q1[k]
+            q2s[:n] = q2[k]
             for f in range(lo, hi):
                 num, den, cnt = 0.0, 0.0, 0
                 for j in range(-h, h + 1):
@@ -495,7 +497,6 @@ def fixed_lag_mlpg(means, precisions, q1, q2, lag, history):
                     cnt += 1
                 m0[f - lo] = num / max(den, 1e-300)
                 p0[f - lo] = den / max(cnt, 1)
-                q1s[f - lo], q2s[f - lo] = q1[k], q2[k]
             _mlpg_band(m0[:n], p0[:n], zero[:n], q1s[:n], zero[:n], q2s[:n], main, off1,
                        off2, rhs, col, t - lo)
             out[t, k] = col[t - lo]

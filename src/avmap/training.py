@@ -50,7 +50,7 @@ def n_shards(n_classes: int, shard_size: int) -> int:
 def class_shards(assignments: pd.DataFrame, n: int, max_windows: int) -> dict[int, int]:
     """Training shard (of ``n``) of every visual class of ``assignments``, balancing the
     shards' cost: a class costs the windows its subsets train on (each capped at
-    ``max_windows``; training time follows them, r = 0.93 over the paper-scale subsets).
+    ``max_windows``; training time follows them, r = 0.97 over the paper-scale subsets).
     Longest-first greedy: each class, costliest first, to the cheapest shard so far (ties:
     lower class id, lower shard). Every train_shard job computes the same map."""
     used = assignments.groupby("subset").agg(visual_class=("visual_class", "first"),
