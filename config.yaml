@@ -65,6 +65,7 @@ synthesis:
   assembly: auto           # auto (best on validation) or a method, e.g. fhmmi-middle
   n_best: 3                # fhmmi-soft-*: candidate subsets per window, mixed by posterior
   subset_scale: 0.02       # their posterior: softmax(subset_scale x window Viterbi score)
+  hybrid_calibration: 32   # fhmmi-hybrid-*: training utterances calibrating the FHMM precisions
 
 baselines:
   ridge_alphas: [0.1, 1.0, 10.0, 100.0, 1000.0, 10000.0]

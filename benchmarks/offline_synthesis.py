@@ -70,9 +70,10 @@ def main():
           f"({args.naive_windows} windows)")
     print(f"ratio bulk / straightforward: {rtf_bulk / rtf_naive:.0f}x")
     default = ms.default_method or "fhmmi-middle"
-    dyn = ms.dynamics()
+    dyn, hyb = ms.dynamics(), ms.hybrid()
     method = lambda audio, jobs=1: synthesis.synthesize_method(bank, audio, cfg, default,
-                                                              ms.window, dynamics=dyn, jobs=jobs)
+                                                              ms.window, dynamics=dyn, jobs=jobs,
+                                                              hybrid=hyb)
     method(fs.audio[0][:50])
     t0 = time.perf_counter()
     for audio in fs.audio:

@@ -33,13 +33,15 @@ def main():
     rows = [r for r in corpus.read_manifest(manifest) if r.split == "test"]
     per_frame = []
     x, rate = features.read_wav(manifest.parent / rows[0].wav)   # compile the kernels first
-    warm = stream.StreamingSynthesizer(bank, norm, rate, ms.synthesis, args.method)
+    hyb = ms.hybrid()
+    warm = stream.StreamingSynthesizer(bank, norm, rate, ms.synthesis, args.method,
+                                       hybrid=hyb)
     warm.push(x[:rate // 2])
     warm.flush()
     for r in rows:
         x, rate = features.read_wav(manifest.parent / r.wav)
         synth = stream.StreamingSynthesizer(bank, norm, rate, ms.synthesis,
-                                            args.method)
+                                            args.method, hybrid=hyb)
         win, step = synth.window_samples, synth.hop_samples
         hops = [x[:win]] + [x[win + k * step: win + (k + 1) * step]
                             for k in range((len(x) - win) // step)]

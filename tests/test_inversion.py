@@ -3,7 +3,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from avmap import assembly, fhmm, inversion, kernels, reference, subsets, synthesis, windows
+from avmap import (assembly, fhmm, hybrid, inversion, kernels, reference, subsets, synthesis,
+                   windows)
 from test_fhmm import C_MEANS, draw
 
 
@@ -186,17 +187,26 @@ def test_scaled_forward_backward_equals_log_space_and_falls_back_on_underflow():
     assert np.isfinite(kernels._forward_backward_log(logstart, logtrans, logb, a2, b2))
 
 
+def toy_hybrid(da: int, dv: int, length: int = 13, seed: int = 0) -> hybrid.Hybrid:
+    """A window regression with random coefficients (for equivalence tests)."""
+    rng = np.random.default_rng(seed)
+    return hybrid.Hybrid(0.05 * rng.normal(size=(length * da, length * dv)),
+                         rng.normal(size=length * dv), rng.uniform(0.5, 2, (length, dv)),
+                         rng.uniform(0.2, 1, dv), 1.0)
+
+
 @pytest.mark.parametrize("method", synthesis.BLOCKWISE)
 def test_blockwise_synthesis_equals_whole_utterance(bank_and_data, method):
     _, bank, rng = bank_and_data
     audio = rng.normal(size=(75, 3)) * 2
     dyn = np.array([[4.0, 3.0], [1.0, 1.0]])           # (2, Dv) delta precisions
+    hyb = toy_hybrid(3, 2)
     whole = synthesis.synthesize_all(bank, audio, synthesis.SynthesisConfig(),
-                                     dynamics=dyn)[method]
+                                     dynamics=dyn, hybrid=hyb)[method]
     seen = []
     blocks = synthesis.synthesize_method(bank, audio, synthesis.SynthesisConfig(), method,
                                          block=16, progress=lambda d, t: seen.append((d, t)),
-                                         dynamics=dyn)
+                                         dynamics=dyn, hybrid=hyb)
     np.testing.assert_allclose(blocks, whole, rtol=0, atol=1e-12)
     assert seen[-1] == (75, 75) and len(seen) == 5
 

@@ -213,23 +213,24 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     jobs = _jobs(_snakemake(tmp_path, "-n").stdout)
     assert "demo_corpus" not in jobs and jobs["prepare_batch"] == 3
 
-    # k1 / k2 rerun synthesis, evaluation and the report only
+    # k1 / k2 rerun synthesis, the hybrid's calibration (it measures the inversion's
+    # errors), evaluation and the report only
     cfg["frontend"]["lowpass_hz"] = 15.0
     cfg["synthesis"].update(k1=0.6, k2=0.4)
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
     jobs = _jobs(_snakemake(tmp_path, "-n").stdout)
     assert "demo_corpus" not in jobs and "prepare_batch" not in jobs
     shots = {} if browser.available() else {"report_screenshots": 1}   # where Chromium is
-    assert jobs == {"synthesize": 2, "evaluate": 1, "animate": 2, "report": 1, "all": 1,
-                    **shots}
+    assert jobs == {"hybrid": 1, "synthesize": 2, "evaluate": 1, "animate": 2, "report": 1,
+                    "all": 1, **shots}
 
     # the audio sub-cluster count reruns the audio clustering and training only
     cfg["clustering"]["n_audio"] = 2
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
     jobs = _jobs(_snakemake(tmp_path, "-n").stdout)
     assert jobs == {"audio_subclasses": 1, "train_shard": 3, "training_summary": 1,
-                    "synthesize": 2, "evaluate": 1, "animate": 2, "report": 1, "all": 1,
-                    **shots}
+                    "hybrid": 1, "synthesize": 2, "evaluate": 1, "animate": 2, "report": 1,
+                    "all": 1, **shots}
 
 
 def test_one_bad_utterance_does_not_stop_the_others(tmp_path):

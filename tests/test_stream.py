@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from avmap import features, fhmm, inversion, stream, synthesis, windows
+from test_inversion import toy_hybrid
 
 FAPS = [f"fap{n}" for n in range(51, 54)]
 
@@ -29,8 +30,9 @@ def setup(small_corpus, request):
 def test_streaming_equals_offline(setup, method):
     bank, norm, x, rate, z = setup
     cfg = synthesis.SynthesisConfig()
-    offline = synthesis.synthesize_all(bank, z, cfg)[method] * 2.0 + [1.0, 2.0, 3.0]
-    synth = stream.StreamingSynthesizer(bank, norm, rate, cfg, method)
+    hyb = toy_hybrid(z.shape[1], len(FAPS))
+    offline = synthesis.synthesize_all(bank, z, cfg, hybrid=hyb)[method] * 2.0 + [1.0, 2.0, 3.0]
+    synth = stream.StreamingSynthesizer(bank, norm, rate, cfg, method, hybrid=hyb)
     rng = np.random.default_rng(1)
     got, i = [], 0
     while i < len(x):

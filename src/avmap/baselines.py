@@ -41,22 +41,24 @@ class BaselineConfig:
         return settings.from_mapping(cls, d, "baselines")
 
 
-def training_pairs(fs: windows.FrameSet, length: int = 13, dynamic: bool = False):
+def training_pairs(fs: windows.FrameSet, length: int = 13, dynamic: bool = False,
+                   window: bool = False):
     """Every valid training window: audio windows (N, W * Da), centre FAP frames (N, Dv)
-    (with ``dynamic``, with their delta and delta-delta, (N, 3 Dv)) and the index of the
-    utterance each comes from (N,). Filled in place: the audio windows are the largest array
-    of the baselines (0.86 GB at paper scale), so they are never held twice."""
+    (with ``dynamic``, with their delta and delta-delta, (N, 3 Dv); with ``window``, the
+    whole visual window, (N, W * Dv)) and the index of the utterance each comes from (N,).
+    Filled in place: the audio windows are the largest array of the baselines (0.86 GB at
+    paper scale), so they are never held twice."""
     centres = [windows.valid_centres(ok, length) for ok in fs.valid]
     n, da, dv = sum(map(len, centres)), fs.audio[0].shape[1], fs.visual[0].shape[1]
     xa = np.empty((n, length * da))
-    yv = np.empty((n, 3 * dv if dynamic else dv))
+    yv = np.empty((n, length * dv if window else 3 * dv if dynamic else dv))
     groups = np.empty(n, np.int64)
     at = 0
     for i, (audio, visual, c) in enumerate(zip(fs.audio, fs.visual, centres)):
         rows = slice(at, at + len(c))
         xa[rows] = windows.stack(audio, c, length).reshape(len(c), -1)
-        y = visual[c]
-        if dynamic:
+        y = windows.stack(visual, c, length).reshape(len(c), -1) if window else visual[c]
+        if dynamic and not window:
             before, after = visual[c - 1], visual[c + 1]
             y = np.hstack([y, (after - before) / 2, after - 2 * y + before])
         yv[rows], groups[rows] = y, i
@@ -80,7 +82,8 @@ class UtteranceRidge(BaseEstimator, RegressorMixin):
     exploded at utterance edges (up to 17 000 FAPU). Here each fold leaves out whole
     utterances (utterance i in fold i mod ``n_folds``); the errors of all penalties come from
     per-fold Gram matrices (Dx, Dx), so x is never copied whole. With one utterance the
-    largest penalty is used.
+    largest penalty is used. ``residual_var_`` (Dy,): each output's held-out mean squared
+    error at the chosen penalty (in-sample with one utterance).
     """
 
     def __init__(self, alphas=(0.1, 1.0, 10.0, 100.0, 1000.0, 10000.0), n_folds: int = 5):
@@ -98,19 +101,22 @@ class UtteranceRidge(BaseEstimator, RegressorMixin):
             xf = x[folds == f]
             xf -= self.x_mean_                                  # in place: one copy of a fold
             yf = y[folds == f] - y_mean
-            stats.append((xf.T @ xf, xf.T @ yf, float((yf ** 2).sum())))
+            stats.append((xf.T @ xf, xf.T @ yf, (yf ** 2).sum(axis=0)))
             del xf
         gram, cross = sum(s[0] for s in stats), sum(s[1] for s in stats)
         eye = np.eye(len(gram))
-        self.cv_mse_ = np.zeros(len(alphas))
+        sse = lambda w, g, c, yy: yy - 2 * (w * c).sum(axis=0) + (w * (g @ w)).sum(axis=0)
+        errors = np.zeros((len(alphas), y.shape[1]))
         for a, alpha in enumerate(alphas):
             for g, c, yy in stats if len(stats) > 1 else ():
-                w = np.linalg.solve(gram - g + alpha * eye, cross - c)
-                self.cv_mse_[a] += yy - 2 * np.sum(w * c) + np.sum(w * (g @ w))
-        self.cv_mse_ /= len(x) * y.shape[1]
-        self.alpha_ = float(alphas[np.argmin(self.cv_mse_)] if len(stats) > 1 else alphas[-1])
+                errors[a] += sse(np.linalg.solve(gram - g + alpha * eye, cross - c), g, c, yy)
+        self.cv_mse_ = errors.sum(axis=1) / (len(x) * y.shape[1])
+        best = int(np.argmin(self.cv_mse_)) if len(stats) > 1 else len(alphas) - 1
+        self.alpha_ = float(alphas[best])
         self.coef_ = np.linalg.solve(gram + self.alpha_ * eye, cross)           # (Dx, Dy)
         self.intercept_ = y_mean - self.x_mean_ @ self.coef_
+        self.residual_var_ = (errors[best] if len(stats) > 1 else
+                              sse(self.coef_, gram, cross, sum(s[2] for s in stats))) / len(x)
         return self
 
     def predict(self, x: np.ndarray) -> np.ndarray:

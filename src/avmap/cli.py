@@ -128,7 +128,7 @@ def _synthesize(args) -> int:
 
     out = synthesis.synthesize_method(ms.bank(), z, cfg, method, ms.window, block=args.block,
                                       progress=progress, dynamics=ms.dynamics(),
-                                      jobs=args.jobs)
+                                      jobs=args.jobs, hybrid=ms.hybrid())
     out = out * st.visual_std + st.visual_mean
     times = features.frame_times(len(out))
     if args.format == "rhubarb":
@@ -158,7 +158,8 @@ def _stream(args) -> int:
     ms = modelset.open_model_set(args.models)
     x, rate = _read_at_model_rate(args.wav, ms.norm)
     synth = stream.StreamingSynthesizer(ms.bank(), ms.norm, rate, ms.synthesis,
-                                        args.method or ms.stream_method, ms.window)
+                                        args.method or ms.stream_method, ms.window,
+                                        ms.hybrid())
     chunk = max(1, int(round(args.chunk_ms / 1000 * rate)))
     rows, compute = [], []
     for i in range(0, len(x), chunk):

@@ -3,7 +3,8 @@
 Training writes ``manifest.json`` beside the shards: the shard files and their subsets, the
 training settings, the window length, the feature normalisation (norm.json: columns, means,
 standard deviations, delta mode, audio sample rate) and the frame rate. The evaluation adds
-``synthesis.json``: the synthesis settings and the method the pipeline chose. Every consumer
+``synthesis.json``: the synthesis settings and the method the pipeline chose; the hybrid rule
+``hybrid.npz`` (the fhmmi-hybrid methods' window regression, :mod:`avmap.hybrid`). Every consumer
 (the pipeline's synthesis, ``avmap synthesize`` / ``stream``, the benchmarks) opens a model
 set with :func:`open_model_set`, which loads the shards the manifest names and nothing else,
 so stale shards of an earlier ``fhmm.shard_size`` are never read.
@@ -14,7 +15,7 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from avmap import features, fhmm, trajectory, windows
+from avmap import features, fhmm, hybrid, trajectory, windows
 from avmap.inversion import ModelBank
 from avmap.synthesis import SynthesisConfig
 
@@ -82,6 +83,16 @@ class ModelSet:
         if "visual_dynamics" not in self.norm:
             return None
         return trajectory.dynamics(self.norm, self.standardiser.visual_columns)
+
+    def hybrid(self):
+        """The fhmmi-hybrid methods' window regression and calibration
+        (:class:`avmap.hybrid.Hybrid`), None when the model set has none (hybrid.npz)."""
+        path = self.directory / hybrid.FILE
+        if not path.exists():
+            return None
+        st = self.standardiser
+        return hybrid.Hybrid.load(path, self.window, len(st.audio_columns),
+                                  len(st.visual_columns))
 
     def bank(self) -> ModelBank:
         """All subsets as one bank for synthesis."""

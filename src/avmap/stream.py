@@ -14,26 +14,31 @@ import numpy as np
 from avmap import assembly, evaluate, features, inversion, subsets, synthesis, windows
 
 STREAMABLE = ("fhmmi-middle", "fhmmi-causal", "fhmmi-overlap-add", "fhmmi-soft-middle",
-              "fhmmi-soft-causal", "fhmmi-soft-overlap-add")
+              "fhmmi-soft-causal", "fhmmi-soft-overlap-add", "fhmmi-hybrid-middle",
+              "fhmmi-hybrid-causal", "fhmmi-hybrid-overlap-add")
 
 
 class StreamingSynthesizer:
     """Incremental FHMM-inversion synthesiser for one utterance.
 
     bank: the subsets' models; norm: the front end's normalisation statistics
-    ({"columns", "mean", "std"}); rate: audio sample rate in Hz; method: one of STREAMABLE.
-    :meth:`push` takes mono float samples and returns the new frames as (frame index,
-    FAP values (Dv,) in FAPU); :meth:`flush` ends the utterance.
+    ({"columns", "mean", "std"}); rate: audio sample rate in Hz; method: one of STREAMABLE;
+    hybrid: the model set's :class:`avmap.hybrid.Hybrid` (needed by the fhmmi-hybrid
+    methods). :meth:`push` takes mono float samples and returns the new frames as (frame
+    index, FAP values (Dv,) in FAPU); :meth:`flush` ends the utterance.
     """
 
     def __init__(self, bank: inversion.ModelBank, norm: dict, rate: float,
                  cfg: synthesis.SynthesisConfig, method: str = "fhmmi-causal",
-                 length: int = 13):
+                 length: int = 13, hybrid=None):
         if method not in STREAMABLE:
             raise ValueError(f"method {method!r} cannot stream; one of {STREAMABLE}")
+        if method.startswith("fhmmi-hybrid") and hybrid is None:
+            raise ValueError(f"{method} needs the model set's hybrid regression (hybrid.npz)")
         self._st = windows.Standardiser.from_norm(norm)
         self.faps = self._st.visual_columns
         self.bank, self.cfg, self.method, self.length = bank, cfg, method, length
+        self.hybrid = hybrid
         self.half = length // 2
         self._assembly = synthesis.OUTPUT_OF[method]
         self.lookahead = assembly.lookahead(self._assembly, self.half)
@@ -47,7 +52,7 @@ class StreamingSynthesizer:
                              "utterance: synthesise offline (avmap synthesize) instead")
         self.deltas = norm.get("deltas", "centred")
         self._features = features.StreamingFeatures(rate, self.deltas)
-        self._emis, self._windows = [], []
+        self._audio, self._emis, self._windows = [], [], []
         self._emitted = 0
         self._done = False
 
@@ -79,6 +84,7 @@ class StreamingSynthesizer:
     def _take(self, feats: list[np.ndarray]) -> list[tuple[int, np.ndarray]]:
         for f in feats:
             z = (f - self._st.audio_mean) / self._st.audio_std
+            self._audio.append(z)
             self._emis.append(subsets.frame_emissions(self.bank, z[None])[0])
         n = len(self._emis)
         # a window is ready once its last frame is known (or the utterance has ended)
@@ -94,8 +100,9 @@ class StreamingSynthesizer:
         """The inverted window (W, Dv) centred on frame c (edges repeated, as offline)."""
         idx = windows.edge_index(c - self.half, c + self.half + 1, n)
         emis = np.stack([self._emis[i] for i in idx])
-        return synthesis.method_windows(self.bank, emis, self.cfg, self.method,
-                                        self.length)[0][0]
+        return synthesis.method_windows(self.bank, emis, self.cfg, self.method, self.length,
+                                        self.hybrid, np.stack([self._audio[i] for i in idx])
+                                        )[0][0]
 
     def _ready(self, t: int, n: int) -> bool:
         """Whether every window that frame t's assembly needs is inverted."""

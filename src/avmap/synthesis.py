@@ -32,6 +32,7 @@ class SynthesisConfig:
     max_delay_ms: float | None = None
     n_best: int = 3
     subset_scale: float = 0.02
+    hybrid_calibration: int = 32
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "SynthesisConfig":
@@ -49,7 +50,9 @@ class SynthesisConfig:
 CANDIDATES = ("fhmmi-middle", "fhmmi-overlap-add", "fhmmi-causal", "fhmmi-smoothed",
               "fhmmi-trajectory", "fhmmi-trajectory-lag", "fhmmi-soft-middle",
               "fhmmi-soft-causal", "fhmmi-soft-overlap-add", "fhmmi-soft-trajectory",
-              "fhmmi-soft-trajectory-lag")
+              "fhmmi-soft-trajectory-lag", "fhmmi-hybrid-middle", "fhmmi-hybrid-causal",
+              "fhmmi-hybrid-overlap-add", "fhmmi-hybrid-trajectory",
+              "fhmmi-hybrid-trajectory-lag")
 
 #: The synthesis variants computed for every utterance: name -> (what, look-ahead frames as
 #: a function of the half window h; None = waits for the end of the utterance).
@@ -76,6 +79,15 @@ VARIANTS = {
 VARIANTS.update({f"fhmmi-soft-{m[6:]}": (f"soft subset choice (n_best subsets mixed by "
                                          f"posterior): {VARIANTS[m][0][16:]}".replace(
                                              " (the paper)", ""), VARIANTS[m][1])
+                 for m in ("fhmmi-middle", "fhmmi-causal", "fhmmi-overlap-add",
+                           "fhmmi-trajectory", "fhmmi-trajectory-lag")})
+
+#: Hybrid: the soft windows fused by precision with a ridge regression's windows of the same
+#: audio (:mod:`avmap.hybrid`), then the hard variant's assembly (same delays).
+VARIANTS.update({f"fhmmi-hybrid-{m[6:]}": (f"hybrid (soft windows fused with a window "
+                                           f"regression's by precision): "
+                                           f"{VARIANTS[m][0][16:]}".replace(" (the paper)", ""),
+                                           VARIANTS[m][1])
                  for m in ("fhmmi-middle", "fhmmi-causal", "fhmmi-overlap-add",
                            "fhmmi-trajectory", "fhmmi-trajectory-lag")})
 
@@ -121,9 +133,16 @@ def candidate_windows(bank: ModelBank, emis: np.ndarray, cfg: SynthesisConfig, l
             res.precisions.reshape(shape), subsets.posteriors(scores, cfg.subset_scale))
 
 
+def _skipped(method: str, dynamics, hybrid) -> bool:
+    """Whether ``method`` lacks what it needs: the visual dynamics (trajectory methods) or
+    the hybrid's regression (fhmmi-hybrid methods)."""
+    return (OUTPUT_OF[method].startswith("trajectory") and dynamics is None) or \
+        (method.startswith("fhmmi-hybrid") and hybrid is None)
+
+
 def synthesize_all(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig,
                    length: int = 13, log_transitions: np.ndarray | None = None,
-                   dynamics: np.ndarray | None = None) -> dict[str, np.ndarray]:
+                   dynamics: np.ndarray | None = None, hybrid=None) -> dict[str, np.ndarray]:
     """Every variant's standardised visual frames for one utterance.
 
     Parameters
@@ -136,24 +155,28 @@ def synthesize_all(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig,
         ``fhmmi-smoothed`` is computed only when given.
     dynamics : (2, Dv) precisions of the visual deltas (:func:`avmap.trajectory.dynamics`);
         the ``fhmmi-trajectory`` methods are computed only when given.
+    hybrid : the window regression and calibration (:class:`avmap.hybrid.Hybrid`); the
+        ``fhmmi-hybrid`` methods are computed only when given.
 
     Returns
     -------
     {method: (T, Dv) standardised visual frames}
     """
     h = length // 2
-    emis = subsets.frame_emissions(bank, windows.pad_edges(audio, h))
+    padded = windows.pad_edges(audio, h)
+    emis = subsets.frame_emissions(bank, padded)
     top, paths, win, prec, weights = candidate_windows(bank, emis, cfg, length, cfg.n_best)
     chosen, paths, inv, inv_prec = top[:, 0], paths[:, 0], win[:, 0], prec[:, 0]
-    soft, soft_prec = mix(win, prec, weights)
+    soft = {"fhmmi-soft": mix(win, prec, weights)}
+    if hybrid is not None:
+        soft["fhmmi-hybrid"] = hybrid.fuse(*soft["fhmmi-soft"], padded)
     out = {"fhmmi-coupling-only": invert(bank, chosen, paths, 1.0, 0.0, cfg.tol,
                                          cfg.max_iter).windows[:, h],
            "coupling-means": coupling_means(bank, chosen, paths)[:, h]}
     for method, kind in OUTPUT_OF.items():
-        if method in out or method == "fhmmi-smoothed" or \
-                (kind.startswith("trajectory") and dynamics is None):
+        if method in out or method == "fhmmi-smoothed" or _skipped(method, dynamics, hybrid):
             continue
-        w, p = (soft, soft_prec) if method.startswith("fhmmi-soft") else (inv, inv_prec)
+        w, p = next((v for k, v in soft.items() if method.startswith(k)), (inv, inv_prec))
         out[method] = _output(kind, w, p, dynamics, h)
     if log_transitions is not None:
         smooth = subsets.smoothed_subsets(subsets.window_scores(bank, emis, length),
@@ -165,40 +188,45 @@ def synthesize_all(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig,
 
 
 def method_windows(bank: ModelBank, emis: np.ndarray, cfg: SynthesisConfig, method: str,
-                   length: int):
+                   length: int, hybrid=None, audio: np.ndarray | None = None):
     """The windows a method assembles, and their precisions, (N, W, Dv) each, from frame
     emissions (T, S, Ka) of N = T - length + 1 windows: the best subset's inversion, the
-    posterior mixture of the ``cfg.n_best`` best for the fhmmi-soft methods, the coupling
-    means for coupling-means (precisions 1), the coupling term alone for
-    fhmmi-coupling-only."""
+    posterior mixture of the ``cfg.n_best`` best for the fhmmi-soft methods (fused with
+    ``hybrid``'s regression of the standardised ``audio`` frames (T, Da) the emissions come
+    from, for the fhmmi-hybrid methods), the coupling means for coupling-means (precisions
+    1), the coupling term alone for fhmmi-coupling-only."""
     if method == "coupling-means":
         chosen, paths = subsets.subset_paths(bank, emis, length)
         win = coupling_means(bank, chosen, paths)
         return win, np.ones_like(win)
     k1, k2 = (1.0, 0.0) if method == "fhmmi-coupling-only" else (cfg.k1, cfg.k2)
-    n_best = cfg.n_best if method.startswith("fhmmi-soft") else 1
+    fused = method.startswith("fhmmi-hybrid")
+    n_best = cfg.n_best if fused or method.startswith("fhmmi-soft") else 1
     _, _, w, p, weights = candidate_windows(bank, emis, cfg, length, n_best, k1, k2)
-    return mix(w, p, weights) if n_best > 1 else (w[:, 0], p[:, 0])
+    out = mix(w, p, weights) if n_best > 1 else (w[:, 0], p[:, 0])
+    return hybrid.fuse(*out, audio) if fused else out
 
 
 def _block(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig, method: str,
-           length: int, a: int, b: int):
+           length: int, a: int, b: int, hybrid=None):
     """:func:`method_windows` of the windows centred on frames a..b-1 of ``audio`` (edges
     repeated)."""
     h = length // 2
-    emis = subsets.frame_emissions(bank, windows.edge_frames(audio, a - h, b + h))
-    return method_windows(bank, emis, cfg, method, length)
+    frames = windows.edge_frames(audio, a - h, b + h)
+    return method_windows(bank, subsets.frame_emissions(bank, frames), cfg, method, length,
+                          hybrid, frames)
 
 
 def synthesize_method(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig, method: str,
                       length: int = 13, block: int = 2000, progress=None,
-                      dynamics: np.ndarray | None = None, jobs: int = 1) -> np.ndarray:
+                      dynamics: np.ndarray | None = None, jobs: int = 1,
+                      hybrid=None) -> np.ndarray:
     """One variant's standardised visual frames for audio of any length, block by block.
 
     Parameters
     ----------
-    bank, cfg, length, dynamics : as for :func:`synthesize_all` (``dynamics`` needed by the
-        trajectory methods).
+    bank, cfg, length, dynamics, hybrid : as for :func:`synthesize_all` (``dynamics`` needed
+        by the trajectory methods, ``hybrid`` by the fhmmi-hybrid ones).
     audio : (T, Da) standardised audio features.
     method : one of :data:`BLOCKWISE`.
     block : window centres per block (bounds the inversion's memory on long inputs).
@@ -213,13 +241,15 @@ def synthesize_method(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig, 
     if method not in BLOCKWISE:
         raise ValueError(f"method {method!r} is not one of {BLOCKWISE}")
     kind = OUTPUT_OF[method]
-    if kind.startswith("trajectory") and dynamics is None:
-        raise ValueError(f"{method} needs the visual dynamics of the training data")
+    if _skipped(method, dynamics, hybrid):
+        raise ValueError(f"{method} needs the visual dynamics of the training data and, for "
+                         f"a hybrid method, the hybrid's window regression")
     t = len(audio)
     if jobs > 1:
         block = max(1, min(block, -(-t // (4 * jobs))))
     spans = [(a, min(t, a + block)) for a in range(0, t, block)]
-    tasks = (delayed(_block)(bank, audio, cfg, method, length, a, b) for a, b in spans)
+    tasks = (delayed(_block)(bank, audio, cfg, method, length, a, b, hybrid)
+             for a, b in spans)
     done = parallel.ordered(tasks, jobs)
     win = np.empty((t, length, bank.v_means.shape[-1]))
     prec = np.empty_like(win)
@@ -233,12 +263,12 @@ def synthesize_method(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig, 
 def synthesize_frames(bank: ModelBank, fs: windows.FrameSet, cfg: SynthesisConfig,
                       length: int = 13, log_transitions: np.ndarray | None = None,
                       progress=None, dynamics: np.ndarray | None = None,
-                      jobs: int = 1) -> pd.DataFrame:
+                      jobs: int = 1, hybrid=None) -> pd.DataFrame:
     """Every variant for every utterance of ``fs``: a table utterance, frame, method, FAPs
     (FAPU). ``progress(done, total, utterance)`` is called after each utterance; ``jobs``
     processes (joblib) synthesise utterances at once (the same table)."""
-    tasks = (delayed(synthesize_all)(bank, audio, cfg, length, log_transitions, dynamics)
-             for audio in fs.audio)
+    tasks = (delayed(synthesize_all)(bank, audio, cfg, length, log_transitions, dynamics,
+                                     hybrid) for audio in fs.audio)
     done = parallel.ordered(tasks, jobs)
     parts = []
     for i, result in enumerate(done):

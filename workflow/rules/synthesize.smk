@@ -5,6 +5,7 @@ rule synthesize:
         models=expand(f"{RESULTS}/models/shard{{shard}}.npz", shard=range(N_SHARDS)),
         meta=expand(f"{RESULTS}/models/shard{{shard}}.json", shard=range(N_SHARDS)),
         manifest=f"{RESULTS}/models/manifest.json",
+        hybrid=f"{RESULTS}/models/hybrid.npz",
         assignments=f"{RESULTS}/clusters/assignments.parquet",
     output:
         f"{RESULTS}/synthesis/{{split}}.parquet",

@@ -60,3 +60,30 @@ rule training_summary:
         window=config["clustering"]["window"],
     script:
         "../scripts/training_summary.py"
+
+
+rule hybrid:
+    input:
+        tables=FRAME_TABLES,
+        norm=f"{RESULTS}/features/norm.json",
+        models=expand(f"{RESULTS}/models/shard{{shard}}.npz", shard=range(N_SHARDS)),
+        meta=expand(f"{RESULTS}/models/shard{{shard}}.json", shard=range(N_SHARDS)),
+        manifest=f"{RESULTS}/models/manifest.json",
+    output:
+        npz=f"{RESULTS}/models/hybrid.npz",
+        meta=f"{RESULTS}/models/hybrid.json",
+    log:
+        f"{LOGS}/train/hybrid.log",
+    benchmark:
+        f"{LOGS}/benchmarks/hybrid.tsv"
+    conda:
+        "../envs/avmap.yaml"
+    resources:
+        mem_mb=3000,
+        runtime=30,
+    params:
+        synthesis=config["synthesis"],
+        alphas=config["baselines"]["ridge_alphas"],
+        window=config["clustering"]["window"],
+    script:
+        "../scripts/hybrid.py"

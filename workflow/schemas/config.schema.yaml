@@ -403,6 +403,11 @@ properties:
         - fhmmi-soft-overlap-add
         - fhmmi-soft-trajectory
         - fhmmi-soft-trajectory-lag
+        - fhmmi-hybrid-middle
+        - fhmmi-hybrid-causal
+        - fhmmi-hybrid-overlap-add
+        - fhmmi-hybrid-trajectory
+        - fhmmi-hybrid-trajectory-lag
         default: auto
       n_best:
         type: integer
@@ -417,6 +422,13 @@ properties:
           independent and are far too sure)'
         minimum: 0
         default: 0.02
+      hybrid_calibration:
+        type: integer
+        description: 'training utterances (an even stride) on which the fhmmi-hybrid methods
+          calibrate the FHMM inversion''s precisions against the truth before fusing them with
+          the window regression''s'
+        minimum: 1
+        default: 32
       max_delay_ms:
         type:
         - number

@@ -20,5 +20,5 @@ table = synthesis.synthesize_frames(
     synthesis.SynthesisConfig.from_dict(snakemake.params.synthesis), snakemake.params.window,
     transitions, lambda done, total, utt: _log.progress(
         snakemake, f"{snakemake.wildcards.split}: {utt} synthesised, {done} of {total}"),
-    trajectory.dynamics(ms.norm, fs.visual_columns), snakemake.threads)
+    trajectory.dynamics(ms.norm, fs.visual_columns), snakemake.threads, ms.hybrid())
 table.to_parquet(snakemake.output[0], index=False)

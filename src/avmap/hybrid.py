@@ -1,0 +1,128 @@
+"""Hybrid synthesis: the FHMM inversion's per-frame Gaussians fused with a window regression's.
+
+Each inverted window gives a Gaussian per frame and FAP: the fhmmi-soft mixture of the
+candidate subsets' inversions, mean m and precision p (:func:`avmap.inversion.mix`). A ridge
+regression from the same audio window (W x Da values) to the whole visual window (W x Dv)
+gives a second Gaussian, mean r and precision q: the inverse of its held-out residual variance
+(cross-validation over utterances) at that window position and FAP. They are fused as a
+product of experts (the generative FHMM and a discriminative map of the same audio, as hybrid
+HMM / neural-network speech systems combine the two):
+
+    precision = trust p + q,    mean = (trust p m + q r) / precision.
+
+``trust`` (Dv,) calibrates the EM's precisions, which are too sure: they come from the chosen
+subsets' Gaussians and ignore that the subset or audio path may be wrong. It is set so that
+the calibrated standardised squared error is 1 on average, trust = 1 / mean(p e^2), e the
+soft inversion's error on a sample of training utterances. The fused windows are assembled
+like the others (middle, causal, overlap-add, MLPG trajectory; :mod:`avmap.synthesis`).
+
+Arrays: windows (N, W, Dv); audio frames (N + W - 1, Da) for N windows.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from avmap import baselines, subsets, synthesis, windows
+
+FILE = "hybrid.npz"
+
+
+@dataclass
+class Hybrid:
+    """The fitted window regression and the FHMM precisions' calibration.
+
+    coef (W * Da, W * Dv), intercept (W * Dv,): the ridge map of a flattened audio window;
+    precision (W, Dv): 1 / its held-out residual variance; trust (Dv,): the factor on the
+    FHMM inversion's precisions; alpha: the ridge penalty cross-validation chose.
+    """
+
+    coef: np.ndarray
+    intercept: np.ndarray
+    precision: np.ndarray
+    trust: np.ndarray
+    alpha: float
+
+    @property
+    def window(self) -> int:
+        return self.precision.shape[0]
+
+    def prior(self, audio: np.ndarray) -> np.ndarray:
+        """The regression's windows (N, W, Dv) of the N windows sliding over ``audio``
+        (N + W - 1, Da) standardised frames."""
+        w = self.window
+        n = len(audio) - w + 1
+        x = windows.stack(audio, np.arange(n) + w // 2, w).reshape(n, -1)
+        return (x @ self.coef + self.intercept).reshape((n,) + self.precision.shape)
+
+    def fuse(self, mean: np.ndarray, prec: np.ndarray, audio: np.ndarray):
+        """Fused (mean, precision) windows (N, W, Dv) of the FHMM's (mean, prec) and the
+        regression's on ``audio`` (N + W - 1, Da)."""
+        p = self.trust * prec
+        total = p + self.precision
+        return (p * mean + self.precision * self.prior(audio)) / total, total
+
+    def save(self, directory) -> Path:
+        """``directory``/hybrid.npz (no pickle) and hybrid.json (the same figures, readable)."""
+        path = Path(directory) / FILE
+        np.savez(path, coef=self.coef, intercept=self.intercept, precision=self.precision,
+                 trust=self.trust, alpha=np.float64(self.alpha))
+        path.with_suffix(".json").write_text(json.dumps(
+            {"alpha": self.alpha, "trust": self.trust.tolist(),
+             "residual_var_centre": (1.0 / self.precision[self.window // 2]).tolist()},
+            indent=1))
+        return path
+
+    @classmethod
+    def load(cls, path, window: int, audio_dims: int, visual_dims: int) -> "Hybrid":
+        """Read hybrid.npz, checking it fits a model set of ``window`` frames and
+        ``audio_dims`` / ``visual_dims`` features (a clear error naming the file if not)."""
+        with np.load(path, allow_pickle=False) as z:
+            out = cls(z["coef"], z["intercept"], z["precision"], z["trust"], float(z["alpha"]))
+        want = {"coef": (window * audio_dims, window * visual_dims),
+                "intercept": (window * visual_dims,), "precision": (window, visual_dims),
+                "trust": (visual_dims,)}
+        for key, shape in want.items():
+            if getattr(out, key).shape != shape:
+                raise ValueError(f"{path}: {key} has shape {getattr(out, key).shape}, the model "
+                                 f"set needs {shape}")
+        return out
+
+
+def calibration(prec: np.ndarray, errors: np.ndarray) -> np.ndarray:
+    """trust (Dv,) = 1 / mean(p e^2) over windows and positions: precisions and errors
+    (N, W, Dv) of the soft inversion against the truth."""
+    return 1.0 / np.maximum((prec * errors ** 2).mean(axis=(0, 1)), 1e-12)
+
+
+def fit(fs: windows.FrameSet, bank, cfg, alphas, length: int = 13,
+        max_utterances: int = 32) -> Hybrid:
+    """Fit the window regression on every valid training window of ``fs`` and calibrate the
+    FHMM's precisions on at most ``max_utterances`` of its utterances (an even stride).
+
+    bank: the subsets' models (:class:`avmap.inversion.ModelBank`); cfg: the synthesis
+    settings (:class:`avmap.synthesis.SynthesisConfig`); alphas: the ridge penalties
+    cross-validated over utterances.
+    """
+    x, y, groups = baselines.training_pairs(fs, length, window=True)
+    ridge = baselines.UtteranceRidge(alphas).fit(x, y, groups)
+    del x
+    dv = fs.visual[0].shape[1]
+    h = length // 2
+    prec, err = [], []
+    for i in baselines.even_stride(len(fs.audio), max_utterances):
+        centres = windows.valid_centres(fs.valid[i], length)
+        if not len(centres):
+            continue
+        emis = subsets.frame_emissions(bank, windows.pad_edges(fs.audio[i], h))
+        mean, p = synthesis.method_windows(bank, emis, cfg, "fhmmi-soft-middle", length)
+        prec.append(p[centres])
+        err.append(mean[centres] - windows.stack(fs.visual[i], centres, length))
+    if not prec:
+        raise ValueError("no valid training window to calibrate the hybrid on")
+    return Hybrid(ridge.coef_, ridge.intercept_,
+                  1.0 / np.maximum(ridge.residual_var_.reshape(length, dv), 1e-12),
+                  calibration(np.concatenate(prec), np.concatenate(err)), ridge.alpha_)
