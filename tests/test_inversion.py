@@ -190,9 +190,9 @@ def test_scaled_forward_backward_equals_log_space_and_falls_back_on_underflow():
 def toy_hybrid(da: int, dv: int, length: int = 13, seed: int = 0) -> hybrid.Hybrid:
     """A window regression with random coefficients (for equivalence tests)."""
     rng = np.random.default_rng(seed)
-    return hybrid.Hybrid(0.05 * rng.normal(size=(length * da, length * dv)),
-                         rng.normal(size=length * dv), rng.uniform(0.5, 2, (length, dv)),
-                         rng.uniform(0.2, 1, dv), 1.0)
+    return hybrid.Hybrid(hybrid.WindowRegression(
+        0.05 * rng.normal(size=(length * da, length * dv)), rng.normal(size=length * dv),
+        rng.uniform(0.5, 2, (length, dv)), 1.0), rng.uniform(0.2, 1, dv))
 
 
 @pytest.mark.parametrize("method", synthesis.BLOCKWISE)

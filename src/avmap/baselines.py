@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 from sklearn.decomposition import PCA
-from sklearn.base import BaseEstimator, RegressorMixin
+from sklearn.base import BaseEstimator, RegressorMixin, clone
 from sklearn.mixture import GaussianMixture
 
 from avmap import settings, trajectory, windows
@@ -41,29 +41,33 @@ class BaselineConfig:
         return settings.from_mapping(cls, d, "baselines")
 
 
-def training_pairs(fs: windows.FrameSet, length: int = 13, dynamic: bool = False,
-                   window: bool = False):
-    """Every valid training window: audio windows (N, W * Da), centre FAP frames (N, Dv)
-    (with ``dynamic``, with their delta and delta-delta, (N, 3 Dv); with ``window``, the
-    whole visual window, (N, W * Dv)) and the index of the utterance each comes from (N,).
-    Filled in place: the audio windows are the largest array of the baselines (0.86 GB at
-    paper scale), so they are never held twice."""
+def training_pairs(fs: windows.FrameSet, length: int = 13):
+    """Every valid training window: audio windows (N, W * Da), visual windows (N, W * Dv)
+    and the index of the utterance each comes from (N,). Filled in place: the audio windows
+    are the largest array of the baselines (0.86 GB at paper scale), so they are never held
+    twice."""
     centres = [windows.valid_centres(ok, length) for ok in fs.valid]
     n, da, dv = sum(map(len, centres)), fs.audio[0].shape[1], fs.visual[0].shape[1]
     xa = np.empty((n, length * da))
-    yv = np.empty((n, length * dv if window else 3 * dv if dynamic else dv))
+    yv = np.empty((n, length * dv))
     groups = np.empty(n, np.int64)
     at = 0
     for i, (audio, visual, c) in enumerate(zip(fs.audio, fs.visual, centres)):
         rows = slice(at, at + len(c))
         xa[rows] = windows.stack(audio, c, length).reshape(len(c), -1)
-        y = windows.stack(visual, c, length).reshape(len(c), -1) if window else visual[c]
-        if dynamic and not window:
-            before, after = visual[c - 1], visual[c + 1]
-            y = np.hstack([y, (after - before) / 2, after - 2 * y + before])
-        yv[rows], groups[rows] = y, i
+        yv[rows] = windows.stack(visual, c, length).reshape(len(c), -1)
+        groups[rows] = i
         at += len(c)
     return xa, yv, groups
+
+
+def dynamic_targets(yv: np.ndarray, length: int) -> np.ndarray:
+    """The centre frame of visual windows (N, W * Dv) with its delta and delta-delta:
+    (N, 3 Dv)."""
+    w = yv.reshape(len(yv), length, -1)
+    h = length // 2
+    before, y, after = w[:, h - 1], w[:, h], w[:, h + 1]
+    return np.hstack([y, (after - before) / 2, after - 2 * y + before])
 
 
 def audio_windows(audio: np.ndarray, length: int = 13) -> np.ndarray:
@@ -71,6 +75,10 @@ def audio_windows(audio: np.ndarray, length: int = 13) -> np.ndarray:
     h = length // 2
     return windows.stack(windows.pad_edges(audio, h), np.arange(len(audio)) + h,
                          length).reshape(len(audio), -1)
+
+
+#: Rows per block when the ridge's fold statistics are accumulated (bounds the copies).
+ROWS_PER_BLOCK = 20000
 
 
 class UtteranceRidge(BaseEstimator, RegressorMixin):
@@ -81,9 +89,10 @@ class UtteranceRidge(BaseEstimator, RegressorMixin):
     the demo corpus with ``frontend.cmvn: mean`` it picked the smallest penalty and the fit
     exploded at utterance edges (up to 17 000 FAPU). Here each fold leaves out whole
     utterances (utterance i in fold i mod ``n_folds``); the errors of all penalties come from
-    per-fold Gram matrices (Dx, Dx), so x is never copied whole. With one utterance the
-    largest penalty is used. ``residual_var_`` (Dy,): each output's held-out mean squared
-    error at the chosen penalty (in-sample with one utterance).
+    per-fold Gram matrices (Dx, Dx), accumulated over blocks of rows, so x is never copied
+    whole. With one utterance the largest penalty is used. ``residual_var_`` (Dy,): each
+    output's held-out mean squared error at the chosen penalty (in-sample with one
+    utterance).
     """
 
     def __init__(self, alphas=(0.1, 1.0, 10.0, 100.0, 1000.0, 10000.0), n_folds: int = 5):
@@ -92,35 +101,68 @@ class UtteranceRidge(BaseEstimator, RegressorMixin):
 
     def fit(self, x: np.ndarray, y: np.ndarray, groups: np.ndarray) -> "UtteranceRidge":
         """x (N, Dx), y (N, Dy), groups (N,) utterance of each row."""
+        return self.fit_stats(*fold_stats(x, [y], groups, self.n_folds))[0]
+
+    def fit_stats(self, x_mean: np.ndarray, stats: list, n: int):
+        """Fit from :func:`fold_stats` (several targets sharing one x: a fitted copy of this
+        estimator per target, in order)."""
+        out = []
+        for t in range(len(stats[0][1])):
+            est = clone(self) if t else self
+            est._solve(x_mean, [(g, c[t], yy[t], ym[t]) for g, c, yy, ym in stats], n)
+            out.append(est)
+        return out
+
+    def _solve(self, x_mean, stats, n):
         alphas = np.sort(np.asarray(self.alphas, np.float64))
-        self.x_mean_, y_mean = x.mean(axis=0), y.mean(axis=0)
-        ids = np.unique(groups, return_inverse=True)[1]
-        folds = ids % max(1, min(self.n_folds, ids.max() + 1))
-        stats = []
-        for f in np.unique(folds):
-            xf = x[folds == f]
-            xf -= self.x_mean_                                  # in place: one copy of a fold
-            yf = y[folds == f] - y_mean
-            stats.append((xf.T @ xf, xf.T @ yf, (yf ** 2).sum(axis=0)))
-            del xf
         gram, cross = sum(s[0] for s in stats), sum(s[1] for s in stats)
+        y_mean = sum(s[3] for s in stats) / n
         eye = np.eye(len(gram))
         sse = lambda w, g, c, yy: yy - 2 * (w * c).sum(axis=0) + (w * (g @ w)).sum(axis=0)
-        errors = np.zeros((len(alphas), y.shape[1]))
+        errors = np.zeros((len(alphas), cross.shape[1]))
         for a, alpha in enumerate(alphas):
-            for g, c, yy in stats if len(stats) > 1 else ():
+            for g, c, yy, _ in stats if len(stats) > 1 else ():
                 errors[a] += sse(np.linalg.solve(gram - g + alpha * eye, cross - c), g, c, yy)
-        self.cv_mse_ = errors.sum(axis=1) / (len(x) * y.shape[1])
+        self.cv_mse_ = errors.sum(axis=1) / (n * cross.shape[1])
         best = int(np.argmin(self.cv_mse_)) if len(stats) > 1 else len(alphas) - 1
         self.alpha_ = float(alphas[best])
+        self.x_mean_ = x_mean
         self.coef_ = np.linalg.solve(gram + self.alpha_ * eye, cross)           # (Dx, Dy)
         self.intercept_ = y_mean - self.x_mean_ @ self.coef_
         self.residual_var_ = (errors[best] if len(stats) > 1 else
-                              sse(self.coef_, gram, cross, sum(s[2] for s in stats))) / len(x)
-        return self
+                              sse(self.coef_, gram, cross, sum(s[2] for s in stats))) / n
 
     def predict(self, x: np.ndarray) -> np.ndarray:
         return x @ self.coef_ + self.intercept_
+
+
+def fold_stats(x: np.ndarray, ys: list[np.ndarray], groups: np.ndarray, n_folds: int = 5):
+    """Per-fold sufficient statistics of ridge regressions of several targets ys [(N, Dy)]
+    on one x (N, Dx), both centred on their overall means: returns (x mean (Dx,), stats,
+    N); stats per fold: (Gram (Dx, Dx), [x'y (Dx, Dy)], [sum of y^2 (Dy,)], [sum of y
+    (Dy,)]), utterance i in fold i mod ``n_folds``."""
+    x_mean = x.mean(axis=0)
+    y_means = [y.mean(axis=0) for y in ys]
+    ids = np.unique(groups, return_inverse=True)[1]
+    folds = ids % max(1, min(n_folds, ids.max() + 1))
+    stats = []
+    for f in np.unique(folds):
+        rows = np.flatnonzero(folds == f)
+        gram = np.zeros((x.shape[1], x.shape[1]))
+        cross = [np.zeros((x.shape[1], y.shape[1])) for y in ys]
+        sq = [np.zeros(y.shape[1]) for y in ys]
+        total = [np.zeros(y.shape[1]) for y in ys]
+        for at in range(0, len(rows), ROWS_PER_BLOCK):
+            r = rows[at:at + ROWS_PER_BLOCK]
+            xb = x[r] - x_mean
+            gram += xb.T @ xb
+            for t, (y, m) in enumerate(zip(ys, y_means)):
+                yb = y[r] - m
+                cross[t] += xb.T @ yb
+                sq[t] += (yb ** 2).sum(axis=0)
+                total[t] += y[r].sum(axis=0)
+        stats.append((gram, cross, sq, total))
+    return x_mean, stats, len(x)
 
 
 class GMMRegression:
@@ -166,7 +208,7 @@ class GMMRegression:
 class GMMMLPG(GMMRegression):
     """GMM mapping with dynamic features and MLPG, from the audio windows x (T, Dx) of one
     utterance to its visual trajectory (T, Dv); fitted on y = [frame, delta, delta-delta]
-    (N, 3 Dv) of :func:`training_pairs` with ``dynamic=True``."""
+    (N, 3 Dv) (:func:`dynamic_targets`)."""
 
     def fit(self, x: np.ndarray, y: np.ndarray) -> "GMMMLPG":
         super().fit(x, y)
@@ -196,23 +238,28 @@ def even_stride(n: int, max_rows: int) -> np.ndarray:
     return np.arange(0, n, max(1, -(-n // max_rows)))
 
 
-def fit(fs: windows.FrameSet, cfg: BaselineConfig, length: int = 13) -> dict:
-    """Fit the baselines on the training frames; returns {name: fitted regressor}.
+def fit(fs: windows.FrameSet, cfg: BaselineConfig, length: int = 13):
+    """Fit the baselines on the training frames; returns ({name: fitted regressor}, the
+    window regression: ridge from the audio window to the whole visual window (N, W * Dv),
+    for :mod:`avmap.hybrid`).
 
-    Ridge uses every training window; the two full-covariance GMMs (and their PCA) an even
-    stride of at most ``cfg.gmm_max_frames`` of them: frames 10 ms apart are near copies, and
-    EM on all 211 000 frames of the paper-scale corpus took 5 of the pipeline's 12.5 minutes
-    (measured there: every 4th or 8th frame moved their test and validation ACC by at most
-    0.011).
+    Both ridges use every training window and share their fold statistics; the two
+    full-covariance GMMs (and their PCA) an even stride of at most ``cfg.gmm_max_frames`` of
+    them: frames 10 ms apart are near copies, and EM on all 211 000 frames of the paper-scale
+    corpus took 5 of the pipeline's 12.5 minutes (measured there: every 4th or 8th frame
+    moved their test and validation ACC by at most 0.011).
     """
-    x, y, groups = training_pairs(fs, length, dynamic=True)
-    dv = y.shape[1] // 3
-    ridge = UtteranceRidge(cfg.ridge_alphas).fit(x, y[:, :dv], groups)
+    x, yv, groups = training_pairs(fs, length)
+    dv = yv.shape[1] // length
+    centre = np.ascontiguousarray(yv[:, length // 2 * dv:(length // 2 + 1) * dv])
+    ridge, window = UtteranceRidge(cfg.ridge_alphas).fit_stats(
+        *fold_stats(x, [centre, yv], groups))
     pick = even_stride(len(x), cfg.gmm_max_frames)
-    x, y = x[pick], y[pick]
+    x, y = x[pick], dynamic_targets(yv[pick], length)
+    del yv
     gmm = GMMRegression(cfg.gmm_components, cfg.gmm_pca_dims, cfg.seed).fit(x, y[:, :dv])
     mlpg = GMMMLPG(cfg.gmm_components, cfg.gmm_pca_dims, cfg.seed).fit(x, y)
-    return {"ridge": ridge, "gmm": gmm, "gmm-mlpg": mlpg}
+    return {"ridge": ridge, "gmm": gmm, "gmm-mlpg": mlpg}, window
 
 
 def predict_frames(fitted: dict, fs: windows.FrameSet, length: int = 13):

@@ -16,6 +16,11 @@ the calibrated standardised squared error is 1 on average, trust = 1 / mean(p e^
 soft inversion's error on a sample of training utterances. The fused windows are assembled
 like the others (middle, causal, overlap-add, MLPG trajectory; :mod:`avmap.synthesis`).
 
+The pipeline fits the window regression in the baselines rule (beside the ridge baseline,
+sharing its audio windows and fold statistics; ``models/window_regression.npz``) and the
+calibration in the hybrid rule, once the subsets are trained (``models/hybrid.npz``, what
+:meth:`avmap.modelset.ModelSet.hybrid` reads).
+
 Arrays: windows (N, W, Dv); audio frames (N + W - 1, Da) for N windows.
 """
 from __future__ import annotations
@@ -29,22 +34,41 @@ import numpy as np
 from avmap import baselines, subsets, synthesis, windows
 
 FILE = "hybrid.npz"
+REGRESSION_FILE = "window_regression.npz"
+
+
+def _load_checked(path, shapes: dict) -> dict:
+    """The arrays of an .npz (no pickle), each checked against ``shapes`` {key: shape}; a
+    clear error naming the file otherwise."""
+    with np.load(path, allow_pickle=False) as z:
+        out = {k: z[k] for k in z.files}
+    for key, shape in shapes.items():
+        if key not in out or out[key].shape != shape:
+            raise ValueError(f"{path}: {key} has shape "
+                             f"{out[key].shape if key in out else 'missing'}, the model set "
+                             f"needs {shape}")
+    return out
 
 
 @dataclass
-class Hybrid:
-    """The fitted window regression and the FHMM precisions' calibration.
+class WindowRegression:
+    """A ridge map of a flattened audio window to the whole visual window.
 
-    coef (W * Da, W * Dv), intercept (W * Dv,): the ridge map of a flattened audio window;
-    precision (W, Dv): 1 / its held-out residual variance; trust (Dv,): the factor on the
-    FHMM inversion's precisions; alpha: the ridge penalty cross-validation chose.
+    coef (W * Da, W * Dv), intercept (W * Dv,); precision (W, Dv): 1 / its held-out residual
+    variance per window position and FAP; alpha: the penalty cross-validation chose.
     """
 
     coef: np.ndarray
     intercept: np.ndarray
     precision: np.ndarray
-    trust: np.ndarray
     alpha: float
+
+    @classmethod
+    def from_ridge(cls, ridge, length: int) -> "WindowRegression":
+        """From a fitted :class:`avmap.baselines.UtteranceRidge` of the visual windows."""
+        return cls(ridge.coef_, ridge.intercept_,
+                   1.0 / np.maximum(ridge.residual_var_.reshape(length, -1), 1e-12),
+                   ridge.alpha_)
 
     @property
     def window(self) -> int:
@@ -58,21 +82,51 @@ class Hybrid:
         x = windows.stack(audio, np.arange(n) + w // 2, w).reshape(n, -1)
         return (x @ self.coef + self.intercept).reshape((n,) + self.precision.shape)
 
+    def arrays(self) -> dict:
+        return {"coef": self.coef, "intercept": self.intercept, "precision": self.precision,
+                "alpha": np.float64(self.alpha)}
+
+    def save(self, path) -> Path:
+        """An .npz (no pickle)."""
+        np.savez(path, **self.arrays())
+        return Path(path)
+
+    @staticmethod
+    def shapes(window: int, audio_dims: int, visual_dims: int) -> dict:
+        """The array shapes a model set of ``window`` frames and these features needs."""
+        return {"coef": (window * audio_dims, window * visual_dims),
+                "intercept": (window * visual_dims,), "precision": (window, visual_dims),
+                "alpha": ()}
+
+    @classmethod
+    def load(cls, path, window: int, audio_dims: int, visual_dims: int) -> "WindowRegression":
+        z = _load_checked(path, cls.shapes(window, audio_dims, visual_dims))
+        return cls(z["coef"], z["intercept"], z["precision"], float(z["alpha"]))
+
+
+@dataclass
+class Hybrid:
+    """The window regression and the FHMM precisions' calibration trust (Dv,)."""
+
+    regression: WindowRegression
+    trust: np.ndarray
+
     def fuse(self, mean: np.ndarray, prec: np.ndarray, audio: np.ndarray):
         """Fused (mean, precision) windows (N, W, Dv) of the FHMM's (mean, prec) and the
         regression's on ``audio`` (N + W - 1, Da)."""
         p = self.trust * prec
-        total = p + self.precision
-        return (p * mean + self.precision * self.prior(audio)) / total, total
+        q = self.regression.precision
+        total = p + q
+        return (p * mean + q * self.regression.prior(audio)) / total, total
 
     def save(self, directory) -> Path:
         """``directory``/hybrid.npz (no pickle) and hybrid.json (the same figures, readable)."""
         path = Path(directory) / FILE
-        np.savez(path, coef=self.coef, intercept=self.intercept, precision=self.precision,
-                 trust=self.trust, alpha=np.float64(self.alpha))
+        np.savez(path, trust=self.trust, **self.regression.arrays())
+        reg = self.regression
         path.with_suffix(".json").write_text(json.dumps(
-            {"alpha": self.alpha, "trust": self.trust.tolist(),
-             "residual_var_centre": (1.0 / self.precision[self.window // 2]).tolist()},
+            {"alpha": reg.alpha, "trust": self.trust.tolist(),
+             "residual_var_centre": (1.0 / reg.precision[reg.window // 2]).tolist()},
             indent=1))
         return path
 
@@ -80,16 +134,10 @@ class Hybrid:
     def load(cls, path, window: int, audio_dims: int, visual_dims: int) -> "Hybrid":
         """Read hybrid.npz, checking it fits a model set of ``window`` frames and
         ``audio_dims`` / ``visual_dims`` features (a clear error naming the file if not)."""
-        with np.load(path, allow_pickle=False) as z:
-            out = cls(z["coef"], z["intercept"], z["precision"], z["trust"], float(z["alpha"]))
-        want = {"coef": (window * audio_dims, window * visual_dims),
-                "intercept": (window * visual_dims,), "precision": (window, visual_dims),
-                "trust": (visual_dims,)}
-        for key, shape in want.items():
-            if getattr(out, key).shape != shape:
-                raise ValueError(f"{path}: {key} has shape {getattr(out, key).shape}, the model "
-                                 f"set needs {shape}")
-        return out
+        shapes = WindowRegression.shapes(window, audio_dims, visual_dims)
+        z = _load_checked(path, {**shapes, "trust": (visual_dims,)})
+        return cls(WindowRegression(z["coef"], z["intercept"], z["precision"],
+                                    float(z["alpha"])), z["trust"])
 
 
 def calibration(prec: np.ndarray, errors: np.ndarray) -> np.ndarray:
@@ -98,19 +146,14 @@ def calibration(prec: np.ndarray, errors: np.ndarray) -> np.ndarray:
     return 1.0 / np.maximum((prec * errors ** 2).mean(axis=(0, 1)), 1e-12)
 
 
-def fit(fs: windows.FrameSet, bank, cfg, alphas, length: int = 13,
-        max_utterances: int = 32) -> Hybrid:
-    """Fit the window regression on every valid training window of ``fs`` and calibrate the
-    FHMM's precisions on at most ``max_utterances`` of its utterances (an even stride).
+def calibrate(bank, fs: windows.FrameSet, cfg, length: int = 13,
+              max_utterances: int = 32) -> np.ndarray:
+    """trust (Dv,) of the soft inversion (:func:`calibration`) on at most ``max_utterances``
+    training utterances of ``fs`` (an even stride), every valid window of each.
 
     bank: the subsets' models (:class:`avmap.inversion.ModelBank`); cfg: the synthesis
-    settings (:class:`avmap.synthesis.SynthesisConfig`); alphas: the ridge penalties
-    cross-validated over utterances.
+    settings (:class:`avmap.synthesis.SynthesisConfig`).
     """
-    x, y, groups = baselines.training_pairs(fs, length, window=True)
-    ridge = baselines.UtteranceRidge(alphas).fit(x, y, groups)
-    del x
-    dv = fs.visual[0].shape[1]
     h = length // 2
     prec, err = [], []
     for i in baselines.even_stride(len(fs.audio), max_utterances):
@@ -123,6 +166,4 @@ def fit(fs: windows.FrameSet, bank, cfg, alphas, length: int = 13,
         err.append(mean[centres] - windows.stack(fs.visual[i], centres, length))
     if not prec:
         raise ValueError("no valid training window to calibrate the hybrid on")
-    return Hybrid(ridge.coef_, ridge.intercept_,
-                  1.0 / np.maximum(ridge.residual_var_.reshape(length, dv), 1e-12),
-                  calibration(np.concatenate(prec), np.concatenate(err)), ridge.alpha_)
+    return calibration(np.concatenate(prec), np.concatenate(err))

@@ -33,7 +33,8 @@ rule baselines:
         tables=FRAME_TABLES,
         norm=f"{RESULTS}/features/norm.json",
     output:
-        f"{RESULTS}/synthesis/baselines.parquet",
+        table=f"{RESULTS}/synthesis/baselines.parquet",
+        regression=f"{RESULTS}/models/window_regression.npz",
     log:
         f"{LOGS}/synthesize/baselines.log",
     benchmark:

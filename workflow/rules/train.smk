@@ -69,6 +69,7 @@ rule hybrid:
         models=expand(f"{RESULTS}/models/shard{{shard}}.npz", shard=range(N_SHARDS)),
         meta=expand(f"{RESULTS}/models/shard{{shard}}.json", shard=range(N_SHARDS)),
         manifest=f"{RESULTS}/models/manifest.json",
+        regression=f"{RESULTS}/models/window_regression.npz",
     output:
         npz=f"{RESULTS}/models/hybrid.npz",
         meta=f"{RESULTS}/models/hybrid.json",
@@ -83,7 +84,6 @@ rule hybrid:
         runtime=30,
     params:
         synthesis=config["synthesis"],
-        alphas=config["baselines"]["ridge_alphas"],
         window=config["clustering"]["window"],
     script:
         "../scripts/hybrid.py"

@@ -9,9 +9,12 @@ from avmap import hybrid, modelset, synthesis  # noqa: E402
 
 _log.setup(snakemake)
 ms = modelset.open_model_set(Path(snakemake.input.manifest).parent)
+st = ms.standardiser
+regression = hybrid.WindowRegression.load(snakemake.input.regression, ms.window,
+                                          len(st.audio_columns), len(st.visual_columns))
 cfg = synthesis.SynthesisConfig.from_dict(snakemake.params.synthesis)
-fitted = hybrid.fit(_frames.training_frames(snakemake), ms.bank(), cfg, snakemake.params.alphas,
-                    snakemake.params.window, cfg.hybrid_calibration)
-fitted.save(Path(snakemake.output.npz).parent)
-_log.progress(snakemake, f"hybrid: ridge penalty {fitted.alpha:g}; FHMM precision trust "
-                         f"{fitted.trust.round(3).tolist()}")
+trust = hybrid.calibrate(ms.bank(), _frames.training_frames(snakemake), cfg, ms.window,
+                         cfg.hybrid_calibration)
+hybrid.Hybrid(regression, trust).save(Path(snakemake.output.npz).parent)
+_log.progress(snakemake, f"hybrid: window ridge penalty {regression.alpha:g}; FHMM precision "
+                         f"trust {trust.round(3).tolist()}")
