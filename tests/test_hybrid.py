@@ -3,7 +3,7 @@ and its safe storage."""
 import numpy as np
 import pytest
 
-from avmap import baselines, fhmm, hybrid, inversion, synthesis, windows
+from avmap import baselines, fhmm, hybrid, inversion, subsets, synthesis, windows
 from test_fhmm import draw
 from test_inversion import toy_hybrid
 
@@ -58,22 +58,26 @@ def test_window_ridge_shares_the_baseline_ridge_and_the_gmm_targets(tmp_path):
     cfg = baselines.BaselineConfig(ridge_alphas=(10.0,), gmm_components=2, gmm_pca_dims=4)
     fitted, window = baselines.fit(fs, cfg, 13)
     np.testing.assert_allclose(window.coef_[:, 12:14], fitted["ridge"].coef_, atol=1e-12)
-    x, yv, groups = baselines.training_pairs(fs, 13)
+    x, visual, centres, groups = baselines.training_pairs(fs, 13)
+    yv = np.concatenate([windows.stack(v, windows.valid_centres(ok, 13), 13).reshape(-1, 26)
+                         for v, ok in zip(fs.visual, fs.valid)])
+    np.testing.assert_array_equal(baselines.visual_windows(visual, centres, 13), yv)
     direct = baselines.UtteranceRidge((10.0,)).fit(x, yv, groups)
     np.testing.assert_allclose(window.coef_, direct.coef_, atol=1e-12)
     np.testing.assert_allclose(window.residual_var_, direct.residual_var_, rtol=1e-10)
-    dyn = baselines.dynamic_targets(yv, 13)
-    c = windows.valid_centres(fs.valid[0], 13)[0]
-    row = fs.visual[0]
-    np.testing.assert_allclose(dyn[0], np.concatenate(
+    dyn = baselines.dynamic_targets(visual, centres)
+    c = windows.valid_centres(fs.valid[1], 13)[0]          # the second utterance's first
+    row = fs.visual[1]
+    np.testing.assert_allclose(dyn[len(windows.valid_centres(fs.valid[0], 13))], np.concatenate(
         [row[c], (row[c + 1] - row[c - 1]) / 2, row[c + 1] - 2 * row[c] + row[c - 1]]))
     # stored safely and checked against the model set's shapes
     reg = hybrid.WindowRegression.from_ridge(window, 13)
-    h = hybrid.Hybrid(reg, np.array([0.5, 0.7]))
+    h = hybrid.Hybrid(reg, np.array([0.5, 0.7]), np.array([[100.0, 90.0], [400.0, 300.0]]))
     path = h.save(tmp_path)
     back = hybrid.Hybrid.load(path, 13, 3, 2)
     np.testing.assert_array_equal(back.regression.coef, reg.coef)
     np.testing.assert_array_equal(back.trust, h.trust)
+    np.testing.assert_array_equal(back.delta_precision, h.delta_precision)
     with pytest.raises(ValueError, match="hybrid.npz: coef has shape"):
         hybrid.Hybrid.load(path, 13, 4, 2)
     reg.save(tmp_path / "r.npz")
@@ -92,21 +96,34 @@ def test_calibration_on_training_utterances():
                           [a[i * 40:(i + 1) * 40] for i in range(6)],
                           [np.ones(40, bool)] * 6, ["fap51", "fap52"], ["a0", "a1", "a2"],
                           np.zeros(2), np.ones(2))
+    fs.valid[2] = fs.valid[2].copy()
+    fs.valid[2][10] = False                       # frames 9-11 lose their deltas
     cfg = synthesis.SynthesisConfig()
-    trust = hybrid.calibrate(bank, fs, cfg, 13, max_utterances=3)
-    # the same figure by hand on utterances 0, 2, 4
-    prec, err = [], []
+    reg = toy_hybrid(3, 2).regression
+    h = hybrid.calibrate(bank, fs, cfg, reg, 13, max_utterances=3)
+    # the same figures by hand on utterances 0, 2, 4
+    prec, err, e1, e2 = [], [], [], []
     for i in (0, 2, 4):
         c = windows.valid_centres(fs.valid[i], 13)
-        m, p = synthesis.method_windows(bank, _emis(bank, fs.audio[i]), cfg,
+        padded = windows.pad_edges(fs.audio[i], 6)
+        m, p = synthesis.method_windows(bank, subsets.frame_emissions(bank, padded), cfg,
                                         "fhmmi-soft-middle", 13)
         prec.append(p[c])
         err.append(m[c] - windows.stack(fs.visual[i], c, 13))
-    np.testing.assert_allclose(trust, 1 / (np.concatenate(prec) * np.concatenate(err) ** 2
-                                           ).mean(axis=(0, 1)))
-    assert np.all(trust > 0)
-
-
-def _emis(bank, audio):
-    from avmap import subsets
-    return subsets.frame_emissions(bank, windows.pad_edges(audio, 6))
+        fused = (h.trust * p * m + reg.precision * reg.prior(padded)) / (h.trust * p +
+                                                                         reg.precision)
+        for t in range(1, 39):
+            if fs.valid[i][t - 1:t + 2].all():
+                x = fs.visual[i]
+                # frame t's delta from each window covering it at an inner position
+                d1 = [0.5 * (fused[t + j, 7 - j] - fused[t + j, 5 - j])
+                      for j in range(-5, 6) if 0 <= t + j < 40]
+                d2 = [fused[t + j, 7 - j] - 2 * fused[t + j, 6 - j] + fused[t + j, 5 - j]
+                      for j in range(-5, 6) if 0 <= t + j < 40]
+                e1.append(np.mean(d1, axis=0) - 0.5 * (x[t + 1] - x[t - 1]))
+                e2.append(np.mean(d2, axis=0) - (x[t + 1] - 2 * x[t] + x[t - 1]))
+    np.testing.assert_allclose(h.trust, 1 / (np.concatenate(prec) * np.concatenate(err) ** 2
+                                             ).mean(axis=(0, 1)))
+    np.testing.assert_allclose(h.delta_precision, [1 / np.mean(np.square(e1), axis=0),
+                                                   1 / np.mean(np.square(e2), axis=0)])
+    assert len(e1) == 3 * 38 - 3 and np.all(h.trust > 0)

@@ -192,7 +192,8 @@ def toy_hybrid(da: int, dv: int, length: int = 13, seed: int = 0) -> hybrid.Hybr
     rng = np.random.default_rng(seed)
     return hybrid.Hybrid(hybrid.WindowRegression(
         0.05 * rng.normal(size=(length * da, length * dv)), rng.normal(size=length * dv),
-        rng.uniform(0.5, 2, (length, dv)), 1.0), rng.uniform(0.2, 1, dv))
+        rng.uniform(0.5, 2, (length, dv)), 1.0), rng.uniform(0.2, 1, dv),
+        rng.uniform(1, 5, (2, dv)))
 
 
 @pytest.mark.parametrize("method", synthesis.BLOCKWISE)

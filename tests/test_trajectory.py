@@ -1,5 +1,6 @@
 """Trajectory generation (MLPG) from the inverted windows' Gaussians."""
 import numpy as np
+import pytest
 import pandas as pd
 
 from avmap import frames, trajectory
@@ -60,21 +61,41 @@ def test_windows_combine_by_precision():
     assert p[2, 0] == (3.0 + 1.0 + 1.0) / 3
 
 
-def test_fixed_lag_equals_offline_when_it_sees_everything_and_uses_no_later_window():
+@pytest.mark.parametrize("predicted", [None, np.array([[20.0, 9.0], [30.0, 7.0]])])
+def test_fixed_lag_equals_offline_when_it_sees_everything_and_uses_no_later_window(predicted):
     rng = np.random.default_rng(1)
     win, prec = rng.normal(size=(60, 13, 2)), rng.uniform(0.5, 2.0, size=(60, 13, 2))
     dyn = np.array([[4.0, 1.0], [1.0, 0.5]])
-    off = trajectory.offline(win, prec, dyn)
-    np.testing.assert_allclose(trajectory.fixed_lag(win, prec, dyn, 60, 60), off, atol=1e-8)
-    lag = trajectory.fixed_lag(win, prec, dyn, 6)
+    off = trajectory.offline(win, prec, dyn, predicted)
+    np.testing.assert_allclose(trajectory.fixed_lag(win, prec, dyn, 70, 70, predicted), off,
+                               atol=1e-8)
+    lag = trajectory.fixed_lag(win, prec, dyn, 6, predicted=predicted)
     for t in (0, 5, 31, 59):      # the definition: frame t of the MLPG over t - 30 .. t + 6
         lo, hi = max(0, t - 30), min(60, t + 7)
         m, p = trajectory.combine(win, prec, lo, hi, last_centre=t + 6 - 6)
-        np.testing.assert_allclose(lag[t], trajectory.mlpg(m, p, dyn)[t - lo], atol=1e-10)
+        if predicted is None:
+            ref = trajectory.mlpg(m, p, dyn)
+        else:                     # the windows' deltas, where one covers a frame inside
+            m1, m2, n = trajectory.window_deltas(win, lo, hi, last_centre=t)
+            assert n[0] > 0 and (n[-1] == 0 or t + 6 >= 59)     # frame t + 6: an edge
+            ref = trajectory.mlpg_dynamic((m, p), (m1, np.where(n > 0, predicted[0], dyn[0])),
+                                          (m2, np.where(n > 0, predicted[1], dyn[1])))
+        np.testing.assert_allclose(lag[t], ref[t - lo], atol=1e-10)
     later = win.copy()
     later[40:] += 10.0                                   # windows centred from frame 40 on
-    np.testing.assert_array_equal(trajectory.fixed_lag(later, prec, dyn, 6)[:34], lag[:34])
-    assert not np.allclose(trajectory.fixed_lag(later, prec, dyn, 6)[34:], lag[34:])
+    moved = trajectory.fixed_lag(later, prec, dyn, 6, predicted=predicted)
+    np.testing.assert_array_equal(moved[:34], lag[:34])
+    assert not np.allclose(moved[34:], lag[34:])
+
+
+def test_window_deltas_are_the_mean_of_the_covering_windows_inner_differences():
+    win = np.zeros((5, 3, 1))
+    win[:, :, 0] = [[0.0, 1.0, 4.0]] * 5          # every window: delta 2, delta-delta 2 inside
+    win[2, :, 0] = [0.0, 0.0, 0.0]
+    m1, m2, n = trajectory.window_deltas(win)
+    # frame 2 is inside only the window centred on 2 (position 1 of 0..2)
+    assert n[:, 0].tolist() == [1, 1, 1, 1, 1] and m1[2, 0] == 0.0 and m1[1, 0] == 2.0
+    assert m2[3, 0] == 2.0
 
 
 def test_visual_dynamics_of_a_known_signal():

@@ -42,31 +42,34 @@ class BaselineConfig:
 
 
 def training_pairs(fs: windows.FrameSet, length: int = 13):
-    """Every valid training window: audio windows (N, W * Da), visual windows (N, W * Dv)
-    and the index of the utterance each comes from (N,). Filled in place: the audio windows
+    """Every valid training window: audio windows (N, W * Da), the visual frames of all
+    utterances one after another (F, Dv), each window's centre among them (N,) and the
+    index of the utterance each comes from (N,). The audio windows are filled in place: they
     are the largest array of the baselines (0.86 GB at paper scale), so they are never held
-    twice."""
+    twice; visual windows are cut from the frames when needed (:func:`visual_windows`)."""
     centres = [windows.valid_centres(ok, length) for ok in fs.valid]
-    n, da, dv = sum(map(len, centres)), fs.audio[0].shape[1], fs.visual[0].shape[1]
+    n, da = sum(map(len, centres)), fs.audio[0].shape[1]
     xa = np.empty((n, length * da))
-    yv = np.empty((n, length * dv))
+    starts = np.cumsum([0] + [len(v) for v in fs.visual])
     groups = np.empty(n, np.int64)
     at = 0
-    for i, (audio, visual, c) in enumerate(zip(fs.audio, fs.visual, centres)):
+    for i, (audio, c) in enumerate(zip(fs.audio, centres)):
         rows = slice(at, at + len(c))
         xa[rows] = windows.stack(audio, c, length).reshape(len(c), -1)
-        yv[rows] = windows.stack(visual, c, length).reshape(len(c), -1)
         groups[rows] = i
         at += len(c)
-    return xa, yv, groups
+    return (xa, np.vstack(fs.visual), np.concatenate(centres).astype(np.int64) +
+            np.repeat(starts[:-1], [len(c) for c in centres]), groups)
 
 
-def dynamic_targets(yv: np.ndarray, length: int) -> np.ndarray:
-    """The centre frame of visual windows (N, W * Dv) with its delta and delta-delta:
-    (N, 3 Dv)."""
-    w = yv.reshape(len(yv), length, -1)
-    h = length // 2
-    before, y, after = w[:, h - 1], w[:, h], w[:, h + 1]
+def visual_windows(visual: np.ndarray, centres: np.ndarray, length: int = 13) -> np.ndarray:
+    """The flattened visual windows (N, W * Dv) around ``centres`` (N,) of ``visual`` (F, Dv)."""
+    return windows.stack(visual, centres, length).reshape(len(centres), -1)
+
+
+def dynamic_targets(visual: np.ndarray, centres: np.ndarray) -> np.ndarray:
+    """The centre frames with their delta and delta-delta: (N, 3 Dv)."""
+    before, y, after = visual[centres - 1], visual[centres], visual[centres + 1]
     return np.hstack([y, (after - before) / 2, after - 2 * y + before])
 
 
@@ -101,7 +104,7 @@ class UtteranceRidge(BaseEstimator, RegressorMixin):
 
     def fit(self, x: np.ndarray, y: np.ndarray, groups: np.ndarray) -> "UtteranceRidge":
         """x (N, Dx), y (N, Dy), groups (N,) utterance of each row."""
-        return self.fit_stats(*fold_stats(x, [y], groups, self.n_folds))[0]
+        return self.fit_stats(*fold_stats(x, [lambda rows: y[rows]], groups, self.n_folds))[0]
 
     def fit_stats(self, x_mean: np.ndarray, stats: list, n: int):
         """Fit from :func:`fold_stats` (several targets sharing one x: a fitted copy of this
@@ -136,31 +139,35 @@ class UtteranceRidge(BaseEstimator, RegressorMixin):
         return x @ self.coef_ + self.intercept_
 
 
-def fold_stats(x: np.ndarray, ys: list[np.ndarray], groups: np.ndarray, n_folds: int = 5):
-    """Per-fold sufficient statistics of ridge regressions of several targets ys [(N, Dy)]
-    on one x (N, Dx), both centred on their overall means: returns (x mean (Dx,), stats,
-    N); stats per fold: (Gram (Dx, Dx), [x'y (Dx, Dy)], [sum of y^2 (Dy,)], [sum of y
-    (Dy,)]), utterance i in fold i mod ``n_folds``."""
+def fold_stats(x: np.ndarray, targets: list, groups: np.ndarray, n_folds: int = 5):
+    """Per-fold sufficient statistics of ridge regressions of several targets on one x
+    (N, Dx), both centred on their overall means. targets: functions of row indices giving
+    those rows' targets (rows, Dy), so that no target array need exist whole. Returns
+    (x mean (Dx,), stats, N); stats per fold: (Gram (Dx, Dx), [x'y (Dx, Dy)], [sum of y^2
+    (Dy,)], [sum of y (Dy,)]), utterance i in fold i mod ``n_folds``; rows go in blocks of
+    :data:`ROWS_PER_BLOCK`."""
+    blocks = lambda rows: (rows[at:at + ROWS_PER_BLOCK]
+                           for at in range(0, len(rows), ROWS_PER_BLOCK))
+    every = np.arange(len(x))
     x_mean = x.mean(axis=0)
-    y_means = [y.mean(axis=0) for y in ys]
+    y_means = [sum(y(r).sum(axis=0) for r in blocks(every)) / len(x) for y in targets]
     ids = np.unique(groups, return_inverse=True)[1]
     folds = ids % max(1, min(n_folds, ids.max() + 1))
     stats = []
     for f in np.unique(folds):
-        rows = np.flatnonzero(folds == f)
         gram = np.zeros((x.shape[1], x.shape[1]))
-        cross = [np.zeros((x.shape[1], y.shape[1])) for y in ys]
-        sq = [np.zeros(y.shape[1]) for y in ys]
-        total = [np.zeros(y.shape[1]) for y in ys]
-        for at in range(0, len(rows), ROWS_PER_BLOCK):
-            r = rows[at:at + ROWS_PER_BLOCK]
+        cross = [np.zeros((x.shape[1], len(m))) for m in y_means]
+        sq = [np.zeros(len(m)) for m in y_means]
+        total = [np.zeros(len(m)) for m in y_means]
+        for r in blocks(np.flatnonzero(folds == f)):
             xb = x[r] - x_mean
             gram += xb.T @ xb
-            for t, (y, m) in enumerate(zip(ys, y_means)):
-                yb = y[r] - m
+            for t, (y, m) in enumerate(zip(targets, y_means)):
+                yr = y(r)
+                yb = yr - m
                 cross[t] += xb.T @ yb
                 sq[t] += (yb ** 2).sum(axis=0)
-                total[t] += y[r].sum(axis=0)
+                total[t] += yr.sum(axis=0)
         stats.append((gram, cross, sq, total))
     return x_mean, stats, len(x)
 
@@ -249,14 +256,13 @@ def fit(fs: windows.FrameSet, cfg: BaselineConfig, length: int = 13):
     corpus took 5 of the pipeline's 12.5 minutes (measured there: every 4th or 8th frame
     moved their test and validation ACC by at most 0.011).
     """
-    x, yv, groups = training_pairs(fs, length)
-    dv = yv.shape[1] // length
-    centre = np.ascontiguousarray(yv[:, length // 2 * dv:(length // 2 + 1) * dv])
-    ridge, window = UtteranceRidge(cfg.ridge_alphas).fit_stats(
-        *fold_stats(x, [centre, yv], groups))
+    x, visual, centres, groups = training_pairs(fs, length)
+    ridge, window = UtteranceRidge(cfg.ridge_alphas).fit_stats(*fold_stats(
+        x, [lambda rows: visual[centres[rows]],
+            lambda rows: visual_windows(visual, centres[rows], length)], groups))
     pick = even_stride(len(x), cfg.gmm_max_frames)
-    x, y = x[pick], dynamic_targets(yv[pick], length)
-    del yv
+    x, y = x[pick], dynamic_targets(visual, centres[pick])
+    dv = visual.shape[1]
     gmm = GMMRegression(cfg.gmm_components, cfg.gmm_pca_dims, cfg.seed).fit(x, y[:, :dv])
     mlpg = GMMMLPG(cfg.gmm_components, cfg.gmm_pca_dims, cfg.seed).fit(x, y)
     return {"ridge": ridge, "gmm": gmm, "gmm-mlpg": mlpg}, window

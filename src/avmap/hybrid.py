@@ -14,7 +14,9 @@ HMM / neural-network speech systems combine the two):
 subsets' Gaussians and ignore that the subset or audio path may be wrong. It is set so that
 the calibrated standardised squared error is 1 on average, trust = 1 / mean(p e^2), e the
 soft inversion's error on a sample of training utterances. The fused windows are assembled
-like the others (middle, causal, overlap-add, MLPG trajectory; :mod:`avmap.synthesis`).
+like the others (middle, causal, overlap-add; :mod:`avmap.synthesis`); the MLPG
+trajectories take the windows' own deltas as the dynamic features' means (the hard and soft
+trajectories use mean 0), with precisions measured on the same training utterances.
 
 The pipeline fits the window regression in the baselines rule (beside the ridge baseline,
 sharing its audio windows and fold statistics; ``models/window_regression.npz``) and the
@@ -31,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from avmap import baselines, subsets, synthesis, windows
+from avmap import baselines, subsets, synthesis, trajectory, windows
 
 FILE = "hybrid.npz"
 REGRESSION_FILE = "window_regression.npz"
@@ -106,10 +108,13 @@ class WindowRegression:
 
 @dataclass
 class Hybrid:
-    """The window regression and the FHMM precisions' calibration trust (Dv,)."""
+    """The window regression, the FHMM precisions' calibration trust (Dv,), and the
+    precisions (2, Dv) of the fused windows' own deltas and delta-deltas (the MLPG
+    trajectories' dynamic features, :func:`avmap.trajectory.window_deltas`)."""
 
     regression: WindowRegression
     trust: np.ndarray
+    delta_precision: np.ndarray
 
     def fuse(self, mean: np.ndarray, prec: np.ndarray, audio: np.ndarray):
         """Fused (mean, precision) windows (N, W, Dv) of the FHMM's (mean, prec) and the
@@ -122,12 +127,13 @@ class Hybrid:
     def save(self, directory) -> Path:
         """``directory``/hybrid.npz (no pickle) and hybrid.json (the same figures, readable)."""
         path = Path(directory) / FILE
-        np.savez(path, trust=self.trust, **self.regression.arrays())
+        np.savez(path, trust=self.trust, delta_precision=self.delta_precision,
+                 **self.regression.arrays())
         reg = self.regression
         path.with_suffix(".json").write_text(json.dumps(
             {"alpha": reg.alpha, "trust": self.trust.tolist(),
-             "residual_var_centre": (1.0 / reg.precision[reg.window // 2]).tolist()},
-            indent=1))
+             "residual_var_centre": (1.0 / reg.precision[reg.window // 2]).tolist(),
+             "delta_precision": self.delta_precision.tolist()}, indent=1))
         return path
 
     @classmethod
@@ -135,9 +141,10 @@ class Hybrid:
         """Read hybrid.npz, checking it fits a model set of ``window`` frames and
         ``audio_dims`` / ``visual_dims`` features (a clear error naming the file if not)."""
         shapes = WindowRegression.shapes(window, audio_dims, visual_dims)
-        z = _load_checked(path, {**shapes, "trust": (visual_dims,)})
+        z = _load_checked(path, {**shapes, "trust": (visual_dims,),
+                                 "delta_precision": (2, visual_dims)})
         return cls(WindowRegression(z["coef"], z["intercept"], z["precision"],
-                                    float(z["alpha"])), z["trust"])
+                                    float(z["alpha"])), z["trust"], z["delta_precision"])
 
 
 def calibration(prec: np.ndarray, errors: np.ndarray) -> np.ndarray:
@@ -146,24 +153,41 @@ def calibration(prec: np.ndarray, errors: np.ndarray) -> np.ndarray:
     return 1.0 / np.maximum((prec * errors ** 2).mean(axis=(0, 1)), 1e-12)
 
 
-def calibrate(bank, fs: windows.FrameSet, cfg, length: int = 13,
-              max_utterances: int = 32) -> np.ndarray:
-    """trust (Dv,) of the soft inversion (:func:`calibration`) on at most ``max_utterances``
-    training utterances of ``fs`` (an even stride), every valid window of each.
+def calibrate(bank, fs: windows.FrameSet, cfg, regression: WindowRegression,
+              length: int = 13, max_utterances: int = 32) -> Hybrid:
+    """The hybrid of ``regression`` calibrated on at most ``max_utterances`` training
+    utterances of ``fs`` (an even stride): trust (:func:`calibration`) from the soft
+    inversion's errors on every valid window; then, with it, the delta precisions: 1 / the
+    mean squared error of the fused windows' deltas (:func:`avmap.trajectory.window_deltas`)
+    against the truth's, on frames whose neighbours are valid.
 
     bank: the subsets' models (:class:`avmap.inversion.ModelBank`); cfg: the synthesis
     settings (:class:`avmap.synthesis.SynthesisConfig`).
     """
     h = length // 2
-    prec, err = [], []
+    soft, prec, err = [], [], []
     for i in baselines.even_stride(len(fs.audio), max_utterances):
         centres = windows.valid_centres(fs.valid[i], length)
         if not len(centres):
             continue
-        emis = subsets.frame_emissions(bank, windows.pad_edges(fs.audio[i], h))
+        padded = windows.pad_edges(fs.audio[i], h)
+        emis = subsets.frame_emissions(bank, padded)
         mean, p = synthesis.method_windows(bank, emis, cfg, "fhmmi-soft-middle", length)
+        soft.append((i, padded, mean, p))
         prec.append(p[centres])
         err.append(mean[centres] - windows.stack(fs.visual[i], centres, length))
     if not prec:
         raise ValueError("no valid training window to calibrate the hybrid on")
-    return calibration(np.concatenate(prec), np.concatenate(err))
+    trust = calibration(np.concatenate(prec), np.concatenate(err))
+    fused = Hybrid(regression, trust, np.ones((2, len(trust))))
+    sq, count = np.zeros((2, len(trust))), 0
+    for i, padded, mean, p in soft:
+        d1, d2, _ = trajectory.window_deltas(fused.fuse(mean, p, padded)[0])
+        v, ok = fs.visual[i], fs.valid[i]
+        inner = np.flatnonzero(ok[1:-1] & ok[:-2] & ok[2:]) + 1
+        true1 = 0.5 * (v[inner + 1] - v[inner - 1])
+        true2 = v[inner + 1] - 2 * v[inner] + v[inner - 1]
+        sq += [((d1[inner] - true1) ** 2).sum(axis=0), ((d2[inner] - true2) ** 2).sum(axis=0)]
+        count += len(inner)
+    fused.delta_precision = count / np.maximum(sq, 1e-12)
+    return fused

@@ -466,39 +466,52 @@ def mlpg_columns(m0, p0, m1, p1, m2, p2):
 
 
 @njit(cache=True)
-def fixed_lag_mlpg(means, precisions, q1, q2, lag, history):
+def fixed_lag_mlpg(means, precisions, q1, q2, r1, r2, predicted, lag, history):
     """Fixed-lag MLPG of every frame (see :func:`avmap.trajectory.fixed_lag`): frame t of
     the trajectory over frames t - history .. t + lag whose static Gaussians combine, by
     precision (precisions averaged), the windows (T, W, D) centred on c <= t + lag - h that
-    cover each frame; dynamic-feature precisions q1, q2 (D,), means 0. Returns (T, D)."""
+    cover each frame. Dynamic features: mean 0 with precisions q1, q2 (D,); with
+    ``predicted``, where such windows cover a frame at an inner position, the mean of their
+    deltas there with precisions r1, r2 (D,) (:func:`avmap.trajectory.window_deltas`).
+    Returns (T, D)."""
     t_count, w, d = means.shape
     h = w // 2
     out = np.empty((t_count, d))
     size = history + lag + 1
-    m0, p0, zero, q1s, q2s = (np.empty(size), np.empty(size), np.zeros(size), np.empty(size),
-                              np.empty(size))
+    m0, p0, m1, p1, m2, p2 = (np.empty(size), np.empty(size), np.empty(size), np.empty(size),
+                              np.empty(size), np.empty(size))
     main, off1, off2, rhs, col = (np.empty(size), np.empty(size), np.empty(size),
                                   np.empty(size), np.empty(size))
     for t in range(t_count):
         lo, hi = max(0, t - history), min(t_count, t + lag + 1)
         n, last = hi - lo, t + lag - h
         for k in range(d):
-            q1s[:n] = q1[k]
-            q2s[:n] = q2[k]
             for f in range(lo, hi):
                 num, den, cnt = 0.0, 0.0, 0
+                s1, s2, inner = 0.0, 0.0, 0
                 for j in range(-h, h + 1):
                     c = f + j
                     if c < 0 or c >= t_count or c > last:
                         continue
-                    p = precisions[c, h - j, k]
-                    num += p * means[c, h - j, k]
+                    pos = h - j
+                    p = precisions[c, pos, k]
+                    num += p * means[c, pos, k]
                     den += p
                     cnt += 1
-                m0[f - lo] = num / max(den, 1e-300)
-                p0[f - lo] = den / max(cnt, 1)
-            _mlpg_band(m0[:n], p0[:n], zero[:n], q1s[:n], zero[:n], q2s[:n], main, off1,
-                       off2, rhs, col, t - lo)
+                    if 0 < pos < w - 1:
+                        s1 += 0.5 * (means[c, pos + 1, k] - means[c, pos - 1, k])
+                        s2 += means[c, pos + 1, k] - 2.0 * means[c, pos, k] + \
+                            means[c, pos - 1, k]
+                        inner += 1
+                i = f - lo
+                m0[i] = num / max(den, 1e-300)
+                p0[i] = den / max(cnt, 1)
+                if predicted and inner > 0:
+                    m1[i], p1[i], m2[i], p2[i] = s1 / inner, r1[k], s2 / inner, r2[k]
+                else:
+                    m1[i], p1[i], m2[i], p2[i] = 0.0, q1[k], 0.0, q2[k]
+            _mlpg_band(m0[:n], p0[:n], m1[:n], p1[:n], m2[:n], p2[:n], main, off1, off2, rhs,
+                       col, t - lo)
             out[t, k] = col[t - lo]
     return out
 

@@ -103,14 +103,21 @@ OUTPUT_OF = {m: ("overlap_add" if m.endswith("overlap-add") else
                  "trajectory" if m.endswith("trajectory") else "middle") for m in VARIANTS}
 
 
-def _output(kind: str, win: np.ndarray, prec: np.ndarray | None, dynamics, half: int):
+def _output(kind: str, win: np.ndarray, prec: np.ndarray | None, dynamics, half: int,
+            predicted: np.ndarray | None = None):
     """Frames (T, Dv) from inverted windows (T, W, Dv) and their precisions by ``kind``
-    (a value of :data:`OUTPUT_OF`)."""
+    (a value of :data:`OUTPUT_OF`); ``predicted``: the precisions (2, Dv) of the windows'
+    own deltas, for the hybrid trajectories (:func:`avmap.trajectory.offline`)."""
     if kind == "trajectory":
-        return trajectory.offline(win, prec, dynamics)
+        return trajectory.offline(win, prec, dynamics, predicted)
     if kind == "trajectory-lag":
-        return trajectory.fixed_lag(win, prec, dynamics, half)
+        return trajectory.fixed_lag(win, prec, dynamics, half, predicted=predicted)
     return assembly.assemble(win, kind)
+
+
+def _predicted(method: str, hybrid):
+    """The hybrid's delta precisions for an fhmmi-hybrid method, else None."""
+    return hybrid.delta_precision if method.startswith("fhmmi-hybrid") else None
 
 
 def candidate_windows(bank: ModelBank, emis: np.ndarray, cfg: SynthesisConfig, length: int,
@@ -177,7 +184,7 @@ def synthesize_all(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig,
         if method in out or method == "fhmmi-smoothed" or _skipped(method, dynamics, hybrid):
             continue
         w, p = next((v for k, v in soft.items() if method.startswith(k)), (inv, inv_prec))
-        out[method] = _output(kind, w, p, dynamics, h)
+        out[method] = _output(kind, w, p, dynamics, h, _predicted(method, hybrid))
     if log_transitions is not None:
         smooth = subsets.smoothed_subsets(subsets.window_scores(bank, emis, length),
                                           log_transitions)
@@ -257,7 +264,7 @@ def synthesize_method(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig, 
         win[a:b], prec[a:b] = w, p
         if progress is not None:
             progress(b, t)
-    return _output(kind, win, prec, dynamics, length // 2)
+    return _output(kind, win, prec, dynamics, length // 2, _predicted(method, hybrid))
 
 
 def synthesize_frames(bank: ModelBank, fs: windows.FrameSet, cfg: SynthesisConfig,

@@ -60,6 +60,26 @@ def combine(means: np.ndarray, precisions: np.ndarray, lo: int = 0, hi: int | No
     return num / np.maximum(den, 1e-300), den / np.maximum(n, 1)
 
 
+def window_deltas(means: np.ndarray, lo: int = 0, hi: int | None = None,
+                  last_centre: int | None = None):
+    """The windows' own dynamics: delta and delta-delta means (each (hi - lo, D)) of frames
+    lo..hi-1, averaged over the windows (T, W, D) covering each frame at an inner position
+    (not a window's first or last frame; centred at most at ``last_centre`` when given),
+    and how many did (hi - lo, 1)."""
+    t_count, w, d = means.shape
+    hi = t_count if hi is None else hi
+    s1, s2 = np.zeros((hi - lo, d)), np.zeros((hi - lo, d))
+    n = np.zeros((hi - lo, 1))
+    for j, ok, c, pos in assembly.covering(np.arange(lo, hi), t_count, w // 2,
+                                           last_centre=last_centre):
+        if 0 < pos < w - 1:
+            before, at, after = means[c, pos - 1], means[c, pos], means[c, pos + 1]
+            s1[ok] += 0.5 * (after - before)
+            s2[ok] += after - 2 * at + before
+            n[ok] += 1
+    return s1 / np.maximum(n, 1), s2 / np.maximum(n, 1), n
+
+
 def mlpg_dynamic(static: tuple, delta: tuple, delta2: tuple) -> np.ndarray:
     """The most likely trajectory (T, D) under per-frame Gaussians on the statics and on the
     dynamic features: each argument is (mean, precision), arrays (T, D) (or broadcastable);
@@ -78,20 +98,30 @@ def mlpg(mean: np.ndarray, prec: np.ndarray, dyn: np.ndarray) -> np.ndarray:
     return mlpg_dynamic((mean, prec), (0.0, dyn[0]), (0.0, dyn[1]))
 
 
-def offline(means: np.ndarray, precisions: np.ndarray, dyn: np.ndarray) -> np.ndarray:
-    """MLPG over the whole utterance from every window covering each frame: (T, D)."""
-    return mlpg(*combine(means, precisions), dyn)
+def offline(means: np.ndarray, precisions: np.ndarray, dyn: np.ndarray,
+            predicted: np.ndarray | None = None) -> np.ndarray:
+    """MLPG over the whole utterance from every window covering each frame: (T, D). With
+    ``predicted`` (2, D), the windows' own deltas (:func:`window_deltas`) are the dynamic
+    features' means, with those precisions (mean 0 and ``dyn`` where no window covers a frame
+    at an inner position)."""
+    static = combine(means, precisions)
+    if predicted is None:
+        return mlpg(*static, dyn)
+    m1, m2, n = window_deltas(means)
+    inner = n > 0
+    return mlpg_dynamic(static, (m1, np.where(inner, predicted[0], dyn[0])),
+                        (m2, np.where(inner, predicted[1], dyn[1])))
 
 
 def fixed_lag(means: np.ndarray, precisions: np.ndarray, dyn: np.ndarray, lag: int,
-              history: int = HISTORY) -> np.ndarray:
+              history: int = HISTORY, predicted: np.ndarray | None = None) -> np.ndarray:
     """Frame t of the MLPG over frames t - history .. t + lag, from the windows complete by
-    frame t + lag (centred at most at t + lag - h): (T, D). Needs no audio beyond frame
-    t + lag (plus the features' own look-ahead); equal to :func:`offline` when ``lag`` and
-    ``history`` reach the utterance's ends. Compiled (:func:`avmap.kernels.fixed_lag_mlpg`):
-    one small band system per frame and dimension."""
-    return kernels.fixed_lag_mlpg(np.ascontiguousarray(means, dtype=float),
-                                  np.ascontiguousarray(precisions, dtype=float),
-                                  np.ascontiguousarray(dyn[0], dtype=float),
-                                  np.ascontiguousarray(dyn[1], dtype=float), int(lag),
-                                  int(history))
+    frame t + lag (centred at most at t + lag - h): (T, D); ``predicted`` as for
+    :func:`offline`, from those windows only. Needs no audio beyond frame t + lag (plus the
+    features' own look-ahead); equal to :func:`offline` when ``lag`` and ``history`` reach
+    the utterance's ends. Compiled (:func:`avmap.kernels.fixed_lag_mlpg`): one small band
+    system per frame and dimension."""
+    c = lambda a: np.ascontiguousarray(a, dtype=float)
+    r = dyn if predicted is None else predicted
+    return kernels.fixed_lag_mlpg(c(means), c(precisions), c(dyn[0]), c(dyn[1]), c(r[0]),
+                                  c(r[1]), predicted is not None, int(lag), int(history))

@@ -13,8 +13,8 @@ st = ms.standardiser
 regression = hybrid.WindowRegression.load(snakemake.input.regression, ms.window,
                                           len(st.audio_columns), len(st.visual_columns))
 cfg = synthesis.SynthesisConfig.from_dict(snakemake.params.synthesis)
-trust = hybrid.calibrate(ms.bank(), _frames.training_frames(snakemake), cfg, ms.window,
-                         cfg.hybrid_calibration)
-hybrid.Hybrid(regression, trust).save(Path(snakemake.output.npz).parent)
+fitted = hybrid.calibrate(ms.bank(), _frames.training_frames(snakemake), cfg, regression,
+                          ms.window, cfg.hybrid_calibration)
+fitted.save(Path(snakemake.output.npz).parent)
 _log.progress(snakemake, f"hybrid: window ridge penalty {regression.alpha:g}; FHMM precision "
-                         f"trust {trust.round(3).tolist()}")
+                         f"trust {fitted.trust.round(3).tolist()}")
