@@ -8,6 +8,16 @@ from test_fhmm import draw
 from test_inversion import toy_hybrid
 
 
+def _utterances(audio, visual) -> windows.FrameSet:
+    """Six training utterances of 40 frames cut from generated windows' frames."""
+    a, v = audio.reshape(-1, 3), visual.reshape(-1, 2)
+    return windows.FrameSet([f"u{i}" for i in range(6)], ["train"] * 6,
+                            [v[i * 40:(i + 1) * 40] for i in range(6)],
+                            [a[i * 40:(i + 1) * 40] for i in range(6)],
+                            [np.ones(40, bool)] * 6, ["fap51", "fap52"], ["a0", "a1", "a2"],
+                            np.zeros(2), np.ones(2))
+
+
 def test_ridge_held_out_residual_variance_recovers_the_noise_of_a_known_linear_map():
     rng = np.random.default_rng(0)
     x = rng.normal(size=(4000, 6))
@@ -49,12 +59,7 @@ def test_window_ridge_shares_the_baseline_ridge_and_the_gmm_targets(tmp_path):
     penalty is the same, and the GMM-MLPG targets are the window's centre with its deltas."""
     rng = np.random.default_rng(4)
     audio, visual, _ = draw(120, rng)
-    a, v = audio.reshape(-1, 3), visual.reshape(-1, 2)
-    fs = windows.FrameSet([f"u{i}" for i in range(6)], ["train"] * 6,
-                          [v[i * 40:(i + 1) * 40] for i in range(6)],
-                          [a[i * 40:(i + 1) * 40] for i in range(6)],
-                          [np.ones(40, bool)] * 6, ["fap51", "fap52"], ["a0", "a1", "a2"],
-                          np.zeros(2), np.ones(2))
+    fs = _utterances(audio, visual)
     cfg = baselines.BaselineConfig(ridge_alphas=(10.0,), gmm_components=2, gmm_pca_dims=4)
     fitted, window = baselines.fit(fs, cfg, 13)
     np.testing.assert_allclose(window.coef_[:, 12:14], fitted["ridge"].coef_, atol=1e-12)
@@ -90,12 +95,7 @@ def test_calibration_on_training_utterances():
     audio, visual, _ = draw(120, rng)
     bank = inversion.ModelBank.from_models(
         {0: fhmm.FusedHMM(n_iter=5, random_state=0).fit(audio, visual)})
-    a, v = audio.reshape(-1, 3), visual.reshape(-1, 2)
-    fs = windows.FrameSet([f"u{i}" for i in range(6)], ["train"] * 6,
-                          [v[i * 40:(i + 1) * 40] for i in range(6)],
-                          [a[i * 40:(i + 1) * 40] for i in range(6)],
-                          [np.ones(40, bool)] * 6, ["fap51", "fap52"], ["a0", "a1", "a2"],
-                          np.zeros(2), np.ones(2))
+    fs = _utterances(audio, visual)
     fs.valid[2] = fs.valid[2].copy()
     fs.valid[2][10] = False                       # frames 9-11 lose their deltas
     cfg = synthesis.SynthesisConfig()
