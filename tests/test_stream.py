@@ -68,3 +68,18 @@ def test_audio_at_another_rate_than_the_models_is_refused(setup):
     y, new = features.to_rate(x, rate, 16000)
     assert new == 16000 and abs(len(y) - len(x) * 16000 / rate) <= 1
     assert features.to_rate(x, rate, None)[1] == rate
+
+
+@pytest.mark.parametrize("deltas", features.DELTAS)
+def test_streaming_features_equal_the_offline_features(small_corpus, deltas):
+    x, rate = features.read_wav(small_corpus / "wav" / "s001_r1.wav")
+    offline = features.mfcc39(x, rate, deltas)
+    sf = features.StreamingFeatures(rate, deltas)
+    rng = np.random.default_rng(2)
+    got, i = [], 0
+    while i < len(x):
+        n = int(rng.integers(1, 3000))
+        got += sf.push(x[i:i + n])
+        i += n
+    got += sf.flush()
+    np.testing.assert_allclose(np.array(got), offline, rtol=0, atol=1e-9)

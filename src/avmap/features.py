@@ -11,7 +11,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
-from python_speech_features import delta, mfcc, sigproc
+from python_speech_features import delta, mfcc
 from python_speech_features.base import get_filterbanks, lifter
 from scipy.fftpack import dct
 from scipy.io import wavfile
@@ -218,8 +218,14 @@ class StreamingFeatures:
         self.win = int(math.floor(WIN_S * rate + 0.5))
         self.step = int(math.floor(STEP_S * rate + 0.5))
         self._nfft = nfft_for(rate)
-        self._fb = get_filterbanks(26, self._nfft, rate, 0, rate / 2)
+        self._fb_t = get_filterbanks(26, self._nfft, rate, 0, rate / 2).T.copy()
         self._window = np.hamming(self.win)
+        # the orthonormal DCT-II of the 26 log filter-bank energies, first N_CEPS rows, with
+        # the lifter folded in: (26, N_CEPS)
+        self._cepstra = dct(np.eye(26), type=2, axis=0, norm="ortho")[:N_CEPS].T * \
+            lifter(np.ones((1, N_CEPS)), 22)
+        k = np.arange(-DELTA_N, DELTA_N + 1)
+        self._delta_weights = k / (2.0 * float(np.sum(k[DELTA_N + 1:] ** 2)))
         self._buf = np.zeros(0)        # pre-emphasised samples from frame self._next on
         self._last = None              # last raw sample, for the pre-emphasis
         self._n = 0                    # samples pushed
@@ -229,15 +235,15 @@ class StreamingFeatures:
 
     def _static_of(self, frame: np.ndarray) -> np.ndarray:
         """python_speech_features' mfcc of one pre-emphasised frame, its steps spelled out so
-        that the filter bank is built once (building it per frame cost 0.7 ms)."""
-        pspec = sigproc.powspec(frame[None] * self._window, self._nfft)
-        energy = np.sum(pspec, 1)
-        energy = np.where(energy == 0, np.finfo(float).eps, energy)
-        feat = pspec @ self._fb.T
-        feat = np.where(feat == 0, np.finfo(float).eps, feat)
-        feat = lifter(dct(np.log(feat), type=2, axis=1, norm="ortho")[:, :N_CEPS], 22)
-        feat[:, 0] = np.log(energy)
-        return feat[0]
+        that the filter bank, DCT and lifter are built once (building the bank per frame cost
+        0.7 ms; the DCT is one product with its matrix)."""
+        pspec = np.square(np.abs(np.fft.rfft(frame * self._window, self._nfft))) / self._nfft
+        energy = pspec.sum()
+        feat = pspec @ self._fb_t
+        feat[feat == 0] = np.finfo(float).eps
+        out = np.log(feat) @ self._cepstra
+        out[0] = np.log(energy if energy != 0 else np.finfo(float).eps)
+        return out
 
     def push(self, samples: np.ndarray) -> list[np.ndarray]:
         """Add mono float samples; returns the features (39,) that became final, in order."""
@@ -269,11 +275,14 @@ class StreamingFeatures:
         self._done = True
         return self._advance()
 
-    @staticmethod
-    def _delta_at(seq: list[np.ndarray], t: int, last: int) -> np.ndarray:
-        idx = np.clip(np.arange(t - DELTA_N, t + DELTA_N + 1), 0, last)
-        denom = 2 * sum(i ** 2 for i in range(1, DELTA_N + 1))
-        return np.dot(np.arange(-DELTA_N, DELTA_N + 1), np.stack([seq[i] for i in idx])) / denom
+    def _delta_at(self, seq: list[np.ndarray], t: int, last: int) -> np.ndarray:
+        """python_speech_features' delta of frame t of ``seq`` (frames beyond 0..last
+        repeat the edge ones)."""
+        out = np.zeros_like(seq[0])
+        for w, i in zip(self._delta_weights, range(t - DELTA_N, t + DELTA_N + 1)):
+            if w:
+                out += w * seq[min(max(i, 0), last)]
+        return out
 
     def _advance(self) -> list[np.ndarray]:
         out = []
