@@ -80,7 +80,7 @@ rule hybrid:
     conda:
         "../envs/avmap.yaml"
     resources:
-        mem_mb=3000,
+        mem_mb=1500,
         runtime=30,
     params:
         synthesis=config["synthesis"],
