@@ -106,25 +106,24 @@ class UtteranceRidge(BaseEstimator, RegressorMixin):
         """x (N, Dx), y (N, Dy), groups (N,) utterance of each row."""
         return self.fit_stats(*fold_stats(x, [lambda rows: y[rows]], groups, self.n_folds))[0]
 
-    def fit_stats(self, x_mean: np.ndarray, stats: list, n: int):
+    def fit_stats(self, x_mean: np.ndarray, y_means: list, stats: list, n: int):
         """Fit from :func:`fold_stats` (several targets sharing one x: a fitted copy of this
         estimator per target, in order)."""
         out = []
-        for t in range(len(stats[0][1])):
+        for t, y_mean in enumerate(y_means):
             est = clone(self) if t else self
-            est._solve(x_mean, [(g, c[t], yy[t], ym[t]) for g, c, yy, ym in stats], n)
+            est._solve(x_mean, y_mean, [(g, c[t], yy[t]) for g, c, yy in stats], n)
             out.append(est)
         return out
 
-    def _solve(self, x_mean, stats, n):
+    def _solve(self, x_mean, y_mean, stats, n):
         alphas = np.sort(np.asarray(self.alphas, np.float64))
         gram, cross = sum(s[0] for s in stats), sum(s[1] for s in stats)
-        y_mean = sum(s[3] for s in stats) / n
         eye = np.eye(len(gram))
         sse = lambda w, g, c, yy: yy - 2 * (w * c).sum(axis=0) + (w * (g @ w)).sum(axis=0)
         errors = np.zeros((len(alphas), cross.shape[1]))
         for a, alpha in enumerate(alphas):
-            for g, c, yy, _ in stats if len(stats) > 1 else ():
+            for g, c, yy in stats if len(stats) > 1 else ():
                 errors[a] += sse(np.linalg.solve(gram - g + alpha * eye, cross - c), g, c, yy)
         self.cv_mse_ = errors.sum(axis=1) / (n * cross.shape[1])
         best = int(np.argmin(self.cv_mse_)) if len(stats) > 1 else len(alphas) - 1
@@ -143,8 +142,8 @@ def fold_stats(x: np.ndarray, targets: list, groups: np.ndarray, n_folds: int = 
     """Per-fold sufficient statistics of ridge regressions of several targets on one x
     (N, Dx), both centred on their overall means. targets: functions of row indices giving
     those rows' targets (rows, Dy), so that no target array need exist whole. Returns
-    (x mean (Dx,), stats, N); stats per fold: (Gram (Dx, Dx), [x'y (Dx, Dy)], [sum of y^2
-    (Dy,)], [sum of y (Dy,)]), utterance i in fold i mod ``n_folds``; rows go in blocks of
+    (x mean (Dx,), [y mean (Dy,)], stats, N); stats per fold: (Gram (Dx, Dx), [x'y (Dx, Dy)],
+    [sum of y^2 (Dy,)]), utterance i in fold i mod ``n_folds``; rows go in blocks of
     :data:`ROWS_PER_BLOCK`."""
     blocks = lambda rows: (rows[at:at + ROWS_PER_BLOCK]
                            for at in range(0, len(rows), ROWS_PER_BLOCK))
@@ -158,18 +157,15 @@ def fold_stats(x: np.ndarray, targets: list, groups: np.ndarray, n_folds: int = 
         gram = np.zeros((x.shape[1], x.shape[1]))
         cross = [np.zeros((x.shape[1], len(m))) for m in y_means]
         sq = [np.zeros(len(m)) for m in y_means]
-        total = [np.zeros(len(m)) for m in y_means]
         for r in blocks(np.flatnonzero(folds == f)):
             xb = x[r] - x_mean
             gram += xb.T @ xb
             for t, (y, m) in enumerate(zip(targets, y_means)):
-                yr = y(r)
-                yb = yr - m
+                yb = y(r) - m
                 cross[t] += xb.T @ yb
                 sq[t] += (yb ** 2).sum(axis=0)
-                total[t] += yr.sum(axis=0)
-        stats.append((gram, cross, sq, total))
-    return x_mean, stats, len(x)
+        stats.append((gram, cross, sq))
+    return x_mean, y_means, stats, len(x)
 
 
 class GMMRegression:

@@ -562,9 +562,9 @@ def _fit_guarded(model, windows: np.ndarray):
     Diagonal covariances: :func:`baum_welch` (vectorised over the windows); full ones:
     hmmlearn's ``fit`` (it loops over the windows in Python). When EM fails or yields
     non-finite parameters with hmmlearn's "scaling" forward pass (it underflows on extreme
-    likelihoods), it is tried again in "log" space; if that fails too (degenerate data, e.g. constant features), the
-    initial parameters are kept, in log space, and the model is marked not converged. Zero
-    rows of transmat_ become self-loops.
+    likelihoods), it is tried again in "log" space; if that fails too (degenerate data, e.g.
+    constant features), the initial parameters are kept, in log space, and the model is
+    marked not converged. Zero rows of transmat_ become self-loops.
     """
     def fit(m):
         if m.covariance_type == "diag":

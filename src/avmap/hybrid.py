@@ -36,7 +36,6 @@ import numpy as np
 from avmap import baselines, subsets, synthesis, trajectory, windows
 
 FILE = "hybrid.npz"
-REGRESSION_FILE = "window_regression.npz"
 
 
 def _load_checked(path, shapes: dict) -> dict:
@@ -179,15 +178,14 @@ def calibrate(bank, fs: windows.FrameSet, cfg, regression: WindowRegression,
     if not prec:
         raise ValueError("no valid training window to calibrate the hybrid on")
     trust = calibration(np.concatenate(prec), np.concatenate(err))
-    fused = Hybrid(regression, trust, np.ones((2, len(trust))))
+    fuser = Hybrid(regression, trust, np.ones((2, len(trust))))     # fuse needs no deltas
     sq, count = np.zeros((2, len(trust))), 0
     for i, padded, mean, p in soft:
-        d1, d2, _ = trajectory.window_deltas(fused.fuse(mean, p, padded)[0])
+        d1, d2, _ = trajectory.window_deltas(fuser.fuse(mean, p, padded)[0])
         v, ok = fs.visual[i], fs.valid[i]
         inner = np.flatnonzero(ok[1:-1] & ok[:-2] & ok[2:]) + 1
         true1 = 0.5 * (v[inner + 1] - v[inner - 1])
         true2 = v[inner + 1] - 2 * v[inner] + v[inner - 1]
         sq += [((d1[inner] - true1) ** 2).sum(axis=0), ((d2[inner] - true2) ** 2).sum(axis=0)]
         count += len(inner)
-    fused.delta_precision = count / np.maximum(sq, 1e-12)
-    return fused
+    return Hybrid(regression, trust, count / np.maximum(sq, 1e-12))

@@ -466,6 +466,33 @@ def mlpg_columns(m0, p0, m1, p1, m2, p2):
 
 
 @njit(cache=True)
+def _covering(means, precisions, f, k, last):
+    """Frame f's static Gaussian, dimension k, from the windows (T, W, D) centred on
+    c <= ``last`` that cover it (combined by precision, precisions averaged), and the mean
+    of those windows' own delta and delta-delta there over the ones covering f at an inner
+    position: (m0, p0, m1, m2, inner count)."""
+    t_count, w, _ = means.shape
+    h = w // 2
+    num, den, cnt = 0.0, 0.0, 0
+    s1, s2, inner = 0.0, 0.0, 0
+    for j in range(-h, h + 1):
+        c = f + j
+        if c < 0 or c >= t_count or c > last:
+            continue
+        pos = h - j
+        p = precisions[c, pos, k]
+        num += p * means[c, pos, k]
+        den += p
+        cnt += 1
+        if 0 < pos < w - 1:
+            s1 += 0.5 * (means[c, pos + 1, k] - means[c, pos - 1, k])
+            s2 += means[c, pos + 1, k] - 2.0 * means[c, pos, k] + means[c, pos - 1, k]
+            inner += 1
+    return (num / max(den, 1e-300), den / max(cnt, 1), s1 / max(inner, 1),
+            s2 / max(inner, 1), inner)
+
+
+@njit(cache=True)
 def fixed_lag_mlpg(means, precisions, q1, q2, r1, r2, predicted, lag, history):
     """Fixed-lag MLPG of every frame (see :func:`avmap.trajectory.fixed_lag`): frame t of
     the trajectory over frames t - history .. t + lag whose static Gaussians combine, by
@@ -473,10 +500,17 @@ def fixed_lag_mlpg(means, precisions, q1, q2, r1, r2, predicted, lag, history):
     cover each frame. Dynamic features: mean 0 with precisions q1, q2 (D,); with
     ``predicted``, where such windows cover a frame at an inner position, the mean of their
     deltas there with precisions r1, r2 (D,) (:func:`avmap.trajectory.window_deltas`).
-    Returns (T, D)."""
+    A frame f <= t + lag - 2h has all its windows by then: its Gaussians are computed once,
+    only the last 2h frames of each system again. Returns (T, D)."""
     t_count, w, d = means.shape
     h = w // 2
     out = np.empty((t_count, d))
+    full = np.empty((5, t_count, d))             # m0, p0, m1, m2, inner with every window
+    for f in range(t_count):
+        for k in range(d):
+            full[0, f, k], full[1, f, k], full[2, f, k], full[3, f, k], inner = \
+                _covering(means, precisions, f, k, t_count)
+            full[4, f, k] = inner
     size = history + lag + 1
     m0, p0, m1, p1, m2, p2 = (np.empty(size), np.empty(size), np.empty(size), np.empty(size),
                               np.empty(size), np.empty(size))
@@ -487,27 +521,16 @@ def fixed_lag_mlpg(means, precisions, q1, q2, r1, r2, predicted, lag, history):
         n, last = hi - lo, t + lag - h
         for k in range(d):
             for f in range(lo, hi):
-                num, den, cnt = 0.0, 0.0, 0
-                s1, s2, inner = 0.0, 0.0, 0
-                for j in range(-h, h + 1):
-                    c = f + j
-                    if c < 0 or c >= t_count or c > last:
-                        continue
-                    pos = h - j
-                    p = precisions[c, pos, k]
-                    num += p * means[c, pos, k]
-                    den += p
-                    cnt += 1
-                    if 0 < pos < w - 1:
-                        s1 += 0.5 * (means[c, pos + 1, k] - means[c, pos - 1, k])
-                        s2 += means[c, pos + 1, k] - 2.0 * means[c, pos, k] + \
-                            means[c, pos - 1, k]
-                        inner += 1
                 i = f - lo
-                m0[i] = num / max(den, 1e-300)
-                p0[i] = den / max(cnt, 1)
+                if f + h <= last:
+                    m0[i], p0[i], m1[i], m2[i] = (full[0, f, k], full[1, f, k],
+                                                  full[2, f, k], full[3, f, k])
+                    inner = int(full[4, f, k])
+                else:
+                    m0[i], p0[i], m1[i], m2[i], inner = _covering(means, precisions, f, k,
+                                                                  last)
                 if predicted and inner > 0:
-                    m1[i], p1[i], m2[i], p2[i] = s1 / inner, r1[k], s2 / inner, r2[k]
+                    p1[i], p2[i] = r1[k], r2[k]
                 else:
                     m1[i], p1[i], m2[i], p2[i] = 0.0, q1[k], 0.0, q2[k]
             _mlpg_band(m0[:n], p0[:n], m1[:n], p1[:n], m2[:n], p2[:n], main, off1, off2, rhs,

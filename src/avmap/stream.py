@@ -38,7 +38,7 @@ class StreamingSynthesizer:
         self._st = windows.Standardiser.from_norm(norm)
         self.faps = self._st.visual_columns
         self.bank, self.cfg, self.method, self.length = bank, cfg, method, length
-        self.hybrid = hybrid
+        self.hybrid = hybrid if method.startswith("fhmmi-hybrid") else None
         self.half = length // 2
         self._assembly = synthesis.OUTPUT_OF[method]
         self.lookahead = assembly.lookahead(self._assembly, self.half)
@@ -100,9 +100,9 @@ class StreamingSynthesizer:
         """The inverted window (W, Dv) centred on frame c (edges repeated, as offline)."""
         idx = windows.edge_index(c - self.half, c + self.half + 1, n)
         emis = np.stack([self._emis[i] for i in idx])
+        audio = None if self.hybrid is None else np.stack([self._audio[i] for i in idx])
         return synthesis.method_windows(self.bank, emis, self.cfg, self.method, self.length,
-                                        self.hybrid, np.stack([self._audio[i] for i in idx])
-                                        )[0][0]
+                                        self.hybrid, audio)[0][0]
 
     def _ready(self, t: int, n: int) -> bool:
         """Whether every window that frame t's assembly needs is inverted."""
