@@ -10,7 +10,7 @@ corpus:
     seed: 1
     sentences: 12          # S phoneme-balanced sentences (paper: 129)
     repetitions: 5         # reps 1-4 train, rep 5 validation
-    test_sentences: 3      # M other sentences for test (paper: 9)
+    test_sentences: 9      # M other sentences for test (as the paper)
     mocap_rate: 75.0       # Hz
     audio_rate: 44100      # Hz
     marker_set: full       # full (50 FDP markers) or reduced (8.1-8.4, no head markers)
@@ -66,10 +66,14 @@ synthesis:
   n_best: 3                # fhmmi-soft-*: candidate subsets per window, mixed by posterior
   subset_scale: 0.02       # their posterior: softmax(subset_scale x window Viterbi score)
   hybrid_calibration: 32   # fhmmi-hybrid-*: training utterances calibrating the FHMM precisions
+  hybrid_expert: mlp       # fhmmi-hybrid-*: the window regression fused with: mlp or ridge
 
 baselines:
   ridge_alphas: [0.1, 1.0, 10.0, 100.0, 1000.0, 10000.0]
   gmm_components: 16
   gmm_pca_dims: 24
   gmm_max_frames: 40000    # the GMMs fit on an even stride of at most this many frames
+  mlp_hidden: 256          # window MLP (mlp baseline, hybrid expert): ReLU units
+  mlp_alphas: [3.0, 10.0, 30.0, 100.0]   # its L2 penalties, chosen on held-out utterances
+  mlp_pca_dims: 128        # whitened PCA of the audio window it reads
   seed: 0

@@ -1,5 +1,5 @@
-"""The hybrid: held-out ridge residuals, the precision calibration, the Gaussian fusion, fitting
-and its safe storage."""
+"""The hybrid: held-out residuals of the window ridge and MLP, the trust calibration, the
+Gaussian fusion, fitting and safe storage."""
 import numpy as np
 import pytest
 
@@ -50,8 +50,10 @@ def test_fusion_is_the_product_of_the_two_gaussians():
             - 0.5 * reg.precision[t, d] * (x - r[n, t, d]) ** 2
         assert fused[n, t, d] == pytest.approx(x[np.argmax(logp)], abs=1e-3)
         assert total[n, t, d] == pytest.approx(h.trust[d] * prec[n, t, d] + reg.precision[t, d])
-    # the prior is the ridge map of each flattened audio window
-    np.testing.assert_allclose(r[3].ravel(), audio[3:16].ravel() @ reg.coef + reg.intercept)
+    # the prior is the network's map of each flattened audio window
+    (w0, b0), (w1, b1) = reg.layers
+    np.testing.assert_allclose(r[3].ravel(), np.maximum(audio[3:16].ravel() @ w0 + b0, 0) @ w1
+                               + b1)
 
 
 def test_window_ridge_shares_the_baseline_ridge_and_the_gmm_targets(tmp_path):
@@ -60,8 +62,10 @@ def test_window_ridge_shares_the_baseline_ridge_and_the_gmm_targets(tmp_path):
     rng = np.random.default_rng(4)
     audio, visual, _ = draw(120, rng)
     fs = _utterances(audio, visual)
-    cfg = baselines.BaselineConfig(ridge_alphas=(10.0,), gmm_components=2, gmm_pca_dims=4)
-    fitted, window = baselines.fit(fs, cfg, 13)
+    cfg = baselines.BaselineConfig(ridge_alphas=(10.0,), gmm_components=2, gmm_pca_dims=4,
+                                   mlp_hidden=4, mlp_alphas=(1.0,), mlp_pca_dims=6)
+    fitted, experts = baselines.fit(fs, cfg, 13)
+    window = experts["ridge"]
     np.testing.assert_allclose(window.coef_[:, 12:14], fitted["ridge"].coef_, atol=1e-12)
     x, visual, centres, groups = baselines.training_pairs(fs, 13)
     yv = np.concatenate([windows.stack(v, windows.valid_centres(ok, 13), 13).reshape(-1, 26)
@@ -75,19 +79,50 @@ def test_window_ridge_shares_the_baseline_ridge_and_the_gmm_targets(tmp_path):
     row = fs.visual[1]
     np.testing.assert_allclose(dyn[len(windows.valid_centres(fs.valid[0], 13))], np.concatenate(
         [row[c], (row[c + 1] - row[c - 1]) / 2, row[c + 1] - 2 * row[c] + row[c - 1]]))
-    # stored safely and checked against the model set's shapes
-    reg = hybrid.WindowRegression.from_ridge(window, 13)
-    h = hybrid.Hybrid(reg, np.array([0.5, 0.7]), np.array([[100.0, 90.0], [400.0, 300.0]]))
-    path = h.save(tmp_path)
-    back = hybrid.Hybrid.load(path, 13, 3, 2)
-    np.testing.assert_array_equal(back.regression.coef, reg.coef)
-    np.testing.assert_array_equal(back.trust, h.trust)
-    np.testing.assert_array_equal(back.delta_precision, h.delta_precision)
-    with pytest.raises(ValueError, match="hybrid.npz: coef has shape"):
-        hybrid.Hybrid.load(path, 13, 4, 2)
-    reg.save(tmp_path / "r.npz")
-    with pytest.raises(ValueError, match="r.npz: coef has shape"):
-        hybrid.WindowRegression.load(tmp_path / "r.npz", 13, 3, 3)
+    # the mlp baseline is the window MLP's centre frame
+    np.testing.assert_array_equal(fitted["mlp"].predict(x[:5]),
+                                  experts["mlp"].predict(x[:5])[:, 12:14])
+    # stored safely and checked against the model set's shapes, for either expert
+    for name, model in experts.items():
+        reg = hybrid.WindowRegression.from_fitted(model, 13)
+        assert reg.kind == name
+        h = hybrid.Hybrid(reg, np.array([0.5, 0.7]), np.array([[100.0, 90.0], [400.0, 300.0]]))
+        path = h.save(tmp_path)
+        back = hybrid.Hybrid.load(path, 13, 3, 2)
+        np.testing.assert_array_equal(back.regression.prior(audio[0]), reg.prior(audio[0]))
+        np.testing.assert_array_equal(back.trust, h.trust)
+        np.testing.assert_array_equal(back.delta_precision, h.delta_precision)
+        with pytest.raises(ValueError, match="hybrid.npz: weights0 has shape"):
+            hybrid.Hybrid.load(path, 13, 4, 2)
+        reg.save(tmp_path / f"{name}.npz")
+        with pytest.raises(ValueError, match=f"{name}.npz: .* has shape"):
+            hybrid.WindowRegression.load(tmp_path / f"{name}.npz", 13, 3, 3)
+    np.savez(tmp_path / "other.npz", precision=np.ones((13, 2)))
+    with pytest.raises(ValueError, match="other.npz: no weights0"):
+        hybrid.WindowRegression.load(tmp_path / "other.npz", 13, 3, 2)
+
+
+def test_window_mlp_learns_a_nonlinear_map_and_measures_its_error_on_held_out_utterances():
+    rng = np.random.default_rng(5)
+    x = rng.normal(size=(6000, 8))
+    noise = np.array([0.1, 0.3])
+    clean = np.stack([np.abs(x[:, 0] + x[:, 1]), np.maximum(x[:, 2], 0) - x[:, 3]], axis=1)
+    y = clean + noise * rng.normal(size=clean.shape)
+    groups = np.arange(6000) // 300                           # 20 utterances
+    mlp = baselines.WindowMLP(hidden=32, alphas=(1e-4, 10.0), pca_dims=8, max_epochs=80,
+                              batch_size=64).fit(x, y, groups)
+    ridge = baselines.UtteranceRidge().fit(x, y, groups)
+    held = baselines.folds(groups) == 0
+    err = ((mlp.predict(x[held]) - y[held]) ** 2).mean(axis=0)
+    np.testing.assert_allclose(mlp.residual_var_, err, rtol=1e-4)   # float32 training
+    # near the noise floor, where a linear map of this nonlinear one stays well above it
+    assert np.all(mlp.residual_var_ < 1.3 * noise ** 2) and mlp.alpha_ == 1e-4
+    assert np.all(ridge.residual_var_ > 1.8 * noise ** 2)
+    assert mlp.n_epochs_ < 80                                  # early stopping ended it
+    # deterministic: the same fit twice
+    again = baselines.WindowMLP(hidden=32, alphas=(1e-4, 10.0), pca_dims=8, max_epochs=80,
+                                batch_size=64).fit(x, lambda rows: y[rows], groups)
+    np.testing.assert_array_equal(again.layers_[1][0], mlp.layers_[1][0])
 
 
 def test_calibration_on_training_utterances():

@@ -187,13 +187,17 @@ def test_scaled_forward_backward_equals_log_space_and_falls_back_on_underflow():
     assert np.isfinite(kernels._forward_backward_log(logstart, logtrans, logb, a2, b2))
 
 
-def toy_hybrid(da: int, dv: int, length: int = 13, seed: int = 0) -> hybrid.Hybrid:
-    """A window regression with random coefficients (for equivalence tests)."""
+def toy_hybrid(da: int, dv: int, length: int = 13, seed: int = 0,
+               hidden: int = 8) -> hybrid.Hybrid:
+    """A window regression with random weights (for equivalence tests): a ReLU network with
+    ``hidden`` units, or linear with ``hidden=0``."""
     rng = np.random.default_rng(seed)
-    return hybrid.Hybrid(hybrid.WindowRegression(
-        0.05 * rng.normal(size=(length * da, length * dv)), rng.normal(size=length * dv),
-        rng.uniform(0.5, 2, (length, dv)), 1.0), rng.uniform(0.2, 1, dv),
-        rng.uniform(1, 5, (2, dv)))
+    sizes = [length * da] + ([hidden] if hidden else []) + [length * dv]
+    layers = [(0.3 * rng.normal(size=(a, b)) / np.sqrt(a), rng.normal(size=b))
+              for a, b in zip(sizes[:-1], sizes[1:])]
+    return hybrid.Hybrid(hybrid.WindowRegression(layers, rng.uniform(0.5, 2, (length, dv)),
+                                                 1.0), rng.uniform(0.2, 1, dv),
+                         rng.uniform(1, 5, (2, dv)))
 
 
 @pytest.mark.parametrize("method", synthesis.BLOCKWISE)

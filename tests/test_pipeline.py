@@ -53,7 +53,7 @@ def test_dry_run_of_the_default_config_shows_the_dag(tmp_path):
     res = _snakemake(tmp_path, "-n")
     assert res.returncode == 0, res.stderr
     jobs = _jobs(res.stdout + res.stderr)
-    assert jobs["demo_corpus"] == 1 and jobs["prepare_batch"] == 4  # 63 takes, 16 per job
+    assert jobs["demo_corpus"] == 1 and jobs["prepare_batch"] == 5  # 69 takes, 16 per job
     assert jobs["prepare_summary"] == 1 and jobs["visual_classes"] == 1
     assert jobs["train_shard"] == 8 and jobs["training_summary"] == 1
 

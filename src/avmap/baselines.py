@@ -8,7 +8,11 @@
 - gmm-mlpg: the GMM mapping with dynamic features (Toda, Black & Tokuda 2007/2008): a joint
   GMM over [PCA of the audio window, FAP frame, its delta and delta-delta]; per frame the
   conditional mixture's mean and (diagonal) variance of the three, then the most likely
-  trajectory over the utterance (MLPG, :func:`avmap.trajectory.mlpg_dynamic`). Offline.
+  trajectory over the utterance (MLPG, :func:`avmap.trajectory.mlpg_dynamic`). Offline;
+- mlp: a feed-forward network (one ReLU hidden layer) from the whitened PCA of the audio
+  window to the whole visual window, as DNN articulatory inversion maps a context window
+  (:class:`WindowMLP`); the baseline is its centre frame, the whole window the hybrid's
+  expert (:mod:`avmap.hybrid`).
 
 All arrays are standardised features; audio windows (N, W * Da), visual frames (N, Dv).
 """
@@ -21,6 +25,7 @@ import pandas as pd
 from sklearn.decomposition import PCA
 from sklearn.base import BaseEstimator, RegressorMixin, clone
 from sklearn.mixture import GaussianMixture
+from sklearn.neural_network import MLPRegressor
 
 from avmap import settings, trajectory, windows
 from avmap.fhmm import logsumexp
@@ -34,6 +39,9 @@ class BaselineConfig:
     gmm_components: int = 16
     gmm_pca_dims: int = 24
     gmm_max_frames: int = 40000
+    mlp_hidden: int = 256
+    mlp_alphas: tuple = (3.0, 10.0, 30.0, 100.0)
+    mlp_pca_dims: int = 128
     seed: int = 0
 
     @classmethod
@@ -82,6 +90,13 @@ def audio_windows(audio: np.ndarray, length: int = 13) -> np.ndarray:
 
 #: Rows per block when the ridge's fold statistics are accumulated (bounds the copies).
 ROWS_PER_BLOCK = 20000
+
+
+def folds(groups: np.ndarray, n_folds: int = 5) -> np.ndarray:
+    """The fold (N,) of each row: the i-th utterance (in order of ``groups``' values) is in
+    fold i mod ``n_folds`` (fewer folds when there are fewer utterances)."""
+    ids = np.unique(groups, return_inverse=True)[1]
+    return ids % max(1, min(n_folds, ids.max() + 1))
 
 
 class UtteranceRidge(BaseEstimator, RegressorMixin):
@@ -150,14 +165,13 @@ def fold_stats(x: np.ndarray, targets: list, groups: np.ndarray, n_folds: int = 
     every = np.arange(len(x))
     x_mean = x.mean(axis=0)
     y_means = [sum(y(r).sum(axis=0) for r in blocks(every)) / len(x) for y in targets]
-    ids = np.unique(groups, return_inverse=True)[1]
-    folds = ids % max(1, min(n_folds, ids.max() + 1))
+    fold = folds(groups, n_folds)
     stats = []
-    for f in np.unique(folds):
+    for f in np.unique(fold):
         gram = np.zeros((x.shape[1], x.shape[1]))
         cross = [np.zeros((x.shape[1], len(m))) for m in y_means]
         sq = [np.zeros(len(m)) for m in y_means]
-        for r in blocks(np.flatnonzero(folds == f)):
+        for r in blocks(np.flatnonzero(fold == f)):
             xb = x[r] - x_mean
             gram += xb.T @ xb
             for t, (y, m) in enumerate(zip(targets, y_means)):
@@ -166,6 +180,105 @@ def fold_stats(x: np.ndarray, targets: list, groups: np.ndarray, n_folds: int = 
                 sq[t] += (yb ** 2).sum(axis=0)
         stats.append((gram, cross, sq))
     return x_mean, y_means, stats, len(x)
+
+
+class WindowMLP(BaseEstimator, RegressorMixin):
+    """A one-hidden-layer ReLU network from the audio window to the visual window.
+
+    Input: the whitened ``pca_dims``-dim PCA of the flattened audio window (fitted on at most
+    ``max_pca_rows`` training rows, an even stride); output: the window's W * Dv values
+    (standardised). scikit-learn's MLPRegressor (Adam, minibatches of ``batch_size``) is
+    trained one epoch at a time on the utterances outside fold 0 (:func:`folds`) and stopped
+    when its squared error on fold 0's utterances has not fallen by ``tol`` (relative) for
+    ``patience`` epochs: held-out utterances, not held-out frames, whose neighbours 10 ms away
+    are near copies. The L2 penalty is picked from ``alphas`` by the same held-out error,
+    the weights kept are those of the best epoch, and ``residual_var_`` (W * Dv,) is their
+    held-out squared error per output (in-sample with one utterance). The PCA is folded into
+    the first layer: ``layers_`` [(weights (Dx, H), bias (H,)), (weights (H, Dy), bias
+    (Dy,))] act on the raw window. Trained in float32 (the same result to ~1e-6, half the
+    time).
+    """
+
+    def __init__(self, hidden: int = 256, alphas=(3.0, 10.0, 30.0, 100.0),
+                 pca_dims: int = 128, max_epochs: int = 60, patience: int = 3,
+                 tol: float = 1e-3, batch_size: int = 256, max_pca_rows: int = 40000,
+                 n_folds: int = 5, random_state: int = 0):
+        self.hidden = hidden
+        self.alphas = alphas
+        self.pca_dims = pca_dims
+        self.max_epochs = max_epochs
+        self.patience = patience
+        self.tol = tol
+        self.batch_size = batch_size
+        self.max_pca_rows = max_pca_rows
+        self.n_folds = n_folds
+        self.random_state = random_state
+
+    def fit(self, x: np.ndarray, y, groups: np.ndarray) -> "WindowMLP":
+        """x (N, Dx); y: the targets (N, Dy) or a function of row indices giving them (as
+        :func:`fold_stats` takes); groups (N,) utterance of each row."""
+        target = y if callable(y) else (lambda rows: y[rows])
+        out = folds(groups, self.n_folds) == 0
+        fit_rows = np.flatnonzero(~out) if (~out).any() else np.flatnonzero(out)
+        held = np.flatnonzero(out)
+        sample = x[fit_rows[even_stride(len(fit_rows), self.max_pca_rows)]]
+        pca = PCA(min(self.pca_dims, *sample.shape), whiten=True,
+                  random_state=self.random_state).fit(sample)
+        del sample
+        z = lambda rows: np.vstack([pca.transform(x[b]).astype(np.float32) for b in
+                                    np.array_split(rows, max(1, len(rows) // ROWS_PER_BLOCK))])
+        z_fit, z_held = z(fit_rows), z(held)
+        y_fit, y_held = target(fit_rows).astype(np.float32), target(held).astype(np.float32)
+        best = None
+        for alpha in sorted(self.alphas):
+            net, err, epochs = self._train(alpha, z_fit, y_fit, z_held, y_held)
+            if best is None or err.mean() < best[1].mean():
+                best = (alpha, err, epochs, net)
+        self.alpha_, err, self.n_epochs_, (w, b) = best
+        self.residual_var_ = err.astype(np.float64)
+        scale = pca.components_.T / np.sqrt(pca.explained_variance_)        # (Dx, P)
+        w_in = scale @ w[0].astype(np.float64)
+        self.layers_ = [(w_in, b[0] - pca.mean_ @ w_in), (w[1].astype(np.float64),
+                                                          b[1].astype(np.float64))]
+        return self
+
+    def _train(self, alpha, z_fit, y_fit, z_held, y_held):
+        """One penalty: ((weights, biases) of the best epoch, its held-out squared error per
+        output (Dy,), the epochs run)."""
+        net = MLPRegressor(hidden_layer_sizes=(self.hidden,), alpha=alpha,
+                           batch_size=min(self.batch_size, len(z_fit)),
+                           random_state=self.random_state)
+        best, ref, stale, epoch = None, np.inf, 0, 0
+        while epoch < self.max_epochs and stale < self.patience:
+            net.partial_fit(z_fit, y_fit)
+            epoch += 1
+            err = ((net.predict(z_held) - y_held) ** 2).mean(axis=0)
+            if best is None or err.mean() < best[2].mean():
+                best = ([c.copy() for c in net.coefs_], [c.copy() for c in net.intercepts_],
+                        err)
+            if err.mean() < ref * (1 - self.tol):
+                ref, stale = err.mean(), 0
+            else:
+                stale += 1
+        return (best[0], best[1]), best[2], epoch
+
+    def predict(self, x: np.ndarray) -> np.ndarray:
+        """The visual windows (N, Dy) of audio windows x (N, Dx)."""
+        (w0, b0), (w1, b1) = self.layers_
+        return np.maximum(x @ w0 + b0, 0.0) @ w1 + b1
+
+
+class CentreFrame:
+    """The centre frame (N, Dv) of a window regression's output (N, W * Dv): a baseline."""
+
+    def __init__(self, model: WindowMLP, length: int):
+        self.model = model
+        self.length = length
+
+    def predict(self, x: np.ndarray) -> np.ndarray:
+        win = self.model.predict(x)
+        dv = win.shape[1] // self.length
+        return win[:, self.length // 2 * dv:(self.length // 2 + 1) * dv]
 
 
 class GMMRegression:
@@ -242,26 +355,31 @@ def even_stride(n: int, max_rows: int) -> np.ndarray:
 
 
 def fit(fs: windows.FrameSet, cfg: BaselineConfig, length: int = 13):
-    """Fit the baselines on the training frames; returns ({name: fitted regressor}, the
-    window regression: ridge from the audio window to the whole visual window (N, W * Dv),
-    for :mod:`avmap.hybrid`).
+    """Fit the baselines on the training frames; returns ({name: fitted regressor}, {name:
+    window regression}): the two maps of the audio window to the whole visual window (N,
+    W * Dv) the hybrid can take as its expert (:mod:`avmap.hybrid`): "ridge" (an
+    :class:`UtteranceRidge`) and "mlp" (the :class:`WindowMLP` whose centre frame is the mlp
+    baseline).
 
-    Both ridges use every training window and share their fold statistics; the two
-    full-covariance GMMs (and their PCA) an even stride of at most ``cfg.gmm_max_frames`` of
-    them: frames 10 ms apart are near copies, and EM on all 211 000 frames of the paper-scale
-    corpus took 5 of the pipeline's 12.5 minutes (measured there: every 4th or 8th frame
-    moved their test and validation ACC by at most 0.011).
+    Both ridges use every training window and share their fold statistics; the MLP every
+    window outside fold 0; the two full-covariance GMMs (and their PCA) an even stride of at
+    most ``cfg.gmm_max_frames`` of them: frames 10 ms apart are near copies, and EM on all
+    211 000 frames of the paper-scale corpus took 5 of the pipeline's 12.5 minutes (measured
+    there: every 4th or 8th frame moved their test and validation ACC by at most 0.011).
     """
     x, visual, centres, groups = training_pairs(fs, length)
+    target = lambda rows: visual_windows(visual, centres[rows], length)
     ridge, window = UtteranceRidge(cfg.ridge_alphas).fit_stats(*fold_stats(
-        x, [lambda rows: visual[centres[rows]],
-            lambda rows: visual_windows(visual, centres[rows], length)], groups))
+        x, [lambda rows: visual[centres[rows]], target], groups))
+    mlp = WindowMLP(cfg.mlp_hidden, cfg.mlp_alphas, cfg.mlp_pca_dims,
+                    random_state=cfg.seed).fit(x, target, groups)
     pick = even_stride(len(x), cfg.gmm_max_frames)
     x, y = x[pick], dynamic_targets(visual, centres[pick])
     dv = visual.shape[1]
     gmm = GMMRegression(cfg.gmm_components, cfg.gmm_pca_dims, cfg.seed).fit(x, y[:, :dv])
     mlpg = GMMMLPG(cfg.gmm_components, cfg.gmm_pca_dims, cfg.seed).fit(x, y)
-    return {"ridge": ridge, "gmm": gmm, "gmm-mlpg": mlpg}, window
+    return ({"ridge": ridge, "gmm": gmm, "gmm-mlpg": mlpg, "mlp": CentreFrame(mlp, length)},
+            {"ridge": window, "mlp": mlp})
 
 
 def predict_frames(fitted: dict, fs: windows.FrameSet, length: int = 13):

@@ -57,7 +57,7 @@ def metrics(predictions: pd.DataFrame, truth: pd.DataFrame, faps: list[str]) -> 
 
 
 #: The baselines: what a user would try instead of Fused HMM inversion.
-BASELINES = ("ridge", "gmm", "gmm-mlpg")
+BASELINES = ("ridge", "mlp", "gmm", "gmm-mlpg")
 
 
 def best_method(table: pd.DataFrame, candidates, split: str = "validation",

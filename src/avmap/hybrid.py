@@ -1,27 +1,31 @@
 """Hybrid synthesis: the FHMM inversion's per-frame Gaussians fused with a window regression's.
 
 Each inverted window gives a Gaussian per frame and FAP: the fhmmi-soft mixture of the
-candidate subsets' inversions, mean m and precision p (:func:`avmap.inversion.mix`). A ridge
-regression from the same audio window (W x Da values) to the whole visual window (W x Dv)
-gives a second Gaussian, mean r and precision q: the inverse of its held-out residual variance
-(cross-validation over utterances) at that window position and FAP. They are fused as a
-product of experts (the generative FHMM and a discriminative map of the same audio, as hybrid
-HMM / neural-network speech systems combine the two):
+candidate subsets' inversions, mean m and precision p (:func:`avmap.inversion.mix`). A
+regression from the same audio window (W x Da values) to the whole visual window (W x Dv),
+the expert (``synthesis.hybrid_expert``: the window MLP or the window ridge of
+:mod:`avmap.baselines`), gives a second Gaussian, mean r and precision q: the inverse of its
+held-out residual variance (on utterances it did not train on) at that window position and
+FAP. They are fused as a product of experts (the generative FHMM and a discriminative map of
+the same audio, as hybrid HMM / neural-network speech systems combine the two):
 
     precision = trust p + q,    mean = (trust p m + q r) / precision.
 
 ``trust`` (Dv,) calibrates the EM's precisions, which are too sure: they come from the chosen
 subsets' Gaussians and ignore that the subset or audio path may be wrong. It is set so that
 the calibrated standardised squared error is 1 on average, trust = 1 / mean(p e^2), e the
-soft inversion's error on a sample of training utterances. The fused windows are assembled
-like the others (middle, causal, overlap-add; :mod:`avmap.synthesis`); the MLPG
-trajectories take the windows' own deltas as the dynamic features' means (the hard and soft
-trajectories use mean 0), with precisions measured on the same training utterances.
+soft inversion's error on a sample of training utterances. (Picking trust instead by the
+fused windows' error on training utterances the expert held out, i.e. stacking, measured
+worse: the FHMM was trained on those utterances, so its in-sample error is too small and the
+pick sat at the top of its range for 3 of 10 FAPs; default demo, hybrid-middle test ACC 0.327
+-> 0.299.) The fused windows are assembled like the others (middle, causal, overlap-add;
+:mod:`avmap.synthesis`); the MLPG trajectories take the windows' own deltas as the dynamic
+features' means (the hard and soft trajectories use mean 0), with precisions measured on the
+same training utterances.
 
-The pipeline fits the window regression in the baselines rule (beside the ridge baseline,
-sharing its audio windows and fold statistics; ``models/window_regression.npz``) and the
-calibration in the hybrid rule, once the subsets are trained (``models/hybrid.npz``, what
-:meth:`avmap.modelset.ModelSet.hybrid` reads).
+The pipeline fits both experts in the baselines rule (``models/expert_ridge.npz``,
+``models/expert_mlp.npz``) and the calibration in the hybrid rule, once the subsets are
+trained (``models/hybrid.npz``, what :meth:`avmap.modelset.ModelSet.hybrid` reads).
 
 Arrays: windows (N, W, Dv); audio frames (N + W - 1, Da) for N windows.
 """
@@ -38,42 +42,46 @@ from avmap import baselines, subsets, synthesis, trajectory, windows
 FILE = "hybrid.npz"
 
 
-def _load_checked(path, shapes: dict) -> dict:
-    """The arrays of an .npz (no pickle), each checked against ``shapes`` {key: shape}; a
-    clear error naming the file otherwise."""
-    with np.load(path, allow_pickle=False) as z:
-        out = {k: z[k] for k in z.files}
+def _check(path, arrays: dict, shapes: dict) -> None:
+    """A clear error naming the file unless each of ``shapes`` {key: shape} is in ``arrays``
+    with that shape."""
     for key, shape in shapes.items():
-        if key not in out or out[key].shape != shape:
+        if key not in arrays or arrays[key].shape != shape:
             raise ValueError(f"{path}: {key} has shape "
-                             f"{out[key].shape if key in out else 'missing'}, the model set "
-                             f"needs {shape}")
-    return out
+                             f"{arrays[key].shape if key in arrays else 'missing'}, the model "
+                             f"set needs {shape}")
 
 
 @dataclass
 class WindowRegression:
-    """A ridge map of a flattened audio window to the whole visual window.
+    """A map of a flattened audio window (W * Da,) to the whole visual window (W * Dv,):
+    linear (the window ridge: one layer) or a ReLU network (the window MLP: two).
 
-    coef (W * Da, W * Dv), intercept (W * Dv,); precision (W, Dv): 1 / its held-out residual
-    variance per window position and FAP; alpha: the penalty cross-validation chose.
+    layers: [(weights (n_in, n_out), bias (n_out,))], a ReLU between consecutive layers;
+    precision (W, Dv): 1 / its held-out residual variance per window position and FAP;
+    alpha: the penalty its held-out error chose.
     """
 
-    coef: np.ndarray
-    intercept: np.ndarray
+    layers: list
     precision: np.ndarray
     alpha: float
 
     @classmethod
-    def from_ridge(cls, ridge, length: int) -> "WindowRegression":
-        """From a fitted :class:`avmap.baselines.UtteranceRidge` of the visual windows."""
-        return cls(ridge.coef_, ridge.intercept_,
-                   1.0 / np.maximum(ridge.residual_var_.reshape(length, -1), 1e-12),
-                   ridge.alpha_)
+    def from_fitted(cls, model, length: int) -> "WindowRegression":
+        """From a fitted :class:`avmap.baselines.UtteranceRidge` or
+        :class:`avmap.baselines.WindowMLP` of the visual windows."""
+        layers = getattr(model, "layers_", None) or [(model.coef_, model.intercept_)]
+        return cls(layers, 1.0 / np.maximum(model.residual_var_.reshape(length, -1), 1e-12),
+                   model.alpha_)
 
     @property
     def window(self) -> int:
         return self.precision.shape[0]
+
+    @property
+    def kind(self) -> str:
+        """"ridge" or "mlp"."""
+        return "ridge" if len(self.layers) == 1 else "mlp"
 
     def prior(self, audio: np.ndarray) -> np.ndarray:
         """The regression's windows (N, W, Dv) of the N windows sliding over ``audio``
@@ -81,28 +89,45 @@ class WindowRegression:
         w = self.window
         n = len(audio) - w + 1
         x = windows.stack(audio, np.arange(n) + w // 2, w).reshape(n, -1)
-        return (x @ self.coef + self.intercept).reshape((n,) + self.precision.shape)
+        for weights, bias in self.layers[:-1]:
+            x = np.maximum(x @ weights + bias, 0.0)
+        weights, bias = self.layers[-1]
+        return (x @ weights + bias).reshape((n,) + self.precision.shape)
 
     def arrays(self) -> dict:
-        return {"coef": self.coef, "intercept": self.intercept, "precision": self.precision,
-                "alpha": np.float64(self.alpha)}
+        out = {"precision": self.precision, "alpha": np.float64(self.alpha)}
+        for i, (weights, bias) in enumerate(self.layers):
+            out[f"weights{i}"], out[f"bias{i}"] = weights, bias
+        return out
 
     def save(self, path) -> Path:
         """An .npz (no pickle)."""
         np.savez(path, **self.arrays())
         return Path(path)
 
-    @staticmethod
-    def shapes(window: int, audio_dims: int, visual_dims: int) -> dict:
-        """The array shapes a model set of ``window`` frames and these features needs."""
-        return {"coef": (window * audio_dims, window * visual_dims),
-                "intercept": (window * visual_dims,), "precision": (window, visual_dims),
-                "alpha": ()}
+    @classmethod
+    def from_arrays(cls, path, z: dict, window: int, audio_dims: int,
+                    visual_dims: int) -> "WindowRegression":
+        """From the arrays of an .npz at ``path``, checked against a model set of ``window``
+        frames and these features (a clear error naming the file if they do not fit)."""
+        n_layers = sum(k.startswith("weights") for k in z)
+        width = window * audio_dims
+        shapes = {"precision": (window, visual_dims), "alpha": ()}
+        for i in range(n_layers):
+            out = z[f"weights{i}"].shape[-1] if i < n_layers - 1 else window * visual_dims
+            shapes.update({f"weights{i}": (width, out), f"bias{i}": (out,)})
+            width = out
+        if not n_layers:
+            raise ValueError(f"{path}: no weights0: not a window regression")
+        _check(path, z, shapes)
+        return cls([(z[f"weights{i}"], z[f"bias{i}"]) for i in range(n_layers)],
+                   z["precision"], float(z["alpha"]))
 
     @classmethod
     def load(cls, path, window: int, audio_dims: int, visual_dims: int) -> "WindowRegression":
-        z = _load_checked(path, cls.shapes(window, audio_dims, visual_dims))
-        return cls(z["coef"], z["intercept"], z["precision"], float(z["alpha"]))
+        with np.load(path, allow_pickle=False) as z:
+            return cls.from_arrays(path, {k: z[k] for k in z.files}, window, audio_dims,
+                                   visual_dims)
 
 
 @dataclass
@@ -130,7 +155,7 @@ class Hybrid:
                  **self.regression.arrays())
         reg = self.regression
         path.with_suffix(".json").write_text(json.dumps(
-            {"alpha": reg.alpha, "trust": self.trust.tolist(),
+            {"expert": reg.kind, "alpha": reg.alpha, "trust": self.trust.tolist(),
              "residual_var_centre": (1.0 / reg.precision[reg.window // 2]).tolist(),
              "delta_precision": self.delta_precision.tolist()}, indent=1))
         return path
@@ -139,11 +164,11 @@ class Hybrid:
     def load(cls, path, window: int, audio_dims: int, visual_dims: int) -> "Hybrid":
         """Read hybrid.npz, checking it fits a model set of ``window`` frames and
         ``audio_dims`` / ``visual_dims`` features (a clear error naming the file if not)."""
-        shapes = WindowRegression.shapes(window, audio_dims, visual_dims)
-        z = _load_checked(path, {**shapes, "trust": (visual_dims,),
-                                 "delta_precision": (2, visual_dims)})
-        return cls(WindowRegression(z["coef"], z["intercept"], z["precision"],
-                                    float(z["alpha"])), z["trust"], z["delta_precision"])
+        with np.load(path, allow_pickle=False) as npz:
+            z = {k: npz[k] for k in npz.files}
+        _check(path, z, {"trust": (visual_dims,), "delta_precision": (2, visual_dims)})
+        return cls(WindowRegression.from_arrays(path, z, window, audio_dims, visual_dims),
+                   z["trust"], z["delta_precision"])
 
 
 def calibration(prec: np.ndarray, errors: np.ndarray) -> np.ndarray:

@@ -33,6 +33,7 @@ class SynthesisConfig:
     n_best: int = 3
     subset_scale: float = 0.02
     hybrid_calibration: int = 32
+    hybrid_expert: str = "mlp"
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "SynthesisConfig":
@@ -40,6 +41,9 @@ class SynthesisConfig:
         if cfg.assembly != "auto" and cfg.assembly not in CANDIDATES:
             raise ValueError(f"synthesis.assembly {cfg.assembly!r} is not auto or one of "
                              f"{CANDIDATES}")
+        if cfg.hybrid_expert not in ("mlp", "ridge"):
+            raise ValueError(f"synthesis.hybrid_expert {cfg.hybrid_expert!r} is not mlp or "
+                             "ridge")
         if cfg.n_best < 1 or not cfg.subset_scale >= 0:
             raise ValueError(f"synthesis.n_best {cfg.n_best} must be >= 1 and subset_scale "
                              f"{cfg.subset_scale} >= 0")

@@ -34,7 +34,8 @@ rule baselines:
         norm=f"{RESULTS}/features/norm.json",
     output:
         table=f"{RESULTS}/synthesis/baselines.parquet",
-        regression=f"{RESULTS}/models/window_regression.npz",
+        ridge=f"{RESULTS}/models/expert_ridge.npz",
+        mlp=f"{RESULTS}/models/expert_mlp.npz",
     log:
         f"{LOGS}/synthesize/baselines.log",
     benchmark:

@@ -69,7 +69,7 @@ rule hybrid:
         models=expand(f"{RESULTS}/models/shard{{shard}}.npz", shard=range(N_SHARDS)),
         meta=expand(f"{RESULTS}/models/shard{{shard}}.json", shard=range(N_SHARDS)),
         manifest=f"{RESULTS}/models/manifest.json",
-        regression=f"{RESULTS}/models/window_regression.npz",
+        regression=f"{RESULTS}/models/expert_{config['synthesis']['hybrid_expert']}.npz",
     output:
         npz=f"{RESULTS}/models/hybrid.npz",
         meta=f"{RESULTS}/models/hybrid.json",

@@ -49,7 +49,7 @@ properties:
             type: integer
             description: 'other sentences M, one take each, for the test split (the paper: 9)'
             minimum: 0
-            default: 3
+            default: 9
           mocap_rate:
             type: number
             description: marker sampling rate of the C3D files (Hz)
@@ -429,6 +429,14 @@ properties:
           the window regression''s'
         minimum: 1
         default: 32
+      hybrid_expert:
+        type: string
+        description: the window regression the fhmmi-hybrid methods fuse the FHMM inversion
+          with, mlp (the window MLP of the mlp baseline) or ridge (the window ridge)
+        enum:
+        - mlp
+        - ridge
+        default: mlp
       max_delay_ms:
         type:
         - number
@@ -471,7 +479,29 @@ properties:
         description: the GMM baselines fit on an even stride of at most this many training frames
         minimum: 100
         default: 40000
+      mlp_hidden:
+        type: integer
+        description: ReLU units in the hidden layer of the window MLP (the mlp baseline and the hybrid's expert)
+        minimum: 1
+        default: 256
+      mlp_alphas:
+        type: array
+        description: L2 penalties (scikit-learn's alpha) tried for the window MLP, chosen by the squared error on held-out training utterances
+        items:
+          type: number
+          minimum: 0
+        minItems: 1
+        default:
+        - 3.0
+        - 10.0
+        - 30.0
+        - 100.0
+      mlp_pca_dims:
+        type: integer
+        description: whitened PCA dimensions of the audio window fed to the window MLP
+        minimum: 1
+        default: 128
       seed:
         type: integer
-        description: seed of the GMM fit
+        description: seed of the GMM and MLP fits
         default: 0

@@ -8,12 +8,15 @@ import _log  # noqa: E402
 from avmap import baselines, hybrid  # noqa: E402
 
 _log.setup(snakemake)
-fitted, window = baselines.fit(_frames.training_frames(snakemake),
-                               baselines.BaselineConfig.from_dict(snakemake.params.baselines),
-                               snakemake.params.window)
-hybrid.WindowRegression.from_ridge(window, snakemake.params.window).save(
-    snakemake.output.regression)
-_log.progress(snakemake, "ridge, window ridge and GMM regression fitted; predicting "
+fitted, experts = baselines.fit(_frames.training_frames(snakemake),
+                                baselines.BaselineConfig.from_dict(snakemake.params.baselines),
+                                snakemake.params.window)
+for name, model in experts.items():
+    hybrid.WindowRegression.from_fitted(model, snakemake.params.window).save(
+        snakemake.output[name])
+mlp = experts["mlp"]
+_log.progress(snakemake, f"ridge, window ridge, window MLP (penalty {mlp.alpha_:g}, "
+                         f"{mlp.n_epochs_} epochs) and GMM regressions fitted; predicting "
                          "validation and test")
 table = baselines.predict_frames(fitted, _frames.frames(snakemake, ("validation", "test")),
                                  snakemake.params.window)

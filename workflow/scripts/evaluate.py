@@ -20,7 +20,7 @@ table = evaluate.metrics(preds, truth, faps)
 cfg = synthesis.SynthesisConfig.from_dict(snakemake.params.synthesis)
 half = snakemake.params.window // 2
 look = {name: ahead(half) for name, (_, ahead) in synthesis.VARIANTS.items()}
-look.update({"ridge": half, "gmm": half, "gmm-mlpg": None})
+look.update({"ridge": half, "mlp": half, "gmm": half, "gmm-mlpg": None})
 table["delay_ms"] = table["method"].map(lambda m: evaluate.delay_ms(look[m],
                                                                      snakemake.params.deltas))
 budget = np.inf if cfg.max_delay_ms is None else cfg.max_delay_ms

@@ -16,5 +16,6 @@ cfg = synthesis.SynthesisConfig.from_dict(snakemake.params.synthesis)
 fitted = hybrid.calibrate(ms.bank(), _frames.training_frames(snakemake), cfg, regression,
                           ms.window, cfg.hybrid_calibration)
 fitted.save(Path(snakemake.output.npz).parent)
-_log.progress(snakemake, f"hybrid: window ridge penalty {regression.alpha:g}; FHMM precision "
-                         f"trust {fitted.trust.round(3).tolist()}")
+_log.progress(snakemake, f"hybrid: window {regression.kind} expert, penalty "
+                         f"{regression.alpha:g}; FHMM precision trust "
+                         f"{fitted.trust.round(3).tolist()}")

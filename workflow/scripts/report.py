@@ -12,6 +12,7 @@ from avmap import corpus, features, report, synthesis  # noqa: E402
 _log.setup(snakemake)
 notes = {name: what for name, (what, _) in synthesis.VARIANTS.items()}
 notes.update(ridge="ridge regression from the 13-frame audio window",
+             mlp="feed-forward network (one ReLU layer) from the audio window's whitened PCA",
              gmm="joint-density GMM regression (MMSE) from the audio window's PCA",
              **{"gmm-mlpg": "GMM mapping with dynamic features: conditional Gaussians of "
                             "[frame, delta, delta-delta], MLPG over the utterance"})

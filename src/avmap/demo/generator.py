@@ -64,7 +64,7 @@ class DemoConfig:
     seed: int = 1
     sentences: int = 12
     repetitions: int = 5
-    test_sentences: int = 3
+    test_sentences: int = 9
     mocap_rate: float = 75.0
     audio_rate: int = 44100
     marker_set: str = "full"
