@@ -74,6 +74,6 @@ baselines:
   gmm_pca_dims: 24
   gmm_max_frames: 40000    # the GMMs fit on an even stride of at most this many frames
   mlp_hidden: 256          # window MLP (mlp baseline, hybrid expert): ReLU units
-  mlp_alphas: [3.0, 10.0, 30.0, 100.0]   # its L2 penalties, chosen on held-out utterances
+  mlp_alphas: [3.0, 10.0, 30.0]   # its L2 penalties, chosen on held-out utterances
   mlp_pca_dims: 128        # whitened PCA of the audio window it reads
   seed: 0

@@ -3,9 +3,10 @@ Gaussian fusion, fitting and safe storage."""
 import numpy as np
 import pytest
 
-from avmap import baselines, fhmm, hybrid, inversion, subsets, synthesis, windows
+from avmap import (assembly, baselines, fhmm, hybrid, inversion, subsets, synthesis,
+                   trajectory, windows)
 from test_fhmm import draw
-from test_inversion import toy_hybrid
+from test_inversion import bank_and_data, toy_hybrid  # noqa: F401 (a fixture)
 
 
 def _utterances(audio, visual) -> windows.FrameSet:
@@ -86,12 +87,14 @@ def test_window_ridge_shares_the_baseline_ridge_and_the_gmm_targets(tmp_path):
     for name, model in experts.items():
         reg = hybrid.WindowRegression.from_fitted(model, 13)
         assert reg.kind == name
-        h = hybrid.Hybrid(reg, np.array([0.5, 0.7]), np.array([[100.0, 90.0], [400.0, 300.0]]))
+        h = hybrid.Hybrid(reg, np.array([0.5, 0.7]), np.array([[100.0, 90.0], [400.0, 300.0]]),
+                          np.array([[80.0, 70.0], [300.0, 200.0]]))
         path = h.save(tmp_path)
         back = hybrid.Hybrid.load(path, 13, 3, 2)
         np.testing.assert_array_equal(back.regression.prior(audio[0]), reg.prior(audio[0]))
         np.testing.assert_array_equal(back.trust, h.trust)
         np.testing.assert_array_equal(back.delta_precision, h.delta_precision)
+        np.testing.assert_array_equal(back.expert_delta_precision, h.expert_delta_precision)
         with pytest.raises(ValueError, match="hybrid.npz: weights0 has shape"):
             hybrid.Hybrid.load(path, 13, 4, 2)
         reg.save(tmp_path / f"{name}.npz")
@@ -162,3 +165,20 @@ def test_calibration_on_training_utterances():
     np.testing.assert_allclose(h.delta_precision, [1 / np.mean(np.square(e1), axis=0),
                                                    1 / np.mean(np.square(e2), axis=0)])
     assert len(e1) == 3 * 38 - 3 and np.all(h.trust > 0)
+
+
+def test_expert_methods_assemble_the_regressions_windows_alone(bank_and_data):
+    """expert-*: the hybrid's regression without the FHMM, assembled like the hybrid."""
+    _, bank, rng = bank_and_data
+    audio = rng.normal(size=(60, 3))
+    dyn = np.array([[4.0, 3.0], [1.0, 1.0]])
+    h = toy_hybrid(3, 2)
+    out = synthesis.synthesize_all(bank, audio, synthesis.SynthesisConfig(), dynamics=dyn,
+                                   hybrid=h)
+    prior = h.regression.prior(windows.pad_edges(audio, 6))
+    prec = np.broadcast_to(h.regression.precision, prior.shape)
+    np.testing.assert_allclose(out["expert-causal"], assembly.assemble(prior, "causal_average"))
+    np.testing.assert_allclose(out["expert-overlap-add"], assembly.assemble(prior, "overlap_add"))
+    np.testing.assert_allclose(out["expert-trajectory"], trajectory.offline(
+        prior, prec, dyn, h.expert_delta_precision), atol=1e-12)
+    assert not np.allclose(out["expert-causal"], out["fhmmi-hybrid-causal"])

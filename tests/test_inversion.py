@@ -197,7 +197,7 @@ def toy_hybrid(da: int, dv: int, length: int = 13, seed: int = 0,
               for a, b in zip(sizes[:-1], sizes[1:])]
     return hybrid.Hybrid(hybrid.WindowRegression(layers, rng.uniform(0.5, 2, (length, dv)),
                                                  1.0), rng.uniform(0.2, 1, dv),
-                         rng.uniform(1, 5, (2, dv)))
+                         *rng.uniform(1, 5, (2, 2, dv)))
 
 
 @pytest.mark.parametrize("method", synthesis.BLOCKWISE)

@@ -132,7 +132,7 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     # synthesis, evaluation and the report
     metrics = pd.read_csv(tmp_path / "results" / "metrics.csv")
     assert set(metrics["split"]) == {"validation", "test"}
-    assert set(synthesis.VARIANTS) | {"ridge", "gmm", "gmm-mlpg"} == set(metrics["method"])
+    assert set(synthesis.VARIANTS) | {"ridge", "mlp", "gmm", "gmm-mlpg"} == set(metrics["method"])
     assert metrics[["acc", "mse"]].notna().all().all()
     page = (tmp_path / "results" / "report.html").read_text()
     assert "Fig. 1" in page and "data:image/png;base64," in page

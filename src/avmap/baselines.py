@@ -40,7 +40,7 @@ class BaselineConfig:
     gmm_pca_dims: int = 24
     gmm_max_frames: int = 40000
     mlp_hidden: int = 256
-    mlp_alphas: tuple = (3.0, 10.0, 30.0, 100.0)
+    mlp_alphas: tuple = (3.0, 10.0, 30.0)
     mlp_pca_dims: int = 128
     seed: int = 0
 
@@ -199,7 +199,7 @@ class WindowMLP(BaseEstimator, RegressorMixin):
     time).
     """
 
-    def __init__(self, hidden: int = 256, alphas=(3.0, 10.0, 30.0, 100.0),
+    def __init__(self, hidden: int = 256, alphas=(3.0, 10.0, 30.0),
                  pca_dims: int = 128, max_epochs: int = 60, patience: int = 3,
                  tol: float = 1e-3, batch_size: int = 256, max_pca_rows: int = 40000,
                  n_folds: int = 5, random_state: int = 0):

@@ -56,8 +56,10 @@ def metrics(predictions: pd.DataFrame, truth: pd.DataFrame, faps: list[str]) -> 
                                        "step_ratio", "frames"])
 
 
-#: The baselines: what a user would try instead of Fused HMM inversion.
-BASELINES = ("ridge", "mlp", "gmm", "gmm-mlpg")
+#: The baselines: what a user would try instead of Fused HMM inversion (the expert methods:
+#: the hybrid's window regression alone, assembled like the hybrid).
+BASELINES = ("ridge", "mlp", "gmm", "gmm-mlpg", "expert-causal", "expert-overlap-add",
+             "expert-trajectory", "expert-trajectory-lag")
 
 
 def best_method(table: pd.DataFrame, candidates, split: str = "validation",

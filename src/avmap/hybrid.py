@@ -134,11 +134,13 @@ class WindowRegression:
 class Hybrid:
     """The window regression, the FHMM precisions' calibration trust (Dv,), and the
     precisions (2, Dv) of the fused windows' own deltas and delta-deltas (the MLPG
-    trajectories' dynamic features, :func:`avmap.trajectory.window_deltas`)."""
+    trajectories' dynamic features, :func:`avmap.trajectory.window_deltas`), and those of
+    the regression's windows alone (the expert methods')."""
 
     regression: WindowRegression
     trust: np.ndarray
     delta_precision: np.ndarray
+    expert_delta_precision: np.ndarray
 
     def fuse(self, mean: np.ndarray, prec: np.ndarray, audio: np.ndarray):
         """Fused (mean, precision) windows (N, W, Dv) of the FHMM's (mean, prec) and the
@@ -148,16 +150,24 @@ class Hybrid:
         total = p + q
         return (p * mean + q * self.regression.prior(audio)) / total, total
 
+    def expert_windows(self, audio: np.ndarray):
+        """The regression's windows alone and their precisions (N, W, Dv) on ``audio``
+        (N + W - 1, Da)."""
+        prior = self.regression.prior(audio)
+        return prior, np.broadcast_to(self.regression.precision, prior.shape).copy()
+
     def save(self, directory) -> Path:
         """``directory``/hybrid.npz (no pickle) and hybrid.json (the same figures, readable)."""
         path = Path(directory) / FILE
         np.savez(path, trust=self.trust, delta_precision=self.delta_precision,
+                 expert_delta_precision=self.expert_delta_precision,
                  **self.regression.arrays())
         reg = self.regression
         path.with_suffix(".json").write_text(json.dumps(
             {"expert": reg.kind, "alpha": reg.alpha, "trust": self.trust.tolist(),
              "residual_var_centre": (1.0 / reg.precision[reg.window // 2]).tolist(),
-             "delta_precision": self.delta_precision.tolist()}, indent=1))
+             "delta_precision": self.delta_precision.tolist(),
+             "expert_delta_precision": self.expert_delta_precision.tolist()}, indent=1))
         return path
 
     @classmethod
@@ -166,9 +176,10 @@ class Hybrid:
         ``audio_dims`` / ``visual_dims`` features (a clear error naming the file if not)."""
         with np.load(path, allow_pickle=False) as npz:
             z = {k: npz[k] for k in npz.files}
-        _check(path, z, {"trust": (visual_dims,), "delta_precision": (2, visual_dims)})
+        _check(path, z, {"trust": (visual_dims,), "delta_precision": (2, visual_dims),
+                         "expert_delta_precision": (2, visual_dims)})
         return cls(WindowRegression.from_arrays(path, z, window, audio_dims, visual_dims),
-                   z["trust"], z["delta_precision"])
+                   z["trust"], z["delta_precision"], z["expert_delta_precision"])
 
 
 def calibration(prec: np.ndarray, errors: np.ndarray) -> np.ndarray:
@@ -181,9 +192,8 @@ def calibrate(bank, fs: windows.FrameSet, cfg, regression: WindowRegression,
               length: int = 13, max_utterances: int = 32) -> Hybrid:
     """The hybrid of ``regression`` calibrated on at most ``max_utterances`` training
     utterances of ``fs`` (an even stride): trust (:func:`calibration`) from the soft
-    inversion's errors on every valid window; then, with it, the delta precisions: 1 / the
-    mean squared error of the fused windows' deltas (:func:`avmap.trajectory.window_deltas`)
-    against the truth's, on frames whose neighbours are valid.
+    inversion's errors on every valid window; then, with it, the delta precisions
+    (:func:`delta_precision`) of the fused windows and of the regression's alone.
 
     bank: the subsets' models (:class:`avmap.inversion.ModelBank`); cfg: the synthesis
     settings (:class:`avmap.synthesis.SynthesisConfig`).
@@ -203,14 +213,24 @@ def calibrate(bank, fs: windows.FrameSet, cfg, regression: WindowRegression,
     if not prec:
         raise ValueError("no valid training window to calibrate the hybrid on")
     trust = calibration(np.concatenate(prec), np.concatenate(err))
-    fuser = Hybrid(regression, trust, np.ones((2, len(trust))))     # fuse needs no deltas
-    sq, count = np.zeros((2, len(trust))), 0
-    for i, padded, mean, p in soft:
-        d1, d2, _ = trajectory.window_deltas(fuser.fuse(mean, p, padded)[0])
+    fuser = Hybrid(regression, trust, *np.ones((2, 2, len(trust))))   # fuse needs no deltas
+    return Hybrid(regression, trust,
+                  delta_precision(fs, [(i, fuser.fuse(m, p, a)[0]) for i, a, m, p in soft]),
+                  delta_precision(fs, [(i, regression.prior(a)) for i, a, _, _ in soft]))
+
+
+def delta_precision(fs: windows.FrameSet, items) -> np.ndarray:
+    """(2, Dv): 1 / the mean squared error of windows' own deltas and delta-deltas
+    (:func:`avmap.trajectory.window_deltas`) against the truth's, on frames of ``fs`` whose
+    neighbours are valid. items: (utterance index, its windows (T, W, Dv))."""
+    sq, count = 0.0, 0
+    for i, win in items:
+        d1, d2, _ = trajectory.window_deltas(win)
         v, ok = fs.visual[i], fs.valid[i]
         inner = np.flatnonzero(ok[1:-1] & ok[:-2] & ok[2:]) + 1
         true1 = 0.5 * (v[inner + 1] - v[inner - 1])
         true2 = v[inner + 1] - 2 * v[inner] + v[inner - 1]
-        sq += [((d1[inner] - true1) ** 2).sum(axis=0), ((d2[inner] - true2) ** 2).sum(axis=0)]
+        sq = sq + np.array([((d1[inner] - true1) ** 2).sum(axis=0),
+                            ((d2[inner] - true2) ** 2).sum(axis=0)])
         count += len(inner)
-    return Hybrid(regression, trust, count / np.maximum(sq, 1e-12))
+    return count / np.maximum(sq, 1e-12)

@@ -95,6 +95,14 @@ VARIANTS.update({f"fhmmi-hybrid-{m[6:]}": (f"hybrid (soft windows fused with a w
                  for m in ("fhmmi-middle", "fhmmi-causal", "fhmmi-overlap-add",
                            "fhmmi-trajectory", "fhmmi-trajectory-lag")})
 
+#: The hybrid's expert alone (the window regression of ``synthesis.hybrid_expert``, no FHMM),
+#: its windows assembled like the hybrid's (same delays): what the FHMM adds is the
+#: difference. Its middle frame is the mlp baseline (or, with the ridge expert, the ridge).
+VARIANTS.update({f"expert-{m[6:]}": (f"the hybrid's window regression alone (no FHMM): "
+                                     f"{VARIANTS[m][0][16:]}", VARIANTS[m][1])
+                 for m in ("fhmmi-causal", "fhmmi-overlap-add", "fhmmi-trajectory",
+                           "fhmmi-trajectory-lag")})
+
 #: The variants :func:`synthesize_method` computes block by block (all but the smoothed one,
 #: whose subset Viterbi runs over the whole utterance with the training transitions).
 BLOCKWISE = tuple(m for m in VARIANTS if m != "fhmmi-smoothed")
@@ -120,8 +128,11 @@ def _output(kind: str, win: np.ndarray, prec: np.ndarray | None, dynamics, half:
 
 
 def _predicted(method: str, hybrid):
-    """The hybrid's delta precisions for an fhmmi-hybrid method, else None."""
-    return hybrid.delta_precision if method.startswith("fhmmi-hybrid") else None
+    """The delta precisions of the windows' own deltas: the hybrid's for an fhmmi-hybrid
+    method, its expert's for an expert method, else None."""
+    if method.startswith("fhmmi-hybrid"):
+        return hybrid.delta_precision
+    return hybrid.expert_delta_precision if method.startswith("expert") else None
 
 
 def candidate_windows(bank: ModelBank, emis: np.ndarray, cfg: SynthesisConfig, length: int,
@@ -146,9 +157,9 @@ def candidate_windows(bank: ModelBank, emis: np.ndarray, cfg: SynthesisConfig, l
 
 def _skipped(method: str, dynamics, hybrid) -> bool:
     """Whether ``method`` lacks what it needs: the visual dynamics (trajectory methods) or
-    the hybrid's regression (fhmmi-hybrid methods)."""
+    the hybrid's regression (fhmmi-hybrid and expert methods)."""
     return (OUTPUT_OF[method].startswith("trajectory") and dynamics is None) or \
-        (method.startswith("fhmmi-hybrid") and hybrid is None)
+        (method.startswith(("fhmmi-hybrid", "expert")) and hybrid is None)
 
 
 def synthesize_all(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig,
@@ -181,6 +192,7 @@ def synthesize_all(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig,
     soft = {"fhmmi-soft": mix(win, prec, weights)}
     if hybrid is not None:
         soft["fhmmi-hybrid"] = hybrid.fuse(*soft["fhmmi-soft"], padded)
+        soft["expert"] = hybrid.expert_windows(padded)
     out = {"fhmmi-coupling-only": invert(bank, chosen, paths, 1.0, 0.0, cfg.tol,
                                          cfg.max_iter).windows[:, h],
            "coupling-means": coupling_means(bank, chosen, paths)[:, h]}
@@ -205,7 +217,10 @@ def method_windows(bank: ModelBank, emis: np.ndarray, cfg: SynthesisConfig, meth
     posterior mixture of the ``cfg.n_best`` best for the fhmmi-soft methods (fused with
     ``hybrid``'s regression of the standardised ``audio`` frames (T, Da) the emissions come
     from, for the fhmmi-hybrid methods), the coupling means for coupling-means (precisions
-    1), the coupling term alone for fhmmi-coupling-only."""
+    1), the coupling term alone for fhmmi-coupling-only, the regression's alone for the
+    expert methods."""
+    if method.startswith("expert"):
+        return hybrid.expert_windows(audio)
     if method == "coupling-means":
         chosen, paths = subsets.subset_paths(bank, emis, length)
         win = coupling_means(bank, chosen, paths)

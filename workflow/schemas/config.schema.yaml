@@ -495,7 +495,6 @@ properties:
         - 3.0
         - 10.0
         - 30.0
-        - 100.0
       mlp_pca_dims:
         type: integer
         description: whitened PCA dimensions of the audio window fed to the window MLP
