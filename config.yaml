@@ -76,4 +76,5 @@ baselines:
   mlp_hidden: 256          # window MLP (mlp baseline, hybrid expert): ReLU units
   mlp_alphas: [3.0, 10.0, 30.0]   # its L2 penalties, chosen on held-out utterances
   mlp_pca_dims: 128        # whitened PCA of the audio window it reads
+  mlp_max_frames: 100000   # it trains on an even stride of at most this many frames
   seed: 0

@@ -42,6 +42,7 @@ class BaselineConfig:
     mlp_hidden: int = 256
     mlp_alphas: tuple = (3.0, 10.0, 30.0)
     mlp_pca_dims: int = 128
+    mlp_max_frames: int = 100000
     seed: int = 0
 
     @classmethod
@@ -188,21 +189,21 @@ class WindowMLP(BaseEstimator, RegressorMixin):
     Input: the whitened ``pca_dims``-dim PCA of the flattened audio window (fitted on at most
     ``max_pca_rows`` training rows, an even stride); output: the window's W * Dv values
     (standardised). scikit-learn's MLPRegressor (Adam, minibatches of ``batch_size``) is
-    trained one epoch at a time on the utterances outside fold 0 (:func:`folds`) and stopped
+    trained one epoch at a time on every k-th row (k the smallest leaving at most
+    ``max_rows``) of the utterances outside fold 0 (:func:`folds`) and stopped
     when its squared error on fold 0's utterances has not fallen by ``tol`` (relative) for
     ``patience`` epochs: held-out utterances, not held-out frames, whose neighbours 10 ms away
     are near copies. The L2 penalty is picked from ``alphas`` by the same held-out error,
     the weights kept are those of the best epoch, and ``residual_var_`` (W * Dv,) is their
     held-out squared error per output (in-sample with one utterance). The PCA is folded into
     the first layer: ``layers_`` [(weights (Dx, H), bias (H,)), (weights (H, Dy), bias
-    (Dy,))] act on the raw window. Trained in float32 (the same result to ~1e-6, half the
-    time).
+    (Dy,))] act on the raw window. Trained in float32, stored in float64.
     """
 
     def __init__(self, hidden: int = 256, alphas=(3.0, 10.0, 30.0),
                  pca_dims: int = 128, max_epochs: int = 60, patience: int = 3,
-                 tol: float = 1e-3, batch_size: int = 256, max_pca_rows: int = 40000,
-                 n_folds: int = 5, random_state: int = 0):
+                 tol: float = 1e-3, batch_size: int = 256, max_rows: int = 100000,
+                 max_pca_rows: int = 40000, n_folds: int = 5, random_state: int = 0):
         self.hidden = hidden
         self.alphas = alphas
         self.pca_dims = pca_dims
@@ -210,6 +211,7 @@ class WindowMLP(BaseEstimator, RegressorMixin):
         self.patience = patience
         self.tol = tol
         self.batch_size = batch_size
+        self.max_rows = max_rows
         self.max_pca_rows = max_pca_rows
         self.n_folds = n_folds
         self.random_state = random_state
@@ -219,16 +221,18 @@ class WindowMLP(BaseEstimator, RegressorMixin):
         :func:`fold_stats` takes); groups (N,) utterance of each row."""
         target = y if callable(y) else (lambda rows: y[rows])
         out = folds(groups, self.n_folds) == 0
-        fit_rows = np.flatnonzero(~out) if (~out).any() else np.flatnonzero(out)
-        held = np.flatnonzero(out)
+        k = max(1, -(-len(x) // self.max_rows))
+        fit_rows = (np.flatnonzero(~out) if (~out).any() else np.flatnonzero(out))[::k]
+        held = np.flatnonzero(out)[::k]
         sample = x[fit_rows[even_stride(len(fit_rows), self.max_pca_rows)]]
         pca = PCA(min(self.pca_dims, *sample.shape), whiten=True,
                   random_state=self.random_state).fit(sample)
         del sample
-        z = lambda rows: np.vstack([pca.transform(x[b]).astype(np.float32) for b in
-                                    np.array_split(rows, max(1, len(rows) // ROWS_PER_BLOCK))])
-        z_fit, z_held = z(fit_rows), z(held)
-        y_fit, y_held = target(fit_rows).astype(np.float32), target(held).astype(np.float32)
+        blocks = lambda rows: np.array_split(rows, max(1, len(rows) // ROWS_PER_BLOCK))
+        z = lambda rows: np.vstack([pca.transform(x[b]).astype(np.float32)
+                                    for b in blocks(rows)])
+        t = lambda rows: np.vstack([target(b).astype(np.float32) for b in blocks(rows)])
+        z_fit, z_held, y_fit, y_held = z(fit_rows), z(held), t(fit_rows), t(held)
         best = None
         for alpha in sorted(self.alphas):
             net, err, epochs = self._train(alpha, z_fit, y_fit, z_held, y_held)
@@ -372,7 +376,7 @@ def fit(fs: windows.FrameSet, cfg: BaselineConfig, length: int = 13):
     ridge, window = UtteranceRidge(cfg.ridge_alphas).fit_stats(*fold_stats(
         x, [lambda rows: visual[centres[rows]], target], groups))
     mlp = WindowMLP(cfg.mlp_hidden, cfg.mlp_alphas, cfg.mlp_pca_dims,
-                    random_state=cfg.seed).fit(x, target, groups)
+                    max_rows=cfg.mlp_max_frames, random_state=cfg.seed).fit(x, target, groups)
     pick = even_stride(len(x), cfg.gmm_max_frames)
     x, y = x[pick], dynamic_targets(visual, centres[pick])
     dv = visual.shape[1]

@@ -500,6 +500,11 @@ properties:
         description: whitened PCA dimensions of the audio window fed to the window MLP
         minimum: 1
         default: 128
+      mlp_max_frames:
+        type: integer
+        description: the window MLP trains (and measures its held-out error) on an even stride of at most this many training frames
+        minimum: 100
+        default: 100000
       seed:
         type: integer
         description: seed of the GMM and MLP fits
