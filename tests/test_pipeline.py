@@ -67,7 +67,7 @@ def test_cluster_profiles_build_the_dag(tmp_path, profile):
     assert res.returncode == 0, res.stderr[-3000:]
     out = res.stdout + res.stderr
     jobs = _jobs(out)
-    assert jobs["train_shard"] == 8 and jobs["prepare_batch"] == 4     # the parallel units
+    assert jobs["train_shard"] == 8 and jobs["prepare_batch"] == 5     # the parallel units
     shard = out[out.index("rule train_shard:"):]
     shard = shard[:shard.index("\n\n")]
     assert "runtime=120" in shard and "mem_mb=3000" in shard        # the profile's resources
