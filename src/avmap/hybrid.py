@@ -17,7 +17,7 @@ the calibrated standardised squared error is 1 on average, trust = 1 / mean(p e^
 soft inversion's error on a sample of training utterances. (Picking trust instead by the
 fused windows' error on training utterances the expert held out, i.e. stacking, measured
 worse: the FHMM was trained on those utterances, so its in-sample error is too small and the
-pick sat at the top of its range for 3 of 10 FAPs; default demo, hybrid-middle test ACC 0.327
+pick sat at the top of its range for 3 of 10 FAPs; default demo, hybrid-middle test ACC 0.329
 -> 0.299.) The fused windows are assembled like the others (middle, causal, overlap-add;
 :mod:`avmap.synthesis`); the MLPG trajectories take the windows' own deltas as the dynamic
 features' means (the hard and soft trajectories use mean 0), with precisions measured on the
