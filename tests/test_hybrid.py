@@ -43,8 +43,8 @@ def test_fusion_is_the_product_of_the_two_gaussians():
     rng = np.random.default_rng(2)
     audio = rng.normal(size=(20, 3))
     mean, prec = rng.normal(size=(8, 13, 2)), rng.uniform(1, 5, (8, 13, 2))
-    fused, total = h.fuse(mean, prec, audio)
     r = reg.prior(audio)
+    fused, total = h.fuse(mean, prec, r)
     x = np.linspace(-15, 15, 30001)                # the product's mode on a grid, one coordinate
     for n, t, d in [(0, 0, 0), (5, 6, 1), (7, 12, 0)]:
         logp = -0.5 * h.trust[d] * prec[n, t, d] * (x - mean[n, t, d]) ** 2 \

@@ -100,6 +100,15 @@ def folds(groups: np.ndarray, n_folds: int = 5) -> np.ndarray:
     return ids % max(1, min(n_folds, ids.max() + 1))
 
 
+def forward(layers: list, x: np.ndarray) -> np.ndarray:
+    """x (N, Dx) through ``layers`` [(weights (n_in, n_out), bias (n_out,))], a ReLU between
+    consecutive layers (one layer: a linear map): (N, n_out of the last)."""
+    for weights, bias in layers[:-1]:
+        x = np.maximum(x @ weights + bias, 0.0)
+    weights, bias = layers[-1]
+    return x @ weights + bias
+
+
 class UtteranceRidge(BaseEstimator, RegressorMixin):
     """Ridge regression whose penalty is chosen by cross-validation over utterances.
 
@@ -268,8 +277,7 @@ class WindowMLP(BaseEstimator, RegressorMixin):
 
     def predict(self, x: np.ndarray) -> np.ndarray:
         """The visual windows (N, Dy) of audio windows x (N, Dx)."""
-        (w0, b0), (w1, b1) = self.layers_
-        return np.maximum(x @ w0 + b0, 0.0) @ w1 + b1
+        return forward(self.layers_, x)
 
 
 class CentreFrame:

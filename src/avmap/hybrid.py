@@ -89,10 +89,7 @@ class WindowRegression:
         w = self.window
         n = len(audio) - w + 1
         x = windows.stack(audio, np.arange(n) + w // 2, w).reshape(n, -1)
-        for weights, bias in self.layers[:-1]:
-            x = np.maximum(x @ weights + bias, 0.0)
-        weights, bias = self.layers[-1]
-        return (x @ weights + bias).reshape((n,) + self.precision.shape)
+        return baselines.forward(self.layers, x).reshape((n,) + self.precision.shape)
 
     def arrays(self) -> dict:
         out = {"precision": self.precision, "alpha": np.float64(self.alpha)}
@@ -144,13 +141,13 @@ class Hybrid:
     delta_precision: np.ndarray
     expert_delta_precision: np.ndarray
 
-    def fuse(self, mean: np.ndarray, prec: np.ndarray, audio: np.ndarray):
+    def fuse(self, mean: np.ndarray, prec: np.ndarray, prior: np.ndarray):
         """Fused (mean, precision) windows (N, W, Dv) of the FHMM's (mean, prec) and the
-        regression's on ``audio`` (N + W - 1, Da)."""
+        regression's windows ``prior`` (:meth:`WindowRegression.prior` of the same audio)."""
         p = self.trust * prec
         q = self.regression.precision
         total = p + q
-        return (p * mean + q * self.regression.prior(audio)) / total, total
+        return (p * mean + q * prior) / total, total
 
     def expert_windows(self, audio: np.ndarray):
         """The regression's windows alone and their precisions (N, W, Dv) on ``audio``
@@ -212,7 +209,7 @@ def calibrate(bank, fs: windows.FrameSet, cfg, regression: WindowRegression,
         padded = windows.pad_edges(fs.audio[i], h)
         emis = subsets.frame_emissions(bank, padded)
         mean, p = synthesis.method_windows(bank, emis, cfg, "fhmmi-soft-middle", length)
-        soft.append((i, padded, mean, p))
+        soft.append((i, regression.prior(padded), mean, p))
         prec.append(p[centres])
         err.append(mean[centres] - windows.stack(fs.visual[i], centres, length))
     if not prec:
@@ -220,8 +217,8 @@ def calibrate(bank, fs: windows.FrameSet, cfg, regression: WindowRegression,
     trust = calibration(np.concatenate(prec), np.concatenate(err))
     fuser = Hybrid(regression, trust, *np.ones((2, 2, len(trust))))   # fuse needs no deltas
     return Hybrid(regression, trust,
-                  delta_precision(fs, [(i, fuser.fuse(m, p, a)[0]) for i, a, m, p in soft]),
-                  delta_precision(fs, [(i, regression.prior(a)) for i, a, _, _ in soft]))
+                  delta_precision(fs, [(i, fuser.fuse(m, p, r)[0]) for i, r, m, p in soft]),
+                  delta_precision(fs, [(i, r) for i, r, _, _ in soft]))
 
 
 def delta_precision(fs: windows.FrameSet, items) -> np.ndarray:

@@ -191,8 +191,8 @@ def synthesize_all(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig,
     chosen, paths, inv, inv_prec = top[:, 0], paths[:, 0], win[:, 0], prec[:, 0]
     soft = {"fhmmi-soft": mix(win, prec, weights)}
     if hybrid is not None:
-        soft["fhmmi-hybrid"] = hybrid.fuse(*soft["fhmmi-soft"], padded)
         soft["expert"] = hybrid.expert_windows(padded)
+        soft["fhmmi-hybrid"] = hybrid.fuse(*soft["fhmmi-soft"], soft["expert"][0])
     out = {"fhmmi-coupling-only": invert(bank, chosen, paths, 1.0, 0.0, cfg.tol,
                                          cfg.max_iter).windows[:, h],
            "coupling-means": coupling_means(bank, chosen, paths)[:, h]}
@@ -218,7 +218,7 @@ def method_windows(bank: ModelBank, emis: np.ndarray, cfg: SynthesisConfig, meth
     ``hybrid``'s regression of the standardised ``audio`` frames (T, Da) the emissions come
     from, for the fhmmi-hybrid methods), the coupling means for coupling-means (precisions
     1), the coupling term alone for fhmmi-coupling-only, the regression's alone for the
-    expert methods."""
+    expert methods (which need no ``emis``: None will do)."""
     if method.startswith("expert"):
         return hybrid.expert_windows(audio)
     if method == "coupling-means":
@@ -230,7 +230,7 @@ def method_windows(bank: ModelBank, emis: np.ndarray, cfg: SynthesisConfig, meth
     n_best = cfg.n_best if fused or method.startswith("fhmmi-soft") else 1
     _, _, w, p, weights = candidate_windows(bank, emis, cfg, length, n_best, k1, k2)
     out = mix(w, p, weights) if n_best > 1 else (w[:, 0], p[:, 0])
-    return hybrid.fuse(*out, audio) if fused else out
+    return hybrid.fuse(*out, hybrid.regression.prior(audio)) if fused else out
 
 
 def _block(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig, method: str,
@@ -239,8 +239,8 @@ def _block(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig, method: str
     repeated)."""
     h = length // 2
     frames = windows.edge_frames(audio, a - h, b + h)
-    return method_windows(bank, subsets.frame_emissions(bank, frames), cfg, method, length,
-                          hybrid, frames)
+    emis = None if method.startswith("expert") else subsets.frame_emissions(bank, frames)
+    return method_windows(bank, emis, cfg, method, length, hybrid, frames)
 
 
 def synthesize_method(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig, method: str,
