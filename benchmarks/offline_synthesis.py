@@ -17,8 +17,8 @@ import _onecore  # noqa: E402,F401
 
 import numpy as np  # noqa: E402
 
-from avmap import (assembly, inversion, modelset, reference, subsets, synthesis,  # noqa: E402
-                   windows)
+from avmap import (assembly, inversion, kernels, modelset, reference, subsets,  # noqa: E402
+                   synthesis, windows)
 
 
 def naive_window(models: dict, audio_win: np.ndarray, cfg) -> np.ndarray:
@@ -49,7 +49,8 @@ def main():
                              splits=("test",))
     cfg = ms.synthesis
     frames = sum(len(a) for a in fs.audio)
-    bulk_middle(bank, fs.audio[0][:20], cfg)      # compile the kernels (cached) before timing
+    bulk_middle(bank, fs.audio[0][:20], cfg)      # compile the kernels (cached) before timing:
+    bulk_middle(bank, fs.audio[0][:3 * kernels.LANES], cfg)    # one window at a time, lanes
     t0 = time.perf_counter()
     runs = np.concatenate([bulk_middle(bank, audio, cfg)[1] for audio in fs.audio])
     bulk = time.perf_counter() - t0

@@ -187,6 +187,87 @@ def test_scaled_forward_backward_equals_log_space_and_falls_back_on_underflow():
     assert np.isfinite(kernels._forward_backward_log(logstart, logtrans, logb, a2, b2))
 
 
+def _bank_args(bank):
+    """The bank's arrays in :func:`avmap.kernels.invert_windows`'s order."""
+    return (bank.c_logweights, bank.c_means, bank.c_prec, bank.c_pm, bank.c_const, bank.v_start,
+            bank.v_logstart, bank.v_trans, bank.v_logtrans, bank.v_logweights, bank.v_means,
+            bank.v_prec, bank.v_pm, bank.v_const)
+
+
+def _far_bank(rng, n_subsets=3, ka=2, kc=2, kv=3, mv=2, dv=4):
+    """Random Fused HMMs whose left-right visual states lie 10 apart with variance 0.01: a
+    window starting at the last state's mean puts the only reachable first state ~4e4 nats
+    below it, so the scaled forward-backward underflows and the log-space one takes over."""
+    trans = np.zeros((n_subsets, kv, kv))
+    for i in range(kv):
+        trans[:, i, i] = 0.6 if i < kv - 1 else 1.0
+        if i < kv - 1:
+            trans[:, i, i + 1] = 0.4
+    a_trans = np.full((n_subsets, ka, ka), 1.0 / ka)
+    start = np.zeros((n_subsets, kv))
+    start[:, 0] = 1.0
+    v_means = 10.0 * np.arange(kv)[None, :, None, None] + rng.normal(size=(n_subsets, kv, mv, dv))
+    with np.errstate(divide="ignore"):
+        return inversion.ModelBank(
+            np.arange(n_subsets), np.log(np.full((n_subsets, ka), 1.0 / ka)), np.log(a_trans),
+            rng.normal(size=(n_subsets, ka, 2)), np.ones((n_subsets, ka, 2)), np.log(start),
+            np.log(trans), np.log(np.full((n_subsets, kv, mv), 1.0 / mv)), v_means,
+            np.full(v_means.shape, 0.01), np.log(rng.dirichlet(np.ones(kc), (n_subsets, ka))),
+            10.0 * rng.normal(size=(n_subsets, ka, kc, dv)),
+            rng.uniform(0.5, 2.0, (n_subsets, ka, kc, dv)))
+
+
+@pytest.mark.parametrize("tol, max_iter", [(1e-6, 30), (1e-9, 6), (1e-3, 0)])
+def test_lane_inversion_equals_one_window_at_a_time_bit_for_bit(bank_and_data, tol, max_iter):
+    """The SIMD kernel (LANES windows in lock step, a lane refilled when its window stops)
+    against the one-window loop, on more windows than lanes: stopping at different
+    iterations, at max_iter, and windows whose scaled forward-backward underflows."""
+    _, bank, rng = bank_and_data
+    n = 3 * kernels.LANES + 5
+    for bank, far in ((bank, False), (_far_bank(rng), True)):
+        chosen = rng.integers(0, len(bank), n)
+        paths = rng.integers(0, bank.a_means.shape[1], (n, 13))
+        start = inversion.initial_windows(bank, chosen) + rng.normal(size=(n, 13, 1))
+        if far:
+            start[::2] = bank.v_means[chosen[::2], -1, :1]        # at the last state's mean
+        one, lanes = start.copy(), start.copy()
+        args = (chosen, paths) + _bank_args(bank) + (0.8, 0.2, tol, max_iter)
+        expected = kernels._invert_each(one, *args)
+        got = kernels._invert_lanes(lanes, *args)
+        np.testing.assert_array_equal(lanes, one)
+        for a, b in zip(got, expected):
+            np.testing.assert_array_equal(a, b)
+        assert np.isfinite(expected[0]).all()
+        if max_iter == 30:                                         # windows stop at different steps
+            assert len(np.unique(expected[1])) >= 3
+        assert kernels.invert_windows(start.copy(), *args)[1].tolist() == expected[1].tolist()
+
+
+def test_lane_forward_backward_equals_the_scaled_one_per_lane():
+    rng = np.random.default_rng(3)
+    trans = np.array([[0.6, 0.4, 0.0], [0.0, 0.7, 0.3], [0.0, 0.0, 1.0]])
+    nl, w = 5, 13
+    logm = rng.normal(scale=20, size=(w, 3, nl)) - 50
+    logm[0, :, 1] = [-2000.0, 0.0, 0.0]                  # lane 1 underflows
+    logm[4, :, 3] = -np.inf                              # lane 3: no state possible at t = 4
+    acc = rng.uniform(1, 2, size=(w, 3, nl))
+    start = np.array([1.0, 0.0, 0.0])
+    alpha, beta, b = (np.empty((w, 3, nl)) for _ in range(3))
+    loglik, failed = np.empty(nl), np.empty(nl, np.bool_)
+    kernels._lane_forward_backward(np.repeat(start[:, None], nl, 1),
+                                   np.repeat(trans[:, :, None], nl, 2), logm, acc, alpha, beta,
+                                   b, np.empty((w, nl)), loglik, failed, *np.empty((3, nl)))
+    for lane in range(nl):
+        a1, b1, b2 = (np.empty((w, 3)) for _ in range(3))
+        ref = kernels._forward_backward_scaled(start, trans, logm[:, :, lane].copy(),
+                                               acc[:, :, lane].copy(), a1, b1, b2, np.empty(w))
+        assert failed[lane] == (ref == -np.inf)
+        if not failed[lane]:
+            assert loglik[lane] == ref
+            np.testing.assert_array_equal(alpha[:, :, lane], a1)
+    assert failed.tolist() == [False, True, False, True, False]
+
+
 def toy_hybrid(da: int, dv: int, length: int = 13, seed: int = 0,
                hidden: int = 8) -> hybrid.Hybrid:
     """A window regression with random weights (for equivalence tests): a ReLU network with

@@ -60,6 +60,20 @@ def window_scores(emis, logstart, logtrans, length):
 
 
 @njit(cache=True)
+def _insert(top_s, top_v, s, v):
+    """Insert subset s with score v into the best-first lists top_s, top_v (n,), kept sorted
+    by (score descending, index ascending); the last entry falls off."""
+    n = top_s.shape[0]
+    i = n
+    while i > 0 and (v > top_v[i - 1] or (v == top_v[i - 1] and s < top_s[i - 1])):
+        i -= 1
+    if i < n:
+        for j in range(n - 1, i, -1):
+            top_v[j], top_s[j] = top_v[j - 1], top_s[j - 1]
+        top_v[i], top_s[i] = v, s
+
+
+@njit(cache=True)
 def best_windows(emis, logstart, logtrans, length, path_bound, n_best):
     """The ``n_best`` best-scoring subsets of every window, best first: indices (N, n_best),
     their Viterbi scores (N, n_best), and the Viterbi runs done (N,).
@@ -67,8 +81,9 @@ def best_windows(emis, logstart, logtrans, length, path_bound, n_best):
     Exactly the first ``n_best`` of ``window_scores(...)`` sorted by descending score (lower
     index first on ties), found by branch and bound: a subset's score is at most
     ``path_bound[s]`` (its best transition path, (S,)) plus the sum over the window of each
-    frame's best state log-likelihood, so subsets are scored in order of that bound until it
-    falls below the n_best-th best score so far.
+    frame's best state log-likelihood. The ``n_best`` subsets of highest bound are scored
+    first; then every other subset whose bound reaches the n_best-th best score so far (the
+    rest cannot enter the list). Two passes over the subsets, no sort.
     """
     n, s_count, k = emis.shape[0] - length + 1, emis.shape[1], emis.shape[2]
     n_best = min(n_best, s_count)
@@ -83,6 +98,8 @@ def best_windows(emis, logstart, logtrans, length, path_bound, n_best):
     scores = np.empty((n, n_best))
     runs = np.zeros(n, np.int64)
     bound = np.empty(s_count)
+    first_s, first_v = np.empty(n_best, np.int64), np.empty(n_best)
+    first = np.zeros(s_count, np.bool_)
     delta, new, none = np.empty(k), np.empty(k), np.empty((0, k), np.int64)
     for t in range(n):
         bound[:] = path_bound
@@ -91,20 +108,24 @@ def best_windows(emis, logstart, logtrans, length, path_bound, n_best):
                 bound[s] += frame_best[t + j, s]
         for s in range(s_count):                          # rounding margin: stays an upper bound
             bound[s] += 1e-9 * (abs(bound[s]) + 1.0)
+        first_s[:], first_v[:] = s_count, -np.inf
+        for s in range(s_count):
+            if bound[s] > first_v[n_best - 1]:           # (rarely true: no call otherwise)
+                _insert(first_s, first_v, s, bound[s])
         top_s = np.full(n_best, s_count)
         top_v = np.full(n_best, -np.inf)
-        for s in np.argsort(-bound, kind="mergesort"):
-            if runs[t] >= n_best and bound[s] < top_v[n_best - 1]:
-                break
-            v = _viterbi(emis, t, s, logstart, logtrans, length, delta, new, none)
+        for s in first_s:
+            first[s] = True
+            _insert(top_s, top_v, s, _viterbi(emis, t, s, logstart, logtrans, length, delta,
+                                               new, none))
+        for s in range(s_count):
+            if bound[s] < top_v[n_best - 1] or first[s]:
+                continue
+            _insert(top_s, top_v, s, _viterbi(emis, t, s, logstart, logtrans, length, delta,
+                                               new, none))
             runs[t] += 1
-            i = n_best                                     # insert, keeping (score desc, index)
-            while i > 0 and (v > top_v[i - 1] or (v == top_v[i - 1] and s < top_s[i - 1])):
-                i -= 1
-            if i < n_best:
-                top_v[i + 1:] = top_v[i:n_best - 1].copy()
-                top_s[i + 1:] = top_s[i:n_best - 1].copy()
-                top_v[i], top_s[i] = v, s
+        runs[t] += n_best
+        first[first_s] = False
         chosen[t], scores[t] = top_s, top_v
     return chosen, scores, runs
 
@@ -341,7 +362,12 @@ def _m_step(o, s, path, h, hv, c_pm, c_prec, v_pm, v_prec, k1, k2, num, den, pre
     return moved
 
 
-@njit(cache=True)
+#: Windows :func:`invert_windows` runs side by side, one per SIMD lane (arrays (..., LANES)):
+#: 32 is the smallest count numba's loop vectoriser packs (with 8 it unrolls to scalar code),
+#: and 64 measured no faster.
+LANES = 32
+
+
 def invert_windows(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_start,
                    v_logstart, v_trans, v_logtrans, v_logw, v_means, v_prec, v_pm, v_const, k1,
                    k2, tol, max_iter):
@@ -350,12 +376,27 @@ def invert_windows(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_s
     Parameters are the bank's stacked log-weights, means, precisions, precision x mean and
     log normalisers (:func:`gauss_terms`) of the coupling (c_) and visual (v_) Gaussians, and
     the visual HMMs' start / transition probabilities and their logs, indexed by the chosen
-    subset (N,) and the audio state path (N, W). Array expressions are kept out of this
-    function: each one multiplies numba's compile time.
+    subset (N,) and the audio state path (N, W).
     Returns (objective (max_iter + 1, N), the L after each iteration, a stopped window
     keeping its last value; iterations (N,); precisions (N, W, Dv) of each frame's Gaussian
     in the last M-step, times k1 + k2, zero without one).
+
+    From 2 x LANES windows on, :func:`_invert_lanes` runs LANES windows in lock step (SIMD
+    across windows, refilling a lane when its window stops), otherwise :func:`_invert_each`
+    one after the other; the two give identical results, bit for bit (every lane does the
+    scalar code's operations in its order).
     """
+    run = _invert_lanes if len(o) >= 2 * LANES else _invert_each
+    return run(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_start, v_logstart,
+               v_trans, v_logtrans, v_logw, v_means, v_prec, v_pm, v_const, float(k1),
+               float(k2), float(tol), int(max_iter))
+
+
+@njit(cache=True)
+def _invert_each(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_start,
+                   v_logstart, v_trans, v_logtrans, v_logw, v_means, v_prec, v_pm, v_const, k1,
+                   k2, tol, max_iter):
+    """:func:`invert_windows` one window after the other (the fastest way for a few)."""
     n, w, dv = o.shape
     kc, kv, mv = c_logw.shape[2], v_logw.shape[1], v_logw.shape[2]
     objective = np.empty((max_iter + 1, n))
@@ -384,6 +425,312 @@ def invert_windows(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_s
         iterations[q] = it
         for later in range(it + 1, max_iter + 1):
             objective[later, q] = objective[it, q]
+    return objective, iterations, prec
+
+
+
+# ---- the lane kernels: arrays (..., L), lane l one window; every lane loop vectorises ----
+
+@njit(cache=True, error_model="numpy")
+def _lane_normalise(v, m, acc, e):
+    """:func:`_normalise` of every lane of log-weights v (K, L), in place; m, acc (L,) get
+    each lane's (max, sum of exponentials); e (L,) is scratch. (exp(0) = 1 exactly, so the
+    maximum needs no branch; error_model numpy: no zero-division checks in the loops.)"""
+    k, nl = v.shape
+    for l in range(nl):
+        m[l], acc[l] = -np.inf, 0.0
+    for i in range(k):
+        for l in range(nl):
+            m[l] = max(m[l], v[i, l])
+    for i in range(k):
+        for l in range(nl):
+            e[l] = 0.0 if v[i, l] == m[l] else v[i, l] - m[l]
+        for l in range(nl):
+            e[l] = np.exp(e[l])
+        for l in range(nl):
+            v[i, l] = e[l]
+            acc[l] += e[l]
+    for i in range(k):
+        for l in range(nl):
+            v[i, l] /= acc[l]
+
+
+@njit(cache=True, error_model="numpy")
+def _lane_log_gauss(x, mean, prec, const, out):
+    """:func:`_log_gauss` of every lane: out (L,) from x, mean, prec (D, L), const (L,)."""
+    d_count, nl = x.shape
+    for l in range(nl):
+        out[l] = 0.0
+    for d in range(d_count):
+        for l in range(nl):
+            out[l] += (x[d, l] - mean[d, l]) ** 2 * prec[d, l]
+    for l in range(nl):
+        out[l] = const[l] - 0.5 * out[l]
+
+
+@njit(cache=True, error_model="numpy")
+def _lane_forward_backward(start, trans, logm, acc, alpha, beta, b, scale, loglik, failed, v,
+                           total, prod):
+    """:func:`_forward_backward_scaled` of every lane: start (K, L), trans (K, K, L), logm and
+    acc (W, K, L); posteriors into alpha, log-likelihoods into loglik (L,), and failed (L,)
+    True where the scalar version returns -inf (that lane's alpha is then meaningless).
+    beta, b (W, K, L), scale (W, L), v, total, prod (L,) are scratch."""
+    w, k, nl = logm.shape
+    for l in range(nl):
+        loglik[l], prod[l], failed[l] = 0.0, 1.0, False
+    for t in range(w):
+        for l in range(nl):
+            v[l] = -np.inf
+        for i in range(k):
+            for l in range(nl):
+                v[l] = max(v[l], logm[t, i, l])
+        for l in range(nl):
+            failed[l] |= v[l] == -np.inf
+            loglik[l] += v[l]
+        for i in range(k):
+            for l in range(nl):
+                total[l] = 0.0 if logm[t, i, l] == v[l] else logm[t, i, l] - v[l]
+            for l in range(nl):
+                total[l] = np.exp(total[l])
+            for l in range(nl):
+                b[t, i, l] = acc[t, i, l] * total[l]
+    for t in range(w):
+        for l in range(nl):
+            total[l] = 0.0
+        for j in range(k):
+            for l in range(nl):
+                v[l] = start[j, l] if t == 0 else 0.0
+            if t > 0:
+                for i in range(k):
+                    for l in range(nl):
+                        v[l] += alpha[t - 1, i, l] * trans[i, j, l]
+            for l in range(nl):
+                alpha[t, j, l] = v[l] * b[t, j, l]
+                total[l] += alpha[t, j, l]
+        for l in range(nl):
+            failed[l] |= not total[l] > 0.0
+            scale[t, l] = total[l]
+            prod[l] *= total[l]
+        for j in range(k):
+            for l in range(nl):
+                alpha[t, j, l] /= total[l]
+        for l in range(nl):
+            if prod[l] < 1e-250:
+                loglik[l] += np.log(prod[l])
+                prod[l] = 1.0
+    for l in range(nl):
+        loglik[l] += np.log(prod[l])
+    for i in range(k):
+        for l in range(nl):
+            beta[w - 1, i, l] = 1.0
+    for t in range(w - 2, -1, -1):
+        for i in range(k):
+            for l in range(nl):
+                v[l] = 0.0
+            for j in range(k):
+                for l in range(nl):
+                    v[l] += trans[i, j, l] * b[t + 1, j, l] * beta[t + 1, j, l]
+            for l in range(nl):
+                beta[t, i, l] = v[l] / scale[t + 1, l]
+    for t in range(w):
+        for l in range(nl):
+            total[l] = 0.0
+        for i in range(k):
+            for l in range(nl):
+                alpha[t, i, l] *= beta[t, i, l]
+                total[l] += alpha[t, i, l]
+        for i in range(k):
+            for l in range(nl):
+                alpha[t, i, l] /= total[l]
+
+
+@njit(cache=True)
+def _load_lane(l, q, o, chosen, paths, bank, lane):
+    """Put window q into lane l: its start o[q] (W, Dv) and its parameters, gathered once
+    along its audio path. bank: the parameter tuple of :func:`_invert_lanes`; lane: the
+    lane arrays (x, last precisions, coupling (W, ...) and visual (...) parameters)."""
+    (c_logw, c_means, c_prec, c_pm, c_const, v_start, v_trans, v_logw, v_means, v_prec, v_pm,
+     v_const) = bank
+    x, den_last, cw, cc, cm, cp, cpm, vw, vc, vm, vp, vpm, vs, vt = lane
+    s = chosen[q]
+    w, dv = o.shape[1], o.shape[2]
+    kc, kv, mv = c_logw.shape[2], v_logw.shape[1], v_logw.shape[2]
+    for t in range(w):
+        a = paths[q, t]
+        for d in range(dv):
+            x[t, d, l] = o[q, t, d]
+            den_last[t, d, l] = 0.0
+        for c in range(kc):
+            cw[t, c, l], cc[t, c, l] = c_logw[s, a, c], c_const[s, a, c]
+            for d in range(dv):
+                cm[t, c, d, l], cp[t, c, d, l] = c_means[s, a, c, d], c_prec[s, a, c, d]
+                cpm[t, c, d, l] = c_pm[s, a, c, d]
+    for i in range(kv):
+        vs[i, l] = v_start[s, i]
+        for j in range(kv):
+            vt[i, j, l] = v_trans[s, i, j]
+        for m in range(mv):
+            vw[i, m, l], vc[i, m, l] = v_logw[s, i, m], v_const[s, i, m]
+            for d in range(dv):
+                vm[i, m, d, l], vp[i, m, d, l] = v_means[s, i, m, d], v_prec[s, i, m, d]
+                vpm[i, m, d, l] = v_pm[s, i, m, d]
+
+
+@njit(cache=True, error_model="numpy")
+def _lane_e_step(lane, h, hv, fb, coupling, visual, g, top, z):
+    """:func:`_e_step` of every lane: responsibilities h (W, Kc, L) and hv (W, Kv, Mv, L),
+    the objective's two terms into coupling and visual (L,). fb: the forward-backward's
+    arrays (logm, acc, alpha, beta, b, scale, failed, v, total, prod); g, top, z (L,) scratch.
+    A lane whose scaled forward-backward failed is left for the caller (``fb[6]``)."""
+    x, _, cw, cc, cm, cp, cpm, vw, vc, vm, vp, vpm, vs, vt = lane
+    logm, acc, alpha, beta, b, scale, failed, v, total, prod = fb
+    w, kc, nl = h.shape
+    kv, mv = hv.shape[1], hv.shape[2]
+    for l in range(nl):
+        coupling[l], z[l] = 0.0, 1.0
+    for t in range(w):
+        for c in range(kc):
+            _lane_log_gauss(x[t], cm[t, c], cp[t, c], cc[t, c], g)
+            for l in range(nl):
+                h[t, c, l] = cw[t, c, l] + g[l]
+        _lane_normalise(h[t], top, g, total)
+        for l in range(nl):
+            coupling[l] += top[l]
+            z[l] *= g[l]
+    for l in range(nl):
+        coupling[l] += np.log(z[l])
+    for t in range(w):
+        for i in range(kv):
+            for m in range(mv):
+                _lane_log_gauss(x[t], vm[i, m], vp[i, m], vc[i, m], g)
+                for l in range(nl):
+                    hv[t, i, m, l] = vw[i, m, l] + g[l]
+            _lane_normalise(hv[t, i], logm[t, i], acc[t, i], total)
+    _lane_forward_backward(vs, vt, logm, acc, alpha, beta, b, scale, visual, failed, v, total,
+                           prod)
+
+
+@njit(cache=True, error_model="numpy")
+def _lane_m_step(lane, h, hv, k1, k2, update, moved, num, den, p):
+    """:func:`_m_step` of the lanes where update (L,) is True (the others' x stays); moved
+    (L,) gets every lane's largest change; num, den (Dv, L), p (L,) scratch."""
+    x, den_last, _, _, _, cp, cpm, _, _, _, vp, vpm, _, _ = lane
+    w, kc, nl = h.shape
+    kv, mv, dv = hv.shape[1], hv.shape[2], x.shape[1]
+    for l in range(nl):
+        moved[l] = 0.0
+    for t in range(w):
+        for d in range(dv):
+            for l in range(nl):
+                num[d, l], den[d, l] = 0.0, 0.0
+        for c in range(kc):
+            for l in range(nl):
+                p[l] = k1 * h[t, c, l]
+            for d in range(dv):
+                for l in range(nl):
+                    num[d, l] += p[l] * cpm[t, c, d, l]
+                    den[d, l] += p[l] * cp[t, c, d, l]
+        for i in range(kv):
+            for m in range(mv):
+                for l in range(nl):
+                    p[l] = k2 * hv[t, i, m, l]
+                for d in range(dv):
+                    for l in range(nl):
+                        num[d, l] += p[l] * vpm[i, m, d, l]
+                        den[d, l] += p[l] * vp[i, m, d, l]
+        for d in range(dv):
+            for l in range(nl):
+                new = num[d, l] / den[d, l]
+                moved[l] = max(moved[l], abs(new - x[t, d, l]))
+                if update[l]:
+                    x[t, d, l], den_last[t, d, l] = new, den[d, l]
+
+
+@njit(cache=True, error_model="numpy")
+def _invert_lanes(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_start,
+                  v_logstart, v_trans, v_logtrans, v_logw, v_means, v_prec, v_pm, v_const, k1,
+                  k2, tol, max_iter):
+    """:func:`invert_windows` with LANES windows in lock step: each round is an E-step of
+    every lane, then an M-step of the lanes whose window goes on; a window that stops is
+    written out and its lane takes the next window (its E-step comes next round). A lane
+    whose scaled forward-backward underflows is redone in log space, as the scalar code."""
+    n, w, dv = o.shape
+    kc, kv, mv = c_logw.shape[2], v_logw.shape[1], v_logw.shape[2]
+    nl = LANES
+    objective = np.empty((max_iter + 1, n))
+    iterations = np.zeros(n, np.int64)
+    prec = np.zeros((n, w, dv))
+    bank = (c_logw, c_means, c_prec, c_pm, c_const, v_start, v_trans, v_logw, v_means, v_prec,
+            v_pm, v_const)
+    lane = (np.zeros((w, dv, nl)), np.zeros((w, dv, nl)), np.zeros((w, kc, nl)),
+            np.zeros((w, kc, nl)), np.zeros((w, kc, dv, nl)), np.zeros((w, kc, dv, nl)),
+            np.zeros((w, kc, dv, nl)), np.zeros((kv, mv, nl)), np.zeros((kv, mv, nl)),
+            np.zeros((kv, mv, dv, nl)), np.zeros((kv, mv, dv, nl)), np.zeros((kv, mv, dv, nl)),
+            np.zeros((kv, nl)), np.zeros((kv, kv, nl)))
+    fb = (np.zeros((w, kv, nl)), np.zeros((w, kv, nl)), np.zeros((w, kv, nl)),
+          np.zeros((w, kv, nl)), np.zeros((w, kv, nl)), np.zeros((w, nl)),
+          np.zeros(nl, np.bool_), np.zeros(nl), np.zeros(nl), np.zeros(nl))
+    alpha, failed = fb[2], fb[6]
+    h, hv = np.zeros((w, kc, nl)), np.zeros((w, kv, mv, nl))
+    coupling, visual, g, top, z = (np.zeros(nl), np.zeros(nl), np.zeros(nl), np.zeros(nl),
+                                   np.zeros(nl))
+    num, den, moved = np.zeros((dv, nl)), np.zeros((dv, nl)), np.zeros(nl)
+    update = np.zeros(nl, np.bool_)
+    window = np.full(nl, -1, np.int64)          # each lane's window, -1 when idle
+    it = np.zeros(nl, np.int64)
+    active = np.zeros(nl, np.bool_)
+    logb1, alpha1, beta1 = np.empty((w, kv)), np.empty((w, kv)), np.empty((w, kv))
+    x, den_last = lane[0], lane[1]
+    nxt, busy = 0, 0
+    for l in range(min(nl, n)):
+        _load_lane(l, l, o, chosen, paths, bank, lane)
+        window[l], active[l] = l, True
+        nxt, busy = l + 1, l + 1
+    while busy > 0:
+        _lane_e_step(lane, h, hv, fb, coupling, visual, g, top, z)
+        logm, acc = fb[0], fb[1]
+        for l in range(nl):
+            update[l] = False
+            q = window[l]
+            if q < 0:
+                continue
+            if failed[l]:                   # every reachable state underflowed: log space
+                s = chosen[q]
+                for t in range(w):
+                    for i in range(kv):
+                        logb1[t, i] = logm[t, i, l] + np.log(acc[t, i, l])
+                visual[l] = _forward_backward_log(v_logstart[s], v_logtrans[s], logb1, alpha1,
+                                                  beta1)
+                for t in range(w):
+                    for i in range(kv):
+                        alpha[t, i, l] = alpha1[t, i]
+            objective[it[l], q] = k1 * coupling[l] + k2 * visual[l]
+            if it[l] < max_iter and active[l]:
+                update[l] = True
+                continue
+            iterations[q] = it[l]
+            for later in range(it[l] + 1, max_iter + 1):
+                objective[later, q] = objective[it[l], q]
+            for t in range(w):
+                for d in range(dv):
+                    o[q, t, d], prec[q, t, d] = x[t, d, l], den_last[t, d, l]
+            if nxt < n:
+                _load_lane(l, nxt, o, chosen, paths, bank, lane)
+                window[l], it[l], active[l] = nxt, 0, True
+                nxt += 1
+            else:
+                window[l] = -1
+                busy -= 1
+        for t in range(w):                  # hv = alpha x the mixture responsibilities
+            for i in range(kv):
+                for m in range(mv):
+                    for l in range(nl):
+                        hv[t, i, m, l] *= alpha[t, i, l]
+        _lane_m_step(lane, h, hv, k1, k2, update, moved, num, den, g)
+        for l in range(nl):
+            if update[l]:
+                it[l] += 1
+                active[l] = moved[l] >= tol
     return objective, iterations, prec
 
 
