@@ -1,6 +1,6 @@
 # avmap pipeline configuration. Every key is described in workflow/schemas/config.schema.yaml.
 results: results
-utterances_per_job: 16   # front-end batch size: utterances processed by one job
+utterances_per_job: 64   # front-end batch size: utterances processed by one job
 
 corpus:
   # Path to a corpus manifest.csv (see README, "Bring your own corpus").

@@ -91,6 +91,36 @@ def test_subset_smoothing_prefers_trained_transitions():
     assert list(subsets.smoothed_subsets(scores, trans)) == [0, 0, 0]
 
 
+def _dense_viterbi(scores, log_transitions):
+    """The subset Viterbi written densely with numpy (argmax: lowest index on ties)."""
+    delta, back = scores[0], np.zeros(scores.shape, np.int64)
+    for i in range(1, len(scores)):
+        v = delta[:, None] + log_transitions
+        back[i] = v.argmax(axis=0)
+        delta = v.max(axis=0) + scores[i]
+    out = [int(np.argmax(delta))]
+    for i in range(len(scores) - 1, 0, -1):
+        out.append(int(back[i, out[-1]]))
+    return out[::-1]
+
+
+@pytest.mark.parametrize("kind", ["add-one", "dense", "ties"])
+def test_sparse_subset_viterbi_equals_the_dense_recursion(kind):
+    rng = np.random.default_rng(4)
+    s, t = 40, 300
+    labels = rng.integers(0, s, 400)
+    table = pd.DataFrame({"utterance": "u", "frame": np.arange(400), "subset": labels})
+    trans = (subsets.subset_transitions(table, np.arange(s)) if kind != "dense" else
+             np.log(rng.dirichlet(np.ones(s), s)))
+    scores = rng.normal(scale=3, size=(t, s))
+    if kind == "ties":                      # equal scores and impossible frames
+        scores = np.round(scores)
+        scores[50:60] = 0.0
+        scores[100, :] = -np.inf
+        trans[:, 5] = -np.inf
+    assert list(subsets.smoothed_subsets(scores, trans)) == _dense_viterbi(scores, trans)
+
+
 def _random_bank(rng, n_subsets=60, k=4, d=5):
     """A bank of random left-right audio HMMs (only the audio part matters for scoring)."""
     stay = rng.uniform(0.3, 0.9, size=(n_subsets, k))

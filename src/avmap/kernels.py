@@ -49,13 +49,36 @@ def _viterbi(emis, t, s, logstart, logtrans, length, delta, new, back):
 
 @njit(cache=True)
 def window_scores(emis, logstart, logtrans, length):
-    """Viterbi scores (N, S) of every window under every subset's audio HMM."""
+    """Viterbi scores (N, S) of every window under every subset's audio HMM: the recursion of
+    :func:`_viterbi` for all subsets at once (arrays (..., S), a SIMD lane per subset), the
+    same operations per subset."""
     n, s_count, k = emis.shape[0] - length + 1, emis.shape[1], emis.shape[2]
+    e = np.ascontiguousarray(emis.transpose(0, 2, 1))               # (T, K, S)
+    start = np.ascontiguousarray(logstart.T)                        # (K, S)
+    trans = np.ascontiguousarray(logtrans.transpose(1, 2, 0))       # (from, to, S)
     out = np.empty((n, s_count))
-    delta, new, none = np.empty(k), np.empty(k), np.empty((0, k), np.int64)
+    delta, new = np.empty((k, s_count)), np.empty((k, s_count))
     for t in range(n):
+        for i in range(k):
+            for s in range(s_count):
+                delta[i, s] = start[i, s] + e[t, i, s]
+        for j in range(1, length):
+            for b in range(k):
+                for s in range(s_count):
+                    new[b, s] = -np.inf
+                for a in range(k):
+                    for s in range(s_count):
+                        v = delta[a, s] + trans[a, b, s]
+                        if v > new[b, s]:
+                            new[b, s] = v
+                for s in range(s_count):
+                    new[b, s] += e[t + j, b, s]
+            delta[:] = new
         for s in range(s_count):
-            out[t, s] = _viterbi(emis, t, s, logstart, logtrans, length, delta, new, none)
+            m = delta[0, s]
+            for i in range(1, k):
+                m = max(m, delta[i, s])
+            out[t, s] = m
     return out
 
 
@@ -889,18 +912,59 @@ def fixed_lag_mlpg(means, precisions, q1, q2, r1, r2, predicted, lag, history):
 @njit(cache=True)
 def sequence_viterbi(scores, log_transitions):
     """Best label sequence (T,) under per-frame scores (T, S) and log transitions (S, S)
-    (from row to column); ties go to the lowest index, as numpy's argmax."""
+    (from row to column); ties go to the lowest index, as numpy's argmax.
+
+    Sparse in the transitions, exactly: each row's smallest value is its base (add-one
+    smoothing gives every unseen transition of a row the same one); the other entries are
+    its exceptions, listed per column. A column's best predecessor is then the better (lower
+    index on ties) of the first of the K best delta + base that is not one of its exceptions
+    (a scan of its non-exceptions if all K are) and its exceptions: per step O(S K) plus the
+    exceptions, not O(S^2). Every value compared is the one the dense recursion adds.
+    """
     t_count, s = scores.shape
-    into = log_transitions.T.copy()             # (to, from): rows read contiguously
-    delta, new = scores[0].copy(), np.empty(s)
+    base = np.empty(s)
+    for a in range(s):
+        base[a] = log_transitions[a].min()
+    exception = np.zeros((s, s), np.bool_)           # [to, from]
+    start = np.zeros(s + 1, np.int64)
+    for a in range(s):
+        for b in range(s):
+            if log_transitions[a, b] != base[a]:
+                exception[b, a] = True
+                start[b + 1] += 1
+    start = np.cumsum(start)
+    exc_from = np.empty(start[s], np.int64)
+    exc_value = np.empty(start[s])
+    fill = start[:s].copy()
+    for b in range(s):
+        for a in range(s):
+            if exception[b, a]:
+                exc_from[fill[b]], exc_value[fill[b]] = a, log_transitions[a, b]
+                fill[b] += 1
+    k = min(8, s)
+    top_a, top_u = np.empty(k, np.int64), np.empty(k)
+    delta, new, u = scores[0].copy(), np.empty(s), np.empty(s)
     back = np.zeros((t_count, s), np.int64)
     for i in range(1, t_count):
+        top_a[:], top_u[:] = s, -np.inf
+        for a in range(s):
+            u[a] = delta[a] + base[a]
+            if u[a] > top_u[k - 1] or (u[a] == top_u[k - 1] and a < top_a[k - 1]):
+                _insert(top_a, top_u, a, u[a])
         for b in range(s):
-            best, arg = -np.inf, 0
-            row = into[b]
-            for a in range(s):
-                v = delta[a] + row[a]
-                if v > best:
+            best, arg, found = -np.inf, s, False
+            for j in range(k):
+                if not exception[b, top_a[j]]:
+                    best, arg, found = top_u[j], top_a[j], True
+                    break
+            if not found:
+                for a in range(s):
+                    if not exception[b, a] and (u[a] > best or (u[a] == best and a < arg)):
+                        best, arg = u[a], a
+            for e in range(start[b], start[b + 1]):
+                a = exc_from[e]
+                v = delta[a] + exc_value[e]
+                if v > best or (v == best and a < arg):
                     best, arg = v, a
             new[b] = best + scores[i, b]
             back[i, b] = arg

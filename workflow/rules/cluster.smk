@@ -38,10 +38,11 @@ rule audio_subclasses:
         f"{LOGS}/benchmarks/audio_subclasses.tsv"
     conda:
         "../envs/avmap.yaml"
-    # k-means of 2 visual classes at once (the same result). On one core it would run
-    # beside the baselines job instead of waiting for both cores, but measured at paper
-    # scale the whole run took longer (333 s against 295 s: 43 s instead of 20 s, contended)
-    threads: 2
+    # One core: it runs beside the baselines job (which starts once the front end is done)
+    # instead of waiting for it to free both; at paper scale 38 s instead of 24 s, but the
+    # training starts 86 s earlier (pipeline 371 s against 424 s, with 64 utterances per
+    # front-end job; k-means of 2 visual classes at once gives the same result).
+    threads: 1
     resources:
         mem_mb=3000,
         runtime=30,
