@@ -53,7 +53,7 @@ def test_dry_run_of_the_default_config_shows_the_dag(tmp_path):
     res = _snakemake(tmp_path, "-n")
     assert res.returncode == 0, res.stderr
     jobs = _jobs(res.stdout + res.stderr)
-    assert jobs["demo_corpus"] == 1 and jobs["prepare_batch"] == 5  # 69 takes, 16 per job
+    assert jobs["demo_corpus"] == 1 and jobs["prepare_batch"] == 2  # 69 takes, 64 per job
     assert jobs["prepare_summary"] == 1 and jobs["visual_classes"] == 1
     assert jobs["train_shard"] == 8 and jobs["training_summary"] == 1
 
@@ -67,7 +67,7 @@ def test_cluster_profiles_build_the_dag(tmp_path, profile):
     assert res.returncode == 0, res.stderr[-3000:]
     out = res.stdout + res.stderr
     jobs = _jobs(out)
-    assert jobs["train_shard"] == 8 and jobs["prepare_batch"] == 5     # the parallel units
+    assert jobs["train_shard"] == 8 and jobs["prepare_batch"] == 2     # the parallel units
     shard = out[out.index("rule train_shard:"):]
     shard = shard[:shard.index("\n\n")]
     assert "runtime=120" in shard and "mem_mb=3000" in shard        # the profile's resources
