@@ -17,9 +17,43 @@ Shapes: emis (T, S, K) frame log-likelihoods under state K of subset S; windows 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
 
 _LOG2PI = np.log(2.0 * np.pi)
+# exp: Cody-Waite split of ln 2 and the rational approximation's coefficients (Cephes, Moshier)
+_LOG2E = 1.4426950408889634
+_LN2_HI, _LN2_LO = 6.93145751953125e-1, 1.42860682030941723212e-6
+_EXP_P = (1.26177193074810590878e-4, 3.02994407707441961300e-2, 9.99999999999999999910e-1)
+_EXP_Q = (3.00198505138664455042e-6, 2.52448340349684104192e-3, 2.27265548208155028766e-1,
+          2.00000000000000000009e0)
+
+
+@intrinsic
+def _as_float(typingctx, bits):
+    """The float64 whose IEEE-754 bits are the int64 ``bits`` (a bit cast)."""
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.DoubleType())
+    return types.float64(types.int64), codegen
+
+
+@njit(cache=True, inline="always")
+def _exp(x):
+    """exp(x) for x <= 0 (or -inf) in plain arithmetic, so that loops over SIMD lanes
+    vectorise it (numba calls libm's exp one value at a time: 10 against 2.5 ns a value,
+    measured). x = n ln 2 + r, |r| <= ln 2 / 2; e^r by Cephes' rational approximation;
+    2^n put in the exponent bits. Within 2 ulp of libm's on [-708, 0] (85 % of 10^6 values
+    identical), exp(0) = 1 exactly, and 0 below -708 (e^-708 = 3e-308: a weight that
+    changes no sum it enters)."""
+    v = max(x, -708.0)
+    n = np.floor(_LOG2E * v + 0.5)
+    r = (v - n * _LN2_HI) - n * _LN2_LO
+    rr = r * r
+    p = r * ((_EXP_P[0] * rr + _EXP_P[1]) * rr + _EXP_P[2])
+    e = 1.0 + 2.0 * p / ((((_EXP_Q[0] * rr + _EXP_Q[1]) * rr + _EXP_Q[2]) * rr + _EXP_Q[3]) - p)
+    y = e * _as_float((np.int64(n) + 1023) << 52)
+    return y if x >= -708.0 else 0.0
 
 
 @njit(cache=True)
@@ -200,7 +234,7 @@ def _normalise(v):
         if v[i] == m:
             v[i] = 1.0
         else:
-            v[i] = np.exp(v[i] - m) if v[i] > -np.inf else 0.0
+            v[i] = _exp(v[i] - m)
         acc += v[i]
     for i in range(v.shape[0]):
         v[i] /= acc
@@ -236,7 +270,7 @@ def _forward_backward_scaled(start, trans, logm, acc, alpha, beta, b, scale):
         if mx == -np.inf:
             return -np.inf
         for i in range(k):
-            b[t, i] = acc[t, i] * (1.0 if logm[t, i] == mx else np.exp(logm[t, i] - mx))
+            b[t, i] = acc[t, i] * (1.0 if logm[t, i] == mx else _exp(logm[t, i] - mx))
         loglik += mx
     for t in range(w):
         total = 0.0
@@ -469,7 +503,7 @@ def _lane_normalise(v, m, acc, e):
         for l in range(nl):
             e[l] = 0.0 if v[i, l] == m[l] else v[i, l] - m[l]
         for l in range(nl):
-            e[l] = np.exp(e[l])
+            e[l] = _exp(e[l])
         for l in range(nl):
             v[i, l] = e[l]
             acc[l] += e[l]
@@ -514,7 +548,7 @@ def _lane_forward_backward(start, trans, logm, acc, alpha, beta, b, scale, logli
             for l in range(nl):
                 total[l] = 0.0 if logm[t, i, l] == v[l] else logm[t, i, l] - v[l]
             for l in range(nl):
-                total[l] = np.exp(total[l])
+                total[l] = _exp(total[l])
             for l in range(nl):
                 b[t, i, l] = acc[t, i, l] * total[l]
     for t in range(w):
@@ -863,6 +897,21 @@ def _covering(means, precisions, f, k, last):
 
 
 @njit(cache=True)
+def covering_gaussians(means, precisions, last):
+    """:func:`_covering` of every frame and dimension of the windows (T, W, D) centred on
+    c <= ``last``: (5, T, D), the static mean, precision, mean delta, mean delta-delta and
+    the count of windows covering the frame at an inner position."""
+    t_count, _, d = means.shape
+    out = np.empty((5, t_count, d))
+    for f in range(t_count):
+        for k in range(d):
+            out[0, f, k], out[1, f, k], out[2, f, k], out[3, f, k], inner = \
+                _covering(means, precisions, f, k, last)
+            out[4, f, k] = inner
+    return out
+
+
+@njit(cache=True)
 def fixed_lag_mlpg(means, precisions, q1, q2, r1, r2, predicted, lag, history):
     """Fixed-lag MLPG of every frame (see :func:`avmap.trajectory.fixed_lag`): frame t of
     the trajectory over frames t - history .. t + lag whose static Gaussians combine, by
@@ -875,12 +924,7 @@ def fixed_lag_mlpg(means, precisions, q1, q2, r1, r2, predicted, lag, history):
     t_count, w, d = means.shape
     h = w // 2
     out = np.empty((t_count, d))
-    full = np.empty((5, t_count, d))             # m0, p0, m1, m2, inner with every window
-    for f in range(t_count):
-        for k in range(d):
-            full[0, f, k], full[1, f, k], full[2, f, k], full[3, f, k], inner = \
-                _covering(means, precisions, f, k, t_count)
-            full[4, f, k] = inner
+    full = covering_gaussians(means, precisions, t_count)     # with every window
     size = history + lag + 1
     m0, p0, m1, p1, m2, p2 = (np.empty(size), np.empty(size), np.empty(size), np.empty(size),
                               np.empty(size), np.empty(size))

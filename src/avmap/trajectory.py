@@ -25,7 +25,7 @@ Arrays: means, precisions (T, D) per frame; windows (T, W, D) centred on every f
 from __future__ import annotations
 
 import numpy as np
-from avmap import assembly, kernels
+from avmap import kernels
 
 #: Frames of history in a fixed-lag system (beyond ~3 s the past no longer moves frame t).
 HISTORY = 30
@@ -40,24 +40,21 @@ def dynamics(norm: dict, columns: list[str]) -> np.ndarray:
     return np.array([std[c] ** 2 for c in columns])[None] / np.maximum(var, 1e-12)
 
 
+def _covering(means, precisions, lo, hi, last_centre):
+    """:func:`avmap.kernels.covering_gaussians` of frames lo..hi-1 (all when hi is None)."""
+    c = lambda a: np.ascontiguousarray(a, dtype=float)
+    last = len(means) if last_centre is None else last_centre
+    return kernels.covering_gaussians(c(means), c(precisions), int(last))[:, lo:hi]
+
+
 def combine(means: np.ndarray, precisions: np.ndarray, lo: int = 0, hi: int | None = None,
             last_centre: int | None = None):
     """Per-frame Gaussians (mean, precision, each (hi - lo, D)) of frames lo..hi-1 from the
     windows (T, W, D) centred on every frame: for frame t the windows centred on c in
     t - h .. t + h (and c <= ``last_centre`` when given) are combined by precision, their
-    precisions averaged."""
-    t_count, w, d = means.shape
-    hi = t_count if hi is None else hi
-    num = np.zeros((hi - lo, d))
-    den = np.zeros((hi - lo, d))
-    n = np.zeros((hi - lo, 1))
-    for _, ok, c, pos in assembly.covering(np.arange(lo, hi), t_count, w // 2,
-                                           last_centre=last_centre):
-        p = precisions[c, pos]
-        num[ok] += p * means[c, pos]
-        den[ok] += p
-        n[ok] += 1
-    return num / np.maximum(den, 1e-300), den / np.maximum(n, 1)
+    precisions averaged (compiled: :func:`avmap.kernels.covering_gaussians`)."""
+    g = _covering(means, precisions, lo, hi, last_centre)
+    return g[0], g[1]
 
 
 def window_deltas(means: np.ndarray, lo: int = 0, hi: int | None = None,
@@ -66,18 +63,8 @@ def window_deltas(means: np.ndarray, lo: int = 0, hi: int | None = None,
     lo..hi-1, averaged over the windows (T, W, D) covering each frame at an inner position
     (not a window's first or last frame; centred at most at ``last_centre`` when given),
     and how many did (hi - lo, 1)."""
-    t_count, w, d = means.shape
-    hi = t_count if hi is None else hi
-    s1, s2 = np.zeros((hi - lo, d)), np.zeros((hi - lo, d))
-    n = np.zeros((hi - lo, 1))
-    for j, ok, c, pos in assembly.covering(np.arange(lo, hi), t_count, w // 2,
-                                           last_centre=last_centre):
-        if 0 < pos < w - 1:
-            before, at, after = means[c, pos - 1], means[c, pos], means[c, pos + 1]
-            s1[ok] += 0.5 * (after - before)
-            s2[ok] += after - 2 * at + before
-            n[ok] += 1
-    return s1 / np.maximum(n, 1), s2 / np.maximum(n, 1), n
+    g = _covering(means, np.ones_like(means), lo, hi, last_centre)
+    return g[2], g[3], g[4][:, :1]
 
 
 def mlpg_dynamic(static: tuple, delta: tuple, delta2: tuple) -> np.ndarray:
@@ -104,12 +91,11 @@ def offline(means: np.ndarray, precisions: np.ndarray, dyn: np.ndarray,
     ``predicted`` (2, D), the windows' own deltas (:func:`window_deltas`) are the dynamic
     features' means, with those precisions (mean 0 and ``dyn`` where no window covers a frame
     at an inner position)."""
-    static = combine(means, precisions)
+    m0, p0, m1, m2, n = _covering(means, precisions, 0, None, None)
     if predicted is None:
-        return mlpg(*static, dyn)
-    m1, m2, n = window_deltas(means)
+        return mlpg(m0, p0, dyn)
     inner = n > 0
-    return mlpg_dynamic(static, (m1, np.where(inner, predicted[0], dyn[0])),
+    return mlpg_dynamic((m0, p0), (m1, np.where(inner, predicted[0], dyn[0])),
                         (m2, np.where(inner, predicted[1], dyn[1])))
 
 
