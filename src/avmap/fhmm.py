@@ -23,6 +23,8 @@ from sklearn.exceptions import ConvergenceWarning
 from sklearn.mixture import GaussianMixture
 from sklearn.utils.validation import check_is_fitted
 
+from avmap import kernels
+
 
 def left_right(n: int, stay: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
     """Start probabilities (n,) and transition matrix (n, n) of a left-right chain."""
@@ -417,17 +419,12 @@ def log_normal_diag(x: np.ndarray, mean: np.ndarray, var: np.ndarray) -> np.ndar
 def forward_backward(logstart: np.ndarray, logtrans: np.ndarray, logb: np.ndarray):
     """Forward-backward in log space for N windows at once.
 
-    logb: state log-likelihoods (N, W, K); logstart (K,) or (N, K) and logtrans (K, K) or
-    (N, K, K). Returns (loglik (N,), state posteriors gamma (N, W, K), alpha, beta).
+    logb: state log-likelihoods (N, W, K); logstart (K,) and logtrans (K, K). Returns
+    (loglik (N,), state posteriors gamma (N, W, K), alpha, beta); the recursions compiled
+    (:func:`avmap.kernels.log_forward_backward`, equal to numpy's logaddexp reductions).
     """
-    n, w, k = logb.shape
-    alpha, beta = np.empty((n, w, k)), np.zeros((n, w, k))
-    alpha[:, 0] = logstart + logb[:, 0]
-    for j in range(1, w):
-        alpha[:, j] = logsumexp(alpha[:, j - 1, :, None] + logtrans, axis=-2) + logb[:, j]
-    for j in range(w - 2, -1, -1):
-        beta[:, j] = logsumexp(logtrans + (logb[:, j + 1] + beta[:, j + 1])[:, None, :], axis=-1)
-    loglik = logsumexp(alpha[:, -1], axis=1)
+    c = lambda a: np.ascontiguousarray(a, dtype=np.float64)
+    loglik, alpha, beta = kernels.log_forward_backward(c(logstart), c(logtrans), c(logb))
     return loglik, np.exp(alpha + beta - loglik[:, None, None]), alpha, beta
 
 

@@ -792,6 +792,41 @@ def _invert_lanes(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_st
 
 
 @njit(cache=True)
+def log_forward_backward(logstart, logtrans, logb):
+    """Log-space forward and backward variables (N, W, K) of N windows of state
+    log-likelihoods logb (N, W, K) under logstart (K,) and logtrans (K, K), and their
+    log-likelihoods (N,): :func:`avmap.fhmm.forward_backward`'s recursions, each sum over
+    states a left-to-right chain of logaddexp as numpy's reduction does it (equal to it bit
+    for bit), without its (N, K, K) temporaries."""
+    n, w, k = logb.shape
+    alpha, beta = np.empty((n, w, k)), np.zeros((n, w, k))
+    loglik = np.empty(n)
+    tail = np.empty(k)
+    for q in range(n):
+        for i in range(k):
+            alpha[q, 0, i] = logstart[i] + logb[q, 0, i]
+        for j in range(1, w):
+            for b in range(k):
+                acc = alpha[q, j - 1, 0] + logtrans[0, b]
+                for a in range(1, k):
+                    acc = np.logaddexp(acc, alpha[q, j - 1, a] + logtrans[a, b])
+                alpha[q, j, b] = acc + logb[q, j, b]
+        for j in range(w - 2, -1, -1):
+            for b in range(k):
+                tail[b] = logb[q, j + 1, b] + beta[q, j + 1, b]
+            for a in range(k):
+                acc = logtrans[a, 0] + tail[0]
+                for b in range(1, k):
+                    acc = np.logaddexp(acc, logtrans[a, b] + tail[b])
+                beta[q, j, a] = acc
+        acc = alpha[q, w - 1, 0]
+        for i in range(1, k):
+            acc = np.logaddexp(acc, alpha[q, w - 1, i])
+        loglik[q] = acc
+    return loglik, alpha, beta
+
+
+@njit(cache=True)
 def _mlpg_band(m0, p0, m1, p1, m2, p2, main, off1, off2, rhs, out, stop):
     """One dimension's MLPG over n frames (Tokuda et al. 2000): solves, by banded Cholesky,
 
