@@ -256,3 +256,28 @@ def test_map_adaptation_moves_means_toward_the_data_by_their_weight():
     assert near.n_windows_ == 30 and prior.n_windows_ == 60
     assert near.audio_loglik_ > prior.audio_hmm_.score(shifted_a.reshape(-1, 3),
                                                         np.full(30, 13)) / (30 * 13)
+
+
+@pytest.mark.parametrize("k", [3, 4])
+def test_compiled_forward_backward_equals_the_numpy_reductions_bit_for_bit(k):
+    """kernels.log_forward_backward against the recursions written with numpy's logaddexp
+    reductions (what fhmm.forward_backward computed before it was compiled), -inf included."""
+    rng = np.random.default_rng(k)
+    logb = rng.normal(scale=30, size=(200, 13, k)) - 40
+    logb[::7, 3, 1] = -np.inf
+    trans = np.triu(rng.uniform(size=(k, k)))
+    with np.errstate(divide="ignore"):
+        logstart, logtrans = np.log(np.eye(k)[0]), np.log(trans / trans.sum(1, keepdims=True))
+    alpha, beta = np.empty_like(logb), np.zeros_like(logb)
+    alpha[:, 0] = logstart + logb[:, 0]
+    for j in range(1, 13):
+        alpha[:, j] = np.logaddexp.reduce(alpha[:, j - 1, :, None] + logtrans, axis=-2) \
+            + logb[:, j]
+    for j in range(11, -1, -1):
+        beta[:, j] = np.logaddexp.reduce(logtrans + (logb[:, j + 1] + beta[:, j + 1])[:, None],
+                                         axis=-1)
+    loglik, gamma, a, b = fhmm.forward_backward(logstart, logtrans, logb)
+    np.testing.assert_array_equal(loglik, np.logaddexp.reduce(alpha[:, -1], axis=1))
+    np.testing.assert_array_equal(a, alpha)
+    np.testing.assert_array_equal(b, beta)
+    np.testing.assert_allclose(gamma.sum(axis=2), 1.0, rtol=1e-12)

@@ -217,6 +217,17 @@ def test_scaled_forward_backward_equals_log_space_and_falls_back_on_underflow():
     assert np.isfinite(kernels._forward_backward_log(logstart, logtrans, logb, a2, b2))
 
 
+def test_exp_in_plain_arithmetic_is_within_two_ulp_of_libm():
+    rng = np.random.default_rng(6)
+    x = np.concatenate([-rng.exponential(3, 20000), -rng.uniform(0, 708, 20000),
+                        [0.0, -5e-324, -1e-300, -708.0]])
+    ours = np.array([kernels._exp(v) for v in x])
+    ulp = np.abs(ours - np.exp(x)) / np.spacing(np.exp(x))
+    assert ulp.max() <= 2 and (ours == np.exp(x)).mean() > 0.8
+    assert kernels._exp(0.0) == 1.0 and kernels._exp(-np.inf) == 0.0
+    assert kernels._exp(-709.0) == 0.0 < kernels._exp(-708.0)
+
+
 def _bank_args(bank):
     """The bank's arrays in :func:`avmap.kernels.invert_windows`'s order."""
     return (bank.c_logweights, bank.c_means, bank.c_prec, bank.c_pm, bank.c_const, bank.v_start,

@@ -10,6 +10,9 @@ These 13-step recursions over 3-4 states are too small for numpy to vectorise we
 overhead dominated both bulk synthesis and, above all, streaming (one window at a time). The
 callers in :mod:`avmap.subsets` and :mod:`avmap.inversion` pass plain float64 / int64 arrays; log-probabilities use
 -inf for impossible transitions. Functions are compiled on first use and cached on disk.
+Bulk work is laid out for SIMD: the EM runs LANES windows side by side (arrays (..., L),
+:func:`_invert_lanes`), the all-subset window scores a lane per subset; every lane performs
+the scalar code's operations in its order, so the results are the same bit for bit.
 
 Shapes: emis (T, S, K) frame log-likelihoods under state K of subset S; windows of
 ``length`` frames slide over T, so N = T - length + 1 windows.
@@ -668,6 +671,17 @@ def _lane_e_step(lane, h, hv, fb, coupling, visual, g, top, z):
 
 
 @njit(cache=True, error_model="numpy")
+def _lane_add(num, den, weight, pm, prec):
+    """Eq. 5's sums, one Gaussian's term: num += weight P mu, den += weight P per lane;
+    weight (L,), the others (Dv, L)."""
+    dv, nl = num.shape
+    for d in range(dv):
+        for l in range(nl):
+            num[d, l] += weight[l] * pm[d, l]
+            den[d, l] += weight[l] * prec[d, l]
+
+
+@njit(cache=True, error_model="numpy")
 def _lane_m_step(lane, h, hv, k1, k2, update, moved, num, den, p):
     """:func:`_m_step` of the lanes where update (L,) is True (the others' x stays); moved
     (L,) gets every lane's largest change; num, den (Dv, L), p (L,) scratch."""
@@ -683,18 +697,12 @@ def _lane_m_step(lane, h, hv, k1, k2, update, moved, num, den, p):
         for c in range(kc):
             for l in range(nl):
                 p[l] = k1 * h[t, c, l]
-            for d in range(dv):
-                for l in range(nl):
-                    num[d, l] += p[l] * cpm[t, c, d, l]
-                    den[d, l] += p[l] * cp[t, c, d, l]
+            _lane_add(num, den, p, cpm[t, c], cp[t, c])
         for i in range(kv):
             for m in range(mv):
                 for l in range(nl):
                     p[l] = k2 * hv[t, i, m, l]
-                for d in range(dv):
-                    for l in range(nl):
-                        num[d, l] += p[l] * vpm[i, m, d, l]
-                        den[d, l] += p[l] * vp[i, m, d, l]
+                _lane_add(num, den, p, vpm[i, m], vp[i, m])
         for d in range(dv):
             for l in range(nl):
                 new = num[d, l] / den[d, l]
