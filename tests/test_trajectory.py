@@ -88,6 +88,40 @@ def test_fixed_lag_equals_offline_when_it_sees_everything_and_uses_no_later_wind
     assert not np.allclose(moved[34:], lag[34:])
 
 
+def _covering_reference(means, prec, last):
+    """Per frame and dimension, from the windows centred on c <= last that cover it, written
+    out plainly: (static mean, mean precision, mean delta, mean delta-delta, inner count)."""
+    t_count, w, d = means.shape
+    h = w // 2
+    out = np.zeros((5, t_count, d))
+    for f in range(t_count):
+        cover = [c for c in range(f - h, f + h + 1) if 0 <= c < t_count and c <= last]
+        pos = [f - c + h for c in cover]
+        p = np.array([prec[c, k] for c, k in zip(cover, pos)])
+        m = np.array([means[c, k] for c, k in zip(cover, pos)])
+        out[0, f], out[1, f] = (p * m).sum(0) / p.sum(0), p.mean(0)
+        inner = [(c, k) for c, k in zip(cover, pos) if 0 < k < w - 1]
+        if inner:
+            out[2, f] = np.mean([0.5 * (means[c, k + 1] - means[c, k - 1]) for c, k in inner], 0)
+            out[3, f] = np.mean([means[c, k + 1] - 2 * means[c, k] + means[c, k - 1]
+                                 for c, k in inner], 0)
+        out[4, f] = len(inner)
+    return out
+
+
+@pytest.mark.parametrize("last", [None, 30, 5])
+def test_covering_gaussians_equal_a_plain_computation(last):
+    rng = np.random.default_rng(2)
+    win, prec = rng.normal(size=(40, 13, 3)), rng.uniform(0.5, 2.0, size=(40, 13, 3))
+    ref = _covering_reference(win, prec, 40 if last is None else last)
+    lo, hi = (0, 40) if last is None else (0, last + 7)        # frames some window covers
+    m, p = trajectory.combine(win, prec, lo, hi, last_centre=last)
+    m1, m2, n = trajectory.window_deltas(win, lo, hi, last_centre=last)
+    for got, want in zip((m, p, m1, m2, n[:, 0]), ref[:, lo:hi]):
+        np.testing.assert_allclose(got if got.ndim == 2 else got[:, None],
+                                   want if got.ndim == 2 else want[:, :1], atol=1e-12)
+
+
 def test_window_deltas_are_the_mean_of_the_covering_windows_inner_differences():
     win = np.zeros((5, 3, 1))
     win[:, :, 0] = [[0.0, 1.0, 4.0]] * 5          # every window: delta 2, delta-delta 2 inside

@@ -144,10 +144,7 @@ class Hybrid:
     def fuse(self, mean: np.ndarray, prec: np.ndarray, prior: np.ndarray):
         """Fused (mean, precision) windows (N, W, Dv) of the FHMM's (mean, prec) and the
         regression's windows ``prior`` (:meth:`WindowRegression.prior` of the same audio)."""
-        p = self.trust * prec
-        q = self.regression.precision
-        total = p + q
-        return (p * mean + q * prior) / total, total
+        return fuse(mean, self.trust * prec, prior, self.regression.precision)
 
     def expert_windows(self, audio: np.ndarray):
         """The regression's windows alone and their precisions (N, W, Dv) on ``audio``
@@ -215,10 +212,17 @@ def calibrate(bank, fs: windows.FrameSet, cfg, regression: WindowRegression,
     if not prec:
         raise ValueError("no valid training window to calibrate the hybrid on")
     trust = calibration(np.concatenate(prec), np.concatenate(err))
-    fuser = Hybrid(regression, trust, *np.ones((2, 2, len(trust))))   # fuse needs no deltas
+    q = regression.precision
     return Hybrid(regression, trust,
-                  delta_precision(fs, [(i, fuser.fuse(m, p, r)[0]) for i, r, m, p in soft]),
+                  delta_precision(fs, [(i, fuse(m, trust * p, r, q)[0]) for i, r, m, p in soft]),
                   delta_precision(fs, [(i, r) for i, r, _, _ in soft]))
+
+
+def fuse(mean: np.ndarray, p: np.ndarray, prior: np.ndarray, q: np.ndarray):
+    """The product of two Gaussians per frame and FAP: (mean, precision p) and (prior,
+    precision q), arrays (N, W, Dv) or broadcastable; returns its (mean, precision)."""
+    total = p + q
+    return (p * mean + q * prior) / total, total
 
 
 def delta_precision(fs: windows.FrameSet, items) -> np.ndarray:

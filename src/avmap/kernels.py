@@ -448,8 +448,8 @@ def invert_windows(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_s
     """
     run = _invert_lanes if len(o) >= 2 * LANES else _invert_each
     return run(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_start, v_logstart,
-               v_trans, v_logtrans, v_logw, v_means, v_prec, v_pm, v_const, float(k1),
-               float(k2), float(tol), int(max_iter))
+               v_trans, v_logtrans, v_logw, v_means, v_prec, v_pm, v_const, k1, k2, tol,
+               max_iter)
 
 
 @njit(cache=True)

@@ -40,7 +40,7 @@ def dynamics(norm: dict, columns: list[str]) -> np.ndarray:
     return np.array([std[c] ** 2 for c in columns])[None] / np.maximum(var, 1e-12)
 
 
-def _covering(means, precisions, lo, hi, last_centre):
+def _gaussians(means, precisions, lo, hi, last_centre):
     """:func:`avmap.kernels.covering_gaussians` of frames lo..hi-1 (all when hi is None)."""
     c = lambda a: np.ascontiguousarray(a, dtype=float)
     last = len(means) if last_centre is None else last_centre
@@ -53,7 +53,7 @@ def combine(means: np.ndarray, precisions: np.ndarray, lo: int = 0, hi: int | No
     windows (T, W, D) centred on every frame: for frame t the windows centred on c in
     t - h .. t + h (and c <= ``last_centre`` when given) are combined by precision, their
     precisions averaged (compiled: :func:`avmap.kernels.covering_gaussians`)."""
-    g = _covering(means, precisions, lo, hi, last_centre)
+    g = _gaussians(means, precisions, lo, hi, last_centre)
     return g[0], g[1]
 
 
@@ -63,7 +63,7 @@ def window_deltas(means: np.ndarray, lo: int = 0, hi: int | None = None,
     lo..hi-1, averaged over the windows (T, W, D) covering each frame at an inner position
     (not a window's first or last frame; centred at most at ``last_centre`` when given),
     and how many did (hi - lo, 1)."""
-    g = _covering(means, np.ones_like(means), lo, hi, last_centre)
+    g = _gaussians(means, np.ones_like(means), lo, hi, last_centre)
     return g[2], g[3], g[4][:, :1]
 
 
@@ -91,7 +91,7 @@ def offline(means: np.ndarray, precisions: np.ndarray, dyn: np.ndarray,
     ``predicted`` (2, D), the windows' own deltas (:func:`window_deltas`) are the dynamic
     features' means, with those precisions (mean 0 and ``dyn`` where no window covers a frame
     at an inner position)."""
-    m0, p0, m1, m2, n = _covering(means, precisions, 0, None, None)
+    m0, p0, m1, m2, n = _gaussians(means, precisions, 0, None, None)
     if predicted is None:
         return mlpg(m0, p0, dyn)
     inner = n > 0
