@@ -46,6 +46,34 @@ def test_animation_and_strip_files(tmp_path):
         render.animate(tracks, tmp_path / "a.avi")
 
 
+def test_blitted_frames_redraw_the_lips_and_cursor_of_each_frame():
+    """Each frame shows its own lip curve and cursor over the static figure drawn once: the
+    red pixels of the face panel span the lip opening of that frame, the cursor (red, in the
+    waveform panel) moves right with time, and nothing else changes between frames."""
+    t = np.linspace(0, 1, 11)
+    opening = -300 * np.sin(np.pi * t)                         # closed, open, closed
+    curves = [render.contour({"fap52": opening})]
+    wav = (np.sin(np.arange(16000) * 0.05), 16000)
+    frames = list(render.frame_images(["a"], curves, t, wav, 0.0, 1.1, dpi=70))
+    assert len(frames) == 11 and frames[0].dtype == np.uint8 and frames[0].shape[2] == 4
+    red = [(f[..., 0] > 150) & (f[..., 1] < 90) & (f[..., 2] < 90) for f in frames]
+    split = int(frames[0].shape[0] * 0.6)                     # face panel above, wave below
+    heights = [np.ptp(np.flatnonzero(r[:split].any(axis=1))) for r in red]
+    assert np.corrcoef(heights, -opening)[0, 1] > 0.95
+    cursor_x = [np.flatnonzero(r[split:].any(axis=0)).mean() for r in red]
+    assert np.all(np.diff(cursor_x) > 0)
+    changed = np.zeros(frames[0].shape[:2], bool)
+    for f in frames[1:]:
+        changed |= (f != frames[0]).any(axis=2)
+    moving = np.zeros_like(changed)
+    for r in red:
+        moving |= r
+    ys, xs = np.nonzero(changed)
+    my, mx = np.nonzero(moving)
+    assert ys.min() >= my.min() - 3 and ys.max() <= my.max() + 3      # only near the red parts
+    assert xs.min() >= mx.min() - 3 and xs.max() <= mx.max() + 3
+
+
 def _probe(path):
     """ffmpeg's description of a media file's streams (it prints them to stderr)."""
     return subprocess.run([render.ffmpeg(), "-hide_banner", "-i", str(path)],

@@ -26,14 +26,19 @@ def acc(pred: np.ndarray, truth: np.ndarray) -> float:
     return float(np.corrcoef(pred, truth)[0, 1])
 
 
-def step_ratio(g: pd.DataFrame, fap: str) -> float:
-    """95th percentile of the frame-to-frame change of the prediction ``fap`` over that of
-    ``fap``_true, on consecutive frames of each utterance of the joined table ``g``."""
-    g = g.sort_values(["utterance", "frame"])
-    step = (g["frame"].diff() == 1) & (g["utterance"] == g["utterance"].shift())
-    pred = g[fap].diff().abs()[step]
-    true = g[fap + "_true"].diff().abs()[step]
-    return float(np.percentile(pred, 95) / max(np.percentile(true, 95), 1e-12))
+def step_ratio(pred: np.ndarray, truth: np.ndarray, step: np.ndarray) -> float:
+    """95th percentile of the frame-to-frame change |x_t - x_{t-1}| of a prediction over
+    that of the truth, on the frames t where ``step`` (T,) is True (t follows t - 1 in the
+    same utterance); pred, truth (T,) in time order."""
+    dp, dt = np.abs(np.diff(pred)), np.abs(np.diff(truth))
+    return float(np.percentile(dp[step[1:]], 95) / max(np.percentile(dt[step[1:]], 95), 1e-12))
+
+
+def _joined(predictions: pd.DataFrame, truth: pd.DataFrame, faps: list[str]) -> pd.DataFrame:
+    """The predictions' rows on valid truth frames, with the truth's split and FAP columns
+    (suffix _true)."""
+    t = truth.loc[truth["valid"], ["utterance", "frame", "split"] + faps]
+    return predictions.merge(t, on=["utterance", "frame"], suffixes=("", "_true"))
 
 
 def metrics(predictions: pd.DataFrame, truth: pd.DataFrame, faps: list[str]) -> pd.DataFrame:
@@ -42,14 +47,16 @@ def metrics(predictions: pd.DataFrame, truth: pd.DataFrame, faps: list[str]) -> 
     predictions: utterance, frame, method, FAP columns; truth: utterance, frame, split, valid,
     FAP columns. Only valid truth frames count.
     """
-    t = truth.loc[truth["valid"], ["utterance", "frame", "split"] + faps]
-    joined = predictions.merge(t, on=["utterance", "frame"], suffixes=("", "_true"))
     rows = []
-    for (method, split), g in joined.groupby(["method", "split"]):
+    for (method, split), g in _joined(predictions, truth, faps).groupby(["method", "split"]):
+        order = g.sort_values(["utterance", "frame"])       # time order, for the step ratios
+        utt, frame = order["utterance"].to_numpy(), order["frame"].to_numpy()
+        step = np.r_[False, (np.diff(frame) == 1) & (utt[1:] == utt[:-1])]
         per = [(f, acc(g[f].to_numpy(), g[f + "_true"].to_numpy()),
                 nmse(g[f].to_numpy(), g[f + "_true"].to_numpy()),
                 float(g[f].std(ddof=0) / max(g[f + "_true"].std(ddof=0), 1e-12)),
-                step_ratio(g, f)) for f in faps]
+                step_ratio(order[f].to_numpy(), order[f + "_true"].to_numpy(), step))
+               for f in faps]
         rows += [(method, split, *p, len(g)) for p in per]
         rows.append((method, split, "mean", *np.mean([p[1:] for p in per], axis=0), len(g)))
     return pd.DataFrame(rows, columns=["method", "split", "fap", "acc", "mse", "amplitude",
@@ -96,17 +103,19 @@ def family(method: str) -> str:
 def _take_sums(predictions: pd.DataFrame, truth: pd.DataFrame, faps: list[str]):
     """Per (method, split): utterances and their sufficient statistics (U, F, 6): n, sums of
     prediction, truth, their squares and product, over each take's valid frames."""
-    t = truth.loc[truth["valid"], ["utterance", "frame", "split"] + faps]
-    joined = predictions.merge(t, on=["utterance", "frame"], suffixes=("", "_true"))
     out = {}
-    for (method, split), g in joined.groupby(["method", "split"]):
-        utts, stats = [], []
-        for utt, u in g.groupby("utterance", sort=True):
-            p, v = u[faps].to_numpy(float), u[[f + "_true" for f in faps]].to_numpy(float)
-            stats.append(np.stack([np.full(len(faps), len(u)), p.sum(0), v.sum(0),
+    for (method, split), g in _joined(predictions, truth, faps).groupby(["method", "split"]):
+        g = g.sort_values("utterance", kind="stable")     # each take's frames in table order
+        utt = g["utterance"].to_numpy()
+        edges = np.r_[0, np.flatnonzero(utt[1:] != utt[:-1]) + 1, len(g)]
+        p_all = g[faps].to_numpy(float)
+        v_all = g[[f + "_true" for f in faps]].to_numpy(float)
+        stats = []
+        for a, b in zip(edges[:-1], edges[1:]):
+            p, v = p_all[a:b], v_all[a:b]
+            stats.append(np.stack([np.full(len(faps), b - a), p.sum(0), v.sum(0),
                                    (p ** 2).sum(0), (v ** 2).sum(0), (p * v).sum(0)], -1))
-            utts.append(utt)
-        out[(method, split)] = (utts, np.stack(stats))
+        out[(method, split)] = ([str(u) for u in utt[edges[:-1]]], np.stack(stats))
     return out
 
 

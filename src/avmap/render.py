@@ -11,17 +11,17 @@ IMAGEIO_FFMPEG_EXE to use another).
 """
 from __future__ import annotations
 
-import subprocess
 import tempfile
 from pathlib import Path
 
+import imageio_ffmpeg
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
-from matplotlib import animation  # noqa: E402
+from PIL import Image  # noqa: E402
 from scipy.interpolate import CubicSpline  # noqa: E402
 from scipy.io import wavfile  # noqa: E402
 
@@ -181,11 +181,30 @@ def animate(tracks: list[tuple[str, np.ndarray, dict]], out, fps: int = 25, wav=
         grid, values = fapfile.resample(times, np.column_stack(list(faps.values())), fps,
                                         start, end)
         curves.append(contour(dict(zip(faps, values.T))))
-    fig, faces, wave = _axes(len(tracks), wav, 70 if kind == ".gif" else 140)   # MP4: sharp
-    lines = []
-    for ax, (label, _, _) in zip(faces, tracks):
+    labels = [label for label, _, _ in tracks]
+    frames = frame_images(labels, curves, grid, wav, start, end,
+                          70 if kind == ".gif" else 140)                     # MP4: sharp
+    if kind == ".gif":
+        _save_gif(frames, out, fps)
+    else:
+        _save_mp4(frames, out, fps, wav, start, end)
+    return len(grid)
+
+
+def frame_images(labels: list[str], curves: list[np.ndarray], grid: np.ndarray, wav,
+                 start: float, end: float, dpi: int):
+    """The animation's frames, RGBA images (H, W, 4) uint8, one per time of ``grid`` (T,) s:
+    a face panel per label with its lip curve (curves: (T, P, 2) mm each) over the neutral
+    shape, and the waveform ``wav`` (or None) from ``start`` to ``end`` s with a cursor.
+
+    Blitting: the static figure is drawn once; each frame restores it and draws only the lip
+    curves and the cursor (a full redraw per frame, tick labels and all, was ~90 % of the
+    time)."""
+    fig, faces, wave = _axes(len(labels), wav, dpi)
+    moving = []
+    for ax, label in zip(faces, labels):
         ax.plot(*NEUTRAL_CURVE.T, color="0.8", lw=1)                 # the neutral shape
-        lines.append(ax.plot([], [], lw=2.5, color="firebrick")[0])
+        moving.append(ax.plot([], [], lw=2.5, color="firebrick", animated=True)[0])
         ax.set_title(label, fontsize=9)
     cursor = None
     if wave is not None:
@@ -193,54 +212,68 @@ def animate(tracks: list[tuple[str, np.ndarray, dict]], out, fps: int = 25, wav=
         wave.set_xlim(start, end)
         wave.set_yticks([])
         wave.set_xlabel("time (s)", fontsize=8)
-        cursor = wave.axvline(start, color="firebrick")
+        cursor = wave.axvline(start, color="firebrick", animated=True)
     fig.tight_layout()
+    canvas = fig.canvas
+    canvas.draw()                                    # everything but the animated artists
+    background = canvas.copy_from_bbox(fig.bbox)
+    try:
+        for k in range(len(grid)):
+            canvas.restore_region(background)
+            for line, c in zip(moving, curves):
+                line.set_data(c[k, :, 0], c[k, :, 1])
+                line.axes.draw_artist(line)
+            if cursor is not None:
+                cursor.set_xdata([grid[k]] * 2)
+                wave.draw_artist(cursor)
+            yield np.array(canvas.buffer_rgba())
+    finally:
+        plt.close(fig)
 
-    def draw(k):
-        for line, c in zip(lines, curves):
-            line.set_data(c[k, :, 0], c[k, :, 1])
-        if cursor is not None:
-            cursor.set_xdata([grid[k]] * 2)
-        return lines
 
-    n = len(grid)
-    anim = animation.FuncAnimation(fig, draw, frames=n, interval=1000 / fps, blit=False)
-    if kind == ".gif":
-        anim.save(out, writer=animation.PillowWriter(fps=fps))
-    else:
-        _save_mp4(anim, out, fps, wav, start, end)
-    plt.close(fig)
-    return n
+def _save_gif(frames, out: Path, fps: int) -> None:
+    """Animated GIF (Pillow) of opaque RGBA frames, looping (as RGB, which Pillow maps to a
+    palette better than RGBA)."""
+    images = [Image.fromarray(np.ascontiguousarray(f[..., :3]), "RGB") for f in frames]
+    images[0].save(out, save_all=True, append_images=images[1:], duration=int(1000 / fps),
+                   loop=0)
 
 
 def ffmpeg() -> str:
     """Path of the ffmpeg binary (imageio-ffmpeg's, or IMAGEIO_FFMPEG_EXE)."""
-    import imageio_ffmpeg
     return imageio_ffmpeg.get_ffmpeg_exe()
 
 
-def _save_mp4(anim, out: Path, fps: int, wav, start: float, end: float) -> None:
-    """H.264 (yuv420p, for browsers) video of ``anim``, muxed with the audio segment
-    [start, end] s of ``wav`` in AAC when given."""
-    exe = ffmpeg()
-    matplotlib.rcParams["animation.ffmpeg_path"] = exe
-    writer = animation.FFMpegWriter(fps=fps, codec="h264",
-                                    extra_args=["-pix_fmt", "yuv420p", "-preset", "medium"])
-    if wav is None:
-        anim.save(out, writer=writer)
-        return
-    x, rate = wav
-    seg = np.asarray(x)[int(round(start * rate)):int(round(end * rate))]
+def _save_mp4(frames, out: Path, fps: int, wav, start: float, end: float) -> None:
+    """H.264 (yuv420p, for browsers) video of RGBA frames (even width and height), muxed with
+    the audio segment [start, end] s of ``wav`` in AAC when given (imageio-ffmpeg's writer,
+    fed the frames through a pipe)."""
     with tempfile.TemporaryDirectory() as tmp:
-        video, audio = Path(tmp) / "video.mp4", Path(tmp) / "audio.wav"
-        anim.save(video, writer=writer)
-        wavfile.write(audio, int(rate), (np.clip(seg, -1, 1) * 32767).astype(np.int16))
-        run = subprocess.run([exe, "-y", "-loglevel", "error", "-i", str(video), "-i", str(audio),
-                              "-map", "0:v", "-map", "1:a", "-c:v", "copy", "-c:a", "aac",
-                              "-b:a", "128k", "-shortest", "-movflags", "+faststart", str(out)],
-                             capture_output=True, text=True)
-        if run.returncode != 0:
-            raise ValueError(f"{out}: ffmpeg could not write the MP4: {run.stderr.strip()}")
+        audio = None
+        if wav is not None:
+            x, rate = wav
+            seg = np.asarray(x)[int(round(start * rate)):int(round(end * rate))]
+            audio = Path(tmp) / "audio.wav"
+            wavfile.write(audio, int(rate), (np.clip(seg, -1, 1) * 32767).astype(np.int16))
+        writer = None
+        try:
+            for f in frames:
+                if writer is None:
+                    writer = imageio_ffmpeg.write_frames(
+                        str(out), (f.shape[1], f.shape[0]), pix_fmt_in="rgba", fps=fps,
+                        codec="libx264", quality=None, macro_block_size=2,
+                        ffmpeg_log_level="error",
+                        output_params=["-preset", "medium", "-movflags", "+faststart"]
+                        + (["-b:a", "128k", "-shortest"] if audio else []),
+                        audio_path=None if audio is None else str(audio),
+                        audio_codec=None if audio is None else "aac")
+                    writer.send(None)                            # start ffmpeg
+                writer.send(np.ascontiguousarray(f))
+        except (OSError, RuntimeError) as e:
+            raise ValueError(f"{out}: ffmpeg could not write the MP4: {e}") from e
+        finally:
+            if writer is not None:
+                writer.close()
 
 
 def strip(tracks: list[tuple[str, np.ndarray, dict]], out, times: np.ndarray) -> None:

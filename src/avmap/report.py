@@ -44,11 +44,12 @@ def traces_figure(truth: pd.DataFrame, preds: pd.DataFrame, utterances: dict[str
     colours = method_colours(preds["method"].unique())
     for j, (label, utt) in enumerate(utterances.items()):
         t = truth[truth["utterance"] == utt].sort_values("frame")
+        u = preds[preds["utterance"] == utt]
+        synth = {m: u[u["method"] == m].sort_values("frame") for m in methods}
         for i, f in enumerate(faps):
             ax = axes[i, j]
             ax.plot(t["time"], t[f].where(t["valid"]), color="black", lw=2, label="ground truth")
-            for m in methods:
-                p = preds[(preds["utterance"] == utt) & (preds["method"] == m)].sort_values("frame")
+            for m, p in synth.items():
                 ax.plot(features.frame_times(len(p)), p[f], lw=1.3, label=m, color=colours[m])
             ax.set_ylabel(f"{f.upper()} (FAPU)")
             if i == 0:
@@ -288,11 +289,12 @@ def build(config: dict, frames_qc: pd.DataFrame, training_qc: pd.DataFrame,
     """
     deltas = config.get("frontend", {}).get("deltas", "centred")
     shown = [default, "fhmmi-middle", "ridge"]
-    shown = list(dict.fromkeys(m for m in shown if m in set(preds["method"])))
+    methods = set(preds["method"].unique())
+    shown = list(dict.fromkeys(m for m in shown if m in methods))
     picks = shown_utterances(truth)
     pngs = {"traces": png_bytes(traces_figure(truth, preds, picks, shown)),
             "bars": png_bytes(bars_figure(metrics, sorted(set(metrics["method"]))))}
-    colours = method_colours(set(metrics["method"]) | set(preds["method"]))
+    colours = method_colours(set(metrics["method"]) | methods)
     status = training_qc["status"].str.split().str[0].value_counts()
     ok = frames_qc["status"] == "ok"
     n_frames = int(frames_qc["frames"].sum())
