@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from hmmlearn import hmm
 
-from avmap import fhmm, windows
+from avmap import fhmm, kernels, windows
 
 A_MEANS = np.array([[-3.0, 0, 1], [0, 3, 0], [3, 0, -1], [0, -3, 2]])   # 4 audio states
 STAY = 0.7
@@ -281,3 +281,40 @@ def test_compiled_forward_backward_equals_the_numpy_reductions_bit_for_bit(k):
     np.testing.assert_array_equal(a, alpha)
     np.testing.assert_array_equal(b, beta)
     np.testing.assert_allclose(gamma.sum(axis=2), 1.0, rtol=1e-12)
+
+
+def test_compiled_baum_welch_sums_equal_numpy_log_space_ones():
+    """kernels.baum_welch_sums (scaled forward-backward, log space where it underflows) gives
+    the E-step sums of the textbook log-space computation with numpy, including a window
+    whose only reachable first state is 800 nats below another one."""
+    rng = np.random.default_rng(4)
+    n, w, k, m, d = 40, 13, 3, 2, 5
+    start, trans = fhmm.left_right(k, 0.6)
+    with np.errstate(divide="ignore"):
+        logpi, loga = np.log(start), np.log(trans)
+    logw = np.log(rng.dirichlet(np.ones(m), size=k))
+    means = rng.normal(size=(k, m, d)) + 3 * np.arange(k)[:, None, None]
+    var = rng.uniform(0.5, 2.0, (k, m, d))
+    x = means[np.minimum(np.arange(w) * k // w, k - 1), 0][None] + rng.normal(size=(n, w, d))
+    means[1] = 40.0                                  # state 1 far away ...
+    x[0, 0] = 40.0                                   # ... and window 0 starts there
+    comp = logw + fhmm.log_normal_diag(x[:, :, None, None, :], means, var)     # (N, W, K, M)
+    b = fhmm.logsumexp(comp, axis=3)
+    ll, gamma, alpha, beta = fhmm.forward_backward(logpi, loga, b)
+    with np.errstate(invalid="ignore"):
+        xi = np.nan_to_num(np.exp(alpha[:, :-1, :, None] + loga + (b + beta)[:, 1:, None, :]
+                                  - ll[:, None, None, None])).sum(axis=(0, 1))
+    resp = gamma[..., None] * np.exp(comp - b[..., None])
+    prec, const = kernels.gauss_terms(var)
+    assert kernels._forward_backward_scaled(
+        start, trans, comp[0].max(-1), np.ones((w, k)), *np.empty((3, w, k)), np.empty(w),
+        np.empty((0, 0))) == -np.inf                 # window 0 needs the log-space fallback
+    total, first, xi_, occ, s1, s2 = kernels.baum_welch_sums(x, start, trans, logpi, loga, logw,
+                                                             means, prec, const)
+    assert total == pytest.approx(ll.sum(), rel=1e-12) and np.isfinite(ll[0])
+    np.testing.assert_allclose(first, gamma[:, 0].sum(0), rtol=1e-10)
+    np.testing.assert_allclose(xi_, xi, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(occ, resp.sum(axis=(0, 1)), rtol=1e-10)
+    np.testing.assert_allclose(s1, np.einsum("nwkm,nwd->kmd", resp, x), rtol=1e-10, atol=1e-9)
+    np.testing.assert_allclose(s2, np.einsum("nwkm,nwd->kmd", resp, x ** 2), rtol=1e-10,
+                               atol=1e-9)

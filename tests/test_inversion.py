@@ -198,23 +198,37 @@ def test_straightforward_choice_equals_the_bulk_choice(bank_and_data):
 
 
 def test_scaled_forward_backward_equals_log_space_and_falls_back_on_underflow():
+    """Both give the state posteriors, the log-likelihood and the summed transition
+    posteriors (xi, as Baum-Welch needs them) of numpy's log-space recursions; the scaled
+    one reports an underflow instead of returning garbage, and leaves xi alone then."""
     rng = np.random.default_rng(2)
     trans = np.array([[0.6, 0.4, 0.0], [0.0, 0.7, 0.3], [0.0, 0.0, 1.0]])
     with np.errstate(divide="ignore"):
         logstart, logtrans = np.log([1.0, 0.0, 0.0]), np.log(trans)
     logb = rng.normal(scale=20, size=(13, 3)) - 50
     a1, b1, a2, b2 = (np.empty((13, 3)) for _ in range(4))
+    xi1, xi2 = np.zeros((3, 3)), np.zeros((3, 3))
     ones = np.ones_like(logb)
     scratch = np.empty((13, 3)), np.empty(13)
     scaled = kernels._forward_backward_scaled(np.exp(logstart), trans, logb, ones, a1, b1,
-                                              *scratch)
-    logspace = kernels._forward_backward_log(logstart, logtrans, logb, a2, b2)
-    assert scaled == pytest.approx(logspace, rel=1e-12)
-    np.testing.assert_allclose(a1, a2, atol=1e-12)
+                                              *scratch, xi1)
+    logspace = kernels._forward_backward_log(logstart, logtrans, logb, a2, b2, xi2)
+    ll, gamma, alpha, beta = fhmm.forward_backward(logstart, logtrans, logb[None])
+    with np.errstate(invalid="ignore"):
+        xi = np.nan_to_num(np.exp(alpha[0, :-1, :, None] + logtrans
+                                  + (logb + beta[0])[1:, None, :] - ll[0])).sum(axis=0)
+    assert scaled == pytest.approx(logspace, rel=1e-12) and logspace == pytest.approx(ll[0])
+    np.testing.assert_allclose(a1, gamma[0], atol=1e-12)
+    np.testing.assert_allclose(a2, gamma[0], atol=1e-12)
+    np.testing.assert_allclose(xi1, xi, atol=1e-12)
+    np.testing.assert_allclose(xi2, xi, atol=1e-12)
+    assert xi.sum() == pytest.approx(12) and xi[0, 1] > 0.5 and xi[1, 0] == 0
     logb[0] = [-2000.0, 0.0, 0.0]        # the only reachable state is 2000 nats below the others
     assert kernels._forward_backward_scaled(np.exp(logstart), trans, logb, ones, a1, b1,
-                                            *scratch) == -np.inf
-    assert np.isfinite(kernels._forward_backward_log(logstart, logtrans, logb, a2, b2))
+                                            *scratch, xi1) == -np.inf
+    np.testing.assert_allclose(xi1, xi, atol=1e-12)
+    assert np.isfinite(kernels._forward_backward_log(logstart, logtrans, logb, a2, b2,
+                                                     np.empty((0, 0))))
 
 
 def test_exp_in_plain_arithmetic_is_within_two_ulp_of_libm():
@@ -301,7 +315,8 @@ def test_lane_forward_backward_equals_the_scaled_one_per_lane():
     for lane in range(nl):
         a1, b1, b2 = (np.empty((w, 3)) for _ in range(3))
         ref = kernels._forward_backward_scaled(start, trans, logm[:, :, lane].copy(),
-                                               acc[:, :, lane].copy(), a1, b1, b2, np.empty(w))
+                                               acc[:, :, lane].copy(), a1, b1, b2, np.empty(w),
+                                               np.empty((0, 0)))
         assert failed[lane] == (ref == -np.inf)
         if not failed[lane]:
             assert loglik[lane] == ref

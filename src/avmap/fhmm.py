@@ -507,8 +507,10 @@ def posteriors_windows(model, x: np.ndarray):
 
 def baum_welch(model, x: np.ndarray, n_iter: int, tol: float, floor: float) -> bool:
     """Baum-Welch of a diagonal hmmlearn GaussianHMM or GMMHMM on equal-length windows x
-    (N, W, D), in place, vectorised over the windows (hmmlearn handles one sequence at a time
-    in Python, which dominated training time).
+    (N, W, D), in place: each E-step one compiled pass over the windows
+    (:func:`avmap.kernels.baum_welch_sums`: forward-backward with per-frame scaling, in log
+    space for a window where it underflows); hmmlearn handles one sequence at a time in
+    Python, which dominated training time.
 
     The schedule is hmmlearn's: E-step, M-step, stop when the total log-likelihood (before
     the M-step) gained less than ``tol``; zeros of startprob_ / transmat_ stay zero, so a
@@ -518,20 +520,17 @@ def baum_welch(model, x: np.ndarray, n_iter: int, tol: float, floor: float) -> b
     converged; this does not).
     """
     gmm = isinstance(model, hmm.GMMHMM)
+    x = np.ascontiguousarray(x, dtype=np.float64)
     prev = -np.inf
     for _ in range(n_iter):
         logpi, loga = _log_topology(model)
-        comp, b = emission_logliks(model, x)
-        ll, gamma, alpha, beta = forward_backward(logpi, loga, b)
-        xi = np.exp(alpha[:, :-1, :, None] + loga + (b + beta)[:, 1:, None, :]
-                    - ll[:, None, None, None]).sum(axis=(0, 1))          # (K, K)
-        resp = gamma[..., None] * np.exp(comp - b[..., None])             # (N, W, K, M)
-        total = ll.sum()
-        rk = resp.sum(axis=(0, 1))                                        # (K, M)
-        model.startprob_ = gamma[:, 0].sum(axis=0) / len(x)
+        logw, mu, var = _diag_emissions(model)
+        prec, const = kernels.gauss_terms(var)
+        total, first, xi, rk, obs, sq = kernels.baum_welch_sums(
+            x, *(np.ascontiguousarray(a, dtype=np.float64) for a in (
+                model.startprob_, model.transmat_, logpi, loga, logw, mu, prec, const)))
+        model.startprob_ = first / len(x)
         model.transmat_ = xi / np.maximum(xi.sum(axis=1, keepdims=True), 1e-300)
-        obs = np.einsum("nwkm,nwd->kmd", resp, x)
-        sq = np.einsum("nwkm,nwd->kmd", resp, x ** 2)
         if gmm:
             denom = np.maximum(rk, 1e-10)[..., None]
             model.weights_ = rk / np.maximum(rk.sum(axis=1, keepdims=True), 1e-300)

@@ -259,12 +259,14 @@ def gauss_terms(variances: np.ndarray):
 
 
 @njit(cache=True)
-def _forward_backward_scaled(start, trans, logm, acc, alpha, beta, b, scale):
+def _forward_backward_scaled(start, trans, logm, acc, alpha, beta, b, scale, xi):
     """Forward-backward with per-frame scaling, in probabilities (few exp / log calls).
 
     start (K,) and trans (K, K) probabilities; state log-likelihoods log b = logm + log(acc),
-    both (W, K). Leaves the state posteriors in alpha (W, K); returns the log-likelihood, or
-    -inf if a scale underflowed to zero. b (W, K) and scale (W,) are scratch.
+    both (W, K). Leaves the state posteriors in alpha (W, K) and adds the transitions'
+    posteriors summed over the frames to xi (K, K) (shape (0, 0): not wanted); returns the
+    log-likelihood, or -inf if a scale underflowed to zero (xi untouched). b (W, K) and
+    scale (W,) are scratch.
     """
     w, k = logm.shape
     loglik, prod = 0.0, 1.0
@@ -303,6 +305,12 @@ def _forward_backward_scaled(start, trans, logm, acc, alpha, beta, b, scale):
             for j in range(k):
                 v += trans[i, j] * b[t + 1, j] * beta[t + 1, j]
             beta[t, i] = v / scale[t + 1]
+    if xi.shape[0] > 0:
+        for t in range(w - 1):
+            for i in range(k):
+                for j in range(k):
+                    xi[i, j] += alpha[t, i] * trans[i, j] * b[t + 1, j] * beta[t + 1, j] \
+                        / scale[t + 1]
     for t in range(w):
         total = 0.0
         for i in range(k):
@@ -314,8 +322,9 @@ def _forward_backward_scaled(start, trans, logm, acc, alpha, beta, b, scale):
 
 
 @njit(cache=True)
-def _forward_backward_log(logstart, logtrans, logb, alpha, beta):
-    """Forward-backward in log space; leaves the state posteriors in alpha, returns loglik."""
+def _forward_backward_log(logstart, logtrans, logb, alpha, beta, xi):
+    """Forward-backward in log space; leaves the state posteriors in alpha, adds the summed
+    transition posteriors to xi (K, K) (shape (0, 0): not wanted), returns loglik."""
     w, k = logb.shape
     tmp = np.empty(k)
     for i in range(k):
@@ -332,6 +341,12 @@ def _forward_backward_log(logstart, logtrans, logb, alpha, beta):
                 tmp[j] = logtrans[i, j] + logb[t + 1, j] + beta[t + 1, j]
             beta[t, i] = _logsumexp(tmp)
     loglik = _logsumexp(alpha[w - 1])
+    if xi.shape[0] > 0:
+        for t in range(w - 1):
+            for i in range(k):
+                for j in range(k):
+                    xi[i, j] += np.exp(alpha[t, i] + logtrans[i, j] + logb[t + 1, j]
+                                       + beta[t + 1, j] - loglik)
     for t in range(w):
         for i in range(k):
             alpha[t, i] = np.exp(alpha[t, i] + beta[t, i] - loglik)
@@ -339,16 +354,94 @@ def _forward_backward_log(logstart, logtrans, logb, alpha, beta):
 
 
 @njit(cache=True)
+def _hmm_posteriors(start, trans, logstart, logtrans, comp, logm, acc, logb, alpha, beta, scale,
+                    xi):
+    """Posteriors of W frames under a GMM-HMM of K states with M components, from comp
+    (W, K, M), each component's log-weight plus log-likelihood of the frame; start / trans
+    probabilities (K,), (K, K) and their logs.
+
+    Leaves the state posteriors in alpha (W, K) and each state's component responsibilities
+    in comp, adds the summed transition posteriors to xi (K, K) (shape (0, 0): not wanted)
+    and returns the log-likelihood. Scaled forward-backward in probabilities, in log space
+    where every reachable state underflows. logm, acc, logb, beta (W, K), scale (W,): scratch.
+    """
+    w, k = logm.shape
+    for t in range(w):
+        for i in range(k):
+            logm[t, i], acc[t, i] = _normalise(comp[t, i])
+    loglik = _forward_backward_scaled(start, trans, logm, acc, alpha, beta, logb, scale, xi)
+    if not np.isfinite(loglik):           # every reachable state underflowed: in log space
+        for t in range(w):
+            for i in range(k):
+                logb[t, i] = logm[t, i] + np.log(acc[t, i])
+        loglik = _forward_backward_log(logstart, logtrans, logb, alpha, beta, xi)
+    return loglik
+
+
+@njit(cache=True)
+def baum_welch_sums(x, start, trans, logstart, logtrans, logw, means, prec, const):
+    """The E-step of Baum-Welch over N windows x (N, W, D) of a diagonal GMM-HMM, summed over
+    the windows: K states of M components (a Gaussian HMM: M = 1) of log-weights logw (K, M),
+    means and precisions (K, M, D), log normalisers const (K, M); start / trans probabilities
+    (K,), (K, K) and their logs. Returns (total log-likelihood, first-frame state posteriors
+    (K,), transition posteriors (K, K), component occupancies (K, M), their weighted sums of
+    x and of x ** 2 (K, M, D)).
+
+    Each Gaussian's quadratic form sums over the dimensions in order, as :func:`_log_gauss`
+    does, with a window's W frames side by side (the frame loop vectorises; one frame after
+    the other, each addition waits on the one before)."""
+    n, w, d = x.shape
+    k, m = logw.shape
+    mf, pf = means.reshape(k * m, d), prec.reshape(k * m, d)
+    xt, quad = np.empty((d, w)), np.empty(w)
+    comp = np.empty((w, k, m))
+    logm, acc, logb, alpha, beta = (np.empty((w, k)), np.empty((w, k)), np.empty((w, k)),
+                                    np.empty((w, k)), np.empty((w, k)))
+    scale = np.empty(w)
+    first, xi, occ = np.zeros(k), np.zeros((k, k)), np.zeros((k, m))
+    s1, s2 = np.zeros((k, m, d)), np.zeros((k, m, d))
+    total = 0.0
+    for q in range(n):
+        for t in range(w):
+            for e in range(d):
+                xt[e, t] = x[q, t, e]
+        for j in range(k * m):
+            quad[:] = 0.0
+            for e in range(d):
+                mu, p = mf[j, e], pf[j, e]
+                for t in range(w):
+                    quad[t] += (xt[e, t] - mu) ** 2 * p
+            i, c = j // m, j % m
+            for t in range(w):
+                comp[t, i, c] = logw[i, c] + (const[i, c] - 0.5 * quad[t])
+        total += _hmm_posteriors(start, trans, logstart, logtrans, comp, logm, acc, logb,
+                                 alpha, beta, scale, xi)
+        for i in range(k):
+            first[i] += alpha[0, i]
+        for t in range(w):
+            for i in range(k):
+                for c in range(m):
+                    r = alpha[t, i] * comp[t, i, c]
+                    occ[i, c] += r
+                    for e in range(d):
+                        v = x[q, t, e]
+                        s1[i, c, e] += r * v
+                        s2[i, c, e] += r * v * v
+    return total, first, xi, occ, s1, s2
+
+
+@njit(cache=True)
 def _e_step(o, s, path, c_logw, c_means, c_prec, c_const, v_start, v_logstart, v_trans,
             v_logtrans, v_logw, v_means, v_prec, v_const, h, hv, comp, logm, acc, logb, alpha,
-            beta, scale):
+            beta, scale, no_xi):
     """E-step of the inversion for one window o (W, Dv) of subset s with audio path (W,).
 
     Paper eqs. 1 and 3: h[t, k] = c_k N(o_t; mu_k, S_k) / sum_k' (...), the posterior of
     coupling component k of the audio state path[t]'s GMM b^av. Paper eqs. 2 and 4:
     hv[t, i, l] = H_til = P(visual state i at t | o) * c_il N(o_t; mu_il, S_il) / b_i(o_t),
     by forward-backward on the visual HMM (eq. 4 prints b_il(o^a_t): it is o^v_t).
-    comp, logm, acc, logb, alpha, beta, scale: scratch of the visual part. Returns
+    comp, logm, acc, logb, alpha, beta, scale: scratch of the visual part; no_xi: an empty
+    (0, 0) array. Returns
     (log P(o | audio path), log P(o | visual HMM)), the two terms of the objective L.
     """
     w = o.shape[0]
@@ -368,14 +461,8 @@ def _e_step(o, s, path, c_logw, c_means, c_prec, c_const, v_start, v_logstart, v
             for m in range(mv):
                 comp[t, i, m] = v_logw[s, i, m] + _log_gauss(o[t], v_means[s, i, m],
                                                              v_prec[s, i, m], v_const[s, i, m])
-            logm[t, i], acc[t, i] = _normalise(comp[t, i])
-    visual = _forward_backward_scaled(v_start[s], v_trans[s], logm, acc, alpha, beta, logb,
-                                      scale)
-    if not np.isfinite(visual):           # every reachable state underflowed: in log space
-        for t in range(w):
-            for i in range(kv):
-                logb[t, i] = logm[t, i] + np.log(acc[t, i])
-        visual = _forward_backward_log(v_logstart[s], v_logtrans[s], logb, alpha, beta)
+    visual = _hmm_posteriors(v_start[s], v_trans[s], v_logstart[s], v_logtrans[s], comp, logm,
+                             acc, logb, alpha, beta, scale, no_xi)
     for t in range(w):
         for i in range(kv):
             for m in range(mv):
@@ -466,7 +553,7 @@ def _invert_each(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_sta
     comp, logm, acc, logb = (np.empty((w, kv, mv)), np.empty((w, kv)), np.empty((w, kv)),
                              np.empty((w, kv)))
     alpha, beta, scale = np.empty((w, kv)), np.empty((w, kv)), np.empty(w)
-    num, den = np.empty(dv), np.empty(dv)
+    num, den, no_xi = np.empty(dv), np.empty(dv), np.empty((0, 0))
     for q in range(n):
         s, path, x = chosen[q], paths[q], o[q]
         active = True
@@ -474,7 +561,7 @@ def _invert_each(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_sta
         while True:
             cl, vl = _e_step(x, s, path, c_logw, c_means, c_prec, c_const, v_start,
                              v_logstart, v_trans, v_logtrans, v_logw, v_means, v_prec, v_const,
-                             h, hv, comp, logm, acc, logb, alpha, beta, scale)
+                             h, hv, comp, logm, acc, logb, alpha, beta, scale, no_xi)
             objective[it, q] = k1 * cl + k2 * vl
             if it == max_iter or not active:
                 break
@@ -745,6 +832,7 @@ def _invert_lanes(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_st
     it = np.zeros(nl, np.int64)
     active = np.zeros(nl, np.bool_)
     logb1, alpha1, beta1 = np.empty((w, kv)), np.empty((w, kv)), np.empty((w, kv))
+    no_xi = np.empty((0, 0))
     x, den_last = lane[0], lane[1]
     nxt, busy = 0, 0
     for l in range(min(nl, n)):
@@ -765,7 +853,7 @@ def _invert_lanes(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_st
                     for i in range(kv):
                         logb1[t, i] = logm[t, i, l] + np.log(acc[t, i, l])
                 visual[l] = _forward_backward_log(v_logstart[s], v_logtrans[s], logb1, alpha1,
-                                                  beta1)
+                                                  beta1, no_xi)
                 for t in range(w):
                     for i in range(kv):
                         alpha[t, i, l] = alpha1[t, i]
