@@ -525,6 +525,9 @@ def baum_welch(model, x: np.ndarray, n_iter: int, tol: float, floor: float) -> b
     for _ in range(n_iter):
         logpi, loga = _log_topology(model)
         logw, mu, var = _diag_emissions(model)
+        if np.isnan(logw).any() or not all(np.isfinite(a).all() for a in (
+                model.startprob_, model.transmat_, mu, var)):
+            return False      # a state lost its occupancy: failed (the caller checks for it)
         prec, const = kernels.gauss_terms(var)
         total, first, xi, rk, obs, sq = kernels.baum_welch_sums(
             x, *(np.ascontiguousarray(a, dtype=np.float64) for a in (

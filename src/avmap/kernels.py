@@ -265,8 +265,8 @@ def _forward_backward_scaled(start, trans, logm, acc, alpha, beta, b, scale, xi)
     start (K,) and trans (K, K) probabilities; state log-likelihoods log b = logm + log(acc),
     both (W, K). Leaves the state posteriors in alpha (W, K) and adds the transitions'
     posteriors summed over the frames to xi (K, K) (shape (0, 0): not wanted); returns the
-    log-likelihood, or -inf if a scale underflowed to zero (xi untouched). b (W, K) and
-    scale (W,) are scratch.
+    log-likelihood, or -inf if a forward scale or a posterior's normaliser underflowed to zero
+    (xi untouched). b (W, K) and scale (W,) are scratch.
     """
     w, k = logm.shape
     loglik, prod = 0.0, 1.0
@@ -306,6 +306,12 @@ def _forward_backward_scaled(start, trans, logm, acc, alpha, beta, b, scale, xi)
                 v += trans[i, j] * b[t + 1, j] * beta[t + 1, j]
             beta[t, i] = v / scale[t + 1]
     if xi.shape[0] > 0:
+        for t in range(w):                # xi only from a complete pass (see below)
+            total = 0.0
+            for i in range(k):
+                total += alpha[t, i] * beta[t, i]
+            if not total > 0.0:
+                return -np.inf
         for t in range(w - 1):
             for i in range(k):
                 for j in range(k):
@@ -316,6 +322,8 @@ def _forward_backward_scaled(start, trans, logm, acc, alpha, beta, b, scale, xi)
         for i in range(k):
             alpha[t, i] *= beta[t, i]
             total += alpha[t, i]
+        if not total > 0.0:               # the backward pass underflowed
+            return -np.inf
         for i in range(k):
             alpha[t, i] /= total
     return loglik
@@ -686,6 +694,8 @@ def _lane_forward_backward(start, trans, logm, acc, alpha, beta, b, scale, logli
             for l in range(nl):
                 alpha[t, i, l] *= beta[t, i, l]
                 total[l] += alpha[t, i, l]
+        for l in range(nl):
+            failed[l] |= not total[l] > 0.0
         for i in range(k):
             for l in range(nl):
                 alpha[t, i, l] /= total[l]
