@@ -1,7 +1,7 @@
 """Offline synthesis speed on one core: real-time factor of the bulk implementation, and its
 ratio against a straightforward one (hmmlearn decode per window and subset, EM in Python);
 the pipeline's default method on one core; and the speed-up of ``--jobs 2`` on a long input
-(the test audio repeated to at least 300 s; the workers started before timing), with its output compared to one process.
+(the test audio repeated to at least 300 s; joblib threads), with its output compared to one process.
 
     python benchmarks/offline_synthesis.py [--results results] [--naive-windows 20]
 
@@ -83,13 +83,13 @@ def main():
     print(f"default method {default} (avmap synthesize): {took:.2f} s -> "
           f"{frames * 0.01 / took:.1f}x real time on one core (target >= 300x)")
     long = np.concatenate(fs.audio * int(np.ceil(30000 / frames)))
-    method(long[:2000], jobs=2)                 # start the worker processes, load the kernels
+    method(long[:2000], jobs=2)                 # load the kernels
     t0 = time.perf_counter()
     one = method(long)
     t1 = time.perf_counter()
     two = method(long, jobs=2)
     t2 = time.perf_counter()
-    print(f"--jobs 2 on {len(long) / 100:.0f} s of audio: {t1 - t0:.2f} s with 1 process, "
+    print(f"--jobs 2 on {len(long) / 100:.0f} s of audio: {t1 - t0:.2f} s with 1 thread, "
           f"{t2 - t1:.2f} s with 2 -> speed-up {(t1 - t0) / (t2 - t1):.2f} (target >= 1.6); "
           f"outputs identical: {bool(np.array_equal(one, two))}")
 

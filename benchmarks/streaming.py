@@ -57,7 +57,7 @@ def main():
     print(f"subsets: {len(bank)}; method {args.method}; {len(c)} frames of {len(rows)} test "
           f"utterances")
     print(f"compute per 10 ms frame: p50 {np.percentile(c, 50):.2f} ms, "
-          f"p99 {np.percentile(c, 99):.2f} ms, max {c.max():.2f} ms (target p99 < 2 ms)")
+          f"p99 {np.percentile(c, 99):.2f} ms, max {c.max():.2f} ms (target p99 < 0.5 ms)")
     print(f"algorithmic delay {algorithmic:.1f} ms ({synth.lookahead} frames of window "
           f"look-ahead + {features.feature_lookahead(synth.deltas)} of delta context "
           f"({synth.deltas} deltas) + half the analysis window)")

@@ -353,8 +353,8 @@ def test_blockwise_synthesis_equals_whole_utterance(bank_and_data, method):
     assert seen[-1] == (75, 75) and len(seen) == 5
 
 
-def test_synthesis_in_two_processes_gives_the_same_output(bank_and_data):
-    """--jobs 2 (joblib processes over blocks, and over utterances in the pipeline) changes
+def test_synthesis_in_two_threads_gives_the_same_output(bank_and_data):
+    """--jobs 2 (joblib threads over blocks, and over utterances in the pipeline) changes
     nothing but the speed."""
     _, bank, rng = bank_and_data
     audio = rng.normal(size=(120, 3)) * 2

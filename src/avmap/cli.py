@@ -69,7 +69,7 @@ def _check_output(path, fps: int | None = None, block: int | None = None,
     if block is not None and block < 1:
         raise ValueError(f"--block {block}: a block holds at least 1 frame")
     if jobs is not None and jobs < 1:
-        raise ValueError(f"--jobs {jobs}: at least 1 process")
+        raise ValueError(f"--jobs {jobs}: at least 1 thread")
 
 
 def _save_tracks(path, times, names, values, fps: float | None) -> int:
@@ -265,7 +265,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--block", type=int, default=2000,
                    help="frames per synthesis block (bounds memory on long inputs)")
     p.add_argument("--jobs", type=int, default=1,
-                   help="processes synthesising blocks at once (default 1; the same output)")
+                   help="threads synthesising blocks at once (default 1; the same output)")
     p.add_argument("--format", choices=tuple(FORMATS), default="faps",
                    help="faps: FAP streams (.csv / .parquet / .fap); rhubarb: Rhubarb Lip Sync "
                         "mouth cues (.tsv / .txt / .json); arkit: ARKit blendshape weights as a "

@@ -59,7 +59,7 @@ def _exp(x):
     return y if x >= -708.0 else 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _viterbi(emis, t, s, logstart, logtrans, length, delta, new, back):
     """Viterbi recursion over the window starting at frame t under subset s.
 
@@ -84,7 +84,7 @@ def _viterbi(emis, t, s, logstart, logtrans, length, delta, new, back):
     return delta.max()
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def window_scores(emis, logstart, logtrans, length):
     """Viterbi scores (N, S) of every window under every subset's audio HMM: the recursion of
     :func:`_viterbi` for all subsets at once (arrays (..., S), a SIMD lane per subset), the
@@ -119,7 +119,7 @@ def window_scores(emis, logstart, logtrans, length):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _insert(top_s, top_v, s, v):
     """Insert subset s with score v into the best-first lists top_s, top_v (n,), kept sorted
     by (score descending, index ascending); the last entry falls off."""
@@ -133,7 +133,7 @@ def _insert(top_s, top_v, s, v):
         top_v[i], top_s[i] = v, s
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def best_windows(emis, logstart, logtrans, length, path_bound, n_best):
     """The ``n_best`` best-scoring subsets of every window, best first: indices (N, n_best),
     their Viterbi scores (N, n_best), and the Viterbi runs done (N,).
@@ -190,7 +190,7 @@ def best_windows(emis, logstart, logtrans, length, path_bound, n_best):
     return chosen, scores, runs
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def window_paths(emis, chosen, logstart, logtrans, length):
     """Viterbi state paths (N, length) of every window under its chosen subset (N,)."""
     n, k = emis.shape[0] - length + 1, emis.shape[2]
@@ -207,7 +207,7 @@ def window_paths(emis, chosen, logstart, logtrans, length):
     return paths
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _logsumexp(v):
     """log(sum(exp(v))) of a vector, without temporaries."""
     m = -np.inf
@@ -222,7 +222,7 @@ def _logsumexp(v):
     return m + np.log(acc)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _normalise(v):
     """Turn log-weights v into their normalised exponentials in place.
 
@@ -244,7 +244,7 @@ def _normalise(v):
     return m, acc
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _log_gauss(x, mean, prec, const):
     """log N(x; mean, diag 1 / prec) for vectors (D,); const = log normaliser."""
     acc = 0.0
@@ -258,7 +258,7 @@ def gauss_terms(variances: np.ndarray):
     return 1.0 / variances, -0.5 * (np.log(variances).sum(-1) + variances.shape[-1] * _LOG2PI)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _forward_backward_scaled(start, trans, logm, acc, alpha, beta, b, scale, xi):
     """Forward-backward with per-frame scaling, in probabilities (few exp / log calls).
 
@@ -329,7 +329,7 @@ def _forward_backward_scaled(start, trans, logm, acc, alpha, beta, b, scale, xi)
     return loglik
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _forward_backward_log(logstart, logtrans, logb, alpha, beta, xi):
     """Forward-backward in log space; leaves the state posteriors in alpha, adds the summed
     transition posteriors to xi (K, K) (shape (0, 0): not wanted), returns loglik."""
@@ -361,7 +361,7 @@ def _forward_backward_log(logstart, logtrans, logb, alpha, beta, xi):
     return loglik
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _hmm_posteriors(start, trans, logstart, logtrans, comp, logm, acc, logb, alpha, beta, scale,
                     xi):
     """Posteriors of W frames under a GMM-HMM of K states with M components, from comp
@@ -386,7 +386,7 @@ def _hmm_posteriors(start, trans, logstart, logtrans, comp, logm, acc, logb, alp
     return loglik
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def baum_welch_sums(x, start, trans, logstart, logtrans, logw, means, prec, const):
     """The E-step of Baum-Welch over N windows x (N, W, D) of a diagonal GMM-HMM, summed over
     the windows: K states of M components (a Gaussian HMM: M = 1) of log-weights logw (K, M),
@@ -438,7 +438,7 @@ def baum_welch_sums(x, start, trans, logstart, logtrans, logw, means, prec, cons
     return total, first, xi, occ, s1, s2
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _e_step(o, s, path, c_logw, c_means, c_prec, c_const, v_start, v_logstart, v_trans,
             v_logtrans, v_logw, v_means, v_prec, v_const, h, hv, comp, logm, acc, logb, alpha,
             beta, scale, no_xi):
@@ -478,7 +478,7 @@ def _e_step(o, s, path, c_logw, c_means, c_prec, c_const, v_start, v_logstart, v
     return coupling, visual
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _m_step(o, s, path, h, hv, c_pm, c_prec, v_pm, v_prec, k1, k2, num, den, prec):
     """Paper eq. 5: every frame t of the window o (W, Dv) becomes, in place,
 
@@ -547,7 +547,7 @@ def invert_windows(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_s
                max_iter)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _invert_each(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_start,
                    v_logstart, v_trans, v_logtrans, v_logw, v_means, v_prec, v_pm, v_const, k1,
                    k2, tol, max_iter):
@@ -586,7 +586,7 @@ def _invert_each(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_sta
 
 # ---- the lane kernels: arrays (..., L), lane l one window; every lane loop vectorises ----
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def _lane_normalise(v, m, acc, e):
     """:func:`_normalise` of every lane of log-weights v (K, L), in place; m, acc (L,) get
     each lane's (max, sum of exponentials); e (L,) is scratch. (exp(0) = 1 exactly, so the
@@ -610,7 +610,7 @@ def _lane_normalise(v, m, acc, e):
             v[i, l] /= acc[l]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def _lane_log_gauss(x, mean, prec, const, out):
     """:func:`_log_gauss` of every lane: out (L,) from x, mean, prec (D, L), const (L,)."""
     d_count, nl = x.shape
@@ -623,7 +623,7 @@ def _lane_log_gauss(x, mean, prec, const, out):
         out[l] = const[l] - 0.5 * out[l]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def _lane_forward_backward(start, trans, logm, acc, alpha, beta, b, scale, loglik, failed, v,
                            total, prod):
     """:func:`_forward_backward_scaled` of every lane: start (K, L), trans (K, K, L), logm and
@@ -701,7 +701,7 @@ def _lane_forward_backward(start, trans, logm, acc, alpha, beta, b, scale, logli
                 alpha[t, i, l] /= total[l]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _load_lane(l, q, o, chosen, paths, bank, lane):
     """Put window q into lane l: its start o[q] (W, Dv) and its parameters, gathered once
     along its audio path. bank: the parameter tuple of :func:`_invert_lanes`; lane: the
@@ -733,7 +733,7 @@ def _load_lane(l, q, o, chosen, paths, bank, lane):
                 vpm[i, m, d, l] = v_pm[s, i, m, d]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def _lane_e_step(lane, h, hv, fb, coupling, visual, g, top, z):
     """:func:`_e_step` of every lane: responsibilities h (W, Kc, L) and hv (W, Kv, Mv, L),
     the objective's two terms into coupling and visual (L,). fb: the forward-backward's
@@ -767,7 +767,7 @@ def _lane_e_step(lane, h, hv, fb, coupling, visual, g, top, z):
                            prod)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def _lane_add(num, den, weight, pm, prec):
     """Eq. 5's sums, one Gaussian's term: num += weight P mu, den += weight P per lane;
     weight (L,), the others (Dv, L)."""
@@ -778,7 +778,7 @@ def _lane_add(num, den, weight, pm, prec):
             den[d, l] += weight[l] * prec[d, l]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def _lane_m_step(lane, h, hv, k1, k2, update, moved, num, den, p):
     """:func:`_m_step` of the lanes where update (L,) is True (the others' x stays); moved
     (L,) gets every lane's largest change; num, den (Dv, L), p (L,) scratch."""
@@ -808,7 +808,7 @@ def _lane_m_step(lane, h, hv, k1, k2, update, moved, num, den, p):
                     x[t, d, l], den_last[t, d, l] = new, den[d, l]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def _invert_lanes(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_start,
                   v_logstart, v_trans, v_logtrans, v_logw, v_means, v_prec, v_pm, v_const, k1,
                   k2, tol, max_iter):
@@ -897,7 +897,7 @@ def _invert_lanes(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_st
     return objective, iterations, prec
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def log_forward_backward(logstart, logtrans, logb):
     """Log-space forward and backward variables (N, W, K) of N windows of state
     log-likelihoods logb (N, W, K) under logstart (K,) and logtrans (K, K), and their
@@ -932,7 +932,7 @@ def log_forward_backward(logstart, logtrans, logb):
     return loglik, alpha, beta
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _mlpg_band(m0, p0, m1, p1, m2, p2, main, off1, off2, rhs, out, stop):
     """One dimension's MLPG over n frames (Tokuda et al. 2000): solves, by banded Cholesky,
 
@@ -996,7 +996,7 @@ def _mlpg_band(m0, p0, m1, p1, m2, p2, main, off1, off2, rhs, out, stop):
         out[i] = rhs[i]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def mlpg_columns(m0, p0, m1, p1, m2, p2):
     """:func:`_mlpg_band` for every column of (T, D) arrays: the trajectory (T, D)."""
     t, d = m0.shape
@@ -1010,7 +1010,7 @@ def mlpg_columns(m0, p0, m1, p1, m2, p2):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _covering(means, precisions, f, k, last):
     """Frame f's static Gaussian, dimension k, from the windows (T, W, D) centred on
     c <= ``last`` that cover it (combined by precision, precisions averaged), and the mean
@@ -1037,7 +1037,7 @@ def _covering(means, precisions, f, k, last):
             s2 / max(inner, 1), inner)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def covering_gaussians(means, precisions, last):
     """:func:`_covering` of every frame and dimension of the windows (T, W, D) centred on
     c <= ``last``: (5, T, D), the static mean, precision, mean delta, mean delta-delta and
@@ -1052,7 +1052,7 @@ def covering_gaussians(means, precisions, last):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def fixed_lag_mlpg(means, precisions, q1, q2, r1, r2, predicted, lag, history):
     """Fixed-lag MLPG of every frame (see :func:`avmap.trajectory.fixed_lag`): frame t of
     the trajectory over frames t - history .. t + lag whose static Gaussians combine, by
@@ -1094,7 +1094,7 @@ def fixed_lag_mlpg(means, precisions, q1, q2, r1, r2, predicted, lag, history):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def sequence_viterbi(scores, log_transitions):
     """Best label sequence (T,) under per-frame scores (T, S) and log transitions (S, S)
     (from row to column); ties go to the lowest index, as numpy's argmax.

@@ -257,7 +257,7 @@ def synthesize_method(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig, 
     method : one of :data:`BLOCKWISE`.
     block : window centres per block (bounds the inversion's memory on long inputs).
     progress : called as ``progress(done, total)`` after each block.
-    jobs : processes (joblib) inverting blocks at once; blocks shrink to give each at least
+    jobs : threads (joblib) inverting blocks at once; blocks shrink to give each at least
         4 (the output does not depend on the block size).
 
     Returns
@@ -276,7 +276,7 @@ def synthesize_method(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig, 
     spans = [(a, min(t, a + block)) for a in range(0, t, block)]
     tasks = (delayed(_block)(bank, audio, cfg, method, length, a, b, hybrid)
              for a, b in spans)
-    done = parallel.ordered(tasks, jobs)
+    done = parallel.ordered(tasks, jobs, threads=True)
     win = np.empty((t, length, bank.v_means.shape[-1]))
     prec = np.empty_like(win)
     for (a, b), (w, p) in zip(spans, done):
@@ -292,10 +292,10 @@ def synthesize_frames(bank: ModelBank, fs: windows.FrameSet, cfg: SynthesisConfi
                       jobs: int = 1, hybrid=None) -> pd.DataFrame:
     """Every variant for every utterance of ``fs``: a table utterance, frame, method, FAPs
     (FAPU). ``progress(done, total, utterance)`` is called after each utterance; ``jobs``
-    processes (joblib) synthesise utterances at once (the same table)."""
+    threads (joblib) synthesise utterances at once (the same table)."""
     tasks = (delayed(synthesize_all)(bank, audio, cfg, length, log_transitions, dynamics,
                                      hybrid) for audio in fs.audio)
-    done = parallel.ordered(tasks, jobs)
+    done = parallel.ordered(tasks, jobs, threads=True)
     parts = []
     for i, result in enumerate(done):
         parts += [fs.prediction_table(i, method, z) for method, z in result.items()]
