@@ -79,7 +79,7 @@ def test_resample_to_a_chosen_frame_rate():
     (["--block", "0"], "--block 0: a block holds at least 1 frame"),
     (["--out", "{tmp}/x.txt"], "--format faps writes .csv / .parquet / .fap"),
     (["--out", "{tmp}/x.csv", "--format", "rhubarb"], "--format rhubarb writes .tsv"),
-    (["--out", "{tmp}/x.csv", "--jobs", "0"], "--jobs 0: at least 1 process"),
+    (["--out", "{tmp}/x.csv", "--jobs", "0"], "--jobs 0: at least 1 thread"),
     (["--out", "{tmp}/no/such/x.csv"], "does not exist"),
 ])
 def test_synthesize_options_are_checked_before_any_work(tmp_path, capsys, args, message):
