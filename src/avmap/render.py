@@ -155,7 +155,7 @@ def waveform_envelope(x: np.ndarray, rate: float, start: float, end: float, bins
     """The samples x (N,) at ``rate`` Hz between ``start`` and ``end`` s as a min / max
     envelope of ``bins`` columns: (times (B,), minima (B,), maxima (B,)). Drawn filled it looks
     as the dense line does, at a cost that does not grow with the sample rate (a 4 s take at
-    44.1 kHz is 176 000 points, redrawn in every animation frame)."""
+    44.1 kHz is 176 000 points)."""
     lo, hi = int(np.ceil(start * rate - 1e-9)), int(np.floor(end * rate + 1e-9)) + 1
     seg = np.asarray(x, float)[max(0, lo):max(0, min(len(x), hi))]
     if len(seg) == 0:
