@@ -42,6 +42,10 @@ def test_streaming_equals_offline(setup, method):
     got += synth.flush()
     assert [t for t, _ in got] == list(range(len(offline)))
     np.testing.assert_allclose(np.stack([v for _, v in got]), offline, rtol=0, atol=1e-8)
+    whole = stream.StreamingSynthesizer(bank, norm, rate, cfg, method, hybrid=hyb)
+    at_once = whole.push(x) + whole.flush()     # many more frames than its buffers hold
+    np.testing.assert_array_equal(np.stack([v for _, v in at_once]),
+                                  np.stack([v for _, v in got]))
 
 
 def test_frames_leave_as_soon_as_the_lookahead_allows(setup):

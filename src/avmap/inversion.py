@@ -133,26 +133,32 @@ def invert(bank: ModelBank, chosen: np.ndarray, paths: np.ndarray, k1: float = 0
     EM: E-step h_tk (coupling responsibilities, eqs. 1, 3) and H_til (visual state x mixture
     posteriors, eqs. 2, 4); M-step the precision-weighted mean of eq. 5. A window stops when
     no coordinate moves more than ``tol`` (standardised units) or after ``max_iter``.
-    The result depends on the window only through (subset, path), so each distinct pair is
-    inverted once.
+    The result depends on the window only through (subset, path), so from 2 x LANES windows on
+    (the bulk calls) each distinct pair is inverted once.
     """
     if len(chosen) == 0:
         empty = np.empty((0,) + paths.shape[1:] + bank.v_means.shape[-1:])
         return Inversion(empty, np.empty((1, 0)), np.zeros(0, np.int64), empty.copy())
-    key = _pair_keys(chosen, paths, bank.a_means.shape[1])
-    _, first, inverse = np.unique(key, axis=0 if key.ndim == 2 else None, return_index=True,
-                                  return_inverse=True)
-    inverse = inverse.ravel()
-    c, pth = chosen[first], np.ascontiguousarray(paths[first])
+    dedupe = len(chosen) >= 2 * kernels.LANES     # fewer: one by one, the sort costs more
+    if dedupe:
+        key = _pair_keys(chosen, paths, bank.a_means.shape[1])
+        _, first, inverse = np.unique(key, axis=0 if key.ndim == 2 else None,
+                                      return_index=True, return_inverse=True)
+        inverse = inverse.ravel()
+        c, pth = chosen[first], np.ascontiguousarray(paths[first])
+    else:
+        c, pth = np.ascontiguousarray(chosen), np.ascontiguousarray(paths)
     o = initial_windows(bank, c, paths.shape[1])
     objective, iterations, prec = kernels.invert_windows(
         o, c, pth, bank.c_logweights, bank.c_means, bank.c_prec, bank.c_pm, bank.c_const,
         bank.v_start, bank.v_logstart, bank.v_trans, bank.v_logtrans, bank.v_logweights,
         bank.v_means, bank.v_prec, bank.v_pm, bank.v_const, float(k1), float(k2), float(tol),
         int(max_iter))
-    rows = iterations.max() + 1
-    return Inversion(o[inverse], objective[:rows, inverse], iterations[inverse],
-                     prec[inverse] / (k1 + k2))
+    objective = objective[:iterations.max() + 1]
+    if dedupe:
+        o, objective, iterations, prec = (o[inverse], objective[:, inverse], iterations[inverse],
+                                          prec[inverse])
+    return Inversion(o, objective, iterations, prec / (k1 + k2))
 
 
 def mix(windows: np.ndarray, precisions: np.ndarray, weights: np.ndarray):

@@ -52,7 +52,14 @@ class StreamingSynthesizer:
                              "utterance: synthesise offline (avmap synthesize) instead")
         self.deltas = norm.get("deltas", "centred")
         self._features = features.StreamingFeatures(rate, self.deltas)
-        self._audio, self._emis, self._windows = [], [], []
+        # the last frames' standardised audio and emissions, frame i in row i % cap: a
+        # window is inverted as soon as its last frame arrives, so it needs at most the last
+        # length + 1 frames
+        self._cap = 4 * length
+        self._audio = np.empty((self._cap, self._st.audio_mean.shape[0]))
+        self._emis = np.empty((self._cap,) + bank.a_means.shape[:2])
+        self._n = 0
+        self._windows = []
         self._emitted = 0
         self._done = False
 
@@ -84,23 +91,35 @@ class StreamingSynthesizer:
     def _take(self, feats: list[np.ndarray]) -> list[tuple[int, np.ndarray]]:
         for f in feats:
             z = (f - self._st.audio_mean) / self._st.audio_std
-            self._audio.append(z)
-            self._emis.append(subsets.frame_emissions(self.bank, z[None])[0])
-        n = len(self._emis)
-        # a window is ready once its last frame is known (or the utterance has ended)
-        while len(self._windows) < n and (self._done or len(self._windows) + self.half < n):
-            self._windows.append(self._invert(len(self._windows), n))
+            self._audio[self._n % self._cap] = z
+            self._emis[self._n % self._cap] = subsets.frame_emissions(self.bank, z[None])[0]
+            self._n += 1
+            self._invert_ready(ended=False)
+        self._invert_ready(ended=self._done)
+        n = self._n
         out = []
         while self._emitted < n and self._ready(self._emitted, n):
             out.append((self._emitted, self._frame(self._emitted, n)))
             self._emitted += 1
         return out
 
+    def _invert_ready(self, ended: bool) -> None:
+        """Invert the windows whose last frame is known (every one once the utterance
+        ``ended`` and all its frames are in)."""
+        n = self._n
+        while len(self._windows) < n and (ended or len(self._windows) + self.half < n):
+            self._windows.append(self._invert(len(self._windows), n))
+
     def _invert(self, c: int, n: int) -> np.ndarray:
         """The inverted window (W, Dv) centred on frame c (edges repeated, as offline)."""
-        idx = windows.edge_index(c - self.half, c + self.half + 1, n)
-        emis = np.stack([self._emis[i] for i in idx])
-        audio = None if self.hybrid is None else np.stack([self._audio[i] for i in idx])
+        a, b = c - self.half, c + self.half + 1
+        start = a % self._cap
+        if a >= 0 and b <= n and start + self.length <= self._cap:
+            rows = slice(start, start + self.length)             # a view of the buffers
+        else:
+            rows = windows.edge_index(a, b, n) % self._cap
+        emis = self._emis[rows]
+        audio = None if self.hybrid is None else self._audio[rows]
         return synthesis.method_windows(self.bank, emis, self.cfg, self.method, self.length,
                                         self.hybrid, audio)[0][0]
 
