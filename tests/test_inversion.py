@@ -231,6 +231,61 @@ def test_scaled_forward_backward_equals_log_space_and_falls_back_on_underflow():
                                                      np.empty((0, 0))))
 
 
+def test_an_underflowed_backward_pass_is_a_failure_not_a_division_by_zero():
+    """A window whose forward pass is fine but whose every posterior normaliser at some frame
+    underflows (backward variables zero where the forward ones are not): the scaled
+    forward-backward and its lane version report the failure (xi untouched), and the log-space
+    one, which the callers fall back to, gives proper posteriors."""
+    trans = np.array([[0.5, 0.5, 0.0], [0.0, 0.5, 0.5], [0.0, 0.0, 1.0]])
+    start = np.array([1.0, 0.0, 0.0])
+    logm = np.array([[-200.0, -700.0, -200.0], [-350.0, -200.0, -200.0],
+                     [-700.0, -700.0, 0.0], [-700.0, -700.0, -200.0],
+                     [-350.0, -350.0, -500.0], [-350.0, 0.0, -700.0]])
+    w, k = logm.shape
+    b = np.exp(logm - logm.max(axis=1, keepdims=True))
+    forward = start * b[0]
+    for t in range(1, w):                                # the forward pass alone succeeds
+        forward = (forward / forward.sum()) @ trans * b[t]
+        assert forward.sum() > 0
+    xi = np.zeros((k, k))
+    assert kernels._forward_backward_scaled(start, trans, logm, np.ones((w, k)),
+                                            *np.empty((3, w, k)), np.empty(w), xi) == -np.inf
+    assert not xi.any()
+    failed = np.zeros(1, np.bool_)
+    kernels._lane_forward_backward(start[:, None], trans[:, :, None], logm[:, :, None],
+                                   np.ones((w, k, 1)), *np.empty((3, w, k, 1)), np.empty((w, 1)),
+                                   np.empty(1), failed, *np.empty((3, 1)))
+    assert failed[0]
+    alpha = np.empty((w, k))
+    with np.errstate(divide="ignore"):
+        ll = kernels._forward_backward_log(np.log(start), np.log(trans), logm, alpha,
+                                           np.empty((w, k)), xi)
+    assert np.isfinite(ll) and np.allclose(alpha.sum(axis=1), 1) and xi.sum() == pytest.approx(5)
+
+
+def test_tiny_forward_scales_do_not_underflow_the_log_likelihood():
+    """Scales of e^-500 (every reachable state far below the best one) go to the log
+    directly instead of into the running product, where they would underflow it to 0: the
+    scaled forward-backward and its lane version give log space's log-likelihood."""
+    trans = np.array([[0.5, 0.5, 0.0], [0.0, 0.5, 0.5], [0.0, 0.0, 1.0]])
+    start = np.array([1.0, 0.0, 0.0])
+    logm = np.array([[-700.0, -700.0, -200.0], [-500.0, -700.0, -500.0],
+                     [-700.0, -500.0, -500.0], [-200.0, -700.0, 0.0],
+                     [-350.0, -500.0, -700.0], [-350.0, -200.0, -200.0]])
+    w, k = logm.shape
+    with np.errstate(divide="ignore"):
+        ref = kernels._forward_backward_log(np.log(start), np.log(trans), logm,
+                                            *np.empty((2, w, k)), np.empty((0, 0)))
+    scaled = kernels._forward_backward_scaled(start, trans, logm, np.ones((w, k)),
+                                              *np.empty((3, w, k)), np.empty(w),
+                                              np.empty((0, 0)))
+    loglik, failed = np.empty(1), np.zeros(1, np.bool_)
+    kernels._lane_forward_backward(start[:, None], trans[:, :, None], logm[:, :, None],
+                                   np.ones((w, k, 1)), *np.empty((3, w, k, 1)), np.empty((w, 1)),
+                                   loglik, failed, *np.empty((3, 1)))
+    assert scaled == pytest.approx(ref, rel=1e-12) and not failed[0] and loglik[0] == scaled
+
+
 def test_exp_in_plain_arithmetic_is_within_two_ulp_of_libm():
     rng = np.random.default_rng(6)
     x = np.concatenate([-rng.exponential(3, 20000), -rng.uniform(0, 708, 20000),

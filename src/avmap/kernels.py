@@ -293,10 +293,13 @@ def _forward_backward_scaled(start, trans, logm, acc, alpha, beta, b, scale, xi)
         scale[t] = total
         for j in range(k):
             alpha[t, j] /= total
-        prod *= total
-        if prod < 1e-250:                 # fold into the log before the product underflows
-            loglik += np.log(prod)
-            prod = 1.0
+        if total < 1e-50:                 # would underflow the product: straight to the log
+            loglik += np.log(total)
+        else:
+            prod *= total
+            if prod < 1e-250:             # fold into the log before the product underflows
+                loglik += np.log(prod)
+                prod = 1.0
     loglik += np.log(prod)
     beta[w - 1] = 1.0
     for t in range(w - 2, -1, -1):
@@ -665,14 +668,17 @@ def _lane_forward_backward(start, trans, logm, acc, alpha, beta, b, scale, logli
         for l in range(nl):
             failed[l] |= not total[l] > 0.0
             scale[t, l] = total[l]
-            prod[l] *= total[l]
         for j in range(k):
             for l in range(nl):
                 alpha[t, j, l] /= total[l]
         for l in range(nl):
-            if prod[l] < 1e-250:
-                loglik[l] += np.log(prod[l])
-                prod[l] = 1.0
+            if total[l] < 1e-50:
+                loglik[l] += np.log(total[l])
+            else:
+                prod[l] *= total[l]
+                if prod[l] < 1e-250:
+                    loglik[l] += np.log(prod[l])
+                    prod[l] = 1.0
     for l in range(nl):
         loglik[l] += np.log(prod[l])
     for i in range(k):
