@@ -382,11 +382,19 @@ def _hmm_posteriors(start, trans, logstart, logtrans, comp, logm, acc, logb, alp
             logm[t, i], acc[t, i] = _normalise(comp[t, i])
     loglik = _forward_backward_scaled(start, trans, logm, acc, alpha, beta, logb, scale, xi)
     if not np.isfinite(loglik):           # every reachable state underflowed: in log space
-        for t in range(w):
-            for i in range(k):
-                logb[t, i] = logm[t, i] + np.log(acc[t, i])
-        loglik = _forward_backward_log(logstart, logtrans, logb, alpha, beta, xi)
+        loglik = _log_space_posteriors(logstart, logtrans, logm, acc, logb, alpha, beta, xi)
     return loglik
+
+
+@njit(cache=True, nogil=True)
+def _log_space_posteriors(logstart, logtrans, logm, acc, logb, alpha, beta, xi):
+    """:func:`_forward_backward_log` of the state log-likelihoods logm + log(acc) (W, K), the
+    fallback where the scaled pass underflows; logb (W, K) receives them."""
+    w, k = logm.shape
+    for t in range(w):
+        for i in range(k):
+            logb[t, i] = logm[t, i] + np.log(acc[t, i])
+    return _forward_backward_log(logstart, logtrans, logb, alpha, beta, xi)
 
 
 @njit(cache=True, nogil=True)
@@ -847,7 +855,7 @@ def _invert_lanes(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_st
     window = np.full(nl, -1, np.int64)          # each lane's window, -1 when idle
     it = np.zeros(nl, np.int64)
     active = np.zeros(nl, np.bool_)
-    logb1, alpha1, beta1 = np.empty((w, kv)), np.empty((w, kv)), np.empty((w, kv))
+    logb1, beta1 = np.empty((w, kv)), np.empty((w, kv))
     no_xi = np.empty((0, 0))
     x, den_last = lane[0], lane[1]
     nxt, busy = 0, 0
@@ -864,15 +872,9 @@ def _invert_lanes(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_st
             if q < 0:
                 continue
             if failed[l]:                   # every reachable state underflowed: log space
-                s = chosen[q]
-                for t in range(w):
-                    for i in range(kv):
-                        logb1[t, i] = logm[t, i, l] + np.log(acc[t, i, l])
-                visual[l] = _forward_backward_log(v_logstart[s], v_logtrans[s], logb1, alpha1,
-                                                  beta1, no_xi)
-                for t in range(w):
-                    for i in range(kv):
-                        alpha[t, i, l] = alpha1[t, i]
+                visual[l] = _log_space_posteriors(v_logstart[chosen[q]], v_logtrans[chosen[q]],
+                                                  logm[:, :, l], acc[:, :, l], logb1,
+                                                  alpha[:, :, l], beta1, no_xi)
             objective[it[l], q] = k1 * coupling[l] + k2 * visual[l]
             if it[l] < max_iter and active[l]:
                 update[l] = True

@@ -248,32 +248,30 @@ def _save_mp4(frames, out: Path, fps: int, wav, start: float, end: float) -> Non
     """H.264 (yuv420p, for browsers) video of RGBA frames (even width and height), muxed with
     the audio segment [start, end] s of ``wav`` in AAC when given (imageio-ffmpeg's writer,
     fed the frames through a pipe)."""
+    frames = iter(frames)
+    first = next(frames)
     with tempfile.TemporaryDirectory() as tmp:
-        audio = None
+        sound = {}
         if wav is not None:
             x, rate = wav
             seg = np.asarray(x)[int(round(start * rate)):int(round(end * rate))]
             audio = Path(tmp) / "audio.wav"
             wavfile.write(audio, int(rate), (np.clip(seg, -1, 1) * 32767).astype(np.int16))
-        writer = None
+            sound = dict(audio_path=str(audio), audio_codec="aac")
+        writer = imageio_ffmpeg.write_frames(
+            str(out), (first.shape[1], first.shape[0]), pix_fmt_in="rgba", fps=fps,
+            codec="libx264", quality=None, macro_block_size=2, ffmpeg_log_level="error",
+            output_params=["-preset", "medium", "-movflags", "+faststart"]
+            + (["-b:a", "128k", "-shortest"] if sound else []), **sound)
         try:
+            writer.send(None)                                    # start ffmpeg
+            writer.send(first)
             for f in frames:
-                if writer is None:
-                    writer = imageio_ffmpeg.write_frames(
-                        str(out), (f.shape[1], f.shape[0]), pix_fmt_in="rgba", fps=fps,
-                        codec="libx264", quality=None, macro_block_size=2,
-                        ffmpeg_log_level="error",
-                        output_params=["-preset", "medium", "-movflags", "+faststart"]
-                        + (["-b:a", "128k", "-shortest"] if audio else []),
-                        audio_path=None if audio is None else str(audio),
-                        audio_codec=None if audio is None else "aac")
-                    writer.send(None)                            # start ffmpeg
-                writer.send(np.ascontiguousarray(f))
+                writer.send(f)
         except (OSError, RuntimeError) as e:
             raise ValueError(f"{out}: ffmpeg could not write the MP4: {e}") from e
         finally:
-            if writer is not None:
-                writer.close()
+            writer.close()
 
 
 def strip(tracks: list[tuple[str, np.ndarray, dict]], out, times: np.ndarray) -> None:
