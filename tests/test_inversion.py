@@ -327,7 +327,7 @@ def _far_bank(rng, n_subsets=3, ka=2, kc=2, kv=3, mv=2, dv=4):
             rng.uniform(0.5, 2.0, (n_subsets, ka, kc, dv)))
 
 
-@pytest.mark.parametrize("tol, max_iter", [(1e-6, 30), (1e-9, 6), (1e-3, 0)])
+@pytest.mark.parametrize("tol, max_iter", [(1e-6, 30), (1e-9, 6), (1e-3, 1)])
 def test_lane_inversion_equals_one_window_at_a_time_bit_for_bit(bank_and_data, tol, max_iter):
     """The SIMD kernel (LANES windows in lock step, a lane refilled when its window stops)
     against the one-window loop, on more windows than lanes: stopping at different
@@ -447,3 +447,9 @@ def test_pair_keys_group_windows_as_their_subset_and_path_rows_do():
     keys = inversion._pair_keys(chosen, paths, 4)
     assert keys.ndim == 1 and ((keys[:, None] == keys[None]) == same_rows).all()
     assert inversion._pair_keys(chosen, paths, 40).ndim == 2      # 40^13 overflows: rows
+
+
+def test_invert_needs_one_iteration_at_least(bank_and_data):
+    _, bank, _ = bank_and_data
+    with pytest.raises(ValueError, match="max_iter must be at least 1"):
+        inversion.invert(bank, np.zeros(2, np.int64), np.zeros((2, 13), np.int64), max_iter=0)

@@ -75,7 +75,7 @@ class ModelBank:
         return len(self.subsets)
 
     def __post_init__(self):
-        self._path_bounds = {}
+        self._path_bounds, self._start_windows = {}, {}
         self.c_prec, self.c_const = kernels.gauss_terms(self.c_vars)
         self.v_prec, self.v_const = kernels.gauss_terms(self.v_vars)
         self.c_pm, self.v_pm = self.c_prec * self.c_means, self.v_prec * self.v_means
@@ -94,10 +94,21 @@ class ModelBank:
                                                               self.a_logtrans, length)[0]
         return self._path_bounds[length]
 
+    def start_windows(self, length: int) -> np.ndarray:
+        """Every subset's EM start (S, W, Dv): each visual state's mean (mixture mean) laid
+        along a window of ``length`` frames (flat segmentation)."""
+        if length not in self._start_windows:
+            state_means = np.einsum("nkm,nkmd->nkd", np.exp(self.v_logweights),
+                                    self.v_means)                          # (S, Kv, Dv)
+            kv = self.v_means.shape[1]
+            self._start_windows[length] = state_means[:, fhmm.flat_segments(1, length, kv)]
+        return self._start_windows[length]
+
 
 @dataclass
 class Inversion:
-    """Inverted windows (N, W, Dv), objective L per EM iteration (iters + 1, N), iterations
+    """Inverted windows (N, W, Dv), objective L before each EM iteration's M-step (iters, N),
+    iterations
     (N,), and the precision (N, W, Dv) of each frame's Gaussian (eq. 5's denominator over
     k1 + k2): how sure the EM is of each coordinate."""
 
@@ -108,11 +119,9 @@ class Inversion:
 
 
 def initial_windows(bank: ModelBank, chosen: np.ndarray, length: int = 13) -> np.ndarray:
-    """Start of the EM: each visual state's mean laid along the window (flat segmentation)."""
-    kv = bank.v_means.shape[1]
-    state_means = np.einsum("nkm,nkmd->nkd", np.exp(bank.v_logweights[chosen]),
-                            bank.v_means[chosen])                          # (N, Kv, Dv)
-    return state_means[:, fhmm.flat_segments(1, length, kv)]               # (N, W, Dv)
+    """Start of the EM (N, W, Dv), a new array: each visual state's mean laid along the
+    window (flat segmentation), for the chosen subsets (N,)."""
+    return bank.start_windows(length)[chosen]
 
 
 def _pair_keys(chosen: np.ndarray, paths: np.ndarray, n_states: int) -> np.ndarray:
@@ -136,9 +145,11 @@ def invert(bank: ModelBank, chosen: np.ndarray, paths: np.ndarray, k1: float = 0
     The result depends on the window only through (subset, path), so from 2 x LANES windows on
     (the bulk calls) each distinct pair is inverted once.
     """
+    if max_iter < 1:
+        raise ValueError(f"max_iter must be at least 1, not {max_iter}")
     if len(chosen) == 0:
         empty = np.empty((0,) + paths.shape[1:] + bank.v_means.shape[-1:])
-        return Inversion(empty, np.empty((1, 0)), np.zeros(0, np.int64), empty.copy())
+        return Inversion(empty, np.empty((0, 0)), np.zeros(0, np.int64), empty.copy())
     dedupe = len(chosen) >= 2 * kernels.LANES     # fewer: one by one, the sort costs more
     if dedupe:
         key = _pair_keys(chosen, paths, bank.a_means.shape[1])
@@ -154,7 +165,7 @@ def invert(bank: ModelBank, chosen: np.ndarray, paths: np.ndarray, k1: float = 0
         bank.v_start, bank.v_logstart, bank.v_trans, bank.v_logtrans, bank.v_logweights,
         bank.v_means, bank.v_prec, bank.v_pm, bank.v_const, float(k1), float(k2), float(tol),
         int(max_iter))
-    objective = objective[:iterations.max() + 1]
+    objective = objective[:iterations.max()]
     if dedupe:
         o, objective, iterations, prec = (o[inverse], objective[:, inverse], iterations[inverse],
                                           prec[inverse])

@@ -450,36 +450,56 @@ def baum_welch_sums(x, start, trans, logstart, logtrans, logw, means, prec, cons
 
 
 @njit(cache=True, nogil=True)
-def _e_step(o, s, path, c_logw, c_means, c_prec, c_const, v_start, v_logstart, v_trans,
-            v_logtrans, v_logw, v_means, v_prec, v_const, h, hv, comp, logm, acc, logb, alpha,
-            beta, scale, no_xi):
-    """E-step of the inversion for one window o (W, Dv) of subset s with audio path (W,).
+def _quad_forms(xt, mean, prec, quad):
+    """Each frame's (x_t - mean_t)' P_t (x_t - mean_t) into quad (W,), the W frames side by
+    side: xt (Dv, W), mean and prec (Dv, W) or, the same for every frame, (Dv,). Summed over
+    the dimensions in order, as :func:`_log_gauss` does (the same bits)."""
+    dv, w = xt.shape
+    quad[:] = 0.0
+    for d in range(dv):
+        if mean.ndim == 1:
+            mu, p = mean[d], prec[d]
+            for t in range(w):
+                quad[t] += (xt[d, t] - mu) ** 2 * p
+        else:
+            for t in range(w):
+                quad[t] += (xt[d, t] - mean[d, t]) ** 2 * prec[d, t]
+
+
+@njit(cache=True, nogil=True)
+def _e_step(o, xt, s, cw, cc, cm, cp, v_start, v_logstart, v_trans, v_logtrans, v_logw, v_means,
+            v_prec, v_const, h, hv, comp, logm, acc, logb, alpha, beta, scale, quad, no_xi):
+    """E-step of the inversion for one window o (W, Dv) of subset s.
 
     Paper eqs. 1 and 3: h[t, k] = c_k N(o_t; mu_k, S_k) / sum_k' (...), the posterior of
-    coupling component k of the audio state path[t]'s GMM b^av. Paper eqs. 2 and 4:
-    hv[t, i, l] = H_til = P(visual state i at t | o) * c_il N(o_t; mu_il, S_il) / b_i(o_t),
-    by forward-backward on the visual HMM (eq. 4 prints b_il(o^a_t): it is o^v_t).
-    comp, logm, acc, logb, alpha, beta, scale: scratch of the visual part; no_xi: an empty
-    (0, 0) array. Returns
+    coupling component k of the GMM b^av of audio state u_t; its log-weights cw and log
+    normalisers cc (Kc, W), means cm and precisions cp (Kc, Dv, W) gathered along the path.
+    Paper eqs. 2 and 4: hv[t, i, l] = H_til = P(visual state i at t | o) * c_il N(o_t; mu_il,
+    S_il) / b_i(o_t), by forward-backward on the visual HMM (eq. 4 prints b_il(o^a_t): it is
+    o^v_t). xt (Dv, W) receives o transposed; comp, logm, acc, logb, alpha, beta, scale,
+    quad (W,): scratch; no_xi: an empty (0, 0) array. Returns
     (log P(o | audio path), log P(o | visual HMM)), the two terms of the objective L.
     """
-    w = o.shape[0]
+    w, dv = o.shape
     kc, kv, mv = h.shape[1], hv.shape[1], hv.shape[2]
+    for t in range(w):
+        for d in range(dv):
+            xt[d, t] = o[t, d]
+    for c in range(kc):
+        _quad_forms(xt, cm[c], cp[c], quad)
+        for t in range(w):
+            h[t, c] = cw[c, t] + (cc[c, t] - 0.5 * quad[t])
     coupling, prod = 0.0, 1.0
     for t in range(w):
-        a = path[t]
-        for c in range(kc):
-            h[t, c] = c_logw[s, a, c] + _log_gauss(o[t], c_means[s, a, c], c_prec[s, a, c],
-                                                   c_const[s, a, c])
         top, z = _normalise(h[t])
         coupling += top
         prod *= z
     coupling += np.log(prod)
-    for t in range(w):                    # comp: each state's mixture responsibilities
-        for i in range(kv):
-            for m in range(mv):
-                comp[t, i, m] = v_logw[s, i, m] + _log_gauss(o[t], v_means[s, i, m],
-                                                             v_prec[s, i, m], v_const[s, i, m])
+    for i in range(kv):                   # comp: each state's mixture responsibilities
+        for m in range(mv):
+            _quad_forms(xt, v_means[s, i, m], v_prec[s, i, m], quad)
+            for t in range(w):
+                comp[t, i, m] = v_logw[s, i, m] + (v_const[s, i, m] - 0.5 * quad[t])
     visual = _hmm_posteriors(v_start[s], v_trans[s], v_logstart[s], v_logtrans[s], comp, logm,
                              acc, logb, alpha, beta, scale, no_xi)
     for t in range(w):
@@ -490,41 +510,44 @@ def _e_step(o, s, path, c_logw, c_means, c_prec, c_const, v_start, v_logstart, v
 
 
 @njit(cache=True, nogil=True)
-def _m_step(o, s, path, h, hv, c_pm, c_prec, v_pm, v_prec, k1, k2, num, den, prec):
+def _m_step(o, s, h, hv, cpm, cp, v_pm, v_prec, k1, k2, num, den, prec):
     """Paper eq. 5: every frame t of the window o (W, Dv) becomes, in place,
 
         o_t = [k1 sum_k h_tk P_k mu_k + k2 sum_il H_til P_il mu_il]
               / [k1 sum_k h_tk P_k + k2 sum_il H_til P_il],
 
-    P = diagonal precisions, (P_k, mu_k) the coupling Gaussians of audio state u_t = path[t]
-    of subset s, (P_il, mu_il) the visual Gaussians; h (W, Kc) and hv (W, Kv, Mv) from the
-    E-step. c_pm / v_pm hold P mu. The denominator, the precision of frame t's Gaussian
-    (times k1 + k2), goes to prec (W, Dv); num, den (Dv,) are scratch. Returns the largest
+    P = diagonal precisions, (P_k, mu_k) the coupling Gaussians of audio state u_t, their
+    P mu in cpm and P in cp (Kc, Dv, W) gathered along the path, (P_il, mu_il) the visual
+    Gaussians of subset s (v_pm holds P mu); h (W, Kc) and hv (W, Kv, Mv) from the E-step.
+    The denominator, the precision of frame t's Gaussian (times k1 + k2), goes to prec
+    (W, Dv); num, den (Dv, W) are scratch (the frames side by side). Returns the largest
     change of a coordinate.
     """
     w, dv = o.shape
     kc, kv, mv = h.shape[1], hv.shape[1], hv.shape[2]
+    num[:] = 0.0
+    den[:] = 0.0
+    for c in range(kc):
+        for d in range(dv):
+            for t in range(w):
+                p = k1 * h[t, c]
+                num[d, t] += p * cpm[c, d, t]
+                den[d, t] += p * cp[c, d, t]
+    for i in range(kv):
+        for m in range(mv):
+            for d in range(dv):
+                pm, pr = v_pm[s, i, m, d], v_prec[s, i, m, d]
+                for t in range(w):
+                    p = k2 * hv[t, i, m]
+                    num[d, t] += p * pm
+                    den[d, t] += p * pr
     moved = 0.0
     for t in range(w):
-        a = path[t]
-        num[:] = 0.0
-        den[:] = 0.0
-        for c in range(kc):
-            p = k1 * h[t, c]
-            for d in range(dv):
-                num[d] += p * c_pm[s, a, c, d]
-                den[d] += p * c_prec[s, a, c, d]
-        for i in range(kv):
-            for m in range(mv):
-                p = k2 * hv[t, i, m]
-                for d in range(dv):
-                    num[d] += p * v_pm[s, i, m, d]
-                    den[d] += p * v_prec[s, i, m, d]
         for d in range(dv):
-            v = num[d] / den[d]
+            v = num[d, t] / den[d, t]
             moved = max(moved, abs(v - o[t, d]))
             o[t, d] = v
-            prec[t, d] = den[d]
+            prec[t, d] = den[d, t]
     return moved
 
 
@@ -543,9 +566,10 @@ def invert_windows(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_s
     log normalisers (:func:`gauss_terms`) of the coupling (c_) and visual (v_) Gaussians, and
     the visual HMMs' start / transition probabilities and their logs, indexed by the chosen
     subset (N,) and the audio state path (N, W).
-    Returns (objective (max_iter + 1, N), the L after each iteration, a stopped window
-    keeping its last value; iterations (N,); precisions (N, W, Dv) of each frame's Gaussian
-    in the last M-step, times k1 + k2, zero without one).
+    Returns (objective (max_iter, N), the L before each iteration's M-step, a stopped
+    window keeping its last value (the L after the last M-step is not computed: it would
+    cost an E-step that nothing else needs); iterations (N,), at least 1; precisions
+    (N, W, Dv) of each frame's Gaussian in the last M-step, times k1 + k2).
 
     From 2 x LANES windows on, :func:`_invert_lanes` runs LANES windows in lock step (SIMD
     across windows, refilling a lane when its window stops), otherwise :func:`_invert_each`
@@ -565,32 +589,38 @@ def _invert_each(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_sta
     """:func:`invert_windows` one window after the other (the fastest way for a few)."""
     n, w, dv = o.shape
     kc, kv, mv = c_logw.shape[2], v_logw.shape[1], v_logw.shape[2]
-    objective = np.empty((max_iter + 1, n))
+    objective = np.empty((max_iter, n))
     iterations = np.zeros(n, np.int64)
     prec = np.zeros((n, w, dv))
     h, hv = np.empty((w, kc)), np.empty((w, kv, mv))
     comp, logm, acc, logb = (np.empty((w, kv, mv)), np.empty((w, kv)), np.empty((w, kv)),
                              np.empty((w, kv)))
     alpha, beta, scale = np.empty((w, kv)), np.empty((w, kv)), np.empty(w)
-    num, den, no_xi = np.empty(dv), np.empty(dv), np.empty((0, 0))
+    num, den, no_xi = np.empty((dv, w)), np.empty((dv, w)), np.empty((0, 0))
+    xt, quad = np.empty((dv, w)), np.empty(w)
+    cw, cc = np.empty((kc, w)), np.empty((kc, w))
+    cm, cp, cpm = np.empty((kc, dv, w)), np.empty((kc, dv, w)), np.empty((kc, dv, w))
     for q in range(n):
         s, path, x = chosen[q], paths[q], o[q]
-        active = True
+        for t in range(w):                # the coupling Gaussians along the path
+            for c in range(kc):
+                cw[c, t], cc[c, t] = c_logw[s, path[t], c], c_const[s, path[t], c]
+                for d in range(dv):
+                    cm[c, d, t], cp[c, d, t] = c_means[s, path[t], c, d], c_prec[s, path[t], c, d]
+                    cpm[c, d, t] = c_pm[s, path[t], c, d]
         it = 0
         while True:
-            cl, vl = _e_step(x, s, path, c_logw, c_means, c_prec, c_const, v_start,
-                             v_logstart, v_trans, v_logtrans, v_logw, v_means, v_prec, v_const,
-                             h, hv, comp, logm, acc, logb, alpha, beta, scale, no_xi)
+            cl, vl = _e_step(x, xt, s, cw, cc, cm, cp, v_start, v_logstart, v_trans, v_logtrans,
+                             v_logw, v_means, v_prec, v_const, h, hv, comp, logm, acc, logb,
+                             alpha, beta, scale, quad, no_xi)
             objective[it, q] = k1 * cl + k2 * vl
-            if it == max_iter or not active:
-                break
-            moved = _m_step(x, s, path, h, hv, c_pm, c_prec, v_pm, v_prec, k1, k2, num, den,
-                            prec[q])
+            moved = _m_step(x, s, h, hv, cpm, cp, v_pm, v_prec, k1, k2, num, den, prec[q])
             it += 1
-            active = moved >= tol
+            if it == max_iter or moved < tol:
+                break
         iterations[q] = it
-        for later in range(it + 1, max_iter + 1):
-            objective[later, q] = objective[it, q]
+        for later in range(it, max_iter):
+            objective[later, q] = objective[it - 1, q]
     return objective, iterations, prec
 
 
@@ -826,14 +856,14 @@ def _lane_m_step(lane, h, hv, k1, k2, update, moved, num, den, p):
 def _invert_lanes(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_start,
                   v_logstart, v_trans, v_logtrans, v_logw, v_means, v_prec, v_pm, v_const, k1,
                   k2, tol, max_iter):
-    """:func:`invert_windows` with LANES windows in lock step: each round is an E-step of
-    every lane, then an M-step of the lanes whose window goes on; a window that stops is
-    written out and its lane takes the next window (its E-step comes next round). A lane
-    whose scaled forward-backward underflows is redone in log space, as the scalar code."""
+    """:func:`invert_windows` with LANES windows in lock step: each round is an E-step and
+    an M-step of every busy lane; a window that stops is written out and its lane takes the
+    next window (its E-step comes next round). A lane whose scaled forward-backward
+    underflows is redone in log space, as the scalar code."""
     n, w, dv = o.shape
     kc, kv, mv = c_logw.shape[2], v_logw.shape[1], v_logw.shape[2]
     nl = LANES
-    objective = np.empty((max_iter + 1, n))
+    objective = np.empty((max_iter, n))
     iterations = np.zeros(n, np.int64)
     prec = np.zeros((n, w, dv))
     bank = (c_logw, c_means, c_prec, c_pm, c_const, v_start, v_trans, v_logw, v_means, v_prec,
@@ -854,21 +884,20 @@ def _invert_lanes(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_st
     update = np.zeros(nl, np.bool_)
     window = np.full(nl, -1, np.int64)          # each lane's window, -1 when idle
     it = np.zeros(nl, np.int64)
-    active = np.zeros(nl, np.bool_)
     logb1, beta1 = np.empty((w, kv)), np.empty((w, kv))
     no_xi = np.empty((0, 0))
     x, den_last = lane[0], lane[1]
     nxt, busy = 0, 0
     for l in range(min(nl, n)):
         _load_lane(l, l, o, chosen, paths, bank, lane)
-        window[l], active[l] = l, True
+        window[l] = l
         nxt, busy = l + 1, l + 1
     while busy > 0:
         _lane_e_step(lane, h, hv, fb, coupling, visual, g, top, z)
         logm, acc = fb[0], fb[1]
         for l in range(nl):
-            update[l] = False
             q = window[l]
+            update[l] = q >= 0
             if q < 0:
                 continue
             if failed[l]:                   # every reachable state underflowed: log space
@@ -876,22 +905,6 @@ def _invert_lanes(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_st
                                                   logm[:, :, l], acc[:, :, l], logb1,
                                                   alpha[:, :, l], beta1, no_xi)
             objective[it[l], q] = k1 * coupling[l] + k2 * visual[l]
-            if it[l] < max_iter and active[l]:
-                update[l] = True
-                continue
-            iterations[q] = it[l]
-            for later in range(it[l] + 1, max_iter + 1):
-                objective[later, q] = objective[it[l], q]
-            for t in range(w):
-                for d in range(dv):
-                    o[q, t, d], prec[q, t, d] = x[t, d, l], den_last[t, d, l]
-            if nxt < n:
-                _load_lane(l, nxt, o, chosen, paths, bank, lane)
-                window[l], it[l], active[l] = nxt, 0, True
-                nxt += 1
-            else:
-                window[l] = -1
-                busy -= 1
         for t in range(w):                  # hv = alpha x the mixture responsibilities
             for i in range(kv):
                 for m in range(mv):
@@ -899,9 +912,25 @@ def _invert_lanes(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_st
                         hv[t, i, m, l] *= alpha[t, i, l]
         _lane_m_step(lane, h, hv, k1, k2, update, moved, num, den, g)
         for l in range(nl):
-            if update[l]:
-                it[l] += 1
-                active[l] = moved[l] >= tol
+            q = window[l]
+            if q < 0:
+                continue
+            it[l] += 1
+            if it[l] < max_iter and moved[l] >= tol:
+                continue
+            iterations[q] = it[l]
+            for later in range(it[l], max_iter):
+                objective[later, q] = objective[it[l] - 1, q]
+            for t in range(w):
+                for d in range(dv):
+                    o[q, t, d], prec[q, t, d] = x[t, d, l], den_last[t, d, l]
+            if nxt < n:
+                _load_lane(l, nxt, o, chosen, paths, bank, lane)
+                window[l], it[l] = nxt, 0
+                nxt += 1
+            else:
+                window[l] = -1
+                busy -= 1
     return objective, iterations, prec
 
 
