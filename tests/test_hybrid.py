@@ -54,7 +54,7 @@ def test_fusion_is_the_product_of_the_two_gaussians():
     # the prior is the network's map of each flattened audio window
     (w0, b0), (w1, b1) = reg.layers
     np.testing.assert_allclose(r[3].ravel(), np.maximum(audio[3:16].ravel() @ w0 + b0, 0) @ w1
-                               + b1)
+                               + b1, rtol=1e-5, atol=1e-6)    # the MLP runs in float32
 
 
 def test_window_ridge_shares_the_baseline_ridge_and_the_gmm_targets(tmp_path):

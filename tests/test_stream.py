@@ -41,7 +41,9 @@ def test_streaming_equals_offline(setup, method):
         i += n
     got += synth.flush()
     assert [t for t, _ in got] == list(range(len(offline)))
-    np.testing.assert_allclose(np.stack([v for _, v in got]), offline, rtol=0, atol=1e-8)
+    # the hybrid's MLP runs in float32: one window's product rounds unlike a whole utterance's
+    atol = 1e-6 if method.startswith("fhmmi-hybrid") else 1e-8
+    np.testing.assert_allclose(np.stack([v for _, v in got]), offline, rtol=0, atol=atol)
     whole = stream.StreamingSynthesizer(bank, norm, rate, cfg, method, hybrid=hyb)
     at_once = whole.push(x) + whole.flush()     # many more frames than its buffers hold
     np.testing.assert_array_equal(np.stack([v for _, v in at_once]),

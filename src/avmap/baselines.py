@@ -102,11 +102,21 @@ def folds(groups: np.ndarray, n_folds: int = 5) -> np.ndarray:
 
 def forward(layers: list, x: np.ndarray) -> np.ndarray:
     """x (N, Dx) through ``layers`` [(weights (n_in, n_out), bias (n_out,))], a ReLU between
-    consecutive layers (one layer: a linear map): (N, n_out of the last)."""
+    consecutive layers (one layer: a linear map): (N, n_out of the last), float64, computed
+    in the layers' floating-point type (x is cast to it)."""
+    x = x.astype(layers[0][0].dtype, copy=False)
     for weights, bias in layers[:-1]:
         x = np.maximum(x @ weights + bias, 0.0)
     weights, bias = layers[-1]
-    return x @ weights + bias
+    return (x @ weights + bias).astype(np.float64, copy=False)
+
+
+def in_float32(layers: list) -> list:
+    """``layers`` cast to float32, the window MLP's precision: it is trained in float32, and
+    its products then read half the bytes (the streaming path is bound by that: 1.3 MB of
+    float64 weights per frame at paper scale). Its outputs move by float32 rounding,
+    ~1e-6 relative."""
+    return [(w.astype(np.float32), b.astype(np.float32)) for w, b in layers]
 
 
 class UtteranceRidge(BaseEstimator, RegressorMixin):
@@ -206,7 +216,7 @@ class WindowMLP(BaseEstimator, RegressorMixin):
     the weights kept are those of the best epoch, and ``residual_var_`` (W * Dv,) is their
     held-out squared error per output (in-sample with one utterance). The PCA is folded into
     the first layer: ``layers_`` [(weights (Dx, H), bias (H,)), (weights (H, Dy), bias
-    (Dy,))] act on the raw window. Trained in float32, stored in float64.
+    (Dy,))] act on the raw window. Trained in float32, stored in float64, run in float32.
     """
 
     def __init__(self, hidden: int = 256, alphas=(3.0, 10.0, 30.0),
@@ -276,8 +286,9 @@ class WindowMLP(BaseEstimator, RegressorMixin):
         return (best[0], best[1]), best[2], epoch
 
     def predict(self, x: np.ndarray) -> np.ndarray:
-        """The visual windows (N, Dy) of audio windows x (N, Dx)."""
-        return forward(self.layers_, x)
+        """The visual windows (N, Dy) of audio windows x (N, Dx), computed in float32
+        (:func:`in_float32`)."""
+        return forward(in_float32(self.layers_), x)
 
 
 class CentreFrame:

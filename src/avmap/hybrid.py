@@ -74,6 +74,10 @@ class WindowRegression:
         return cls(layers, 1.0 / np.maximum(model.residual_var_.reshape(length, -1), 1e-12),
                    model.alpha_)
 
+    def __post_init__(self):
+        # the MLP runs in float32, as WindowMLP.predict does; a ridge in float64
+        self._compute = baselines.in_float32(self.layers) if self.kind == "mlp" else self.layers
+
     @property
     def window(self) -> int:
         return self.precision.shape[0]
@@ -89,7 +93,7 @@ class WindowRegression:
         w = self.window
         n = len(audio) - w + 1
         x = windows.stack(audio, np.arange(n) + w // 2, w).reshape(n, -1)
-        return baselines.forward(self.layers, x).reshape((n,) + self.precision.shape)
+        return baselines.forward(self._compute, x).reshape((n,) + self.precision.shape)
 
     def arrays(self) -> dict:
         out = {"precision": self.precision, "alpha": np.float64(self.alpha)}
