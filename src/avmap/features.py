@@ -17,6 +17,8 @@ from scipy.fftpack import dct
 from scipy.io import wavfile
 from scipy.signal import resample_poly
 
+from avmap import kernels
+
 log = logging.getLogger(__name__)
 
 WIN_S = 0.025
@@ -218,14 +220,21 @@ class StreamingFeatures:
         self.win = int(math.floor(WIN_S * rate + 0.5))
         self.step = int(math.floor(STEP_S * rate + 0.5))
         self._nfft = nfft_for(rate)
-        self._fb_t = get_filterbanks(26, self._nfft, rate, 0, rate / 2).T.copy()
+        fb = get_filterbanks(26, self._nfft, rate, 0, rate / 2)      # (26, nfft // 2 + 1)
+        nonzero = fb != 0
+        self._fb_lo = nonzero.argmax(axis=1)
+        width = int((fb.shape[1] - nonzero[:, ::-1].argmax(axis=1) - self._fb_lo).max())
+        self._fb_w = np.zeros((len(fb), width))          # each filter's band of bins
+        for j, lo in enumerate(self._fb_lo):
+            band = fb[j, lo:lo + width]
+            self._fb_w[j, :len(band)] = band
         self._window = np.hamming(self.win)
         # the orthonormal DCT-II of the 26 log filter-bank energies, first N_CEPS rows, with
         # the lifter folded in: (26, N_CEPS)
         self._cepstra = dct(np.eye(26), type=2, axis=0, norm="ortho")[:N_CEPS].T * \
             lifter(np.ones((1, N_CEPS)), 22)
-        k = np.arange(-DELTA_N, DELTA_N + 1)
-        self._delta_weights = k / (2.0 * float(np.sum(k[DELTA_N + 1:] ** 2)))
+        self._k = np.arange(-DELTA_N, DELTA_N + 1)
+        self._denominator = 2 * sum(i ** 2 for i in range(1, DELTA_N + 1))
         self._buf = np.zeros(0)        # pre-emphasised samples from frame self._next on
         self._last = None              # last raw sample, for the pre-emphasis
         self._n = 0                    # samples pushed
@@ -234,15 +243,12 @@ class StreamingFeatures:
         self._done = False
 
     def _static_of(self, frame: np.ndarray) -> np.ndarray:
-        """python_speech_features' mfcc of one pre-emphasised frame, its steps spelled out so
-        that the filter bank, DCT and lifter are built once (building the bank per frame cost
-        0.7 ms; the DCT is one product with its matrix)."""
-        pspec = np.square(np.abs(np.fft.rfft(frame * self._window, self._nfft))) / self._nfft
-        energy = pspec.sum()
-        feat = pspec @ self._fb_t
-        feat[feat == 0] = np.finfo(float).eps
-        out = np.log(feat) @ self._cepstra
-        out[0] = np.log(energy if energy != 0 else np.finfo(float).eps)
+        """python_speech_features' mfcc of one pre-emphasised frame (13,): the FFT here, the
+        rest in :func:`avmap.kernels.mel_cepstrum` (filter bank, DCT and lifter built once;
+        building the bank per frame cost 0.7 ms, and numpy's steps ~20 us a frame)."""
+        out = np.empty(N_CEPS)
+        kernels.mel_cepstrum(np.fft.rfft(frame * self._window, self._nfft), self._nfft,
+                             self._fb_lo, self._fb_w, self._cepstra, out)
         return out
 
     def push(self, samples: np.ndarray) -> list[np.ndarray]:
@@ -277,12 +283,9 @@ class StreamingFeatures:
 
     def _delta_at(self, seq: list[np.ndarray], t: int, last: int) -> np.ndarray:
         """python_speech_features' delta of frame t of ``seq`` (frames beyond 0..last
-        repeat the edge ones)."""
-        out = np.zeros_like(seq[0])
-        for w, i in zip(self._delta_weights, range(t - DELTA_N, t + DELTA_N + 1)):
-            if w:
-                out += w * seq[min(max(i, 0), last)]
-        return out
+        repeat the edge ones), as it computes it."""
+        rows = np.array([seq[min(max(i, 0), last)] for i in range(t - DELTA_N, t + DELTA_N + 1)])
+        return np.dot(self._k, rows) / self._denominator
 
     def _advance(self) -> list[np.ndarray]:
         out = []
