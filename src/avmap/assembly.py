@@ -31,10 +31,12 @@ def centres(method: str, t: int, n: int, half: int) -> range:
     return range(max(0, t - half), hi + 1)
 
 
-def frame(win, method: str, t: int, n: int, half: int) -> np.ndarray:
-    """Frame t (Dv,) of an utterance of n frames from the inverted windows win[c] (W, Dv)
-    centred on the frames c of :func:`centres` (a list or array indexed by centre)."""
-    return np.mean([win[c][t - c + half] for c in centres(method, t, n, half)], axis=0)
+def frame(win: np.ndarray, method: str, t: int, n: int, half: int) -> np.ndarray:
+    """Frame t (Dv,) of an utterance of n frames from the inverted windows centred on the
+    frames c of :func:`centres`: window c (W, Dv) is win[c % len(win)] (a ring of the
+    latest windows, or all of them)."""
+    c = np.asarray(centres(method, t, n, half))
+    return win[c % len(win), t - c + half].sum(axis=0) / len(c)
 
 
 def covering(frames: np.ndarray, n: int, half: int, ahead: int | None = None,

@@ -52,14 +52,16 @@ class StreamingSynthesizer:
                              "utterance: synthesise offline (avmap synthesize) instead")
         self.deltas = norm.get("deltas", "centred")
         self._features = features.StreamingFeatures(rate, self.deltas)
-        # the last frames' standardised audio and emissions, frame i in row i % cap: a
-        # window is inverted as soon as its last frame arrives, so it needs at most the last
-        # length + 1 frames
+        # the last frames' standardised audio, emissions and inverted windows, frame or
+        # centre i in row i % cap: a window is inverted as soon as its last frame arrives,
+        # so it needs at most the last length + 1 frames, and a frame leaves as soon as its
+        # windows are in, so it needs at most the last length + 1 windows
         self._cap = 4 * length
         self._audio = np.empty((self._cap, self._st.audio_mean.shape[0]))
         self._emis = np.empty((self._cap,) + bank.a_means.shape[:2])
+        self._windows = np.empty((self._cap, length, len(self.faps)))
         self._n = 0
-        self._windows = []
+        self._inverted = 0
         self._emitted = 0
         self._done = False
 
@@ -89,26 +91,32 @@ class StreamingSynthesizer:
         return self._take(feats)
 
     def _take(self, feats: list[np.ndarray]) -> list[tuple[int, np.ndarray]]:
+        out = []
         for f in feats:
             z = (f - self._st.audio_mean) / self._st.audio_std
             self._audio[self._n % self._cap] = z
             self._emis[self._n % self._cap] = subsets.frame_emissions(self.bank, z[None])[0]
             self._n += 1
             self._invert_ready(ended=False)
+            self._emit_ready(out)
         self._invert_ready(ended=self._done)
-        n = self._n
-        out = []
-        while self._emitted < n and self._ready(self._emitted, n):
-            out.append((self._emitted, self._frame(self._emitted, n)))
-            self._emitted += 1
+        self._emit_ready(out)
         return out
 
     def _invert_ready(self, ended: bool) -> None:
         """Invert the windows whose last frame is known (every one once the utterance
         ``ended`` and all its frames are in)."""
         n = self._n
-        while len(self._windows) < n and (ended or len(self._windows) + self.half < n):
-            self._windows.append(self._invert(len(self._windows), n))
+        while self._inverted < n and (ended or self._inverted + self.half < n):
+            self._windows[self._inverted % self._cap] = self._invert(self._inverted, n)
+            self._inverted += 1
+
+    def _emit_ready(self, out: list) -> None:
+        """Append to ``out`` the frames whose windows are all inverted, as (index, FAPs)."""
+        n = self._n
+        while self._emitted < n and self._ready(self._emitted, n):
+            out.append((self._emitted, self._frame(self._emitted, n)))
+            self._emitted += 1
 
     def _invert(self, c: int, n: int) -> np.ndarray:
         """The inverted window (W, Dv) centred on frame c (edges repeated, as offline)."""
@@ -127,7 +135,7 @@ class StreamingSynthesizer:
         """Whether every window that frame t's assembly needs is inverted."""
         last = assembly.centres(self._assembly, t, n if self._done else t + self.half + 1,
                                 self.half)[-1]
-        return len(self._windows) > last
+        return self._inverted > last
 
     def _frame(self, t: int, n: int) -> np.ndarray:
         z = assembly.frame(self._windows, self._assembly, t, n, self.half)
