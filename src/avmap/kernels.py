@@ -192,18 +192,20 @@ def best_windows(emis, logstart, logtrans, length, path_bound, n_best):
 
 @njit(cache=True, nogil=True)
 def window_paths(emis, chosen, logstart, logtrans, length):
-    """Viterbi state paths (N, length) of every window under its chosen subset (N,)."""
+    """Viterbi state paths (N, R, length) of every window under each of its R chosen
+    subsets (N, R)."""
     n, k = emis.shape[0] - length + 1, emis.shape[2]
-    paths = np.empty((n, length), np.int64)
+    paths = np.empty((n, chosen.shape[1], length), np.int64)
     back = np.empty((length, k), np.int64)
     delta, new = np.empty(k), np.empty(k)
     for t in range(n):
-        _viterbi(emis, t, chosen[t], logstart, logtrans, length, delta, new, back)
-        state = delta.argmax()
-        paths[t, length - 1] = state
-        for j in range(length - 1, 0, -1):
-            state = back[j, state]
-            paths[t, j - 1] = state
+        for r in range(chosen.shape[1]):
+            _viterbi(emis, t, chosen[t, r], logstart, logtrans, length, delta, new, back)
+            state = delta.argmax()
+            paths[t, r, length - 1] = state
+            for j in range(length - 1, 0, -1):
+                state = back[j, state]
+                paths[t, r, j - 1] = state
     return paths
 
 

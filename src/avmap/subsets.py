@@ -52,8 +52,11 @@ def posteriors(scores: np.ndarray, scale: float) -> np.ndarray:
 
 def state_paths(bank: ModelBank, emis: np.ndarray, chosen: np.ndarray,
                 length: int = 13) -> np.ndarray:
-    """Audio state paths U^a (N, W) of the windows sliding over ``emis`` under ``chosen``."""
-    return kernels.window_paths(emis, chosen, bank.a_logstart, bank.a_logtrans, length)
+    """Audio state paths U^a (N, W) of the windows sliding over ``emis`` under ``chosen``
+    (N,), or (N, R, W) under each of R subsets per window, ``chosen`` (N, R)."""
+    paths = kernels.window_paths(emis, np.ascontiguousarray(chosen).reshape(len(chosen), -1),
+                                 bank.a_logstart, bank.a_logtrans, length)
+    return paths.reshape(chosen.shape + (length,))
 
 
 def subset_paths(bank: ModelBank, emis: np.ndarray, length: int = 13):

@@ -145,13 +145,12 @@ def candidate_windows(bank: ModelBank, emis: np.ndarray, cfg: SynthesisConfig, l
     """
     top, scores, _ = subsets.top_subsets(bank, emis, length, n_best)
     n, r = top.shape
-    paths = np.stack([subsets.state_paths(bank, emis, np.ascontiguousarray(top[:, i]), length)
-                      for i in range(r)], axis=1)                          # (N, n, W)
+    paths = subsets.state_paths(bank, emis, top, length)                   # (N, n, W)
     res = invert(bank, top.reshape(-1), paths.reshape(n * r, length),
                  cfg.k1 if k1 is None else k1, cfg.k2 if k2 is None else k2, cfg.tol,
                  cfg.max_iter)
     shape = (n, r) + res.windows.shape[1:]
-    return (top, paths.reshape(n, r, length), res.windows.reshape(shape),
+    return (top, paths, res.windows.reshape(shape),
             res.precisions.reshape(shape), subsets.posteriors(scores, cfg.subset_scale))
 
 
