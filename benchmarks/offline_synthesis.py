@@ -4,6 +4,7 @@ the pipeline's default method on one core; and the speed-up of ``--jobs 2`` on a
 (the test audio repeated to at least 300 s; joblib threads), with its output compared to one process.
 
     python benchmarks/offline_synthesis.py [--results results] [--naive-windows 20]
+        [--max-iter N] [--tol T]
 
 Uses the models and frames of a finished pipeline run (results/models, results/frames).
 """
@@ -13,6 +14,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
+import _em  # noqa: E402
 import _onecore  # noqa: E402,F401
 
 import numpy as np  # noqa: E402
@@ -41,13 +43,14 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--results", default="results")
     ap.add_argument("--naive-windows", type=int, default=20)
+    _em.add_flags(ap)
     args = ap.parse_args()
     results = Path(args.results)
     ms = modelset.open_model_set(results / "models")
     models, bank = ms.models, ms.bank()
     fs = windows.load_frames(sorted((results / "frames").glob("*.parquet")), ms.norm,
                              splits=("test",))
-    cfg = ms.synthesis
+    cfg = _em.settings(ms, args)
     frames = sum(len(a) for a in fs.audio)
     bulk_middle(bank, fs.audio[0][:20], cfg)      # compile the kernels (cached) before timing:
     bulk_middle(bank, fs.audio[0][:3 * kernels.LANES], cfg)    # one window at a time, lanes
@@ -61,7 +64,8 @@ def main():
     naive = (time.perf_counter() - t0) / args.naive_windows
     rtf_bulk = frames * 0.01 / bulk
     rtf_naive = 0.01 / naive
-    print(f"subsets: {len(bank)}; test audio: {frames * 0.01:.1f} s in {len(fs.audio)} utterances")
+    print(f"subsets: {len(bank)}; test audio: {frames * 0.01:.1f} s in {len(fs.audio)} utterances; "
+          f"EM max_iter {cfg.max_iter}, tol {cfg.tol:g}")
     print(f"bulk (avmap.inversion, fhmmi-middle): {bulk:.2f} s -> {rtf_bulk:.1f}x real time "
           f"on one core (target >= 300x)")
     print(f"branch and bound: {runs.mean():.1f} of {len(bank)} subsets Viterbi-scored per "

@@ -1,6 +1,7 @@
 """Streaming synthesis on one core: compute per 10 ms frame (p50 / p99) and delay.
 
     python benchmarks/streaming.py [--results results] [--method fhmmi-causal]
+        [--max-iter N] [--tol T]
 
 Without --method: the model set's streaming default (``avmap stream``'s), the streamable
 method with the lowest validation MSE.
@@ -13,6 +14,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
+import _em  # noqa: E402
 import _onecore  # noqa: E402,F401
 
 import numpy as np  # noqa: E402
@@ -24,23 +26,24 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--results", default="results")
     ap.add_argument("--method", choices=stream.STREAMABLE)
+    _em.add_flags(ap)
     args = ap.parse_args()
     results = Path(args.results)
     ms = modelset.open_model_set(results / "models")
-    bank, norm = ms.bank(), ms.norm
+    bank, norm, cfg = ms.bank(), ms.norm, _em.settings(ms, args)
     args.method = args.method or ms.stream_method
     manifest = results / "corpus" / "manifest.csv"
     rows = [r for r in corpus.read_manifest(manifest) if r.split == "test"]
     per_frame = []
     x, rate = features.read_wav(manifest.parent / rows[0].wav)   # compile the kernels first
     hyb = ms.hybrid()
-    warm = stream.StreamingSynthesizer(bank, norm, rate, ms.synthesis, args.method,
+    warm = stream.StreamingSynthesizer(bank, norm, rate, cfg, args.method,
                                        hybrid=hyb)
     warm.push(x[:rate // 2])
     warm.flush()
     for r in rows:
         x, rate = features.read_wav(manifest.parent / r.wav)
-        synth = stream.StreamingSynthesizer(bank, norm, rate, ms.synthesis,
+        synth = stream.StreamingSynthesizer(bank, norm, rate, cfg,
                                             args.method, hybrid=hyb)
         win, step = synth.window_samples, synth.hop_samples
         hops = [x[:win]] + [x[win + k * step: win + (k + 1) * step]
@@ -55,7 +58,7 @@ def main():
     c = np.array(per_frame) * 1000
     algorithmic = synth.delay_ms
     print(f"subsets: {len(bank)}; method {args.method}; {len(c)} frames of {len(rows)} test "
-          f"utterances")
+          f"utterances; EM max_iter {cfg.max_iter}, tol {cfg.tol:g}")
     print(f"compute per 10 ms frame: p50 {np.percentile(c, 50):.2f} ms, "
           f"p99 {np.percentile(c, 99):.2f} ms, max {c.max():.2f} ms (target p99 < 0.5 ms)")
     print(f"algorithmic delay {algorithmic:.1f} ms ({synth.lookahead} frames of window "

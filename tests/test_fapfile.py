@@ -80,6 +80,8 @@ def test_resample_to_a_chosen_frame_rate():
     (["--out", "{tmp}/x.txt"], "--format faps writes .csv / .parquet / .fap"),
     (["--out", "{tmp}/x.csv", "--format", "rhubarb"], "--format rhubarb writes .tsv"),
     (["--out", "{tmp}/x.csv", "--jobs", "0"], "--jobs 0: at least 1 thread"),
+    (["--max-iter", "0"], "--max-iter 0: the EM needs at least 1 iteration"),
+    (["--tol", "-1"], "--tol -1.0: the EM's tolerance must be > 0"),
     (["--out", "{tmp}/no/such/x.csv"], "does not exist"),
 ])
 def test_synthesize_options_are_checked_before_any_work(tmp_path, capsys, args, message):

@@ -193,6 +193,14 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     np.testing.assert_allclose(streamed.filter(like="fap"),
                                pd.read_csv(tmp_path / "t001_live.csv").filter(like="fap"),
                                atol=2e-3)      # equal up to the CSV's 3 decimals
+    # the EM's settings reach both paths: one iteration, streamed and offline, alike
+    for command, name in (("stream", "t001_stream1.csv"), ("synthesize", "t001_live1.csv")):
+        assert cli.main([command, "--models", models, "--wav", str(wav), "--max-iter", "1",
+                         "--method", live, "--out", str(tmp_path / name)]) == 0
+    one = pd.read_csv(tmp_path / "t001_stream1.csv").filter(like="fap")
+    np.testing.assert_allclose(one, pd.read_csv(tmp_path / "t001_live1.csv").filter(like="fap"),
+                               atol=2e-3)
+    assert np.abs(one - streamed.filter(like="fap")).max().max() > 0.01
     assert cli.main(["render", "--faps", str(tmp_path / "t001.fap"), "--wav", str(wav),
                      "--truth", str(tmp_path / "results" / "frames" / "b0002.parquet"),
                      "--truth-utterance", "t001", "--out", str(tmp_path / "t001.gif"),

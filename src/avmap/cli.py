@@ -101,14 +101,37 @@ def _save_tracks(path, times, names, values, fps: float | None) -> int:
 def _synthesis_settings(ms: modelset.ModelSet, args) -> synthesis.SynthesisConfig:
     """The model set's synthesis settings (the pipeline's), with the flags given overriding."""
     cfg = dataclasses.replace(ms.synthesis)
-    for key in ("k1", "k2"):
+    for key in ("k1", "k2", "max_iter", "tol"):
         if getattr(args, key, None) is not None:
             setattr(cfg, key, getattr(args, key))
     return cfg
 
 
+def _check_em_flags(args) -> None:
+    """Refuse EM settings that cannot work, before any work."""
+    if args.max_iter is not None and args.max_iter < 1:
+        raise ValueError(f"--max-iter {args.max_iter}: the EM needs at least 1 iteration")
+    if args.tol is not None and not args.tol > 0:
+        raise ValueError(f"--tol {args.tol}: the EM's tolerance must be > 0")
+
+
+def _em_flags(p) -> None:
+    """The inversion's settings a synthesis command may override."""
+    p.add_argument("--k1", type=float,
+                   help="weight of the coupling term (default: the pipeline's synthesis.k1)")
+    p.add_argument("--k2", type=float,
+                   help="weight of the visual HMM term (default: the pipeline's synthesis.k2)")
+    p.add_argument("--max-iter", type=int,
+                   help="EM iterations per window at most (default: the pipeline's "
+                        "synthesis.max_iter; fewer is faster, see the README's speed table)")
+    p.add_argument("--tol", type=float,
+                   help="the EM stops when no coordinate moves more, in standardised units "
+                        "(default: the pipeline's synthesis.tol)")
+
+
 def _synthesize(args) -> int:
     _check_output(args.out, args.fps, args.block, args.format, args.jobs)
+    _check_em_flags(args)
     ms = modelset.open_model_set(args.models)
     default = ms.default_method
     method = args.method or (default if default in synthesis.BLOCKWISE else "fhmmi-middle")
@@ -153,11 +176,12 @@ def _synthesize(args) -> int:
 
 def _stream(args) -> int:
     _check_output(args.out)
+    _check_em_flags(args)
     if not args.chunk_ms > 0:
         raise ValueError(f"--chunk-ms {args.chunk_ms}: a chunk holds some audio (> 0 ms)")
     ms = modelset.open_model_set(args.models)
     x, rate = _read_at_model_rate(args.wav, ms.norm)
-    synth = stream.StreamingSynthesizer(ms.bank(), ms.norm, rate, ms.synthesis,
+    synth = stream.StreamingSynthesizer(ms.bank(), ms.norm, rate, _synthesis_settings(ms, args),
                                         args.method or ms.stream_method, ms.window,
                                         ms.hybrid())
     chunk = max(1, int(round(args.chunk_ms / 1000 * rate)))
@@ -258,10 +282,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="synthesis variant (default: the pipeline's chosen one)")
     p.add_argument("--fps", type=int,
                    help="output frame rate (default 100 for CSV / Parquet, 25 for .fap)")
-    p.add_argument("--k1", type=float,
-                   help="weight of the coupling term (default: the pipeline's synthesis.k1)")
-    p.add_argument("--k2", type=float,
-                   help="weight of the visual HMM term (default: the pipeline's synthesis.k2)")
+    _em_flags(p)
     p.add_argument("--block", type=int, default=2000,
                    help="frames per synthesis block (bounds memory on long inputs)")
     p.add_argument("--jobs", type=int, default=1,
@@ -292,6 +313,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="default: the model set's streamable method with the lowest "
                         "validation MSE (synthesis.json)")
     p.add_argument("--chunk-ms", type=float, default=10.0, help="audio per push (ms)")
+    _em_flags(p)
     p.set_defaults(func=_stream)
     p = sub.add_parser("render", help="2D outer-lip animation (GIF / MP4) or frame strip (PNG) "
                                       "of FAP streams, optionally beside the ground truth")

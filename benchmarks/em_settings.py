@@ -1,0 +1,85 @@
+"""Speed against quality of the synthesis settings, on one core: per setting, a method's
+real-time factor on the test audio of a finished run, and its ACC and normalised MSE
+(mean over the FAPs, valid frames of each split concatenated, as metrics.csv) on the test
+and validation utterances.
+
+    python benchmarks/em_settings.py [--results results] [--method M]
+        [--set max_iter=5,tol=0.01 ...]
+
+Each --set is one more row (synthesis keys: max_iter, tol, n_best, k1, k2, subset_scale);
+without any, the rows are the model set's own settings, tol 0.01, max_iter 10 and 5,
+n_best 2 and 1. The settings change only the synthesis: the hybrid's calibration stays
+the one the pipeline made with the model set's settings.
+"""
+import argparse
+import dataclasses
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+import _onecore  # noqa: E402,F401
+
+import numpy as np  # noqa: E402
+
+from avmap import evaluate, modelset, synthesis, windows  # noqa: E402
+
+ROWS = ("", "tol=0.01", "max_iter=10", "max_iter=5", "n_best=2", "n_best=1")
+
+
+def parse(row: str) -> dict:
+    """{key: value} of "key=value,key=value" (ints stay ints)."""
+    out = {}
+    for item in filter(None, row.split(",")):
+        key, value = item.split("=")
+        out[key] = int(value) if value.lstrip("-").isdigit() else float(value)
+    return out
+
+
+def scores(fs: windows.FrameSet, predictions: list) -> tuple[float, float]:
+    """Mean over the FAPs of ACC and NMSE on the valid frames of ``fs``' utterances."""
+    pred = np.vstack([p[ok] for p, ok in zip(predictions, fs.valid)])
+    truth = np.vstack([v[ok] for v, ok in zip(fs.visual, fs.valid)])
+    d = range(truth.shape[1])
+    return (float(np.mean([evaluate.acc(pred[:, i], truth[:, i]) for i in d])),
+            float(np.mean([evaluate.nmse(pred[:, i], truth[:, i]) for i in d])))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--results", default="results")
+    ap.add_argument("--method", help="default: the model set's default method")
+    ap.add_argument("--set", action="append", dest="rows", metavar="KEY=VALUE[,...]")
+    args = ap.parse_args()
+    results = Path(args.results)
+    ms = modelset.open_model_set(results / "models")
+    bank, dyn, hyb = ms.bank(), ms.dynamics(), ms.hybrid()
+    method = args.method or ms.default_method or "fhmmi-middle"
+    tables = sorted((results / "frames").glob("*.parquet"))
+    splits = {s: windows.load_frames(tables, ms.norm, splits=(s,)) for s in ("test", "validation")}
+    test = splits["test"]
+    seconds = sum(len(a) for a in test.audio) * 0.01
+
+    def run(cfg, audios):
+        return [synthesis.synthesize_method(bank, a, cfg, method, ms.window, dynamics=dyn,
+                                            hybrid=hyb) for a in audios]
+
+    run(ms.synthesis, [test.audio[0][:60]])              # compile the kernels first
+    print(f"method {method}; {len(bank)} subsets; test audio {seconds:.1f} s; settings as "
+          f"trained: {dataclasses.asdict(ms.synthesis)}")
+    print("setting | real time, one core | test ACC / NMSE | validation ACC / NMSE")
+    for row in args.rows or ROWS:
+        cfg = dataclasses.replace(ms.synthesis, **parse(row))
+        best = np.inf
+        for _ in range(3):                                # the fastest of three passes
+            t0 = time.perf_counter()
+            pred = run(cfg, test.audio)
+            best = min(best, time.perf_counter() - t0)
+        (ta, tm), (va, vm) = scores(test, pred), scores(splits["validation"],
+                                                        run(cfg, splits["validation"].audio))
+        print(f"{row or 'as trained'} | {seconds / best:.1f}x | {ta:.4f} / {tm:.4f} | "
+              f"{va:.4f} / {vm:.4f}")
+
+
+if __name__ == "__main__":
+    main()
