@@ -17,8 +17,6 @@ from scipy.fftpack import dct
 from scipy.io import wavfile
 from scipy.signal import resample_poly
 
-from avmap import kernels
-
 log = logging.getLogger(__name__)
 
 WIN_S = 0.025
@@ -222,6 +220,8 @@ class StreamingFeatures:
         self._nfft = nfft_for(rate)
         fb = get_filterbanks(26, self._nfft, rate, 0, rate / 2)      # (26, nfft // 2 + 1)
         nonzero = fb != 0
+        from avmap import kernels     # here: the front end's batch jobs need no numba import
+        self._mel_cepstrum = kernels.mel_cepstrum
         self._fb_lo = nonzero.argmax(axis=1)
         width = int((fb.shape[1] - nonzero[:, ::-1].argmax(axis=1) - self._fb_lo).max())
         self._fb_w = np.zeros((len(fb), width))          # each filter's band of bins
@@ -247,8 +247,8 @@ class StreamingFeatures:
         rest in :func:`avmap.kernels.mel_cepstrum` (filter bank, DCT and lifter built once;
         building the bank per frame cost 0.7 ms, and numpy's steps ~20 us a frame)."""
         out = np.empty(N_CEPS)
-        kernels.mel_cepstrum(np.fft.rfft(frame * self._window, self._nfft), self._nfft,
-                             self._fb_lo, self._fb_w, self._cepstra, out)
+        self._mel_cepstrum(np.fft.rfft(frame * self._window, self._nfft), self._nfft,
+                           self._fb_lo, self._fb_w, self._cepstra, out)
         return out
 
     def push(self, samples: np.ndarray) -> list[np.ndarray]:

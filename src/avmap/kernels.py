@@ -246,15 +246,6 @@ def _normalise(v):
     return m, acc
 
 
-@njit(cache=True, nogil=True)
-def _log_gauss(x, mean, prec, const):
-    """log N(x; mean, diag 1 / prec) for vectors (D,); const = log normaliser."""
-    acc = 0.0
-    for d in range(x.shape[0]):
-        acc += (x[d] - mean[d]) ** 2 * prec[d]
-    return const - 0.5 * acc
-
-
 def gauss_terms(variances: np.ndarray):
     """Precisions (..., D) and log normalisers (...) of diagonal Gaussians (..., D)."""
     return 1.0 / variances, -0.5 * (np.log(variances).sum(-1) + variances.shape[-1] * _LOG2PI)
@@ -400,6 +391,24 @@ def _log_space_posteriors(logstart, logtrans, logm, acc, logb, alpha, beta, xi):
 
 
 @njit(cache=True, nogil=True)
+def _quad_forms(xt, mean, prec, quad):
+    """Each frame's (x_t - mean_t)' P_t (x_t - mean_t) into quad (W,), the W frames side by
+    side: xt (Dv, W), mean and prec (Dv, W) or, the same for every frame, (Dv,). Summed over
+    the dimensions in order d = 0, 1, ..., as every quadratic form of these kernels is (so
+    the one-window EM, the lanes and Baum-Welch agree bit for bit)."""
+    dv, w = xt.shape
+    quad[:] = 0.0
+    for d in range(dv):
+        if mean.ndim == 1:
+            mu, p = mean[d], prec[d]
+            for t in range(w):
+                quad[t] += (xt[d, t] - mu) ** 2 * p
+        else:
+            for t in range(w):
+                quad[t] += (xt[d, t] - mean[d, t]) ** 2 * prec[d, t]
+
+
+@njit(cache=True, nogil=True)
 def baum_welch_sums(x, start, trans, logstart, logtrans, logw, means, prec, const):
     """The E-step of Baum-Welch over N windows x (N, W, D) of a diagonal GMM-HMM, summed over
     the windows: K states of M components (a Gaussian HMM: M = 1) of log-weights logw (K, M),
@@ -408,9 +417,9 @@ def baum_welch_sums(x, start, trans, logstart, logtrans, logw, means, prec, cons
     (K,), transition posteriors (K, K), component occupancies (K, M), their weighted sums of
     x and of x ** 2 (K, M, D)).
 
-    Each Gaussian's quadratic form sums over the dimensions in order, as :func:`_log_gauss`
-    does, with a window's W frames side by side (the frame loop vectorises; one frame after
-    the other, each addition waits on the one before)."""
+    Each Gaussian's quadratic forms come from :func:`_quad_forms`, a window's W frames side
+    by side (the frame loop vectorises; one frame after the other, each addition waits on
+    the one before)."""
     n, w, d = x.shape
     k, m = logw.shape
     mf, pf = means.reshape(k * m, d), prec.reshape(k * m, d)
@@ -427,11 +436,7 @@ def baum_welch_sums(x, start, trans, logstart, logtrans, logw, means, prec, cons
             for e in range(d):
                 xt[e, t] = x[q, t, e]
         for j in range(k * m):
-            quad[:] = 0.0
-            for e in range(d):
-                mu, p = mf[j, e], pf[j, e]
-                for t in range(w):
-                    quad[t] += (xt[e, t] - mu) ** 2 * p
+            _quad_forms(xt, mf[j], pf[j], quad)
             i, c = j // m, j % m
             for t in range(w):
                 comp[t, i, c] = logw[i, c] + (const[i, c] - 0.5 * quad[t])
@@ -449,23 +454,6 @@ def baum_welch_sums(x, start, trans, logstart, logtrans, logw, means, prec, cons
                         s1[i, c, e] += r * v
                         s2[i, c, e] += r * v * v
     return total, first, xi, occ, s1, s2
-
-
-@njit(cache=True, nogil=True)
-def _quad_forms(xt, mean, prec, quad):
-    """Each frame's (x_t - mean_t)' P_t (x_t - mean_t) into quad (W,), the W frames side by
-    side: xt (Dv, W), mean and prec (Dv, W) or, the same for every frame, (Dv,). Summed over
-    the dimensions in order, as :func:`_log_gauss` does (the same bits)."""
-    dv, w = xt.shape
-    quad[:] = 0.0
-    for d in range(dv):
-        if mean.ndim == 1:
-            mu, p = mean[d], prec[d]
-            for t in range(w):
-                quad[t] += (xt[d, t] - mu) ** 2 * p
-        else:
-            for t in range(w):
-                quad[t] += (xt[d, t] - mean[d, t]) ** 2 * prec[d, t]
 
 
 @njit(cache=True, nogil=True)
@@ -655,7 +643,8 @@ def _lane_normalise(v, m, acc, e):
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _lane_log_gauss(x, mean, prec, const, out):
-    """:func:`_log_gauss` of every lane: out (L,) from x, mean, prec (D, L), const (L,)."""
+    """log N(x; mean, diag 1 / prec) of every lane, out (L,) from x, mean, prec (D, L) and
+    the log normalisers const (L,); the quadratic form summed as :func:`_quad_forms` does."""
     d_count, nl = x.shape
     for l in range(nl):
         out[l] = 0.0
