@@ -1,7 +1,7 @@
 """Speed against quality of the synthesis settings, on one core: per setting, a method's
-real-time factor on the test audio of a finished run, and its ACC and normalised MSE
-(mean over the FAPs, valid frames of each split concatenated, as metrics.csv) on the test
-and validation utterances.
+real-time factor on the test audio of a finished run, and its ACC and normalised MSE on
+the test and validation utterances (the means over the FAPs of :func:`avmap.evaluate.
+metrics`, which makes metrics.csv).
 
     python benchmarks/em_settings.py [--results results] [--method M]
         [--set max_iter=5,tol=0.01 ...]
@@ -21,6 +21,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 import _onecore  # noqa: E402,F401
 
 import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
 
 from avmap import evaluate, modelset, synthesis, windows  # noqa: E402
 
@@ -34,15 +35,6 @@ def parse(row: str) -> dict:
         key, value = item.split("=")
         out[key] = int(value) if value.lstrip("-").isdigit() else float(value)
     return out
-
-
-def scores(fs: windows.FrameSet, predictions: list) -> tuple[float, float]:
-    """Mean over the FAPs of ACC and NMSE on the valid frames of ``fs``' utterances."""
-    pred = np.vstack([p[ok] for p, ok in zip(predictions, fs.valid)])
-    truth = np.vstack([v[ok] for v, ok in zip(fs.visual, fs.valid)])
-    d = range(truth.shape[1])
-    return (float(np.mean([evaluate.acc(pred[:, i], truth[:, i]) for i in d])),
-            float(np.mean([evaluate.nmse(pred[:, i], truth[:, i]) for i in d])))
 
 
 def main():
@@ -67,19 +59,27 @@ def main():
     run(ms.synthesis, [test.audio[0][:60]])              # compile the kernels first
     print(f"method {method}; {len(bank)} subsets; test audio {seconds:.1f} s; settings as "
           f"trained: {dataclasses.asdict(ms.synthesis)}")
-    print("setting | real time, one core | test ACC / NMSE | validation ACC / NMSE")
+    speed, parts = {}, []
     for row in args.rows or ROWS:
+        name = row or "as trained"
         cfg = dataclasses.replace(ms.synthesis, **parse(row))
         best = np.inf
         for _ in range(3):                                # the fastest of three passes
             t0 = time.perf_counter()
             pred = run(cfg, test.audio)
             best = min(best, time.perf_counter() - t0)
-        (ta, tm), (va, vm) = scores(test, pred), scores(splits["validation"],
-                                                        run(cfg, splits["validation"].audio))
-        print(f"{row or 'as trained'} | {seconds / best:.1f}x | {ta:.4f} / {tm:.4f} | "
-              f"{va:.4f} / {vm:.4f}")
-
+        speed[name] = seconds / best
+        for fs, frames in ((test, pred), (splits["validation"],
+                                          run(cfg, splits["validation"].audio))):
+            parts += [fs.prediction_table(i, name, z) for i, z in enumerate(frames)]
+    truth = pd.concat([pd.read_parquet(p) for p in tables], ignore_index=True)
+    table = evaluate.metrics(pd.concat(parts, ignore_index=True), truth, test.visual_columns)
+    mean = table[table["fap"] == "mean"].set_index(["method", "split"])
+    print("setting | real time, one core | test ACC / NMSE | validation ACC / NMSE")
+    for name, rtf in speed.items():
+        t, v = mean.loc[(name, "test")], mean.loc[(name, "validation")]
+        print(f"{name} | {rtf:.1f}x | {t['acc']:.4f} / {t['mse']:.4f} | "
+              f"{v['acc']:.4f} / {v['mse']:.4f}")
 
 if __name__ == "__main__":
     main()

@@ -96,6 +96,8 @@ def _covering_reference(means, prec, last):
     out = np.zeros((5, t_count, d))
     for f in range(t_count):
         cover = [c for c in range(f - h, f + h + 1) if 0 <= c < t_count and c <= last]
+        if not cover:                           # beyond the last centre's reach: not compared
+            continue
         pos = [f - c + h for c in cover]
         p = np.array([prec[c, k] for c, k in zip(cover, pos)])
         m = np.array([means[c, k] for c, k in zip(cover, pos)])

@@ -108,9 +108,8 @@ class ModelBank:
 @dataclass
 class Inversion:
     """Inverted windows (N, W, Dv), objective L before each EM iteration's M-step (iters, N),
-    iterations
-    (N,), and the precision (N, W, Dv) of each frame's Gaussian (eq. 5's denominator over
-    k1 + k2): how sure the EM is of each coordinate."""
+    iterations (N,), and the precision (N, W, Dv) of each frame's Gaussian (eq. 5's
+    denominator over k1 + k2): how sure the EM is of each coordinate."""
 
     windows: np.ndarray
     objective: np.ndarray
@@ -142,15 +141,15 @@ def invert(bank: ModelBank, chosen: np.ndarray, paths: np.ndarray, k1: float = 0
     EM: E-step h_tk (coupling responsibilities, eqs. 1, 3) and H_til (visual state x mixture
     posteriors, eqs. 2, 4); M-step the precision-weighted mean of eq. 5. A window stops when
     no coordinate moves more than ``tol`` (standardised units) or after ``max_iter``.
-    The result depends on the window only through (subset, path), so from 2 x LANES windows on
-    (the bulk calls) each distinct pair is inverted once.
+    The result depends on the window only through (subset, path), so from kernels.BULK
+    windows on (the bulk calls) each distinct pair is inverted once.
     """
     if max_iter < 1:
         raise ValueError(f"max_iter must be at least 1, not {max_iter}")
     if len(chosen) == 0:
         empty = np.empty((0,) + paths.shape[1:] + bank.v_means.shape[-1:])
         return Inversion(empty, np.empty((0, 0)), np.zeros(0, np.int64), empty.copy())
-    dedupe = len(chosen) >= 2 * kernels.LANES     # fewer: one by one, the sort costs more
+    dedupe = len(chosen) >= kernels.BULK          # fewer: one by one, the sort costs more
     if dedupe:
         key = _pair_keys(chosen, paths, bank.a_means.shape[1])
         _, first, inverse = np.unique(key, axis=0 if key.ndim == 2 else None,

@@ -500,7 +500,7 @@ def _e_step(o, xt, s, cw, cc, cm, cp, v_start, v_logstart, v_trans, v_logtrans, 
 
 
 @njit(cache=True, nogil=True)
-def _m_step(o, s, h, hv, cpm, cp, v_pm, v_prec, k1, k2, num, den, prec):
+def _m_step(o, s, h, hv, cpm, cp, v_pm, v_prec, k1, k2, num, den, pw, prec):
     """Paper eq. 5: every frame t of the window o (W, Dv) becomes, in place,
 
         o_t = [k1 sum_k h_tk P_k mu_k + k2 sum_il H_til P_il mu_il]
@@ -510,27 +510,29 @@ def _m_step(o, s, h, hv, cpm, cp, v_pm, v_prec, k1, k2, num, den, prec):
     P mu in cpm and P in cp (Kc, Dv, W) gathered along the path, (P_il, mu_il) the visual
     Gaussians of subset s (v_pm holds P mu); h (W, Kc) and hv (W, Kv, Mv) from the E-step.
     The denominator, the precision of frame t's Gaussian (times k1 + k2), goes to prec
-    (W, Dv); num, den (Dv, W) are scratch (the frames side by side). Returns the largest
-    change of a coordinate.
+    (W, Dv); num, den (Dv, W) and pw (W,), a Gaussian's weight per frame, are scratch (the
+    frames side by side). Returns the largest change of a coordinate.
     """
     w, dv = o.shape
     kc, kv, mv = h.shape[1], hv.shape[1], hv.shape[2]
     num[:] = 0.0
     den[:] = 0.0
     for c in range(kc):
+        for t in range(w):
+            pw[t] = k1 * h[t, c]
         for d in range(dv):
             for t in range(w):
-                p = k1 * h[t, c]
-                num[d, t] += p * cpm[c, d, t]
-                den[d, t] += p * cp[c, d, t]
+                num[d, t] += pw[t] * cpm[c, d, t]
+                den[d, t] += pw[t] * cp[c, d, t]
     for i in range(kv):
         for m in range(mv):
+            for t in range(w):
+                pw[t] = k2 * hv[t, i, m]
             for d in range(dv):
                 pm, pr = v_pm[s, i, m, d], v_prec[s, i, m, d]
                 for t in range(w):
-                    p = k2 * hv[t, i, m]
-                    num[d, t] += p * pm
-                    den[d, t] += p * pr
+                    num[d, t] += pw[t] * pm
+                    den[d, t] += pw[t] * pr
     moved = 0.0
     for t in range(w):
         for d in range(dv):
@@ -545,6 +547,9 @@ def _m_step(o, s, h, hv, cpm, cp, v_pm, v_prec, k1, k2, num, den, prec):
 #: 32 is the smallest count numba's loop vectoriser packs (with 8 it unrolls to scalar code),
 #: and 64 measured no faster.
 LANES = 32
+#: From this many windows on, :func:`invert_windows` runs the lanes (fewer would leave most
+#: of a round's lanes idle) and :func:`avmap.inversion.invert` de-duplicates them first.
+BULK = 2 * LANES
 
 
 def invert_windows(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_start,
@@ -561,12 +566,12 @@ def invert_windows(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_s
     cost an E-step that nothing else needs); iterations (N,), at least 1; precisions
     (N, W, Dv) of each frame's Gaussian in the last M-step, times k1 + k2).
 
-    From 2 x LANES windows on, :func:`_invert_lanes` runs LANES windows in lock step (SIMD
+    From BULK windows on, :func:`_invert_lanes` runs LANES windows in lock step (SIMD
     across windows, refilling a lane when its window stops), otherwise :func:`_invert_each`
     one after the other; the two give identical results, bit for bit (every lane does the
     scalar code's operations in its order).
     """
-    run = _invert_lanes if len(o) >= 2 * LANES else _invert_each
+    run = _invert_lanes if len(o) >= BULK else _invert_each
     return run(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_start, v_logstart,
                v_trans, v_logtrans, v_logw, v_means, v_prec, v_pm, v_const, k1, k2, tol,
                max_iter)
@@ -587,7 +592,7 @@ def _invert_each(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_sta
                              np.empty((w, kv)))
     alpha, beta, scale = np.empty((w, kv)), np.empty((w, kv)), np.empty(w)
     num, den, no_xi = np.empty((dv, w)), np.empty((dv, w)), np.empty((0, 0))
-    xt, quad = np.empty((dv, w)), np.empty(w)
+    xt, quad, pw = np.empty((dv, w)), np.empty(w), np.empty(w)
     cw, cc = np.empty((kc, w)), np.empty((kc, w))
     cm, cp, cpm = np.empty((kc, dv, w)), np.empty((kc, dv, w)), np.empty((kc, dv, w))
     for q in range(n):
@@ -604,7 +609,7 @@ def _invert_each(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_sta
                              v_logw, v_means, v_prec, v_const, h, hv, comp, logm, acc, logb,
                              alpha, beta, scale, quad, no_xi)
             objective[it, q] = k1 * cl + k2 * vl
-            moved = _m_step(x, s, h, hv, cpm, cp, v_pm, v_prec, k1, k2, num, den, prec[q])
+            moved = _m_step(x, s, h, hv, cpm, cp, v_pm, v_prec, k1, k2, num, den, pw, prec[q])
             it += 1
             if it == max_iter or moved < tol:
                 break
@@ -814,8 +819,9 @@ def _lane_add(num, den, weight, pm, prec):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _lane_m_step(lane, h, hv, k1, k2, update, moved, num, den, p):
-    """:func:`_m_step` of the lanes where update (L,) is True (the others' x stays); moved
+def _lane_m_step(lane, h, hv, k1, k2, window, moved, num, den, p):
+    """:func:`_m_step` of the lanes that hold a window (window (L,) >= 0; an idle lane's x
+    stays); moved
     (L,) gets every lane's largest change; num, den (Dv, L), p (L,) scratch."""
     x, den_last, _, _, _, cp, cpm, _, _, _, vp, vpm, _, _ = lane
     w, kc, nl = h.shape
@@ -839,7 +845,7 @@ def _lane_m_step(lane, h, hv, k1, k2, update, moved, num, den, p):
             for l in range(nl):
                 new = num[d, l] / den[d, l]
                 moved[l] = max(moved[l], abs(new - x[t, d, l]))
-                if update[l]:
+                if window[l] >= 0:
                     x[t, d, l], den_last[t, d, l] = new, den[d, l]
 
 
@@ -872,7 +878,6 @@ def _invert_lanes(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_st
     coupling, visual, g, top, z = (np.zeros(nl), np.zeros(nl), np.zeros(nl), np.zeros(nl),
                                    np.zeros(nl))
     num, den, moved = np.zeros((dv, nl)), np.zeros((dv, nl)), np.zeros(nl)
-    update = np.zeros(nl, np.bool_)
     window = np.full(nl, -1, np.int64)          # each lane's window, -1 when idle
     it = np.zeros(nl, np.int64)
     logb1, beta1 = np.empty((w, kv)), np.empty((w, kv))
@@ -888,7 +893,6 @@ def _invert_lanes(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_st
         logm, acc = fb[0], fb[1]
         for l in range(nl):
             q = window[l]
-            update[l] = q >= 0
             if q < 0:
                 continue
             if failed[l]:                   # every reachable state underflowed: log space
@@ -901,7 +905,7 @@ def _invert_lanes(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_st
                 for m in range(mv):
                     for l in range(nl):
                         hv[t, i, m, l] *= alpha[t, i, l]
-        _lane_m_step(lane, h, hv, k1, k2, update, moved, num, den, g)
+        _lane_m_step(lane, h, hv, k1, k2, window, moved, num, den, g)
         for l in range(nl):
             q = window[l]
             if q < 0:
