@@ -2,6 +2,9 @@
 results: results
 utterances_per_job: 64   # front-end batch size: utterances processed by one job
 
+report:
+  screenshots: false       # true: browser screenshots of report.html (needs chromium)
+
 corpus:
   # Path to a corpus manifest.csv (see README, "Bring your own corpus").
   # Leave empty to generate the demo corpus below into results/corpus/.
@@ -60,8 +63,9 @@ fhmm:
 synthesis:
   k1: 0.8                  # weight of log P(O^v | U^a), the coupling along the audio path
   k2: 0.2                  # weight of log P(O^v | visual HMM)
-  tol: 0.001               # EM stops when no coordinate moves more (standardised units)
-  max_iter: 20
+  tol: 0.01                # EM stops when no coordinate moves more (standardised units)
+  max_iter: 5
+  methods: core            # core (the default set) or all (every method: the ablation)
   assembly: auto           # auto (best on validation) or a method, e.g. fhmmi-middle
   n_best: 3                # fhmmi-soft-*: candidate subsets per window, mixed by posterior
   subset_scale: 0.02       # their posterior: softmax(subset_scale x window Viterbi score)

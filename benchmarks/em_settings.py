@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
+import _record  # noqa: E402
 import _onecore  # noqa: E402,F401
 
 import numpy as np  # noqa: E402
@@ -82,4 +83,5 @@ def main():
               f"{v['acc']:.4f} / {v['mse']:.4f}")
 
 if __name__ == "__main__":
-    main()
+    with _record.recorded(Path(__file__).stem):
+        main()

@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
+import _record  # noqa: E402
 import _em  # noqa: E402
 import _onecore  # noqa: E402,F401
 
@@ -99,4 +100,5 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    with _record.recorded(Path(__file__).stem):
+        main()

@@ -1,6 +1,7 @@
 """The whole pipeline from scratch on 2 cores: wall time, per-rule time and peak memory.
 
     python benchmarks/pipeline.py [--paper-scale] [--workdir DIR] [--set frontend.deltas=causal]
+        [--record]
 
 Runs `snakemake --cores 2` on the demo corpus (default size, or the paper's 129 x 5 + 9) in
 a fresh working directory, then sums Snakemake's per-job benchmark files by rule.
@@ -15,6 +16,9 @@ from collections import defaultdict
 from pathlib import Path
 
 import yaml
+
+sys.path.insert(0, str(Path(__file__).parent))
+import _record  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -68,4 +72,5 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    with _record.recorded("pipeline-paper-scale" if "--paper-scale" in sys.argv else "pipeline"):
+        main()

@@ -41,5 +41,14 @@ def process_corpus(root: Path, cfg: frames.FrontEndConfig):
     return out
 
 
+def float32_tolerance(values: np.ndarray, terms: int) -> float:
+    """Absolute tolerance on results that went through float32 sums of ``terms`` products
+    (the window MLP): the standard rounding bound, terms x float32's machine epsilon, times
+    the results' magnitude. Which bits round depends on the BLAS kernel the CPU selects and
+    on the arrays' shapes, so two computations of the same float32 product may differ by
+    that much, never more."""
+    return terms * float(np.finfo(np.float32).eps) * float(np.max(np.abs(values)))
+
+
 def truth_meta(root: Path, utt: str) -> dict:
     return json.loads((root / "truth" / f"{utt}.json").read_text())

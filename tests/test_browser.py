@@ -5,8 +5,8 @@ import pytest
 
 from avmap import browser, features, player, render, report
 
-pytestmark = pytest.mark.skipif(bool(browser.available()),
-                                reason=f"no headless browser here: {browser.available()}")
+pytestmark = pytest.mark.skipif(bool(browser.missing()),
+                                reason=f"no headless browser here: {browser.missing()}")
 
 
 @pytest.fixture(scope="module")
@@ -18,13 +18,13 @@ def page(tmp_path_factory):
     t = np.arange(n) / 100
     truth = np.column_stack([80 * np.sin(2 * np.pi * (1 + i) * t / 3) for i in range(6)])
     truth[100:105] = np.nan                                       # invalid frames: not drawn
-    tracks = {"fhmmi-a": truth[:-3] * 0.5 + rng.normal(0, 5, (n - 3, 6)),
+    tracks = {"fhmmi-middle": truth[:-3] * 0.5 + rng.normal(0, 5, (n - 3, 6)),
               "ridge": -truth[:, ::-1]}
     rate = 16000
     wav = (0.1 * np.sin(2 * np.pi * 220 * np.arange(3 * rate) / rate), rate)
     colours = report.method_colours(tracks)
     html = report.html_page([("Player", player.player_html("test: u1", cols, truth, tracks,
-                                                           wav, colours, "fhmmi-a"))],
+                                                           wav, colours, "fhmmi-middle"))],
                             "player test", scripts=player.script())
     path = tmp_path_factory.mktemp("page") / "page.html"
     path.write_text(html)
@@ -43,11 +43,11 @@ def test_player_draws_the_fap_stream_at_the_audio_time(page, tmp_path):
         for seconds in (0.5, 2.2):
             state = browser.seek(driver, 0, seconds)
             k = int(round((seconds - features.WIN_S / 2) * 100))
-            assert state["frame"] == k and state["method"] == "fhmmi-a"
+            assert state["frame"] == k and state["method"] == "fhmmi-middle"
             np.testing.assert_allclose(state["points"]["ground truth"],
                                        _expected(cols, np.round(truth), k), atol=1e-3)
-            np.testing.assert_allclose(state["points"]["fhmmi-a"],
-                                       _expected(cols, np.round(tracks["fhmmi-a"]), k),
+            np.testing.assert_allclose(state["points"]["fhmmi-middle"],
+                                       _expected(cols, np.round(tracks["fhmmi-middle"]), k),
                                        atol=1e-3)
         state = browser.seek(driver, 0, 1.0237)                   # frame 101: invalid truth
         assert state["frame"] == 101 and state["points"]["ground truth"] is None

@@ -30,13 +30,14 @@ def _section(path):
     return node
 
 
-def test_every_key_is_described_and_in_the_readme():
-    readme = (REPO / "README.md").read_text()
+def test_every_key_is_described_in_the_generated_reference():
+    reference = settings.config_reference(SCHEMA)
+    assert (REPO / "docs" / "configuration.md").read_text() == reference, \
+        "docs/configuration.md is stale: python -m avmap.settings > docs/configuration.md"
     for path, node in _keys(SCHEMA):
         assert node.get("description"), f"{'.'.join(path)} has no description"
-        if node.get("type") != "object":          # the README's table row: section.`key`
-            row = f"| {'.'.join(path[:-1] + (f'`{path[-1]}`',))} |"
-            assert row in readme, f"README does not document {'.'.join(path)}"
+        if node.get("type") != "object":
+            assert f"| `{path[-1]}` |" in reference, f"{'.'.join(path)} is not in the reference"
 
 
 @pytest.mark.parametrize("section", SECTIONS)

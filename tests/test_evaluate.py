@@ -61,9 +61,9 @@ def test_report_figures_and_page():
                         "markers_dropped": 0})
     tqc = pd.DataFrame({"status": ["trained", "merged into subset 1"]})
     wav = (np.sin(np.arange(8000) / 7) * 0.1, 16000)
-    page, pngs = report.build({"k1": 0.8}, fqc, tqc, metrics, "fhmmi-middle", frames_, preds,
-                              {"fhmmi-middle": "paper", "ridge": "baseline"},
-                              wavs={"v1": wav, "t1": wav})
+    page, pngs = report.build(report.ReportInputs({"k1": 0.8}, fqc, tqc, metrics,
+                                                  "fhmmi-middle", frames_, preds,
+                                                  wavs={"v1": wav, "t1": wav}))
     assert pngs["traces"][:4] == b"\x89PNG" and pngs["bars"][:4] == b"\x89PNG"
     for text in ("Fig. 1", "Fig. 2", "fhmmi-middle (default)", "ridge",
                  "Within 112.5 ms: the best FHMM method, fhmmi-middle, is ahead of ridge"):
@@ -72,6 +72,16 @@ def test_report_figures_and_page():
     order = [page.index(x) for x in ("Results at a glance", "Fig. 1", "Watch and listen",
                                      "<summary>Configuration")]
     assert order == sorted(order) and page.count("class='avmap-player'") == 2
+    assert "Ablation" not in page                 # the core set only: no ablation table
+    # a run of every method adds the ablation table; the figures stay with the core set
+    extra = preds[preds["method"] == "ridge"].assign(method="fhmmi-causal")
+    wide = evaluate.metrics(pd.concat([preds, extra]), frames_, ["fap51", "fap52"])
+    wide["delay_ms"] = 112.5
+    page2, _ = report.build(report.ReportInputs({"k1": 0.8}, fqc, tqc, wide, "fhmmi-middle",
+                                                frames_, pd.concat([preds, extra])))
+    assert "Ablation: every method" in page2
+    glance = page2[page2.index("Results at a glance"):page2.index("Fig. 1:")]
+    assert "fhmmi-causal" not in glance and "fhmmi-causal" in page2
     assert "<script>" in page
     assert not re.search(r"<(script|link|img)[^>]+(src|href)=['\"]https?:", page)  # no CDN
 

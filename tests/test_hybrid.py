@@ -152,8 +152,7 @@ def test_calibration_on_training_utterances():
     for i in (0, 2, 4):
         c = windows.valid_centres(fs.valid[i], 13)
         padded = windows.pad_edges(fs.audio[i], 6)
-        m, p = synthesis.method_windows(bank, subsets.frame_emissions(bank, padded), cfg,
-                                        "fhmmi-soft-middle", 13)
+        m, p = synthesis.window_sources(bank, padded, cfg, 13, ("soft",))["soft"]
         prec.append(p[c])
         err.append(m[c] - windows.stack(fs.visual[i], c, 13))
         fused = (h.trust * p * m + reg.precision * reg.prior(padded)) / (h.trust * p +
@@ -181,12 +180,12 @@ def test_expert_methods_assemble_the_regressions_windows_alone(bank_and_data):
     audio = rng.normal(size=(60, 3))
     dyn = np.array([[4.0, 3.0], [1.0, 1.0]])
     h = toy_hybrid(3, 2)
-    out = synthesis.synthesize_all(bank, audio, synthesis.SynthesisConfig(), dynamics=dyn,
-                                   hybrid=h)
+    out = synthesis.synthesize_all(bank, audio, synthesis.SynthesisConfig(methods="all"),
+                                   dynamics=dyn, hybrid=h)
     prior = h.regression.prior(windows.pad_edges(audio, 6))
     prec = np.broadcast_to(h.regression.precision, prior.shape)
-    np.testing.assert_allclose(out["expert-causal"], assembly.assemble(prior, "causal_average"))
-    np.testing.assert_allclose(out["expert-overlap-add"], assembly.assemble(prior, "overlap_add"))
+    np.testing.assert_allclose(out["expert-causal"], assembly.assemble(prior, "causal"))
+    np.testing.assert_allclose(out["expert-overlap-add"], assembly.assemble(prior, "overlap-add"))
     np.testing.assert_allclose(out["expert-trajectory"], trajectory.offline(
         prior, prec, dyn, h.expert_delta_precision), atol=1e-12)
     assert not np.allclose(out["expert-causal"], out["fhmmi-hybrid-causal"])

@@ -5,6 +5,8 @@ import pytest
 
 from avmap import (assembly, fhmm, hybrid, inversion, kernels, reference, subsets, synthesis,
                    windows)
+from avmap import methods as registry
+from conftest import float32_tolerance
 from test_fhmm import C_MEANS, draw
 
 
@@ -74,7 +76,7 @@ def test_assembly_variants():
         np.testing.assert_allclose(assembly.assemble(win, method)[:, 0], np.arange(t))
     win[:, :, 0] += np.arange(t)[:, None]    # now window c is off by c
     mid = assembly.assemble(win, "middle")[:, 0]
-    causal = assembly.assemble(win, "causal_average")[:, 0]
+    causal = assembly.assemble(win, "causal")[:, 0]
     np.testing.assert_allclose(mid, 2 * np.arange(t))
     assert causal[10] == pytest.approx(10 + np.mean(np.arange(4, 11)))
     with pytest.raises(ValueError):
@@ -392,19 +394,22 @@ def toy_hybrid(da: int, dv: int, length: int = 13, seed: int = 0,
                          *rng.uniform(1, 5, (2, 2, dv)))
 
 
-@pytest.mark.parametrize("method", synthesis.BLOCKWISE)
+@pytest.mark.parametrize("method", [m.name for m in registry.REGISTRY.values() if m.blockwise])
 def test_blockwise_synthesis_equals_whole_utterance(bank_and_data, method):
     _, bank, rng = bank_and_data
     audio = rng.normal(size=(75, 3)) * 2
     dyn = np.array([[4.0, 3.0], [1.0, 1.0]])           # (2, Dv) delta precisions
     hyb = toy_hybrid(3, 2)
-    whole = synthesis.synthesize_all(bank, audio, synthesis.SynthesisConfig(),
-                                     dynamics=dyn, hybrid=hyb)[method]
+    cfg = synthesis.SynthesisConfig(methods="all")
+    whole = synthesis.synthesize_all(bank, audio, cfg, dynamics=dyn, hybrid=hyb)[method]
     seen = []
-    blocks = synthesis.synthesize_method(bank, audio, synthesis.SynthesisConfig(), method,
-                                         block=16, progress=lambda d, t: seen.append((d, t)),
+    blocks = synthesis.synthesize_method(bank, audio, cfg, method, block=16,
+                                         progress=lambda d, t: seen.append((d, t)),
                                          dynamics=dyn, hybrid=hyb)
-    np.testing.assert_allclose(blocks, whole, rtol=0, atol=1e-12)
+    # float64 paths equal to rounding; the window MLP (hybrid, expert) runs in float32, whose
+    # products round by the BLAS kernel and the block's shape
+    tol = float32_tolerance(whole, 3 * 13) if registry.get(method).needs_regression else 1e-12
+    np.testing.assert_allclose(blocks, whole, rtol=0, atol=tol)
     assert seen[-1] == (75, 75) and len(seen) == 5
 
 

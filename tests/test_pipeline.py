@@ -17,6 +17,7 @@ from scipy.signal import resample_poly
 
 from avmap import (browser, cli, corpus, exports, fapfile, features, fhmm, modelset, stream,
                    synthesis)
+from avmap import methods as registry
 from avmap.demo import generator
 from conftest import REPO
 
@@ -38,9 +39,10 @@ def _jobs(out: str) -> dict[str, int]:
 SMALL_CLUSTERS = {"n_pass1": 6, "n_pass2": 6, "n_audio": 3, "min_windows": 15}
 
 
-def _config(workdir: Path, **demo) -> Path:
+def _config(workdir: Path, methods: str = "core", **demo) -> Path:
     cfg = yaml.safe_load((REPO / "config.yaml").read_text())
     cfg["corpus"]["demo"].update(demo)
+    cfg["synthesis"]["methods"] = methods
     cfg["clustering"].update(SMALL_CLUSTERS)
     cfg["fhmm"].update(shard_size=4, n_iter=10)
     cfg["utterances_per_job"] = 3
@@ -78,8 +80,9 @@ def test_cluster_profiles_build_the_dag(tmp_path, profile):
 def test_jobs_submitted_through_the_cluster_generic_executor(tmp_path):
     """The small pipeline through the cluster-generic profile, with a local scheduler
     (tests/local_scheduler.sh) instead of qsub: every job a detached process, its resources
-    passed to the submit command, its log written, a failed job retried."""
-    _config(tmp_path, sentences=2, repetitions=3, test_sentences=1)
+    passed to the submit command, its log written, a failed job retried; every method
+    (``synthesis.methods: all``) synthesised and evaluated."""
+    _config(tmp_path, "all", sentences=2, repetitions=3, test_sentences=1)
     sched = tmp_path / "scheduler"
     sched.mkdir()
     (sched / "fail_once").write_text("prepare_summary")
@@ -94,7 +97,9 @@ def test_jobs_submitted_through_the_cluster_generic_executor(tmp_path):
          "--until", "evaluate"],
         capture_output=True, text=True, timeout=900)
     assert res.returncode == 0, (res.stdout + res.stderr)[-3000:]
-    assert (tmp_path / "results" / "metrics.csv").exists()
+    metrics = pd.read_csv(tmp_path / "results" / "metrics.csv")
+    assert set(metrics["method"]) == set(registry.REGISTRY)
+    assert metrics[["acc", "mse"]].notna().all().all()
     sub = pd.read_csv(sched / "submitted.tsv", sep="\t", names=["id", "rule", "mem", "runtime"])
     assert (sub["rule"] == "prepare_summary").sum() == 2            # failed once, retried
     shard = sub[sub["rule"] == "train_shard"]
@@ -132,7 +137,7 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     # synthesis, evaluation and the report
     metrics = pd.read_csv(tmp_path / "results" / "metrics.csv")
     assert set(metrics["split"]) == {"validation", "test"}
-    assert set(synthesis.VARIANTS) | {"ridge", "mlp", "gmm", "gmm-mlpg"} == set(metrics["method"])
+    assert set(metrics["method"]) == set(registry.CORE)
     assert metrics[["acc", "mse"]].notna().all().all()
     page = (tmp_path / "results" / "report.html").read_text()
     assert "Fig. 1" in page and "data:image/png;base64," in page
@@ -214,6 +219,22 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     res = _snakemake(tmp_path, "-n")
     assert "Nothing to be done" in res.stdout + res.stderr
 
+    # screenshots by the config alone: the same DAG on every host; without a browser the
+    # rule fails and its log says why
+    cfg = yaml.safe_load((tmp_path / "config.yaml").read_text())
+    cfg["report"] = {"screenshots": True}
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
+    assert _jobs(_snakemake(tmp_path, "-n").stdout) == {"report_screenshots": 1, "all": 1}
+    res = _snakemake(tmp_path)
+    log = (tmp_path / "results" / "logs" / "report" / "screenshots.log").read_text()
+    if browser.missing():
+        assert res.returncode != 0 and "is not installed" in log
+    else:
+        assert res.returncode == 0, res.stderr[-3000:]
+        assert (tmp_path / "results" / "figures" / "report_player.png").stat().st_size > 1000
+    cfg["report"] = {"screenshots": False}
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
+
     # a front-end value reruns the front end, not the corpus
     cfg = yaml.safe_load((tmp_path / "config.yaml").read_text())
     cfg["frontend"]["lowpass_hz"] = 12.0
@@ -228,9 +249,8 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
     jobs = _jobs(_snakemake(tmp_path, "-n").stdout)
     assert "demo_corpus" not in jobs and "prepare_batch" not in jobs
-    shots = {} if browser.available() else {"report_screenshots": 1}   # where Chromium is
     assert jobs == {"hybrid": 1, "synthesize": 2, "evaluate": 1, "animate": 2, "report": 1,
-                    "all": 1, **shots}
+                    "all": 1}
 
     # the audio sub-cluster count reruns the audio clustering and training only
     cfg["clustering"]["n_audio"] = 2
@@ -238,7 +258,7 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     jobs = _jobs(_snakemake(tmp_path, "-n").stdout)
     assert jobs == {"audio_subclasses": 1, "train_shard": 3, "training_summary": 1,
                     "hybrid": 1, "synthesize": 2, "evaluate": 1, "animate": 2, "report": 1,
-                    "all": 1, **shots}
+                    "all": 1}
 
 
 def test_one_bad_utterance_does_not_stop_the_others(tmp_path):

@@ -3,6 +3,8 @@ import numpy as np
 import pytest
 
 from avmap import features, fhmm, inversion, stream, synthesis, windows
+from avmap import methods as registry
+from conftest import float32_tolerance
 from test_inversion import toy_hybrid
 
 FAPS = [f"fap{n}" for n in range(51, 54)]
@@ -31,7 +33,8 @@ def test_streaming_equals_offline(setup, method):
     bank, norm, x, rate, z = setup
     cfg = synthesis.SynthesisConfig()
     hyb = toy_hybrid(z.shape[1], len(FAPS))
-    offline = synthesis.synthesize_all(bank, z, cfg, hybrid=hyb)[method] * 2.0 + [1.0, 2.0, 3.0]
+    offline = synthesis.synthesize_all(bank, z, cfg, hybrid=hyb, which=[method])[method] * 2.0 \
+        + [1.0, 2.0, 3.0]
     synth = stream.StreamingSynthesizer(bank, norm, rate, cfg, method, hybrid=hyb)
     rng = np.random.default_rng(1)
     got, i = [], 0
@@ -42,7 +45,8 @@ def test_streaming_equals_offline(setup, method):
     got += synth.flush()
     assert [t for t, _ in got] == list(range(len(offline)))
     # the hybrid's MLP runs in float32: one window's product rounds unlike a whole utterance's
-    atol = 1e-6 if method.startswith("fhmmi-hybrid") else 1e-8
+    atol = float32_tolerance(offline, z.shape[1] * 13) if registry.get(method).needs_regression \
+        else 1e-8
     np.testing.assert_allclose(np.stack([v for _, v in got]), offline, rtol=0, atol=atol)
     whole = stream.StreamingSynthesizer(bank, norm, rate, cfg, method, hybrid=hyb)
     at_once = whole.push(x) + whole.flush()     # many more frames than its buffers hold

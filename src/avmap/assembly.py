@@ -2,8 +2,8 @@
 t - h .. t + h (h = W // 2); an assembly says which of them make frame t and how.
 
 - ``middle``: the middle frame of the window centred on t (the paper; look-ahead h);
-- ``overlap_add``: the mean of every window covering t (look-ahead 2 h);
-- ``causal_average``: the mean of the windows covering t that are complete at t + h, those
+- ``overlap-add``: the mean of every window covering t (look-ahead 2 h);
+- ``causal``: the mean of the windows covering t that are complete at t + h, those
   centred on t - h .. t (look-ahead h).
 
 Offline synthesis assembles a whole utterance at once (:func:`assemble`); streaming synthesis
@@ -13,13 +13,13 @@ from __future__ import annotations
 
 import numpy as np
 
-ASSEMBLY = ("middle", "overlap_add", "causal_average")
+ASSEMBLY = ("middle", "overlap-add", "causal")
 
 
 def lookahead(method: str, half: int) -> int:
     """Frames after t that frame t's assembly waits for."""
     _check(method)
-    return 2 * half if method == "overlap_add" else half
+    return 2 * half if method == "overlap-add" else half
 
 
 def centres(method: str, t: int, n: int, half: int) -> range:
@@ -27,7 +27,7 @@ def centres(method: str, t: int, n: int, half: int) -> range:
     _check(method)
     if method == "middle":
         return range(t, t + 1)
-    hi = t if method == "causal_average" else min(t + half, n - 1)
+    hi = t if method == "causal" else min(t + half, n - 1)
     return range(max(0, t - half), hi + 1)
 
 
@@ -62,7 +62,7 @@ def assemble(win: np.ndarray, method: str) -> np.ndarray:
         return win[:, h]
     total = np.zeros((t, win.shape[2]))
     count = np.zeros((t, 1))
-    for _, ok, c, pos in covering(np.arange(t), t, h, 0 if method == "causal_average" else h):
+    for _, ok, c, pos in covering(np.arange(t), t, h, 0 if method == "causal" else h):
         total[ok] += win[c, pos]
         count[ok] += 1
     return total / count

@@ -377,8 +377,10 @@ def even_stride(n: int, max_rows: int) -> np.ndarray:
     return np.arange(0, n, max(1, -(-n // max_rows)))
 
 
-def fit(fs: windows.FrameSet, cfg: BaselineConfig, length: int = 13):
-    """Fit the baselines on the training frames; returns ({name: fitted regressor}, {name:
+def fit(fs: windows.FrameSet, cfg: BaselineConfig, length: int = 13,
+        which=("ridge", "mlp", "gmm", "gmm-mlpg")):
+    """Fit the baselines named in ``which`` on the training frames (the two window
+    regressions always); returns ({name: fitted regressor}, {name:
     window regression}): the two maps of the audio window to the whole visual window (N,
     W * Dv) the hybrid can take as its expert (:mod:`avmap.hybrid`): "ridge" (an
     :class:`UtteranceRidge`) and "mlp" (the :class:`WindowMLP` whose centre frame is the mlp
@@ -396,13 +398,16 @@ def fit(fs: windows.FrameSet, cfg: BaselineConfig, length: int = 13):
         x, [lambda rows: visual[centres[rows]], target], groups))
     mlp = WindowMLP(cfg.mlp_hidden, cfg.mlp_alphas, cfg.mlp_pca_dims,
                     max_rows=cfg.mlp_max_frames, random_state=cfg.seed).fit(x, target, groups)
+    fitted = {"ridge": ridge, "mlp": CentreFrame(mlp, length)}
     pick = even_stride(len(x), cfg.gmm_max_frames)
     x, y = x[pick], dynamic_targets(visual, centres[pick])
     dv = visual.shape[1]
-    gmm = GMMRegression(cfg.gmm_components, cfg.gmm_pca_dims, cfg.seed).fit(x, y[:, :dv])
-    mlpg = GMMMLPG(cfg.gmm_components, cfg.gmm_pca_dims, cfg.seed).fit(x, y)
-    return ({"ridge": ridge, "gmm": gmm, "gmm-mlpg": mlpg, "mlp": CentreFrame(mlp, length)},
-            {"ridge": window, "mlp": mlp})
+    if "gmm" in which:
+        fitted["gmm"] = GMMRegression(cfg.gmm_components, cfg.gmm_pca_dims,
+                                      cfg.seed).fit(x, y[:, :dv])
+    if "gmm-mlpg" in which:
+        fitted["gmm-mlpg"] = GMMMLPG(cfg.gmm_components, cfg.gmm_pca_dims, cfg.seed).fit(x, y)
+    return ({k: v for k, v in fitted.items() if k in which}, {"ridge": window, "mlp": mlp})
 
 
 def predict_frames(fitted: dict, fs: windows.FrameSet, length: int = 13):

@@ -21,22 +21,22 @@ def _find(names) -> str | None:
     return next((p for p in map(shutil.which, names) if p), None)
 
 
-def available() -> str:
-    """"" when a headless browser can run here, else what is missing."""
-    missing = [what for what, names in (("chromium", CHROMIUM), ("chromedriver", DRIVER))
-               if _find(names) is None]
+def missing() -> str:
+    """What is missing for a headless browser here ("" when nothing is: it can run)."""
+    absent = [what for what, names in (("chromium", CHROMIUM), ("chromedriver", DRIVER))
+              if _find(names) is None]
     try:
         import selenium  # noqa: F401
     except ImportError:
-        missing.append("the selenium package")
-    return ", ".join(missing)
+        absent.append("the selenium package")
+    return ", ".join(absent)
 
 
 def chrome(width: int = 1280, height: int = 1600):
     """A headless Chromium WebDriver (audio may play without a user gesture)."""
-    missing = available()
-    if missing:
-        raise BrowserUnavailable(f"no headless browser: {missing} not installed "
+    absent = missing()
+    if absent:
+        raise BrowserUnavailable(f"no headless browser: {absent} not installed "
                                  "(apt-get install chromium chromium-driver)")
     from selenium import webdriver
     from selenium.webdriver.chrome.options import Options

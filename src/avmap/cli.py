@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from avmap import (corpus, corpus_stats, exports, fapfile, features, modelset, render, stream,
-                   synthesis)
+from avmap import (corpus, corpus_stats, exports, fapfile, features, methods, modelset, render,
+                   stream, synthesis)
 from avmap.demo import generator, tts
 
 #: The paper's corpus size: 129 sentences x 5 repetitions + 9 test sentences (about 3000 s).
@@ -134,7 +134,12 @@ def _synthesize(args) -> int:
     _check_em_flags(args)
     ms = modelset.open_model_set(args.models)
     default = ms.default_method
-    method = args.method or (default if default in synthesis.BLOCKWISE else "fhmmi-middle")
+    method = args.method or default
+    if not methods.get(method).blockwise:
+        print(f"the model set's default method {method} needs the whole utterance's subset "
+              f"Viterbi; synthesising with {methods.PAPER} (choose one with --method)",
+              file=sys.stderr)
+        method = methods.PAPER
     x, rate = _read_at_model_rate(args.wav, ms.norm)
     t0 = time.perf_counter()
     st = ms.standardiser
@@ -278,7 +283,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", required=True,
                    help="output .csv / .parquet (frame, time in s, FAPs in FAPU) or .fap; "
                         "with --format rhubarb .tsv / .json, with --format arkit .csv")
-    p.add_argument("--method", choices=synthesis.BLOCKWISE,
+    p.add_argument("--method", choices=[m.name for m in methods.REGISTRY.values()
+                                        if m.blockwise],
                    help="synthesis variant (default: the pipeline's chosen one)")
     p.add_argument("--fps", type=int,
                    help="output frame rate (default 100 for CSV / Parquet, 25 for .fap)")

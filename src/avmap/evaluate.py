@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from avmap import features
+from avmap import features, methods
 
 
 def nmse(pred: np.ndarray, truth: np.ndarray) -> float:
@@ -63,12 +63,6 @@ def metrics(predictions: pd.DataFrame, truth: pd.DataFrame, faps: list[str]) -> 
                                        "step_ratio", "frames"])
 
 
-#: The baselines: what a user would try instead of Fused HMM inversion (the expert methods:
-#: the hybrid's window regression alone, assembled like the hybrid).
-BASELINES = ("ridge", "mlp", "gmm", "gmm-mlpg", "expert-causal", "expert-overlap-add",
-             "expert-trajectory", "expert-trajectory-lag")
-
-
 def best_method(table: pd.DataFrame, candidates, split: str = "validation",
                 by: str = "mse") -> str:
     """The candidate with the lowest mean normalised MSE (``by="mse"``) or the highest mean
@@ -93,11 +87,35 @@ def delay_ms(lookahead_frames: int | None, deltas: str = "centred") -> float:
     return frames * features.STEP_S * 1000 + features.WIN_S / 2 * 1000
 
 
-def family(method: str) -> str:
-    """"FHMM", "GMM" or "regression" for a method name."""
-    if method.startswith("fhmmi") or method == "coupling-means":
-        return "FHMM"
-    return "GMM" if method.startswith("gmm") else "regression"
+def method_delay_ms(method: str, half: int, deltas: str = "centred") -> float:
+    """Algorithmic delay (ms) of a method of :mod:`avmap.methods` with half window ``half``."""
+    return delay_ms(methods.get(method).lookahead(half), deltas)
+
+
+def default_methods(table: pd.DataFrame, cfg, half: int,
+                    deltas: str = "centred") -> tuple[str, str]:
+    """The model set's default method and its streaming default, from a metrics table with
+    ``delay_ms`` (:func:`metrics` of the evaluated methods) and the ``synthesis`` settings
+    ``cfg`` (:class:`avmap.synthesis.SynthesisConfig`): with ``assembly: auto``, the
+    candidate of ``cfg.methods`` within ``cfg.max_delay_ms`` with the lowest validation MSE;
+    to stream, that one if it streams, else the best streamable candidate within the budget.
+    """
+    budget = np.inf if cfg.max_delay_ms is None else cfg.max_delay_ms
+    within = [m.name for m in methods.selected(cfg.methods) if m.candidate
+              and delay_ms(m.lookahead(half), deltas) <= budget + 1e-9]
+    if cfg.assembly == "auto" and not within:
+        raise ValueError(f"synthesis.max_delay_ms = {budget} ms: no FHMM method is that fast")
+    default = best_method(table, within) if cfg.assembly == "auto" else cfg.assembly
+    streamable = [m for m in within if methods.get(m).streamable]
+    if methods.get(default).streamable or not streamable:
+        return default, default
+    return default, best_method(table, streamable)
+
+
+def best_baseline(table: pd.DataFrame, split: str = "validation") -> str:
+    """The baseline (a record's ``baseline``) with the highest mean ACC on ``split``."""
+    return best_method(table, [m.name for m in methods.REGISTRY.values() if m.baseline],
+                       split, by="acc")
 
 
 def _take_sums(predictions: pd.DataFrame, truth: pd.DataFrame, faps: list[str]):
@@ -179,7 +197,7 @@ def by_budget(metrics_table: pd.DataFrame, budgets=(72.5, 112.5, 172.5, np.inf))
     for budget in budgets:
         within = wide[wide["delay_ms"] <= budget + 1e-9]
         for fam in ("FHMM", "regression", "GMM"):
-            cand = within[[family(x) == fam for x in within.index]]
+            cand = within[[methods.get(x).family == fam for x in within.index]]
             if len(cand):
                 score = cand["acc_validation"] if "acc_validation" in cand else cand["acc_test"]
                 best = score.fillna(-np.inf).idxmax()

@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from avmap import baselines, subsets, synthesis, trajectory, windows
+from avmap import baselines, synthesis, trajectory, windows
 
 FILE = "hybrid.npz"
 
@@ -208,8 +208,7 @@ def calibrate(bank, fs: windows.FrameSet, cfg, regression: WindowRegression,
         if not len(centres):
             continue
         padded = windows.pad_edges(fs.audio[i], h)
-        emis = subsets.frame_emissions(bank, padded)
-        mean, p = synthesis.method_windows(bank, emis, cfg, "fhmmi-soft-middle", length)
+        mean, p = synthesis.window_sources(bank, padded, cfg, length, ("soft",))["soft"]
         soft.append((i, regression.prior(padded), mean, p))
         prec.append(p[centres])
         err.append(mean[centres] - windows.stack(fs.visual[i], centres, length))

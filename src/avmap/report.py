@@ -2,10 +2,11 @@
 from __future__ import annotations
 
 import base64
-import html
 import io
 import json
+from dataclasses import dataclass, field
 
+import jinja2
 import matplotlib
 
 matplotlib.use("Agg")
@@ -14,19 +15,20 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from avmap import evaluate, features, player, training  # noqa: E402
+from avmap import methods as registry  # noqa: E402
 
 
 #: Colour map of each method family: FHMM variants blue, regressions orange, GMMs green.
 FAMILY_CMAPS = {"FHMM": "Blues", "regression": "Oranges", "GMM": "Greens"}
 
 
-def method_colours(methods) -> dict[str, str]:
+def method_colours(names) -> dict[str, str]:
     """A colour (hex) per method: its family's hue (:data:`FAMILY_CMAPS`), a different shade
     per method of the family, the same for every figure and the player."""
     out = {}
-    methods = sorted(set(methods))
+    names = sorted(set(names))
     for fam, cmap in FAMILY_CMAPS.items():
-        members = [m for m in methods if evaluate.family(m) == fam]
+        members = [m for m in names if registry.get(m).family == fam]
         shades = np.linspace(0.95, 0.45, len(members)) if len(members) > 1 else [0.75]
         for m, v in zip(members, shades):
             out[m] = matplotlib.colors.to_hex(plt.get_cmap(cmap)(v))
@@ -95,13 +97,8 @@ def png_bytes(fig) -> bytes:
     return buf.getvalue()
 
 
-def _img(data: bytes, kind: str = "png", cls: str = "") -> str:
-    """An <img> holding PNG or GIF bytes inline (of CSS class ``cls``)."""
-    return (f"<img class='{cls}' src='data:image/{kind};base64,"
-            f"{base64.b64encode(data).decode()}'>")
-
-
 def _table(df: pd.DataFrame) -> str:
+    """A table's HTML (three decimals, no index)."""
     return df.to_html(index=False, float_format=lambda v: f"{v:.3f}", border=0,
                       classes="t", na_rep="")
 
@@ -122,28 +119,24 @@ def summary_table(metrics: pd.DataFrame, default: str) -> pd.DataFrame:
     return m.sort_values(sort or ["method"])
 
 
-def _neutral_note(frames_qc: pd.DataFrame) -> str:
-    """How many takes' neutral windows hold speech or lip motion (frames.neutral_check)."""
-    if "neutral_flag" not in frames_qc:
-        return ""
-    flag = frames_qc["neutral_flag"].fillna("")
-    speech, motion = flag.str.contains("speech").sum(), flag.str.contains("motion").sum()
-    return (f"<p>Neutral window (<code>frontend.neutral_s</code>, assumed to show a face at "
-            f"rest): speech in {speech} and lip motion in {motion} of {len(flag)} takes "
-            "(<code>neutral_flag</code> in <code>qc/frames.csv</code>). FAPs are measured "
-            "from that window, so such takes carry an offset no method can predict.</p>")
+def _interval_table(ci: pd.DataFrame) -> pd.DataFrame:
+    """Mean ACC and MSE with their intervals, and the paired ACC difference to the reference."""
+    ref = ci["reference"].iloc[0]
+    f = lambda v, lo, hi: f"{v:.3f} [{lo:.3f}, {hi:.3f}]"
+    t = pd.DataFrame({"method": ci["method"], "split": ci["split"],
+                      "ACC [95 %]": [f(*r) for r in ci[["acc", "acc_lo", "acc_hi"]].to_numpy()],
+                      "MSE [95 %]": [f(*r) for r in ci[["mse", "mse_lo", "mse_hi"]].to_numpy()],
+                      f"ACC - {ref} [95 %]": [f(*r) for r in
+                                             ci[["d_acc", "d_acc_lo", "d_acc_hi"]].to_numpy()]})
+    return t.sort_values(["split", "method"])
 
 
-def _audio_note(frames_qc: pd.DataFrame) -> str:
-    """How many takes' WAV files were resampled, truncated or beyond +/-1 (frames wav_notes)."""
-    if "wav_notes" not in frames_qc:
-        return ""
-    notes = frames_qc["wav_notes"].fillna("")
-    counts = [(n, int(notes.str.contains(key).sum())) for n, key in
-              (("resampled to the corpus rate", "resampled"), ("truncated", "truncated"),
-               ("with float samples beyond +/-1", "beyond"))]
-    return ("<p>Audio: " + ", ".join(f"{c} of {len(notes)} takes {n}" for n, c in counts)
-            + " (<code>wav_notes</code> in <code>qc/frames.csv</code>).</p>")
+def _realism_table(stats: pd.DataFrame) -> pd.DataFrame:
+    """The corpus statistics beside the real-speech reference (avmap.corpus_stats)."""
+    t = stats[["description", "value", "real_mean", "real_low", "real_high", "close"]].copy()
+    t["close"] = t["close"].map({True: "yes", False: "NO"})
+    t.columns = ["statistic", "this corpus", "real speech", "real low", "real high", "close"]
+    return t
 
 
 def _budget_table(metrics: pd.DataFrame) -> pd.DataFrame:
@@ -154,68 +147,17 @@ def _budget_table(metrics: pd.DataFrame) -> pd.DataFrame:
     return t.rename(columns={"budget_ms": "budget (ms)", "delay_ms": "delay (ms)"})
 
 
-def _interval_table(ci: pd.DataFrame) -> str:
-    """Mean ACC with its interval, and the paired ACC difference to the reference."""
-    ref = ci["reference"].iloc[0]
-    f = lambda v, lo, hi: f"{v:.3f} [{lo:.3f}, {hi:.3f}]"
-    t = pd.DataFrame({"method": ci["method"], "split": ci["split"],
-                      "ACC [95 %]": [f(*r) for r in ci[["acc", "acc_lo", "acc_hi"]].to_numpy()],
-                      "MSE [95 %]": [f(*r) for r in ci[["mse", "mse_lo", "mse_hi"]].to_numpy()],
-                      f"ACC - {ref} [95 %]": [f(*r) for r in
-                                             ci[["d_acc", "d_acc_lo", "d_acc_hi"]].to_numpy()]})
-    return ("<p>Takes resampled with replacement (the same draws for every method of a "
-            f"split); the last column is each method's paired difference to {html.escape(ref)},"
-            " the best baseline on validation ACC. An interval that holds 0 is a difference "
-            "this corpus does not show.</p>" + _table(t.sort_values(["split", "method"])))
+def _environment() -> jinja2.Environment:
+    return jinja2.Environment(loader=jinja2.PackageLoader("avmap", "templates"),
+                              autoescape=jinja2.select_autoescape(["html", "j2"]),
+                              undefined=jinja2.StrictUndefined, trim_blocks=True)
 
 
-def _realism_section(stats: pd.DataFrame) -> str:
-    """The corpus statistics beside the real-speech reference (avmap.corpus_stats)."""
-    t = stats[["description", "value", "real_mean", "real_low", "real_high", "close"]].copy()
-    t["close"] = t["close"].map({True: "yes", False: "NO"})
-    t.columns = ["statistic", "this corpus", "real speech", "real low", "real high", "close"]
-    return (f"<p>{int(stats['close'].sum())} of {len(stats)} statistics of this corpus fall "
-            "within the range measured on real lip recordings (three speakers of an EMA "
-            "corpus; within 25 % of the real mean where no range is known). A corpus far from "
-            "real speech ranks methods differently than real speech does.</p>" + _table(t))
-
-
-STYLE = """
-body{font:15px/1.5 system-ui,-apple-system,'Segoe UI',sans-serif;color:#222;max-width:1100px;
-margin:1.5em auto;padding:0 1em}
-h1{font-size:1.6em;margin-bottom:.2em}h2{font-size:1.25em;margin-top:1.8em;
-border-bottom:1px solid #ddd;padding-bottom:.2em}
-p.lead{font-size:1.05em;color:#333}nav.toc{background:#f6f7f9;padding:.6em 1em;border-radius:6px}
-nav.toc a{margin-right:1.2em;white-space:nowrap}
-table.t{border-collapse:collapse;font-size:13px;margin:.5em 0}
-table.t td,table.t th{padding:3px 9px;border-bottom:1px solid #e3e3e3;text-align:right}
-table.t th{background:#f6f7f9}table.t td:first-child,table.t th:first-child{text-align:left}
-img{max-width:100%;height:auto}img.fig{max-width:1000px;display:block}
-details{margin:.6em 0}details>summary{cursor:pointer;font-weight:600}
-.avmap-player{border:1px solid #ddd;border-radius:6px;padding:.6em;margin:1em 0;max-width:660px}
-.avmap-player canvas{display:block;margin-top:.4em;max-width:100%}
-.avmap-player audio{width:100%}.avmap-player .label{margin:0 0 .3em;font-weight:600}
-.swatch{display:inline-block;width:.9em;height:.9em;border-radius:2px;margin-right:.3em;
-vertical-align:-.1em}
-"""
-
-
-def html_page(sections: list[tuple[str, str]], title: str, lead: str = "",
-              scripts: str = "") -> str:
-    """A single self-contained page: title, ``lead`` paragraph, a table of contents, then the
-    (heading, HTML body) sections and ``scripts`` (no external resource)."""
-    anchors = [f"s{i}" for i in range(len(sections))]
-    toc = "<nav class='toc'>" + "".join(f"<a href='#{a}'>{html.escape(h)}</a>"
-                                        for a, (h, _) in zip(anchors, sections)) + "</nav>"
-    body = "".join(f"<h2 id='{a}'>{html.escape(h)}</h2>{b}"
-                   for a, (h, b) in zip(anchors, sections))
-    return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
-            f"</title><style>{STYLE}</style></head><body><h1>{html.escape(title)}</h1>"
-            f"{lead}{toc}{body}{scripts}</body></html>")
-
-
-def _folded(summary: str, body: str) -> str:
-    return f"<details><summary>{html.escape(summary)}</summary>{body}</details>"
+def html_page(sections: list[tuple[str, str]], title: str, scripts: str = "") -> str:
+    """A single self-contained page (``templates/page.html.j2``): title, a table of contents,
+    the (heading, HTML body) sections and ``scripts``; no external resource."""
+    return _environment().get_template("page.html.j2").render(
+        title=title, sections=sections, scripts=scripts)
 
 
 def _fmt_ms(d: float) -> str:
@@ -259,7 +201,6 @@ def headline(metrics: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
     return pd.DataFrame(rows), sentences
 
 
-
 def shown_utterances(truth: pd.DataFrame) -> dict[str, str]:
     """The utterances the figures and players show: {"validation sentence": the first
     validation utterance (sorted by id), "test sentence": the first test one}."""
@@ -269,107 +210,6 @@ def shown_utterances(truth: pd.DataFrame) -> dict[str, str]:
         if utts:
             picks[f"{split} sentence"] = utts[0]
     return picks
-
-
-def build(config: dict, frames_qc: pd.DataFrame, training_qc: pd.DataFrame,
-          metrics: pd.DataFrame, default: str, truth: pd.DataFrame, preds: pd.DataFrame,
-          method_notes: dict[str, str], animations: dict[str, bytes] | None = None,
-          strips: dict[str, bytes] | None = None, corpus_stats: pd.DataFrame | None = None,
-          intervals: pd.DataFrame | None = None, wavs: dict[str, tuple] | None = None):
-    """The report: (HTML page, {"traces": PNG bytes, "bars": PNG bytes}) for a run.
-
-    Read top to bottom: the results at a glance (best FHMM method against the best baseline
-    per delay budget), the figures, a player per shown utterance, then the detail (folded):
-    tables, corpus realism, QC, methods, per-FAP errors, the configuration.
-
-    corpus_stats: the corpus's comparison with real speech (:func:`avmap.corpus_stats.compare`);
-    intervals: bootstrap intervals (:func:`avmap.evaluate.bootstrap`, with a reference).
-    animations / strips: {split: GIF / PNG bytes} of :mod:`avmap.render`, embedded per split.
-    wavs: {utterance: (samples, rate)} of the shown utterances, for the players.
-    """
-    deltas = config.get("frontend", {}).get("deltas", "centred")
-    shown = [default, "fhmmi-middle", "ridge"]
-    methods = set(preds["method"].unique())
-    shown = list(dict.fromkeys(m for m in shown if m in methods))
-    picks = shown_utterances(truth)
-    pngs = {"traces": png_bytes(traces_figure(truth, preds, picks, shown)),
-            "bars": png_bytes(bars_figure(metrics, sorted(set(metrics["method"]))))}
-    colours = method_colours(set(metrics["method"]) | methods)
-    status = training_qc["status"].str.split().str[0].value_counts()
-    ok = frames_qc["status"] == "ok"
-    n_frames = int(frames_qc["frames"].sum())
-    n_valid = n_frames - int(frames_qc["frames_invalid"].sum())
-    takes = " / ".join(str(int((frames_qc["split"] == s).sum()))
-                       for s in ("train", "validation", "test"))
-    manifest = config.get("corpus", {}).get("manifest") or ""
-    corpus = f"corpus {html.escape(manifest)}" if manifest else "the generated demo corpus"
-    run = pd.DataFrame({
-        "item": ["utterances (train / validation / test)", "utterances failed in the front end",
-                 "frames (valid)", "subsets trained", "sub-classes merged",
-                 "visual classes left out", "subsets failed",
-                 "component HMMs stopped at fhmm.n_iter unconverged (audio / visual)",
-                 "default method"],
-        "value": [takes, str(int((~ok).sum())), f"{n_frames} ({n_valid})",
-                  str(int(status.get("trained", 0))), str(int(status.get("merged", 0))),
-                  str(int(status.get("class", 0))), str(int(status.get("failed", 0))),
-                  training.unconverged(training_qc), default]})
-    glance, sentences = headline(metrics)
-    lead = (f"<p class='lead'>Trained on {corpus}: {takes} takes (train / validation / test), "
-            f"{n_frames / 100 / 60:.1f} minutes of audio; default method "
-            f"<b>{html.escape(default)}</b>.</p>")
-    qc_cols = ["gaps_filled", "long_gaps", "spikes_repaired", "nan_samples", "frames_invalid",
-               "markers_dropped"]
-    qc_sum = frames_qc[qc_cols].sum().to_frame("total").T
-    failed = frames_qc.loc[~ok, ["utterance", "error"]]
-    notes = pd.DataFrame({"method": list(method_notes), "what it is": list(method_notes.values())})
-    per_fap = metrics.pivot_table(index=["method", "split"], columns="fap", values="mse")
-    legend = "<p>" + " ".join(f"<span class='swatch' style='background:{c}'></span>"
-                              f"{html.escape(m)}" for m, c in colours.items()) + \
-        "</p><p>Colours by family: FHMM variants blue, regressions orange, GMMs green.</p>"
-    players = "".join(_player(label, utt, truth, preds, wavs[utt], colours, default)
-                      for label, utt in picks.items() if wavs and utt in wavs)
-    sections = [
-        ("Results at a glance", _table(glance) + "".join(f"<p>{html.escape(x)}</p>"
-                                                         for x in sentences)
-         + "<p>Each budget's methods are chosen by validation ACC; the test sentences are "
-           "new to the models, so test is the honest figure for novel speech. Delay: "
-           "algorithmic look-ahead to the last audio sample a frame needs.</p>"),
-        ("Fig. 1: FAP 51 and 52, synthesis against ground truth",
-         _img(pngs["traces"], cls="fig")),
-        ("Fig. 2: ACC and MSE per FAP", _img(pngs["bars"], cls="fig") + legend),
-        ("Watch and listen", "<p>Play, pause, seek or slow down the audio: the lips of ground "
-         "truth (left) and of the chosen method (right) follow it, and the cursor moves on the "
-         "FAP 52 (lower lip) trace.</p>" + players
-         + "".join(_folded(f"GIF animation and frame strip, first {split} sentence",
-                           _img(gif, "gif") + (_img(strips[split]) if strips and split in
-                                               strips else ""))
-                   for split, gif in (animations or {}).items())),
-        ("Mean over FAPs", _table(summary_table(metrics, default)) + "<p>Amplitude: std of "
-         "the output over std of the truth (flat output is well below 1). Step ratio: 95th "
-         "percentile of the frame-to-frame change over the truth's (jumpy output is well "
-         "above 1).</p>"),
-        ("Detail", _folded("By delay budget: the best method of each family (on validation "
-                           "ACC)", _table(_budget_table(metrics)))
-         + (_folded("Uncertainty: 95 % bootstrap intervals over takes",
-                    _interval_table(intervals)) if intervals is not None else "")
-         + (_folded("How real is the corpus", _realism_section(corpus_stats))
-            if corpus_stats is not None else "")
-         + _folded("Quality control", _table(run) + _table(qc_sum)
-                   + (_table(failed) if len(failed) else "<p>No utterance failed.</p>")
-                   + _neutral_note(frames_qc) + _audio_note(frames_qc))
-         + _folded("Methods", _table(notes) + "<p>Delay: algorithmic look-ahead from a frame's "
-                   "time to the last audio sample it needs: window look-ahead, plus the "
-                   "features' own (40 ms of delta / delta-delta context with centred deltas, "
-                   f"none with causal ones; this run: {html.escape(str(deltas))} deltas) and "
-                   "half the 25 ms analysis window. The validation split repeats the training "
-                   "sentences (the paper's rep 5); the test sentences are new.</p>")
-         + _folded("Normalised MSE per FAP", _table(per_fap.reset_index()))
-         + _folded("Configuration", "<pre>" + html.escape(json.dumps(config, indent=1))
-                   + "</pre>")),
-    ]
-    page = html_page(sections, "avmap: speech-driven lips by Fused HMM inversion", lead,
-                     player.script() if players else "")
-    return page, pngs
 
 
 def _player(label: str, utt: str, truth: pd.DataFrame, preds: pd.DataFrame, wav,
@@ -383,3 +223,129 @@ def _player(label: str, utt: str, truth: pd.DataFrame, preds: pd.DataFrame, wav,
     tracks = {m: g.sort_values("frame")[faps].to_numpy(float)
               for m, g in p.groupby("method", sort=True)}
     return player.player_html(f"{label}: {utt}", faps, gt, tracks, wav, colours, default)
+
+
+@dataclass
+class ReportInputs:
+    """What a pipeline run gives the report.
+
+    config : the run's configuration.
+    frames_qc, training_qc : ``qc/frames.csv`` and ``qc/training.csv``.
+    metrics : ``metrics.csv`` (with ``delay_ms``); default : the model set's default method.
+    truth : the front end's frame tables; preds : every method's predictions (FAPU).
+    animations, strips : {split: GIF / PNG bytes} of :mod:`avmap.render`.
+    corpus_stats : :func:`avmap.corpus_stats.compare`; intervals : :func:`avmap.evaluate.
+        bootstrap` with a reference; wavs : {utterance: (samples, rate)} of the shown ones.
+    """
+
+    config: dict
+    frames_qc: pd.DataFrame
+    training_qc: pd.DataFrame
+    metrics: pd.DataFrame
+    default: str
+    truth: pd.DataFrame
+    preds: pd.DataFrame
+    animations: dict = field(default_factory=dict)
+    strips: dict = field(default_factory=dict)
+    corpus_stats: pd.DataFrame | None = None
+    intervals: pd.DataFrame | None = None
+    wavs: dict = field(default_factory=dict)
+
+
+def _b64(data: bytes) -> str:
+    return base64.b64encode(data).decode()
+
+
+def _qc_context(frames_qc: pd.DataFrame, training_qc: pd.DataFrame, default: str) -> dict:
+    """The quality-control part of the report's context."""
+    status = training_qc["status"].str.split().str[0].value_counts()
+    ok = frames_qc["status"] == "ok"
+    n_frames = int(frames_qc["frames"].sum())
+    n_valid = n_frames - int(frames_qc["frames_invalid"].sum())
+    takes = " / ".join(str(int((frames_qc["split"] == s).sum()))
+                       for s in ("train", "validation", "test"))
+    run = pd.DataFrame({
+        "item": ["utterances (train / validation / test)", "utterances failed in the front end",
+                 "frames (valid)", "subsets trained", "sub-classes merged",
+                 "visual classes left out", "subsets failed",
+                 "component HMMs stopped at fhmm.n_iter unconverged (audio / visual)",
+                 "default method"],
+        "value": [takes, str(int((~ok).sum())), f"{n_frames} ({n_valid})",
+                  str(int(status.get("trained", 0))), str(int(status.get("merged", 0))),
+                  str(int(status.get("class", 0))), str(int(status.get("failed", 0))),
+                  training.unconverged(training_qc), default]})
+    qc_cols = ["gaps_filled", "long_gaps", "spikes_repaired", "nan_samples", "frames_invalid",
+               "markers_dropped"]
+    failed = frames_qc.loc[~ok, ["utterance", "error"]]
+    neutral = None
+    if "neutral_flag" in frames_qc:
+        flag = frames_qc["neutral_flag"].fillna("")
+        neutral = {"speech": int(flag.str.contains("speech").sum()),
+                   "motion": int(flag.str.contains("motion").sum()), "takes": len(flag)}
+    audio_notes = []
+    if "wav_notes" in frames_qc:
+        notes = frames_qc["wav_notes"].fillna("")
+        audio_notes = [(n, int(notes.str.contains(key).sum())) for n, key in
+                       (("resampled to the corpus rate", "resampled"),
+                        ("truncated", "truncated"),
+                        ("with float samples beyond +/-1", "beyond"))]
+    return {"takes": takes, "takes_total": len(frames_qc), "minutes": n_frames / 100 / 60,
+            "run": _table(run), "qc_sum": _table(frames_qc[qc_cols].sum().to_frame("total").T),
+            "failed": _table(failed) if len(failed) else "", "neutral": neutral,
+            "audio_notes": audio_notes}
+
+
+def build(inputs: ReportInputs) -> tuple[str, dict[str, bytes]]:
+    """The report: (HTML page, {"traces": PNG bytes, "bars": PNG bytes}) for a run.
+
+    Read top to bottom: the results at a glance (best FHMM method against the best baseline
+    per delay budget), the figures, a player per shown utterance, then the detail (folded):
+    tables, the ablation of every method (when the run computed more than the core set),
+    corpus realism, QC, methods, per-FAP errors, the configuration. The figures and headline
+    tables show the core set's methods (:data:`avmap.methods.CORE`).
+    """
+    r = inputs
+    core = r.metrics[r.metrics["method"].map(lambda m: registry.get(m).core)]
+    evaluated = set(r.metrics["method"])
+    methods_ = set(r.preds["method"].unique())
+    shown = list(dict.fromkeys(m for m in (r.default, registry.PAPER, "ridge") if m in methods_))
+    picks = shown_utterances(r.truth)
+    pngs = {"traces": png_bytes(traces_figure(r.truth, r.preds, picks, shown)),
+            "bars": png_bytes(bars_figure(core, sorted(set(core["method"]))))}
+    colours = method_colours(evaluated | methods_)
+    glance, sentences = headline(core)
+    notes = pd.DataFrame({"method": [m for m in registry.REGISTRY if m in evaluated],
+                          "core": ["yes" if registry.get(m).core else "" for m in
+                                   registry.REGISTRY if m in evaluated],
+                          "what it is": [registry.get(m).description for m in
+                                         registry.REGISTRY if m in evaluated]})
+    players = "".join(_player(label, utt, r.truth, r.preds, r.wavs[utt], colours, r.default)
+                      for label, utt in picks.items() if utt in r.wavs)
+    manifest = r.config.get("corpus", {}).get("manifest") or ""
+    context = {
+        "title": "avmap: speech-driven lips by Fused HMM inversion",
+        "corpus": f"corpus {manifest}" if manifest else "the generated demo corpus",
+        "default": r.default, "glance": _table(glance), "sentences": sentences,
+        "traces_png": _b64(pngs["traces"]), "bars_png": _b64(pngs["bars"]),
+        "colours": [(m, c) for m, c in colours.items() if m in set(core["method"])],
+        "players": players,
+        "animations": [(split, _b64(gif), _b64(r.strips[split]) if split in r.strips else "")
+                       for split, gif in r.animations.items()],
+        "summary": _table(summary_table(core, r.default)),
+        "budget": _table(_budget_table(core)),
+        "ablation": (_table(summary_table(r.metrics, r.default))
+                     if len(evaluated) > len(set(core["method"])) else ""),
+        "intervals": _table(_interval_table(r.intervals)) if r.intervals is not None else "",
+        "reference": r.intervals["reference"].iloc[0] if r.intervals is not None else "",
+        "realism": _table(_realism_table(r.corpus_stats)) if r.corpus_stats is not None else "",
+        "realism_close": int(r.corpus_stats["close"].sum()) if r.corpus_stats is not None else 0,
+        "realism_total": len(r.corpus_stats) if r.corpus_stats is not None else 0,
+        "notes": _table(notes),
+        "deltas": r.config.get("frontend", {}).get("deltas", "centred"),
+        "per_fap": _table(r.metrics.pivot_table(index=["method", "split"], columns="fap",
+                                                values="mse").reset_index()),
+        "config": json.dumps(r.config, indent=1),
+        "scripts": player.script() if players else "",
+        **_qc_context(r.frames_qc, r.training_qc, r.default),
+    }
+    return _environment().get_template("report.html.j2").render(**context), pngs

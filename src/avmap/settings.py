@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 
 
@@ -66,3 +67,59 @@ def value_errors(config: dict) -> list[str]:
             out.append(f"synthesis.k1 + k2 is {k1 + k2}: the EM weighs the coupling and the "
                        "visual HMM by k1 : k2, so at least one must be positive")
     return out
+
+
+def config_reference(schema: dict) -> str:
+    """The configuration reference (Markdown) of the JSON ``schema`` of config.yaml: one
+    table per section, a row per key with its type, default, allowed values and meaning."""
+    out = ["# Configuration reference", "",
+           "Every key of `config.yaml`, generated from `workflow/schemas/config.schema.yaml` "
+           "(`python -m avmap.settings > docs/configuration.md`; a test keeps the two in "
+           "sync). The Snakefile validates a config against the schema, one line per problem "
+           "naming the key, and fills in the defaults of the keys it leaves out.", ""]
+
+    def cell(text) -> str:
+        return " ".join(str(text).split()).replace("|", "\\|")
+
+    def allowed(node: dict) -> str:
+        if "enum" in node:
+            return ", ".join(f"`{v}`" for v in node["enum"])
+        bounds = [(k, s) for k, s in (("minimum", ">="), ("exclusiveMinimum", ">"),
+                                      ("maximum", "<="), ("exclusiveMaximum", "<"))
+                  if k in node]
+        return ", ".join(f"{s} {node[k]}" for k, s in bounds)
+
+    def kind(node: dict) -> str:
+        t = node.get("type", "")
+        return " or ".join(t) if isinstance(t, list) else t
+
+    def section(node: dict, path: tuple) -> None:
+        leaves = [(k, v) for k, v in node.get("properties", {}).items()
+                  if v.get("type") != "object"]
+        if leaves:
+            title = ".".join(path) if path else "top level"
+            out.extend([f"## `{title}`" if path else "## Top level", ""])
+            if path:
+                out.extend([cell(node.get("description", "")), ""])
+            out.extend(["| key | type | default | allowed | meaning |", "|---|---|---|---|---|"])
+            for key, sub in leaves:
+                default = json.dumps(sub["default"]) if "default" in sub else ""
+                out.append(f"| `{key}` | {kind(sub)} | `{default}` | {allowed(sub)} | "
+                           f"{cell(sub.get('description', ''))} |")
+            out.append("")
+        for key, sub in node.get("properties", {}).items():
+            if sub.get("type") == "object":
+                section(sub, path + (key,))
+
+    section(schema, ())
+    return "\n".join(out)
+
+
+if __name__ == "__main__":
+    from pathlib import Path
+
+    import yaml
+
+    repo = Path(__file__).resolve().parents[2]
+    print(config_reference(yaml.safe_load(
+        (repo / "workflow" / "schemas" / "config.schema.yaml").read_text())), end="")

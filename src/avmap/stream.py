@@ -11,11 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from avmap import assembly, evaluate, features, inversion, subsets, synthesis, windows
+from avmap import assembly, evaluate, features, inversion, methods, subsets, synthesis, windows
 
-STREAMABLE = ("fhmmi-middle", "fhmmi-causal", "fhmmi-overlap-add", "fhmmi-soft-middle",
-              "fhmmi-soft-causal", "fhmmi-soft-overlap-add", "fhmmi-hybrid-middle",
-              "fhmmi-hybrid-causal", "fhmmi-hybrid-overlap-add")
+#: The methods that stream (their records' ``streamable``).
+STREAMABLE = tuple(m.name for m in methods.REGISTRY.values() if m.streamable)
 
 
 class StreamingSynthesizer:
@@ -33,14 +32,15 @@ class StreamingSynthesizer:
                  length: int = 13, hybrid=None):
         if method not in STREAMABLE:
             raise ValueError(f"method {method!r} cannot stream; one of {STREAMABLE}")
-        if method.startswith("fhmmi-hybrid") and hybrid is None:
+        self._method = methods.get(method)
+        if self._method.needs_regression and hybrid is None:
             raise ValueError(f"{method} needs the model set's hybrid regression (hybrid.npz)")
         self._st = windows.Standardiser.from_norm(norm)
         self.faps = self._st.visual_columns
         self.bank, self.cfg, self.method, self.length = bank, cfg, method, length
-        self.hybrid = hybrid if method.startswith("fhmmi-hybrid") else None
+        self.hybrid = hybrid if self._method.needs_regression else None
         self.half = length // 2
-        self._assembly = synthesis.OUTPUT_OF[method]
+        self._assembly = self._method.assembly
         self.lookahead = assembly.lookahead(self._assembly, self.half)
         trained = norm.get("audio_rate")
         if trained and trained != rate:
@@ -128,8 +128,9 @@ class StreamingSynthesizer:
             rows = windows.edge_index(a, b, n) % self._cap
         emis = self._emis[rows]
         audio = None if self.hybrid is None else self._audio[rows]
-        return synthesis.method_windows(self.bank, emis, self.cfg, self.method, self.length,
-                                        self.hybrid, audio)[0][0]
+        src = self._method.source
+        return synthesis.window_sources(self.bank, audio, self.cfg, self.length, (src,),
+                                        self.hybrid, emis=emis)[src][0][0]
 
     def _ready(self, t: int, n: int) -> bool:
         """Whether every window that frame t's assembly needs is inverted."""

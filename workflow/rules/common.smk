@@ -1,9 +1,7 @@
-import sys
 from pathlib import Path
 
 from snakemake.exceptions import WorkflowError
 
-from avmap import browser as _browser
 from avmap import corpus as _corpus
 from avmap.demo import generator as _generator
 
@@ -23,17 +21,12 @@ else:
         raise WorkflowError(f"corpus.manifest: {_err}")
 
 
-#: Browser screenshots of the report, where a headless Chromium is installed (none else).
+#: Browser screenshots of the report (report.screenshots; they need a headless Chromium).
 SCREENSHOTS = (
     [f"{RESULTS}/figures/report_top.png", f"{RESULTS}/figures/report_player.png"]
-    if not _browser.available()
+    if config["report"]["screenshots"]
     else []
 )
-if _browser.available():
-    print(
-        f"report screenshots skipped: {_browser.available()} not installed",
-        file=sys.stderr,
-    )
 
 
 #: The front end runs in batches of utterances (one Python start-up per batch, not per take).

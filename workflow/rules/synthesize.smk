@@ -47,6 +47,7 @@ rule baselines:
         runtime=60,
     params:
         baselines=config["baselines"],
+        methods=config["synthesis"]["methods"],
         window=config["clustering"]["window"],
     script:
         "../scripts/baselines.py"

@@ -14,7 +14,19 @@ properties:
     description: utterances processed by one front-end job (each job pays one Python start-up; a config
       or input change reruns the batches it touches)
     minimum: 1
-    default: 16
+    default: 64
+  report:
+    type: object
+    description: the report's extras
+    additionalProperties: false
+    default: {}
+    properties:
+      screenshots:
+        type: boolean
+        description: 'also write browser screenshots of report.html (figures/report_top.png,
+          report_player.png); needs Debian''s chromium and chromium-driver, else the
+          report_screenshots rule fails and says so in its log'
+        default: false
   corpus:
     type: object
     description: 'where the utterances come from: a manifest of your own, or the generated demo corpus'
@@ -381,15 +393,24 @@ properties:
         type: number
         description: a window's EM stops when no coordinate moves more (standardised units)
         exclusiveMinimum: 0
-        default: 0.001
+        default: 0.01
       max_iter:
         type: integer
         description: EM iterations per window at most
         minimum: 1
-        default: 20
+        default: 5
+      methods:
+        type: string
+        description: 'the methods computed and evaluated: core (the paper''s, the FHMM methods
+          no other beats at equal or lower delay, their experts alone, the strongest
+          baselines) or all (every method, an ablation)'
+        enum:
+        - core
+        - all
+        default: core
       assembly:
         type: string
-        description: 'the default method: auto = the candidate with the lowest validation MSE within max_delay_ms'
+        description: 'the default method: auto = the FHMM method of the methods set with the lowest validation MSE within max_delay_ms, or one of them by name'
         enum:
         - auto
         - fhmmi-middle

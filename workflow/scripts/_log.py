@@ -24,3 +24,9 @@ def progress(snakemake, message: str) -> None:
     line = f"[{snakemake.rule}] {message} ({time.perf_counter() - _START:.1f} s)"
     logging.info(line)
     print(line, file=sys.stderr, flush=True)
+
+
+def fail(snakemake, message: str) -> None:
+    """Log ``message`` as an error in the rule's log and stop the job with it."""
+    logging.error(message)
+    raise SystemExit(f"[{snakemake.rule}] {message}")

@@ -24,5 +24,5 @@ n = render.animate(tracks, snakemake.output.gif, snakemake.params.fps, wav)
 render.animate(tracks, snakemake.output.mp4, snakemake.params.fps, wav)
 end = min(t[-1] for _, t, _ in tracks)
 render.strip(tracks, snakemake.output.strip, np.linspace(0.4, min(end, 1.6), 10))
-print(f"{utt}: {n} animation frames to {snakemake.output.gif} and, with its sound, "
-      f"{snakemake.output.mp4}", file=sys.stderr)
+_log.progress(snakemake, f"{utt}: {n} animation frames to {snakemake.output.gif} and, with "
+                         f"its sound, {snakemake.output.mp4}")

@@ -16,6 +16,6 @@ failed = qc[qc["status"] != "ok"]
 for _, row in failed.iterrows():
     logging.error("utterance %s failed: %s", row["utterance"], row["error"])
 noted = qc["wav_notes"].fillna("").ne("")
-print(f"front end: {len(qc) - len(failed)} of {len(qc)} utterances processed, "
-      f"{len(failed)} failed, {int(noted.sum())} with WAV notes (resampled, truncated, "
-      f"beyond +/-1; listed in {snakemake.output.qc})", file=sys.stderr)
+_log.progress(snakemake, f"front end: {len(qc) - len(failed)} of {len(qc)} utterances "
+                         f"processed, {len(failed)} failed, {int(noted.sum())} with WAV notes "
+                         f"(resampled, truncated, beyond +/-1; listed in {snakemake.output.qc})")

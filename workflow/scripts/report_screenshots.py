@@ -7,5 +7,10 @@ import _log  # noqa: E402
 from avmap import browser  # noqa: E402
 
 _log.setup(snakemake)
+missing = browser.missing()
+if missing:
+    _log.fail(snakemake, f"report.screenshots is on but {missing} is not installed "
+                         "(apt-get install chromium chromium-driver, or set "
+                         "report.screenshots: false)")
 browser.screenshots(snakemake.input[0], snakemake.output.top, snakemake.output.player)
 _log.progress(snakemake, f"screenshots to {snakemake.output.top}, {snakemake.output.player}")

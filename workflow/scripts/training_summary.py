@@ -24,8 +24,8 @@ qc = training.summarise([_read(p) for p in snakemake.input.qc],
                         pd.read_csv(snakemake.input.clusters))
 qc.to_csv(snakemake.output.qc, index=False)
 counts = qc["status"].str.split().str[0].value_counts().to_dict()
-print(f"training: {counts}; audio / visual HMMs stopped at fhmm.n_iter unconverged: "
-      f"{training.unconverged(qc)}", file=sys.stderr)
+_log.progress(snakemake, f"training: {counts}; audio / visual HMMs stopped at fhmm.n_iter "
+                         f"unconverged: {training.unconverged(qc)}")
 shards = {Path(p).stem: [int(k) for k in json.loads(Path(p).read_text())]
           for p in snakemake.input.meta}
 modelset.write_manifest(Path(snakemake.output.manifest).parent, shards, snakemake.params.fhmm,
