@@ -1,6 +1,6 @@
 """Speed against quality of the synthesis settings, on one core: per setting, a method's
 real-time factor on the test audio of a finished run, and its ACC and normalised MSE on
-the test and validation utterances (the means over the FAPs of :func:`avmap.evaluate.
+the test and validation utterances (the means over the FAPs of :func:`avmap.evaluation.scoring.
 metrics`, which makes metrics.csv).
 
     python benchmarks/em_settings.py [--results results] [--method M]
@@ -24,7 +24,10 @@ import _onecore  # noqa: E402,F401
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from avmap import evaluate, modelset, synthesis, windows  # noqa: E402
+from avmap.evaluation import scoring  # noqa: E402
+from avmap.frontend import windows  # noqa: E402
+from avmap.model import modelset  # noqa: E402
+from avmap.synthesis import synthesize  # noqa: E402
 
 ROWS = ("", "tol=0.01", "max_iter=10", "max_iter=5", "n_best=2", "n_best=1")
 
@@ -54,7 +57,7 @@ def main():
     seconds = sum(len(a) for a in test.audio) * 0.01
 
     def run(cfg, audios):
-        return [synthesis.synthesize_method(bank, a, cfg, method, ms.window, dynamics=dyn,
+        return [synthesize.synthesize_method(bank, a, cfg, method, ms.window, dynamics=dyn,
                                             hybrid=hyb) for a in audios]
 
     run(ms.synthesis, [test.audio[0][:60]])              # compile the kernels first
@@ -74,7 +77,7 @@ def main():
                                           run(cfg, splits["validation"].audio))):
             parts += [fs.prediction_table(i, name, z) for i, z in enumerate(frames)]
     truth = pd.concat([pd.read_parquet(p) for p in tables], ignore_index=True)
-    table = evaluate.metrics(pd.concat(parts, ignore_index=True), truth, test.visual_columns)
+    table = scoring.metrics(pd.concat(parts, ignore_index=True), truth, test.visual_columns)
     mean = table[table["fap"] == "mean"].set_index(["method", "split"])
     print("setting | real time, one core | test ACC / NMSE | validation ACC / NMSE")
     for name, rtf in speed.items():

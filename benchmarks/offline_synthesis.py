@@ -20,8 +20,9 @@ import _onecore  # noqa: E402,F401
 
 import numpy as np  # noqa: E402
 
-from avmap import (assembly, inversion, kernels, modelset, reference, subsets,  # noqa: E402
-                   synthesis, windows)
+from avmap.frontend import windows
+from avmap.model import modelset
+from avmap.synthesis import _em, assembly, inversion, reference, subsets, synthesize
 
 
 def naive_window(models: dict, audio_win: np.ndarray, cfg) -> np.ndarray:
@@ -54,7 +55,7 @@ def main():
     cfg = _em.settings(ms, args)
     frames = sum(len(a) for a in fs.audio)
     bulk_middle(bank, fs.audio[0][:20], cfg)      # compile the kernels (cached) before timing:
-    bulk_middle(bank, fs.audio[0][:3 * kernels.LANES], cfg)    # one window at a time, lanes
+    bulk_middle(bank, fs.audio[0][:3 * _em.LANES], cfg)    # one window at a time, lanes
     t0 = time.perf_counter()
     runs = np.concatenate([bulk_middle(bank, audio, cfg)[1] for audio in fs.audio])
     bulk = time.perf_counter() - t0
@@ -67,7 +68,7 @@ def main():
     rtf_naive = 0.01 / naive
     print(f"subsets: {len(bank)}; test audio: {frames * 0.01:.1f} s in {len(fs.audio)} utterances; "
           f"EM max_iter {cfg.max_iter}, tol {cfg.tol:g}")
-    print(f"bulk (avmap.inversion, fhmmi-middle): {bulk:.2f} s -> {rtf_bulk:.1f}x real time "
+    print(f"bulk (avmap.synthesis.inversion, fhmmi-middle): {bulk:.2f} s -> {rtf_bulk:.1f}x real time "
           f"on one core (target >= 300x)")
     print(f"branch and bound: {runs.mean():.1f} of {len(bank)} subsets Viterbi-scored per "
           f"window on average (max {runs.max()})")
@@ -77,7 +78,7 @@ def main():
     print(f"ratio bulk / straightforward: {rtf_bulk / rtf_naive:.0f}x")
     default = ms.default_method or "fhmmi-middle"
     dyn, hyb = ms.dynamics(), ms.hybrid()
-    method = lambda audio, jobs=1: synthesis.synthesize_method(bank, audio, cfg, default,
+    method = lambda audio, jobs=1: synthesize.synthesize_method(bank, audio, cfg, default,
                                                               ms.window, dynamics=dyn, jobs=jobs,
                                                               hybrid=hyb)
     method(fs.audio[0][:50])

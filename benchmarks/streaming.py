@@ -20,7 +20,10 @@ import _onecore  # noqa: E402,F401
 
 import numpy as np  # noqa: E402
 
-from avmap import corpus, features, modelset, stream  # noqa: E402
+from avmap import corpus  # noqa: E402
+from avmap.frontend import features  # noqa: E402
+from avmap.model import modelset  # noqa: E402
+from avmap.synthesis import stream  # noqa: E402
 
 
 def main():

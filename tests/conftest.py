@@ -5,8 +5,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from avmap import corpus, frames
+from avmap import corpus
 from avmap.demo import generator
+from avmap.frontend import frames
 
 REPO = Path(__file__).resolve().parents[1]
 VENDOR = REPO.parent / "shared" / "fixtures" / "c3d-vendor"

@@ -3,7 +3,8 @@ contour it draws equals the FAP stream at that time."""
 import numpy as np
 import pytest
 
-from avmap import browser, features, player, render, report
+from avmap.frontend import features
+from avmap.output import browser, player, render, report
 
 pytestmark = pytest.mark.skipif(bool(browser.missing()),
                                 reason=f"no headless browser here: {browser.missing()}")

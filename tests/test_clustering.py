@@ -5,7 +5,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from avmap import clustering, frames, training, windows
+from avmap.frontend import frames, windows
+from avmap.model import clustering, training
 from conftest import process_corpus
 
 
@@ -63,7 +64,6 @@ def test_long_runs():
 
 
 def test_train_shard_trains_every_subset_and_caps_large_ones(frameset):
-    from avmap import training
     fs, _ = frameset
     cfg = clustering.ClusteringConfig(n_pass1=4, n_pass2=4, n_audio=2, min_windows=15)
     table, _ = clustering.audio_subclasses(fs, clustering.visual_classes(fs, cfg)[0], cfg)
@@ -92,7 +92,6 @@ def test_train_shard_trains_every_subset_and_caps_large_ones(frameset):
 
 
 def test_class_shards_balance_the_training_windows_and_cover_every_class():
-    from avmap import training
     import pandas as pd
     sizes = {0: [5000, 4000], 1: [30, 30], 2: [900], 3: [800], 4: [700], 5: [20] * 5}
     rows = [(vc, vc * 6 + a) for vc, subs in sizes.items() for a, n in enumerate(subs)

@@ -7,13 +7,16 @@ from pathlib import Path
 import pytest
 import yaml
 
-from avmap import baselines, clustering, frames, settings, synthesis, training
+from avmap import baselines, settings
 from avmap.demo import generator
+from avmap.frontend import frames
+from avmap.model import clustering, training
+from avmap.synthesis import synthesize
 
 REPO = Path(__file__).resolve().parents[1]
 SCHEMA = yaml.safe_load((REPO / "workflow" / "schemas" / "config.schema.yaml").read_text())
 SECTIONS = {"frontend": frames.FrontEndConfig, "clustering": clustering.ClusteringConfig,
-            "fhmm": training.FhmmConfig, "synthesis": synthesis.SynthesisConfig,
+            "fhmm": training.FhmmConfig, "synthesis": synthesize.SynthesisConfig,
             "baselines": baselines.BaselineConfig, "corpus.demo": generator.DemoConfig}
 
 

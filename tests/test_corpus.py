@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 from scipy.io import wavfile
 
-from avmap import corpus, mocap
+from avmap import corpus
 from avmap.demo import articulation, generator
+from avmap.frontend import mocap
 from conftest import SMALL, truth_meta
 
 

@@ -5,19 +5,21 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from avmap import baselines, evaluate, report
+from avmap import baselines
+from avmap.evaluation import scoring
+from avmap.output import report
 
 
 def test_nmse_and_acc_as_the_paper_defines_them():
     v = np.array([0.0, 1.0, 2.0, 3.0])
-    assert evaluate.nmse(v, v) == 0 and evaluate.acc(v, v) == pytest.approx(1)
-    assert evaluate.nmse(np.full(4, v.mean()), v) == pytest.approx(1)   # the mean predictor
-    assert evaluate.nmse(v + 1, v) == pytest.approx(1 / np.var(v))
-    assert evaluate.acc(-v, v) == pytest.approx(-1) and evaluate.acc(2 * v + 5, v) == pytest.approx(1)
-    assert evaluate.delay_ms(6) == pytest.approx(112.5) and np.isinf(evaluate.delay_ms(None))
-    assert evaluate.delay_ms(6, "causal") == pytest.approx(72.5)
+    assert scoring.nmse(v, v) == 0 and scoring.acc(v, v) == pytest.approx(1)
+    assert scoring.nmse(np.full(4, v.mean()), v) == pytest.approx(1)   # the mean predictor
+    assert scoring.nmse(v + 1, v) == pytest.approx(1 / np.var(v))
+    assert scoring.acc(-v, v) == pytest.approx(-1) and scoring.acc(2 * v + 5, v) == pytest.approx(1)
+    assert scoring.delay_ms(6) == pytest.approx(112.5) and np.isinf(scoring.delay_ms(None))
+    assert scoring.delay_ms(6, "causal") == pytest.approx(72.5)
     with pytest.raises(ValueError, match="deltas"):
-        evaluate.delay_ms(6, "future")
+        scoring.delay_ms(6, "future")
 
 
 def test_metrics_table_uses_valid_frames_only_and_picks_the_best():
@@ -26,12 +28,12 @@ def test_metrics_table_uses_valid_frames_only_and_picks_the_best():
     good = pd.DataFrame({"utterance": "u", "frame": range(6), "method": "a",
                          "fap51": [0, 1, 2, 3, 4, 0.0]})
     bad = good.assign(method="b", fap51=[4, 3, 2, 1, 0, 100.0])
-    m = evaluate.metrics(pd.concat([good, bad]), truth, ["fap51"])
+    m = scoring.metrics(pd.concat([good, bad]), truth, ["fap51"])
     row = m.set_index(["method", "fap"])
     assert row.loc[("a", "fap51"), "mse"] == pytest.approx(0)
     assert row.loc[("b", "fap51"), "acc"] == pytest.approx(-1)
     assert (m["frames"] == 5).all()
-    assert evaluate.best_method(m, ["a", "b"]) == "a"
+    assert scoring.best_method(m, ["a", "b"]) == "a"
 
 
 def test_gmm_regression_recovers_a_nonlinear_map():
@@ -53,7 +55,7 @@ def test_report_figures_and_page():
                             "fap51": np.sin(np.arange(100) / 5), "fap52": np.cos(np.arange(100) / 5)})
     preds = frames_[["utterance", "frame", "fap51", "fap52"]].assign(method="fhmmi-middle")
     preds = pd.concat([preds, preds.assign(method="ridge", fap51=np.sin(np.arange(100) / 5 + 1))])
-    metrics = evaluate.metrics(preds, frames_, ["fap51", "fap52"])
+    metrics = scoring.metrics(preds, frames_, ["fap51", "fap52"])
     metrics["delay_ms"] = 112.5
     fqc = pd.DataFrame({"utterance": ["v1", "t1"], "split": ["validation", "test"],
                         "status": ["ok", "ok"], "error": "", "frames": 50, "frames_invalid": 0,
@@ -75,7 +77,7 @@ def test_report_figures_and_page():
     assert "Ablation" not in page                 # the core set only: no ablation table
     # a run of every method adds the ablation table; the figures stay with the core set
     extra = preds[preds["method"] == "ridge"].assign(method="fhmmi-causal")
-    wide = evaluate.metrics(pd.concat([preds, extra]), frames_, ["fap51", "fap52"])
+    wide = scoring.metrics(pd.concat([preds, extra]), frames_, ["fap51", "fap52"])
     wide["delay_ms"] = 112.5
     page2, _ = report.build(report.ReportInputs({"k1": 0.8}, fqc, tqc, wide, "fhmmi-middle",
                                                 frames_, pd.concat([preds, extra])))
@@ -93,7 +95,7 @@ def test_amplitude_and_step_ratios_show_flat_and_jumpy_output():
                           "fap51": wave})
     flat = pd.DataFrame({"utterance": "u", "frame": t, "method": "flat", "fap51": 0.3 * wave})
     jumpy = flat.assign(method="jumpy", fap51=np.repeat(wave[::10], 10))   # holds, then jumps
-    m = evaluate.metrics(pd.concat([flat, jumpy]), truth, ["fap51"]).set_index(["method", "fap"])
+    m = scoring.metrics(pd.concat([flat, jumpy]), truth, ["fap51"]).set_index(["method", "fap"])
     assert m.loc[("flat", "fap51"), "amplitude"] == pytest.approx(0.3)
     assert m.loc[("flat", "fap51"), "step_ratio"] == pytest.approx(0.3)
     assert m.loc[("flat", "fap51"), "acc"] == pytest.approx(1)           # ACC cannot tell
@@ -137,9 +139,9 @@ def test_bootstrap_intervals_hold_the_estimate_and_pair_the_draws():
                                    "fap51": v + 0.5 * noise}))
         preds.append(preds[-1].assign(method="worse", fap51=v + 0.5 * noise + rng.normal(size=80)))
     truth, preds = pd.concat(truth), pd.concat(preds)
-    ci = evaluate.bootstrap(preds, truth, ["fap51"], {"test": "worse"}, n_boot=300)
+    ci = scoring.bootstrap(preds, truth, ["fap51"], {"test": "worse"}, n_boot=300)
     row = ci.set_index("method")
-    m = evaluate.metrics(preds, truth, ["fap51"]).set_index(["method", "fap"])
+    m = scoring.metrics(preds, truth, ["fap51"]).set_index(["method", "fap"])
     assert row.loc["good", "acc"] == pytest.approx(m.loc[("good", "mean"), "acc"])
     assert row.loc["good", "mse"] == pytest.approx(m.loc[("good", "mean"), "mse"])
     for key in ("acc", "mse"):
@@ -153,7 +155,7 @@ def test_by_budget_keeps_each_familys_best_within_the_delay():
             ("ridge", 112.5, 0.4), ("gmm-mlpg", np.inf, 0.6), ("gmm", 112.5, 0.35)]
     m = pd.DataFrame([{"method": n, "split": s, "fap": "mean", "acc": a, "mse": 1 - a,
                        "delay_ms": d} for n, d, a in rows for s in ("validation", "test")])
-    t = evaluate.by_budget(m, budgets=(112.5, np.inf)).set_index(["budget_ms", "family"])
+    t = scoring.by_budget(m, budgets=(112.5, np.inf)).set_index(["budget_ms", "family"])
     assert t.loc[(112.5, "FHMM"), "method"] == "fhmmi-middle"
     assert t.loc[(np.inf, "FHMM"), "method"] == "fhmmi-overlap-add"
     assert t.loc[(112.5, "GMM"), "method"] == "gmm" and t.loc[(np.inf, "GMM"), "method"] == "gmm-mlpg"

@@ -5,7 +5,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from avmap import exports
+from avmap.output import exports
 
 
 def _stream(proto: np.ndarray, frames=(30, 30, 30)):

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from avmap import fapfile
+from avmap.output import fapfile
 
 
 def test_round_trip_keeps_whole_fapu_values_and_masks(tmp_path):
@@ -108,7 +108,7 @@ def test_reader_explains_bad_headers(tmp_path, text, message):
 
 
 def test_render_explains_binary_files_and_files_without_lip_faps(tmp_path):
-    from avmap import render
+    from avmap.output import render
     binary = tmp_path / "bin.fap"
     binary.write_bytes(bytes(range(256)))
     with pytest.raises(fapfile.FapFileError, match="not a text FAP file"):

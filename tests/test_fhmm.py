@@ -1,9 +1,10 @@
 """Fused HMM: recovery of a known generating model, left-right topology, safe save/load."""
 import numpy as np
 import pytest
-from hmmlearn import hmm
+from hmmlearn import hmm as hmmlearn_hmm
 
-from avmap import fhmm, kernels, windows
+from avmap.frontend import windows
+from avmap.model import fhmm, hmm
 
 A_MEANS = np.array([[-3.0, 0, 1], [0, 3, 0], [3, 0, -1], [0, -3, 2]])   # 4 audio states
 STAY = 0.7
@@ -70,7 +71,7 @@ def test_vectorised_gmm_hmm_em_matches_hmmlearn():
     lengths = np.full(200, 13)
     models = []
     for vectorised in (True, False):
-        m = hmm.GMMHMM(3, n_mix=2, covariance_type="diag", n_iter=30, tol=1e-4, min_covar=1e-3,
+        m = hmmlearn_hmm.GMMHMM(3, n_mix=2, covariance_type="diag", n_iter=30, tol=1e-4, min_covar=1e-3,
                        init_params="", params="stmcw", implementation="scaling")
         m.startprob_, m.transmat_ = fhmm.left_right(3, 0.7)
         m.weights_ = np.full((3, 2), 0.5)
@@ -92,7 +93,7 @@ def test_vectorised_gaussian_hmm_em_decode_and_score_equal_hmmlearn():
     x, lengths = audio.reshape(-1, 3), np.full(150, 13)
     models = []
     for vectorised in (True, False):
-        m = hmm.GaussianHMM(4, covariance_type="diag", n_iter=8, tol=1e-9, min_covar=1e-2,
+        m = hmmlearn_hmm.GaussianHMM(4, covariance_type="diag", n_iter=8, tol=1e-9, min_covar=1e-2,
                             init_params="", params="stmc", implementation="scaling")
         m.n_features = 3
         m.startprob_, m.transmat_ = fhmm.left_right(4, 0.6)
@@ -217,7 +218,7 @@ def test_model_set_refuses_models_of_another_width(saved, tmp_path, audio_cols, 
     """A model set whose models do not match its normalisation's columns is refused on load,
     naming the shard, the subset and both widths (a model of 3 audio features would be fed
     39, or the wrong FAPs)."""
-    from avmap import modelset
+    from avmap.model import modelset
     for ext in (".npz", ".json"):
         (tmp_path / f"shard0{ext}").write_bytes(saved.with_suffix(ext).read_bytes())
     cols = faps + audio_cols
@@ -260,8 +261,8 @@ def test_map_adaptation_moves_means_toward_the_data_by_their_weight():
 
 @pytest.mark.parametrize("k", [3, 4])
 def test_compiled_forward_backward_equals_the_numpy_reductions_bit_for_bit(k):
-    """kernels.log_forward_backward against the recursions written with numpy's logaddexp
-    reductions (what fhmm.forward_backward computed before it was compiled), -inf included."""
+    """hmm.log_forward_backward against the recursions written with numpy's logaddexp
+    reductions (the plain numpy form of hmm.forward_backward), -inf included."""
     rng = np.random.default_rng(k)
     logb = rng.normal(scale=30, size=(200, 13, k)) - 40
     logb[::7, 3, 1] = -np.inf
@@ -276,7 +277,7 @@ def test_compiled_forward_backward_equals_the_numpy_reductions_bit_for_bit(k):
     for j in range(11, -1, -1):
         beta[:, j] = np.logaddexp.reduce(logtrans + (logb[:, j + 1] + beta[:, j + 1])[:, None],
                                          axis=-1)
-    loglik, gamma, a, b = fhmm.forward_backward(logstart, logtrans, logb)
+    loglik, gamma, a, b = hmm.forward_backward(logstart, logtrans, logb)
     np.testing.assert_array_equal(loglik, np.logaddexp.reduce(alpha[:, -1], axis=1))
     np.testing.assert_array_equal(a, alpha)
     np.testing.assert_array_equal(b, beta)
@@ -284,7 +285,7 @@ def test_compiled_forward_backward_equals_the_numpy_reductions_bit_for_bit(k):
 
 
 def test_compiled_baum_welch_sums_equal_numpy_log_space_ones():
-    """kernels.baum_welch_sums (scaled forward-backward, log space where it underflows) gives
+    """hmm.baum_welch_sums (scaled forward-backward, log space where it underflows) gives
     the E-step sums of the textbook log-space computation with numpy, including a window
     whose only reachable first state is 800 nats below another one."""
     rng = np.random.default_rng(4)
@@ -298,18 +299,18 @@ def test_compiled_baum_welch_sums_equal_numpy_log_space_ones():
     x = means[np.minimum(np.arange(w) * k // w, k - 1), 0][None] + rng.normal(size=(n, w, d))
     means[1] = 40.0                                  # state 1 far away ...
     x[0, 0] = 40.0                                   # ... and window 0 starts there
-    comp = logw + fhmm.log_normal_diag(x[:, :, None, None, :], means, var)     # (N, W, K, M)
-    b = fhmm.logsumexp(comp, axis=3)
-    ll, gamma, alpha, beta = fhmm.forward_backward(logpi, loga, b)
+    comp = logw + hmm.log_normal_diag(x[:, :, None, None, :], means, var)     # (N, W, K, M)
+    b = hmm.logsumexp(comp, axis=3)
+    ll, gamma, alpha, beta = hmm.forward_backward(logpi, loga, b)
     with np.errstate(invalid="ignore"):
         xi = np.nan_to_num(np.exp(alpha[:, :-1, :, None] + loga + (b + beta)[:, 1:, None, :]
                                   - ll[:, None, None, None])).sum(axis=(0, 1))
     resp = gamma[..., None] * np.exp(comp - b[..., None])
-    prec, const = kernels.gauss_terms(var)
-    assert kernels._forward_backward_scaled(
+    prec, const = hmm.gauss_terms(var)
+    assert hmm.forward_backward_scaled(
         start, trans, comp[0].max(-1), np.ones((w, k)), *np.empty((3, w, k)), np.empty(w),
         np.empty((0, 0))) == -np.inf                 # window 0 needs the log-space fallback
-    total, first, xi_, occ, s1, s2 = kernels.baum_welch_sums(x, start, trans, logpi, loga, logw,
+    total, first, xi_, occ, s1, s2 = hmm.baum_welch_sums(x, start, trans, logpi, loga, logw,
                                                              means, prec, const)
     assert total == pytest.approx(ll.sum(), rel=1e-12) and np.isfinite(ll[0])
     np.testing.assert_allclose(first, gamma[:, 0].sum(0), rtol=1e-10)

@@ -10,7 +10,7 @@ import pytest
 from python_speech_features import mfcc
 from scipy.io import wavfile
 
-from avmap import fap, features, frames, mocap
+from avmap.frontend import fap, features, frames, mocap
 from avmap.demo import generator
 from conftest import VENDOR, process_corpus
 

@@ -3,8 +3,11 @@ Gaussian fusion, fitting and safe storage."""
 import numpy as np
 import pytest
 
-from avmap import (assembly, baselines, fhmm, hybrid, inversion, subsets, synthesis,
-                   trajectory, windows)
+from avmap import baselines
+from avmap.frontend import windows
+from avmap.model import fhmm
+from avmap.synthesis import assembly, hybrid, inversion, subsets, synthesize, trajectory
+from avmap.model.bank import ModelBank
 from test_fhmm import draw
 from test_inversion import bank_and_data, toy_hybrid  # noqa: F401 (a fixture)
 
@@ -139,12 +142,12 @@ def test_window_mlp_learns_a_nonlinear_map_and_measures_its_error_on_held_out_ut
 def test_calibration_on_training_utterances():
     rng = np.random.default_rng(3)
     audio, visual, _ = draw(120, rng)
-    bank = inversion.ModelBank.from_models(
+    bank = ModelBank.from_models(
         {0: fhmm.FusedHMM(n_iter=5, random_state=0).fit(audio, visual)})
     fs = _utterances(audio, visual)
     fs.valid[2] = fs.valid[2].copy()
     fs.valid[2][10] = False                       # frames 9-11 lose their deltas
-    cfg = synthesis.SynthesisConfig()
+    cfg = synthesize.SynthesisConfig()
     reg = toy_hybrid(3, 2).regression
     h = hybrid.calibrate(bank, fs, cfg, reg, 13, max_utterances=3)
     # the same figures by hand on utterances 0, 2, 4
@@ -152,7 +155,7 @@ def test_calibration_on_training_utterances():
     for i in (0, 2, 4):
         c = windows.valid_centres(fs.valid[i], 13)
         padded = windows.pad_edges(fs.audio[i], 6)
-        m, p = synthesis.window_sources(bank, padded, cfg, 13, ("soft",))["soft"]
+        m, p = synthesize.window_sources(bank, padded, cfg, 13, ("soft",))["soft"]
         prec.append(p[c])
         err.append(m[c] - windows.stack(fs.visual[i], c, 13))
         fused = (h.trust * p * m + reg.precision * reg.prior(padded)) / (h.trust * p +
@@ -180,7 +183,7 @@ def test_expert_methods_assemble_the_regressions_windows_alone(bank_and_data):
     audio = rng.normal(size=(60, 3))
     dyn = np.array([[4.0, 3.0], [1.0, 1.0]])
     h = toy_hybrid(3, 2)
-    out = synthesis.synthesize_all(bank, audio, synthesis.SynthesisConfig(methods="all"),
+    out = synthesize.synthesize_all(bank, audio, synthesize.SynthesisConfig(methods="all"),
                                    dynamics=dyn, hybrid=h)
     prior = h.regression.prior(windows.pad_edges(audio, 6))
     prec = np.broadcast_to(h.regression.precision, prior.shape)

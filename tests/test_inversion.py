@@ -3,9 +3,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from avmap import (assembly, fhmm, hybrid, inversion, kernels, reference, subsets, synthesis,
-                   windows)
-from avmap import methods as registry
+from avmap.frontend import windows
+from avmap.model import fhmm, hmm
+from avmap.synthesis import (_em, assembly, hybrid, inversion, methods as registry, reference,
+                             subsets, synthesize)
+from avmap.model.bank import ModelBank
 from conftest import float32_tolerance
 from test_fhmm import C_MEANS, draw
 
@@ -25,7 +27,7 @@ def bank_and_data():
     audio, visual, _ = draw(300, rng)
     models = {3: fhmm.FusedHMM(n_coupling_mix=1, random_state=0).fit(audio, visual),
               9: fhmm.FusedHMM(random_state=1).fit(-audio[:150], visual[:150] + 2)}
-    return models, inversion.ModelBank.from_models(models), rng
+    return models, ModelBank.from_models(models), rng
 
 
 def test_bulk_scores_and_paths_equal_hmmlearn(bank_and_data):
@@ -137,7 +139,7 @@ def _random_bank(rng, n_subsets=60, k=4, d=5):
     means[7], variances[7], trans[7] = means[3], variances[3], trans[3]   # a tie: 3 must win
     one = np.ones((n_subsets, 1, 1))
     with np.errstate(divide="ignore"):
-        return inversion.ModelBank(np.arange(n_subsets), np.log(start), np.log(trans), means,
+        return ModelBank(np.arange(n_subsets), np.log(start), np.log(trans), means,
                                    variances, *(np.zeros((n_subsets, 1)),) * 2, one, one, one,
                                    one, one, one)
 
@@ -212,10 +214,10 @@ def test_scaled_forward_backward_equals_log_space_and_falls_back_on_underflow():
     xi1, xi2 = np.zeros((3, 3)), np.zeros((3, 3))
     ones = np.ones_like(logb)
     scratch = np.empty((13, 3)), np.empty(13)
-    scaled = kernels._forward_backward_scaled(np.exp(logstart), trans, logb, ones, a1, b1,
+    scaled = hmm.forward_backward_scaled(np.exp(logstart), trans, logb, ones, a1, b1,
                                               *scratch, xi1)
-    logspace = kernels._forward_backward_log(logstart, logtrans, logb, a2, b2, xi2)
-    ll, gamma, alpha, beta = fhmm.forward_backward(logstart, logtrans, logb[None])
+    logspace = hmm.forward_backward_log(logstart, logtrans, logb, a2, b2, xi2)
+    ll, gamma, alpha, beta = hmm.forward_backward(logstart, logtrans, logb[None])
     with np.errstate(invalid="ignore"):
         xi = np.nan_to_num(np.exp(alpha[0, :-1, :, None] + logtrans
                                   + (logb + beta[0])[1:, None, :] - ll[0])).sum(axis=0)
@@ -226,10 +228,10 @@ def test_scaled_forward_backward_equals_log_space_and_falls_back_on_underflow():
     np.testing.assert_allclose(xi2, xi, atol=1e-12)
     assert xi.sum() == pytest.approx(12) and xi[0, 1] > 0.5 and xi[1, 0] == 0
     logb[0] = [-2000.0, 0.0, 0.0]        # the only reachable state is 2000 nats below the others
-    assert kernels._forward_backward_scaled(np.exp(logstart), trans, logb, ones, a1, b1,
+    assert hmm.forward_backward_scaled(np.exp(logstart), trans, logb, ones, a1, b1,
                                             *scratch, xi1) == -np.inf
     np.testing.assert_allclose(xi1, xi, atol=1e-12)
-    assert np.isfinite(kernels._forward_backward_log(logstart, logtrans, logb, a2, b2,
+    assert np.isfinite(hmm.forward_backward_log(logstart, logtrans, logb, a2, b2,
                                                      np.empty((0, 0))))
 
 
@@ -250,17 +252,17 @@ def test_an_underflowed_backward_pass_is_a_failure_not_a_division_by_zero():
         forward = (forward / forward.sum()) @ trans * b[t]
         assert forward.sum() > 0
     xi = np.zeros((k, k))
-    assert kernels._forward_backward_scaled(start, trans, logm, np.ones((w, k)),
+    assert hmm.forward_backward_scaled(start, trans, logm, np.ones((w, k)),
                                             *np.empty((3, w, k)), np.empty(w), xi) == -np.inf
     assert not xi.any()
     failed = np.zeros(1, np.bool_)
-    kernels._lane_forward_backward(start[:, None], trans[:, :, None], logm[:, :, None],
+    hmm.lane_forward_backward(start[:, None], trans[:, :, None], logm[:, :, None],
                                    np.ones((w, k, 1)), *np.empty((3, w, k, 1)), np.empty((w, 1)),
                                    np.empty(1), failed, *np.empty((3, 1)))
     assert failed[0]
     alpha = np.empty((w, k))
     with np.errstate(divide="ignore"):
-        ll = kernels._forward_backward_log(np.log(start), np.log(trans), logm, alpha,
+        ll = hmm.forward_backward_log(np.log(start), np.log(trans), logm, alpha,
                                            np.empty((w, k)), xi)
     assert np.isfinite(ll) and np.allclose(alpha.sum(axis=1), 1) and xi.sum() == pytest.approx(5)
 
@@ -276,13 +278,13 @@ def test_tiny_forward_scales_do_not_underflow_the_log_likelihood():
                      [-350.0, -500.0, -700.0], [-350.0, -200.0, -200.0]])
     w, k = logm.shape
     with np.errstate(divide="ignore"):
-        ref = kernels._forward_backward_log(np.log(start), np.log(trans), logm,
+        ref = hmm.forward_backward_log(np.log(start), np.log(trans), logm,
                                             *np.empty((2, w, k)), np.empty((0, 0)))
-    scaled = kernels._forward_backward_scaled(start, trans, logm, np.ones((w, k)),
+    scaled = hmm.forward_backward_scaled(start, trans, logm, np.ones((w, k)),
                                               *np.empty((3, w, k)), np.empty(w),
                                               np.empty((0, 0)))
     loglik, failed = np.empty(1), np.zeros(1, np.bool_)
-    kernels._lane_forward_backward(start[:, None], trans[:, :, None], logm[:, :, None],
+    hmm.lane_forward_backward(start[:, None], trans[:, :, None], logm[:, :, None],
                                    np.ones((w, k, 1)), *np.empty((3, w, k, 1)), np.empty((w, 1)),
                                    loglik, failed, *np.empty((3, 1)))
     assert scaled == pytest.approx(ref, rel=1e-12) and not failed[0] and loglik[0] == scaled
@@ -292,15 +294,15 @@ def test_exp_in_plain_arithmetic_is_within_two_ulp_of_libm():
     rng = np.random.default_rng(6)
     x = np.concatenate([-rng.exponential(3, 20000), -rng.uniform(0, 708, 20000),
                         [0.0, -5e-324, -1e-300, -708.0]])
-    ours = np.array([kernels._exp(v) for v in x])
+    ours = np.array([hmm.fast_exp(v) for v in x])
     ulp = np.abs(ours - np.exp(x)) / np.spacing(np.exp(x))
     assert ulp.max() <= 2 and (ours == np.exp(x)).mean() > 0.8
-    assert kernels._exp(0.0) == 1.0 and kernels._exp(-np.inf) == 0.0
-    assert kernels._exp(-709.0) == 0.0 < kernels._exp(-708.0)
+    assert hmm.fast_exp(0.0) == 1.0 and hmm.fast_exp(-np.inf) == 0.0
+    assert hmm.fast_exp(-709.0) == 0.0 < hmm.fast_exp(-708.0)
 
 
 def _bank_args(bank):
-    """The bank's arrays in :func:`avmap.kernels.invert_windows`'s order."""
+    """The bank's arrays in :func:`avmap.synthesis._em.invert_windows`'s order."""
     return (bank.c_logweights, bank.c_means, bank.c_prec, bank.c_pm, bank.c_const, bank.v_start,
             bank.v_logstart, bank.v_trans, bank.v_logtrans, bank.v_logweights, bank.v_means,
             bank.v_prec, bank.v_pm, bank.v_const)
@@ -320,7 +322,7 @@ def _far_bank(rng, n_subsets=3, ka=2, kc=2, kv=3, mv=2, dv=4):
     start[:, 0] = 1.0
     v_means = 10.0 * np.arange(kv)[None, :, None, None] + rng.normal(size=(n_subsets, kv, mv, dv))
     with np.errstate(divide="ignore"):
-        return inversion.ModelBank(
+        return ModelBank(
             np.arange(n_subsets), np.log(np.full((n_subsets, ka), 1.0 / ka)), np.log(a_trans),
             rng.normal(size=(n_subsets, ka, 2)), np.ones((n_subsets, ka, 2)), np.log(start),
             np.log(trans), np.log(np.full((n_subsets, kv, mv), 1.0 / mv)), v_means,
@@ -335,7 +337,7 @@ def test_lane_inversion_equals_one_window_at_a_time_bit_for_bit(bank_and_data, t
     against the one-window loop, on more windows than lanes: stopping at different
     iterations, at max_iter, and windows whose scaled forward-backward underflows."""
     _, bank, rng = bank_and_data
-    n = 3 * kernels.LANES + 5
+    n = 3 * _em.LANES + 5
     for bank, far in ((bank, False), (_far_bank(rng), True)):
         chosen = rng.integers(0, len(bank), n)
         paths = rng.integers(0, bank.a_means.shape[1], (n, 13))
@@ -344,15 +346,15 @@ def test_lane_inversion_equals_one_window_at_a_time_bit_for_bit(bank_and_data, t
             start[::2] = bank.v_means[chosen[::2], -1, :1]        # at the last state's mean
         one, lanes = start.copy(), start.copy()
         args = (chosen, paths) + _bank_args(bank) + (0.8, 0.2, tol, max_iter)
-        expected = kernels._invert_each(one, *args)
-        got = kernels._invert_lanes(lanes, *args)
+        expected = _em._invert_each(one, *args)
+        got = _em._invert_lanes(lanes, *args)
         np.testing.assert_array_equal(lanes, one)
         for a, b in zip(got, expected):
             np.testing.assert_array_equal(a, b)
         assert np.isfinite(expected[0]).all()
         if max_iter == 30:                                         # windows stop at different steps
             assert len(np.unique(expected[1])) >= 3
-        assert kernels.invert_windows(start.copy(), *args)[1].tolist() == expected[1].tolist()
+        assert _em.invert_windows(start.copy(), *args)[1].tolist() == expected[1].tolist()
 
 
 def test_lane_forward_backward_equals_the_scaled_one_per_lane():
@@ -366,12 +368,12 @@ def test_lane_forward_backward_equals_the_scaled_one_per_lane():
     start = np.array([1.0, 0.0, 0.0])
     alpha, beta, b = (np.empty((w, 3, nl)) for _ in range(3))
     loglik, failed = np.empty(nl), np.empty(nl, np.bool_)
-    kernels._lane_forward_backward(np.repeat(start[:, None], nl, 1),
+    hmm.lane_forward_backward(np.repeat(start[:, None], nl, 1),
                                    np.repeat(trans[:, :, None], nl, 2), logm, acc, alpha, beta,
                                    b, np.empty((w, nl)), loglik, failed, *np.empty((3, nl)))
     for lane in range(nl):
         a1, b1, b2 = (np.empty((w, 3)) for _ in range(3))
-        ref = kernels._forward_backward_scaled(start, trans, logm[:, :, lane].copy(),
+        ref = hmm.forward_backward_scaled(start, trans, logm[:, :, lane].copy(),
                                                acc[:, :, lane].copy(), a1, b1, b2, np.empty(w),
                                                np.empty((0, 0)))
         assert failed[lane] == (ref == -np.inf)
@@ -400,10 +402,10 @@ def test_blockwise_synthesis_equals_whole_utterance(bank_and_data, method):
     audio = rng.normal(size=(75, 3)) * 2
     dyn = np.array([[4.0, 3.0], [1.0, 1.0]])           # (2, Dv) delta precisions
     hyb = toy_hybrid(3, 2)
-    cfg = synthesis.SynthesisConfig(methods="all")
-    whole = synthesis.synthesize_all(bank, audio, cfg, dynamics=dyn, hybrid=hyb)[method]
+    cfg = synthesize.SynthesisConfig(methods="all")
+    whole = synthesize.synthesize_all(bank, audio, cfg, dynamics=dyn, hybrid=hyb)[method]
     seen = []
-    blocks = synthesis.synthesize_method(bank, audio, cfg, method, block=16,
+    blocks = synthesize.synthesize_method(bank, audio, cfg, method, block=16,
                                          progress=lambda d, t: seen.append((d, t)),
                                          dynamics=dyn, hybrid=hyb)
     # float64 paths equal to rounding; the window MLP (hybrid, expert) runs in float32, whose
@@ -419,16 +421,16 @@ def test_synthesis_in_two_threads_gives_the_same_output(bank_and_data):
     _, bank, rng = bank_and_data
     audio = rng.normal(size=(120, 3)) * 2
     dyn = np.array([[4.0, 3.0], [1.0, 1.0]])
-    cfg = synthesis.SynthesisConfig()
+    cfg = synthesize.SynthesisConfig()
     for method in ("fhmmi-soft-trajectory", "fhmmi-middle"):
-        one = synthesis.synthesize_method(bank, audio, cfg, method, dynamics=dyn)
-        two = synthesis.synthesize_method(bank, audio, cfg, method, dynamics=dyn, jobs=2)
+        one = synthesize.synthesize_method(bank, audio, cfg, method, dynamics=dyn)
+        two = synthesize.synthesize_method(bank, audio, cfg, method, dynamics=dyn, jobs=2)
         np.testing.assert_array_equal(two, one)
     fs = windows.FrameSet(["u1", "u2"], ["test"] * 2, [np.zeros((60, 2))] * 2,
                           [audio[:60], audio[60:]], [np.ones(60, bool)] * 2, ["fap51", "fap52"],
                           ["a00", "a01", "a02"], np.zeros(2), np.ones(2))
-    a = synthesis.synthesize_frames(bank, fs, cfg, dynamics=dyn)
-    b = synthesis.synthesize_frames(bank, fs, cfg, dynamics=dyn, jobs=2)
+    a = synthesize.synthesize_frames(bank, fs, cfg, dynamics=dyn)
+    b = synthesize.synthesize_frames(bank, fs, cfg, dynamics=dyn, jobs=2)
     pd.testing.assert_frame_equal(a, b)
 
 

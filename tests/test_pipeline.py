@@ -15,10 +15,12 @@ import yaml
 from scipy.io import wavfile
 from scipy.signal import resample_poly
 
-from avmap import (browser, cli, corpus, exports, fapfile, features, fhmm, modelset, stream,
-                   synthesis)
-from avmap import methods as registry
+from avmap import cli, corpus
 from avmap.demo import generator
+from avmap.frontend import features
+from avmap.model import fhmm, modelset
+from avmap.output import browser, exports, fapfile
+from avmap.synthesis import methods as registry, stream, synthesize
 from conftest import REPO
 
 SNAKEMAKE = str(Path(sys.executable).with_name("snakemake"))
@@ -152,7 +154,7 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     x, rate = features.read_wav(wav)
     out = tmp_path / "t001.csv"
     assert cli.main(["synthesize", "--models", models, "--wav", str(wav), "--out", str(out),
-                     "--method", "fhmmi-causal"]) == 0
+                     "--method", "fhmmi-middle"]) == 0
     offline = pd.read_csv(out)
     assert list(offline.columns[:2]) == ["frame", "time"] and "fap51" in offline
     assert len(offline) == features.frame_count(len(x), rate)
@@ -160,7 +162,7 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     # the pipeline's frame tables store the features as float32, hence the tolerance; its
     # take ends with the mocap, up to a frame earlier, so the last windows differ)
     piped = pd.read_parquet(tmp_path / "results" / "synthesis" / "test.parquet")
-    piped = piped[(piped["utterance"] == "t001") & (piped["method"] == "fhmmi-causal")]
+    piped = piped[(piped["utterance"] == "t001") & (piped["method"] == "fhmmi-middle")]
     inner = len(piped) - 13
     assert inner > 300 and abs(len(piped) - len(offline)) <= 1
     np.testing.assert_allclose(offline.filter(like="fap")[:inner],
@@ -219,12 +221,13 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     res = _snakemake(tmp_path, "-n")
     assert "Nothing to be done" in res.stdout + res.stderr
 
-    # screenshots by the config alone: the same DAG on every host; without a browser the
-    # rule fails and its log says why
+    # screenshots by the config alone: the same DAG on every host (the report, which shows
+    # the configuration, reruns too); without a browser the rule fails and its log says why
     cfg = yaml.safe_load((tmp_path / "config.yaml").read_text())
     cfg["report"] = {"screenshots": True}
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
-    assert _jobs(_snakemake(tmp_path, "-n").stdout) == {"report_screenshots": 1, "all": 1}
+    assert _jobs(_snakemake(tmp_path, "-n").stdout) == {"report": 1, "report_screenshots": 1,
+                                                         "all": 1}
     res = _snakemake(tmp_path)
     log = (tmp_path / "results" / "logs" / "report" / "screenshots.log").read_text()
     if browser.missing():
@@ -332,6 +335,6 @@ def test_own_corpus_unlike_the_demo_end_to_end(tmp_path):
     assert set(qc["faps"]) == {"fap51 fap52 fap53 fap54 fap59 fap60"}
     metrics = pd.read_csv(out / "metrics.csv")
     mean = metrics[(metrics["fap"] == "mean") & (metrics["split"] == "test")]
-    assert {"fhmmi-middle", "ridge", "gmm"} <= set(mean["method"])
+    assert {"fhmmi-middle", "ridge", "gmm-mlpg"} <= set(mean["method"])
     assert mean[["acc", "mse"]].notna().all().all()
     assert (out / "report.html").exists() and not (tmp_path / "results").exists()

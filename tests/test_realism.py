@@ -3,8 +3,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from avmap import corpus, corpus_stats, frames
+from avmap import corpus
 from avmap.demo import generator, realism
+from avmap.evaluation import corpus_stats
+from avmap.frontend import frames
 
 SIZE = dict(seed=3, sentences=4, repetitions=5, test_sentences=2, gaps_per_file=0,
             spikes_per_file=0, long_gap_fraction=0.0)

@@ -6,7 +6,7 @@ import pandas as pd
 import pytest
 from PIL import Image
 
-from avmap import render
+from avmap.output import render
 
 
 def _height(curves):

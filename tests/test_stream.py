@@ -2,8 +2,10 @@
 import numpy as np
 import pytest
 
-from avmap import features, fhmm, inversion, stream, synthesis, windows
-from avmap import methods as registry
+from avmap.frontend import features, windows
+from avmap.model import fhmm
+from avmap.synthesis import inversion, methods as registry, stream, synthesize
+from avmap.model.bank import ModelBank
 from conftest import float32_tolerance
 from test_inversion import toy_hybrid
 
@@ -25,15 +27,15 @@ def setup(small_corpus, request):
     norm = {"columns": FAPS + list(features.FEATURE_COLUMNS),
             "mean": [1.0, 2.0, 3.0] + mean.tolist(), "std": [2.0, 2.0, 2.0] + std.tolist(),
             "deltas": request.param}
-    return inversion.ModelBank.from_models(models), norm, x, rate, z
+    return ModelBank.from_models(models), norm, x, rate, z
 
 
 @pytest.mark.parametrize("method", stream.STREAMABLE)
 def test_streaming_equals_offline(setup, method):
     bank, norm, x, rate, z = setup
-    cfg = synthesis.SynthesisConfig()
+    cfg = synthesize.SynthesisConfig()
     hyb = toy_hybrid(z.shape[1], len(FAPS))
-    offline = synthesis.synthesize_all(bank, z, cfg, hybrid=hyb, which=[method])[method] * 2.0 \
+    offline = synthesize.synthesize_all(bank, z, cfg, hybrid=hyb, which=[method])[method] * 2.0 \
         + [1.0, 2.0, 3.0]
     synth = stream.StreamingSynthesizer(bank, norm, rate, cfg, method, hybrid=hyb)
     rng = np.random.default_rng(1)
@@ -56,7 +58,7 @@ def test_streaming_equals_offline(setup, method):
 
 def test_frames_leave_as_soon_as_the_lookahead_allows(setup):
     bank, norm, x, rate, _ = setup
-    synth = stream.StreamingSynthesizer(bank, norm, rate, synthesis.SynthesisConfig(),
+    synth = stream.StreamingSynthesizer(bank, norm, rate, synthesize.SynthesisConfig(),
                                         "fhmmi-causal")
     step, win = synth.hop_samples, synth.window_samples
     ahead = 6 + features.feature_lookahead(norm["deltas"])      # 10 or 6 frames
@@ -74,7 +76,7 @@ def test_audio_at_another_rate_than_the_models_is_refused(setup):
     bank, norm, x, rate, _ = setup
     with pytest.raises(ValueError, match="trained on 16000 Hz"):
         stream.StreamingSynthesizer(bank, {**norm, "audio_rate": 16000}, rate,
-                                    synthesis.SynthesisConfig())
+                                    synthesize.SynthesisConfig())
     y, new = features.to_rate(x, rate, 16000)
     assert new == 16000 and abs(len(y) - len(x) * 16000 / rate) <= 1
     assert features.to_rate(x, rate, None)[1] == rate

@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 import pandas as pd
 
-from avmap import frames, trajectory
+from avmap.frontend import frames
+from avmap.synthesis import trajectory
 
 
 def _dense(mean, prec, q1, q2, m1=None, m2=None):

@@ -8,11 +8,11 @@
 - gmm-mlpg: the GMM mapping with dynamic features (Toda, Black & Tokuda 2007/2008): a joint
   GMM over [PCA of the audio window, FAP frame, its delta and delta-delta]; per frame the
   conditional mixture's mean and (diagonal) variance of the three, then the most likely
-  trajectory over the utterance (MLPG, :func:`avmap.trajectory.mlpg_dynamic`). Offline;
+  trajectory over the utterance (MLPG, :func:`avmap.synthesis.trajectory.mlpg_dynamic`). Offline;
 - mlp: a feed-forward network (one ReLU hidden layer) from the whitened PCA of the audio
   window to the whole visual window, as DNN articulatory inversion maps a context window
   (:class:`WindowMLP`); the baseline is its centre frame, the whole window the hybrid's
-  expert (:mod:`avmap.hybrid`).
+  expert (:mod:`avmap.synthesis.hybrid`).
 
 All arrays are standardised features; audio windows (N, W * Da), visual frames (N, Dv).
 """
@@ -27,8 +27,10 @@ from sklearn.base import BaseEstimator, RegressorMixin, clone
 from sklearn.mixture import GaussianMixture
 from sklearn.neural_network import MLPRegressor
 
-from avmap import settings, trajectory, windows
-from avmap.fhmm import logsumexp
+from avmap import settings
+from avmap.frontend import windows
+from avmap.synthesis import trajectory
+from avmap.model.hmm import logsumexp
 
 
 @dataclass
@@ -382,7 +384,7 @@ def fit(fs: windows.FrameSet, cfg: BaselineConfig, length: int = 13,
     """Fit the baselines named in ``which`` on the training frames (the two window
     regressions always); returns ({name: fitted regressor}, {name:
     window regression}): the two maps of the audio window to the whole visual window (N,
-    W * Dv) the hybrid can take as its expert (:mod:`avmap.hybrid`): "ridge" (an
+    W * Dv) the hybrid can take as its expert (:mod:`avmap.synthesis.hybrid`): "ridge" (an
     :class:`UtteranceRidge`) and "mlp" (the :class:`WindowMLP` whose centre frame is the mlp
     baseline).
 

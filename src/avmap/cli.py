@@ -11,9 +11,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from avmap import (corpus, corpus_stats, exports, fapfile, features, methods, modelset, render,
-                   stream, synthesis)
+from avmap import corpus
 from avmap.demo import generator, tts
+from avmap.evaluation import corpus_stats
+from avmap.frontend import features
+from avmap.model import modelset
+from avmap.output import exports, fapfile, render
+from avmap.synthesis import methods, stream, synthesize
 
 #: The paper's corpus size: 129 sentences x 5 repetitions + 9 test sentences (about 3000 s).
 PAPER_SCALE = {"sentences": 129, "repetitions": 5, "test_sentences": 9}
@@ -98,7 +102,7 @@ def _save_tracks(path, times, names, values, fps: float | None) -> int:
     return len(table)
 
 
-def _synthesis_settings(ms: modelset.ModelSet, args) -> synthesis.SynthesisConfig:
+def _synthesis_settings(ms: modelset.ModelSet, args) -> synthesize.SynthesisConfig:
     """The model set's synthesis settings (the pipeline's), with the flags given overriding."""
     cfg = dataclasses.replace(ms.synthesis)
     for key in ("k1", "k2", "max_iter", "tol"):
@@ -154,7 +158,7 @@ def _synthesize(args) -> int:
             print(f"synthesising {args.wav}: {done / 100:.1f} of {total / 100:.1f} s of audio "
                   f"({100 * done / total:.0f} %)", file=sys.stderr, flush=True)
 
-    out = synthesis.synthesize_method(ms.bank(), z, cfg, method, ms.window, block=args.block,
+    out = synthesize.synthesize_method(ms.bank(), z, cfg, method, ms.window, block=args.block,
                                       progress=progress, dynamics=ms.dynamics(),
                                       jobs=args.jobs, hybrid=ms.hybrid())
     out = out * st.visual_std + st.visual_mean

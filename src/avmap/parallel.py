@@ -14,7 +14,7 @@ def ordered(tasks, jobs: int, threads: bool = False):
     BLAS / OpenMP on one thread on any machine, so results equal those of one process on one
     thread (scikit-learn's threaded k-means sums its chunks in thread order). Threads suit
     tasks that spend their time in code that releases the GIL (the compiled kernels of
-    :mod:`avmap.kernels`, BLAS): nothing is pickled, neither the models sent nor the arrays
+    :mod:`avmap.synthesis._em`, BLAS): nothing is pickled, neither the models sent nor the arrays
     returned.
     """
     if jobs <= 1:

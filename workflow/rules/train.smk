@@ -1,5 +1,5 @@
-from avmap import clustering as _clustering
-from avmap import training as _training
+from avmap.model import clustering as _clustering
+from avmap.model import training as _training
 
 N_SHARDS = _training.n_shards(
     _clustering.ClusteringConfig.from_dict(config["clustering"]).n_classes,

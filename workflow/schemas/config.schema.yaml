@@ -143,7 +143,7 @@ properties:
             default: true
   frontend:
     type: object
-    description: motion-capture preprocessing and audio features (avmap.frames.FrontEndConfig)
+    description: motion-capture preprocessing and audio features (avmap.frontend.frames.FrontEndConfig)
     additionalProperties: false
     default: {}
     properties:

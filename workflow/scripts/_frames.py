@@ -2,7 +2,7 @@
 import json
 from pathlib import Path
 
-from avmap import windows
+from avmap.frontend import windows
 
 
 def frames(snakemake, splits) -> windows.FrameSet:

@@ -8,7 +8,9 @@ import pandas as pd
 sys.path.insert(0, str(Path(__file__).parent))
 import _log  # noqa: E402
 
-from avmap import corpus, features, render  # noqa: E402
+from avmap import corpus  # noqa: E402
+from avmap.frontend import features  # noqa: E402
+from avmap.output import render  # noqa: E402
 
 _log.setup(snakemake)
 method = json.loads(Path(snakemake.input.default).read_text())["default"]

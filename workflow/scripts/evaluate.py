@@ -7,7 +7,9 @@ import pandas as pd
 sys.path.insert(0, str(Path(__file__).parent))
 import _log  # noqa: E402
 
-from avmap import evaluate, modelset, synthesis  # noqa: E402
+from avmap.evaluation import scoring  # noqa: E402
+from avmap.model import modelset  # noqa: E402
+from avmap.synthesis import synthesize  # noqa: E402
 
 _log.setup(snakemake)
 truth = pd.concat([pd.read_parquet(p) for p in snakemake.input.tables], ignore_index=True)
@@ -15,14 +17,14 @@ preds = pd.concat([pd.read_parquet(p) for p in
                    list(snakemake.input.synthesis) + [snakemake.input.baselines]],
                   ignore_index=True)
 faps = [c for c in preds.columns if c.startswith("fap")]
-table = evaluate.metrics(preds, truth, faps)
-cfg = synthesis.SynthesisConfig.from_dict(snakemake.params.synthesis)
+table = scoring.metrics(preds, truth, faps)
+cfg = synthesize.SynthesisConfig.from_dict(snakemake.params.synthesis)
 half, deltas = snakemake.params.window // 2, snakemake.params.deltas
-table["delay_ms"] = table["method"].map(lambda m: evaluate.method_delay_ms(m, half, deltas))
-default, stream_default = evaluate.default_methods(table, cfg, half, deltas)
+table["delay_ms"] = table["method"].map(lambda m: scoring.method_delay_ms(m, half, deltas))
+default, stream_default = scoring.default_methods(table, cfg, half, deltas)
 table.to_csv(snakemake.output.metrics, index=False)
-baseline = evaluate.best_baseline(table)
-ci = evaluate.bootstrap(preds, truth, faps, {"validation": baseline, "test": baseline})
+baseline = scoring.best_baseline(table)
+ci = scoring.bootstrap(preds, truth, faps, {"validation": baseline, "test": baseline})
 ci.insert(2, "reference", baseline)
 ci.to_csv(snakemake.output.ci, index=False)
 Path(snakemake.output.default).write_text(json.dumps({"default": default}, indent=1))

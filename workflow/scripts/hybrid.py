@@ -5,14 +5,15 @@ sys.path.insert(0, str(Path(__file__).parent))
 import _frames  # noqa: E402
 import _log  # noqa: E402
 
-from avmap import hybrid, modelset, synthesis  # noqa: E402
+from avmap.model import modelset  # noqa: E402
+from avmap.synthesis import hybrid, synthesize  # noqa: E402
 
 _log.setup(snakemake)
 ms = modelset.open_model_set(Path(snakemake.input.manifest).parent)
 st = ms.standardiser
 regression = hybrid.WindowRegression.load(snakemake.input.regression, ms.window,
                                           len(st.audio_columns), len(st.visual_columns))
-cfg = synthesis.SynthesisConfig.from_dict(snakemake.params.synthesis)
+cfg = synthesize.SynthesisConfig.from_dict(snakemake.params.synthesis)
 fitted = hybrid.calibrate(ms.bank(), _frames.training_frames(snakemake), cfg, regression,
                           ms.window, cfg.hybrid_calibration)
 fitted.save(Path(snakemake.output.npz).parent)

@@ -4,7 +4,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).parent))
 import _log  # noqa: E402
 
-from avmap import corpus, frames  # noqa: E402
+from avmap import corpus  # noqa: E402
+from avmap.frontend import frames  # noqa: E402
 
 _log.setup(snakemake)
 wanted = snakemake.params.utterances

@@ -6,7 +6,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).parent))
 import _log  # noqa: E402
 
-from avmap import frames  # noqa: E402
+from avmap.frontend import frames  # noqa: E402
 
 _log.setup(snakemake)
 qc, stats = frames.summarise(snakemake.input.qc, snakemake.input.tables)

@@ -7,7 +7,9 @@ import pandas as pd
 sys.path.insert(0, str(Path(__file__).parent))
 import _log  # noqa: E402
 
-from avmap import corpus, features, report  # noqa: E402
+from avmap import corpus  # noqa: E402
+from avmap.frontend import features  # noqa: E402
+from avmap.output import report  # noqa: E402
 
 _log.setup(snakemake)
 truth = pd.concat([pd.read_parquet(p) for p in snakemake.input.tables], ignore_index=True)

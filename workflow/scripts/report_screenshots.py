@@ -4,7 +4,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).parent))
 import _log  # noqa: E402
 
-from avmap import browser  # noqa: E402
+from avmap.output import browser  # noqa: E402
 
 _log.setup(snakemake)
 missing = browser.missing()

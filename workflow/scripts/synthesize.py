@@ -7,7 +7,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 import _frames  # noqa: E402
 import _log  # noqa: E402
 
-from avmap import modelset, subsets, synthesis, trajectory  # noqa: E402
+from avmap.model import modelset  # noqa: E402
+from avmap.synthesis import subsets, synthesize, trajectory  # noqa: E402
 
 _log.setup(snakemake)
 ms = modelset.open_model_set(Path(snakemake.input.manifest).parent)
@@ -15,9 +16,9 @@ bank = ms.bank()
 transitions = subsets.subset_transitions(pd.read_parquet(snakemake.input.assignments),
                                          bank.subsets)
 fs = _frames.frames(snakemake, (snakemake.wildcards.split,))
-table = synthesis.synthesize_frames(
+table = synthesize.synthesize_frames(
     bank, fs,
-    synthesis.SynthesisConfig.from_dict(snakemake.params.synthesis), snakemake.params.window,
+    synthesize.SynthesisConfig.from_dict(snakemake.params.synthesis), snakemake.params.window,
     transitions, lambda done, total, utt: _log.progress(
         snakemake, f"{snakemake.wildcards.split}: {utt} synthesised, {done} of {total}"),
     trajectory.dynamics(ms.norm, fs.visual_columns), snakemake.threads, ms.hybrid())

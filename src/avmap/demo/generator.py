@@ -24,9 +24,10 @@ from scipy.io import wavfile
 from scipy.signal import resample_poly
 from scipy.spatial.transform import Rotation
 
-from avmap import fap, features, settings
+from avmap import settings
 from avmap.corpus import Utterance, write_manifest
 from avmap.demo import articulation, face, realism
+from avmap.frontend import fap, features
 from avmap.demo.tts import Espeak
 
 log = logging.getLogger(__name__)

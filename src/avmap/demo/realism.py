@@ -1,6 +1,6 @@
 """What makes the demo corpus behave like real speech: six seeded mechanisms, each switchable.
 
-Measured on real lip recordings (see :mod:`avmap.corpus_stats`), takes of one sentence differ
+Measured on real lip recordings (see :mod:`avmap.evaluation.corpus_stats`), takes of one sentence differ
 far more than a time warp, the lips are several partly independent articulators, gestures
 lead the sound by 50-120 ms, postures drift and takes end away from where they started, and
 lips move in silences. Each mechanism below models one of these; ``realism: clean`` turns all
@@ -32,7 +32,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from avmap.demo.articulation import PARAMS, SIDES, Segment, class_lead, phoneme_class
+from avmap.demo.articulation import class_lead, PARAMS, phoneme_class, Segment, SIDES
 
 LEVELS = ("realistic", "clean")
 

@@ -14,8 +14,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from avmap import evaluate, features, player, training  # noqa: E402
-from avmap import methods as registry  # noqa: E402
+from avmap.evaluation import scoring  # noqa: E402
+from avmap.frontend import features  # noqa: E402
+from avmap.model import training  # noqa: E402
+from avmap.output import player  # noqa: E402
+from avmap.synthesis import methods as registry  # noqa: E402
 
 
 #: Colour map of each method family: FHMM variants blue, regressions orange, GMMs green.
@@ -105,7 +108,7 @@ def _table(df: pd.DataFrame) -> str:
 
 def summary_table(metrics: pd.DataFrame, default: str) -> pd.DataFrame:
     """Mean ACC / MSE over FAPs of every method, validation and test side by side, with the
-    amplitude and step ratios (:mod:`avmap.evaluate`) where the metrics have them."""
+    amplitude and step ratios (:mod:`avmap.evaluation.scoring`) where the metrics have them."""
     values = [v for v in ("acc", "mse", "amplitude", "step_ratio") if v in metrics]
     m = metrics[metrics["fap"] == "mean"].pivot_table(index="method", columns="split",
                                                       values=values)
@@ -132,7 +135,7 @@ def _interval_table(ci: pd.DataFrame) -> pd.DataFrame:
 
 
 def _realism_table(stats: pd.DataFrame) -> pd.DataFrame:
-    """The corpus statistics beside the real-speech reference (avmap.corpus_stats)."""
+    """The corpus statistics beside the real-speech reference (avmap.evaluation.corpus_stats)."""
     t = stats[["description", "value", "real_mean", "real_low", "real_high", "close"]].copy()
     t["close"] = t["close"].map({True: "yes", False: "NO"})
     t.columns = ["statistic", "this corpus", "real speech", "real low", "real high", "close"]
@@ -140,15 +143,15 @@ def _realism_table(stats: pd.DataFrame) -> pd.DataFrame:
 
 
 def _budget_table(metrics: pd.DataFrame) -> pd.DataFrame:
-    """evaluate.by_budget with readable budgets and delays."""
-    t = evaluate.by_budget(metrics)
+    """scoring.by_budget with readable budgets and delays."""
+    t = scoring.by_budget(metrics)
     ms = lambda d: "offline" if np.isinf(d) else f"{d:.1f}"
     t["budget_ms"], t["delay_ms"] = t["budget_ms"].map(ms), t["delay_ms"].map(ms)
     return t.rename(columns={"budget_ms": "budget (ms)", "delay_ms": "delay (ms)"})
 
 
 def _environment() -> jinja2.Environment:
-    return jinja2.Environment(loader=jinja2.PackageLoader("avmap", "templates"),
+    return jinja2.Environment(loader=jinja2.PackageLoader("avmap.output", "templates"),
                               autoescape=jinja2.select_autoescape(["html", "j2"]),
                               undefined=jinja2.StrictUndefined, trim_blocks=True)
 
@@ -167,7 +170,7 @@ def _fmt_ms(d: float) -> str:
 def headline(metrics: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
     """Per delay budget, the best FHMM method against the best method of each baseline family
     (each chosen by validation ACC within the budget): a table and one sentence per budget."""
-    t = evaluate.by_budget(metrics).reindex(
+    t = scoring.by_budget(metrics).reindex(
         columns=["budget_ms", "family", "method", "delay_ms", "acc_test", "acc_validation",
                  "mse_test"])
     rows, sentences = [], []
@@ -233,8 +236,8 @@ class ReportInputs:
     frames_qc, training_qc : ``qc/frames.csv`` and ``qc/training.csv``.
     metrics : ``metrics.csv`` (with ``delay_ms``); default : the model set's default method.
     truth : the front end's frame tables; preds : every method's predictions (FAPU).
-    animations, strips : {split: GIF / PNG bytes} of :mod:`avmap.render`.
-    corpus_stats : :func:`avmap.corpus_stats.compare`; intervals : :func:`avmap.evaluate.
+    animations, strips : {split: GIF / PNG bytes} of :mod:`avmap.output.render`.
+    corpus_stats : :func:`avmap.evaluation.corpus_stats.compare`; intervals : :func:`avmap.evaluation.scoring.
         bootstrap` with a reference; wavs : {utterance: (samples, rate)} of the shown ones.
     """
 
@@ -302,7 +305,7 @@ def build(inputs: ReportInputs) -> tuple[str, dict[str, bytes]]:
     per delay budget), the figures, a player per shown utterance, then the detail (folded):
     tables, the ablation of every method (when the run computed more than the core set),
     corpus realism, QC, methods, per-FAP errors, the configuration. The figures and headline
-    tables show the core set's methods (:data:`avmap.methods.CORE`).
+    tables show the core set's methods (:data:`avmap.synthesis.methods.CORE`).
     """
     r = inputs
     core = r.metrics[r.metrics["method"].map(lambda m: registry.get(m).core)]

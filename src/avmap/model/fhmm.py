@@ -23,7 +23,8 @@ from sklearn.exceptions import ConvergenceWarning
 from sklearn.mixture import GaussianMixture
 from sklearn.utils.validation import check_is_fitted
 
-from avmap import kernels
+from avmap.model.hmm import (baum_welch_sums, forward_backward, gauss_terms, log_normal_diag,
+                             logsumexp, viterbi)
 
 
 def left_right(n: int, stay: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
@@ -401,31 +402,10 @@ def _converged(model) -> bool:
     return bool(model.fit_converged_) and not model.em_failed_
 
 
-def logsumexp(a: np.ndarray, axis: int) -> np.ndarray:
-    """log(sum(exp(a))) over ``axis``, stable for -inf entries (a single ufunc reduction).
-
-    Replaces scipy.special.logsumexp, whose per-call overhead (~150 us) dominated the
-    per-window EM of streaming synthesis.
-    """
-    return np.logaddexp.reduce(a, axis=axis)
 
 
-def log_normal_diag(x: np.ndarray, mean: np.ndarray, var: np.ndarray) -> np.ndarray:
-    """log N(x; mean, diag var) over the last axis, with numpy broadcasting."""
-    return -0.5 * ((((x - mean) ** 2) / var).sum(-1) + np.log(var).sum(-1)
-                   + x.shape[-1] * np.log(2 * np.pi))
 
 
-def forward_backward(logstart: np.ndarray, logtrans: np.ndarray, logb: np.ndarray):
-    """Forward-backward in log space for N windows at once.
-
-    logb: state log-likelihoods (N, W, K); logstart (K,) and logtrans (K, K). Returns
-    (loglik (N,), state posteriors gamma (N, W, K), alpha, beta); the recursions compiled
-    (:func:`avmap.kernels.log_forward_backward`, equal to numpy's logaddexp reductions).
-    """
-    c = lambda a: np.ascontiguousarray(a, dtype=np.float64)
-    loglik, alpha, beta = kernels.log_forward_backward(c(logstart), c(logtrans), c(logb))
-    return loglik, np.exp(alpha + beta - loglik[:, None, None]), alpha, beta
 
 
 def _diag_emissions(model):
@@ -457,22 +437,6 @@ def _log_topology(model):
         return np.log(model.startprob_), np.log(model.transmat_)
 
 
-def viterbi(logstart: np.ndarray, logtrans: np.ndarray, logb: np.ndarray):
-    """Most likely state paths of N windows at once: logb (N, W, K) state log-likelihoods,
-    logstart (K,), logtrans (K, K). Returns (log-likelihoods (N,), paths (N, W))."""
-    n, w, k = logb.shape
-    back = np.zeros((n, w, k), dtype=np.intp)
-    delta = logstart + logb[:, 0]
-    for j in range(1, w):
-        cand = delta[:, :, None] + logtrans                              # (N, K from, K to)
-        back[:, j] = cand.argmax(axis=1)
-        delta = np.take_along_axis(cand, back[:, j, None], axis=1)[:, 0] + logb[:, j]
-    path = np.empty((n, w), dtype=np.intp)
-    path[:, -1] = delta.argmax(axis=1)
-    rows = np.arange(n)
-    for j in range(w - 1, 0, -1):
-        path[:, j - 1] = back[rows, j, path[:, j]]
-    return delta[rows, path[:, -1]], path
 
 
 def _flat(x: np.ndarray):
@@ -508,7 +472,7 @@ def posteriors_windows(model, x: np.ndarray):
 def baum_welch(model, x: np.ndarray, n_iter: int, tol: float, floor: float) -> bool:
     """Baum-Welch of a diagonal hmmlearn GaussianHMM or GMMHMM on equal-length windows x
     (N, W, D), in place: each E-step one compiled pass over the windows
-    (:func:`avmap.kernels.baum_welch_sums`: forward-backward with per-frame scaling, in log
+    (:func:`avmap.model.hmm.baum_welch_sums`: forward-backward with per-frame scaling, in log
     space for a window where it underflows); hmmlearn handles one sequence at a time in
     Python, which dominated training time.
 
@@ -528,8 +492,8 @@ def baum_welch(model, x: np.ndarray, n_iter: int, tol: float, floor: float) -> b
         if np.isnan(logw).any() or not all(np.isfinite(a).all() for a in (
                 model.startprob_, model.transmat_, mu, var)):
             return False      # a state lost its occupancy: failed (the caller checks for it)
-        prec, const = kernels.gauss_terms(var)
-        total, first, xi, rk, obs, sq = kernels.baum_welch_sums(
+        prec, const = gauss_terms(var)
+        total, first, xi, rk, obs, sq = baum_welch_sums(
             x, *(np.ascontiguousarray(a, dtype=np.float64) for a in (
                 model.startprob_, model.transmat_, logpi, loga, logw, mu, prec, const)))
         model.startprob_ = first / len(x)

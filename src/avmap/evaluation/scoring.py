@@ -13,7 +13,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from avmap import features, methods
+from avmap.frontend import features
+from avmap.synthesis import methods
 
 
 def nmse(pred: np.ndarray, truth: np.ndarray) -> float:
@@ -88,7 +89,7 @@ def delay_ms(lookahead_frames: int | None, deltas: str = "centred") -> float:
 
 
 def method_delay_ms(method: str, half: int, deltas: str = "centred") -> float:
-    """Algorithmic delay (ms) of a method of :mod:`avmap.methods` with half window ``half``."""
+    """Algorithmic delay (ms) of a method of :mod:`avmap.synthesis.methods` with half window ``half``."""
     return delay_ms(methods.get(method).lookahead(half), deltas)
 
 
@@ -96,7 +97,7 @@ def default_methods(table: pd.DataFrame, cfg, half: int,
                     deltas: str = "centred") -> tuple[str, str]:
     """The model set's default method and its streaming default, from a metrics table with
     ``delay_ms`` (:func:`metrics` of the evaluated methods) and the ``synthesis`` settings
-    ``cfg`` (:class:`avmap.synthesis.SynthesisConfig`): with ``assembly: auto``, the
+    ``cfg`` (:class:`avmap.synthesis.synthesize.SynthesisConfig`): with ``assembly: auto``, the
     candidate of ``cfg.methods`` within ``cfg.max_delay_ms`` with the lowest validation MSE;
     to stream, that one if it streams, else the best streamable candidate within the budget.
     """

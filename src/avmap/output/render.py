@@ -1,7 +1,7 @@
 """2D lip animation from FAP streams: the outer-lip contour deformed from a neutral shape.
 
 The contour runs through the eight outer-lip FDPs (8.1-8.8) of a neutral face (default: the
-demo face, :data:`avmap.demo.face.NEUTRAL`), each moved by its group-8 FAPs (:func:`avmap.fap.
+demo face, :data:`avmap.demo.face.NEUTRAL`), each moved by its group-8 FAPs (:func:`avmap.frontend.fap.
 positions_from_faps`) and joined by a closed cubic spline, seen from the front (x, y in mm).
 A point whose FAP is not in the stream (a reduced marker set) moves with the mean of its
 two contour neighbours. Output: animated GIF (Pillow), MP4 (H.264 video and, given the
@@ -25,8 +25,9 @@ from PIL import Image  # noqa: E402
 from scipy.interpolate import CubicSpline  # noqa: E402
 from scipy.io import wavfile  # noqa: E402
 
-from avmap import fap, fapfile, features  # noqa: E402
 from avmap.demo import face  # noqa: E402
+from avmap.frontend import fap, features  # noqa: E402
+from avmap.output import fapfile  # noqa: E402
 
 #: Outer-lip FDPs in contour order (around the mouth, from the subject's right corner).
 _NEUTRAL_XY = {n: np.asarray(face.NEUTRAL[n][:2]) for n in face.OUTER_LIP}

@@ -9,7 +9,7 @@ articulatory target of the phoneme class the shape stands for (A: bilabial closu
 B: coronal consonants, C: mid vowels /E/, D: open vowels /a/, E: rounded mid vowels /O/,
 F: rounded close vowels /u w/, G: labiodental /f v/). A speech frame takes the shape whose
 prototype is nearest (Euclidean, in FAPU, over the FAPs the stream has); a frame the audio
-says is silent (:func:`avmap.features.speech_frames`) is X (the idle mouth; A when X is not
+says is silent (:func:`avmap.frontend.features.speech_frames`) is X (the idle mouth; A when X is not
 among the extended shapes). H (tongue behind the teeth) needs the tongue, which outer-lip
 FAPs do not show: never produced. Without G among the extended shapes, /f v/ frames take the
 nearest basic shape (A: the raised lower lip).
@@ -30,8 +30,8 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import nnls
 
-from avmap import fap
 from avmap.demo import articulation, face
+from avmap.frontend import fap
 
 #: Rhubarb shape -> the articulatory class whose demo-face target is its prototype.
 RHUBARB_CLASSES = {"A": "bilabial", "B": "coronal", "C": "mid", "D": "open", "E": "round_mid",

@@ -13,7 +13,7 @@ dynamic features (maximum-likelihood parameter generation, Tokuda et al. 2000):
 delta c_t = (c_{t+1} - c_{t-1}) / 2, delta^2 c_t = c_{t+1} - 2 c_t + c_{t-1}, with q1, q2 the
 precisions of the visual deltas in the training data (mean 0). The normal equations are a
 symmetric positive-definite band system of bandwidth 2, solved by a banded Cholesky
-(:mod:`avmap.kernels`).
+(:mod:`avmap.synthesis._mlpg`).
 
 - offline: one system over the utterance;
 - fixed lag: frame t from a system over frames t - history .. t + lag, using only the windows
@@ -25,7 +25,7 @@ Arrays: means, precisions (T, D) per frame; windows (T, W, D) centred on every f
 from __future__ import annotations
 
 import numpy as np
-from avmap import kernels
+from avmap.synthesis import _mlpg
 
 #: Frames of history in a fixed-lag system (beyond ~3 s the past no longer moves frame t).
 HISTORY = 30
@@ -41,10 +41,10 @@ def dynamics(norm: dict, columns: list[str]) -> np.ndarray:
 
 
 def _gaussians(means, precisions, lo, hi, last_centre):
-    """:func:`avmap.kernels.covering_gaussians` of frames lo..hi-1 (all when hi is None)."""
+    """:func:`avmap.synthesis._mlpg.covering_gaussians` of frames lo..hi-1 (all when hi is None)."""
     c = lambda a: np.ascontiguousarray(a, dtype=float)
     last = len(means) if last_centre is None else last_centre
-    return kernels.covering_gaussians(c(means), c(precisions), int(last))[:, lo:hi]
+    return _mlpg.covering_gaussians(c(means), c(precisions), int(last))[:, lo:hi]
 
 
 def combine(means: np.ndarray, precisions: np.ndarray, lo: int = 0, hi: int | None = None,
@@ -52,7 +52,7 @@ def combine(means: np.ndarray, precisions: np.ndarray, lo: int = 0, hi: int | No
     """Per-frame Gaussians (mean, precision, each (hi - lo, D)) of frames lo..hi-1 from the
     windows (T, W, D) centred on every frame: for frame t the windows centred on c in
     t - h .. t + h (and c <= ``last_centre`` when given) are combined by precision, their
-    precisions averaged (compiled: :func:`avmap.kernels.covering_gaussians`)."""
+    precisions averaged (compiled: :func:`avmap.synthesis._mlpg.covering_gaussians`)."""
     g = _gaussians(means, precisions, lo, hi, last_centre)
     return g[0], g[1]
 
@@ -72,10 +72,10 @@ def mlpg_dynamic(static: tuple, delta: tuple, delta2: tuple) -> np.ndarray:
     dynamic features: each argument is (mean, precision), arrays (T, D) (or broadcastable);
     delta and delta-delta rows exist for frames 1..T-2. Per dimension it solves the band
     system (P0 + D1' P1 D1 + D2' P2 D2) c = P0 m0 + D1' P1 m1 + D2' P2 m2
-    (:func:`avmap.kernels.mlpg_columns`, a banded Cholesky)."""
+    (:func:`avmap.synthesis._mlpg.mlpg_columns`, a banded Cholesky)."""
     m0 = np.asarray(static[0], float)
     full = lambda a: np.ascontiguousarray(np.broadcast_to(np.asarray(a, float), m0.shape))
-    return kernels.mlpg_columns(full(m0), full(static[1]), full(delta[0]), full(delta[1]),
+    return _mlpg.mlpg_columns(full(m0), full(static[1]), full(delta[0]), full(delta[1]),
                                 full(delta2[0]), full(delta2[1]))
 
 
@@ -105,9 +105,9 @@ def fixed_lag(means: np.ndarray, precisions: np.ndarray, dyn: np.ndarray, lag: i
     frame t + lag (centred at most at t + lag - h): (T, D); ``predicted`` as for
     :func:`offline`, from those windows only. Needs no audio beyond frame t + lag (plus the
     features' own look-ahead); equal to :func:`offline` when ``lag`` and ``history`` reach
-    the utterance's ends. Compiled (:func:`avmap.kernels.fixed_lag_mlpg`): one small band
+    the utterance's ends. Compiled (:func:`avmap.synthesis._mlpg.fixed_lag_mlpg`): one small band
     system per frame and dimension."""
     c = lambda a: np.ascontiguousarray(a, dtype=float)
     r = dyn if predicted is None else predicted
-    return kernels.fixed_lag_mlpg(c(means), c(precisions), c(dyn[0]), c(dyn[1]), c(r[0]),
+    return _mlpg.fixed_lag_mlpg(c(means), c(precisions), c(dyn[0]), c(dyn[1]), c(r[0]),
                                   c(r[1]), predicted is not None, int(lag), int(history))

@@ -2,9 +2,9 @@
 
 For every 10 ms frame t the W-frame audio window around t is scored by Viterbi against the
 audio component HMM of every subset; the best subset is kept with its audio state path U^a,
-which the inversion (:mod:`avmap.inversion`) then follows. Emissions of all frames under all
+which the inversion (:mod:`avmap.synthesis.inversion`) then follows. Emissions of all frames under all
 states of all subsets are one matrix product; the recursions are compiled
-(:mod:`avmap.kernels`).
+(:mod:`avmap.model.hmm`).
 
 Arrays: emis (T, S, Ka) frame log-likelihoods; N = T - W + 1 windows slide over them.
 """
@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from avmap import kernels
-from avmap.inversion import ModelBank
+from avmap.model import hmm
+from avmap.model.bank import ModelBank
 
 
 def frame_emissions(bank: ModelBank, audio: np.ndarray) -> np.ndarray:
@@ -24,7 +24,7 @@ def frame_emissions(bank: ModelBank, audio: np.ndarray) -> np.ndarray:
 
 def window_scores(bank: ModelBank, emis: np.ndarray, length: int = 13) -> np.ndarray:
     """Viterbi scores (N, S) of the windows sliding over ``emis`` under every subset."""
-    return kernels.window_scores(emis, bank.a_logstart, bank.a_logtrans, length)
+    return hmm.window_scores(emis, bank.a_logstart, bank.a_logtrans, length)
 
 
 def best_subsets(bank: ModelBank, emis: np.ndarray, length: int = 13):
@@ -37,7 +37,7 @@ def best_subsets(bank: ModelBank, emis: np.ndarray, length: int = 13):
 def top_subsets(bank: ModelBank, emis: np.ndarray, length: int = 13, n_best: int = 3):
     """The ``n_best`` best subsets (N, n_best) of each window sliding over ``emis``, best
     first, their Viterbi scores (N, n_best) and the Viterbi runs it took (N,)."""
-    return kernels.best_windows(emis, bank.a_logstart, bank.a_logtrans, length,
+    return hmm.best_windows(emis, bank.a_logstart, bank.a_logtrans, length,
                                 bank.path_bound(length), int(n_best))
 
 
@@ -54,7 +54,7 @@ def state_paths(bank: ModelBank, emis: np.ndarray, chosen: np.ndarray,
                 length: int = 13) -> np.ndarray:
     """Audio state paths U^a (N, W) of the windows sliding over ``emis`` under ``chosen``
     (N,), or (N, R, W) under each of R subsets per window, ``chosen`` (N, R)."""
-    paths = kernels.window_paths(emis, np.ascontiguousarray(chosen).reshape(len(chosen), -1),
+    paths = hmm.window_paths(emis, np.ascontiguousarray(chosen).reshape(len(chosen), -1),
                                  bank.a_logstart, bank.a_logtrans, length)
     return paths.reshape(chosen.shape + (length,))
 
@@ -70,7 +70,7 @@ def smoothed_subsets(scores: np.ndarray, log_transitions: np.ndarray) -> np.ndar
     """Subset index (T,) of each frame by a Viterbi over the subset sequence of the whole
     utterance: window scores (T, S) as emissions, ``log_transitions`` (S, S) between the
     subsets of consecutive windows (an offline choice: it waits for the utterance end)."""
-    return kernels.sequence_viterbi(np.ascontiguousarray(scores, dtype=float),
+    return hmm.sequence_viterbi(np.ascontiguousarray(scores, dtype=float),
                                     np.ascontiguousarray(log_transitions, dtype=float))
 
 

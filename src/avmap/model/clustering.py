@@ -21,7 +21,8 @@ import pandas as pd
 from joblib import delayed
 from sklearn.cluster import KMeans
 
-from avmap import features, mocap, parallel, settings, windows
+from avmap import parallel, settings
+from avmap.frontend import features, mocap, windows
 
 
 @dataclass

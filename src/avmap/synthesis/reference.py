@@ -1,14 +1,14 @@
 """Straightforward synthesis of one window: hmmlearn per subset, the EM in Python loops.
 
 The yardstick of ``benchmarks/offline_synthesis.py`` (the speed of the compiled bulk path is
-reported as a ratio to it) and the independent check of :mod:`avmap.kernels` in the tests.
+reported as a ratio to it) and the independent check of :mod:`avmap.synthesis._em` in the tests.
 Follows the paper's equations literally, one frame, state and mixture at a time.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from avmap import fhmm
+from avmap.model import fhmm, hmm
 
 
 def best_subset(models: dict, audio_win: np.ndarray) -> tuple[int, np.ndarray]:
@@ -19,7 +19,7 @@ def best_subset(models: dict, audio_win: np.ndarray) -> tuple[int, np.ndarray]:
 
 def _posterior_mix(o_t, weights, means, variances):
     """Mixture responsibilities (M,) of one frame under one GMM."""
-    lc = np.array([np.log(weights[k]) + fhmm.log_normal_diag(o_t, means[k], variances[k])
+    lc = np.array([np.log(weights[k]) + hmm.log_normal_diag(o_t, means[k], variances[k])
                    for k in range(len(weights))])
     r = np.exp(lc - lc.max())
     return r / r.sum()

@@ -4,7 +4,7 @@ truth and of each method drawn from their FAP streams, in sync (plain JavaScript
 
 The page carries per utterance the FAP streams (FAPU, rounded to integers, 100 fps, null
 where invalid), the linear map from FAPs to the contour's control points
-(:func:`avmap.render.control_map`) and the audio as a 16 kHz WAV data URI.
+(:func:`avmap.output.render.control_map`) and the audio as a 16 kHz WAV data URI.
 """
 from __future__ import annotations
 
@@ -17,7 +17,8 @@ from importlib import resources
 import numpy as np
 from scipy.io import wavfile
 
-from avmap import features, render
+from avmap.frontend import features
+from avmap.output import render
 
 #: Sample rate (Hz) of the audio embedded in the page (speech needs no more to be judged).
 AUDIO_RATE = 16000
@@ -25,7 +26,7 @@ AUDIO_RATE = 16000
 
 def script() -> str:
     """The player's JavaScript as one <script> element (include once per page, at the end)."""
-    return "<script>" + resources.files("avmap").joinpath("player.js").read_text() + "</script>"
+    return "<script>" + resources.files("avmap.output").joinpath("player.js").read_text() + "</script>"
 
 
 def wav_data_uri(x: np.ndarray, rate: int) -> str:

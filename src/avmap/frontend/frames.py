@@ -11,7 +11,8 @@ import pandas as pd
 from scipy.interpolate import CubicSpline
 from scipy.signal import butter, sosfiltfilt
 
-from avmap import fap, features, mocap, settings
+from avmap import settings
+from avmap.frontend import fap, features, mocap
 
 log = logging.getLogger(__name__)
 
@@ -68,7 +69,7 @@ def neutral_frames(speech_times: np.ndarray, n_frames: int, rate: float,
     """Motion-capture frames (indices) that show the neutral face, and where they came from.
 
     speech_times: times (s, mocap clock) of the audio frames that hold speech
-    (:func:`avmap.features.speech_frames`); n_frames, rate: the take's mocap frames and Hz.
+    (:func:`avmap.frontend.features.speech_frames`); n_frames, rate: the take's mocap frames and Hz.
     Returns (indices, source), source "start", "silence" or "start (no silent stretch)".
     """
     n_ref = max(1, min(n_frames, int(round(cfg.neutral_s * rate))))
@@ -278,7 +279,7 @@ def _process(utt, split, c3d_path, wav_path, cfg, offset_s, qc):
 
 #: A neutral window whose FAPs move, on average over the FAPs, with more than this share of
 #: their std in the take is flagged (the clean demo corpus: ~0.04; real read speech: 0.17
-#: on average, see avmap.corpus_stats start_motion).
+#: on average, see avmap.evaluation.corpus_stats start_motion).
 NEUTRAL_MOTION_MAX = 0.25
 
 
@@ -286,8 +287,8 @@ def neutral_check(log_energy: np.ndarray, faps: np.ndarray, neutral: np.ndarray)
     """Does the neutral window (``neutral``, (T,) bool) of a take show a face at rest?
 
     log_energy (T,): the take's log frame energy; faps (T, F) with NaN where invalid.
-    Speech: :func:`avmap.features.speech_frames` (the onset rule of
-    :mod:`avmap.corpus_stats` too). Motion: the std of each FAP inside the
+    Speech: :func:`avmap.frontend.features.speech_frames` (the onset rule of
+    :mod:`avmap.evaluation.corpus_stats` too). Motion: the std of each FAP inside the
     window over its std in the take, averaged over the FAPs. Returns the QC entries neutral_speech_s (s),
     neutral_motion and neutral_flag ("", "speech", "motion" or "speech+motion").
     """

@@ -8,7 +8,9 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import pandas as pd
 
-from avmap import fhmm, settings, windows
+from avmap import settings
+from avmap.frontend import windows
+from avmap.model import fhmm
 
 log = logging.getLogger(__name__)
 
@@ -94,7 +96,7 @@ def train_shard(fs: windows.FrameSet, assignments: pd.DataFrame, shard: int,
     A subset with more than ``cfg.max_windows`` windows (the silence class holds tens of
     thousands) is trained on an even, seeded random sample of that many. With
     ``cfg.map_tau`` > 0 each visual class first gets a pooled model on all its windows, and
-    its subsets are that model MAP-adapted to theirs (:func:`avmap.fhmm.map_adapt`, relevance
+    its subsets are that model MAP-adapted to theirs (:func:`avmap.model.fhmm.map_adapt`, relevance
     ``map_tau`` frames) instead of trained alone.
     Returns (models {subset: FusedHMM}, qc DataFrame with one row per subset: windows,
     windows_used, per-frame log-likelihoods of both component HMMs, convergence, seconds,

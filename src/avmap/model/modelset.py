@@ -4,7 +4,7 @@ Training writes ``manifest.json`` beside the shards: the shard files and their s
 training settings, the window length, the feature normalisation (norm.json: columns, means,
 standard deviations, delta mode, audio sample rate) and the frame rate. The evaluation adds
 ``synthesis.json``: the synthesis settings and the method the pipeline chose; the hybrid rule
-``hybrid.npz`` (the fhmmi-hybrid methods' window regression, :mod:`avmap.hybrid`). Every consumer
+``hybrid.npz`` (the fhmmi-hybrid methods' window regression, :mod:`avmap.synthesis.hybrid`). Every consumer
 (the pipeline's synthesis, ``avmap synthesize`` / ``stream``, the benchmarks) opens a model
 set with :func:`open_model_set`, which loads the shards the manifest names and nothing else,
 so stale shards of an earlier ``fhmm.shard_size`` are never read.
@@ -15,9 +15,11 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from avmap import features, fhmm, hybrid, trajectory, windows
-from avmap.inversion import ModelBank
-from avmap.synthesis import SynthesisConfig
+from avmap.frontend import features, windows
+from avmap.model import fhmm
+from avmap.synthesis import hybrid, trajectory
+from avmap.model.bank import ModelBank
+from avmap.synthesis.synthesize import SynthesisConfig
 
 FORMAT = "avmap-model-set"
 VERSION = 1
@@ -79,14 +81,14 @@ class ModelSet:
 
     def dynamics(self):
         """Precisions (2, Dv) of the visual deltas for the trajectory methods, None when the
-        model set predates them (:func:`avmap.trajectory.dynamics`)."""
+        model set predates them (:func:`avmap.synthesis.trajectory.dynamics`)."""
         if "visual_dynamics" not in self.norm:
             return None
         return trajectory.dynamics(self.norm, self.standardiser.visual_columns)
 
     def hybrid(self):
         """The fhmmi-hybrid methods' window regression and calibration
-        (:class:`avmap.hybrid.Hybrid`), None when the model set has none (hybrid.npz)."""
+        (:class:`avmap.synthesis.hybrid.Hybrid`), None when the model set has none (hybrid.npz)."""
         path = self.directory / hybrid.FILE
         if not path.exists():
             return None

@@ -1,9 +1,9 @@
 """The synthesis methods' per-utterance orchestration, offline and blockwise.
 
-Every method (a record of :mod:`avmap.methods`) starts from the audio of one utterance (T, Da), standardised: the subsets and
-audio state paths of its windows (:mod:`avmap.subsets`), the inverted windows
-(:mod:`avmap.inversion`), then frames (:mod:`avmap.assembly`). Outputs are standardised
-visual frames (T, Dv); :meth:`avmap.windows.FrameSet.prediction_table` turns them into FAPU.
+Every method (a record of :mod:`avmap.synthesis.methods`) starts from the audio of one utterance (T, Da), standardised: the subsets and
+audio state paths of its windows (:mod:`avmap.synthesis.subsets`), the inverted windows
+(:mod:`avmap.synthesis.inversion`), then frames (:mod:`avmap.synthesis.assembly`). Outputs are standardised
+visual frames (T, Dv); :meth:`avmap.frontend.windows.FrameSet.prediction_table` turns them into FAPU.
 """
 from __future__ import annotations
 
@@ -13,8 +13,11 @@ import numpy as np
 import pandas as pd
 from joblib import delayed
 
-from avmap import assembly, methods, parallel, settings, subsets, trajectory, windows
-from avmap.inversion import ModelBank, coupling_means, invert, mix
+from avmap import parallel, settings
+from avmap.frontend import windows
+from avmap.synthesis import assembly, methods, subsets, trajectory
+from avmap.model.bank import ModelBank
+from avmap.synthesis.inversion import coupling_means, invert, mix
 
 
 @dataclass
@@ -61,9 +64,9 @@ def candidates(which: str = "core") -> tuple[str, ...]:
 def _output(method: methods.Method, win: np.ndarray, prec: np.ndarray, dynamics,
             half: int, hybrid=None) -> np.ndarray:
     """Frames (T, Dv) of ``method`` from its windows (T, W, Dv) and their precisions: its
-    assembly (:func:`avmap.assembly.assemble`) or MLPG trajectory, offline or with a fixed
+    assembly (:func:`avmap.synthesis.assembly.assemble`) or MLPG trajectory, offline or with a fixed
     lag; the hybrid and expert trajectories weigh the windows' own deltas by the hybrid's
-    delta precisions (:func:`avmap.trajectory.offline`)."""
+    delta precisions (:func:`avmap.synthesis.trajectory.offline`)."""
     predicted = None
     if method.source == "hybrid":
         predicted = hybrid.delta_precision
@@ -82,7 +85,7 @@ def candidate_windows(bank: ModelBank, emis: np.ndarray, cfg: SynthesisConfig, l
 
     emis: frame emissions (T, S, Ka) of the windows (N = T - length + 1). Returns (chosen
     (N, n), paths (N, n, W), windows (N, n, W, Dv), precisions (N, n, W, Dv), weights
-    (N, n) from :func:`avmap.subsets.posteriors`); rank 0 is the per-window best subset.
+    (N, n) from :func:`avmap.synthesis.subsets.posteriors`); rank 0 is the per-window best subset.
     """
     top, scores, _ = subsets.top_subsets(bank, emis, length, n_best)
     n, r = top.shape
@@ -108,14 +111,14 @@ def _missing(method: methods.Method, dynamics, hybrid, log_transitions=True) -> 
 def window_sources(bank: ModelBank, frames: np.ndarray, cfg: SynthesisConfig, length: int,
                    sources, hybrid=None, log_transitions: np.ndarray | None = None,
                    emis: np.ndarray | None = None) -> dict:
-    """The windows of each of ``sources`` (keys of :data:`avmap.methods.SOURCES` that the
+    """The windows of each of ``sources`` (keys of :data:`avmap.synthesis.methods.SOURCES` that the
     synthesize rule computes) for the N windows sliding over ``frames`` (N + W - 1, Da)
     standardised audio: {source: (windows (N, W, Dv), precisions (N, W, Dv))}.
 
     The candidate subsets are searched and inverted once for every FHMM source; ``hybrid``
-    (:class:`avmap.hybrid.Hybrid`) serves the hybrid and expert sources, ``log_transitions``
+    (:class:`avmap.synthesis.hybrid.Hybrid`) serves the hybrid and expert sources, ``log_transitions``
     (S, S) the smoothed one. ``emis``: the frames' emissions (N + W - 1, S, Ka) where the
-    caller has them (:func:`avmap.subsets.frame_emissions`; the FHMM sources need only
+    caller has them (:func:`avmap.synthesis.subsets.frame_emissions`; the FHMM sources need only
     these, ``frames`` may then be None for them).
     """
     sources = set(sources)
@@ -164,11 +167,11 @@ def synthesize_all(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig,
     audio : (T, Da) standardised audio features.
     cfg : EM weights and stopping rule; ``cfg.methods`` the set computed by default.
     length : window length W (odd).
-    log_transitions : (S, S) subset transitions (:func:`avmap.subsets.subset_transitions`);
+    log_transitions : (S, S) subset transitions (:func:`avmap.synthesis.subsets.subset_transitions`);
         ``fhmmi-smoothed`` is computed only when given.
-    dynamics : (2, Dv) precisions of the visual deltas (:func:`avmap.trajectory.dynamics`);
+    dynamics : (2, Dv) precisions of the visual deltas (:func:`avmap.synthesis.trajectory.dynamics`);
         the trajectory methods are computed only when given.
-    hybrid : the window regression and calibration (:class:`avmap.hybrid.Hybrid`); the
+    hybrid : the window regression and calibration (:class:`avmap.synthesis.hybrid.Hybrid`); the
         hybrid and expert methods are computed only when given.
     which : the method names to compute (default: the synthesize rule's methods of
         ``cfg.methods``).

@@ -42,7 +42,7 @@ import numpy as np
 import pandas as pd
 from sklearn.linear_model import RidgeCV
 
-from avmap import features, windows
+from avmap.frontend import features, windows
 
 #: The outer-lip FAPs the statistics use (those a corpus lacks are left out).
 FAPS = ("fap51", "fap52", "fap53", "fap54", "fap59", "fap60")

@@ -1,7 +1,7 @@
 """Hybrid synthesis: the FHMM inversion's per-frame Gaussians fused with a window regression's.
 
 Each inverted window gives a Gaussian per frame and FAP: the fhmmi-soft mixture of the
-candidate subsets' inversions, mean m and precision p (:func:`avmap.inversion.mix`). A
+candidate subsets' inversions, mean m and precision p (:func:`avmap.synthesis.inversion.mix`). A
 regression from the same audio window (W x Da values) to the whole visual window (W x Dv),
 the expert (``synthesis.hybrid_expert``: the window MLP or the window ridge of
 :mod:`avmap.baselines`), gives a second Gaussian, mean r and precision q: the inverse of its
@@ -25,7 +25,7 @@ same training utterances.
 
 The pipeline fits both experts in the baselines rule (``models/expert_ridge.npz``,
 ``models/expert_mlp.npz``) and the calibration in the hybrid rule, once the subsets are
-trained (``models/hybrid.npz``, what :meth:`avmap.modelset.ModelSet.hybrid` reads).
+trained (``models/hybrid.npz``, what :meth:`avmap.model.modelset.ModelSet.hybrid` reads).
 
 Arrays: windows (N, W, Dv); audio frames (N + W - 1, Da) for N windows.
 """
@@ -37,7 +37,9 @@ from pathlib import Path
 
 import numpy as np
 
-from avmap import baselines, synthesis, trajectory, windows
+from avmap import baselines
+from avmap.frontend import windows
+from avmap.synthesis import synthesize, trajectory
 
 FILE = "hybrid.npz"
 
@@ -137,7 +139,7 @@ class WindowRegression:
 class Hybrid:
     """The window regression, the FHMM precisions' calibration trust (Dv,), and the
     precisions (2, Dv) of the fused windows' own deltas and delta-deltas (the MLPG
-    trajectories' dynamic features, :func:`avmap.trajectory.window_deltas`), and those of
+    trajectories' dynamic features, :func:`avmap.synthesis.trajectory.window_deltas`), and those of
     the regression's windows alone (the expert methods')."""
 
     regression: WindowRegression
@@ -198,8 +200,8 @@ def calibrate(bank, fs: windows.FrameSet, cfg, regression: WindowRegression,
     inversion's errors on every valid window; then, with it, the delta precisions
     (:func:`delta_precision`) of the fused windows and of the regression's alone.
 
-    bank: the subsets' models (:class:`avmap.inversion.ModelBank`); cfg: the synthesis
-    settings (:class:`avmap.synthesis.SynthesisConfig`).
+    bank: the subsets' models (:class:`avmap.model.bank.ModelBank`); cfg: the synthesis
+    settings (:class:`avmap.synthesis.synthesize.SynthesisConfig`).
     """
     h = length // 2
     soft, prec, err = [], [], []
@@ -208,7 +210,7 @@ def calibrate(bank, fs: windows.FrameSet, cfg, regression: WindowRegression,
         if not len(centres):
             continue
         padded = windows.pad_edges(fs.audio[i], h)
-        mean, p = synthesis.window_sources(bank, padded, cfg, length, ("soft",))["soft"]
+        mean, p = synthesize.window_sources(bank, padded, cfg, length, ("soft",))["soft"]
         soft.append((i, regression.prior(padded), mean, p))
         prec.append(p[centres])
         err.append(mean[centres] - windows.stack(fs.visual[i], centres, length))
@@ -230,7 +232,7 @@ def fuse(mean: np.ndarray, p: np.ndarray, prior: np.ndarray, q: np.ndarray):
 
 def delta_precision(fs: windows.FrameSet, items) -> np.ndarray:
     """(2, Dv): 1 / the mean squared error of windows' own deltas and delta-deltas
-    (:func:`avmap.trajectory.window_deltas`) against the truth's, on frames of ``fs`` whose
+    (:func:`avmap.synthesis.trajectory.window_deltas`) against the truth's, on frames of ``fs`` whose
     neighbours are valid. items: (utterance index, its windows (T, W, Dv))."""
     sq, count = 0.0, 0
     for i, win in items:

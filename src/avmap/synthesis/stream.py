@@ -1,6 +1,6 @@
 """Streaming synthesis: audio in chunks as it arrives, FAP frames out as soon as they are final.
 
-The output equals the offline synthesis of the same audio (:func:`avmap.synthesis.
+The output equals the offline synthesis of the same audio (:func:`avmap.synthesis.synthesize.
 synthesize_all`) to floating-point tolerance. Frame t is emitted when the audio of
 frame t + L + F has arrived, L being the assembly's look-ahead (6 frames for "fhmmi-middle"
 and "fhmmi-causal", 12 for "fhmmi-overlap-add") and F the features' own (4 frames of
@@ -11,7 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from avmap import assembly, evaluate, features, inversion, methods, subsets, synthesis, windows
+from avmap.evaluation import scoring
+from avmap.frontend import features, windows
+from avmap.synthesis import assembly, inversion, methods, subsets, synthesize
+from avmap.model.bank import ModelBank
 
 #: The methods that stream (their records' ``streamable``).
 STREAMABLE = tuple(m.name for m in methods.REGISTRY.values() if m.streamable)
@@ -22,13 +25,13 @@ class StreamingSynthesizer:
 
     bank: the subsets' models; norm: the front end's normalisation statistics
     ({"columns", "mean", "std"}); rate: audio sample rate in Hz; method: one of STREAMABLE;
-    hybrid: the model set's :class:`avmap.hybrid.Hybrid` (needed by the fhmmi-hybrid
+    hybrid: the model set's :class:`avmap.synthesis.hybrid.Hybrid` (needed by the fhmmi-hybrid
     methods). :meth:`push` takes mono float samples and returns the new frames as (frame
     index, FAP values (Dv,) in FAPU); :meth:`flush` ends the utterance.
     """
 
-    def __init__(self, bank: inversion.ModelBank, norm: dict, rate: float,
-                 cfg: synthesis.SynthesisConfig, method: str = "fhmmi-causal",
+    def __init__(self, bank: ModelBank, norm: dict, rate: float,
+                 cfg: synthesize.SynthesisConfig, method: str = "fhmmi-causal",
                  length: int = 13, hybrid=None):
         if method not in STREAMABLE:
             raise ValueError(f"method {method!r} cannot stream; one of {STREAMABLE}")
@@ -68,7 +71,7 @@ class StreamingSynthesizer:
     @property
     def delay_ms(self) -> float:
         """Algorithmic delay: from a frame's time stamp to the last audio sample it needs."""
-        return evaluate.delay_ms(self.lookahead, self.deltas)
+        return scoring.delay_ms(self.lookahead, self.deltas)
 
     @property
     def window_samples(self) -> int:
@@ -129,7 +132,7 @@ class StreamingSynthesizer:
         emis = self._emis[rows]
         audio = None if self.hybrid is None else self._audio[rows]
         src = self._method.source
-        return synthesis.window_sources(self.bank, audio, self.cfg, self.length, (src,),
+        return synthesize.window_sources(self.bank, audio, self.cfg, self.length, (src,),
                                         self.hybrid, emis=emis)[src][0][0]
 
     def _ready(self, t: int, n: int) -> bool:

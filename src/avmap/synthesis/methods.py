@@ -78,13 +78,13 @@ class Method:
 
     @property
     def streamable(self) -> bool:
-        """Whether :class:`avmap.stream.StreamingSynthesizer` runs it frame by frame."""
+        """Whether :class:`avmap.synthesis.stream.StreamingSynthesizer` runs it frame by frame."""
         return self.source in ("hard", "soft", "hybrid") and \
             self.assembly in ("middle", "causal", "overlap-add")
 
     @property
     def blockwise(self) -> bool:
-        """Whether :func:`avmap.synthesis.synthesize_method` runs it block by block on audio
+        """Whether :func:`avmap.synthesis.synthesize.synthesize_method` runs it block by block on audio
         of any length (all synthesis-rule methods but the utterance-wide subset Viterbi)."""
         return self.source not in BASELINE_SOURCES and self.source != "smoothed"
 

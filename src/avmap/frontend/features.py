@@ -220,8 +220,8 @@ class StreamingFeatures:
         self._nfft = nfft_for(rate)
         fb = get_filterbanks(26, self._nfft, rate, 0, rate / 2)      # (26, nfft // 2 + 1)
         nonzero = fb != 0
-        from avmap import kernels     # here: the front end's batch jobs need no numba import
-        self._mel_cepstrum = kernels.mel_cepstrum
+        from avmap.frontend import _mel   # here: the front end's batch jobs need no numba import
+        self._mel_cepstrum = _mel.mel_cepstrum
         self._fb_lo = nonzero.argmax(axis=1)
         width = int((fb.shape[1] - nonzero[:, ::-1].argmax(axis=1) - self._fb_lo).max())
         self._fb_w = np.zeros((len(fb), width))          # each filter's band of bins
@@ -244,7 +244,7 @@ class StreamingFeatures:
 
     def _static_of(self, frame: np.ndarray) -> np.ndarray:
         """python_speech_features' mfcc of one pre-emphasised frame (13,): the FFT here, the
-        rest in :func:`avmap.kernels.mel_cepstrum` (filter bank, DCT and lifter built once;
+        rest in :func:`avmap.frontend._mel.mel_cepstrum` (filter bank, DCT and lifter built once;
         building the bank per frame cost 0.7 ms, and numpy's steps ~20 us a frame)."""
         out = np.empty(N_CEPS)
         self._mel_cepstrum(np.fft.rfft(frame * self._window, self._nfft), self._nfft,

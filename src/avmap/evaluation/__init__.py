@@ -1,0 +1,1 @@
+"""Evaluation (paper 4): ACC and normalised MSE per FAP, delays, bootstrap intervals, corpus statistics."""
