@@ -301,13 +301,6 @@ def test_exp_in_plain_arithmetic_is_within_two_ulp_of_libm():
     assert hmm.fast_exp(-709.0) == 0.0 < hmm.fast_exp(-708.0)
 
 
-def _bank_args(bank):
-    """The bank's arrays in :func:`avmap.synthesis._em.invert_windows`'s order."""
-    return (bank.c_logweights, bank.c_means, bank.c_prec, bank.c_pm, bank.c_const, bank.v_start,
-            bank.v_logstart, bank.v_trans, bank.v_logtrans, bank.v_logweights, bank.v_means,
-            bank.v_prec, bank.v_pm, bank.v_const)
-
-
 def _far_bank(rng, n_subsets=3, ka=2, kc=2, kv=3, mv=2, dv=4):
     """Random Fused HMMs whose left-right visual states lie 10 apart with variance 0.01: a
     window starting at the last state's mean puts the only reachable first state ~4e4 nats
@@ -345,7 +338,7 @@ def test_lane_inversion_equals_one_window_at_a_time_bit_for_bit(bank_and_data, t
         if far:
             start[::2] = bank.v_means[chosen[::2], -1, :1]        # at the last state's mean
         one, lanes = start.copy(), start.copy()
-        args = (chosen, paths) + _bank_args(bank) + (0.8, 0.2, tol, max_iter)
+        args = (chosen, paths, inversion.em_arrays(bank), 0.8, 0.2, tol, max_iter)
         expected = _em._invert_each(one, *args)
         got = _em._invert_lanes(lanes, *args)
         np.testing.assert_array_equal(lanes, one)

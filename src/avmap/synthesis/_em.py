@@ -10,6 +10,8 @@ of the objective L = k1 log P(O^v | U^a) + k2 log P(O^v | visual HMM). The drive
 """
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
@@ -18,8 +20,7 @@ from avmap.model.hmm import (gauss_terms, hmm_posteriors, lane_forward_backward,
 
 
 @njit(cache=True, nogil=True)
-def _e_step(o, xt, s, cw, cc, cm, cp, v_start, v_logstart, v_trans, v_logtrans, v_logw, v_means,
-            v_prec, v_const, h, hv, comp, logm, acc, logb, alpha, beta, scale, quad, no_xi):
+def _e_step(o, xt, s, along, bank, h, hv, scratch):
     """E-step of the inversion for one window o (W, Dv) of subset s.
 
     Paper eqs. 1 and 3: h[t, k] = c_k N(o_t; mu_k, S_k) / sum_k' (...), the posterior of
@@ -27,10 +28,17 @@ def _e_step(o, xt, s, cw, cc, cm, cp, v_start, v_logstart, v_trans, v_logtrans, 
     normalisers cc (Kc, W), means cm and precisions cp (Kc, Dv, W) gathered along the path.
     Paper eqs. 2 and 4: hv[t, i, l] = H_til = P(visual state i at t | o) * c_il N(o_t; mu_il,
     S_il) / b_i(o_t), by forward-backward on the visual HMM (eq. 4 prints b_il(o^a_t): it is
-    o^v_t). xt (Dv, W) receives o transposed; comp, logm, acc, logb, alpha, beta, scale,
-    quad (W,): scratch; no_xi: an empty (0, 0) array. Returns
-    (log P(o | audio path), log P(o | visual HMM)), the two terms of the objective L.
+    o^v_t). along: (cw, cc, cm, cp); bank: the :class:`BankArrays` (its visual HMMs); h, hv:
+    the posteriors, written; xt (Dv, W) receives o transposed; scratch: (comp, logm, acc,
+    logb, alpha, beta, scale, quad, no_xi), work arrays of :func:`_invert_each`, no_xi an
+    empty (0, 0) array. Returns (log P(o | audio path), log P(o | visual HMM)), the two terms
+    of the objective L.
     """
+    cw, cc, cm, cp = along
+    v_start, v_logstart, v_trans, v_logtrans = bank.v_start, bank.v_logstart, bank.v_trans, \
+        bank.v_logtrans
+    v_logw, v_means, v_prec, v_const = bank.v_logw, bank.v_means, bank.v_prec, bank.v_const
+    comp, logm, acc, logb, alpha, beta, scale, quad, no_xi = scratch
     w, dv = o.shape
     kc, kv, mv = h.shape[1], hv.shape[1], hv.shape[2]
     for t in range(w):
@@ -104,6 +112,29 @@ def _m_step(o, s, h, hv, cpm, cp, v_pm, v_prec, k1, k2, num, den, pw, prec):
     return moved
 
 
+class BankArrays(NamedTuple):
+    """The model bank's arrays the EM reads, stacked over the S subsets: log-weights, means,
+    precisions, precision x mean and log normalisers (:func:`avmap.model.hmm.gauss_terms`)
+    of the coupling Gaussians (c_: (S, Ka, Kc[, Dv])) and of the visual HMMs' state-mixture
+    Gaussians (v_: (S, Kv, Mv[, Dv])), and the visual HMMs' start and transition
+    probabilities and their logs (S, Kv[, Kv])."""
+
+    c_logw: np.ndarray
+    c_means: np.ndarray
+    c_prec: np.ndarray
+    c_pm: np.ndarray
+    c_const: np.ndarray
+    v_start: np.ndarray
+    v_logstart: np.ndarray
+    v_trans: np.ndarray
+    v_logtrans: np.ndarray
+    v_logw: np.ndarray
+    v_means: np.ndarray
+    v_prec: np.ndarray
+    v_pm: np.ndarray
+    v_const: np.ndarray
+
+
 #: Windows :func:`invert_windows` runs side by side, one per SIMD lane (arrays (..., LANES)):
 #: 32 is the smallest count numba's loop vectoriser packs (with 8 it unrolls to scalar code),
 #: and 64 measured no faster.
@@ -113,15 +144,12 @@ LANES = 32
 BULK = 2 * LANES
 
 
-def invert_windows(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_start,
-                   v_logstart, v_trans, v_logtrans, v_logw, v_means, v_prec, v_pm, v_const, k1,
-                   k2, tol, max_iter):
+def invert_windows(o, chosen, paths, bank, k1, k2, tol, max_iter):
     """EM inversion of every window, in place on the start windows o (N, W, Dv).
 
-    Parameters are the bank's stacked log-weights, means, precisions, precision x mean and
-    log normalisers (:func:`gauss_terms`) of the coupling (c_) and visual (v_) Gaussians, and
-    the visual HMMs' start / transition probabilities and their logs, indexed by the chosen
-    subset (N,) and the audio state path (N, W).
+    bank: the model bank's :class:`BankArrays`, indexed by the chosen subset (N,) and the
+    audio state path (N, W); k1, k2: the objective's weights; a window stops when no
+    coordinate moves more than ``tol`` or after ``max_iter`` iterations.
     Returns (objective (max_iter, N), the L before each iteration's M-step, a stopped
     window keeping its last value (the L after the last M-step is not computed: it would
     cost an E-step that nothing else needs); iterations (N,), at least 1; precisions
@@ -133,16 +161,15 @@ def invert_windows(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_s
     scalar code's operations in its order).
     """
     run = _invert_lanes if len(o) >= BULK else _invert_each
-    return run(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_start, v_logstart,
-               v_trans, v_logtrans, v_logw, v_means, v_prec, v_pm, v_const, k1, k2, tol,
-               max_iter)
+    return run(o, chosen, paths, bank, k1, k2, tol, max_iter)
 
 
 @njit(cache=True, nogil=True)
-def _invert_each(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_start,
-                   v_logstart, v_trans, v_logtrans, v_logw, v_means, v_prec, v_pm, v_const, k1,
-                   k2, tol, max_iter):
+def _invert_each(o, chosen, paths, bank, k1, k2, tol, max_iter):
     """:func:`invert_windows` one window after the other (the fastest way for a few)."""
+    c_logw, c_means, c_prec, c_pm, c_const = (bank.c_logw, bank.c_means, bank.c_prec, bank.c_pm,
+                                              bank.c_const)
+    v_logw, v_prec, v_pm = bank.v_logw, bank.v_prec, bank.v_pm
     n, w, dv = o.shape
     kc, kv, mv = c_logw.shape[2], v_logw.shape[1], v_logw.shape[2]
     objective = np.empty((max_iter, n))
@@ -156,6 +183,7 @@ def _invert_each(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_sta
     xt, quad, pw = np.empty((dv, w)), np.empty(w), np.empty(w)
     cw, cc = np.empty((kc, w)), np.empty((kc, w))
     cm, cp, cpm = np.empty((kc, dv, w)), np.empty((kc, dv, w)), np.empty((kc, dv, w))
+    along, scratch = (cw, cc, cm, cp), (comp, logm, acc, logb, alpha, beta, scale, quad, no_xi)
     for q in range(n):
         s, path, x = chosen[q], paths[q], o[q]
         for t in range(w):                # the coupling Gaussians along the path
@@ -166,9 +194,7 @@ def _invert_each(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_sta
                     cpm[c, d, t] = c_pm[s, path[t], c, d]
         it = 0
         while True:
-            cl, vl = _e_step(x, xt, s, cw, cc, cm, cp, v_start, v_logstart, v_trans, v_logtrans,
-                             v_logw, v_means, v_prec, v_const, h, hv, comp, logm, acc, logb,
-                             alpha, beta, scale, quad, no_xi)
+            cl, vl = _e_step(x, xt, s, along, bank, h, hv, scratch)
             objective[it, q] = k1 * cl + k2 * vl
             moved = _m_step(x, s, h, hv, cpm, cp, v_pm, v_prec, k1, k2, num, den, pw, prec[q])
             it += 1
@@ -292,21 +318,21 @@ def _lane_m_step(lane, h, hv, k1, k2, window, moved, num, den, p):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _invert_lanes(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_start,
-                  v_logstart, v_trans, v_logtrans, v_logw, v_means, v_prec, v_pm, v_const, k1,
-                  k2, tol, max_iter):
+def _invert_lanes(o, chosen, paths, bank, k1, k2, tol, max_iter):
     """:func:`invert_windows` with LANES windows in lock step: each round is an E-step and
     an M-step of every busy lane; a window that stops is written out and its lane takes the
     next window (its E-step comes next round). A lane whose scaled forward-backward
     underflows is redone in log space, as the scalar code."""
+    (c_logw, c_means, c_prec, c_pm, c_const, v_start, v_logstart, v_trans, v_logtrans, v_logw,
+     v_means, v_prec, v_pm, v_const) = bank
     n, w, dv = o.shape
     kc, kv, mv = c_logw.shape[2], v_logw.shape[1], v_logw.shape[2]
     nl = LANES
     objective = np.empty((max_iter, n))
     iterations = np.zeros(n, np.int64)
     prec = np.zeros((n, w, dv))
-    bank = (c_logw, c_means, c_prec, c_pm, c_const, v_start, v_trans, v_logw, v_means, v_prec,
-            v_pm, v_const)
+    params = (c_logw, c_means, c_prec, c_pm, c_const, v_start, v_trans, v_logw, v_means, v_prec,
+              v_pm, v_const)
     lane = (np.zeros((w, dv, nl)), np.zeros((w, dv, nl)), np.zeros((w, kc, nl)),
             np.zeros((w, kc, nl)), np.zeros((w, kc, dv, nl)), np.zeros((w, kc, dv, nl)),
             np.zeros((w, kc, dv, nl)), np.zeros((kv, mv, nl)), np.zeros((kv, mv, nl)),
@@ -327,7 +353,7 @@ def _invert_lanes(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_st
     x, den_last = lane[0], lane[1]
     nxt, busy = 0, 0
     for l in range(min(nl, n)):
-        _load_lane(l, l, o, chosen, paths, bank, lane)
+        _load_lane(l, l, o, chosen, paths, params, lane)
         window[l] = l
         nxt, busy = l + 1, l + 1
     while busy > 0:
@@ -362,7 +388,7 @@ def _invert_lanes(o, chosen, paths, c_logw, c_means, c_prec, c_pm, c_const, v_st
                 for d in range(dv):
                     o[q, t, d], prec[q, t, d] = x[t, d, l], den_last[t, d, l]
             if nxt < n:
-                _load_lane(l, nxt, o, chosen, paths, bank, lane)
+                _load_lane(l, nxt, o, chosen, paths, params, lane)
                 window[l], it[l] = nxt, 0
                 nxt += 1
             else:

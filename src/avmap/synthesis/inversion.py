@@ -33,6 +33,13 @@ class Inversion:
     precisions: np.ndarray
 
 
+def em_arrays(bank: ModelBank) -> _em.BankArrays:
+    """The arrays of ``bank`` the EM reads, as one structured value."""
+    return _em.BankArrays(bank.c_logweights, bank.c_means, bank.c_prec, bank.c_pm, bank.c_const,
+                          bank.v_start, bank.v_logstart, bank.v_trans, bank.v_logtrans,
+                          bank.v_logweights, bank.v_means, bank.v_prec, bank.v_pm, bank.v_const)
+
+
 def initial_windows(bank: ModelBank, chosen: np.ndarray, length: int = 13) -> np.ndarray:
     """Start of the EM (N, W, Dv), a new array: each visual state's mean laid along the
     window (flat segmentation), for the chosen subsets (N,)."""
@@ -75,11 +82,8 @@ def invert(bank: ModelBank, chosen: np.ndarray, paths: np.ndarray, k1: float = 0
     else:
         c, pth = np.ascontiguousarray(chosen), np.ascontiguousarray(paths)
     o = initial_windows(bank, c, paths.shape[1])
-    objective, iterations, prec = _em.invert_windows(
-        o, c, pth, bank.c_logweights, bank.c_means, bank.c_prec, bank.c_pm, bank.c_const,
-        bank.v_start, bank.v_logstart, bank.v_trans, bank.v_logtrans, bank.v_logweights,
-        bank.v_means, bank.v_prec, bank.v_pm, bank.v_const, float(k1), float(k2), float(tol),
-        int(max_iter))
+    objective, iterations, prec = _em.invert_windows(o, c, pth, em_arrays(bank), float(k1),
+                                                     float(k2), float(tol), int(max_iter))
     objective = objective[:iterations.max()]
     if dedupe:
         o, objective, iterations, prec = (o[inverse], objective[:, inverse], iterations[inverse],
