@@ -224,6 +224,7 @@ def test_model_set_refuses_models_of_another_width(saved, tmp_path, audio_cols, 
     cols = faps + audio_cols
     norm = {"columns": cols, "mean": [0.0] * len(cols), "std": [1.0] * len(cols)}
     modelset.write_manifest(tmp_path, {"shard0": [3]}, {}, 13, norm)
+    modelset.write_checksums(tmp_path)
     if ok:
         assert sorted(modelset.open_model_set(tmp_path).models) == [3]
         return

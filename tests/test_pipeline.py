@@ -3,8 +3,10 @@ import json
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import c3d
@@ -112,7 +114,7 @@ def test_jobs_submitted_through_the_cluster_generic_executor(tmp_path):
     assert (tmp_path / "results" / "logs" / "train" / "shard0.log").exists()
 
 
-def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
+def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path, capsys):
     _config(tmp_path, sentences=2, repetitions=3, test_sentences=1)
     res = _snakemake(tmp_path)
     assert res.returncode == 0, res.stderr[-3000:]
@@ -213,6 +215,8 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
                      "--truth-utterance", "t001", "--out", str(tmp_path / "t001.gif"),
                      "--strip", str(tmp_path / "t001.png")]) == 0
     assert (tmp_path / "t001.gif").stat().st_size > 10000
+    _silence_gives_the_face_at_rest(tmp_path, models, rate)
+    _every_damaged_model_file_is_refused(tmp_path, models, wav, capsys)
 
     res = _snakemake(tmp_path, "--report", "smk_report.html")
     assert res.returncode == 0 and (tmp_path / "smk_report.html").stat().st_size > 10000
@@ -262,6 +266,82 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path):
     assert jobs == {"audio_subclasses": 1, "train_shard": 3, "training_summary": 1,
                     "hybrid": 1, "synthesize": 2, "evaluate": 1, "animate": 2, "report": 1,
                     "all": 1}
+
+
+def _silence_gives_the_face_at_rest(tmp_path: Path, models: str, rate: int) -> None:
+    """Digital silence and a low noise floor synthesise to the rest face (every FAP 0), in
+    every output format, offline and streaming: a pause is a normal input."""
+    rng = np.random.default_rng(0)
+    for name, x in (("zeros", np.zeros(2 * rate)), ("hiss", rng.normal(0, 3e-5, 2 * rate))):
+        wav = tmp_path / f"{name}.wav"
+        generator.write_wav(wav, x * 32767, rate)
+        for command, out in (("synthesize", f"{name}.csv"), ("stream", f"{name}_live.csv")):
+            assert cli.main([command, "--models", models, "--wav", str(wav),
+                             "--out", str(tmp_path / out)]) == 0
+            faps = pd.read_csv(tmp_path / out).filter(like="fap")
+            assert len(faps) == features.frame_count(len(x), rate) and (faps == 0).all().all()
+        assert cli.main(["synthesize", "--models", models, "--wav", str(wav), "--format",
+                         "rhubarb", "--out", str(tmp_path / f"{name}.tsv")]) == 0
+        assert {s for _, s in exports.read_rhubarb_tsv(tmp_path / f"{name}.tsv")} == {"X"}
+        assert cli.main(["synthesize", "--models", models, "--wav", str(wav), "--format",
+                         "arkit", "--out", str(tmp_path / f"{name}_arkit.csv")]) == 0
+        weights = pd.read_csv(tmp_path / f"{name}_arkit.csv").iloc[:, 2:]
+        assert (weights.abs() < 1e-6).all().all()
+
+
+def _every_damaged_model_file_is_refused(tmp_path: Path, models: str, wav: Path,
+                                         capsys) -> None:
+    """One flipped bit in any file of a model set: synthesize and stream refuse it in one
+    line naming the file."""
+    files = json.loads((Path(models) / "checksums.json").read_text())["files"]
+    kinds = {Path(n).suffix for n in files} | {"expert" for n in files if "expert" in n}
+    assert {".npz", ".json", "expert"} <= kinds and "hybrid.npz" in files
+    damaged = tmp_path / "damaged_models"
+    shutil.copytree(models, damaged)
+    capsys.readouterr()
+    for name in list(files) + ["checksums.json"]:
+        original = (damaged / name).read_bytes()
+        data = bytearray(original)
+        data[len(data) // 3] ^= 0x10
+        (damaged / name).write_bytes(bytes(data))
+        for command in ("synthesize", "stream"):
+            assert cli.main([command, "--models", str(damaged), "--wav", str(wav),
+                             "--out", str(tmp_path / "damaged.csv")]) == 2
+            err = capsys.readouterr().err.strip()
+            assert err.startswith("avmap: error: ") and len(err.splitlines()) == 1, err
+            assert str(damaged / name) in err or (
+                name == "checksums.json" and str(damaged) in err), err
+        (damaged / name).write_bytes(original)
+
+
+def test_a_run_killed_mid_training_resumes_to_the_same_metrics(tmp_path):
+    """A run killed during training leaves Snakemake's lock: the next run is refused until
+    --unlock, and --rerun-incomplete then finishes it with a metrics.csv byte-identical to
+    an uninterrupted run's (the troubleshooting page says so)."""
+    ref, run = tmp_path / "ref", tmp_path / "killed"
+    for d in (ref, run):
+        d.mkdir()
+        _config(d, sentences=2, repetitions=3, test_sentences=1)
+    assert _snakemake(ref, "--until", "evaluate").returncode == 0
+    proc = subprocess.Popen([SNAKEMAKE, "-s", str(REPO / "Snakefile"), "-d", str(run),
+                             "--cores", "2", "--until", "evaluate"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    logs = run / "results" / "logs" / "train"
+    deadline = time.monotonic() + 600
+    while not (logs.exists() and any(logs.glob("shard*.log"))):
+        assert proc.poll() is None and time.monotonic() < deadline, "training never started"
+        time.sleep(0.1)
+    os.killpg(proc.pid, signal.SIGKILL)                 # snakemake and its jobs, at once
+    proc.wait()
+    assert not (run / "results" / "metrics.csv").exists()
+    res = _snakemake(run, "--until", "evaluate")
+    assert res.returncode != 0 and "cannot be locked" in res.stdout + res.stderr
+    assert _snakemake(run, "--unlock").returncode == 0
+    res = _snakemake(run, "--until", "evaluate", "--rerun-incomplete")
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert (run / "results" / "metrics.csv").read_bytes() == \
+        (ref / "results" / "metrics.csv").read_bytes()
 
 
 def test_one_bad_utterance_does_not_stop_the_others(tmp_path):

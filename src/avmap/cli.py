@@ -46,11 +46,22 @@ def _demo_corpus(args) -> int:
 
 def _read_at_model_rate(wav, norm: dict):
     """A WAV's samples at the sample rate the models were trained on (resampled if needed)."""
-    x, rate = features.read_wav(wav)
+    x, rate = features.read_wav(wav, allow_silent=True)
     y, new = features.to_rate(x, rate, norm.get("audio_rate"))
     if new != rate:
         print(f"{wav}: resampled from {rate} Hz to the models' {new} Hz", file=sys.stderr)
     return y, new
+
+
+def _silent(wav, x: np.ndarray, rate: int) -> bool:
+    """Whether the clip holds no sound (:data:`avmap.frontend.features.SILENCE_DBFS`): its
+    output is then the face at rest (every FAP 0, the neutral face), said on stderr."""
+    level = features.peak_dbfs(x, rate)
+    if level >= features.SILENCE_DBFS:
+        return False
+    print(f"{wav}: no sound (loudest window {level:.0f} dBFS, below "
+          f"{features.SILENCE_DBFS:g}): the face at rest", file=sys.stderr)
+    return True
 
 
 #: Output extensions of each ``avmap synthesize --format``.
@@ -158,14 +169,19 @@ def _synthesize(args) -> int:
             print(f"synthesising {args.wav}: {done / 100:.1f} of {total / 100:.1f} s of audio "
                   f"({100 * done / total:.0f} %)", file=sys.stderr, flush=True)
 
-    out = synthesize.synthesize_method(ms.bank(), z, cfg, method, ms.window, block=args.block,
-                                      progress=progress, dynamics=ms.dynamics(),
-                                      jobs=args.jobs, hybrid=ms.hybrid())
-    out = out * st.visual_std + st.visual_mean
+    silent = _silent(args.wav, x, rate)
+    if silent:
+        out = np.zeros((len(z), len(faps)))
+    else:
+        out = synthesize.synthesize_method(ms.bank(), z, cfg, method, ms.window,
+                                           block=args.block, progress=progress,
+                                           dynamics=ms.dynamics(), jobs=args.jobs,
+                                           hybrid=ms.hybrid())
+        out = out * st.visual_std + st.visual_mean
     times = features.frame_times(len(out))
     if args.format == "rhubarb":
-        cues = exports.mouth_cues(dict(zip(faps, out.T)), features.speech_frames(z[:, 0]),
-                                  args.extended_shapes)
+        speech = np.zeros(len(z), bool) if silent else features.speech_frames(z[:, 0])
+        cues = exports.mouth_cues(dict(zip(faps, out.T)), speech, args.extended_shapes)
         exports.write_rhubarb(args.out, cues, len(x) / rate, str(args.wav), args.extended_shapes)
         what = f"{len(cues)} Rhubarb mouth cues"
     elif args.format == "arkit":
@@ -201,6 +217,8 @@ def _stream(args) -> int:
         compute.append(time.perf_counter() - t0)
     rows += synth.flush()
     values = np.stack([v for _, v in rows])
+    if _silent(args.wav, x, rate):
+        values = np.zeros_like(values)
     _save_tracks(args.out, features.frame_times(len(rows)), synth.faps, values, None)
     c = np.array(compute) * 1000
     print(f"{len(rows)} frames to {args.out}; algorithmic delay {synth.delay_ms:.1f} ms; "

@@ -47,10 +47,14 @@ def _value(path, line, column, text, kind):
     return value
 
 
-def _inside(path, line, column, rel: str, root: Path) -> str:
-    """A file path of the manifest, refused when empty, absolute or outside its folder."""
-    if not rel or Path(rel).is_absolute() or \
-            not (root / rel).resolve().is_relative_to(root.resolve()):
+def _inside(path, line, column, rel: str) -> str:
+    """A file path of the manifest, refused when empty, absolute or leaving its folder as
+    written (a ``..`` above it); symbolic links inside the folder (data on shared storage)
+    are followed, wherever they point."""
+    parts = Path(rel).parts
+    depth = [sum(1 if p != ".." else -1 for p in parts[:k + 1] if p != ".")
+             for k in range(len(parts))]
+    if not rel or Path(rel).is_absolute() or min(depth, default=0) < 0:
         raise ManifestError(f"{path}, line {line}, column {column}: {rel!r} is not a path "
                             "inside the corpus folder (paths are relative to the manifest)")
     return rel
@@ -67,7 +71,6 @@ def read_manifest(path: str | Path) -> list[Utterance]:
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"{path}: no such manifest")
-    root = path.parent
     with open(path, newline="") as h:
         reader = csv.DictReader(h)
         missing = [c for c in MANIFEST_COLUMNS if c not in (reader.fieldnames or [])]
@@ -89,8 +92,8 @@ def read_manifest(path: str | Path) -> list[Utterance]:
             seen[utt] = i
             rows.append(Utterance(
                 utt, str(r["sentence"]).strip(), _value(path, i, "repetition", r["repetition"], int),
-                r["split"], _inside(path, i, "c3d", r["c3d"], root),
-                _inside(path, i, "wav", r["wav"], root), r["text"],
+                r["split"], _inside(path, i, "c3d", r["c3d"]),
+                _inside(path, i, "wav", r["wav"]), r["text"],
                 _value(path, i, "offset_s", r.get("offset_s") or 0.0, float)))
     for split in SPLITS:
         if not any(r.split == split for r in rows):

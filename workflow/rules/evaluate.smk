@@ -18,6 +18,7 @@ rule evaluate:
         ),
         default=f"{RESULTS}/default_method.json",
         synthesis=f"{RESULTS}/models/synthesis.json",
+        checksums=f"{RESULTS}/models/checksums.json",
     log:
         f"{LOGS}/evaluate/evaluate.log",
     benchmark:

@@ -30,5 +30,6 @@ ci.to_csv(snakemake.output.ci, index=False)
 Path(snakemake.output.default).write_text(json.dumps({"default": default}, indent=1))
 modelset.write_synthesis(Path(snakemake.output.synthesis).parent, snakemake.params.synthesis,
                          default, stream_default)
+modelset.write_checksums(Path(snakemake.output.checksums).parent)
 _log.progress(snakemake, f"{table['method'].nunique()} methods evaluated; default {default}, "
                          f"streaming default {stream_default}, best baseline {baseline}")

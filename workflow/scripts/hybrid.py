@@ -9,7 +9,8 @@ from avmap.model import modelset  # noqa: E402
 from avmap.synthesis import hybrid, synthesize  # noqa: E402
 
 _log.setup(snakemake)
-ms = modelset.open_model_set(Path(snakemake.input.manifest).parent)
+ms = modelset.open_model_set(Path(snakemake.input.manifest).parent,
+                             verify=False)             # the set is complete after evaluate
 st = ms.standardiser
 regression = hybrid.WindowRegression.load(snakemake.input.regression, ms.window,
                                           len(st.audio_columns), len(st.visual_columns))

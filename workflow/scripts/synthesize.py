@@ -11,7 +11,8 @@ from avmap.model import modelset  # noqa: E402
 from avmap.synthesis import subsets, synthesize, trajectory  # noqa: E402
 
 _log.setup(snakemake)
-ms = modelset.open_model_set(Path(snakemake.input.manifest).parent)
+ms = modelset.open_model_set(Path(snakemake.input.manifest).parent,
+                             verify=False)             # the set is complete after evaluate
 bank = ms.bank()
 transitions = subsets.subset_transitions(pd.read_parquet(snakemake.input.assignments),
                                          bank.subsets)

@@ -70,14 +70,32 @@ def speech_frames(log_energy: np.ndarray) -> np.ndarray:
     return np.asarray(log_energy) > p5 + 0.5 * (p95 - p5)
 
 
-def read_wav(path: str | Path, min_seconds: float = 0.2,
-             notes: list[str] | None = None) -> tuple[np.ndarray, int]:
+#: A clip whose loudest 25 ms window stays below this level (RMS, dB re full scale) holds no
+#: sound: digital silence or a low noise floor (speech peaks near -20 .. -3 dBFS).
+SILENCE_DBFS = -60.0
+
+
+def peak_dbfs(x: np.ndarray, rate: float) -> float:
+    """The RMS level (dBFS; -inf for digital silence) of the loudest 25 ms analysis window of
+    the samples x (N,) in [-1, 1], windows 10 ms apart."""
+    win, step = int(round(WIN_S * rate)), int(round(STEP_S * rate))
+    x = np.asarray(x, float)
+    if len(x) < win:
+        x = np.pad(x, (0, win - len(x)))
+    power = np.convolve(x ** 2, np.ones(win) / win, mode="valid")[::step]
+    peak = float(power.max(initial=0.0))
+    return 10 * math.log10(peak) if peak > 0 else -math.inf
+
+
+def read_wav(path: str | Path, min_seconds: float = 0.2, notes: list[str] | None = None,
+             allow_silent: bool = False) -> tuple[np.ndarray, int]:
     """Read a WAV file as mono float samples; returns (samples (N,), rate in Hz).
 
     Any PCM bit depth (8, 16, 24, 32 bit) or float WAV is accepted; PCM is scaled to [-1, 1].
     Multi-channel files are averaged to mono (the documented rule: all channels carry the same
     voice). Raises AudioError naming the file when it is unreadable, empty, shorter than
-    ``min_seconds``, silent, or sampled below 8 kHz. Two problems are repaired or tolerated,
+    ``min_seconds``, silent (all samples zero; accepted with ``allow_silent``, as synthesis
+    does: a pause is a normal input), or sampled below 8 kHz. Two problems are repaired or tolerated,
     logged as warnings and appended to ``notes`` (one line each, for a QC table): a truncated
     file (its header announces more samples than it holds: the samples present are used) and
     float samples beyond +/-1 (used as is; they shift the log energy, not the cepstra).
@@ -114,7 +132,7 @@ def read_wav(path: str | Path, min_seconds: float = 0.2,
                          f"(at least {min_seconds * 1000:.0f} ms needed)")
     if not np.isfinite(x).all():
         raise AudioError(f"{path}: WAV samples contain NaN or infinity")
-    if np.abs(x).max() == 0:
+    if np.abs(x).max() == 0 and not allow_silent:
         raise AudioError(f"{path}: WAV file is silent (all samples are zero)")
     over = int((np.abs(x) > 1.0).sum())
     if over:

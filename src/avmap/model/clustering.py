@@ -72,12 +72,35 @@ def _flat_windows(frames: list[np.ndarray], table: pd.DataFrame, length: int) ->
     return out
 
 
+def check_sizes(fs: windows.FrameSet, cfg: ClusteringConfig) -> None:
+    """Refuse, before any work, class counts the training data cannot fill: a one-line
+    error naming the setting and the largest value that can work. Every class needs
+    ``min_windows`` windows to be kept, so passes 1 and 2 together can make at most
+    windows // min_windows classes, and a visual class at most as many audio sub-classes."""
+    n = sum(len(windows.valid_centres(ok, cfg.window)) for ok in fs.valid)
+    if n == 0:
+        longest = max((r for ok in fs.valid for _, r in mocap.runs(ok)), default=0)
+        raise ValueError(f"clustering.window = {cfg.window}: no training take has that many "
+                         f"consecutive valid frames (the longest run is {longest}); the "
+                         f"largest odd window that fits is {max(longest - 1 + longest % 2, 0)}")
+    most = n // cfg.min_windows
+    if cfg.n_pass1 + cfg.n_pass2 > most:
+        raise ValueError(f"clustering.n_pass1 + n_pass2 = {cfg.n_pass1 + cfg.n_pass2}: the "
+                         f"training data give {n} windows, enough for at most {most} classes "
+                         f"of clustering.min_windows = {cfg.min_windows} windows")
+    if cfg.n_audio > most:
+        raise ValueError(f"clustering.n_audio = {cfg.n_audio}: the training data give {n} "
+                         f"windows, enough for at most {most} sub-classes of "
+                         f"clustering.min_windows = {cfg.min_windows} windows")
+
+
 def visual_classes(fs: windows.FrameSet, cfg: ClusteringConfig) -> tuple[pd.DataFrame, dict]:
     """Visual passes 1 and 2 over every valid training window.
 
     Returns (table with utterance, frame (window centre), pass (1 or 2), visual_class;
     qc counts).
     """
+    check_sizes(fs, cfg)
     min_run = max(1, int(round(cfg.min_run_s / features.STEP_S)))
     km1 = _kmeans(np.concatenate([v[ok] for v, ok in zip(fs.visual, fs.valid)]),
                   cfg.n_pass1, cfg.seed)

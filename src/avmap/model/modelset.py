@@ -11,13 +11,14 @@ so stale shards of an earlier ``fhmm.shard_size`` are never read.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from avmap.frontend import features, windows
 from avmap.model import fhmm
-from avmap.synthesis import hybrid, trajectory
+from avmap.synthesis import hybrid, methods, trajectory
 from avmap.model.bank import ModelBank
 from avmap.synthesis.synthesize import SynthesisConfig
 
@@ -25,6 +26,83 @@ FORMAT = "avmap-model-set"
 VERSION = 1
 MANIFEST = "manifest.json"
 SYNTHESIS = "synthesis.json"
+#: Size and SHA-256 of every file of the model set, written once the set is complete.
+CHECKSUMS = "checksums.json"
+
+
+def read_json(path) -> object:
+    """A JSON file's content; a one-line error naming the file, line and column if it is not
+    valid JSON."""
+    path = Path(path)
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: not found") from None
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not a text file ({exc.reason} at byte {exc.start})") from None
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: invalid JSON at line {exc.lineno}, column {exc.colno}: "
+                         f"{exc.msg}") from None
+
+
+def _digest(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def model_files(directory) -> list[str]:
+    """The files of the model set in ``directory``, by name: the manifest, the shards it
+    names (.npz and .json), and those of hybrid.npz / .json, expert_*.npz and synthesis.json
+    that exist."""
+    directory = Path(directory)
+    manifest = read_json(directory / MANIFEST)
+    names = [MANIFEST] + [f"{s['file']}{ext}" for s in manifest["shards"]
+                          for ext in (".npz", ".json")]
+    extra = [hybrid.FILE, Path(hybrid.FILE).with_suffix(".json").name, SYNTHESIS]
+    extra += sorted(p.name for p in directory.glob("expert_*.npz"))
+    return names + [n for n in extra if (directory / n).exists()]
+
+
+def write_checksums(directory) -> Path:
+    """Write ``directory``/checksums.json: the size and SHA-256 of every file of the model
+    set (:func:`model_files`). The pipeline's evaluate rule writes it last, once the set is
+    complete; :func:`open_model_set` verifies it."""
+    directory = Path(directory)
+    files = {n: {"bytes": (directory / n).stat().st_size, "sha256": _digest(directory / n)}
+             for n in model_files(directory)}
+    path = directory / CHECKSUMS
+    path.write_text(json.dumps({"format": FORMAT, "files": files}, indent=1))
+    return path
+
+
+def verify_checksums(directory) -> None:
+    """Refuse a model set whose files differ from checksums.json: a missing, truncated or
+    changed file, in one line naming it."""
+    directory = Path(directory)
+    path = directory / CHECKSUMS
+    if not path.exists():
+        raise ValueError(f"{path}: missing: the model set cannot be verified (the pipeline's "
+                         "evaluate rule writes it: rerun it, or restore the file)")
+    sums = read_json(path)
+    if not isinstance(sums, dict) or not isinstance(sums.get("files"), dict):
+        raise ValueError(f"{path}: not an avmap checksum file")
+    for name, want in sums["files"].items():
+        f = directory / name
+        if Path(name).name != name:
+            raise ValueError(f"{path}: {name!r} is not a file of the model set's folder")
+        if not f.exists():
+            raise ValueError(f"{f}: missing (listed in {CHECKSUMS}): restore it or retrain")
+        size = f.stat().st_size
+        if size != want.get("bytes"):
+            raise ValueError(f"{f}: {size} bytes, {CHECKSUMS} says {want.get('bytes')}: "
+                             "truncated or replaced; retrain or restore it")
+        digest = _digest(f)
+        if digest != want.get("sha256"):
+            raise ValueError(f"{f}: contents differ from {CHECKSUMS} (sha256 {digest[:12]}..., "
+                             f"expected {str(want.get('sha256'))[:12]}...): retrain or restore it")
 
 
 def write_manifest(directory, shards: dict[str, list[int]], training: dict, window: int,
@@ -101,18 +179,22 @@ class ModelSet:
         return ModelBank.from_models(self.models)
 
 
-def open_model_set(directory) -> ModelSet:
+def open_model_set(directory, verify: bool = True) -> ModelSet:
     """Open the model set in ``directory`` (a pipeline's results/models) through its
     manifest; the synthesis settings and chosen method come from synthesis.json when the
     evaluation has written it (else the defaults, the paper's fhmmi-middle and, to stream,
-    fhmmi-causal)."""
+    fhmmi-causal). With ``verify`` (users' commands), every file must match checksums.json
+    first; the pipeline's own rules, which run before the set is complete, open it with
+    ``verify=False``."""
     directory = Path(directory)
     path = directory / MANIFEST
+    if verify and (path.exists() or (directory / CHECKSUMS).exists()):
+        verify_checksums(directory)
     if not path.exists():
         raise FileNotFoundError(f"{directory}: no {MANIFEST}: not a model set (the pipeline's "
                                 "training_summary writes it; rerun it for an older results "
                                 "folder)")
-    manifest = json.loads(path.read_text())
+    manifest = read_json(path)
     if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
         raise ValueError(f"{path}: not an avmap model-set manifest")
     models = {}
@@ -135,8 +217,11 @@ def open_model_set(directory) -> ModelSet:
     out = ModelSet(directory, models, manifest)
     synth = directory / SYNTHESIS
     if synth.exists():
-        s = json.loads(synth.read_text())
-        out.synthesis = SynthesisConfig.from_dict(s["synthesis"])
-        out.default_method = s["default_method"]
-        out.stream_method = s.get("stream_method", out.stream_method)
+        s = read_json(synth)
+        try:
+            out.synthesis = SynthesisConfig.from_dict(s["synthesis"])
+            out.default_method = methods.get(s["default_method"]).name
+            out.stream_method = methods.get(s.get("stream_method", out.stream_method)).name
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"{synth}: {exc}") from None
     return out

@@ -76,11 +76,18 @@ def table_tracks(table: pd.DataFrame, utterance: str | None = None, source: str 
     cols = [c for c in table.columns if c.startswith("fap")]
     if not cols:
         raise ValueError(f"{source}: no FAP columns (fap51 ... fap60)")
+    for c in cols + (["time"] if "time" in table.columns else []):
+        values = pd.to_numeric(table[c], errors="coerce")
+        bad = values.isna() & table[c].notna()
+        if bad.any():
+            row = int(np.flatnonzero(bad.to_numpy())[0])
+            raise ValueError(f"{source}: column {c}, data row {row + 1}: "
+                             f"{table[c].iloc[row]!r} is not a number")
     if "time" in table.columns:
-        times = table["time"].to_numpy(float)
+        times = pd.to_numeric(table["time"]).to_numpy(float)
     else:
         times = features.frame_times(len(table))
-    return times, {c: table[c].to_numpy(float) for c in cols}
+    return times, {c: pd.to_numeric(table[c]).to_numpy(float) for c in cols}
 
 
 def control_map(columns) -> tuple[np.ndarray, np.ndarray]:

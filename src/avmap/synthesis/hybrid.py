@@ -44,6 +44,18 @@ from avmap.synthesis import synthesize, trajectory
 FILE = "hybrid.npz"
 
 
+def _read_npz(path) -> dict:
+    """The arrays of an .npz (no pickle); a clear error naming the file if it cannot be read."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except FileNotFoundError:
+        raise ValueError(f"{path}: not found") from None
+    except Exception as exc:       # BadZipFile, EOFError, ValueError (pickled data), ...
+        raise ValueError(f"{path}: not a readable .npz file ({type(exc).__name__}: {exc})") \
+            from None
+
+
 def _check(path, arrays: dict, shapes: dict) -> None:
     """A clear error naming the file unless each of ``shapes`` {key: shape} is in ``arrays``
     with that shape."""
@@ -52,6 +64,10 @@ def _check(path, arrays: dict, shapes: dict) -> None:
             raise ValueError(f"{path}: {key} has shape "
                              f"{arrays[key].shape if key in arrays else 'missing'}, the model "
                              f"set needs {shape}")
+        if not np.issubdtype(arrays[key].dtype, np.floating):
+            raise ValueError(f"{path}: {key} holds {arrays[key].dtype} values, not floats")
+        if not np.isfinite(arrays[key]).all():
+            raise ValueError(f"{path}: {key} holds NaN or infinite values")
 
 
 @dataclass
@@ -130,9 +146,7 @@ class WindowRegression:
 
     @classmethod
     def load(cls, path, window: int, audio_dims: int, visual_dims: int) -> "WindowRegression":
-        with np.load(path, allow_pickle=False) as z:
-            return cls.from_arrays(path, {k: z[k] for k in z.files}, window, audio_dims,
-                                   visual_dims)
+        return cls.from_arrays(path, _read_npz(path), window, audio_dims, visual_dims)
 
 
 @dataclass
@@ -176,8 +190,7 @@ class Hybrid:
     def load(cls, path, window: int, audio_dims: int, visual_dims: int) -> "Hybrid":
         """Read hybrid.npz, checking it fits a model set of ``window`` frames and
         ``audio_dims`` / ``visual_dims`` features (a clear error naming the file if not)."""
-        with np.load(path, allow_pickle=False) as npz:
-            z = {k: npz[k] for k in npz.files}
+        z = _read_npz(path)
         if "delta_precision" in z and "expert_delta_precision" not in z:
             raise ValueError(f"{path}: made by an avmap before the expert methods (no "
                              "expert_delta_precision): rerun the pipeline's hybrid rule")
