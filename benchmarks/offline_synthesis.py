@@ -15,14 +15,15 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
 import _record  # noqa: E402
-import _em  # noqa: E402
+import _flags  # noqa: E402
 import _onecore  # noqa: E402,F401
 
 import numpy as np  # noqa: E402
 
 from avmap.frontend import windows
 from avmap.model import modelset
-from avmap.synthesis import _em, assembly, inversion, reference, subsets, synthesize
+from avmap.synthesis import assembly, inversion, reference, subsets, synthesize
+from avmap.synthesis._em import LANES
 
 
 def naive_window(models: dict, audio_win: np.ndarray, cfg) -> np.ndarray:
@@ -45,17 +46,17 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--results", default="results")
     ap.add_argument("--naive-windows", type=int, default=20)
-    _em.add_flags(ap)
+    _flags.add_flags(ap)
     args = ap.parse_args()
     results = Path(args.results)
     ms = modelset.open_model_set(results / "models")
     models, bank = ms.models, ms.bank()
     fs = windows.load_frames(sorted((results / "frames").glob("*.parquet")), ms.norm,
                              splits=("test",))
-    cfg = _em.settings(ms, args)
+    cfg = _flags.settings(ms, args)
     frames = sum(len(a) for a in fs.audio)
     bulk_middle(bank, fs.audio[0][:20], cfg)      # compile the kernels (cached) before timing:
-    bulk_middle(bank, fs.audio[0][:3 * _em.LANES], cfg)    # one window at a time, lanes
+    bulk_middle(bank, fs.audio[0][:3 * LANES], cfg)    # one window at a time, lanes
     t0 = time.perf_counter()
     runs = np.concatenate([bulk_middle(bank, audio, cfg)[1] for audio in fs.audio])
     bulk = time.perf_counter() - t0

@@ -15,7 +15,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
 import _record  # noqa: E402
-import _em  # noqa: E402
+import _flags  # noqa: E402
 import _onecore  # noqa: E402,F401
 
 import numpy as np  # noqa: E402
@@ -30,11 +30,11 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--results", default="results")
     ap.add_argument("--method", choices=stream.STREAMABLE)
-    _em.add_flags(ap)
+    _flags.add_flags(ap)
     args = ap.parse_args()
     results = Path(args.results)
     ms = modelset.open_model_set(results / "models")
-    bank, norm, cfg = ms.bank(), ms.norm, _em.settings(ms, args)
+    bank, norm, cfg = ms.bank(), ms.norm, _flags.settings(ms, args)
     args.method = args.method or ms.stream_method
     manifest = results / "corpus" / "manifest.csv"
     rows = [r for r in corpus.read_manifest(manifest) if r.split == "test"]

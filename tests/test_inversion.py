@@ -453,3 +453,21 @@ def test_invert_needs_one_iteration_at_least(bank_and_data):
     _, bank, _ = bank_and_data
     with pytest.raises(ValueError, match="max_iter must be at least 1"):
         inversion.invert(bank, np.zeros(2, np.int64), np.zeros((2, 13), np.int64), max_iter=0)
+
+
+def test_with_one_candidate_the_soft_and_hybrid_windows_are_the_best_subsets(bank_and_data):
+    """n_best = 1: the soft source is the hard one, and the hybrid fuses it (blockwise and
+    whole-utterance alike)."""
+    _, bank, rng = bank_and_data
+    audio = rng.normal(size=(40, 3)) * 2
+    cfg = synthesize.SynthesisConfig(n_best=1)
+    hyb = toy_hybrid(3, 2)
+    frames = windows.pad_edges(audio, 6)
+    src = synthesize.window_sources(bank, frames, cfg, 13, ("hard", "soft", "hybrid"), hyb)
+    np.testing.assert_array_equal(src["soft"][0], src["hard"][0])
+    whole = synthesize.synthesize_all(bank, audio, cfg, hybrid=hyb,
+                                      which=["fhmmi-hybrid-overlap-add"])
+    blocks = synthesize.synthesize_method(bank, audio, cfg, "fhmmi-hybrid-overlap-add",
+                                          block=16, hybrid=hyb)
+    np.testing.assert_allclose(blocks, whole["fhmmi-hybrid-overlap-add"], rtol=0,
+                               atol=float32_tolerance(blocks, 3 * 13))

@@ -134,8 +134,7 @@ def window_sources(bank: ModelBank, frames: np.ndarray, cfg: SynthesisConfig, le
         top, paths, win, prec, weights = candidate_windows(bank, emis, cfg, length, n_best)
         chosen, paths = top[:, 0], paths[:, 0]
         out["hard"] = win[:, 0], prec[:, 0]
-        if n_best > 1:
-            out["soft"] = mix(win, prec, weights)
+        out["soft"] = mix(win, prec, weights) if n_best > 1 else out["hard"]
         if "hybrid" in sources:
             out["hybrid"] = hybrid.fuse(*out["soft"], out["expert"][0])
     elif sources & {"coupling", "coupling-means"}:
