@@ -7,8 +7,8 @@ metrics`, which makes metrics.csv).
         [--set max_iter=5,tol=0.01 ...]
 
 Each --set is one more row (synthesis keys: max_iter, tol, n_best, k1, k2, subset_scale);
-without any, the rows are the model set's own settings, tol 0.01, max_iter 10 and 5,
-n_best 2 and 1. The settings change only the synthesis: the hybrid's calibration stays
+without any, the rows are the model set's own settings, a tighter EM (max_iter 20 and 10
+with tol 0.001), and n_best 2 and 1. The settings change only the synthesis: the hybrid's calibration stays
 the one the pipeline made with the model set's settings.
 """
 import argparse
@@ -29,7 +29,7 @@ from avmap.frontend import windows  # noqa: E402
 from avmap.model import modelset  # noqa: E402
 from avmap.synthesis import synthesize  # noqa: E402
 
-ROWS = ("", "tol=0.01", "max_iter=10", "max_iter=5", "n_best=2", "n_best=1")
+ROWS = ("", "max_iter=20,tol=0.001", "max_iter=10,tol=0.001", "n_best=2", "n_best=1")
 
 
 def parse(row: str) -> dict:
