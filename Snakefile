@@ -36,6 +36,15 @@ include: "workflow/rules/render.smk"
 include: "workflow/rules/report.smk"
 
 
+# small aggregation rules run where snakemake runs, not as cluster jobs
+localrules:
+    all,
+    prepare_summary,
+    training_summary,
+    evaluate,
+    report_screenshots,
+
+
 rule all:
     input:
         f"{RESULTS}/qc/frames.csv",

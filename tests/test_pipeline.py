@@ -76,9 +76,7 @@ def test_cluster_profiles_build_the_dag(tmp_path, profile):
     assert jobs["train_shard"] == 8 and jobs["prepare_batch"] == 2     # the parallel units
     shard = out[out.index("rule train_shard:"):]
     shard = shard[:shard.index("\n\n")]
-    assert "runtime=120" in shard and "mem_mb=3000" in shard        # the profile's resources
-    if profile == "slurm":
-        assert "slurm_partition=main" in shard
+    assert "runtime=120" in shard and "mem_mb=2000" in shard        # the rule's own resources
 
 
 def test_jobs_submitted_through_the_cluster_generic_executor(tmp_path):
@@ -89,7 +87,7 @@ def test_jobs_submitted_through_the_cluster_generic_executor(tmp_path):
     _config(tmp_path, "all", sentences=2, repetitions=3, test_sentences=1)
     sched = tmp_path / "scheduler"
     sched.mkdir()
-    (sched / "fail_once").write_text("prepare_summary")
+    (sched / "fail_once").write_text("visual_classes")
     script = REPO / "tests" / "local_scheduler.sh"
     res = subprocess.run(
         [SNAKEMAKE, "-s", str(REPO / "Snakefile"), "-d", str(tmp_path),
@@ -105,10 +103,14 @@ def test_jobs_submitted_through_the_cluster_generic_executor(tmp_path):
     assert set(metrics["method"]) == set(registry.REGISTRY)
     assert metrics[["acc", "mse"]].notna().all().all()
     sub = pd.read_csv(sched / "submitted.tsv", sep="\t", names=["id", "rule", "mem", "runtime"])
-    assert (sub["rule"] == "prepare_summary").sum() == 2            # failed once, retried
+    assert (sub["rule"] == "visual_classes").sum() == 2             # failed once, retried
+    assert not set(sub["rule"]) & {"prepare_summary", "training_summary", "evaluate"}  # local
     shard = sub[sub["rule"] == "train_shard"]
-    assert len(shard) == 3 and (shard["mem"] == 3000).all() and (shard["runtime"] == 120).all()
-    assert (sub.loc[sub["rule"] == "prepare_batch", "mem"] == 1000).all()   # the rule's own
+    assert len(shard) == 3 and (shard["mem"] == 2000).all() and (shard["runtime"] == 120).all()
+    assert (sub.loc[sub["rule"] == "prepare_batch", "mem"] == 1000).all()
+    frames_mb = sum(f.stat().st_size for f in (tmp_path / "results" / "frames").glob("*")) / 2**20
+    mem = sub.loc[sub["rule"] == "baselines", "mem"].iloc[0]   # grows with the frame tables
+    assert abs(mem - (1000 + 20 * frames_mb)) < 2
     logs = list(sched.glob("*.log"))
     assert len(logs) == len(sub) - 1                                # every job that ran
     assert (tmp_path / "results" / "logs" / "train" / "shard0.log").exists()

@@ -15,7 +15,7 @@ rule visual_classes:
     conda:
         "../envs/avmap.yaml"
     resources:
-        mem_mb=3000,
+        mem_mb=frames_mem_mb,
         runtime=30,
     params:
         # only the keys the visual passes use, so that other changes do not rerun them
@@ -44,7 +44,7 @@ rule audio_subclasses:
     # front-end job; k-means of 2 visual classes at once gives the same result).
     threads: 1
     resources:
-        mem_mb=3000,
+        mem_mb=frames_mem_mb,
         runtime=30,
     params:
         clustering=config["clustering"],

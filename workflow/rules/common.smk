@@ -29,6 +29,13 @@ SCREENSHOTS = (
 )
 
 
+def frames_mem_mb(wildcards, input):
+    """Memory (MB) of a job that reads the frame tables, growing with the corpus: 1 GB plus
+    20 MB per MB of input (at paper scale the largest, the baselines on 79 MB of frame
+    tables, peaked at 1.5 GB of the 2.6 GB this gives)."""
+    return int(1000 + 20 * input.size_mb)
+
+
 #: The front end runs in batches of utterances (one Python start-up per batch, not per take).
 _PER_JOB = config["utterances_per_job"]
 _IDS = list(UTTERANCES)

@@ -26,7 +26,7 @@ rule evaluate:
     conda:
         "../envs/avmap.yaml"
     resources:
-        mem_mb=2000,
+        mem_mb=frames_mem_mb,
         runtime=15,
     params:
         synthesis=config["synthesis"],

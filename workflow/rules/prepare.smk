@@ -39,7 +39,7 @@ rule prepare_summary:
     conda:
         "../envs/avmap.yaml"
     resources:
-        mem_mb=2000,
+        mem_mb=frames_mem_mb,
         runtime=15,
     script:
         "../scripts/prepare_summary.py"
@@ -62,7 +62,7 @@ rule corpus_stats:
     conda:
         "../envs/avmap.yaml"
     resources:
-        mem_mb=2000,
+        mem_mb=frames_mem_mb,
         runtime=15,
     script:
         "../scripts/corpus_stats.py"

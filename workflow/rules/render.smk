@@ -31,7 +31,7 @@ rule animate:
     conda:
         "../envs/avmap.yaml"
     resources:
-        mem_mb=1000,
+        mem_mb=frames_mem_mb,
         runtime=15,
     params:
         fps=25,

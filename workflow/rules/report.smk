@@ -37,7 +37,7 @@ rule report:
     conda:
         "../envs/avmap.yaml"
     resources:
-        mem_mb=2000,
+        mem_mb=frames_mem_mb,
         runtime=15,
     params:
         config=config,
@@ -66,7 +66,7 @@ rule report_screenshots:
     conda:
         "../envs/avmap.yaml"
     resources:
-        mem_mb=1000,
+        mem_mb=1500,
         runtime=5,
     script:
         "../scripts/report_screenshots.py"

@@ -19,7 +19,7 @@ rule synthesize:
         "../envs/avmap.yaml"
     threads: 2
     resources:
-        mem_mb=3000,
+        mem_mb=frames_mem_mb,
         runtime=60,
     params:
         synthesis=config["synthesis"],
@@ -43,7 +43,7 @@ rule baselines:
     conda:
         "../envs/avmap.yaml"
     resources:
-        mem_mb=6000,
+        mem_mb=frames_mem_mb,
         runtime=60,
     params:
         baselines=config["baselines"],

@@ -80,7 +80,7 @@ rule hybrid:
     conda:
         "../envs/avmap.yaml"
     resources:
-        mem_mb=1500,
+        mem_mb=frames_mem_mb,
         runtime=30,
     params:
         synthesis=config["synthesis"],

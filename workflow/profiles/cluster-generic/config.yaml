@@ -1,5 +1,7 @@
 # Snakemake profile for any batch system through snakemake-executor-plugin-cluster-generic:
-# each job is submitted with the command below (here PBS / Torque's qsub; write your own).
+# each job is submitted with the command below (here PBS / Torque's qsub; write your own),
+# with the memory (mem_mb), time limit (runtime, minutes) and CPUs (threads) its rule
+# declares. Use:
 #   snakemake --profile workflow/profiles/cluster-generic
 executor: cluster-generic
 cluster-generic-submit-cmd: >-
@@ -10,10 +12,3 @@ jobs: 50
 latency-wait: 60
 retries: 1
 rerun-incomplete: true
-default-resources:
-  runtime: 30                 # minutes
-  mem_mb: 2000
-set-resources:
-  train_shard: {runtime: 120, mem_mb: 3000}
-  baselines: {runtime: 60, mem_mb: 8000}
-  synthesize: {runtime: 60, mem_mb: 3000}

@@ -1,21 +1,16 @@
-# Snakemake profile for a SLURM cluster (snakemake-executor-plugin-slurm). Use:
-#   snakemake --profile workflow/profiles/slurm
-# Every job is one sbatch job; the parallel unit of training is the shard (train_shard, one
-# job per fhmm.shard_size visual classes). Set your partition / account here or per rule.
+# Snakemake profile for a Slurm cluster (snakemake-executor-plugin-slurm). Use:
+#   snakemake --profile workflow/profiles/slurm [--default-resources slurm_partition=P]
+#             [--slurm-no-account | --default-resources slurm_account=A]
+# Every rule job is one sbatch job, with the memory (mem_mb), time limit (runtime, minutes)
+# and CPUs (threads) the rule declares; small aggregation rules run on the submitting host
+# (localrules). This file holds only site settings: give your partition and account on the
+# command line, as above, or here.
 executor: slurm
 jobs: 100                     # jobs queued at once
 latency-wait: 60              # seconds to wait for output files on a shared file system
-retries: 1
+retries: 1                    # a failed job (a node lost, a time limit hit) is submitted once more
 rerun-incomplete: true
 printshellcmds: true
-default-resources:
-  slurm_partition: "main"     # your cluster's partition
-  # slurm_account: "my_account"
-  runtime: 30                 # minutes
-  mem_mb: 2000
-  cpus_per_task: 1
-set-resources:
-  demo_corpus: {runtime: 60, cpus_per_task: 2}
-  train_shard: {runtime: 120, mem_mb: 3000}
-  baselines: {runtime: 60, mem_mb: 8000}
-  synthesize: {runtime: 60, mem_mb: 3000}
+# default-resources:
+#   slurm_partition: "my_partition"
+#   slurm_account: "my_account"
