@@ -106,13 +106,14 @@ def test_window_ridge_shares_the_baseline_ridge_and_the_gmm_targets(tmp_path):
     np.savez(tmp_path / "other.npz", precision=np.ones((13, 2)))
     with pytest.raises(ValueError, match="other.npz: no weights0"):
         hybrid.WindowRegression.load(tmp_path / "other.npz", 13, 3, 2)
-    # a hybrid.npz of session 6 (ridge coef / intercept, no expert deltas) says what to rerun
+    # a hybrid.npz of an older format (ridge coef / intercept, no expert deltas) says what to
+    # rerun
     np.savez(tmp_path / "old.npz", coef=np.ones((39, 26)), intercept=np.ones(26),
              precision=np.ones((13, 2)), alpha=1.0, trust=np.ones(2),
              delta_precision=np.ones((2, 2)))
-    with pytest.raises(ValueError, match="old.npz: made by an avmap before the expert"):
+    with pytest.raises(ValueError, match="old.npz: an older format without expert_delta_precision"):
         hybrid.Hybrid.load(tmp_path / "old.npz", 13, 3, 2)
-    with pytest.raises(ValueError, match="before the window MLP: rerun"):
+    with pytest.raises(ValueError, match="an older format, a ridge's coef / intercept: rerun"):
         hybrid.WindowRegression.load(tmp_path / "old.npz", 13, 3, 2)
 
 

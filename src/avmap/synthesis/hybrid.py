@@ -138,8 +138,8 @@ class WindowRegression:
             width = out
         if not n_layers:
             raise ValueError(f"{path}: no weights0: not a window regression" + (
-                " (made by an avmap before the window MLP: rerun the pipeline's baselines and "
-                "hybrid rules)" if "coef" in z else ""))
+                " (an older format, a ridge's coef / intercept: rerun the pipeline's baselines "
+                "and hybrid rules)" if "coef" in z else ""))
         _check(path, z, shapes)
         return cls([(z[f"weights{i}"], z[f"bias{i}"]) for i in range(n_layers)],
                    z["precision"], float(z["alpha"]))
@@ -192,8 +192,8 @@ class Hybrid:
         ``audio_dims`` / ``visual_dims`` features (a clear error naming the file if not)."""
         z = _read_npz(path)
         if "delta_precision" in z and "expert_delta_precision" not in z:
-            raise ValueError(f"{path}: made by an avmap before the expert methods (no "
-                             "expert_delta_precision): rerun the pipeline's hybrid rule")
+            raise ValueError(f"{path}: an older format without expert_delta_precision: "
+                             "rerun the pipeline's hybrid rule")
         _check(path, z, {"trust": (visual_dims,), "delta_precision": (2, visual_dims),
                          "expert_delta_precision": (2, visual_dims)})
         return cls(WindowRegression.from_arrays(path, z, window, audio_dims, visual_dims),
