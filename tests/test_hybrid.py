@@ -6,7 +6,7 @@ import pytest
 from avmap import baselines
 from avmap.frontend import windows
 from avmap.model import fhmm
-from avmap.synthesis import assembly, hybrid, inversion, subsets, synthesize, trajectory
+from avmap.synthesis import assembly, hybrid, synthesize, trajectory
 from avmap.model.bank import ModelBank
 from test_fhmm import draw
 from test_inversion import bank_and_data, toy_hybrid  # noqa: F401 (a fixture)

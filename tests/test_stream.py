@@ -4,7 +4,7 @@ import pytest
 
 from avmap.frontend import features, windows
 from avmap.model import fhmm
-from avmap.synthesis import inversion, methods as registry, stream, synthesize
+from avmap.synthesis import methods as registry, stream, synthesize
 from avmap.model.bank import ModelBank
 from conftest import float32_tolerance
 from test_inversion import toy_hybrid
