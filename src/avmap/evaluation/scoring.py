@@ -89,7 +89,8 @@ def delay_ms(lookahead_frames: int | None, deltas: str = "centred") -> float:
 
 
 def method_delay_ms(method: str, half: int, deltas: str = "centred") -> float:
-    """Algorithmic delay (ms) of a method of :mod:`avmap.synthesis.methods` with half window ``half``."""
+    """Algorithmic delay (ms) of a method of :mod:`avmap.synthesis.methods` with half window
+    ``half``."""
     return delay_ms(methods.get(method).lookahead(half), deltas)
 
 
@@ -103,7 +104,7 @@ def default_methods(table: pd.DataFrame, cfg, half: int,
     """
     budget = np.inf if cfg.max_delay_ms is None else cfg.max_delay_ms
     within = [m.name for m in methods.selected(cfg.methods) if m.candidate
-              and delay_ms(m.lookahead(half), deltas) <= budget + 1e-9]
+              and method_delay_ms(m.name, half, deltas) <= budget + 1e-9]
     if cfg.assembly == "auto" and not within:
         raise ValueError(f"synthesis.max_delay_ms = {budget} ms: no FHMM method is that fast")
     default = best_method(table, within) if cfg.assembly == "auto" else cfg.assembly

@@ -4,7 +4,8 @@ Training writes ``manifest.json`` beside the shards: the shard files and their s
 training settings, the window length, the feature normalisation (norm.json: columns, means,
 standard deviations, delta mode, audio sample rate) and the frame rate. The evaluation adds
 ``synthesis.json``: the synthesis settings and the method the pipeline chose; the hybrid rule
-``hybrid.npz`` (the fhmmi-hybrid methods' window regression, :mod:`avmap.synthesis.hybrid`). Every consumer
+``hybrid.npz`` (the fhmmi-hybrid methods' window regression,
+:mod:`avmap.synthesis.hybrid`). Every consumer
 (the pipeline's synthesis, ``avmap synthesize`` / ``stream``, the benchmarks) opens a model
 set with :func:`open_model_set`, which loads the shards the manifest names and nothing else,
 so stale shards of an earlier ``fhmm.shard_size`` are never read.

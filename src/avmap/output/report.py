@@ -115,7 +115,8 @@ def summary_table(metrics: pd.DataFrame, default: str) -> pd.DataFrame:
     names = {"acc": "ACC", "mse": "MSE", "amplitude": "amplitude", "step_ratio": "step ratio"}
     m.columns = [f"{names[a]} {s}" for a, s in m.columns]
     delay = metrics.groupby("method")["delay_ms"].first()
-    m["delay (ms)"] = delay.reindex(m.index).map(lambda d: "offline" if np.isinf(d) else f"{d:.1f}")
+    m["delay (ms)"] = delay.reindex(m.index).map(
+        lambda d: "offline" if np.isinf(d) else f"{d:.1f}")
     m = m.reset_index()
     m["method"] = m["method"].map(lambda x: f"{x} (default)" if x == default else x)
     sort = [c for c in m.columns if c.startswith("MSE validation")]
@@ -237,8 +238,9 @@ class ReportInputs:
     metrics : ``metrics.csv`` (with ``delay_ms``); default : the model set's default method.
     truth : the front end's frame tables; preds : every method's predictions (FAPU).
     animations, strips : {split: GIF / PNG bytes} of :mod:`avmap.output.render`.
-    corpus_stats : :func:`avmap.evaluation.corpus_stats.compare`; intervals : :func:`avmap.evaluation.scoring.
-        bootstrap` with a reference; wavs : {utterance: (samples, rate)} of the shown ones.
+    corpus_stats : :func:`avmap.evaluation.corpus_stats.compare`.
+    intervals : :func:`avmap.evaluation.scoring.bootstrap` with a reference.
+    wavs : {utterance: (samples, rate)} of the shown ones.
     """
 
     config: dict

@@ -1,1 +1,4 @@
-"""Synthesis (paper 2.2, 3.3 b): the method registry, subset choice, EM inversion, assembly, MLPG trajectories, the hybrid, offline and streaming synthesis, the reference implementation."""
+"""Synthesis (paper 2.2, 3.3 b): the method registry, subset choice, EM inversion, assembly,
+MLPG trajectories, the hybrid, offline and streaming synthesis, the reference
+implementation.
+"""

@@ -113,6 +113,11 @@ class WindowRegression:
         x = windows.stack(audio, np.arange(n) + w // 2, w).reshape(n, -1)
         return baselines.forward(self._compute, x).reshape((n,) + self.precision.shape)
 
+    def precisions(self, n: int) -> np.ndarray:
+        """Its precision for each of ``n`` windows (n, W, Dv): the windows of the expert
+        methods (the regression alone)."""
+        return np.broadcast_to(self.precision, (n,) + self.precision.shape).copy()
+
     def arrays(self) -> dict:
         out = {"precision": self.precision, "alpha": np.float64(self.alpha)}
         for i, (weights, bias) in enumerate(self.layers):
@@ -165,12 +170,6 @@ class Hybrid:
         """Fused (mean, precision) windows (N, W, Dv) of the FHMM's (mean, prec) and the
         regression's windows ``prior`` (:meth:`WindowRegression.prior` of the same audio)."""
         return fuse(mean, self.trust * prec, prior, self.regression.precision)
-
-    def expert_windows(self, audio: np.ndarray):
-        """The regression's windows alone and their precisions (N, W, Dv) on ``audio``
-        (N + W - 1, Da)."""
-        prior = self.regression.prior(audio)
-        return prior, np.broadcast_to(self.regression.precision, prior.shape).copy()
 
     def save(self, directory) -> Path:
         """``directory``/hybrid.npz (no pickle) and hybrid.json (the same figures, readable)."""

@@ -1,13 +1,14 @@
 """Fused HMM inversion (paper section 2.2): visual windows that best explain an audio path.
 
-For a window whose subset and audio state path U^a are chosen (:mod:`avmap.synthesis.subsets`), the EM
-maximises over the visual window O^v
+For a window whose subset and audio state path U^a are chosen (:mod:`avmap.synthesis.
+subsets`), the EM maximises over the visual window O^v
 
     L(O^v) = k1 log P(O^v | U^a) + k2 log P(O^v | visual HMM),
 
 where log P(O^v | U^a) = sum_t log b^av_{u_t}(o_t) (coupling GMMs along the path): E-step
 eqs. 1-2 (and 3-4), M-step eq. 5, compiled in :mod:`avmap.synthesis._em`. The model bank
-(:class:`avmap.model.bank.ModelBank`) stacks every subset's parameters for that. Diagonal covariances.
+(:class:`avmap.model.bank.ModelBank`) stacks every subset's parameters for that. Diagonal
+covariances.
 
 Arrays: windows (N, W, D); S subsets.
 """

@@ -84,7 +84,8 @@ class Method:
 
     @property
     def blockwise(self) -> bool:
-        """Whether :func:`avmap.synthesis.synthesize.synthesize_method` runs it block by block on audio
+        """Whether :func:`avmap.synthesis.synthesize.synthesize_method` runs it block by block
+        on audio
         of any length (all synthesis-rule methods but the utterance-wide subset Viterbi)."""
         return self.source not in BASELINE_SOURCES and self.source != "smoothed"
 

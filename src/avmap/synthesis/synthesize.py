@@ -1,9 +1,10 @@
 """The synthesis methods' per-utterance orchestration, offline and blockwise.
 
-Every method (a record of :mod:`avmap.synthesis.methods`) starts from the audio of one utterance (T, Da), standardised: the subsets and
-audio state paths of its windows (:mod:`avmap.synthesis.subsets`), the inverted windows
-(:mod:`avmap.synthesis.inversion`), then frames (:mod:`avmap.synthesis.assembly`). Outputs are standardised
-visual frames (T, Dv); :meth:`avmap.frontend.windows.FrameSet.prediction_table` turns them into FAPU.
+Every method (a record of :mod:`avmap.synthesis.methods`) starts from the audio of one
+utterance (T, Da), standardised: the subsets and audio state paths of its windows
+(:mod:`avmap.synthesis.subsets`), the inverted windows (:mod:`avmap.synthesis.inversion`),
+then frames (:mod:`avmap.synthesis.assembly`). Outputs are standardised visual frames (T,
+Dv); :meth:`avmap.frontend.windows.FrameSet.prediction_table` turns them into FAPU.
 """
 from __future__ import annotations
 
@@ -64,8 +65,8 @@ def candidates(which: str = "core") -> tuple[str, ...]:
 def _output(method: methods.Method, win: np.ndarray, prec: np.ndarray, dynamics,
             half: int, hybrid=None) -> np.ndarray:
     """Frames (T, Dv) of ``method`` from its windows (T, W, Dv) and their precisions: its
-    assembly (:func:`avmap.synthesis.assembly.assemble`) or MLPG trajectory, offline or with a fixed
-    lag; the hybrid and expert trajectories weigh the windows' own deltas by the hybrid's
+    assembly (:func:`avmap.synthesis.assembly.assemble`) or MLPG trajectory, offline or with
+    a fixed lag; the hybrid and expert trajectories weigh the windows' own deltas by the hybrid's
     delta precisions (:func:`avmap.synthesis.trajectory.offline`)."""
     predicted = None
     if method.source == "hybrid":
@@ -97,14 +98,12 @@ def candidate_windows(bank: ModelBank, emis: np.ndarray, cfg: SynthesisConfig, l
             res.precisions.reshape(shape), subsets.posteriors(scores, cfg.subset_scale))
 
 
-def _missing(method: methods.Method, dynamics, hybrid, log_transitions=True) -> str | None:
+def _missing(method: methods.Method, dynamics, hybrid) -> str | None:
     """What ``method`` needs and was not given, or None."""
     if method.trajectory and dynamics is None:
         return "the visual dynamics of the training data"
     if method.needs_regression and hybrid is None:
         return "the hybrid's window regression (models/hybrid.npz)"
-    if method.source == "smoothed" and log_transitions is None:
-        return "the subsets' transition counts"
     return None
 
 
@@ -116,15 +115,16 @@ def window_sources(bank: ModelBank, frames: np.ndarray, cfg: SynthesisConfig, le
     standardised audio: {source: (windows (N, W, Dv), precisions (N, W, Dv))}.
 
     The candidate subsets are searched and inverted once for every FHMM source; ``hybrid``
-    (:class:`avmap.synthesis.hybrid.Hybrid`) serves the hybrid and expert sources, ``log_transitions``
-    (S, S) the smoothed one. ``emis``: the frames' emissions (N + W - 1, S, Ka) where the
+    (:class:`avmap.synthesis.hybrid.Hybrid`) serves the hybrid and expert sources,
+    ``log_transitions`` (S, S) the smoothed one. ``emis``: the frames' emissions (N + W - 1, S, Ka) where the
     caller has them (:func:`avmap.synthesis.subsets.frame_emissions`; the FHMM sources need only
     these, ``frames`` may then be None for them).
     """
     sources = set(sources)
     out = {}
-    if "expert" in sources or "hybrid" in sources:
-        out["expert"] = hybrid.expert_windows(frames)
+    prior = hybrid.regression.prior(frames) if sources & {"expert", "hybrid"} else None
+    if "expert" in sources:
+        out["expert"] = prior, hybrid.regression.precisions(len(prior))
     if not sources - {"expert"}:
         return out
     if emis is None:
@@ -136,7 +136,7 @@ def window_sources(bank: ModelBank, frames: np.ndarray, cfg: SynthesisConfig, le
         out["hard"] = win[:, 0], prec[:, 0]
         out["soft"] = mix(win, prec, weights) if n_best > 1 else out["hard"]
         if "hybrid" in sources:
-            out["hybrid"] = hybrid.fuse(*out["soft"], out["expert"][0])
+            out["hybrid"] = hybrid.fuse(*out["soft"], prior)
     elif sources & {"coupling", "coupling-means"}:
         chosen, paths = subsets.subset_paths(bank, emis, length)
     if "coupling" in sources:
@@ -166,9 +166,11 @@ def synthesize_all(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig,
     audio : (T, Da) standardised audio features.
     cfg : EM weights and stopping rule; ``cfg.methods`` the set computed by default.
     length : window length W (odd).
-    log_transitions : (S, S) subset transitions (:func:`avmap.synthesis.subsets.subset_transitions`);
+    log_transitions : (S, S) subset transitions
+        (:func:`avmap.synthesis.subsets.subset_transitions`);
         ``fhmmi-smoothed`` is computed only when given.
-    dynamics : (2, Dv) precisions of the visual deltas (:func:`avmap.synthesis.trajectory.dynamics`);
+    dynamics : (2, Dv) precisions of the visual deltas
+        (:func:`avmap.synthesis.trajectory.dynamics`);
         the trajectory methods are computed only when given.
     hybrid : the window regression and calibration (:class:`avmap.synthesis.hybrid.Hybrid`); the
         hybrid and expert methods are computed only when given.
@@ -181,7 +183,8 @@ def synthesize_all(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig,
     """
     chosen = [methods.get(m) for m in which] if which is not None else \
         [m for m in methods.selected(cfg.methods) if m.source not in methods.BASELINE_SOURCES]
-    chosen = [m for m in chosen if _missing(m, dynamics, hybrid, log_transitions) is None]
+    chosen = [m for m in chosen if _missing(m, dynamics, hybrid) is None
+              and (m.source != "smoothed" or log_transitions is not None)]
     h = length // 2
     src = window_sources(bank, windows.pad_edges(audio, h), cfg, length,
                          {m.source for m in chosen}, hybrid, log_transitions)
