@@ -18,6 +18,15 @@ corpus:
     audio_rate: 44100      # Hz
     marker_set: full       # full (50 FDP markers) or reduced (8.1-8.4, no head markers)
     realism: realistic     # realistic (styles, take variation, ... below) or clean (none)
+    # Who speaks: a voice (espeak-ng voice, variant, pitch, rate; vocal-tract length warp,
+    # spectral tilt dB/octave, room RT60 s, SNR dB) and a face (size; seed: the lip style).
+    # Role train: training, validation and test takes; role new: the new_speaker split.
+    speakers:
+      - {name: ava, role: train, voice: en-us, variant: f2, pitch: 62, rate: 1.0, vtl: 1.08, tilt_db: 0.0, rt60_s: 0.0, snr_db: 45.0, size: 0.95, seed: 1}
+      - {name: ben, role: train, voice: en-gb-x-rp, variant: m3, pitch: 42, rate: 0.95, vtl: 0.95, tilt_db: -2.0, rt60_s: 0.25, snr_db: 35.0, size: 1.05, seed: 2}
+      - {name: cal, role: train, voice: en-us-nyc, variant: m1, pitch: 48, rate: 1.08, vtl: 1.0, tilt_db: 1.5, rt60_s: 0.0, snr_db: 40.0, size: 1.0, seed: 3}
+      - {name: dee, role: new, voice: en-gb-scotland, variant: f4, pitch: 58, rate: 0.92, vtl: 1.14, tilt_db: -3.0, rt60_s: 0.4, snr_db: 25.0, size: 0.9, seed: 4}
+      - {name: eli, role: new, voice: en-029, variant: m7, pitch: 40, rate: 1.05, vtl: 0.9, tilt_db: 2.5, rt60_s: 0.15, snr_db: 20.0, size: 1.1, seed: 5}
 
 frontend:
   labels: {}               # FDP name -> marker label in the C3D files, where they differ

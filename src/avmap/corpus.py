@@ -1,5 +1,9 @@
 """The corpus contract: a ``manifest.csv`` naming every take's C3D and WAV file, its sentence,
-repetition and split. Shared by the demo corpus (:mod:`avmap.demo`) and any user corpus.
+repetition, split and (optionally) speaker. Shared by the demo corpus (:mod:`avmap.demo`) and
+any user corpus.
+
+Splits: ``train``, ``validation`` and ``test`` (required), and ``new_speaker`` (optional): takes
+of speakers who have no training take, the voices and faces a model set never saw.
 """
 from __future__ import annotations
 
@@ -10,7 +14,13 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 MANIFEST_COLUMNS = ("utterance", "sentence", "repetition", "split", "c3d", "wav", "text")
-SPLITS = ("train", "validation", "test")
+OPTIONAL_COLUMNS = ("offset_s", "speaker")
+SPLITS = ("train", "validation", "test", "new_speaker")
+REQUIRED_SPLITS = ("train", "validation", "test")
+#: The splits every method is synthesised and scored on (those the corpus has).
+EVALUATED_SPLITS = ("validation", "test", "new_speaker")
+#: The speaker of takes whose manifest has no speaker column (or leaves it empty).
+DEFAULT_SPEAKER = "speaker"
 
 
 @dataclass
@@ -25,6 +35,7 @@ class Utterance:
     wav: str
     text: str
     offset_s: float = 0.0  # optional manifest column: audio start minus mocap start (s)
+    speaker: str = DEFAULT_SPEAKER  # optional manifest column: who speaks (any id)
 
 
 #: Utterance ids become file names: letters, digits, ".", "_" and "-", not starting with ".".
@@ -64,9 +75,10 @@ def read_manifest(path: str | Path) -> list[Utterance]:
     """Read and check a corpus manifest; paths in the result stay relative to the manifest.
 
     Refused, naming file, line and column: missing columns, a split other than train /
-    validation / test, a repetition that is no integer or an offset_s that is no number,
+    validation / test / new_speaker, a repetition that is no integer or an offset_s that is no number,
     utterance ids that are not safe as file names or not unique, paths that are absolute
-    or leave the corpus folder; and a manifest without a train, validation or test take.
+    or leave the corpus folder; a manifest without a train, validation or test take; and a
+    new_speaker take whose speaker has training takes.
     """
     path = Path(path)
     if not path.exists():
@@ -94,17 +106,30 @@ def read_manifest(path: str | Path) -> list[Utterance]:
                 utt, str(r["sentence"]).strip(), _value(path, i, "repetition", r["repetition"], int),
                 r["split"], _inside(path, i, "c3d", r["c3d"]),
                 _inside(path, i, "wav", r["wav"]), r["text"],
-                _value(path, i, "offset_s", r.get("offset_s") or 0.0, float)))
-    for split in SPLITS:
+                _value(path, i, "offset_s", r.get("offset_s") or 0.0, float),
+                (r.get("speaker") or "").strip() or DEFAULT_SPEAKER))
+    trained = {r.speaker for r in rows if r.split == "train"}
+    for i, r in enumerate(rows, start=2):
+        if r.split == "new_speaker" and r.speaker in trained:
+            raise ManifestError(f"{path}, line {i}, column speaker: {r.speaker!r} has training "
+                                "takes, so this take cannot be of a new speaker")
+    for split in REQUIRED_SPLITS:
         if not any(r.split == split for r in rows):
             raise ManifestError(f"{path}: no {split} take ({len(rows)} rows); the pipeline "
                                 "needs train, validation and test takes")
     return rows
 
 
+def evaluated_splits(rows: list[Utterance]) -> list[str]:
+    """The evaluated splits (:data:`EVALUATED_SPLITS`) that ``rows`` have takes of."""
+    have = {r.split for r in rows}
+    return [s for s in EVALUATED_SPLITS if s in have]
+
+
 def write_manifest(path: Path, rows: list[Utterance]) -> None:
+    """Write ``rows`` as a manifest (the required columns, then speaker)."""
     with open(path, "w", newline="") as h:
-        w = csv.DictWriter(h, fieldnames=MANIFEST_COLUMNS, extrasaction="ignore")
+        w = csv.DictWriter(h, fieldnames=MANIFEST_COLUMNS + ("speaker",), extrasaction="ignore")
         w.writeheader()
         for r in rows:
             w.writerow(asdict(r))

@@ -5,6 +5,8 @@ import dataclasses
 import json
 import math
 
+import yaml
+
 
 def from_mapping(cls, section: dict | None, name: str):
     """An instance of the dataclass ``cls`` from a config ``section``.
@@ -103,13 +105,20 @@ def config_reference(schema: dict) -> str:
                 out.extend([cell(node.get("description", "")), ""])
             out.extend(["| key | type | default | allowed | meaning |", "|---|---|---|---|---|"])
             for key, sub in leaves:
-                default = json.dumps(sub["default"]) if "default" in sub else ""
-                out.append(f"| `{key}` | {kind(sub)} | `{default}` | {allowed(sub)} | "
+                default = f"`{json.dumps(sub['default'])}`" if "default" in sub else ""
+                if sub.get("items", {}).get("type") == "object":
+                    default = "see below"
+                out.append(f"| `{key}` | {kind(sub)} | {default} | {allowed(sub)} | "
                            f"{cell(sub.get('description', ''))} |")
             out.append("")
         for key, sub in node.get("properties", {}).items():
             if sub.get("type") == "object":
                 section(sub, path + (key,))
+            elif sub.get("items", {}).get("type") == "object":
+                out.extend([f"The default `{'.'.join(path + (key,))}`:", "", "```yaml",
+                            yaml.safe_dump(sub.get("default"), sort_keys=False).strip(),
+                            "```", ""])
+                section(sub["items"], path + (f"{key}[]",))
 
     section(schema, ())
     return "\n".join(out)
@@ -117,8 +126,6 @@ def config_reference(schema: dict) -> str:
 
 if __name__ == "__main__":
     from pathlib import Path
-
-    import yaml
 
     repo = Path(__file__).resolve().parents[2]
     print(config_reference(yaml.safe_load(

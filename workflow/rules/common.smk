@@ -12,13 +12,24 @@ DEMO_DIR = f"{RESULTS}/corpus"
 MANIFEST = f"{DEMO_DIR}/manifest.csv" if DEMO else config["corpus"]["manifest"]
 
 if DEMO:
-    DEMO_CFG = _generator.DemoConfig.from_dict(config["corpus"]["demo"])
-    UTTERANCES = {u: None for u in _generator.utterance_ids(DEMO_CFG)}
+    try:
+        DEMO_CFG = _generator.DemoConfig.from_dict(config["corpus"]["demo"])
+    except ValueError as _err:
+        raise WorkflowError(str(_err))
+    _PLAN = _generator.plan(DEMO_CFG)
+    UTTERANCES = {t.utterance: None for t in _PLAN}
+    _SPLITS = {t.split for t in _PLAN}
 else:
     try:
         UTTERANCES = {r.utterance: r for r in _corpus.read_manifest(MANIFEST)}
     except (OSError, ValueError) as _err:
         raise WorkflowError(f"corpus.manifest: {_err}")
+    _SPLITS = {r.split for r in UTTERANCES.values()}
+
+#: The splits synthesised and scored: validation, test and, when the corpus has takes of
+#: speakers absent from training, new_speaker; the animations show validation and test.
+EVAL_SPLITS = [s for s in _corpus.EVALUATED_SPLITS if s in _SPLITS]
+ANIMATED_SPLITS = ["validation", "test"]
 
 
 #: Browser screenshots of the report (report.screenshots; they need a headless Chromium).

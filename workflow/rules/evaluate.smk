@@ -2,7 +2,7 @@ rule evaluate:
     input:
         tables=FRAME_TABLES,
         synthesis=expand(
-            f"{RESULTS}/synthesis/{{split}}.parquet", split=["validation", "test"]
+            f"{RESULTS}/synthesis/{{split}}.parquet", split=EVAL_SPLITS
         ),
         baselines=f"{RESULTS}/synthesis/baselines.parquet",
     output:
@@ -32,5 +32,6 @@ rule evaluate:
         synthesis=config["synthesis"],
         window=config["clustering"]["window"],
         deltas=config["frontend"]["deltas"],
+        splits=EVAL_SPLITS,
     script:
         "../scripts/evaluate.py"

@@ -27,7 +27,7 @@ rule animate:
     benchmark:
         f"{LOGS}/benchmarks/render/{{split}}.tsv"
     wildcard_constraints:
-        split="validation|test",
+        split="|".join(ANIMATED_SPLITS),
     conda:
         "../envs/avmap.yaml"
     resources:

@@ -8,14 +8,14 @@ rule report:
         ci=f"{RESULTS}/metrics_ci.csv",
         default=f"{RESULTS}/default_method.json",
         synthesis=expand(
-            f"{RESULTS}/synthesis/{{split}}.parquet", split=["validation", "test"]
+            f"{RESULTS}/synthesis/{{split}}.parquet", split=EVAL_SPLITS
         ),
         baselines=f"{RESULTS}/synthesis/baselines.parquet",
         animations=expand(
-            f"{RESULTS}/animations/{{split}}.gif", split=["validation", "test"]
+            f"{RESULTS}/animations/{{split}}.gif", split=ANIMATED_SPLITS
         ),
         strips=expand(
-            f"{RESULTS}/figures/fig3_strip_{{split}}.png", split=["validation", "test"]
+            f"{RESULTS}/figures/fig3_strip_{{split}}.png", split=ANIMATED_SPLITS
         ),
         manifest=MANIFEST,
     output:

@@ -14,7 +14,7 @@ rule synthesize:
     benchmark:
         f"{LOGS}/benchmarks/synthesize/{{split}}.tsv"
     wildcard_constraints:
-        split="validation|test",
+        split="|".join(EVAL_SPLITS),
     conda:
         "../envs/avmap.yaml"
     threads: 2
@@ -49,5 +49,6 @@ rule baselines:
         baselines=config["baselines"],
         methods=config["synthesis"]["methods"],
         window=config["clustering"]["window"],
+        splits=EVAL_SPLITS,
     script:
         "../scripts/baselines.py"

@@ -20,7 +20,7 @@ for name, model in experts.items():
 mlp = experts["mlp"]
 _log.progress(snakemake, f"window ridge and window MLP (penalty {mlp.alpha_:g}, "
                          f"{mlp.n_epochs_} epochs) fitted, and the baselines {', '.join(fitted)};"
-                         " predicting validation and test")
-table = baselines.predict_frames(fitted, _frames.frames(snakemake, ("validation", "test")),
+                         f" predicting {', '.join(snakemake.params.splits)}")
+table = baselines.predict_frames(fitted, _frames.frames(snakemake, snakemake.params.splits),
                                  snakemake.params.window)
 table.to_parquet(snakemake.output.table, index=False)

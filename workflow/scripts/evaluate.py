@@ -24,7 +24,7 @@ table["delay_ms"] = table["method"].map(lambda m: scoring.method_delay_ms(m, hal
 default, stream_default = scoring.default_methods(table, cfg, half, deltas)
 table.to_csv(snakemake.output.metrics, index=False)
 baseline = scoring.best_baseline(table)
-ci = scoring.bootstrap(preds, truth, faps, {"validation": baseline, "test": baseline})
+ci = scoring.bootstrap(preds, truth, faps, dict.fromkeys(snakemake.params.splits, baseline))
 ci.insert(2, "reference", baseline)
 ci.to_csv(snakemake.output.ci, index=False)
 Path(snakemake.output.default).write_text(json.dumps({"default": default}, indent=1))

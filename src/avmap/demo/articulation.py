@@ -78,6 +78,9 @@ _PHONEME_CLASS = {
     **dict.fromkeys(["_", "_:", "_!", "_|", "||", "|"], "neutral"),
 }
 
+#: The phoneme classes, in table order.
+CLASSES = tuple(_CLASSES)
+
 #: Exponent c of the dominance functions.
 DOMINANCE_EXPONENT = 1.0
 
@@ -90,6 +93,11 @@ def phoneme_class(name: str) -> str:
         if name[:n] in _PHONEME_CLASS:
             return _PHONEME_CLASS[name[:n]]
     return "coronal"
+
+
+def class_aperture(cls: str) -> float:
+    """The vertical lip opening (mm) of a class's target, before its share-out to the lips."""
+    return _CLASSES[cls][0][0]
 
 
 def class_lead(cls: str) -> float:
@@ -138,7 +146,8 @@ def segments_from_events(phonemes: list[tuple[str, float]], speech_end: float,
 
 
 def lip_parameters(segments: list[Segment], times: np.ndarray, leads, gains=None,
-                   independent: bool = False, rest=None, speed: float = 1.0) -> np.ndarray:
+                   independent: bool = False, rest=None, speed: float = 1.0,
+                   offsets: dict | None = None) -> np.ndarray:
     """Articulator tracks at ``times`` (s), shape (len(times), len(PARAMS)), in mm.
 
     leads: how far (s) the articulatory centre (and extent) of each segment precedes its
@@ -149,6 +158,8 @@ def lip_parameters(segments: list[Segment], times: np.ndarray, leads, gains=None
     rest: the target of silences (len(PARAMS),) mm, the rest posture of the take (default 0:
     the neutral face, lips closed and relaxed).
     speed: factor on every dominance rate theta (faster, sharper transitions above 1).
+    offsets: class -> (len(PARAMS),) mm added to that class's target (a speaker's own way of
+    shaping it, :mod:`avmap.demo.speakers`); none by default.
     """
     times = np.asarray(times, dtype=float)
     rest = np.zeros(len(PARAMS)) if rest is None else np.asarray(rest, float)
@@ -160,6 +171,8 @@ def lip_parameters(segments: list[Segment], times: np.ndarray, leads, gains=None
     for seg, lead, gain in zip(segments, leads, gains):
         cls = phoneme_class(seg.name)
         target, alpha = class_targets(cls, independent)
+        if offsets is not None and not seg.silence:
+            target = target + offsets[cls]
         _, _, th_before, th_after, _ = _CLASSES[cls]
         centre = 0.5 * (seg.start + seg.end) - lead
         half = 0.5 * (seg.end - seg.start)

@@ -93,9 +93,26 @@ def marker_names() -> list[str]:
     return list(NEUTRAL)
 
 
-def neutral_positions(names) -> np.ndarray:
-    """Neutral xyz (mm) of the named markers, shape (len(names), 3)."""
-    return np.array([NEUTRAL[n] for n in names], dtype=float)
+def neutral_positions(names, neutral: dict | None = None) -> np.ndarray:
+    """Neutral xyz (mm) of the named markers, shape (len(names), 3), of :data:`NEUTRAL` or of
+    ``neutral`` (a face of :func:`scaled_neutral`)."""
+    face = NEUTRAL if neutral is None else neutral
+    return np.array([face[n] for n in names], dtype=float)
+
+
+#: The mouth's markers (outer and inner lip), whose width a speaker's mouth width scales.
+MOUTH = tuple(n for n in NEUTRAL if n.startswith("8.") or n in
+              ("2.2", "2.3", "2.4", "2.5", "2.6", "2.7", "2.8", "2.9"))
+
+
+def scaled_neutral(size: float = 1.0, mouth_width: float = 1.0) -> dict[str, tuple]:
+    """A face of its own: every neutral position x ``size`` (about the origin near the nose),
+    the mouth's markers' x also x ``mouth_width``. FDP name -> xyz (mm)."""
+    out = {}
+    for name, xyz in NEUTRAL.items():
+        x, y, z = (size * np.asarray(xyz, float)).tolist()
+        out[name] = (x * mouth_width if name in MOUTH else x, y, z)
+    return out
 
 
 def basis(names) -> np.ndarray:
@@ -107,6 +124,8 @@ def basis(names) -> np.ndarray:
     return out
 
 
-def marker_positions(names, params: np.ndarray) -> np.ndarray:
-    """Face-frame marker tracks, shape (T, len(names), 3) in mm, from params (T, len(PARAMS))."""
-    return neutral_positions(names)[None] + np.einsum("tp,mpc->tmc", params, basis(names))
+def marker_positions(names, params: np.ndarray, neutral: dict | None = None) -> np.ndarray:
+    """Face-frame marker tracks, shape (T, len(names), 3) in mm, from params (T, len(PARAMS)),
+    on the face :data:`NEUTRAL` or ``neutral``."""
+    return (neutral_positions(names, neutral)[None]
+            + np.einsum("tp,mpc->tmc", params, basis(names)))

@@ -3,6 +3,10 @@
 Mirrors the paper's recording set-up: S phoneme-balanced sentences x R repetitions (reps 1..R-1
 train, rep R validation) plus M other sentences for test; audio as 16-bit mono WAV; 50 markers
 at MPEG-4 FDPs captured at 75 Hz with rigid head motion, measurement noise, dropouts and spikes.
+Several speakers (:mod:`avmap.demo.speakers`): the takes of the S sentences go round the
+training speakers (take r of sentence s: training speaker (s + r) mod n), every training speaker
+reads every test sentence (test: within speaker), and every new speaker reads them too (the
+``new_speaker`` split).
 Beside every C3D the generator writes the noise-free truth (``truth/{utterance}.npz`` and
 ``.json``) for tests, and ``manifest.csv``, the corpus contract (:mod:`avmap.corpus`) that users'
 corpora follow too.
@@ -25,8 +29,8 @@ from scipy.signal import resample_poly
 from scipy.spatial.transform import Rotation
 
 from avmap import settings
-from avmap.corpus import Utterance, write_manifest
-from avmap.demo import articulation, face, realism
+from avmap.corpus import SAFE_ID, Utterance, write_manifest
+from avmap.demo import articulation, face, realism, speakers as speakers_mod, voice as voice_mod
 from avmap.frontend import fap, features
 from avmap.demo.tts import Espeak
 
@@ -89,12 +93,27 @@ class DemoConfig:
     anticipation: bool = True
     posture: bool = True
     loose_coupling: bool = True
+    speakers: list = field(default_factory=lambda: [dict(d) for d in
+                                                    speakers_mod.DEFAULT_SPEAKERS])
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "DemoConfig":
         cfg = settings.from_mapping(cls, d, "corpus.demo")
         cfg.realism_switches()              # a clear error for an unknown realism level
+        cfg.speaker_list()                  # and for a bad speaker
         return cfg
+
+    def speaker_list(self) -> list[speakers_mod.Speaker]:
+        """The speakers, checked: unique safe names, at least one of role train."""
+        out = [s if isinstance(s, speakers_mod.Speaker) else speakers_mod.Speaker.from_dict(s)
+               for s in self.speakers]
+        names = [s.name for s in out]
+        bad = [n for n in names if not SAFE_ID.fullmatch(str(n))]
+        if bad or len(set(names)) < len(names):
+            raise ValueError(f"corpus.demo.speakers: names must be unique safe ids, got {names}")
+        if not any(s.role == "train" for s in out):
+            raise ValueError("corpus.demo.speakers: no speaker of role train")
+        return out
 
     def realism_switches(self) -> realism.Realism:
         """The realism mechanisms in force (:mod:`avmap.demo.realism`)."""
@@ -102,11 +121,40 @@ class DemoConfig:
             self.realism, {m: getattr(self, m) for m in realism.MECHANISMS})
 
 
+@dataclass(frozen=True)
+class Take:
+    """One take of the corpus plan: id, sentence number, repetition, split, speaker name and
+    index of its text among the selected sentences."""
+
+    utterance: str
+    sentence: int
+    repetition: int
+    split: str
+    speaker: str
+    text: int
+
+
+def plan(cfg: DemoConfig) -> list[Take]:
+    """Every take of a demo corpus, known before it is generated (for the workflow's DAG)."""
+    sp = cfg.speaker_list()
+    train = [s.name for s in sp if s.role == "train"]
+    takes = []
+    for s in range(1, cfg.sentences + 1):
+        for r in range(1, cfg.repetitions + 1):
+            split = "validation" if r == cfg.repetitions else "train"
+            takes.append(Take(f"s{s:03d}_r{r}", s, r, split, train[(s + r) % len(train)],
+                              s - 1))
+    for m in range(1, cfg.test_sentences + 1):
+        for speaker in sp:
+            takes.append(Take(f"t{m:03d}_{speaker.name}", cfg.sentences + m, 1,
+                              "test" if speaker.role == "train" else "new_speaker",
+                              speaker.name, cfg.sentences + m - 1))
+    return takes
+
+
 def utterance_ids(cfg: DemoConfig) -> list[str]:
     """Utterance ids of a demo corpus, known before it is generated (for the workflow's DAG)."""
-    ids = [f"s{s:03d}_r{r}" for s in range(1, cfg.sentences + 1)
-           for r in range(1, cfg.repetitions + 1)]
-    return ids + [f"t{m:03d}" for m in range(1, cfg.test_sentences + 1)]
+    return [t.utterance for t in plan(cfg)]
 
 
 def markers_for(marker_set: str) -> list[str]:
@@ -227,66 +275,78 @@ def _artefacts(cfg: DemoConfig, n_frames: int, names: list[str], long_gap: bool,
 
 
 def synthesize_take(text: str, cfg: DemoConfig, rng: np.random.Generator, long_gap: bool,
-                    style: str = "neutral", realism_rng: np.random.Generator | None = None) -> dict:
+                    style: str = "neutral", realism_rng: np.random.Generator | None = None,
+                    speaker: speakers_mod.Speaker | None = None) -> dict:
     """Audio, lab-frame marker tracks with artefacts, and the truth of one take.
 
     rng drives what the clean corpus has (speech settings, noise, head motion, artefacts);
     realism_rng the realism mechanisms (:mod:`avmap.demo.realism`), so that the clean corpus does
-    not change when they are switched off. Returns a dict with: audio (int16, (N,)), points
-    (F, M, 3) mm lab frame, valid (F, M) bool, names (M FDP names), phonemes, truth arrays and
-    the artefact lists.
+    not change when they are switched off; speaker: who speaks (:mod:`avmap.demo.speakers`; its
+    voice and face), the first configured speaker by default. Returns a dict with: audio
+    (int16, (N,)), points (F, M, 3) mm lab frame, valid (F, M) bool, names (M FDP names),
+    phonemes, truth arrays and the artefact lists.
     """
     r = cfg.realism_switches()
     rr = realism_rng if realism_rng is not None else np.random.default_rng(0)
+    sp = speaker or cfg.speaker_list()[0]
+    ls = speakers_mod.lip_style(sp, cfg.seed)
     st = realism.STYLES[style]
     wpm, pitch, pitch_range = rng.uniform(150, 190), rng.uniform(38, 62), rng.uniform(35, 65)
-    tts = Espeak(cfg.voice + (f"+{st.variant}" if st.variant else ""))
+    wpm, pitch = wpm * sp.rate, pitch - 50 + sp.pitch
+    variant = sp.variant or (st.variant if r.styles else "")
+    tts = Espeak(sp.voice + (f"+{variant}" if variant else ""))
     if r.styles:
         wpm, pitch, pitch_range = wpm * st.rate, pitch - 50 + st.pitch, pitch_range - 50 + st.pitch_range
     markup = realism.speech_markup(text, rr) if r.take_variation else None
-    speech = tts.synthesize(markup or text, words_per_minute=int(wpm), pitch=int(pitch),
+    speech = tts.synthesize(markup or text, words_per_minute=int(wpm),
+                            pitch=int(np.clip(pitch, 0, 100)),
                             pitch_range=int(np.clip(pitch_range, 0, 100)), ssml=bool(markup))
-    audio = speech.audio.astype(float)
-    if cfg.audio_rate != speech.rate:
-        g = np.gcd(int(cfg.audio_rate), speech.rate)
-        audio = resample_poly(audio, cfg.audio_rate // g, speech.rate // g)
     sr = cfg.audio_rate
+    # the speaker's vocal tract: frequencies x vtl, durations (and phoneme times) / vtl
+    audio = voice_mod.warp_vocal_tract(speech.audio.astype(float), speech.rate, sr, sp.vtl)
+    speech_end = len(audio) / sr
+    phonemes = [(p, t * speech_end * speech.rate / len(speech.audio))
+                for p, t in speech.phonemes]
+    audio = voice_mod.tilt(audio, sr, sp.tilt_db)
     lead_in_s, lead_out_s = realism.silences(r, rr, cfg.lead_in_s, cfg.lead_out_s, wpm / 170.0)
     lead = int(lead_in_s * sr)
     audio = np.concatenate([np.zeros(lead), audio, np.zeros(int(lead_out_s * sr))])
+    room_rng = np.random.default_rng([cfg.seed, 0xA0D10, sp.seed])
+    audio = voice_mod.reverberate(audio, sr, sp.rt60_s, room_rng)
     gain = rng.uniform(0.6, 0.9) * 32767 / max(np.abs(audio).max(), 1.0)
     audio = audio * gain + rng.normal(scale=rng.uniform(3.0, 12.0), size=len(audio))
+    audio = voice_mod.add_noise(audio, sr, sp.snr_db, room_rng)
     audio = np.clip(np.rint(audio), -32768, 32767).astype(np.int16)
     total = len(audio) / sr
-    speech_end = len(speech.audio) / speech.rate
 
-    segments = articulation.segments_from_events(speech.phonemes, speech_end, lead_in_s, total)
+    segments = articulation.segments_from_events(phonemes, speech_end, lead_in_s, total)
     # the clean corpus's lead and gains, drawn in every mode so that rng's stream (noise, head
     # motion, artefacts) is the same whatever the realism mechanisms do
     lead_s = float(np.clip(rng.normal(0.04, 0.008), 0.02, 0.06))
     scale5 = np.clip(rng.normal(1.0, 0.07, size=5), 0.8, 1.2)  # jaw, aperture, spread, prot, corner
-    scale = scale5[[1, 0, 0, 2, 2, 4, 4, 3]]
+    scale = scale5[[1, 0, 0, 2, 2, 4, 4, 3]] * ls.gains
     if any(getattr(r, m) for m in realism.MECHANISMS):
         leads, gains = realism.gesture_timing_and_gains(segments, r, st, rr)
-        gains = gains * scale
+        leads, gains = leads * ls.lead, gains * scale
         motion = realism.Motion(r, segments, st, rr)
-        rest = realism.rest_posture(r, rr)
+        rest = realism.rest_posture(r, rr) + ls.rest
     else:
-        leads = np.array([0.0 if seg.silence else lead_s for seg in segments])
-        gains, motion, rest = scale, None, None
+        leads = np.array([0.0 if seg.silence else lead_s * ls.lead for seg in segments])
+        gains, motion, rest = scale, None, ls.rest
 
     def tracks(times):
         p = articulation.lip_parameters(segments, times, leads, gains,
                                         r.independent_articulators, rest,
                                         realism.GESTURE_SPEED if r.independent_articulators
-                                        else 1.0)
+                                        else 1.0, ls.offsets)
         return p if motion is None else p + motion(times)
 
+    neutral = face.scaled_neutral(ls.size, ls.mouth_width)
     fs = cfg.mocap_rate
     n_frames = int(round(total * fs))
     t_mocap = np.arange(n_frames) / fs
     names = markers_for(cfg.marker_set)
-    clean_face = face.marker_positions(names, tracks(t_mocap))
+    clean_face = face.marker_positions(names, tracks(t_mocap), neutral)
 
     moving_head = cfg.marker_set == "full"
     if moving_head:
@@ -311,15 +371,14 @@ def synthesize_take(text: str, cfg: DemoConfig, rng: np.random.Generator, long_g
     t100 = features.frame_times(n100)
     params100 = tracks(t100)
     full = face.marker_names()
-    units = fap.fapu({n: np.asarray(p) for n, p in face.NEUTRAL.items()})
-    pos100 = face.marker_positions(full, params100)
+    neutral_mm = {n: np.asarray(p) for n, p in neutral.items()}
+    pos100 = face.marker_positions(full, params100, neutral)
     truth_faps = fap.faps_from_positions({n: pos100[:, i] for i, n in enumerate(full)},
-                                         {n: np.asarray(p) for n, p in face.NEUTRAL.items()},
-                                         units)
+                                         neutral_mm, fap.fapu(neutral_mm))
     allowed = {f.column for f in fap.available_faps(names)}
     return {
         "audio": audio, "rate": sr, "points": points, "valid": valid, "names": names,
-        "phonemes": [(p, t + lead_in_s) for p, t in speech.phonemes],
+        "phonemes": [(p, t + lead_in_s) for p, t in phonemes], "speaker": sp.name,
         "times": t100, "params": params100,
         "leads": np.asarray(leads, float).tolist(),
         "style": style, "speech_start": lead_in_s,
@@ -376,22 +435,26 @@ def _phoneme_lists(args):
 
 def _make_utterance(task):
     """Generate and write one utterance (runs in a fresh worker); returns its manifest row."""
-    out, cfg, i, utt, (sent, rep, split, text), long_gap, style = task
+    out, cfg, i, take, text, long_gap, style = task
     names = markers_for(cfg.marker_set)
+    speaker = {s.name: s for s in cfg.speaker_list()}[take.speaker]
     u = synthesize_take(text, cfg, np.random.default_rng([cfg.seed, i]), long_gap, style,
-                        np.random.default_rng([cfg.seed, i, 1]))
+                        np.random.default_rng([cfg.seed, i, 1]), speaker)
+    utt = take.utterance
     write_c3d(out / "c3d" / f"{utt}.c3d", [cfg.labels.get(n, n) for n in names], u["points"],
               u["valid"], cfg.mocap_rate)
     write_wav(out / "wav" / f"{utt}.wav", u["audio"], u["rate"])
     _write_npz(out / "truth" / f"{utt}.npz", times=u["times"], params=u["params"], **u["faps"])
-    meta = {"utterance": utt, "style": u["style"], "speech_start_s": u["speech_start"],
+    meta = {"utterance": utt, "speaker": u["speaker"], "style": u["style"],
+            "speech_start_s": u["speech_start"],
             "leads_s": u["leads"], "phonemes": u["phonemes"],
             "gaps": [{"marker": names[m], "start": s, "length": n} for m, s, n in u["gaps"]],
             "spikes": [{"marker": names[m], "start": s, "length": n,
                         "offset_mm": [round(float(v), 4) for v in off]}
                        for m, s, n, off in u["spikes"]]}
     (out / "truth" / f"{utt}.json").write_text(json.dumps(meta, indent=1))
-    return Utterance(utt, str(sent), rep, split, f"c3d/{utt}.c3d", f"wav/{utt}.wav", text)
+    return Utterance(utt, str(take.sentence), take.repetition, take.split, f"c3d/{utt}.c3d",
+                     f"wav/{utt}.wav", text, speaker=take.speaker)
 
 
 def _write_npz(path: Path, **arrays) -> None:
@@ -408,7 +471,7 @@ def generate(out_dir: str | Path, cfg: DemoConfig, processes: int = 2) -> Path:
     """Generate the demo corpus in ``out_dir``; returns the manifest path.
 
     Layout: ``c3d/{utt}.c3d``, ``wav/{utt}.wav``, ``truth/{utt}.npz`` + ``.json``,
-    ``manifest.csv`` and ``corpus.json`` (the settings and the face's FAPU).
+    ``manifest.csv`` and ``corpus.json`` (the settings and each speaker's FAPU).
     Deterministic: the same settings give the same bytes, whatever ran before in the process.
     """
     out = Path(out_dir)
@@ -419,25 +482,24 @@ def generate(out_dir: str | Path, cfg: DemoConfig, processes: int = 2) -> Path:
     pool = candidate_sentences(cfg.candidate_pool * n_texts, rng)
     phones = _isolated(_phoneme_lists, [(cfg.voice, pool)], 1)[0]
     texts = select_sentences(pool, phones, n_texts)
-    ids = utterance_ids(cfg)
-    plan = []
-    for s in range(cfg.sentences):
-        for r in range(1, cfg.repetitions + 1):
-            split = "validation" if r == cfg.repetitions else "train"
-            plan.append((s + 1, r, split, texts[s]))
-    plan += [(cfg.sentences + m + 1, 1, "test", texts[cfg.sentences + m])
-             for m in range(cfg.test_sentences)]
-    n_long = int(round(cfg.long_gap_fraction * len(plan)))
-    long_files = set(rng.choice(len(plan), size=n_long, replace=False).tolist())
-    styles = realism.assign_styles([p[:3] for p in plan], np.random.default_rng([cfg.seed, 2]),
+    takes = plan(cfg)
+    n_long = int(round(cfg.long_gap_fraction * len(takes)))
+    long_files = set(rng.choice(len(takes), size=n_long, replace=False).tolist())
+    styles = realism.assign_styles([(t.sentence, t.repetition, t.split) for t in takes],
+                                   np.random.default_rng([cfg.seed, 2]),
                                    cfg.realism_switches().styles)
-    tasks = [(out, cfg, i, utt, p, i in long_files, style)
-             for i, (utt, p, style) in enumerate(zip(ids, plan, styles))]
+    tasks = [(out, cfg, i, take, texts[take.text], i in long_files, style)
+             for i, (take, style) in enumerate(zip(takes, styles))]
     rows = _isolated(_make_utterance, tasks, processes)
     write_manifest(out / "manifest.csv", rows)
-    units = fap.fapu({n: np.asarray(p) for n, p in face.NEUTRAL.items()})
-    info = {"settings": asdict(cfg), "markers": markers_for(cfg.marker_set),
-            "mns_mm": units["MNS"] * 1024, "mw_mm": units["MW"] * 1024}
+    faces = {}
+    for sp in cfg.speaker_list():
+        ls = speakers_mod.lip_style(sp, cfg.seed)
+        units = fap.fapu({n: np.asarray(p) for n, p in
+                          face.scaled_neutral(ls.size, ls.mouth_width).items()})
+        faces[sp.name] = {"role": sp.role, "mns_mm": units["MNS"] * 1024,
+                          "mw_mm": units["MW"] * 1024}
+    info = {"settings": asdict(cfg), "markers": markers_for(cfg.marker_set), "speakers": faces}
     (out / "corpus.json").write_text(json.dumps(info, indent=1))
     log.info("demo corpus: %d utterances in %s", len(rows), out)
     return out / "manifest.csv"

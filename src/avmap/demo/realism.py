@@ -109,7 +109,7 @@ def assign_styles(plan_reps: list[tuple[int, int, str]], rng: np.random.Generato
                   on: bool) -> list[str]:
     """Style of every take of a plan [(sentence, repetition, split)]: training repetitions of a
     sentence in a seeded order of the training styles, validation in the held-out style, test
-    in a random training style. All "neutral" when styles are off."""
+    and new-speaker takes in a random training style. All "neutral" when styles are off."""
     if not on:
         return ["neutral"] * len(plan_reps)
     order: dict[int, list[str]] = {}
@@ -117,7 +117,7 @@ def assign_styles(plan_reps: list[tuple[int, int, str]], rng: np.random.Generato
     for sentence, rep, split in plan_reps:
         if split == "validation":
             out.append(HELD_OUT_STYLE)
-        elif split == "test":
+        elif split in ("test", "new_speaker"):
             out.append(TRAIN_STYLES[int(rng.integers(len(TRAIN_STYLES)))])
         else:
             if sentence not in order:

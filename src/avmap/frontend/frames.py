@@ -11,7 +11,7 @@ import pandas as pd
 from scipy.interpolate import CubicSpline
 from scipy.signal import butter, sosfiltfilt
 
-from avmap import settings
+from avmap import corpus, settings
 from avmap.frontend import fap, features, mocap
 
 log = logging.getLogger(__name__)
@@ -188,14 +188,14 @@ def _fdp_tracks(m: mocap.Mocap, cfg: FrontEndConfig, qc: dict, ref: np.ndarray):
 
 
 def process_utterance(utt: str, split: str, c3d_path, wav_path, cfg: FrontEndConfig,
-                      offset_s: float = 0.0):
+                      offset_s: float = 0.0, speaker: str = corpus.DEFAULT_SPEAKER):
     """Frame table and QC row of one utterance.
 
-    Returns (table, qc). The table has columns utterance, split, frame, time (s), valid,
+    Returns (table, qc). The table has columns utterance, split, speaker, frame, time (s), valid,
     the FAP columns the markers allow (FAPU), a00..a38; empty when the utterance failed, in
     which case qc["status"] is "failed" and qc["error"] says why.
     """
-    qc = {"utterance": utt, "split": split, "status": "ok", "error": "", "deltas": cfg.deltas,
+    qc = {"utterance": utt, "split": split, "speaker": speaker, "status": "ok", "error": "", "deltas": cfg.deltas,
           "cmvn": cfg.cmvn,
           "mocap_rate": np.nan,
           "mocap_frames": 0, "c3d_frames_missing": 0, "frames": 0, "frames_invalid": 0,
@@ -262,7 +262,7 @@ def _process(utt, split, c3d_path, wav_path, cfg, offset_s, qc):
     for col, track in faps.items():
         cols[col], good = resample_track(track, fap_ok[col], m.rate, mocap_times, cfg.lowpass_hz)
         valid &= good
-    table = pd.DataFrame({"utterance": utt, "split": split,
+    table = pd.DataFrame({"utterance": utt, "split": split, "speaker": qc["speaker"],
                           "frame": np.arange(len(times), dtype=np.int32),
                           "time": times, "valid": valid})
     for col, v in cols.items():
@@ -311,7 +311,7 @@ def process_batch(rows, root, cfg: FrontEndConfig):
     tables, qcs = [], []
     for row in rows:
         table, qc = process_utterance(row.utterance, row.split, Path(root) / row.c3d,
-                                      Path(root) / row.wav, cfg, row.offset_s)
+                                      Path(root) / row.wav, cfg, row.offset_s, row.speaker)
         tables.append(table)
         qcs.append(qc)
         log.info("%s: %s (%d of %d in this job)", row.utterance, qc["status"], len(qcs),

@@ -6,6 +6,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from avmap.corpus import DEFAULT_SPEAKER
+
 
 def valid_centres(valid: np.ndarray, length: int = 13) -> np.ndarray:
     """Centre frames whose whole window of ``length`` frames lies inside and is valid.
@@ -75,7 +77,8 @@ class FrameSet:
     """Standardised frames of several utterances, one array per utterance.
 
     visual[i] (T_i, Dv) and audio[i] (T_i, Da) are z-scored with the training statistics;
-    valid[i] (T_i,) bool. skipped: utterances left out, with the reason.
+    valid[i] (T_i,) bool. skipped: utterances left out, with the reason; speakers[i]: who
+    speaks utterance i.
     """
 
     utterances: list[str]
@@ -88,6 +91,7 @@ class FrameSet:
     visual_mean: np.ndarray
     visual_std: np.ndarray
     skipped: dict[str, str] = field(default_factory=dict)
+    speakers: list[str] = field(default_factory=list)
 
     def index(self) -> dict[str, int]:
         """Utterance id -> position."""
@@ -124,6 +128,7 @@ def load_frames(paths, norm: dict, splits=("train",)) -> FrameSet:
             continue
         out.utterances.append(utt)
         out.splits.append(split)
+        out.speakers.append(str(t["speaker"].iloc[0]) if "speaker" in t else DEFAULT_SPEAKER)
         out.visual.append((t[st.visual_columns].to_numpy(np.float64) - st.visual_mean)
                           / st.visual_std)
         out.audio.append((t[st.audio_columns].to_numpy(np.float64) - st.audio_mean)

@@ -14,6 +14,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from avmap import corpus  # noqa: E402
 from avmap.evaluation import scoring  # noqa: E402
 from avmap.frontend import features  # noqa: E402
 from avmap.model import training  # noqa: E402
@@ -66,8 +67,9 @@ def traces_figure(truth: pd.DataFrame, preds: pd.DataFrame, utterances: dict[str
 
 
 def bars_figure(metrics: pd.DataFrame, methods: list[str]):
-    """The paper's Fig. 2: ACC and normalised MSE per FAP, for validation and test."""
-    splits = [s for s in ("validation", "test") if s in set(metrics["split"])]
+    """The paper's Fig. 2: ACC and normalised MSE per FAP, for validation, test and new
+    speakers (the splits the metrics have)."""
+    splits = [s for s in corpus.EVALUATED_SPLITS if s in set(metrics["split"])]
     fig, axes = plt.subplots(2, len(splits), figsize=(7 * len(splits), 6), squeeze=False)
     faps = [f for f in metrics["fap"].unique() if f != "mean"] + ["mean"]
     width = 0.8 / len(methods)
@@ -171,9 +173,10 @@ def _fmt_ms(d: float) -> str:
 def headline(metrics: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
     """Per delay budget, the best FHMM method against the best method of each baseline family
     (each chosen by validation ACC within the budget): a table and one sentence per budget."""
+    new = "acc_new_speaker" in scoring.by_budget(metrics)
     t = scoring.by_budget(metrics).reindex(
         columns=["budget_ms", "family", "method", "delay_ms", "acc_test", "acc_validation",
-                 "mse_test"])
+                 "mse_test"] + (["acc_new_speaker"] if new else []))
     rows, sentences = [], []
     for budget, g in t.groupby("budget_ms", sort=True):
         fhmm = g[g["family"] == "FHMM"]
@@ -184,14 +187,18 @@ def headline(metrics: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
         parts = []
         for _, b in base.iterrows():
             d_test, d_val = (f[c] - b[c] for c in ("acc_test", "acc_validation"))
-            rows.append({"budget": _fmt_ms(budget),
-                         "best FHMM": f"{f['method']} ({_fmt_ms(f['delay_ms'])})",
-                         "ACC test / val.": f"{f['acc_test']:.3f} / {f['acc_validation']:.3f}",
-                         "MSE test": f["mse_test"],
-                         "baseline": f"{b['method']} ({_fmt_ms(b['delay_ms'])})",
-                         "ACC test / val. ": f"{b['acc_test']:.3f} / {b['acc_validation']:.3f}",
-                         "MSE test ": b["mse_test"],
-                         "FHMM - baseline ACC (test / val.)": f"{d_test:+.3f} / {d_val:+.3f}"})
+            row = {"budget": _fmt_ms(budget),
+                   "best FHMM": f"{f['method']} ({_fmt_ms(f['delay_ms'])})",
+                   "ACC test / val.": f"{f['acc_test']:.3f} / {f['acc_validation']:.3f}",
+                   "MSE test": f["mse_test"],
+                   "baseline": f"{b['method']} ({_fmt_ms(b['delay_ms'])})",
+                   "ACC test / val. ": f"{b['acc_test']:.3f} / {b['acc_validation']:.3f}",
+                   "MSE test ": b["mse_test"],
+                   "FHMM - baseline ACC (test / val.)": f"{d_test:+.3f} / {d_val:+.3f}"}
+            if new:
+                row["ACC new speaker (FHMM / baseline)"] = (f"{f['acc_new_speaker']:.3f} / "
+                                                           f"{b['acc_new_speaker']:.3f}")
+            rows.append(row)
             if not (np.isfinite(d_test) and np.isfinite(d_val)):
                 side = "not comparable (an ACC is undefined) with"
             elif (d_test > 0) == (d_val > 0):
@@ -267,10 +274,10 @@ def _qc_context(frames_qc: pd.DataFrame, training_qc: pd.DataFrame, default: str
     ok = frames_qc["status"] == "ok"
     n_frames = int(frames_qc["frames"].sum())
     n_valid = n_frames - int(frames_qc["frames_invalid"].sum())
-    takes = " / ".join(str(int((frames_qc["split"] == s).sum()))
-                       for s in ("train", "validation", "test"))
+    splits = [s for s in corpus.SPLITS if s in set(frames_qc["split"])]
+    takes = " / ".join(str(int((frames_qc["split"] == s).sum())) for s in splits)
     run = pd.DataFrame({
-        "item": ["utterances (train / validation / test)", "utterances failed in the front end",
+        "item": [f"utterances ({' / '.join(splits)})", "utterances failed in the front end",
                  "frames (valid)", "subsets trained", "sub-classes merged",
                  "visual classes left out", "subsets failed",
                  "component HMMs stopped at fhmm.n_iter unconverged (audio / visual)",
