@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from avmap.demo.articulation import CLASSES, PARAMS, class_aperture
+from avmap.demo.articulation import CLASSES, PARAMS, class_aperture, class_targets
 
 ROLES = ("train", "new")
 
@@ -79,8 +79,9 @@ DEFAULT_SPEAKERS = (
 
 # Sizes of a speaker's lip style (mm unless said; calibrated on the cross-speaker statistics).
 GAIN_SD = 0.15            # log-normal SD of the gain of each articulator
-UPPER_SHARE = (-0.1, 0.3)  # the upper lip's share of the opening
-OFFSET_SD_MM = {"upper": 1.5, "spread": 2.0, "corner": 1.2, "protrusion": 1.5}
+UPPER_SHARE = (-0.3, 0.3)  # the upper lip's share of the opening
+UPPER_OWN = (0.6, 1.0)     # how much of the shared upper-lip target a speaker replaces
+OFFSET_SD_MM = {"upper": 3.5, "spread": 5.0, "corner": 3.0, "protrusion": 2.0}
 REST_LOWER_MM = (0.0, 2.0)   # lower-lip drop at rest
 REST_SD_MM = {"spread": 1.0, "corner": 0.8}
 LEAD_FACTOR = (0.7, 1.3)   # on the anticipation leads
@@ -118,7 +119,10 @@ def lip_style(speaker: Speaker, corpus_seed: int) -> LipStyle:
     offsets = {}
     for cls in CLASSES:
         o = np.zeros(len(PARAMS))
-        o[i["upper"]] = share * class_aperture(cls) + rng.normal(0, OFFSET_SD_MM["upper"])
+        # the upper lip: mostly the speaker's own (the shared target largely replaced)
+        shared = class_targets(cls, True)[0][i["upper"]]
+        o[i["upper"]] = (share * class_aperture(cls) - rng.uniform(*UPPER_OWN) * shared
+                         + rng.normal(0, OFFSET_SD_MM["upper"]))
         o[[i["spread_l"], i["spread_r"]]] = rng.normal(0, OFFSET_SD_MM["spread"])
         o[[i["corner_l"], i["corner_r"]]] = rng.normal(0, OFFSET_SD_MM["corner"])
         o[i["protrusion"]] = rng.normal(0, OFFSET_SD_MM["protrusion"])

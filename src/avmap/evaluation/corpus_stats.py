@@ -4,7 +4,7 @@ Every statistic is computed from the front end's 100 fps frame tables (FAPs in F
 audio features), on the outer-lip FAPs 51-54, 59, 60 that a corpus has, over valid frames:
 
 ==================  ================================================================================
-consistency_r       two takes of one sentence aligned by DTW on their per-take z-scored static MFCCs
+consistency_r       two takes of one sentence by one speaker aligned by DTW on their per-take z-scored static MFCCs
                     (steps (1,1), (1,0), (0,1)); Pearson r of each FAP along the path, mean over
                     FAPs and over up to ``n_pairs`` seeded pairs
 timing_rms_ms       RMS deviation of that path from the diagonal (ms)
@@ -19,8 +19,8 @@ onset_lead_ms       median over takes of speech onset minus lip onset (ms; + = l
                     range away from the median of its first 150 ms
 width_speed_lag_ms  lag (ms, + = lips lead) of the peak of the take-averaged cross-correlation
                     of the mouth-width speed |d(fap53 + fap54)/dt| with the log energy
-take_std_cv         per-take std of each FAP: coefficient of variation across takes, mean over
-                    FAPs
+take_std_cv         per-take std of each FAP: coefficient of variation across a speaker's takes,
+                    mean over FAPs and speakers
 style_amplitude     mean per-take FAP std of the validation takes over that of the training
                     takes (the held-out style's amplitude), mean over FAPs
 end_posture         |mean of the last 0.25 s - mean of the first 0.25 s| per take and FAP, in
@@ -31,6 +31,10 @@ step_p95            95th percentile of |frame-to-frame change| / corpus std, mea
 ridge_test_acc      test ACC (mean over the FAPs) of ridge regression from the 13-frame window of
                     z-scored audio features, trained on the training split (a seeded sample
                     of 20 000 windows when it has more)
+xspk_own_acc ...    cross-speaker (:func:`cross_speaker`): that ridge fitted on one speaker's
+                    training takes, ACC on its own test takes and on other speakers' (test and
+                    new_speaker takes); the ratio other / own per FAP (FAP 52, FAP 51, the mean
+                    of the corners 53, 54, 59, 60, the mean over FAPs), mean over speakers
 ==================  ================================================================================
 
 :data:`REAL_SPEECH` holds the same statistics measured on real recordings, for comparison.
@@ -79,6 +83,16 @@ REAL_SPEECH = {
     "hf_pct": (0.41, 0.18, 0.79),
     "step_p95": (0.211, 0.18, 0.26),
     "ridge_test_acc": (0.454, 0.449, 0.458),
+    # cross-speaker: the same EMA corpus, each speaker's model on the others' test sentences
+    # (issue 27 of the project tracker). own / other: ridge from MFCC windows; the per-FAP
+    # ratios: the FHMM hybrid (FAP 51 "~0.04", counted close within +-0.09; corners: the
+    # range over FAPs 53, 54, 59, 60); the mean ratio: hybrid 0.27, ridge 0.30
+    "xspk_own_acc": (0.434, None, None),
+    "xspk_other_acc": (0.129, None, None),
+    "xspk_ratio_52": (0.67, None, None),
+    "xspk_ratio_51": (0.04, -0.05, 0.13),
+    "xspk_ratio_corners": (0.17, 0.02, 0.33),
+    "xspk_ratio_mean": (0.27, 0.20, 0.34),
 }
 
 DESCRIPTIONS = {
@@ -100,6 +114,12 @@ DESCRIPTIONS = {
     "hf_pct": "FAP variance above 8 Hz (%)",
     "step_p95": "95th percentile of frame-to-frame change / FAP std",
     "ridge_test_acc": "ridge (13-frame MFCC window) test ACC",
+    "xspk_own_acc": "cross-speaker: a speaker's ridge on its own test takes, ACC",
+    "xspk_other_acc": "cross-speaker: a speaker's ridge on other speakers, ACC",
+    "xspk_ratio_52": "cross-speaker: ACC other / own, FAP 52 (lower lip, the opening)",
+    "xspk_ratio_51": "cross-speaker: ACC other / own, FAP 51 (upper lip)",
+    "xspk_ratio_corners": "cross-speaker: ACC other / own, corners (FAPs 53, 54, 59, 60)",
+    "xspk_ratio_mean": "cross-speaker: ACC other / own, mean over FAPs",
 }
 
 
@@ -161,6 +181,7 @@ class _Take:
         t = t.sort_values("frame")
         self.utterance = t["utterance"].iloc[0]
         self.split = t["split"].iloc[0]
+        self.speaker = t["speaker"].iloc[0] if "speaker" in t else "speaker"
         valid = t["valid"].to_numpy(bool)
         self.faps = t[faps].to_numpy(np.float64, copy=True)
         self.faps[~valid] = np.nan
@@ -221,48 +242,103 @@ def _hf_power(x: np.ndarray, cutoff_hz: float = 8.0):
     return float(p[f > cutoff_hz].sum()), float(p[1:].sum())
 
 
+def _standardiser(train: pd.DataFrame, faps: list[str]) -> windows.Standardiser:
+    """z-scoring statistics of the FAPs and audio features of ``train``'s valid frames."""
+    cols = faps + list(features.FEATURE_COLUMNS)
+    ok = train[train["valid"]]
+    return windows.Standardiser.from_norm({"columns": cols, "mean": ok[cols].mean().tolist(),
+                                           "std": ok[cols].std(ddof=0).clip(lower=1e-6).tolist()})
+
+
+def _window_pairs(frames: pd.DataFrame, st: windows.Standardiser, faps: list[str],
+                  window: int, limit: int | None = None):
+    """(audio windows (N, window x 39) z-scored by ``st``, FAPs (N, F)) of every valid window
+    centre of the takes in ``frames``; a seeded sample of ``limit`` windows when more."""
+    takes = [t.sort_values("frame") for _, t in frames.groupby("utterance", sort=True)]
+    centres = [windows.valid_centres(t["valid"].to_numpy(bool), window) for t in takes]
+    total = sum(map(len, centres))
+    if limit and total > limit:     # bounded memory on large corpora: a seeded sample
+        keep = np.zeros(total, bool)
+        keep[np.random.default_rng(0).choice(total, limit, replace=False)] = True
+        parts = np.split(keep, np.cumsum(list(map(len, centres)))[:-1])
+        centres = [c[k] for c, k in zip(centres, parts)]
+    xs, ys = [], []
+    for t, c in zip(takes, centres):
+        a = (t[st.audio_columns].to_numpy(np.float64) - st.audio_mean) / st.audio_std
+        xs.append(windows.stack(a, c, window).reshape(len(c), -1))
+        ys.append(t[faps].to_numpy(np.float64)[c])
+    return np.concatenate(xs), np.concatenate(ys)
+
+
+def _ridge(train: pd.DataFrame, faps: list[str], window: int):
+    """Ridge from the audio window to the FAPs fitted on ``train``: (model, standardiser)."""
+    st = _standardiser(train, faps)
+    x, y = _window_pairs(train, st, faps, window, MAX_RIDGE_WINDOWS)
+    return RidgeCV(alphas=np.logspace(-1, 4, 6)).fit(x, y), st
+
+
+def _ridge_acc(model, st, frames: pd.DataFrame, faps: list[str], window: int) -> np.ndarray:
+    """ACC per FAP (F,) of a ridge of :func:`_ridge` on the takes of ``frames``."""
+    x, y = _window_pairs(frames, st, faps, window)
+    pred = model.predict(x)
+    return np.array([_pearson(pred[:, f], y[:, f]) for f in range(len(faps))])
+
+
 def _ridge_test_acc(frames: pd.DataFrame, faps: list[str], window: int) -> float:
     """Test ACC (mean over ``faps``) of ridge from the audio window, trained on 'train'."""
     train = frames[frames["split"] == "train"]
     if not len(train) or not (frames["split"] == "test").any():
         return np.nan
-    cols = faps + list(features.FEATURE_COLUMNS)
-    ok = train[train["valid"]]
-    norm = {"columns": cols, "mean": ok[cols].mean().tolist(),
-            "std": ok[cols].std(ddof=0).clip(lower=1e-6).tolist()}
-    st = windows.Standardiser.from_norm(norm)
+    model, st = _ridge(train, faps, window)
+    return float(np.mean(_ridge_acc(model, st, frames[frames["split"] == "test"], faps, window)))
 
-    def pairs(split, limit=None):
-        takes = [t.sort_values("frame") for _, t in
-                 frames[frames["split"] == split].groupby("utterance", sort=True)]
-        centres = [windows.valid_centres(t["valid"].to_numpy(bool), window) for t in takes]
-        total = sum(map(len, centres))
-        if limit and total > limit:     # bounded memory on large corpora: a seeded sample
-            keep = np.zeros(total, bool)
-            keep[np.random.default_rng(0).choice(total, limit, replace=False)] = True
-            parts = np.split(keep, np.cumsum(list(map(len, centres)))[:-1])
-            centres = [c[k] for c, k in zip(centres, parts)]
-        xs, ys = [], []
-        for t, c in zip(takes, centres):
-            a = (t[st.audio_columns].to_numpy(np.float64) - st.audio_mean) / st.audio_std
-            xs.append(windows.stack(a, c, window).reshape(len(c), -1))
-            ys.append(t[faps].to_numpy(np.float64)[c])
-        return np.concatenate(xs), np.concatenate(ys)
 
-    x, y = pairs("train", MAX_RIDGE_WINDOWS)
-    model = RidgeCV(alphas=np.logspace(-1, 4, 6)).fit(x, y)
-    xt, yt = pairs("test")
-    pred = model.predict(xt)
-    return float(np.mean([_pearson(pred[:, f], yt[:, f]) for f in range(len(faps))]))
+#: The held-out sentences a cross-speaker statistic is scored on.
+_HELD_OUT = ("test", "new_speaker")
+
+
+def cross_speaker(frames: pd.DataFrame, faps: list[str], window: int = 13) -> dict:
+    """How lip motion learnt from one speaker transfers to others.
+
+    For each speaker with training takes: ridge from the audio window (:func:`_ridge`) fitted on
+    that speaker's training takes, its ACC per FAP on the speaker's own test takes and, mean
+    over the other speakers, on theirs (test and new_speaker). Returns {"xspk_own_acc",
+    "xspk_other_acc" (mean over FAPs and speakers), "xspk_ratio_<fap>" (per FAP, the mean
+    over speakers of the other-speaker ACC over that of the own ACC), "xspk_ratio_mean"}, NaN with fewer than two speakers.
+    """
+    if "speaker" not in frames:
+        frames = frames.assign(speaker="speaker")
+    held = frames[frames["split"].isin(_HELD_OUT)]
+    speakers = sorted(held["speaker"].unique())
+    sources = [s for s in speakers if ((frames["speaker"] == s) & (frames["split"] == "train")
+                                       ).any() and ((held["speaker"] == s)).any()]
+    nan = {"xspk_own_acc": np.nan, "xspk_other_acc": np.nan, "xspk_ratio_mean": np.nan,
+           **{f"xspk_ratio_{f[3:]}": np.nan for f in FAPS}}
+    if len(speakers) < 2 or not sources:
+        return nan
+    own, other = [], []
+    for s in sources:
+        model, st = _ridge(frames[(frames["speaker"] == s) & (frames["split"] == "train")],
+                           faps, window)
+        own.append(_ridge_acc(model, st, held[held["speaker"] == s], faps, window))
+        other.append(np.nanmean([_ridge_acc(model, st, held[held["speaker"] == o], faps,
+                                            window) for o in speakers if o != s], axis=0))
+    own, other = np.array(own), np.array(other)
+    ratio = np.nanmean(other, axis=0) / np.nanmean(own, axis=0)
+    out = dict(nan)
+    out.update({"xspk_own_acc": float(np.nanmean(own)), "xspk_other_acc": float(np.nanmean(other)),
+                "xspk_ratio_mean": float(np.nanmean(ratio))})
+    out.update({f"xspk_ratio_{f[3:]}": float(r) for f, r in zip(faps, ratio)})
+    return out
 
 
 def corpus_statistics(frames: pd.DataFrame, sentences: dict[str, str], n_pairs: int = 60,
                       seed: int = 0, window: int = 13) -> dict[str, float]:
     """The statistics of the module docstring for one corpus.
 
-    frames: the front end's frame tables concatenated (utterance, split, frame, valid, FAP
-    columns in FAPU, a00..a38); sentences: utterance -> sentence id (from the manifest), which
-    pairs the takes of a sentence. Returns {statistic: value} (NaN where the corpus lacks
+    frames: the front end's frame tables concatenated (utterance, split, speaker, frame, valid,
+    FAP columns in FAPU, a00..a38); sentences: utterance -> sentence id (from the manifest,
+    with the speaker: :func:`from_files`), which pairs the takes of a sentence. Returns {statistic: value} (NaN where the corpus lacks
     what a statistic needs, e.g. FAP 52 or a test split).
     """
     faps = [f for f in FAPS if f in frames.columns and frames[f].notna().any()]
@@ -300,7 +376,9 @@ def corpus_statistics(frames: pd.DataFrame, sentences: dict[str, str], n_pairs: 
         out["width_speed_lag_ms"] = np.nan
 
     stds = pd.DataFrame({u: np.nanstd(t.faps, 0) for u, t in takes.items()}).T
-    out["take_std_cv"] = float((stds.std(ddof=0) / stds.mean()).mean())
+    who = pd.Series({u: t.speaker for u, t in takes.items()})
+    out["take_std_cv"] = float(np.mean([(g.std(ddof=0) / g.mean()).mean()
+                                        for _, g in stds.groupby(who)]))
     split = pd.Series({u: t.split for u, t in takes.items()})
     if (split == "validation").any() and (split == "train").any():
         out["style_amplitude"] = float((stds[split == "validation"].mean()
@@ -320,6 +398,10 @@ def corpus_statistics(frames: pd.DataFrame, sentences: dict[str, str], n_pairs: 
     out["step_p95"] = float(np.mean([np.nanpercentile(steps[:, f], 95) / sd[f]
                                      for f in range(len(faps))]))
     out["ridge_test_acc"] = _ridge_test_acc(frames, faps, window)
+    xs = cross_speaker(frames, faps, window)
+    xs["xspk_ratio_corners"] = float(np.nanmean([xs[f"xspk_ratio_{k}"] for k in
+                                                 ("53", "54", "59", "60")]))
+    out.update({k: v for k, v in xs.items() if k in REAL_SPEECH})
     return out
 
 
@@ -364,4 +446,5 @@ def from_files(frame_paths, manifest) -> pd.DataFrame:
     if frames.empty:
         raise ValueError("the frame tables hold no frames (every take failed?)")
     rows = corpus.read_manifest(manifest)
-    return compare(corpus_statistics(frames, {r.utterance: r.sentence for r in rows}))
+    return compare(corpus_statistics(frames, {r.utterance: f"{r.speaker}/{r.sentence}"
+                                              for r in rows}))
