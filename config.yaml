@@ -22,7 +22,7 @@ corpus:
     # spectral tilt dB/octave, room RT60 s, SNR dB) and a face (size; seed: the lip style).
     # Role train: training, validation and test takes; role new: the new_speaker split.
     speakers:
-      - {name: ava, role: train, voice: en-us, variant: f2, pitch: 62, rate: 1.0, vtl: 1.08, tilt_db: 0.0, rt60_s: 0.0, snr_db: 45.0, size: 0.95, seed: 1}
+      - {name: ava, role: train, voice: en-us, variant: f1, pitch: 62, rate: 1.0, vtl: 1.08, tilt_db: 0.0, rt60_s: 0.0, snr_db: 45.0, size: 0.95, seed: 1}
       - {name: ben, role: train, voice: en-gb-x-rp, variant: m3, pitch: 42, rate: 0.95, vtl: 0.95, tilt_db: -2.0, rt60_s: 0.25, snr_db: 35.0, size: 1.05, seed: 2}
       - {name: cal, role: train, voice: en-us-nyc, variant: m1, pitch: 48, rate: 1.08, vtl: 1.0, tilt_db: 1.5, rt60_s: 0.0, snr_db: 40.0, size: 1.0, seed: 3}
       - {name: dee, role: new, voice: en-gb-scotland, variant: f4, pitch: 58, rate: 0.92, vtl: 1.14, tilt_db: -3.0, rt60_s: 0.4, snr_db: 25.0, size: 0.9, seed: 4}
@@ -43,6 +43,7 @@ frontend:
   max_length_mismatch_s: 0.1
   deltas: centred          # centred (4 frames = 40 ms of audio look-ahead) or causal (none)
   cmvn: none               # per-utterance feature normalisation: none, mean, meanvar
+  speaker_norm: none       # per-speaker feature normalisation: none, meanvar
   audio_rate: null         # Hz every WAV is resampled to; null: the training WAVs' usual rate
 
 clustering:

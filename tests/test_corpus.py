@@ -22,14 +22,20 @@ def test_manifest_and_splits(small_corpus):
     assert [r.utterance for r in rows] == generator.utterance_ids(generator.DemoConfig(**SMALL))
     splits = [r.split for r in rows]
     assert splits.count("train") == 2 * 2 and splits.count("validation") == 2
-    assert splits.count("test") == 1
+    # every training speaker reads the test sentence, and so does every new speaker
+    speakers = generator.DemoConfig(**SMALL).speaker_list()
+    assert splits.count("test") == sum(s.role == "train" for s in speakers) == 3
+    assert splits.count("new_speaker") == sum(s.role == "new" for s in speakers) == 2
+    trained = {r.speaker for r in rows if r.split == "train"}
+    assert trained == {s.name for s in speakers if s.role == "train"}
+    assert not trained & {r.speaker for r in rows if r.split == "new_speaker"}
     for r in rows:
         assert (small_corpus / r.c3d).exists() and (small_corpus / r.wav).exists()
         assert r.text.endswith(".")
     # validation is the last repetition of a training sentence, test sentences are new
     train_texts = {r.text for r in rows if r.split == "train"}
     assert {r.text for r in rows if r.split == "validation"} == train_texts
-    assert not {r.text for r in rows if r.split == "test"} & train_texts
+    assert not {r.text for r in rows if r.split in ("test", "new_speaker")} & train_texts
 
 
 def test_c3d_reads_the_same_with_c3d_and_ezc3d(small_corpus):

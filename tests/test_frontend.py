@@ -76,8 +76,10 @@ def test_configured_head_markers_and_labels_are_used(one_take):
 
 def test_reduced_marker_set_250hz_48khz(reduced_corpus):
     info = json.loads((reduced_corpus / "corpus.json").read_text())
-    cfg = frames.FrontEndConfig(mns_mm=info["mns_mm"])
-    results = process_corpus(reduced_corpus, cfg)
+    results = []       # each speaker's face has its own mouth-nose separation
+    for speaker, face in info["speakers"].items():
+        cfg = frames.FrontEndConfig(mns_mm=face["mns_mm"])
+        results += [r for r in process_corpus(reduced_corpus, cfg) if r[0].speaker == speaker]
     assert all(q["head_compensation"] == "skipped" for _, _, q, _ in results)
     assert all(q["mns_source"] == "configured mns_mm" for _, _, q, _ in results)
     scores = _pooled_scores(results)

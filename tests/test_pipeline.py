@@ -59,7 +59,7 @@ def test_dry_run_of_the_default_config_shows_the_dag(tmp_path):
     res = _snakemake(tmp_path, "-n")
     assert res.returncode == 0, res.stderr
     jobs = _jobs(res.stdout + res.stderr)
-    assert jobs["demo_corpus"] == 1 and jobs["prepare_batch"] == 2  # 69 takes, 64 per job
+    assert jobs["demo_corpus"] == 1 and jobs["prepare_batch"] == 2  # 105 takes, 64 per job
     assert jobs["prepare_summary"] == 1 and jobs["visual_classes"] == 1
     assert jobs["train_shard"] == 8 and jobs["training_summary"] == 1
 
@@ -121,11 +121,11 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path, capsys):
     res = _snakemake(tmp_path)
     assert res.returncode == 0, res.stderr[-3000:]
     qc = pd.read_csv(tmp_path / "results" / "qc" / "frames.csv")
-    assert len(qc) == 7 and (qc["status"] == "ok").all()
+    assert len(qc) == 11 and (qc["status"] == "ok").all()
     table = pd.read_parquet(tmp_path / "results" / "frames" / "b0000.parquet")
     assert {"utterance", "frame", "time", "valid", "fap51", "a38"} <= set(table.columns)
-    assert table["utterance"].nunique() == 3      # 7 takes in batches of 3, 3 and 1
-    assert (tmp_path / "results" / "logs" / "prepare" / "b0002.log").exists()
+    assert table["utterance"].nunique() == 3      # 11 takes in batches of 3, 3, 3 and 2
+    assert (tmp_path / "results" / "logs" / "prepare" / "b0003.log").exists()
 
     # every subset trained or accounted for, and the stored models are sound
     training = pd.read_csv(tmp_path / "results" / "qc" / "training.csv")
@@ -142,18 +142,18 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path, capsys):
         assert np.allclose(np.tril(m.audio_hmm_.transmat_, -1), 0)
     # synthesis, evaluation and the report
     metrics = pd.read_csv(tmp_path / "results" / "metrics.csv")
-    assert set(metrics["split"]) == {"validation", "test"}
+    assert set(metrics["split"]) == {"validation", "test", "new_speaker"}
     assert set(metrics["method"]) == set(registry.CORE)
     assert metrics[["acc", "mse"]].notna().all().all()
     page = (tmp_path / "results" / "report.html").read_text()
     assert "Fig. 1" in page and "data:image/png;base64," in page
     # the run is on the realistic demo corpus; its realism is measured and reported
     stats = pd.read_csv(tmp_path / "results" / "qc" / "corpus_stats.csv")
-    assert len(stats) == 18 and stats.loc[stats["statistic"] == "r_51_52", "value"].iloc[0] < 0.5
+    assert len(stats) == 24 and stats.loc[stats["statistic"] == "r_51_52", "value"].iloc[0] < 0.5
     assert "How real is the corpus" in page
     assert page.count("data:image/gif;base64,") == 2            # one animation per split
     # a trained model set drives a face from a WAV: offline (CSV and .fap) and streaming
-    wav = tmp_path / "results" / "corpus" / "wav" / "t001.wav"
+    wav = tmp_path / "results" / "corpus" / "wav" / "t001_ava.wav"
     models = str(tmp_path / "results" / "models")
     x, rate = features.read_wav(wav)
     out = tmp_path / "t001.csv"
@@ -166,7 +166,7 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path, capsys):
     # the pipeline's frame tables store the features as float32, hence the tolerance; its
     # take ends with the mocap, up to a frame earlier, so the last windows differ)
     piped = pd.read_parquet(tmp_path / "results" / "synthesis" / "test.parquet")
-    piped = piped[(piped["utterance"] == "t001") & (piped["method"] == "fhmmi-middle")]
+    piped = piped[(piped["utterance"] == "t001_ava") & (piped["method"] == "fhmmi-middle")]
     inner = len(piped) - 13
     assert inner > 300 and abs(len(piped) - len(offline)) <= 1
     np.testing.assert_allclose(offline.filter(like="fap")[:inner],
@@ -214,7 +214,7 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path, capsys):
     assert np.abs(one - streamed.filter(like="fap")).max().max() > 0.01
     assert cli.main(["render", "--faps", str(tmp_path / "t001.fap"), "--wav", str(wav),
                      "--truth", str(tmp_path / "results" / "frames" / "b0002.parquet"),
-                     "--truth-utterance", "t001", "--out", str(tmp_path / "t001.gif"),
+                     "--truth-utterance", "t001_ava", "--out", str(tmp_path / "t001.gif"),
                      "--strip", str(tmp_path / "t001.png")]) == 0
     assert (tmp_path / "t001.gif").stat().st_size > 10000
     _silence_gives_the_face_at_rest(tmp_path, models, rate)
@@ -249,7 +249,7 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path, capsys):
     cfg["frontend"]["lowpass_hz"] = 12.0
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
     jobs = _jobs(_snakemake(tmp_path, "-n").stdout)
-    assert "demo_corpus" not in jobs and jobs["prepare_batch"] == 3
+    assert "demo_corpus" not in jobs and jobs["prepare_batch"] == 4
 
     # k1 / k2 rerun synthesis, the hybrid's calibration (it measures the inversion's
     # errors), evaluation and the report only
@@ -258,7 +258,7 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path, capsys):
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
     jobs = _jobs(_snakemake(tmp_path, "-n").stdout)
     assert "demo_corpus" not in jobs and "prepare_batch" not in jobs
-    assert jobs == {"hybrid": 1, "synthesize": 2, "evaluate": 1, "animate": 2, "report": 1,
+    assert jobs == {"hybrid": 1, "synthesize": 3, "evaluate": 1, "animate": 2, "report": 1,
                     "all": 1}
 
     # the audio sub-cluster count reruns the audio clustering and training only
@@ -266,7 +266,7 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path, capsys):
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
     jobs = _jobs(_snakemake(tmp_path, "-n").stdout)
     assert jobs == {"audio_subclasses": 1, "train_shard": 3, "training_summary": 1,
-                    "hybrid": 1, "synthesize": 2, "evaluate": 1, "animate": 2, "report": 1,
+                    "hybrid": 1, "synthesize": 3, "evaluate": 1, "animate": 2, "report": 1,
                     "all": 1}
 
 
@@ -412,7 +412,7 @@ def test_own_corpus_unlike_the_demo_end_to_end(tmp_path):
     assert res.returncode == 0, res.stderr[-3000:]
     out = tmp_path / "results_own"
     qc = pd.read_csv(out / "qc" / "frames.csv")
-    assert len(qc) == 7 and (qc["status"] == "ok").all()
+    assert len(qc) == 11 and (qc["status"] == "ok").all()
     assert (qc["head_compensation"] == "skipped").all() and (qc["mocap_rate"] == 120).all()
     assert set(qc["faps"]) == {"fap51 fap52 fap53 fap54 fap59 fap60"}
     metrics = pd.read_csv(out / "metrics.csv")

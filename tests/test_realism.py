@@ -8,8 +8,9 @@ from avmap.demo import generator, realism
 from avmap.evaluation import corpus_stats
 from avmap.frontend import frames
 
+# one dry speaker: what each mechanism does, apart from how speakers differ
 SIZE = dict(seed=3, sentences=4, repetitions=5, test_sentences=2, gaps_per_file=0,
-            spikes_per_file=0, long_gap_fraction=0.0)
+            spikes_per_file=0, long_gap_fraction=0.0, speakers=[{"name": "solo", "seed": 3}])
 
 
 def _stats(root, **settings):
@@ -17,7 +18,7 @@ def _stats(root, **settings):
     rows = corpus.read_manifest(root / "manifest.csv")
     table, qc = frames.process_batch(rows, root, frames.FrontEndConfig())
     assert (qc["status"] == "ok").all(), qc["error"].tolist()
-    return corpus_stats.corpus_statistics(table, {r.utterance: r.sentence for r in rows})
+    return corpus_stats.corpus_statistics(table, corpus_stats.take_groups(rows))
 
 
 @pytest.fixture(scope="module")

@@ -159,8 +159,10 @@ def _synthesize(args) -> int:
     t0 = time.perf_counter()
     st = ms.standardiser
     faps = st.visual_columns
-    z = (features.utterance_features(x, rate, ms.deltas, ms.norm.get("cmvn", "none"))
-         - st.audio_mean) / st.audio_std
+    feats = features.utterance_features(x, rate, ms.deltas, ms.norm.get("cmvn", "none"))
+    if ms.norm.get("speaker_norm", "none") != "none":     # the input voice's own statistics
+        feats = features.speaker_normalise(feats, features.speaker_statistics(feats))
+    z = (feats - st.audio_mean) / st.audio_std
     cfg = _synthesis_settings(ms, args)
     long_input = len(z) > args.block
 

@@ -145,7 +145,7 @@ properties:
             type: array
             description: 'who speaks (avmap.demo.speakers): each a voice and a face of its own. Role train: takes of the training sentences go round these speakers, each reads every test sentence (test: within speaker); role new: reads the test sentences only (the new_speaker split)'
             minItems: 1
-            default: [{name: ava, role: train, voice: en-us, variant: f2, pitch: 62, rate: 1.0, vtl: 1.08, tilt_db: 0.0, rt60_s: 0.0, snr_db: 45.0, size: 0.95, seed: 1}, {name: ben, role: train, voice: en-gb-x-rp, variant: m3, pitch: 42, rate: 0.95, vtl: 0.95, tilt_db: -2.0, rt60_s: 0.25, snr_db: 35.0, size: 1.05, seed: 2}, {name: cal, role: train, voice: en-us-nyc, variant: m1, pitch: 48, rate: 1.08, vtl: 1.0, tilt_db: 1.5, rt60_s: 0.0, snr_db: 40.0, size: 1.0, seed: 3}, {name: dee, role: new, voice: en-gb-scotland, variant: f4, pitch: 58, rate: 0.92, vtl: 1.14, tilt_db: -3.0, rt60_s: 0.4, snr_db: 25.0, size: 0.9, seed: 4}, {name: eli, role: new, voice: en-029, variant: m7, pitch: 40, rate: 1.05, vtl: 0.9, tilt_db: 2.5, rt60_s: 0.15, snr_db: 20.0, size: 1.1, seed: 5}]
+            default: [{name: ava, role: train, voice: en-us, variant: f1, pitch: 62, rate: 1.0, vtl: 1.08, tilt_db: 0.0, rt60_s: 0.0, snr_db: 45.0, size: 0.95, seed: 1}, {name: ben, role: train, voice: en-gb-x-rp, variant: m3, pitch: 42, rate: 0.95, vtl: 0.95, tilt_db: -2.0, rt60_s: 0.25, snr_db: 35.0, size: 1.05, seed: 2}, {name: cal, role: train, voice: en-us-nyc, variant: m1, pitch: 48, rate: 1.08, vtl: 1.0, tilt_db: 1.5, rt60_s: 0.0, snr_db: 40.0, size: 1.0, seed: 3}, {name: dee, role: new, voice: en-gb-scotland, variant: f4, pitch: 58, rate: 0.92, vtl: 1.14, tilt_db: -3.0, rt60_s: 0.4, snr_db: 25.0, size: 0.9, seed: 4}, {name: eli, role: new, voice: en-029, variant: m7, pitch: 40, rate: 1.05, vtl: 0.9, tilt_db: 2.5, rt60_s: 0.15, snr_db: 20.0, size: 1.1, seed: 5}]
             items:
               type: object
               description: one speaker (avmap.demo.speakers.Speaker); keys left out take their default
@@ -155,7 +155,7 @@ properties:
                 name: {type: string, description: 'the speaker id (letters, digits, _ and -; in utterance ids)', pattern: '^[A-Za-z0-9_-]+$'}
                 role: {type: string, description: 'train (training, validation and test takes) or new (new_speaker takes only)', enum: [train, new], default: train}
                 voice: {type: string, description: 'espeak-ng voice (accent), e.g. en-us, en-gb-x-rp, en-gb-scotland, en-029, en-us-nyc', default: en-us}
-                variant: {type: string, description: 'espeak-ng voice variant (f1-f5, m1-m7, ...); empty: the speaking style''s', default: ''}
+                variant: {type: string, description: 'espeak-ng voice variant (f1, f4, m1-m7, ...; f2, f3, f5 are refused: their audio differs from run to run); empty: the speaking style''s', default: ''}
                 pitch: {type: integer, description: 'espeak-ng base pitch (0-100)', minimum: 0, maximum: 100, default: 50}
                 rate: {type: number, description: factor on the speaking rate, exclusiveMinimum: 0, default: 1.0}
                 vtl: {type: number, description: 'vocal-tract length warp by resampling: every frequency x vtl, durations / vtl', minimum: 0.7, maximum: 1.4, default: 1.0}
@@ -273,6 +273,17 @@ properties:
         enum:
         - none
         - mean
+        - meanvar
+        default: none
+      speaker_norm:
+        type: string
+        description: 'per-speaker normalisation of the 39 audio features: none, or meanvar (each
+          column minus its mean over all of the speaker''s audio, over its std; the manifest''s
+          speaker column says who speaks). A new voice''s statistics come from its own audio: the
+          whole input in avmap synthesize, a running estimate starting from the training
+          speakers'' statistics in avmap stream'
+        enum:
+        - none
         - meanvar
         default: none
       audio_rate:

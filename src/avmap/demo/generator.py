@@ -327,18 +327,19 @@ def synthesize_take(text: str, cfg: DemoConfig, rng: np.random.Generator, long_g
     scale = scale5[[1, 0, 0, 2, 2, 4, 4, 3]] * ls.gains
     if any(getattr(r, m) for m in realism.MECHANISMS):
         leads, gains = realism.gesture_timing_and_gains(segments, r, st, rr)
-        leads, gains = leads * ls.lead, gains * scale
+        leads, gains = leads * (ls.lead if r.anticipation else 1.0), gains * scale
         motion = realism.Motion(r, segments, st, rr)
-        rest = realism.rest_posture(r, rr) + ls.rest
-    else:
-        leads = np.array([0.0 if seg.silence else lead_s * ls.lead for seg in segments])
-        gains, motion, rest = scale, None, ls.rest
+        rest = realism.rest_posture(r, rr) + (ls.rest if r.posture else 0.0)
+    else:   # lips closed and relaxed at rest: the neutral face
+        leads = np.array([0.0 if seg.silence else lead_s for seg in segments])
+        gains, motion, rest = scale, None, None
 
     def tracks(times):
         p = articulation.lip_parameters(segments, times, leads, gains,
                                         r.independent_articulators, rest,
                                         realism.GESTURE_SPEED if r.independent_articulators
-                                        else 1.0, ls.offsets)
+                                        else 1.0,
+                                        ls.offsets if r.independent_articulators else None)
         return p if motion is None else p + motion(times)
 
     neutral = face.scaled_neutral(ls.size, ls.mouth_width)

@@ -23,6 +23,10 @@ import numpy as np
 from avmap.demo.articulation import CLASSES, PARAMS, class_aperture, class_targets
 
 ROLES = ("train", "new")
+#: espeak-ng variants whose audio is not reproducible (it changes from run to run with what
+#: else the process loaded: measured on the bundled espeak-ng, f2, f3 and f5 of the female
+#: variants; f1, f4 and m1-m7 give the same bytes every time).
+IRREPRODUCIBLE_VARIANTS = ("f2", "f3", "f5")
 
 
 @dataclass(frozen=True)
@@ -57,6 +61,10 @@ class Speaker:
         if unknown:
             raise ValueError(f"corpus.demo.speakers: unknown keys {sorted(unknown)} in {d}")
         sp = cls(**d)
+        if sp.variant in IRREPRODUCIBLE_VARIANTS:
+            raise ValueError(f"corpus.demo.speakers: {sp.name}: espeak-ng variant "
+                             f"{sp.variant!r} does not give the same audio twice; choose "
+                             "another (e.g. f1, f4, m1-m7)")
         if sp.role not in ROLES:
             raise ValueError(f"corpus.demo.speakers: {sp.name}: role {sp.role!r} is not one "
                              f"of {ROLES}")
@@ -65,7 +73,7 @@ class Speaker:
 
 #: The default speakers: three whose takes train (and test within speaker), two new ones.
 DEFAULT_SPEAKERS = (
-    dict(name="ava", role="train", voice="en-us", variant="f2", pitch=62, rate=1.0, vtl=1.08,
+    dict(name="ava", role="train", voice="en-us", variant="f1", pitch=62, rate=1.0, vtl=1.08,
          tilt_db=0.0, rt60_s=0.0, snr_db=45.0, size=0.95, seed=1),
     dict(name="ben", role="train", voice="en-gb-x-rp", variant="m3", pitch=42, rate=0.95,
          vtl=0.95, tilt_db=-2.0, rt60_s=0.25, snr_db=35.0, size=1.05, seed=2),
@@ -79,9 +87,13 @@ DEFAULT_SPEAKERS = (
 
 # Sizes of a speaker's lip style (mm unless said; calibrated on the cross-speaker statistics).
 GAIN_SD = 0.15            # log-normal SD of the gain of each articulator
-UPPER_SHARE = (-0.3, 0.3)  # the upper lip's share of the opening
+UPPER_SHARE = (-0.15, 0.15)  # the upper lip's share of the opening (real r(51, 52): -0.01 to 0.25)
 UPPER_OWN = (0.6, 1.0)     # how much of the shared upper-lip target a speaker replaces
-OFFSET_SD_MM = {"upper": 3.5, "spread": 5.0, "corner": 3.0, "protrusion": 2.0}
+OFFSET_SD_MM = {"upper": 2.0, "spread": 5.0, "corner": 3.0, "protrusion": 2.0}
+#: What every speaker does alike: the lips meet for /p b m/, rounded vowels narrow and
+#: protrude the mouth (no personal offset on these articulators of these classes).
+SHARED = {"bilabial": ("upper",), "round_close": ("spread", "protrusion"),
+          "round_mid": ("spread", "protrusion")}
 REST_LOWER_MM = (0.0, 2.0)   # lower-lip drop at rest
 REST_SD_MM = {"spread": 1.0, "corner": 0.8}
 LEAD_FACTOR = (0.7, 1.3)   # on the anticipation leads
@@ -94,8 +106,9 @@ class LipStyle:
     """A speaker's face and way of articulating, drawn by :func:`lip_style`.
 
     gains (len(PARAMS),): factor on each articulator's targets; offsets: class -> (len(PARAMS),)
-    mm added to its targets; rest (len(PARAMS),) mm: added to the rest posture; lead: factor
-    on the anticipation leads; size, mouth_width: the face's geometry (:func:`face.scaled_neutral
+    mm added to its targets (with the realism mechanism ``independent_articulators``); rest (len(PARAMS),) mm: added to the rest posture (with the
+    realism mechanism ``posture``; else lips rest at the neutral face); lead: factor
+    on the anticipation leads (with ``anticipation``); size, mouth_width: the face's geometry (:func:`face.scaled_neutral
     <avmap.demo.face.scaled_neutral>`).
     """
 
@@ -126,6 +139,8 @@ def lip_style(speaker: Speaker, corpus_seed: int) -> LipStyle:
         o[[i["spread_l"], i["spread_r"]]] = rng.normal(0, OFFSET_SD_MM["spread"])
         o[[i["corner_l"], i["corner_r"]]] = rng.normal(0, OFFSET_SD_MM["corner"])
         o[i["protrusion"]] = rng.normal(0, OFFSET_SD_MM["protrusion"])
+        for p in SHARED.get(cls, ()):
+            o[[k for k, name in enumerate(PARAMS) if name.startswith(p)]] = 0.0
         offsets[cls] = o
     rest = np.zeros(len(PARAMS))
     rest[i["lower"]] = rng.uniform(*REST_LOWER_MM)

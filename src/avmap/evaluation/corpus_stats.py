@@ -445,6 +445,10 @@ def from_files(frame_paths, manifest) -> pd.DataFrame:
     frames = pd.concat([pd.read_parquet(p) for p in paths], ignore_index=True)
     if frames.empty:
         raise ValueError("the frame tables hold no frames (every take failed?)")
-    rows = corpus.read_manifest(manifest)
-    return compare(corpus_statistics(frames, {r.utterance: f"{r.speaker}/{r.sentence}"
-                                              for r in rows}))
+    return compare(corpus_statistics(frames, take_groups(corpus.read_manifest(manifest))))
+
+
+def take_groups(rows) -> dict[str, str]:
+    """utterance -> "speaker/sentence" of manifest rows: the takes that :func:`corpus_statistics`
+    pairs are those of one sentence by one speaker."""
+    return {r.utterance: f"{r.speaker}/{r.sentence}" for r in rows}

@@ -38,6 +38,45 @@ DELTAS = ("centred", "causal")
 CMVN = ("none", "mean", "meanvar")
 
 
+#: Per-speaker normalisation of the features: "none" or "meanvar" (each column minus its mean
+#: over all of a speaker's audio, divided by its std: cepstral mean and variance normalisation
+#: per speaker). A new voice's statistics come from its own audio: the whole input offline, a
+#: running estimate starting from the training speakers' statistics when streaming.
+SPEAKER_NORM = ("none", "meanvar")
+#: Frames of weight the training speakers' statistics carry in the running estimate (3 s).
+SPEAKER_PRIOR_FRAMES = 300
+
+
+def speaker_statistics(feats: np.ndarray) -> dict:
+    """{"mean": (39,), "std": (39,)} lists of one speaker's features (T, 39), all frames."""
+    return {"mean": feats.mean(0).tolist(), "std": np.maximum(feats.std(0), 1e-6).tolist()}
+
+
+def speaker_normalise(feats: np.ndarray, stats: dict) -> np.ndarray:
+    """Features (T, 39) normalised by a speaker's statistics (:func:`speaker_statistics`)."""
+    return (feats - np.asarray(stats["mean"])) / np.asarray(stats["std"])
+
+
+class RunningSpeakerNorm:
+    """Per-speaker normalisation while listening: the mean and std of the frames heard so far,
+    starting from ``prior`` ({"mean", "std"}, e.g. the training speakers' average) with the
+    weight of ``prior_frames`` frames. ``__call__(frame (39,))`` -> the normalised frame."""
+
+    def __init__(self, prior: dict, prior_frames: int = SPEAKER_PRIOR_FRAMES):
+        m, sd = np.asarray(prior["mean"], float), np.asarray(prior["std"], float)
+        self._n = float(prior_frames)
+        self._sum = m * self._n
+        self._sq = (sd ** 2 + m ** 2) * self._n
+
+    def __call__(self, frame: np.ndarray) -> np.ndarray:
+        self._n += 1
+        self._sum += frame
+        self._sq += frame ** 2
+        mean = self._sum / self._n
+        std = np.sqrt(np.maximum(self._sq / self._n - mean ** 2, 1e-12))
+        return (frame - mean) / np.maximum(std, 1e-6)
+
+
 def feature_lookahead(deltas: str) -> int:
     """Frames of audio beyond frame t that frame t's features need."""
     if deltas not in DELTAS:

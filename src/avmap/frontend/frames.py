@@ -40,6 +40,7 @@ class FrontEndConfig:
     deltas: str = "centred"
     audio_rate: int | None = None
     cmvn: str = "none"
+    speaker_norm: str = "none"
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "FrontEndConfig":
@@ -48,6 +49,9 @@ class FrontEndConfig:
         features.feature_lookahead(cfg.deltas)          # a clear error for an unknown value
         if cfg.cmvn not in features.CMVN:
             raise ValueError(f"frontend.cmvn: {cfg.cmvn!r} is not one of {features.CMVN}")
+        if cfg.speaker_norm not in features.SPEAKER_NORM:
+            raise ValueError(f"frontend.speaker_norm: {cfg.speaker_norm!r} is not one of "
+                             f"{features.SPEAKER_NORM}")
         if cfg.neutral not in NEUTRAL_RULES:
             raise ValueError(f"frontend.neutral: {cfg.neutral!r} is not one of {NEUTRAL_RULES}")
         return cfg
@@ -196,7 +200,7 @@ def process_utterance(utt: str, split: str, c3d_path, wav_path, cfg: FrontEndCon
     which case qc["status"] is "failed" and qc["error"] says why.
     """
     qc = {"utterance": utt, "split": split, "speaker": speaker, "status": "ok", "error": "", "deltas": cfg.deltas,
-          "cmvn": cfg.cmvn,
+          "cmvn": cfg.cmvn, "speaker_norm": cfg.speaker_norm,
           "mocap_rate": np.nan,
           "mocap_frames": 0, "c3d_frames_missing": 0, "frames": 0, "frames_invalid": 0,
           "markers_dropped": 0, "nan_samples": 0, "spikes_repaired": 0, "missing_samples": 0,
@@ -326,12 +330,26 @@ def summarise(qc_paths, table_paths):
     Returns (qc DataFrame, stats) with stats = {"columns": [...], "mean": [...], "std": [...],
     "frames": n, "deltas": the front end's delta mode, "audio_rate": the training audio's
     (most common) sample rate in Hz} over the valid frames of training utterances that
-    processed cleanly.
+    processed cleanly. With ``speaker_norm: meanvar`` also "speakers": {speaker:
+    :func:`avmap.frontend.features.speaker_statistics` over all frames of its takes that
+    processed, any split (audio only)} and "speaker_prior" (their mean), and the audio
+    columns' "mean" / "std" are those of the speaker-normalised features.
     """
     qc = pd.concat([pd.read_csv(p) for p in qc_paths], ignore_index=True)
-    good = set(qc.loc[(qc["status"] == "ok") & (qc["split"] == "train"), "utterance"])
-    train = [t[t["utterance"].isin(good)] for t in map(pd.read_parquet, table_paths)]
-    if not train:
+    ok = qc["status"] == "ok"
+    good = set(qc.loc[ok & (qc["split"] == "train"), "utterance"])
+    tables = [t[t["utterance"].isin(set(qc.loc[ok, "utterance"]))]
+              for t in map(pd.read_parquet, table_paths)]
+    mode = str(qc["speaker_norm"].iloc[0]) if "speaker_norm" in qc else "none"
+    audio = list(features.FEATURE_COLUMNS)
+    speakers = {}
+    if mode == "meanvar":
+        every = pd.concat(tables, ignore_index=True)
+        speakers = {str(s): features.speaker_statistics(g[audio].to_numpy(np.float64))
+                    for s, g in every.groupby("speaker", sort=True)}
+        tables = [_speaker_normalised(t, speakers) for t in tables]
+    train = [t[t["utterance"].isin(good)] for t in tables]
+    if not any(len(t) for t in train):
         raise ValueError("no training utterance was processed cleanly; see the QC table")
     data = pd.concat(train, ignore_index=True)
     data = data[data["valid"]]
@@ -340,9 +358,27 @@ def summarise(qc_paths, table_paths):
     stats = {"columns": cols, "mean": data[cols].mean().tolist(), "std": std.tolist(),
              "frames": int(len(data)), "deltas": str(qc["deltas"].iloc[0]),
              "cmvn": str(qc["cmvn"].iloc[0]) if "cmvn" in qc else "none",
+             "speaker_norm": mode,
              "audio_rate": int(qc.loc[qc["utterance"].isin(good), "audio_rate"].mode().iloc[0]),
              "visual_dynamics": visual_dynamics(train, [c for c in cols if c.startswith("fap")])}
+    if speakers:
+        trained = sorted({str(s) for s in qc.loc[qc["utterance"].isin(good), "speaker"]})
+        stats["speakers"] = speakers
+        stats["speaker_prior"] = {k: np.mean([speakers[s][k] for s in trained], 0).tolist()
+                                  for k in ("mean", "std")}
     return qc, stats
+
+
+def _speaker_normalised(table: pd.DataFrame, speakers: dict) -> pd.DataFrame:
+    """A frame table with its audio columns normalised by each take's speaker's statistics."""
+    if table.empty:
+        return table
+    audio = list(features.FEATURE_COLUMNS)
+    out = table.copy()
+    for s, idx in table.groupby("speaker").groups.items():
+        out.loc[idx, audio] = features.speaker_normalise(
+            table.loc[idx, audio].to_numpy(np.float64), speakers[str(s)]).astype(np.float32)
+    return out
 
 
 def visual_dynamics(tables: list[pd.DataFrame], faps: list[str]) -> dict:

@@ -7,6 +7,7 @@ import numpy as np
 import pandas as pd
 
 from avmap.corpus import DEFAULT_SPEAKER
+from avmap.frontend.features import speaker_normalise
 
 
 def valid_centres(valid: np.ndarray, length: int = 13) -> np.ndarray:
@@ -131,7 +132,9 @@ def load_frames(paths, norm: dict, splits=("train",)) -> FrameSet:
         out.speakers.append(str(t["speaker"].iloc[0]) if "speaker" in t else DEFAULT_SPEAKER)
         out.visual.append((t[st.visual_columns].to_numpy(np.float64) - st.visual_mean)
                           / st.visual_std)
-        out.audio.append((t[st.audio_columns].to_numpy(np.float64) - st.audio_mean)
-                         / st.audio_std)
+        audio = t[st.audio_columns].to_numpy(np.float64)
+        if norm.get("speaker_norm", "none") != "none":
+            audio = speaker_normalise(audio, norm["speakers"][str(t["speaker"].iloc[0])])
+        out.audio.append((audio - st.audio_mean) / st.audio_std)
         out.valid.append(t["valid"].to_numpy(bool))
     return out

@@ -55,6 +55,9 @@ class StreamingSynthesizer:
                              "utterance: synthesise offline (avmap synthesize) instead")
         self.deltas = norm.get("deltas", "centred")
         self._features = features.StreamingFeatures(rate, self.deltas)
+        # per-speaker normalisation: a running estimate from the training speakers' statistics
+        self._speaker = (features.RunningSpeakerNorm(norm["speaker_prior"])
+                         if norm.get("speaker_norm", "none") != "none" else None)
         # the last frames' standardised audio, emissions and inverted windows, frame or
         # centre i in row i % cap: a window is inverted as soon as its last frame arrives,
         # so it needs at most the last length + 1 frames, and a frame leaves as soon as its
@@ -96,6 +99,8 @@ class StreamingSynthesizer:
     def _take(self, feats: list[np.ndarray]) -> list[tuple[int, np.ndarray]]:
         out = []
         for f in feats:
+            if self._speaker is not None:
+                f = self._speaker(f)
             z = (f - self._st.audio_mean) / self._st.audio_std
             self._audio[self._n % self._cap] = z
             self._emis[self._n % self._cap] = subsets.frame_emissions(self.bank, z[None])[0]
