@@ -4,7 +4,8 @@ import pandas as pd
 import pytest
 
 from avmap import corpus
-from avmap.demo import generator, speakers, voice
+from avmap.demo import generator, speakers
+from avmap.frontend import voice
 from avmap.evaluation import corpus_stats
 from avmap.frontend import features, frames, windows
 from conftest import SMALL

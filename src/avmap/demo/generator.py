@@ -25,13 +25,12 @@ from pathlib import Path
 import c3d
 import numpy as np
 from scipy.io import wavfile
-from scipy.signal import resample_poly
 from scipy.spatial.transform import Rotation
 
 from avmap import settings
 from avmap.corpus import SAFE_ID, Utterance, write_manifest
-from avmap.demo import articulation, face, realism, speakers as speakers_mod, voice as voice_mod
-from avmap.frontend import fap, features
+from avmap.demo import articulation, face, realism, speakers as speakers_mod
+from avmap.frontend import fap, features, voice as voice_mod
 from avmap.demo.tts import Espeak
 
 log = logging.getLogger(__name__)

@@ -2,7 +2,7 @@
 
 A :class:`Speaker` (one entry of ``corpus.demo.speakers``) sets its voice: the espeak-ng voice
 (accent) and variant, pitch and speaking rate, then signal-level transforms beyond the
-synthesiser (:mod:`avmap.demo.voice`: vocal-tract length warp, spectral tilt, a room, noise at
+synthesiser (:mod:`avmap.frontend.voice`: vocal-tract length warp, spectral tilt, a room, noise at
 an SNR). Its face is drawn from its seed (:class:`LipStyle`): lip dimensions (FAPU), a rest
 posture, articulation gains, anticipation timing, left-right asymmetry, and its own way of
 shaping the upper lip, the corners, spreading and rounding for each phoneme class, while the

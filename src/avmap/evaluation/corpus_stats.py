@@ -445,6 +445,8 @@ def from_files(frame_paths, manifest) -> pd.DataFrame:
     frames = pd.concat([pd.read_parquet(p) for p in paths], ignore_index=True)
     if frames.empty:
         raise ValueError("the frame tables hold no frames (every take failed?)")
+    if "source" in frames:                       # the corpus's takes, not augmented copies
+        frames = frames[frames["source"] == frames["utterance"]]
     return compare(corpus_statistics(frames, take_groups(corpus.read_manifest(manifest))))
 
 

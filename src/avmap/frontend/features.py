@@ -11,7 +11,8 @@ import warnings
 from pathlib import Path
 
 import numpy as np
-from python_speech_features import delta, mfcc
+from python_speech_features import delta
+from python_speech_features import sigproc
 from python_speech_features.base import get_filterbanks, lifter
 from scipy.fftpack import dct
 from scipy.io import wavfile
@@ -218,10 +219,11 @@ def normalise_utterance(feats: np.ndarray, mode: str = "none") -> np.ndarray:
 
 
 def utterance_features(signal: np.ndarray, rate: float, deltas: str = "centred",
-                       cmvn: str = "none") -> np.ndarray:
+                       cmvn: str = "none", warp: float = 1.0) -> np.ndarray:
     """The 39 features (T, 39) of one utterance's samples as the front end computes them:
-    :func:`mfcc39`, then the per-utterance normalisation ``cmvn``."""
-    return normalise_utterance(mfcc39(signal, rate, deltas), cmvn)
+    :func:`mfcc39` (with the filter bank's vocal-tract ``warp``), then the per-utterance
+    normalisation ``cmvn``."""
+    return normalise_utterance(mfcc39(signal, rate, deltas, warp), cmvn)
 
 
 def nfft_for(rate: float) -> int:
@@ -229,18 +231,55 @@ def nfft_for(rate: float) -> int:
     return 1 << int(math.ceil(math.log2(WIN_S * rate)))
 
 
-def mfcc39(signal: np.ndarray, rate: float, deltas: str = "centred") -> np.ndarray:
+def mfcc39(signal: np.ndarray, rate: float, deltas: str = "centred",
+           warp: float = 1.0) -> np.ndarray:
     """39-dim features, shape (frame_count(len(signal), rate), 39).
 
     Columns: log energy + c1..c12 (Hamming window, 26 mel bands, pre-emphasis 0.97), then
     their deltas and delta-deltas over +-2 frames, centred or causal (see :data:`DELTAS`).
+    warp: vocal-tract length warp of the filter bank (:func:`warped_filterbanks`); 1: none.
     """
     feature_lookahead(deltas)
-    static = mfcc(signal, samplerate=rate, winlen=WIN_S, winstep=STEP_S, numcep=N_CEPS,
-                  nfilt=26, nfft=nfft_for(rate), appendEnergy=True, winfunc=np.hamming)
+    static = _static_mfcc(signal, rate, warp)
     step = _delta if deltas == "centred" else _causal_delta
     d1 = step(static)
     return np.hstack([static, d1, step(d1)])
+
+
+#: Below this share of the Nyquist frequency the VTLN warp is linear (f / warp); above it a
+#: second linear piece maps the Nyquist frequency onto itself (the HTK-style piecewise warp).
+WARP_CUTOFF = 0.8
+
+
+def warped_filterbanks(nfft: int, rate: float, warp: float) -> np.ndarray:
+    """The 26 mel filters (26, nfft // 2 + 1) read through a vocal-tract length warp: a bin at
+    frequency f of the input counts as frequency h(f) = f / warp of the unwarped filter bank
+    (piecewise linear, :data:`WARP_CUTOFF`), so a voice whose formants are ``warp`` times
+    another's gives that voice's features. warp 1: python_speech_features' own filters."""
+    fb = get_filterbanks(26, nfft, rate, 0, rate / 2)
+    if warp == 1.0:
+        return fb
+    nyq = rate / 2
+    f = np.linspace(0, nyq, fb.shape[1])
+    cut = WARP_CUTOFF * nyq * min(1.0, warp)
+    h = np.where(f <= cut, f / warp, cut / warp + (f - cut) * (nyq - cut / warp) / (nyq - cut))
+    return np.stack([np.interp(h, f, band) for band in fb])
+
+
+def _static_mfcc(signal: np.ndarray, rate: float, warp: float = 1.0) -> np.ndarray:
+    """python_speech_features' mfcc with the settings of :func:`mfcc39` (appendEnergy, 26
+    filters, lifter 22) through the filter bank of :func:`warped_filterbanks`: (T, N_CEPS);
+    with warp 1 the same numbers as its ``mfcc``."""
+    nfft = nfft_for(rate)
+    frames = sigproc.framesig(sigproc.preemphasis(signal, 0.97), WIN_S * rate, STEP_S * rate,
+                              np.hamming)
+    pspec = sigproc.powspec(frames, nfft)
+    eps = np.finfo(float).eps
+    energy = np.maximum(pspec.sum(1), eps)
+    feat = np.log(np.maximum(pspec @ warped_filterbanks(nfft, rate, warp).T, eps))
+    feat = lifter(dct(feat, type=2, axis=1, norm="ortho")[:, :N_CEPS], 22)
+    feat[:, 0] = np.log(energy)
+    return feat
 
 
 def _delta(seq: np.ndarray) -> np.ndarray:

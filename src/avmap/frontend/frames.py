@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import logging
 import traceback
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -12,7 +13,7 @@ from scipy.interpolate import CubicSpline
 from scipy.signal import butter, sosfiltfilt
 
 from avmap import corpus, settings
-from avmap.frontend import fap, features, mocap
+from avmap.frontend import fap, features, mocap, voice
 
 log = logging.getLogger(__name__)
 
@@ -41,6 +42,8 @@ class FrontEndConfig:
     audio_rate: int | None = None
     cmvn: str = "none"
     speaker_norm: str = "none"
+    augment: int = 0
+    augment_seed: int = 0
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "FrontEndConfig":
@@ -200,7 +203,7 @@ def process_utterance(utt: str, split: str, c3d_path, wav_path, cfg: FrontEndCon
     which case qc["status"] is "failed" and qc["error"] says why.
     """
     qc = {"utterance": utt, "split": split, "speaker": speaker, "status": "ok", "error": "", "deltas": cfg.deltas,
-          "cmvn": cfg.cmvn, "speaker_norm": cfg.speaker_norm,
+          "cmvn": cfg.cmvn, "speaker_norm": cfg.speaker_norm, "augmented": 0,
           "mocap_rate": np.nan,
           "mocap_frames": 0, "c3d_frames_missing": 0, "frames": 0, "frames_invalid": 0,
           "markers_dropped": 0, "nan_samples": 0, "spikes_repaired": 0, "missing_samples": 0,
@@ -275,10 +278,33 @@ def _process(utt, split, c3d_path, wav_path, cfg, offset_s, qc):
                                            columns=list(features.FEATURE_COLUMNS))], axis=1)
     qc["frames"] = len(table)
     qc["frames_invalid"] = int((~valid).sum())
+    table["source"] = utt
+    if split == "train" and cfg.augment > 0:
+        copies = [_augmented_copy(table, signal, rate, keep, cfg, k)
+                  for k in range(1, cfg.augment + 1)]
+        qc["augmented"] = len(copies)
+        table = pd.concat([table] + copies, ignore_index=True)
     qc.update(neutral_check(feats[:, 0], np.column_stack(list(cols.values())),
                             (mocap_times >= ref[0] / m.rate)
                             & (mocap_times < (ref[-1] + 1) / m.rate)))
     return table
+
+
+def _augmented_copy(table: pd.DataFrame, signal: np.ndarray, rate: int, keep: np.ndarray,
+                    cfg: FrontEndConfig, k: int) -> pd.DataFrame:
+    """Copy ``k`` of a training take's frame table with the audio of another voice
+    (:func:`avmap.frontend.voice.random_voice`, seeded by augment_seed, the take and k): the
+    same lips, frames and validity; utterance "{take}.aug{k}", speaker "{speaker}.aug{k}" (a
+    voice of its own for per-speaker normalisation), source the take."""
+    utt = str(table["utterance"].iloc[0])
+    rng = np.random.default_rng([cfg.augment_seed, zlib.crc32(utt.encode()), k])
+    v = voice.random_voice(rng)
+    feats = features.utterance_features(voice.augment(signal, rate, v, rng), rate, cfg.deltas,
+                                        cfg.cmvn, v["warp"])[keep]
+    out = table.copy()
+    out[list(features.FEATURE_COLUMNS)] = feats.astype(np.float32)
+    out["utterance"], out["speaker"] = f"{utt}.aug{k}", f"{table['speaker'].iloc[0]}.aug{k}"
+    return out
 
 
 #: A neutral window whose FAPs move, on average over the FAPs, with more than this share of
@@ -338,7 +364,7 @@ def summarise(qc_paths, table_paths):
     qc = pd.concat([pd.read_csv(p) for p in qc_paths], ignore_index=True)
     ok = qc["status"] == "ok"
     good = set(qc.loc[ok & (qc["split"] == "train"), "utterance"])
-    tables = [t[t["utterance"].isin(set(qc.loc[ok, "utterance"]))]
+    tables = [t[_source(t).isin(set(qc.loc[ok, "utterance"]))]
               for t in map(pd.read_parquet, table_paths)]
     mode = str(qc["speaker_norm"].iloc[0]) if "speaker_norm" in qc else "none"
     audio = list(features.FEATURE_COLUMNS)
@@ -348,7 +374,7 @@ def summarise(qc_paths, table_paths):
         speakers = {str(s): features.speaker_statistics(g[audio].to_numpy(np.float64))
                     for s, g in every.groupby("speaker", sort=True)}
         tables = [_speaker_normalised(t, speakers) for t in tables]
-    train = [t[t["utterance"].isin(good)] for t in tables]
+    train = [t[_source(t).isin(good)] for t in tables]
     if not any(len(t) for t in train):
         raise ValueError("no training utterance was processed cleanly; see the QC table")
     data = pd.concat(train, ignore_index=True)
@@ -367,6 +393,12 @@ def summarise(qc_paths, table_paths):
         stats["speaker_prior"] = {k: np.mean([speakers[s][k] for s in trained], 0).tolist()
                                   for k in ("mean", "std")}
     return qc, stats
+
+
+def _source(table: pd.DataFrame) -> pd.Series:
+    """The take each frame comes from (an augmented copy's original; tables without the
+    column: the utterance)."""
+    return table["source"] if "source" in table else table["utterance"]
 
 
 def _speaker_normalised(table: pd.DataFrame, speakers: dict) -> pd.DataFrame:

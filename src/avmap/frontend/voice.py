@@ -1,4 +1,5 @@
-"""Signal-level voice transforms: what moves a demo speaker's audio beyond one synthesiser.
+"""Signal-level voice transforms: what moves a demo speaker's audio beyond one synthesiser,
+and what augments a corpus's training audio (:func:`random_voice`, :func:`augment`).
 
 Each acts on float samples (N,) at ``rate`` Hz and is deterministic given its generator:
 
@@ -84,3 +85,28 @@ def add_noise(x: np.ndarray, rate: int, snr_db: float, rng: np.random.Generator)
         return np.asarray(x, float)
     level = np.sqrt(speech_power(x, rate) / 10 ** (snr_db / 10))
     return x + level * pink_noise(len(x), rate, rng)
+
+
+#: The ranges a training take's augmented copies draw from (:func:`random_voice`): vocal-tract
+#: warp of the filter bank, spectral tilt (dB per octave), reverberation time (s; dry in
+#: AUGMENT_DRY of the copies) and SNR of pink noise (dB).
+AUGMENT_WARP, AUGMENT_TILT_DB, AUGMENT_RT60_S, AUGMENT_SNR_DB = (0.86, 1.16), (-4.0, 4.0), \
+    (0.1, 0.6), (10.0, 40.0)
+AUGMENT_DRY = 0.4
+
+
+def random_voice(rng: np.random.Generator) -> dict:
+    """One augmented copy's voice: {"warp", "tilt_db", "rt60_s", "snr_db"} drawn from the
+    AUGMENT_* ranges (uniform)."""
+    return {"warp": float(rng.uniform(*AUGMENT_WARP)),
+            "tilt_db": float(rng.uniform(*AUGMENT_TILT_DB)),
+            "rt60_s": 0.0 if rng.random() < AUGMENT_DRY else float(rng.uniform(*AUGMENT_RT60_S)),
+            "snr_db": float(rng.uniform(*AUGMENT_SNR_DB))}
+
+
+def augment(x: np.ndarray, rate: int, v: dict, rng: np.random.Generator) -> np.ndarray:
+    """The samples ``x`` (float, (N,)) with the duration-preserving parts of the voice ``v``
+    (:func:`random_voice`): tilt, room, noise; its ``warp`` belongs to the features
+    (:func:`avmap.frontend.features.mfcc39`), which keeps the frames aligned with the lips."""
+    y = reverberate(tilt(x, rate, v["tilt_db"]), rate, v["rt60_s"], rng)
+    return add_noise(y, rate, v["snr_db"], rng)
