@@ -191,6 +191,8 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path, capsys):
                      "--out", str(tmp_path / "t001_16k.csv")]) == 0
     assert abs(len(pd.read_csv(tmp_path / "t001_16k.csv")) - len(offline)) <= 1
     # streaming, by default with the model set's best streamable method, equals offline
+    voice = json.loads((tmp_path / "results" / "models" / "synthesis.json").read_text())["voice"]
+    assert set(voice["unlike"]) == {"validation", "test", "new_speaker"}
     live = modelset.open_model_set(models).stream_method
     assert live == json.loads((tmp_path / "results" / "models" / "synthesis.json").read_text()
                               )["stream_method"]

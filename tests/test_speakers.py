@@ -171,3 +171,25 @@ def test_cross_speaker_statistic_is_one_when_speakers_are_alike_and_low_when_not
     other = corpus_stats.cross_speaker(unlike, faps)
     assert same["xspk_ratio_mean"] > 0.8 and other["xspk_ratio_mean"] < 0.5
     assert same["xspk_own_acc"] > 0.3
+
+
+def test_the_voice_guard_speaks_only_below_every_training_voice(monkeypatch):
+    from types import SimpleNamespace
+
+    from avmap.synthesis import guard
+
+    def emissions(bank, audio):   # two subsets of one audio state each: log N(x; m, I) + c
+        return np.stack([-0.5 * ((audio - m) ** 2).sum(1) for m in (0.0, 3.0)], 1)[:, :, None]
+
+    monkeypatch.setattr(guard.subsets, "frame_emissions", emissions)
+    rng = np.random.default_rng(0)
+    near = [rng.normal(size=(200, 3)) for _ in range(4)]
+    far = [rng.normal(size=(200, 3)) + 8.0 for _ in range(2)]
+    fs = SimpleNamespace(splits=["train"] * 3 + ["test", "new_speaker", "new_speaker"],
+                         audio=near[:3] + [near[3]] + far)
+    record = guard.voice_range(None, fs)
+    assert record["unlike"] == {"test": 0.0, "new_speaker": 1.0}
+    assert guard.warning(guard.voice_score(None, near[3]) + 1.0, record) is None
+    line = guard.warning(guard.voice_score(None, far[0]), record)
+    assert line.startswith("this voice is unlike every training voice")
+    assert guard.warning(-1e9, None) is None            # an older model set: no record

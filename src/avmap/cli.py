@@ -17,7 +17,7 @@ from avmap.evaluation import corpus_stats
 from avmap.frontend import features
 from avmap.model import modelset
 from avmap.output import exports, fapfile, render
-from avmap.synthesis import methods, stream, synthesize
+from avmap.synthesis import guard, methods, stream, synthesize
 
 #: The paper's corpus size: 129 sentences x 5 repetitions + 9 test sentences (about 3000 s).
 PAPER_SCALE = {"sentences": 129, "repetitions": 5, "test_sentences": 9}
@@ -144,6 +144,14 @@ def _em_flags(p) -> None:
                         "(default: the pipeline's synthesis.tol)")
 
 
+def _guard(wav, ms, score, silent: bool) -> None:
+    """Say on stderr, in one line, when the voice of ``wav`` (its voice score, a callable) is
+    unlike every training voice of the model set (:mod:`avmap.synthesis.guard`)."""
+    line = None if silent else guard.warning(score(), ms.voice)
+    if line:
+        print(f"{wav}: {line}", file=sys.stderr)
+
+
 def _synthesize(args) -> int:
     _check_output(args.out, args.fps, args.block, args.format, args.jobs)
     _check_em_flags(args)
@@ -172,6 +180,7 @@ def _synthesize(args) -> int:
                   f"({100 * done / total:.0f} %)", file=sys.stderr, flush=True)
 
     silent = _silent(args.wav, x, rate)
+    _guard(args.wav, ms, lambda: guard.voice_score(ms.bank(), z), silent)
     if silent:
         out = np.zeros((len(z), len(faps)))
     else:
@@ -219,7 +228,9 @@ def _stream(args) -> int:
         compute.append(time.perf_counter() - t0)
     rows += synth.flush()
     values = np.stack([v for _, v in rows])
-    if _silent(args.wav, x, rate):
+    silent = _silent(args.wav, x, rate)
+    _guard(args.wav, ms, synth.voice_score, silent)
+    if silent:
         values = np.zeros_like(values)
     _save_tracks(args.out, features.frame_times(len(rows)), synth.faps, values, None)
     c = np.array(compute) * 1000

@@ -5,6 +5,9 @@ rule evaluate:
             f"{RESULTS}/synthesis/{{split}}.parquet", split=EVAL_SPLITS
         ),
         baselines=f"{RESULTS}/synthesis/baselines.parquet",
+        norm=f"{RESULTS}/features/norm.json",
+        models=expand(f"{RESULTS}/models/shard{{shard}}.npz", shard=range(N_SHARDS)),
+        manifest=f"{RESULTS}/models/manifest.json",
     output:
         metrics=report(
             f"{RESULTS}/metrics.csv",

@@ -5,11 +5,12 @@ from pathlib import Path
 import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).parent))
+import _frames  # noqa: E402
 import _log  # noqa: E402
 
 from avmap.evaluation import scoring  # noqa: E402
 from avmap.model import modelset  # noqa: E402
-from avmap.synthesis import synthesize  # noqa: E402
+from avmap.synthesis import guard, synthesize  # noqa: E402
 
 _log.setup(snakemake)
 truth = pd.concat([pd.read_parquet(p) for p in snakemake.input.tables], ignore_index=True)
@@ -28,8 +29,12 @@ ci = scoring.bootstrap(preds, truth, faps, dict.fromkeys(snakemake.params.splits
 ci.insert(2, "reference", baseline)
 ci.to_csv(snakemake.output.ci, index=False)
 Path(snakemake.output.default).write_text(json.dumps({"default": default}, indent=1))
-modelset.write_synthesis(Path(snakemake.output.synthesis).parent, snakemake.params.synthesis,
-                         default, stream_default)
+models = Path(snakemake.output.synthesis).parent
+voice = guard.voice_range(modelset.open_model_set(models, verify=False).bank(),
+                          _frames.frames(snakemake, ["train"] + snakemake.params.splits))
+modelset.write_synthesis(models, snakemake.params.synthesis, default, stream_default, voice)
 modelset.write_checksums(Path(snakemake.output.checksums).parent)
 _log.progress(snakemake, f"{table['method'].nunique()} methods evaluated; default {default}, "
-                         f"streaming default {stream_default}, best baseline {baseline}")
+                         f"streaming default {stream_default}, best baseline {baseline}; "
+                         f"voice guard: takes below every training voice "
+                         + ", ".join(f"{k} {v:.0%}" for k, v in voice["unlike"].items()))

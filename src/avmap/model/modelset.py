@@ -121,12 +121,13 @@ def write_manifest(directory, shards: dict[str, list[int]], training: dict, wind
 
 
 def write_synthesis(directory, synthesis: dict, default_method: str,
-                    stream_method: str) -> Path:
-    """Write ``directory``/synthesis.json: the synthesis settings, the chosen method and the
-    chosen streamable one (``avmap stream``'s default)."""
+                    stream_method: str, voice: dict | None = None) -> Path:
+    """Write ``directory``/synthesis.json: the synthesis settings, the chosen method, the
+    chosen streamable one (``avmap stream``'s default) and the training voices' range
+    (:func:`avmap.synthesis.guard.voice_range`)."""
     path = Path(directory) / SYNTHESIS
     path.write_text(json.dumps({"synthesis": synthesis, "default_method": default_method,
-                                "stream_method": stream_method}, indent=1))
+                                "stream_method": stream_method, "voice": voice}, indent=1))
     return path
 
 
@@ -140,6 +141,7 @@ class ModelSet:
     synthesis: SynthesisConfig = field(default_factory=SynthesisConfig)
     default_method: str = "fhmmi-middle"
     stream_method: str = "fhmmi-causal"
+    voice: dict | None = None      # the training voices' range (synthesis.guard)
 
     @property
     def norm(self) -> dict:
@@ -223,6 +225,7 @@ def open_model_set(directory, verify: bool = True) -> ModelSet:
             out.synthesis = SynthesisConfig.from_dict(s["synthesis"])
             out.default_method = methods.get(s["default_method"]).name
             out.stream_method = methods.get(s.get("stream_method", out.stream_method)).name
+            out.voice = s.get("voice")
         except (KeyError, TypeError, ValueError) as exc:
             raise ValueError(f"{synth}: {exc}") from None
     return out

@@ -13,7 +13,7 @@ import numpy as np
 
 from avmap.evaluation import scoring
 from avmap.frontend import features, windows
-from avmap.synthesis import assembly, inversion, methods, subsets, synthesize
+from avmap.synthesis import assembly, guard, inversion, methods, subsets, synthesize
 from avmap.model.bank import ModelBank
 
 #: The methods that stream (their records' ``streamable``).
@@ -67,9 +67,15 @@ class StreamingSynthesizer:
         self._emis = np.empty((self._cap,) + bank.a_means.shape[:2])
         self._windows = np.empty((self._cap, length, len(self.faps)))
         self._n = 0
+        self._heard = []            # (best audio-state log-likelihood, energy) per frame
         self._inverted = 0
         self._emitted = 0
         self._done = False
+
+    def voice_score(self) -> float:
+        """The voice score (:func:`avmap.synthesis.guard.score`) of the audio heard so far."""
+        best, energy = np.array(self._heard).T
+        return guard.score(best, energy)
 
     @property
     def delay_ms(self) -> float:
@@ -104,6 +110,7 @@ class StreamingSynthesizer:
             z = (f - self._st.audio_mean) / self._st.audio_std
             self._audio[self._n % self._cap] = z
             self._emis[self._n % self._cap] = subsets.frame_emissions(self.bank, z[None])[0]
+            self._heard.append((self._emis[self._n % self._cap].max(), z[0]))
             self._n += 1
             self._invert_ready(ended=False)
             self._emit_ready(out)
