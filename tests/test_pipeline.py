@@ -193,6 +193,10 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path, capsys):
     # streaming, by default with the model set's best streamable method, equals offline
     voice = json.loads((tmp_path / "results" / "models" / "synthesis.json").read_text())["voice"]
     assert set(voice["unlike"]) == {"validation", "test", "new_speaker"}
+    # a new voice's vocal-tract length normalised from its audio
+    assert cli.main(["synthesize", "--models", models, "--wav", str(wav.with_name(
+        "t001_dee.wav")), "--out", str(tmp_path / "dee.csv"), "--vtln"]) == 0
+    assert "vocal-tract length warp" in capsys.readouterr().err
     live = modelset.open_model_set(models).stream_method
     assert live == json.loads((tmp_path / "results" / "models" / "synthesis.json").read_text()
                               )["stream_method"]

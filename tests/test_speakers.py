@@ -193,3 +193,17 @@ def test_the_voice_guard_speaks_only_below_every_training_voice(monkeypatch):
     line = guard.warning(guard.voice_score(None, far[0]), record)
     assert line.startswith("this voice is unlike every training voice")
     assert guard.warning(-1e9, None) is None            # an older model set: no record
+
+
+def test_a_warped_filter_bank_hears_a_voice_as_the_unwarped_one_hears_another():
+    rate = 16000
+    t = np.arange(rate) / rate
+    tone = lambda f: np.sin(2 * np.pi * f * t)
+    fb1 = features.warped_filterbanks(512, rate, 1.0)
+    from python_speech_features.base import get_filterbanks
+    np.testing.assert_array_equal(fb1, get_filterbanks(26, 512, rate, 0, rate / 2))
+    # a formant at 1.1 x 1500 Hz through warp 1.1 lands in the bands of 1500 Hz unwarped
+    high = features.mfcc39(tone(1650), rate, warp=1.1)[:, 1:13].mean(0)
+    ref = features.mfcc39(tone(1500), rate)[:, 1:13].mean(0)
+    other = features.mfcc39(tone(1650), rate)[:, 1:13].mean(0)
+    assert np.linalg.norm(high - ref) < 0.3 * np.linalg.norm(other - ref)

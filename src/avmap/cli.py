@@ -17,7 +17,7 @@ from avmap.evaluation import corpus_stats
 from avmap.frontend import features
 from avmap.model import modelset
 from avmap.output import exports, fapfile, render
-from avmap.synthesis import guard, methods, stream, synthesize
+from avmap.synthesis import guard, methods, stream, synthesize, vtln
 
 #: The paper's corpus size: 129 sentences x 5 repetitions + 9 test sentences (about 3000 s).
 PAPER_SCALE = {"sentences": 129, "repetitions": 5, "test_sentences": 9}
@@ -167,10 +167,12 @@ def _synthesize(args) -> int:
     t0 = time.perf_counter()
     st = ms.standardiser
     faps = st.visual_columns
-    feats = features.utterance_features(x, rate, ms.deltas, ms.norm.get("cmvn", "none"))
-    if ms.norm.get("speaker_norm", "none") != "none":     # the input voice's own statistics
-        feats = features.speaker_normalise(feats, features.speaker_statistics(feats))
-    z = (feats - st.audio_mean) / st.audio_std
+    warp = 1.0
+    if args.vtln:
+        warp, _ = vtln.choose_warp(ms, x, rate)
+        print(f"{args.wav}: vocal-tract length warp {warp:.2f} (the most likely under the "
+              "audio models)", file=sys.stderr)
+    z = vtln.standardised_features(ms, x, rate, warp)
     cfg = _synthesis_settings(ms, args)
     long_input = len(z) > args.block
 
@@ -336,6 +338,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="Rhubarb's optional shapes to use, as its --extendedShapes (default X; "
                         "add G for /f v/, which a rest-posture offset can fake; H needs the "
                         "tongue and is never produced)")
+    p.add_argument("--vtln", action="store_true",
+                   help="normalise the input voice's vocal-tract length: warp the filter bank "
+                        "by the factor (0.86-1.16) the audio models find most likely")
     p.set_defaults(func=_synthesize)
     p = sub.add_parser("say", help="speak a text with espeak-ng into a WAV (any of its voices: "
                                    "en-us, de, fr, es, ...)")

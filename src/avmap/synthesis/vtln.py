@@ -1,0 +1,37 @@
+"""Vocal-tract length normalisation of a new voice, from its audio alone.
+
+The filter bank is warped (:func:`avmap.frontend.features.warped_filterbanks`) by the factor,
+on a grid, under which the model set's audio models find the input most likely (the voice
+score of :mod:`avmap.synthesis.guard`): a voice whose formants are higher than the training
+voices' (a shorter vocal tract) gets a warp above 1 and is heard as they would say it. No lip
+data and no transcript are needed; the visual and coupling parts of the models are untouched.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from avmap.frontend import features
+from avmap.synthesis import guard
+
+#: The warps searched: 0.86 to 1.16 in steps of 0.03.
+WARPS = tuple(np.round(np.arange(0.86, 1.1601, 0.03), 2).tolist())
+
+
+def standardised_features(ms, x: np.ndarray, rate: int, warp: float = 1.0) -> np.ndarray:
+    """The audio features (T, 39) of samples ``x`` at ``rate`` Hz as the model set ``ms``
+    (:class:`avmap.model.modelset.ModelSet`) was trained on them: its deltas and per-utterance
+    normalisation, per-speaker normalisation by the input's own statistics when it was trained
+    with it, z-scored by its training statistics; the filter bank warped by ``warp``."""
+    feats = features.utterance_features(x, rate, ms.deltas, ms.norm.get("cmvn", "none"), warp)
+    if ms.norm.get("speaker_norm", "none") != "none":      # the input voice's own statistics
+        feats = features.speaker_normalise(feats, features.speaker_statistics(feats))
+    st = ms.standardiser
+    return (feats - st.audio_mean) / st.audio_std
+
+
+def choose_warp(ms, x: np.ndarray, rate: int, grid=WARPS) -> tuple[float, dict]:
+    """The warp of ``grid`` with the highest voice score of ``x`` under the model set's audio
+    models, and every warp's score {warp: score}."""
+    bank = ms.bank()
+    scores = {w: guard.voice_score(bank, standardised_features(ms, x, rate, w)) for w in grid}
+    return max(scores, key=scores.get), scores
