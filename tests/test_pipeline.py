@@ -391,7 +391,7 @@ def test_damaged_corpus_fails_exactly_its_bad_takes(tmp_path):
     assert set(qc.index[qc["status"] == "failed"]) == set(bad)
     for utt, why in bad.items():
         assert why in qc.loc[utt, "error"], (utt, qc.loc[utt, "error"])
-    assert len(qc) == 10 and (qc.drop(list(bad))["status"] == "ok").all()
+    assert len(qc) == 14 and (qc.drop(list(bad))["status"] == "ok").all()   # 3 x 3 + 1 x 5
     assert qc.loc["s003_r1", "wav_rate"] == 48000 and qc.loc["s003_r1", "audio_rate"] == 44100
     assert qc["wav_notes"].fillna("").str.contains("resampled").sum() == 1
     assert "1 with WAV notes" in res.stderr
