@@ -1,9 +1,7 @@
 rule evaluate:
     input:
         tables=FRAME_TABLES,
-        synthesis=expand(
-            f"{RESULTS}/synthesis/{{split}}.parquet", split=EVAL_SPLITS
-        ),
+        synthesis=expand(f"{RESULTS}/synthesis/{{split}}.parquet", split=EVAL_SPLITS),
         baselines=f"{RESULTS}/synthesis/baselines.parquet",
         norm=f"{RESULTS}/features/norm.json",
         models=expand(f"{RESULTS}/models/shard{{shard}}.npz", shard=range(N_SHARDS)),

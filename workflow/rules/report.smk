@@ -7,13 +7,9 @@ rule report:
         metrics=f"{RESULTS}/metrics.csv",
         ci=f"{RESULTS}/metrics_ci.csv",
         default=f"{RESULTS}/default_method.json",
-        synthesis=expand(
-            f"{RESULTS}/synthesis/{{split}}.parquet", split=EVAL_SPLITS
-        ),
+        synthesis=expand(f"{RESULTS}/synthesis/{{split}}.parquet", split=EVAL_SPLITS),
         baselines=f"{RESULTS}/synthesis/baselines.parquet",
-        animations=expand(
-            f"{RESULTS}/animations/{{split}}.gif", split=ANIMATED_SPLITS
-        ),
+        animations=expand(f"{RESULTS}/animations/{{split}}.gif", split=ANIMATED_SPLITS),
         strips=expand(
             f"{RESULTS}/figures/fig3_strip_{{split}}.png", split=ANIMATED_SPLITS
         ),

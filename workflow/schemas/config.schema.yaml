@@ -282,7 +282,7 @@ properties:
           room of RT60 0.1-0.6 s or none, pink noise at 10-40 dB SNR), the lips unchanged; 0:
           none. They train the models beside the takes (the QC table counts them)'
         minimum: 0
-        default: 0
+        default: 2
       augment_seed:
         type: integer
         description: seed of the augmented copies' voices

@@ -399,8 +399,9 @@ def corpus_statistics(frames: pd.DataFrame, sentences: dict[str, str], n_pairs: 
                                      for f in range(len(faps))]))
     out["ridge_test_acc"] = _ridge_test_acc(frames, faps, window)
     xs = cross_speaker(frames, faps, window)
-    xs["xspk_ratio_corners"] = float(np.nanmean([xs[f"xspk_ratio_{k}"] for k in
-                                                 ("53", "54", "59", "60")]))
+    corners = [xs[f"xspk_ratio_{k}"] for k in ("53", "54", "59", "60")]
+    xs["xspk_ratio_corners"] = (float(np.nanmean(corners)) if np.isfinite(corners).any()
+                                else np.nan)
     out.update({k: v for k, v in xs.items() if k in REAL_SPEECH})
     return out
 
