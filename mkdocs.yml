@@ -12,6 +12,7 @@ nav:
   - Drive a face from audio: usage.md
   - Integration and exports: integration.md
   - Corpora: corpus.md
+  - New voices and speakers: voices.md
   - The method: method.md
   - Synthesis methods: methods.md
   - Configuration: configuration.md

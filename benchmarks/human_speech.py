@@ -62,7 +62,8 @@ def main():
             rows.append({"models": name, "recording": wav.name,
                          "seconds": round(len(x) / rate, 1),
                          **{k: stats[k] for k in STATS},
-                         "unlike training voices": guard.warning(score, ms.voice) is not None,
+                         "unlike training voices": ("n/a" if ms.voice is None else
+                                                    guard.warning(score, ms.voice) is not None),
                          "vtln warp": warp})
     table = pd.DataFrame(rows)
     real = {k: corpus_stats.REAL_SPEECH[k] for k in STATS}
