@@ -124,7 +124,18 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path, capsys):
     assert len(qc) == 11 and (qc["status"] == "ok").all()
     table = pd.read_parquet(tmp_path / "results" / "frames" / "b0000.parquet")
     assert {"utterance", "frame", "time", "valid", "fap51", "a38"} <= set(table.columns)
-    assert table["utterance"].nunique() == 3      # 11 takes in batches of 3, 3, 3 and 2
+    assert table["source"].nunique() == 3      # 11 takes in batches of 3, 3, 3 and 2
+    # each training take with its two copies in other voices (frontend.augment: 2), the same
+    # lips, other audio
+    train = table[table["split"] == "train"]
+    assert train["utterance"].nunique() == 3 * train["source"].nunique()
+    copy = train[train["utterance"].str.endswith(".aug1")]
+    take = train[train["utterance"] == copy["source"].iloc[0]]
+    assert np.array_equal(copy.loc[copy["source"] == take["utterance"].iloc[0], "fap52"],
+                          take["fap52"])
+    assert not np.allclose(copy.loc[copy["source"] == take["utterance"].iloc[0], "a01"],
+                           take["a01"])
+    assert (qc.loc[qc["split"] == "train", "augmented"] == 2).all()
     assert (tmp_path / "results" / "logs" / "prepare" / "b0003.log").exists()
 
     # every subset trained or accounted for, and the stored models are sound
