@@ -280,9 +280,10 @@ properties:
         description: 'copies of every training take with the audio of another voice (avmap.frontend.voice:
           a vocal-tract warp of the filter bank 0.86-1.16, spectral tilt -4 to 4 dB/octave, a
           room of RT60 0.1-0.6 s or none, pink noise at 10-40 dB SNR), the lips unchanged; 0:
-          none. They train the models beside the takes (the QC table counts them)'
+          none (the shipped config.yaml uses 2). They train the models beside the takes (the QC
+          table counts them)'
         minimum: 0
-        default: 2
+        default: 0
       augment_seed:
         type: integer
         description: seed of the augmented copies' voices

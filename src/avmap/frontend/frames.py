@@ -42,7 +42,7 @@ class FrontEndConfig:
     audio_rate: int | None = None
     cmvn: str = "none"
     speaker_norm: str = "none"
-    augment: int = 0         # the library's default; the pipeline's (config.yaml) is 2
+    augment: int = 0         # the shipped config.yaml uses 2
     augment_seed: int = 0
 
     @classmethod
