@@ -49,7 +49,7 @@ def main():
     args = ap.parse_args()
     results = Path(args.results)
     ms = modelset.open_model_set(results / "models")
-    bank, dyn, hyb = ms.bank(), ms.dynamics(), ms.hybrid()
+    bank, dyn, hyb = ms.bank, ms.dynamics(), ms.hybrid()
     method = args.method or ms.default_method or "fhmmi-middle"
     tables = sorted((results / "frames").glob("*.parquet"))
     splits = {s: windows.load_frames(tables, ms.norm, splits=(s,)) for s in ("test", "validation")}

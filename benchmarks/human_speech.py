@@ -37,13 +37,13 @@ def take_table(ms, path: Path, warp: float = 1.0):
     x, rate = features.to_rate(x, rate, ms.norm.get("audio_rate"))
     z = vtln.standardised_features(ms, x, rate, warp)
     st = ms.standardiser
-    out = synthesize.synthesize_method(ms.bank(), z, ms.synthesis, ms.default_method, ms.window,
+    out = synthesize.synthesize_method(ms.bank, z, ms.synthesis, ms.default_method, ms.window,
                                        dynamics=ms.dynamics(), hybrid=ms.hybrid())
     t = pd.DataFrame(out * st.visual_std + st.visual_mean, columns=st.visual_columns)
     raw = features.utterance_features(x, rate, ms.deltas)
     t[list(features.FEATURE_COLUMNS)] = raw[:len(t)]
     t = t.assign(utterance=path.stem, split="test", frame=np.arange(len(t)), valid=True)
-    return t, guard.voice_score(ms.bank(), z), x, rate
+    return t, guard.voice_score(ms.bank, z), x, rate
 
 
 def main():

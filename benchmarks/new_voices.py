@@ -37,7 +37,7 @@ def main():
     rows = [r for r in corpus.read_manifest(manifest) if r.split in args.splits]
     truth = pd.concat([pd.read_parquet(p) for p in sorted((results / "frames").glob("*.parquet"))],
                       ignore_index=True)
-    st, method, bank = ms.standardiser, ms.default_method, ms.bank()
+    st, method, bank = ms.standardiser, ms.default_method, ms.bank
     preds, notes = [], []
     for r in rows:
         x, rate = features.read_wav(manifest.parent / r.wav)

@@ -50,7 +50,7 @@ def main():
     args = ap.parse_args()
     results = Path(args.results)
     ms = modelset.open_model_set(results / "models")
-    models, bank = ms.models, ms.bank()
+    models, bank = ms.models, ms.bank
     fs = windows.load_frames(sorted((results / "frames").glob("*.parquet")), ms.norm,
                              splits=("test",))
     cfg = _flags.settings(ms, args)

@@ -34,7 +34,7 @@ def main():
     args = ap.parse_args()
     results = Path(args.results)
     ms = modelset.open_model_set(results / "models")
-    bank, norm, cfg = ms.bank(), ms.norm, _flags.settings(ms, args)
+    bank, norm, cfg = ms.bank, ms.norm, _flags.settings(ms, args)
     args.method = args.method or ms.stream_method
     manifest = results / "corpus" / "manifest.csv"
     rows = [r for r in corpus.read_manifest(manifest) if r.split == "test"]

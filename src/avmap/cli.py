@@ -182,11 +182,11 @@ def _synthesize(args) -> int:
                   f"({100 * done / total:.0f} %)", file=sys.stderr, flush=True)
 
     silent = _silent(args.wav, x, rate)
-    _guard(args.wav, ms, lambda: guard.voice_score(ms.bank(), z), silent)
+    _guard(args.wav, ms, lambda: guard.voice_score(ms.bank, z), silent)
     if silent:
         out = np.zeros((len(z), len(faps)))
     else:
-        out = synthesize.synthesize_method(ms.bank(), z, cfg, method, ms.window,
+        out = synthesize.synthesize_method(ms.bank, z, cfg, method, ms.window,
                                            block=args.block, progress=progress,
                                            dynamics=ms.dynamics(), jobs=args.jobs,
                                            hybrid=ms.hybrid())
@@ -219,7 +219,7 @@ def _stream(args) -> int:
         raise ValueError(f"--chunk-ms {args.chunk_ms}: a chunk holds some audio (> 0 ms)")
     ms = modelset.open_model_set(args.models)
     x, rate = _read_at_model_rate(args.wav, ms.norm)
-    synth = stream.StreamingSynthesizer(ms.bank(), ms.norm, rate, _synthesis_settings(ms, args),
+    synth = stream.StreamingSynthesizer(ms.bank, ms.norm, rate, _synthesis_settings(ms, args),
                                         args.method or ms.stream_method, ms.window,
                                         ms.hybrid())
     chunk = max(1, int(round(args.chunk_ms / 1000 * rate)))

@@ -30,7 +30,7 @@ ci.insert(2, "reference", baseline)
 ci.to_csv(snakemake.output.ci, index=False)
 Path(snakemake.output.default).write_text(json.dumps({"default": default}, indent=1))
 models = Path(snakemake.output.synthesis).parent
-voice = guard.voice_range(modelset.open_model_set(models, verify=False).bank(),
+voice = guard.voice_range(modelset.open_model_set(models, verify=False).bank,
                           _frames.frames(snakemake, ["train"] + snakemake.params.splits))
 modelset.write_synthesis(models, snakemake.params.synthesis, default, stream_default, voice)
 modelset.write_checksums(Path(snakemake.output.checksums).parent)

@@ -15,7 +15,7 @@ st = ms.standardiser
 regression = hybrid.WindowRegression.load(snakemake.input.regression, ms.window,
                                           len(st.audio_columns), len(st.visual_columns))
 cfg = synthesize.SynthesisConfig.from_dict(snakemake.params.synthesis)
-fitted = hybrid.calibrate(ms.bank(), _frames.training_frames(snakemake), cfg, regression,
+fitted = hybrid.calibrate(ms.bank, _frames.training_frames(snakemake), cfg, regression,
                           ms.window, cfg.hybrid_calibration)
 fitted.save(Path(snakemake.output.npz).parent)
 _log.progress(snakemake, f"hybrid: window {regression.kind} expert, penalty "

@@ -13,7 +13,7 @@ from avmap.synthesis import subsets, synthesize, trajectory  # noqa: E402
 _log.setup(snakemake)
 ms = modelset.open_model_set(Path(snakemake.input.manifest).parent,
                              verify=False)             # the set is complete after evaluate
-bank = ms.bank()
+bank = ms.bank
 transitions = subsets.subset_transitions(pd.read_parquet(snakemake.input.assignments),
                                          bank.subsets)
 fs = _frames.frames(snakemake, (snakemake.wildcards.split,))

@@ -12,6 +12,7 @@ so stale shards of an earlier ``fhmm.shard_size`` are never read.
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 from dataclasses import dataclass, field
@@ -177,8 +178,9 @@ class ModelSet:
         return hybrid.Hybrid.load(path, self.window, len(st.audio_columns),
                                   len(st.visual_columns))
 
+    @functools.cached_property
     def bank(self) -> ModelBank:
-        """All subsets as one bank for synthesis."""
+        """All subsets as one bank for synthesis, built once per opened model set."""
         return ModelBank.from_models(self.models)
 
 

@@ -32,6 +32,6 @@ def standardised_features(ms, x: np.ndarray, rate: int, warp: float = 1.0) -> np
 def choose_warp(ms, x: np.ndarray, rate: int, grid=WARPS) -> tuple[float, dict]:
     """The warp of ``grid`` with the highest voice score of ``x`` under the model set's audio
     models, and every warp's score {warp: score}."""
-    bank = ms.bank()
+    bank = ms.bank
     scores = {w: guard.voice_score(bank, standardised_features(ms, x, rate, w)) for w in grid}
     return max(scores, key=scores.get), scores
