@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from avmap import settings
 from avmap.demo.articulation import CLASSES, PARAMS, class_aperture, class_targets
 
 ROLES = ("train", "new")
@@ -57,10 +58,7 @@ class Speaker:
     @classmethod
     def from_dict(cls, d: dict) -> "Speaker":
         """From a config entry; a clear error for an unknown key or role."""
-        unknown = set(d) - set(cls.__dataclass_fields__)
-        if unknown:
-            raise ValueError(f"corpus.demo.speakers: unknown keys {sorted(unknown)} in {d}")
-        sp = cls(**d)
+        sp = settings.from_mapping(cls, d, "corpus.demo.speakers")
         if sp.variant in IRREPRODUCIBLE_VARIANTS:
             raise ValueError(f"corpus.demo.speakers: {sp.name}: espeak-ng variant "
                              f"{sp.variant!r} does not give the same audio twice; choose "
