@@ -54,7 +54,7 @@ def test_room_keeps_length_and_level_and_smears_in_time():
 
 
 def test_speaker_settings_are_checked():
-    with pytest.raises(ValueError, match="unknown keys"):
+    with pytest.raises(ValueError, match="unknown corpus.demo.speakers settings"):
         speakers.Speaker.from_dict({"name": "a", "colour": "red"})
     with pytest.raises(ValueError, match="role"):
         speakers.Speaker.from_dict({"name": "a", "role": "guest"})
@@ -142,6 +142,11 @@ def test_speaker_norm_normalises_each_speaker_by_its_own_audio(tmp_path):
     pd.DataFrame(qc).to_csv(tmp_path / "qc.csv", index=False)
     _, norm = frames.summarise([tmp_path / "qc.csv"], tables)
     assert sorted(norm["speakers"]) == ["ann", "bob", "eve"]
+    ann = np.concatenate([pd.read_parquet(p)[list(features.FEATURE_COLUMNS)].to_numpy(
+        np.float64) for p in tables[:2]])          # ann's takes lie in two tables
+    expected = features.speaker_statistics(ann)
+    for key in ("mean", "std"):
+        np.testing.assert_allclose(norm["speakers"]["ann"][key], expected[key], rtol=1e-9)
     fs = windows.load_frames(tables, norm, splits=("test", "new_speaker"))
     assert fs.speakers == ["ann", "eve"]
     for audio in fs.audio:         # each voice centred on its own statistics, shift removed

@@ -370,9 +370,7 @@ def summarise(qc_paths, table_paths):
     audio = list(features.FEATURE_COLUMNS)
     speakers = {}
     if mode == "meanvar":
-        every = pd.concat(tables, ignore_index=True)
-        speakers = {str(s): features.speaker_statistics(g[audio].to_numpy(np.float64))
-                    for s, g in every.groupby("speaker", sort=True)}
+        speakers = _speaker_statistics(tables)
         tables = [_speaker_normalised(t, speakers) for t in tables]
     train = [t[_source(t).isin(good)] for t in tables]
     if not any(len(t) for t in train):
@@ -399,6 +397,26 @@ def _source(table: pd.DataFrame) -> pd.Series:
     """The take each frame comes from (an augmented copy's original; tables without the
     column: the utterance)."""
     return table["source"] if "source" in table else table["utterance"]
+
+
+def _speaker_statistics(tables: list[pd.DataFrame]) -> dict:
+    """{speaker: :func:`avmap.frontend.features.speaker_statistics`} over every frame of the
+    frame ``tables``, accumulated table by table (two passes of per-speaker sums: the mean,
+    then the squared deviations), so no table of the whole corpus is built."""
+    audio = list(features.FEATURE_COLUMNS)
+    n, total = {}, {}
+    for t in tables:
+        for s, g in t.groupby("speaker", sort=False):
+            x = g[audio].to_numpy(np.float64)
+            n[str(s)] = n.get(str(s), 0) + len(x)
+            total[str(s)] = total.get(str(s), 0.0) + x.sum(0)
+    mean = {s: total[s] / n[s] for s in n}
+    sq = dict.fromkeys(n, 0.0)
+    for t in tables:
+        for s, g in t.groupby("speaker", sort=False):
+            sq[str(s)] = sq[str(s)] + ((g[audio].to_numpy(np.float64) - mean[str(s)]) ** 2).sum(0)
+    return {s: {"mean": mean[s].tolist(),
+                "std": np.maximum(np.sqrt(sq[s] / n[s]), 1e-6).tolist()} for s in sorted(n)}
 
 
 def _speaker_normalised(table: pd.DataFrame, speakers: dict) -> pd.DataFrame:
