@@ -204,6 +204,40 @@ def fold_stats(x: np.ndarray, targets: list, groups: np.ndarray, n_folds: int = 
     return x_mean, y_means, stats, len(x)
 
 
+def _blocks(rows: np.ndarray) -> list:
+    """``rows`` in blocks of about :data:`ROWS_PER_BLOCK`."""
+    return np.array_split(rows, max(1, len(rows) // ROWS_PER_BLOCK))
+
+
+def held_out_rows(groups: np.ndarray, n_folds: int, max_rows: int):
+    """(fit rows, held-out rows) for training a network with early stopping: the held-out
+    ones are the rows of fold 0's utterances (:func:`folds`: held-out utterances, not frames,
+    whose neighbours 10 ms away are near copies), the fit ones those of the other folds (all
+    rows with one utterance); both every k-th row, k the smallest leaving at most
+    ``max_rows``."""
+    out = folds(groups, n_folds) == 0
+    k = max(1, -(-len(groups) // max_rows))
+    fit_rows = (np.flatnonzero(~out) if (~out).any() else np.flatnonzero(out))[::k]
+    return fit_rows, np.flatnonzero(out)[::k]
+
+
+def whitened_pca(x: np.ndarray, rows: np.ndarray, dims: int, max_rows: int, seed: int):
+    """(the whitened ``dims``-dim PCA of x (N, Dx) fitted on at most ``max_rows`` of ``rows``
+    (an even stride), a function of row indices giving their PCA scores (n, dims) in
+    float32, computed in blocks)."""
+    sample = x[rows[even_stride(len(rows), max_rows)]]
+    pca = PCA(min(dims, *sample.shape), whiten=True, random_state=seed).fit(sample)
+    return pca, lambda r: np.vstack([pca.transform(x[b]).astype(np.float32)
+                                     for b in _blocks(r)])
+
+
+def fold_pca(pca: PCA, weights: np.ndarray, bias: np.ndarray) -> tuple:
+    """A first layer (weights (P, H), bias (H,)) acting on whitened PCA scores, folded into
+    one acting on the raw input: (weights (Dx, H), bias (H,)), float64."""
+    w_in = (pca.components_.T / np.sqrt(pca.explained_variance_)) @ weights.astype(np.float64)
+    return w_in, bias.astype(np.float64) - pca.mean_ @ w_in
+
+
 class WindowMLP(BaseEstimator, RegressorMixin):
     """A one-hidden-layer ReLU network from the audio window to the visual window.
 
@@ -241,18 +275,9 @@ class WindowMLP(BaseEstimator, RegressorMixin):
         """x (N, Dx); y: the targets (N, Dy) or a function of row indices giving them (as
         :func:`fold_stats` takes); groups (N,) utterance of each row."""
         target = y if callable(y) else (lambda rows: y[rows])
-        out = folds(groups, self.n_folds) == 0
-        k = max(1, -(-len(x) // self.max_rows))
-        fit_rows = (np.flatnonzero(~out) if (~out).any() else np.flatnonzero(out))[::k]
-        held = np.flatnonzero(out)[::k]
-        sample = x[fit_rows[even_stride(len(fit_rows), self.max_pca_rows)]]
-        pca = PCA(min(self.pca_dims, *sample.shape), whiten=True,
-                  random_state=self.random_state).fit(sample)
-        del sample
-        blocks = lambda rows: np.array_split(rows, max(1, len(rows) // ROWS_PER_BLOCK))
-        z = lambda rows: np.vstack([pca.transform(x[b]).astype(np.float32)
-                                    for b in blocks(rows)])
-        t = lambda rows: np.vstack([target(b).astype(np.float32) for b in blocks(rows)])
+        fit_rows, held = held_out_rows(groups, self.n_folds, self.max_rows)
+        pca, z = whitened_pca(x, fit_rows, self.pca_dims, self.max_pca_rows, self.random_state)
+        t = lambda rows: np.vstack([target(b).astype(np.float32) for b in _blocks(rows)])
         z_fit, z_held, y_fit, y_held = z(fit_rows), z(held), t(fit_rows), t(held)
         best = None
         for alpha in sorted(self.alphas):
@@ -261,10 +286,8 @@ class WindowMLP(BaseEstimator, RegressorMixin):
                 best = (alpha, err, epochs, net)
         self.alpha_, err, self.n_epochs_, (w, b) = best
         self.residual_var_ = err.astype(np.float64)
-        scale = pca.components_.T / np.sqrt(pca.explained_variance_)        # (Dx, P)
-        w_in = scale @ w[0].astype(np.float64)
-        self.layers_ = [(w_in, b[0] - pca.mean_ @ w_in), (w[1].astype(np.float64),
-                                                          b[1].astype(np.float64))]
+        self.layers_ = [fold_pca(pca, w[0], b[0]), (w[1].astype(np.float64),
+                                                    b[1].astype(np.float64))]
         return self
 
     def _train(self, alpha, z_fit, y_fit, z_held, y_held):
