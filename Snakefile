@@ -52,5 +52,6 @@ rule all:
         f"{RESULTS}/features/norm.json",
         f"{RESULTS}/qc/training.csv",
         f"{RESULTS}/metrics.csv",
+        f"{RESULTS}/mouth_cues.csv",
         f"{RESULTS}/report.html",
         SCREENSHOTS,

@@ -94,3 +94,8 @@ baselines:
   mlp_pca_dims: 128        # whitened PCA of the audio window it reads
   mlp_max_frames: 100000   # it trains on an even stride of at most this many frames
   seed: 0
+
+mouth_shapes:              # Rhubarb shapes from the audio (needs phone alignments in the corpus)
+  hidden: 256              # classifier: ReLU units
+  alpha: 1.0               # its L2 penalty
+  seed: 0

@@ -10,14 +10,15 @@ import yaml
 from avmap import baselines, settings
 from avmap.demo import generator
 from avmap.frontend import frames
-from avmap.model import clustering, training
+from avmap.model import clustering, mouth_shapes, training
 from avmap.synthesis import synthesize
 
 REPO = Path(__file__).resolve().parents[1]
 SCHEMA = yaml.safe_load((REPO / "workflow" / "schemas" / "config.schema.yaml").read_text())
 SECTIONS = {"frontend": frames.FrontEndConfig, "clustering": clustering.ClusteringConfig,
             "fhmm": training.FhmmConfig, "synthesis": synthesize.SynthesisConfig,
-            "baselines": baselines.BaselineConfig, "corpus.demo": generator.DemoConfig}
+            "baselines": baselines.BaselineConfig, "corpus.demo": generator.DemoConfig,
+            "mouth_shapes": mouth_shapes.ShapeConfig}
 
 
 def _keys(node, path=()):

@@ -1,82 +1,273 @@
-"""Exports for animation tools: Rhubarb mouth cues and ARKit blendshape weights."""
+"""Exports for animation tools: phone alignments and their Rhubarb shapes, Rhubarb's cue timing
+and file formats, the shape classifier, ARKit weights and Live Link Face's CSV."""
 import json
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from avmap.output import exports
+from avmap.demo import generator
+from avmap.frontend import phones, windows
+from avmap.model import mouth_shapes
+from avmap.output import arkit, rhubarb, rhubarb_cli
 
 
-def _stream(proto: np.ndarray, frames=(30, 30, 30)):
-    """FAP stream: silence at neutral, ``proto`` held while speaking, silence; and speech."""
-    a, b, c = frames
-    x = np.zeros((a + b + c, len(exports.FAP_COLUMNS)))
-    x[a:a + b] = proto
-    speech = np.zeros(a + b + c, bool)
-    speech[a:a + b] = True
-    return dict(zip(exports.FAP_COLUMNS, x.T)), speech
+# ---------------------------------------------------------------- phones
 
 
-@pytest.mark.parametrize("shape", sorted(exports.RHUBARB_PROTOTYPES))
-def test_each_shape_prototype_gives_its_cue(shape):
-    faps, speech = _stream(0.9 * exports.RHUBARB_PROTOTYPES[shape])
-    cues = exports.mouth_cues(faps, speech, extended="GX")
-    assert cues == [(0.0, 0.3, "X"), (0.3, 0.6, shape), (0.6, 0.9, "X")]
+def test_phone_files_are_read_and_bad_ones_refused_naming_the_line(tmp_path):
+    good = tmp_path / "good.tsv"
+    good.write_text("0.000\t0.100\tsil\n0.100\t0.180\tHH\n0.180\t0.400\tAH1\n0.400\t0.5\tsp\n")
+    assert phones.read_phones(good) == [(0.0, 0.1, "sil"), (0.1, 0.18, "HH"),
+                                        (0.18, 0.4, "AH"), (0.4, 0.5, "sil")]
+    for text, what in (("0.0\t0.1\n", "line 1: .* is not start<TAB>end<TAB>phone"),
+                       ("0.0\tx\tAA\n", "line 1: times"),
+                       ("0.2\t0.1\tAA\n", "line 1: the phone ends"),
+                       ("0.0\t0.1\tAA\n0.1\t0.2\tQQ\n", "line 2: 'QQ' is not an ARPAbet"),
+                       ("0.0\t0.3\tAA\n0.2\t0.4\tB\n", "line 2: starts at 0.2 s, before")):
+        bad = tmp_path / "bad.tsv"
+        bad.write_text(text)
+        with pytest.raises(phones.PhoneFileError, match=f"bad.tsv, {what}"):
+            phones.read_phones(bad)
 
 
-def test_extended_shapes_and_reduced_marker_sets():
-    faps, speech = _stream(exports.RHUBARB_PROTOTYPES["G"])
-    assert exports.mouth_cues(faps, speech, extended="") == [(0.0, 0.9, "A")]   # no G, no X
-    faps, speech = _stream(exports.RHUBARB_PROTOTYPES["D"])
-    reduced = {c: faps[c] for c in ("fap51", "fap52", "fap53", "fap54")}    # 4 markers
-    assert [c[2] for c in exports.mouth_cues(reduced, speech)] == ["X", "D", "X"]
+@pytest.mark.parametrize("phone, duration, shapes", [
+    ("P", 0.08, [("A", 1.0)]), ("M", 0.08, [("A", 1.0)]), ("AA", 0.15, [("D", 1.0)]),
+    ("AE", 0.15, [("C", 1.0)]), ("AO", 0.15, [("E", 1.0)]), ("UW", 0.15, [("F", 1.0)]),
+    ("W", 0.06, [("F", 1.0)]), ("F", 0.1, [("G", 1.0)]), ("V", 0.1, [("G", 1.0)]),
+    ("L", 0.25, [("H", 1.0)]), ("L", 0.08, [("B", 1.0)]), ("S", 0.1, [("B", 1.0)]),
+    ("AH", 0.1, [("C", 1.0)]), ("AH", 0.25, [("D", 1.0)]), ("ER", 0.05, [("B", 1.0)]),
+    ("ER", 0.12, [("E", 1.0)]), ("OW", 0.2, [("E", 0.6), ("F", 0.4)]),
+    ("AY", 0.3, [("D", 0.6), ("B", 0.4)]), ("sil", 0.3, [("X", 1.0)])])
+def test_each_phone_takes_rhubarbs_shape(phone, duration, shapes):
+    assert phones.phone_shapes(phone, duration) == shapes
 
 
-def test_short_cues_merge_into_their_longer_neighbour():
-    d, f = exports.RHUBARB_PROTOTYPES["D"], exports.RHUBARB_PROTOTYPES["F"]
-    x = np.vstack([np.repeat(d[None], 20, 0), np.repeat(f[None], 3, 0),
-                   np.repeat(d[None], 10, 0), np.repeat(f[None], 20, 0)])
-    cues = exports.mouth_cues(dict(zip(exports.FAP_COLUMNS, x.T)), np.ones(len(x), bool))
-    assert cues == [(0.0, 0.33, "D"), (0.33, 0.53, "F")]          # the 30 ms F joins the Ds
+def test_frame_shapes_follow_the_phone_times():
+    t = np.arange(60) * 0.01 + 0.0125
+    got = phones.frame_shapes([(0.1, 0.2, "M"), (0.2, 0.45, "OW")], t)
+    assert set(got[t < 0.1]) == {"X"} and set(got[(t >= 0.1) & (t < 0.2)]) == {"A"}
+    assert set(got[(t >= 0.2) & (t < 0.35)]) == {"E"} and set(got[(t >= 0.35) & (t < 0.45)]) \
+        == {"F"} and set(got[t >= 0.45]) == {"X"}
 
 
-def test_rhubarb_tsv_and_json_layouts(tmp_path):
-    cues = [(0.0, 0.05, "X"), (0.05, 0.27, "D"), (0.27, 0.43, "B"), (0.43, 0.47, "X")]
-    exports.write_rhubarb(tmp_path / "hi.tsv", cues, 0.478)
-    assert (tmp_path / "hi.tsv").read_text() == "0.00\tX\n0.05\tD\n0.27\tB\n0.43\tX\n0.47\tX\n"
-    exports.write_rhubarb(tmp_path / "hi.json", cues, 0.478, "hi.wav")
-    text = (tmp_path / "hi.json").read_text()
-    assert '{ "start": 0.05, "end": 0.27, "value": "D" }' in text
-    body = json.loads(text)
-    assert body["metadata"] == {"soundFile": "hi.wav", "duration": 0.47}
-    assert [(c["start"], c["end"], c["value"]) for c in body["mouthCues"]] == cues
+def test_the_demo_writes_espeak_phonemes_as_arpabet():
+    events = [("_", 0.0), ("h", 0.3), ("@", 0.35), ("l", 0.4), ("oU", 0.5), ("_", 0.7),
+              ("_", 0.7)]
+    assert generator.phone_alignment(events) == [
+        (0.0, 0.3, "sil"), (0.3, 0.35, "HH"), (0.35, 0.4, "AX"), (0.4, 0.5, "L"),
+        (0.5, 0.7, "OW")]
+    assert phones.arpabet_of_espeak("aI@") == "AY" and phones.arpabet_of_espeak("t[") == "T"
 
 
-@pytest.mark.parametrize("name", list(exports.ARKIT_EXTREMES))
-def test_arkit_weights_round_trip_each_blendshape(name):
-    i = list(exports.ARKIT_EXTREMES).index(name)
-    weights = np.array([0.0, 0.3, 0.8, 1.4])                     # 1.4: clipped to 1
-    faps = dict(zip(exports.FAP_COLUMNS, (weights[:, None] * exports.ARKIT_BASIS[i]).T))
-    got = exports.arkit_weights(faps)
-    np.testing.assert_allclose(got[name], np.minimum(weights, 1.0), atol=1e-6)
-    others = np.array([v for k, v in got.items() if k != name])
-    assert others.max() < 1e-6
+# ---------------------------------------------------------------- Rhubarb's cue timing
 
 
-def test_arkit_weights_of_a_mixed_pose_and_live_link_layout(tmp_path):
-    names = list(exports.ARKIT_EXTREMES)
-    mix = 0.5 * exports.ARKIT_BASIS[names.index("JawOpen")] \
-        + 0.4 * exports.ARKIT_BASIS[names.index("MouthSmileLeft")]
-    got = exports.arkit_weights(dict(zip(exports.FAP_COLUMNS, mix[:, None])))
-    assert got["JawOpen"][0] == pytest.approx(0.5) and got["MouthSmileLeft"][0] == \
-        pytest.approx(0.4)
-    n = exports.write_live_link_csv(tmp_path / "take.csv", {k: np.repeat(v, 130) for k, v in
-                                                            got.items()}, 60)
-    table = pd.read_csv(tmp_path / "take.csv", dtype={"Timecode": str})
-    assert n == 130 and list(table.columns) == ["Timecode", "BlendShapeCount",
-                                                *exports.LIVE_LINK_COLUMNS]
-    assert (table["BlendShapeCount"] == 61).all() and len(exports.LIVE_LINK_COLUMNS) == 61
+def _frames(*runs):
+    return np.concatenate([np.full(n, s) for s, n in runs])
+
+
+def test_cues_cover_the_recording_and_short_shapes_merge():
+    labels = _frames(("X", 30), ("B", 20), ("C", 3), ("B", 20), ("X", 27))
+    cues = rhubarb.cues_from_frames(labels, 1.004)
+    assert cues == [(0, 30, "X"), (30, 73, "B"), (73, 100, "X")]     # the 3-frame C merged
+    assert cues[-1][1] == 100                    # ends at the duration (truncated to cs)
+
+
+def test_pauses_hold_relax_or_close_as_rhubarbs():
+    hold = rhubarb.cues_from_frames(_frames(("B", 20), ("X", 10), ("C", 20)), 0.5)
+    assert hold == [(0, 30, "B"), (30, 50, "C")]                   # < 12 cs: B held
+    relax = rhubarb.cues_from_frames(_frames(("E", 20), ("X", 20), ("B", 20)), 0.6)
+    assert relax == [(0, 20, "E"), (20, 40, "C"), (40, 60, "B")]   # E relaxes to C
+    close = rhubarb.cues_from_frames(_frames(("E", 20), ("X", 40), ("B", 20)), 0.8)
+    assert [c[2] for c in close] == ["E", "X", "B"]
+
+
+def test_tweens_are_inserted_between_rhubarbs_pairs():
+    early = rhubarb.cues_from_frames(_frames(("D", 30), ("A", 30)), 0.6)
+    assert early == [(0, 22, "D"), (22, 30, "C"), (30, 60, "A")]   # D->A: C, early, 8 cs
+    late = rhubarb.cues_from_frames(_frames(("B", 10), ("D", 12), ("X", 60)), 0.82)
+    assert late == [(0, 10, "B"), (10, 22, "D"), (22, 30, "C"), (30, 82, "X")]
+
+
+def test_shapes_outside_the_extended_set_become_basic_ones():
+    labels = _frames(("X", 20), ("G", 20), ("H", 20), ("X", 20))
+    assert rhubarb.cues_from_frames(labels, 0.8, "GHX") == [(0, 20, "X"), (20, 40, "G"),
+                                                            (40, 60, "H"), (60, 80, "X")]
+    assert rhubarb.cues_from_frames(labels, 0.8, "") == [(0, 40, "A"), (40, 60, "C"),
+                                                         (60, 80, "A")]
+    with pytest.raises(ValueError, match="Q is not an extended shape"):
+        rhubarb.cues_from_frames(labels, 0.8, "GQ")
+
+
+# ---------------------------------------------------------------- Rhubarb's formats
+
+CUES = [(0, 5, "X"), (5, 27, "D"), (27, 43, "B"), (43, 47, "X")]
+
+
+def test_tsv_json_xml_and_dat_are_written_as_rhubarbs_exporters(tmp_path):
+    wav = tmp_path / 'say "hi".wav'
+    path = os.path.abspath(wav)
+    tsv = rhubarb.write_cues(tmp_path / "a.tsv", CUES, "tsv", wav)
+    assert tsv == "0.00\tX\n0.05\tD\n0.27\tB\n0.43\tX\n0.47\tX\n"
+    text = rhubarb.write_cues(tmp_path / "a.json", CUES, "json", wav)
+    assert text == ('{\n  "metadata": {\n    "soundFile": ' + json.dumps(path) + ',\n'
+                    '    "duration": 0.47\n  },\n  "mouthCues": [\n'
+                    '    { "start": 0.00, "end": 0.05, "value": "X" },\n'
+                    '    { "start": 0.05, "end": 0.27, "value": "D" },\n'
+                    '    { "start": 0.27, "end": 0.43, "value": "B" },\n'
+                    '    { "start": 0.43, "end": 0.47, "value": "X" }\n  ]\n}\n')
+    xml = rhubarb.write_cues(tmp_path / "a.xml", CUES, "xml", wav)
+    escaped = path.replace('"', "&quot;")
+    assert xml.splitlines()[:5] == ['<?xml version="1.0" encoding="utf-8"?>', "<rhubarbResult>",
+                                    "  <metadata>", f"    <soundFile>{escaped}</soundFile>",
+                                    "    <duration>0.47</duration>"]
+    assert '    <mouthCue start="0.05" end="0.27">D</mouthCue>' in xml.splitlines()
+    for fmt in ("tsv", "json", "xml"):
+        assert rhubarb.read_cues(tmp_path / f"a.{fmt}") == [(a / 100, b / 100, s)
+                                                            for a, b, s in CUES]
+    # Moho: frame 1 + int(fps x start), a cue on the frame of the last skipped, the end
+    assert rhubarb.write_cues(None, CUES, "dat", wav) == "MohoSwitch1\n1 X\n2 D\n7 B\n11 X\n12 X\n"
+    assert rhubarb.write_cues(None, CUES, "dat", wav, dat_frame_rate=30,
+                              dat_preston_blair=True) == \
+        "MohoSwitch1\n1 rest\n2 AI\n9 etc\n13 rest\n15 rest\n"
+    with pytest.raises(ValueError, match="between 24 and 100"):
+        rhubarb.write_cues(None, CUES, "dat", wav, dat_frame_rate=12)
+
+
+# ---------------------------------------------------------------- the shape classifier
+
+
+def test_the_shape_classifier_learns_shapes_from_windows_and_round_trips(tmp_path):
+    rng = np.random.default_rng(0)
+    takes, shapes = [], []
+    for k in range(10):
+        labels = rng.choice(list("ABDX"), size=20).repeat(15)
+        centre = {"A": 0.0, "B": 1.0, "D": 2.0, "X": -1.5}
+        audio = np.array([[centre[s]] * 4 for s in labels]) + 0.3 * rng.normal(size=(300, 4))
+        takes.append(audio)
+        shapes.append(labels)
+    fs = windows.FrameSet([f"u{k}" for k in range(10)], ["train"] * 10, [np.zeros((300, 1))] * 10,
+                          takes, [np.ones(300, bool)] * 10, ["fap52"], ["a00"] * 4,
+                          np.zeros(1), np.ones(1), mouth_shapes=shapes)
+    est, n = mouth_shapes.train(fs, 5, mouth_shapes.ShapeConfig(hidden=32, alpha=0.1))
+    assert n == 10 and est.held_out_accuracy_ > 0.9
+    mouth_shapes.save(tmp_path, est, n)
+    back = mouth_shapes.load(tmp_path)
+    x = mouth_shapes.frame_windows(takes[0], 5)
+    assert np.array_equal(back.predict(x), est.predict(x))
+    assert (est.predict(x) == shapes[0]).mean() > 0.9
+    assert "held-out frame accuracy" in mouth_shapes.describe(tmp_path)
+    # without phone alignments: no classifier, and an earlier one is removed
+    mouth_shapes.save(tmp_path, None, 0)
+    assert mouth_shapes.load(tmp_path) is None and "no classifier" in \
+        mouth_shapes.describe(tmp_path)
+
+
+# ---------------------------------------------------------------- ARKit
+
+CAL = {"rest": {c: 5.0 for c in arkit.FAP_COLUMNS}, "range": {"V": 300.0, "W": 200.0,
+                                                              "C": 100.0}}
+
+
+def _pose(n=1, **d):
+    return {c: np.full(n, 5.0 + d.get(c, 0.0)) for c in arkit.FAP_COLUMNS}
+
+
+def test_the_rest_pose_maps_to_zero_and_a_jaw_opening_to_jaw_open_only():
+    rest = arkit.arkit_weights(_pose(), CAL)
+    assert max(v.max() for v in rest.values()) < 0.05
+    opened = arkit.arkit_weights(_pose(fap52=-150.0, fap57=-130.0, fap58=-130.0), CAL)
+    assert opened["JawOpen"][0] == pytest.approx(0.5)
+    assert opened["MouthClose"][0] == 0 and opened["MouthPressLeft"][0] == 0
+    assert max(v[0] for k, v in opened.items() if k != "JawOpen") < 0.05
+
+
+def test_mouth_close_needs_an_open_jaw_and_presses_a_closing_of_the_lips():
+    closed = arkit.arkit_weights(_pose(fap52=-90.0, fap51=90.0), CAL)   # lips meet, jaw open
+    assert closed["JawOpen"][0] == pytest.approx(0.3) and closed["MouthClose"][0] == \
+        pytest.approx(0.3)
+    pressed = arkit.arkit_weights(_pose(fap55=20.0, fap57=10.0, fap56=20.0, fap58=10.0), CAL)
+    assert pressed["MouthPressLeft"][0] == pytest.approx(0.1) and pressed["JawOpen"][0] == 0
+    rng = np.random.default_rng(1)
+    noisy = arkit.arkit_weights({c: 5.0 + rng.normal(0, 150, 500) for c in arkit.FAP_COLUMNS},
+                                CAL)
+    assert (noisy["MouthClose"] <= noisy["JawOpen"]).all()
+    assert all(((v >= 0) & (v <= 1)).all() for v in noisy.values())
+    smile = arkit.arkit_weights(_pose(fap59=50.0, fap53=40.0), CAL)
+    assert smile["MouthSmileLeft"][0] == pytest.approx(0.5) and smile["MouthSmileRight"][0] == 0
+
+
+def test_calibration_takes_each_speakers_rest_and_range():
+    rng = np.random.default_rng(2)
+    n = 400
+    speech = np.r_[np.zeros(100, bool), np.ones(300, bool)]
+    vis = np.zeros((n, 2))
+    vis[:, 0] = np.where(speech, -rng.uniform(0, 200, n), 0) + 10.0     # fap52 drops in speech
+    vis[:, 1] = rng.normal(0, 1, n)
+    audio = np.where(speech, 5.0, -5.0)[:, None] + rng.normal(0, 0.1, (n, 1))
+    fs = windows.FrameSet(["u1", "u1.aug1"], ["train"] * 2, [vis, vis + 100], [audio, audio],
+                          [np.ones(n, bool)] * 2, ["fap52", "fap53"], ["a00"], np.zeros(2),
+                          np.ones(2), speakers=["s", "s.aug1"])
+    cal = arkit.calibrate(fs)
+    assert list(cal["speakers"]) == ["s"]                  # the augmented copy left out
+    assert cal["pooled"]["rest"]["fap52"] == pytest.approx(10.0)   # the frames without speech
+    assert cal["pooled"]["range"]["V"] == pytest.approx(200, rel=0.02)
+
+
+def test_live_link_face_csv_loads_as_a_real_captures_loader_reads_it(tmp_path):
+    weights = arkit.arkit_weights(_pose(130, fap52=-150.0), CAL)
+    assert arkit.write_live_link_csv(tmp_path / "take.csv", weights, 60) == 130
+    f = tmp_path / "take.csv"
+    curves = pd.read_csv(f).drop(columns=["Timecode", "BlendshapeCount"])    # the loader line
+    assert list(curves.columns) == list(arkit.LIVE_LINK_COLUMNS) and len(curves) == 130
+    assert curves["JawOpen"].iloc[0] == pytest.approx(0.5) and curves["EyeBlinkLeft"].eq(0).all()
+    line = f.read_text().splitlines()[1].split(",")
+    assert line[:2] == ["00:00:00:00.000", "61"] and line[2] == "0.0000000000"
+    table = pd.read_csv(f, dtype={"Timecode": str})
     assert list(table["Timecode"][[0, 59, 60, 129]]) == ["00:00:00:00.000", "00:00:00:59.000",
                                                         "00:00:01:00.000", "00:00:02:09.000"]
-    assert table["JawOpen"].iloc[0] == pytest.approx(0.5) and table["EyeBlinkLeft"].eq(0).all()
+
+
+# ---------------------------------------------------------------- the rhubarb command line
+
+
+def test_rhubarb_command_line_answers_version_and_fails_as_rhubarb_does(tmp_path):
+    exe = [sys.executable, "-m", "avmap.output.rhubarb_cli"]
+    out = subprocess.run(exe + ["--version"], capture_output=True, text=True)
+    assert out.returncode == 0 and f"Rhubarb Lip Sync version {rhubarb.RHUBARB_VERSION}" \
+        in out.stdout
+    env = {k: v for k, v in os.environ.items() if k != rhubarb_cli.MODELS_ENV}
+    res = subprocess.run(exe + ["-f", "json", "--machineReadable", "--extendedShapes", "GHX",
+                                "-r", "pocketSphinx", str(tmp_path / "a.wav")],
+                         capture_output=True, text=True, env=env)
+    lines = [json.loads(line) for line in res.stderr.splitlines()]
+    assert res.returncode == 1 and res.stdout == ""
+    assert lines[0]["type"] == "start" and lines[-1]["type"] == "failure"
+    assert "no model set" in lines[-1]["reason"]
+
+
+def test_cue_agreement_is_measured_against_the_phone_shapes():
+    from avmap.evaluation import mouth_cues
+
+    n = 200
+    speech = np.r_[np.zeros(50, bool), np.ones(100, bool), np.zeros(50, bool)]
+    truth = np.where(speech, "B", "X")
+    audio = np.where(speech, 3.0, -3.0)[:, None] + np.zeros((n, 2))
+    fs = windows.FrameSet(["t1"], ["test"], [np.zeros((n, 1))], [audio], [np.ones(n, bool)],
+                          ["fap52"], ["a00", "a01"], np.zeros(1), np.ones(1), speakers=["s"],
+                          mouth_shapes=[truth])
+    preds = pd.DataFrame({"utterance": "t1", "frame": np.arange(n), "method": "m",
+                          "fap52": np.where(speech, rhubarb.PROTOTYPES["D"][1], 0.0)})
+    table, confusion = mouth_cues.evaluate(fs, preds, "m", None, 5)
+    got = table.set_index("source")
+    assert list(got.index) == ["faps-synthesised", "faps-recorded", "speech-b"]
+    assert got.loc["speech-b", "agreement"] == 1.0 and got.loc["speech-b", "balanced"] == 1.0
+    # the synthesised FAPs hold an open mouth where the truth is B: only X agrees
+    assert got.loc["faps-synthesised", "agreement"] == pytest.approx(0.5, abs=0.05)
+    assert got.loc["faps-synthesised", "balanced"] == pytest.approx(0.5, abs=0.05)
+    m = mouth_cues.confusion_matrix(confusion, "test", "faps-synthesised")
+    assert m.loc["X", "X"] > 90 and m.loc["B"].sum() == pytest.approx(100.0)   # less a tween

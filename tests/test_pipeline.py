@@ -21,7 +21,7 @@ from avmap import cli, corpus
 from avmap.demo import generator
 from avmap.frontend import features
 from avmap.model import fhmm, modelset
-from avmap.output import browser, exports, fapfile
+from avmap.output import browser, fapfile, rhubarb
 from avmap.synthesis import methods as registry, stream, synthesize
 from conftest import REPO
 
@@ -183,14 +183,24 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path, capsys):
     np.testing.assert_allclose(offline.filter(like="fap")[:inner],
                                piped.filter(like="fap")[:inner], atol=2e-3)
     for out_file, kind in (("t001.tsv", "rhubarb"), ("t001.json", "rhubarb"),
-                           ("t001_arkit.csv", "arkit")):
+                           ("t001.xml", "rhubarb"), ("t001_arkit.csv", "arkit")):
         assert cli.main(["synthesize", "--models", models, "--wav", str(wav), "--format", kind,
                          "--out", str(tmp_path / out_file)]) == 0
-    cues = exports.read_rhubarb_tsv(tmp_path / "t001.tsv")
-    assert cues[0] == (0.0, "X") and abs(cues[-1][0] - len(x) / rate) < 0.02
-    arkit = pd.read_csv(tmp_path / "t001_arkit.csv")
-    assert list(arkit.columns[:2]) == ["Timecode", "BlendShapeCount"]
+    cues = rhubarb.read_cues(tmp_path / "t001.json")
+    assert cues[0][2] == "X" and cues[-1][1] == np.floor(len(x) / rate * 100) / 100
+    assert rhubarb.read_cues(tmp_path / "t001.xml") == cues
+    assert len({s for _, _, s in cues}) >= 4          # the classifier's shapes, not one
+    arkit = pd.read_csv(tmp_path / "t001_arkit.csv").drop(columns=["Timecode",
+                                                                   "BlendshapeCount"])
     assert abs(len(arkit) / 60 - len(x) / rate) < 0.05 and arkit["JawOpen"].max() > 0
+    assert (arkit["MouthClose"] <= arkit["JawOpen"] + 1e-9).all()
+    _rhubarbs_integrations_run_avmap(tmp_path, models, wav, cues)
+    agreement = pd.read_csv(tmp_path / "results" / "mouth_cues.csv")
+    assert set(agreement["source"]) == {"classifier", "faps-synthesised", "faps-recorded",
+                                        "speech-b"}
+    assert "Rhubarb mouth cues" in (tmp_path / "results" / "report.html").read_text()
+    assert set(agreement["split"]) == {"validation", "test", "new_speaker"}
+    assert agreement["agreement"].between(0, 1).all()
     assert cli.main(["synthesize", "--models", models, "--wav", str(wav),
                      "--out", str(tmp_path / "t001.fap"), "--fps", "30"]) == 0
     fap = fapfile.read(tmp_path / "t001.fap")
@@ -275,16 +285,55 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path, capsys):
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
     jobs = _jobs(_snakemake(tmp_path, "-n").stdout)
     assert "demo_corpus" not in jobs and "prepare_batch" not in jobs
-    assert jobs == {"hybrid": 1, "synthesize": 3, "evaluate": 1, "animate": 2, "report": 1,
-                    "all": 1}
+    assert jobs == {"hybrid": 1, "synthesize": 3, "evaluate": 1, "mouth_cues": 1, "animate": 2,
+                    "report": 1, "all": 1}
 
     # the audio sub-cluster count reruns the audio clustering and training only
     cfg["clustering"]["n_audio"] = 2
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
     jobs = _jobs(_snakemake(tmp_path, "-n").stdout)
     assert jobs == {"audio_subclasses": 1, "train_shard": 3, "training_summary": 1,
-                    "hybrid": 1, "synthesize": 3, "evaluate": 1, "animate": 2, "report": 1,
-                    "all": 1}
+                    "hybrid": 1, "synthesize": 3, "evaluate": 1, "mouth_cues": 1, "animate": 2,
+                    "report": 1, "all": 1}
+
+
+def _rhubarbs_integrations_run_avmap(tmp_path: Path, models: str, wav: Path, cues) -> None:
+    """The rhubarb command, run with the command lines Rhubarb's integrations build, gives
+    what they parse: the Blender add-on's (JSON on stdout, read after exit), the Spine tool's
+    (stderr JSON lines until "success", then the output), the After Effects script's (-o and
+    a fatal-only log file that stays empty), and Moho's DAT."""
+    exe = str(Path(sys.executable).with_name("rhubarb"))
+    env = {**os.environ, "AVMAP_MODELS": models}
+    blender = [exe, "-f", "json", "--machineReadable", "--extendedShapes", "GHX", "-r",
+               "pocketSphinx", str(wav), "--dialogFile", str(tmp_path / "dialog.txt")]
+    res = subprocess.run(blender, capture_output=True, text=True, env=env)
+    assert res.returncode == 0, res.stderr
+    body = json.loads(res.stdout)
+    assert [(c["start"], c["end"], c["value"]) for c in body["mouthCues"]] == cues
+    assert body["metadata"]["soundFile"] == str(wav.resolve())
+    events = [json.loads(line) for line in res.stderr.splitlines()]
+    assert events[0]["type"] == "start" and events[-1]["type"] == "success"
+    assert any(e["type"] == "progress" for e in events)
+    assert any("dialog.txt ignored" in e["log"]["message"] for e in events if e["type"] == "log")
+    spine = [exe, "--machineReadable", "--recognizer", "phonetic", "--exportFormat", "json",
+             "--extendedShapes", "GX", str(wav)]
+    res = subprocess.run(spine, capture_output=True, text=True, env=env)
+    assert res.returncode == 0 and "H" not in {c["value"] for c in
+                                               json.loads(res.stdout)["mouthCues"]}
+    log, out = tmp_path / "ae_log.txt", tmp_path / "ae.json"
+    after_effects = [exe, "--dialogFile", str(tmp_path / "dialog.txt"), "--recognizer",
+                     "pocketSphinx", "--extendedShapes", "GHX", "--exportFormat", "json",
+                     "--logFile", str(log), "--logLevel", "fatal", "--output", str(out),
+                     str(wav)]
+    assert subprocess.run(after_effects, capture_output=True, env=env).returncode == 0
+    assert log.read_text().strip() == "" and json.loads(out.read_text())["mouthCues"]
+    dat = subprocess.run([exe, "-f", "dat", "--datUsePrestonBlair", "-q", str(wav)],
+                         capture_output=True, text=True, env=env)
+    assert dat.stdout.splitlines()[0] == "MohoSwitch1" and dat.stdout.splitlines()[1] == \
+        "1 rest" and dat.stderr == ""
+    assert cli.main(["rhubarb", "--models", models, "-o", str(tmp_path / "cli.tsv"),
+                     str(wav)]) == 0
+    assert [c[2] for c in rhubarb.read_cues(tmp_path / "cli.tsv")] == [c[2] for c in cues]
 
 
 def _silence_gives_the_face_at_rest(tmp_path: Path, models: str, rate: int) -> None:
@@ -301,7 +350,7 @@ def _silence_gives_the_face_at_rest(tmp_path: Path, models: str, rate: int) -> N
             assert len(faps) == features.frame_count(len(x), rate) and (faps == 0).all().all()
         assert cli.main(["synthesize", "--models", models, "--wav", str(wav), "--format",
                          "rhubarb", "--out", str(tmp_path / f"{name}.tsv")]) == 0
-        assert {s for _, s in exports.read_rhubarb_tsv(tmp_path / f"{name}.tsv")} == {"X"}
+        assert {s for _, _, s in rhubarb.read_cues(tmp_path / f"{name}.tsv")} == {"X"}
         assert cli.main(["synthesize", "--models", models, "--wav", str(wav), "--format",
                          "arkit", "--out", str(tmp_path / f"{name}_arkit.csv")]) == 0
         weights = pd.read_csv(tmp_path / f"{name}_arkit.csv").iloc[:, 2:]
@@ -315,6 +364,7 @@ def _every_damaged_model_file_is_refused(tmp_path: Path, models: str, wav: Path,
     files = json.loads((Path(models) / "checksums.json").read_text())["files"]
     kinds = {Path(n).suffix for n in files} | {"expert" for n in files if "expert" in n}
     assert {".npz", ".json", "expert"} <= kinds and "hybrid.npz" in files
+    assert {"mouth_shapes.npz", "mouth_shapes.json", "arkit.json"} <= set(files)
     damaged = tmp_path / "damaged_models"
     shutil.copytree(models, damaged)
     capsys.readouterr()

@@ -16,7 +16,7 @@ from avmap.demo import generator, tts
 from avmap.evaluation import corpus_stats
 from avmap.frontend import features
 from avmap.model import modelset
-from avmap.output import exports, fapfile, render
+from avmap.output import arkit, fapfile, render, rhubarb, rhubarb_cli
 from avmap.synthesis import guard, methods, stream, synthesize, vtln
 
 #: The paper's corpus size: 129 sentences x 5 repetitions + 9 test sentences (about 3000 s).
@@ -65,14 +65,15 @@ def _silent(wav, x: np.ndarray, rate: int) -> bool:
 
 
 #: Output extensions of each ``avmap synthesize --format``.
-FORMATS = {"faps": (".csv", ".parquet", ".fap"), "rhubarb": (".tsv", ".txt", ".json"),
-           "arkit": (".csv",)}
+FORMATS = {"faps": (".csv", ".parquet", ".fap"),
+           "rhubarb": (".tsv", ".txt", ".json", ".xml", ".dat"), "arkit": (".csv",)}
 
 
 def _check_output(path, fps: int | None = None, block: int | None = None,
                   kind: str = "faps", jobs: int | None = None) -> None:
     """Refuse output options before any work: an extension the format does not write (FAP
-    streams: .csv / .parquet / .fap; Rhubarb cues: .tsv / .txt / .json; ARKit: .csv), a
+    streams: .csv / .parquet / .fap; Rhubarb cues: .tsv / .txt / .json / .xml / .dat; ARKit:
+    .csv), a
     folder that does not exist, a frame rate outside 1..1000, a block or jobs below 1."""
     path = Path(path)
     if path.suffix.lower() not in FORMATS[kind]:
@@ -193,15 +194,31 @@ def _synthesize(args) -> int:
         out = out * st.visual_std + st.visual_mean
     times = features.frame_times(len(out))
     if args.format == "rhubarb":
-        speech = np.zeros(len(z), bool) if silent else features.speech_frames(z[:, 0])
-        cues = exports.mouth_cues(dict(zip(faps, out.T)), speech, args.extended_shapes)
-        exports.write_rhubarb(args.out, cues, len(x) / rate, str(args.wav), args.extended_shapes)
+        if silent:
+            labels = np.full(len(z), "X")
+        elif ms.mouth_shapes is not None:
+            labels = rhubarb.classified_shapes(ms.mouth_shapes, z, ms.window)
+        else:
+            labels = rhubarb.prototype_shapes(dict(zip(faps, out.T)),
+                                              features.speech_frames(z[:, 0]))
+        cues = rhubarb.cues_from_frames(labels, len(x) / rate, args.extended_shapes)
+        kind = Path(args.out).suffix.lower().lstrip(".").replace("txt", "tsv")
+        rhubarb.write_cues(args.out, cues, kind, args.wav, args.extended_shapes)
         what = f"{len(cues)} Rhubarb mouth cues"
     elif args.format == "arkit":
+        if ms.arkit is None:
+            raise ValueError(f"{args.models}: no {arkit.FILE} (the pipeline's exports rule "
+                             "writes it): rerun the pipeline for ARKit weights")
         fps = args.fps or 60
+        if silent:                       # the face at rest: the calibration's rest pose
+            out = np.tile([ms.arkit["rest"][c] for c in faps], (len(out), 1))
+            cal = ms.arkit
+        else:
+            cal = arkit.take_calibration(dict(zip(faps, out.T)),
+                                         features.speech_frames(z[:, 0]), ms.arkit)
         _, values = fapfile.resample(times, out, fps)
-        n = exports.write_live_link_csv(args.out, exports.arkit_weights(dict(zip(faps,
-                                                                              values.T))), fps)
+        n = arkit.write_live_link_csv(args.out, arkit.arkit_weights(dict(zip(faps, values.T)),
+                                                                    cal), fps)
         what = f"{n} frames of ARKit blendshape weights at {fps} fps"
     else:
         n = _save_tracks(args.out, times, faps, out, args.fps)
@@ -284,6 +301,9 @@ def _corpus_stats(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["rhubarb"]:             # Rhubarb's own flags, parsed by its parser
+        return rhubarb_cli.main(argv[1:])
     parser = argparse.ArgumentParser(prog="avmap", description=__doc__)
     parser.add_argument("-v", "--verbose", action="store_true", help="log more")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -332,16 +352,20 @@ def main(argv: list[str] | None = None) -> int:
                    help="threads synthesising blocks at once (default 1; the same output)")
     p.add_argument("--format", choices=tuple(FORMATS), default="faps",
                    help="faps: FAP streams (.csv / .parquet / .fap); rhubarb: Rhubarb Lip Sync "
-                        "mouth cues (.tsv / .txt / .json); arkit: ARKit blendshape weights as a "
-                        "Live Link Face CSV take (--fps, default 60)")
-    p.add_argument("--extended-shapes", default="X",
-                   help="Rhubarb's optional shapes to use, as its --extendedShapes (default X; "
-                        "add G for /f v/, which a rest-posture offset can fake; H needs the "
-                        "tongue and is never produced)")
+                        "mouth cues in Rhubarb's layouts (.tsv / .txt / .json / .xml / .dat); "
+                        "arkit: ARKit blendshape weights as a Live Link Face CSV take (--fps, "
+                        "default 60)")
+    p.add_argument("--extended-shapes", default="GHX",
+                   help="Rhubarb's optional shapes to use, as its --extendedShapes (default "
+                        "GHX, Rhubarb's; the others become their basic shape)")
     p.add_argument("--vtln", action="store_true",
                    help="normalise the input voice's vocal-tract length: warp the filter bank "
                         "by the factor (0.86-1.16) the audio models find most likely")
     p.set_defaults(func=_synthesize)
+    p = sub.add_parser("rhubarb", add_help=False,
+                       help="Rhubarb Lip Sync's command line (its flags, formats and "
+                            "--machineReadable messages) answered by a model set (--models or "
+                            "$AVMAP_MODELS); also installed as the command rhubarb")
     p = sub.add_parser("say", help="speak a text with espeak-ng into a WAV (any of its voices: "
                                    "en-us, de, fr, es, ...)")
     p.add_argument("--text", required=True)

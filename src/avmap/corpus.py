@@ -1,5 +1,6 @@
 """The corpus contract: a ``manifest.csv`` naming every take's C3D and WAV file, its sentence,
-repetition, split and (optionally) speaker. Shared by the demo corpus (:mod:`avmap.demo`) and
+repetition, split and (optionally) speaker, audio offset and phone alignment (a
+``start<TAB>end<TAB>phone`` file, :mod:`avmap.frontend.phones`). Shared by the demo corpus (:mod:`avmap.demo`) and
 any user corpus.
 
 Splits: ``train``, ``validation`` and ``test`` (required), and ``new_speaker`` (optional): takes
@@ -14,7 +15,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 MANIFEST_COLUMNS = ("utterance", "sentence", "repetition", "split", "c3d", "wav", "text")
-OPTIONAL_COLUMNS = ("offset_s", "speaker")
+OPTIONAL_COLUMNS = ("offset_s", "speaker", "phones")
 SPLITS = ("train", "validation", "test", "new_speaker")
 REQUIRED_SPLITS = ("train", "validation", "test")
 #: The splits every method is synthesised and scored on (those the corpus has).
@@ -36,6 +37,7 @@ class Utterance:
     text: str
     offset_s: float = 0.0  # optional manifest column: audio start minus mocap start (s)
     speaker: str = DEFAULT_SPEAKER  # optional manifest column: who speaks (any id)
+    phones: str = ""     # optional manifest column: the take's phone alignment (avmap.frontend.phones)
 
 
 #: Utterance ids become file names: letters, digits, ".", "_" and "-", not starting with ".".
@@ -107,7 +109,9 @@ def read_manifest(path: str | Path) -> list[Utterance]:
                 r["split"], _inside(path, i, "c3d", r["c3d"]),
                 _inside(path, i, "wav", r["wav"]), r["text"],
                 _value(path, i, "offset_s", r.get("offset_s") or 0.0, float),
-                (r.get("speaker") or "").strip() or DEFAULT_SPEAKER))
+                (r.get("speaker") or "").strip() or DEFAULT_SPEAKER,
+                _inside(path, i, "phones", r["phones"]) if (r.get("phones") or "").strip()
+                else ""))
     trained = {r.speaker for r in rows if r.split == "train"}
     for i, r in enumerate(rows, start=2):
         if r.split == "new_speaker" and r.speaker in trained:
@@ -127,9 +131,11 @@ def evaluated_splits(rows: list[Utterance]) -> list[str]:
 
 
 def write_manifest(path: Path, rows: list[Utterance]) -> None:
-    """Write ``rows`` as a manifest (the required columns, then speaker)."""
+    """Write ``rows`` as a manifest (the required columns, then speaker, and phones when a
+    row has a phone alignment)."""
+    extra = ("speaker", "phones") if any(r.phones for r in rows) else ("speaker",)
     with open(path, "w", newline="") as h:
-        w = csv.DictWriter(h, fieldnames=MANIFEST_COLUMNS + ("speaker",), extrasaction="ignore")
+        w = csv.DictWriter(h, fieldnames=MANIFEST_COLUMNS + extra, extrasaction="ignore")
         w.writeheader()
         for r in rows:
             w.writerow(asdict(r))

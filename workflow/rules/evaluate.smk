@@ -6,6 +6,7 @@ rule evaluate:
         norm=f"{RESULTS}/features/norm.json",
         models=expand(f"{RESULTS}/models/shard{{shard}}.npz", shard=range(N_SHARDS)),
         manifest=f"{RESULTS}/models/manifest.json",
+        exports=rules.exports.output,
     output:
         metrics=report(
             f"{RESULTS}/metrics.csv",
@@ -36,3 +37,34 @@ rule evaluate:
         splits=EVAL_SPLITS,
     script:
         "../scripts/evaluate.py"
+
+
+rule mouth_cues:
+    input:
+        tables=FRAME_TABLES,
+        norm=f"{RESULTS}/features/norm.json",
+        synthesis=expand(f"{RESULTS}/synthesis/{{split}}.parquet", split=EVAL_SPLITS),
+        default=f"{RESULTS}/default_method.json",
+        exports=rules.exports.output,
+        manifest=f"{RESULTS}/models/manifest.json",
+    output:
+        agreement=report(
+            f"{RESULTS}/mouth_cues.csv",
+            caption="../report/mouth_cues.rst",
+            category="Results",
+        ),
+        confusion=f"{RESULTS}/mouth_cues_confusion.csv",
+    log:
+        f"{LOGS}/evaluate/mouth_cues.log",
+    benchmark:
+        f"{LOGS}/benchmarks/mouth_cues.tsv"
+    conda:
+        "../envs/avmap.yaml"
+    resources:
+        mem_mb=frames_mem_mb,
+        runtime=10,
+    params:
+        window=config["clustering"]["window"],
+        splits=EVAL_SPLITS,
+    script:
+        "../scripts/mouth_cues.py"

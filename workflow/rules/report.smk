@@ -6,6 +6,7 @@ rule report:
         training_qc=f"{RESULTS}/qc/training.csv",
         metrics=f"{RESULTS}/metrics.csv",
         ci=f"{RESULTS}/metrics_ci.csv",
+        mouth_cues=f"{RESULTS}/mouth_cues.csv",
         default=f"{RESULTS}/default_method.json",
         synthesis=expand(f"{RESULTS}/synthesis/{{split}}.parquet", split=EVAL_SPLITS),
         baselines=f"{RESULTS}/synthesis/baselines.parquet",

@@ -87,3 +87,26 @@ rule hybrid:
         window=config["clustering"]["window"],
     script:
         "../scripts/hybrid.py"
+
+
+rule exports:
+    input:
+        tables=FRAME_TABLES,
+        norm=f"{RESULTS}/features/norm.json",
+    output:
+        shapes=f"{RESULTS}/models/mouth_shapes.json",
+        arkit=f"{RESULTS}/models/arkit.json",
+    log:
+        f"{LOGS}/train/exports.log",
+    benchmark:
+        f"{LOGS}/benchmarks/exports.tsv"
+    conda:
+        "../envs/avmap.yaml"
+    resources:
+        mem_mb=frames_mem_mb,
+        runtime=30,
+    params:
+        mouth_shapes=config["mouth_shapes"],
+        window=config["clustering"]["window"],
+    script:
+        "../scripts/exports.py"

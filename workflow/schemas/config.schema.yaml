@@ -577,3 +577,23 @@ properties:
         type: integer
         description: seed of the GMM and MLP fits
         default: 0
+  mouth_shapes:
+    type: object
+    description: the classifier of Rhubarb mouth shapes from the audio window, trained on the takes with a phone alignment (the manifest's phones column); without any, the cues come from the FAPs
+    additionalProperties: false
+    default: {}
+    properties:
+      hidden:
+        type: integer
+        description: ReLU units of the classifier's hidden layer
+        minimum: 1
+        default: 256
+      alpha:
+        type: number
+        description: its L2 penalty (scikit-learn's alpha)
+        minimum: 0
+        default: 1.0
+      seed:
+        type: integer
+        description: seed of its fit
+        default: 0

@@ -31,6 +31,7 @@ from avmap import settings
 from avmap.corpus import SAFE_ID, Utterance, write_manifest
 from avmap.demo import articulation, face, realism, speakers as speakers_mod
 from avmap.frontend import fap, features, voice as voice_mod
+from avmap.frontend.phones import arpabet_of_espeak, write_phones
 from avmap.demo.tts import Espeak
 
 log = logging.getLogger(__name__)
@@ -453,8 +454,17 @@ def _make_utterance(task):
                         "offset_mm": [round(float(v), 4) for v in off]}
                        for m, s, n, off in u["spikes"]]}
     (out / "truth" / f"{utt}.json").write_text(json.dumps(meta, indent=1))
+    write_phones(out / "phones" / f"{utt}.tsv", phone_alignment(u["phonemes"]))
     return Utterance(utt, str(take.sentence), take.repetition, take.split, f"c3d/{utt}.c3d",
-                     f"wav/{utt}.wav", text, speaker=take.speaker)
+                     f"wav/{utt}.wav", text, speaker=take.speaker, phones=f"phones/{utt}.tsv")
+
+
+def phone_alignment(phonemes: list[tuple[str, float]]) -> list[tuple[float, float, str]]:
+    """espeak-ng's phoneme events [(name, start s)] as a phone alignment [(start, end,
+    ARPAbet phone)] (:mod:`avmap.frontend.phones`): each phoneme lasts until the next event;
+    the last event (espeak's closing pause) ends the speech."""
+    return [(float(t), float(phonemes[k + 1][1]), arpabet_of_espeak(p))
+            for k, (p, t) in enumerate(phonemes[:-1]) if phonemes[k + 1][1] > t]
 
 
 def _write_npz(path: Path, **arrays) -> None:
@@ -471,11 +481,11 @@ def generate(out_dir: str | Path, cfg: DemoConfig, processes: int = 2) -> Path:
     """Generate the demo corpus in ``out_dir``; returns the manifest path.
 
     Layout: ``c3d/{utt}.c3d``, ``wav/{utt}.wav``, ``truth/{utt}.npz`` + ``.json``,
-    ``manifest.csv`` and ``corpus.json`` (the settings and each speaker's FAPU).
+    ``phones/{utt}.tsv`` (the phone alignment, :func:`phone_alignment`), ``manifest.csv`` and ``corpus.json`` (the settings and each speaker's FAPU).
     Deterministic: the same settings give the same bytes, whatever ran before in the process.
     """
     out = Path(out_dir)
-    for sub in ("c3d", "wav", "truth"):
+    for sub in ("c3d", "wav", "truth", "phones"):
         (out / sub).mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(cfg.seed)
     n_texts = cfg.sentences + cfg.test_sentences

@@ -13,7 +13,7 @@ from scipy.interpolate import CubicSpline
 from scipy.signal import butter, sosfiltfilt
 
 from avmap import corpus, settings
-from avmap.frontend import fap, features, mocap, voice
+from avmap.frontend import fap, features, mocap, phones, voice
 
 log = logging.getLogger(__name__)
 
@@ -195,12 +195,15 @@ def _fdp_tracks(m: mocap.Mocap, cfg: FrontEndConfig, qc: dict, ref: np.ndarray):
 
 
 def process_utterance(utt: str, split: str, c3d_path, wav_path, cfg: FrontEndConfig,
-                      offset_s: float = 0.0, speaker: str = corpus.DEFAULT_SPEAKER):
+                      offset_s: float = 0.0, speaker: str = corpus.DEFAULT_SPEAKER,
+                      phones_path=None):
     """Frame table and QC row of one utterance.
 
     Returns (table, qc). The table has columns utterance, split, speaker, frame, time (s), valid,
-    the FAP columns the markers allow (FAPU), a00..a38; empty when the utterance failed, in
-    which case qc["status"] is "failed" and qc["error"] says why.
+    the FAP columns the markers allow (FAPU), a00..a38, and with a phone alignment
+    (``phones_path``, :mod:`avmap.frontend.phones`) mouth_shape: each frame's Rhubarb shape
+    (qc["phones"]: the phones read); empty when the utterance failed, in which case
+    qc["status"] is "failed" and qc["error"] says why.
     """
     qc = {"utterance": utt, "split": split, "speaker": speaker, "status": "ok", "error": "", "deltas": cfg.deltas,
           "cmvn": cfg.cmvn, "speaker_norm": cfg.speaker_norm, "augmented": 0,
@@ -213,9 +216,13 @@ def process_utterance(utt: str, split: str, c3d_path, wav_path, cfg: FrontEndCon
           "length_mismatch_s": np.nan, "mns_source": "", "faps": "",
           "neutral_source": "", "neutral_from_s": np.nan, "neutral_to_s": np.nan,
           "neutral_speech_s": np.nan, "neutral_motion": np.nan, "neutral_flag": "",
-          "wav_rate": np.nan, "audio_rate": np.nan, "wav_notes": ""}
+          "wav_rate": np.nan, "audio_rate": np.nan, "wav_notes": "", "phones": 0}
     try:
         table = _process(utt, split, Path(c3d_path), Path(wav_path), cfg, offset_s, qc)
+        if phones_path:
+            alignment = phones.read_phones(phones_path)
+            qc["phones"] = sum(p != "sil" for _, _, p in alignment)
+            table["mouth_shape"] = phones.frame_shapes(alignment, table["time"].to_numpy())
     except (mocap.MocapError, features.AudioError, ValueError) as exc:
         log.error("%s failed: %s", utt, exc)
         log.debug("%s", traceback.format_exc())
@@ -341,7 +348,8 @@ def process_batch(rows, root, cfg: FrontEndConfig):
     tables, qcs = [], []
     for row in rows:
         table, qc = process_utterance(row.utterance, row.split, Path(root) / row.c3d,
-                                      Path(root) / row.wav, cfg, row.offset_s, row.speaker)
+                                      Path(root) / row.wav, cfg, row.offset_s, row.speaker,
+                                      Path(root) / row.phones if row.phones else None)
         tables.append(table)
         qcs.append(qc)
         log.info("%s: %s (%d of %d in this job)", row.utterance, qc["status"], len(qcs),

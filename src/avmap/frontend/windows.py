@@ -79,7 +79,8 @@ class FrameSet:
 
     visual[i] (T_i, Dv) and audio[i] (T_i, Da) are z-scored with the training statistics;
     valid[i] (T_i,) bool. skipped: utterances left out, with the reason; speakers[i]: who
-    speaks utterance i.
+    speaks utterance i; mouth_shapes[i] (T_i,) its frames' Rhubarb shapes from its phone
+    alignment (:mod:`avmap.frontend.phones`), None without one.
     """
 
     utterances: list[str]
@@ -93,6 +94,7 @@ class FrameSet:
     visual_std: np.ndarray
     skipped: dict[str, str] = field(default_factory=dict)
     speakers: list[str] = field(default_factory=list)
+    mouth_shapes: list = field(default_factory=list)
 
     def index(self) -> dict[str, int]:
         """Utterance id -> position."""
@@ -137,4 +139,6 @@ def load_frames(paths, norm: dict, splits=("train",)) -> FrameSet:
             audio = speaker_normalise(audio, norm["speakers"][str(t["speaker"].iloc[0])])
         out.audio.append((audio - st.audio_mean) / st.audio_std)
         out.valid.append(t["valid"].to_numpy(bool))
+        out.mouth_shapes.append(t["mouth_shape"].to_numpy(str) if "mouth_shape" in t
+                                and t["mouth_shape"].notna().all() else None)
     return out

@@ -19,9 +19,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from avmap.frontend import features, windows
-from avmap.model import fhmm
-from avmap.synthesis import hybrid, methods, trajectory
+from avmap.model import fhmm, mouth_shapes
 from avmap.model.bank import ModelBank
+from avmap.output import arkit
+from avmap.synthesis import hybrid, methods, trajectory
 from avmap.synthesis.synthesize import SynthesisConfig
 
 FORMAT = "avmap-model-set"
@@ -57,13 +58,14 @@ def _digest(path: Path) -> str:
 
 def model_files(directory) -> list[str]:
     """The files of the model set in ``directory``, by name: the manifest, the shards it
-    names (.npz and .json), and those of hybrid.npz / .json, expert_*.npz and synthesis.json
-    that exist."""
+    names (.npz and .json), and those of hybrid.npz / .json, expert_*.npz, synthesis.json and
+    the exports' mouth_shapes.npz / .json and arkit.json that exist."""
     directory = Path(directory)
     manifest = read_json(directory / MANIFEST)
     names = [MANIFEST] + [f"{s['file']}{ext}" for s in manifest["shards"]
                           for ext in (".npz", ".json")]
-    extra = [hybrid.FILE, Path(hybrid.FILE).with_suffix(".json").name, SYNTHESIS]
+    extra = [hybrid.FILE, Path(hybrid.FILE).with_suffix(".json").name, SYNTHESIS,
+             mouth_shapes.FILE, mouth_shapes.META, arkit.FILE]
     extra += sorted(p.name for p in directory.glob("expert_*.npz"))
     return names + [n for n in extra if (directory / n).exists()]
 
@@ -177,6 +179,16 @@ class ModelSet:
         st = self.standardiser
         return hybrid.Hybrid.load(path, self.window, len(st.audio_columns),
                                   len(st.visual_columns))
+
+    @functools.cached_property
+    def mouth_shapes(self):
+        """The Rhubarb shape classifier (:mod:`avmap.model.mouth_shapes`), None without one."""
+        return mouth_shapes.load(self.directory)
+
+    @functools.cached_property
+    def arkit(self) -> dict | None:
+        """The pooled ARKit calibration (:mod:`avmap.output.arkit`), None without arkit.json."""
+        return arkit.load(self.directory)
 
     @functools.cached_property
     def bank(self) -> ModelBank:

@@ -248,6 +248,8 @@ class ReportInputs:
     corpus_stats : :func:`avmap.evaluation.corpus_stats.compare`.
     intervals : :func:`avmap.evaluation.scoring.bootstrap` with a reference.
     wavs : {utterance: (samples, rate)} of the shown ones.
+    mouth_cues : :func:`avmap.evaluation.mouth_cues.evaluate`'s agreement table (empty for a
+    corpus without phone alignments).
     """
 
     config: dict
@@ -262,6 +264,7 @@ class ReportInputs:
     corpus_stats: pd.DataFrame | None = None
     intervals: pd.DataFrame | None = None
     wavs: dict = field(default_factory=dict)
+    mouth_cues: pd.DataFrame | None = None
 
 
 def _b64(data: bytes) -> str:
@@ -352,6 +355,8 @@ def build(inputs: ReportInputs) -> tuple[str, dict[str, bytes]]:
         "realism": _table(_realism_table(r.corpus_stats)) if r.corpus_stats is not None else "",
         "realism_close": int(r.corpus_stats["close"].sum()) if r.corpus_stats is not None else 0,
         "realism_total": len(r.corpus_stats) if r.corpus_stats is not None else 0,
+        "mouth_cues": (_table(r.mouth_cues) if r.mouth_cues is not None and len(r.mouth_cues)
+                       else ""),
         "notes": _table(notes),
         "deltas": r.config.get("frontend", {}).get("deltas", "centred"),
         "per_fap": _table(r.metrics.pivot_table(index=["method", "split"], columns="fap",

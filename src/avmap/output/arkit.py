@@ -1,0 +1,229 @@
+"""ARKit blendshape weights from group-8 FAPs, and Live Link Face's CSV take.
+
+**Calibration** (:func:`calibrate`, written to a model set's ``arkit.json``): per training
+speaker, the rest pose (each FAP's mean over its takes' leading pauses, up to 150 ms before
+the first speech frame, :func:`leading_pause`, speech by
+:func:`avmap.frontend.features.speech_frames`) and three ranges of its speech, each the 99.9th
+percentile over speech frames of a displacement d = FAP - rest (FAPU): V, the lower lip's drop
+(-d52); W, the corners' horizontal movement (|d53|, |d54|); C, their vertical one (|d59|,
+|d60|). The pooled calibration maps synthesised FAPs, which live in the training speakers'
+space: the mean rest over all speakers' leading pauses (what the models give in a pause) and
+the median of the speakers' ranges.
+
+An input's own leading pause, when it has one, gives its rest pose
+(:func:`take_calibration`): the demo's speakers, like real ones, rest in a posture that
+varies from take to take (FAP 52 over -60 .. 180 FAPU in pauses), and the models' output in a
+pause follows the training takes'.
+
+**Mapping** (:func:`arkit_weights`), with m(x) = max(x, 0), all weights clipped to [0, 1]
+(reached only beyond the speakers' 99.9th percentile):
+
+=====================  ====================================================================
+JawOpen                m(-d52) / V: the lower lip's drop (jaw and lip move together at the
+                       outer lip; group 8 cannot tell them apart)
+MouthClose             min(m(d51) / V, JawOpen): the upper lip lowered to meet a lowered
+                       lower lip, lips closed with the jaw open; never above JawOpen
+MouthRollUpper         m(m(d51) - m(-d52)) / V: the upper lip lowered beyond the lower lip
+MouthRollLower         m(d52) / V: the lower lip raised above rest (to the upper teeth)
+MouthPressLeft/Right   m(d55 + d57) / V, m(d56 + d58) / V: the lips' side points closer than
+                       at rest (FAP 55/56 + = upper lip down, 57/58 + = lower lip up)
+MouthUpperUpLeft/Right m(-d55) / V, m(-d56) / V
+MouthLowerDownL/R      m(m(-d57) - m(-d52)) / V, m(m(-d58) - m(-d52)) / V: the lower lip's
+                       side dropping more than its middle
+MouthPucker            r (1 - JawOpen), r = (m(-d53) + m(-d54)) / 2 / W: corners drawn in,
+                       lips closed
+MouthFunnel            r JawOpen: corners drawn in, lips open
+MouthStretchLeft/Right m(d53) / W, m(d54) / W
+MouthSmileLeft/Right   m(d59) / C, m(d60) / C
+MouthFrownLeft/Right   m(-d59) / C, m(-d60) / C
+MouthLeft/Right        m(s) / W, m(-s) / W, s = (d53 - d54) / 2: both corners to one side
+=====================  ====================================================================
+
+Left / Right are the subject's sides (FAP 53, 55, 57, 59 are the left ones). Shapes the
+outer-lip FAPs cannot show (eyes, brows, cheeks, nose, tongue, JawForward and JawLeft /
+Right: group 8 has no depth and no jaw marker; MouthShrug*, MouthDimple*) are 0.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from avmap.frontend import features, windows
+
+#: The calibration's file in a model set.
+FILE = "arkit.json"
+#: Percentile of a speaker's speech displacements that a range is.
+RANGE_PERCENTILE = 99.9
+#: The shapes :func:`arkit_weights` computes.
+SHAPES = ("JawOpen", "MouthClose", "MouthRollUpper", "MouthRollLower", "MouthPressLeft",
+          "MouthPressRight", "MouthUpperUpLeft", "MouthUpperUpRight", "MouthLowerDownLeft",
+          "MouthLowerDownRight", "MouthPucker", "MouthFunnel", "MouthStretchLeft",
+          "MouthStretchRight", "MouthSmileLeft", "MouthSmileRight", "MouthFrownLeft",
+          "MouthFrownRight", "MouthLeft", "MouthRight")
+FAP_COLUMNS = tuple(f"fap{n}" for n in range(51, 61))
+
+#: The columns of a Live Link Face CSV take, in the app's order (52 blendshapes, then head and
+#: eye rotations: BlendshapeCount 61).
+LIVE_LINK_COLUMNS = (
+    "EyeBlinkLeft", "EyeLookDownLeft", "EyeLookInLeft", "EyeLookOutLeft", "EyeLookUpLeft",
+    "EyeSquintLeft", "EyeWideLeft", "EyeBlinkRight", "EyeLookDownRight", "EyeLookInRight",
+    "EyeLookOutRight", "EyeLookUpRight", "EyeSquintRight", "EyeWideRight", "JawForward",
+    "JawRight", "JawLeft", "JawOpen", "MouthClose", "MouthFunnel", "MouthPucker", "MouthRight",
+    "MouthLeft", "MouthSmileLeft", "MouthSmileRight", "MouthFrownLeft", "MouthFrownRight",
+    "MouthDimpleLeft", "MouthDimpleRight", "MouthStretchLeft", "MouthStretchRight",
+    "MouthRollLower", "MouthRollUpper", "MouthShrugLower", "MouthShrugUpper", "MouthPressLeft",
+    "MouthPressRight", "MouthLowerDownLeft", "MouthLowerDownRight", "MouthUpperUpLeft",
+    "MouthUpperUpRight", "BrowDownLeft", "BrowDownRight", "BrowInnerUp", "BrowOuterUpLeft",
+    "BrowOuterUpRight", "CheekPuff", "CheekSquintLeft", "CheekSquintRight", "NoseSneerLeft",
+    "NoseSneerRight", "TongueOut", "HeadYaw", "HeadPitch", "HeadRoll", "LeftEyeYaw",
+    "LeftEyePitch", "LeftEyeRoll", "RightEyeYaw", "RightEyePitch", "RightEyeRoll")
+
+
+#: Frames (10 ms) between the end of a take's leading pause and its first speech frame that
+#: the rest pose leaves out (the lips move ahead of the sound).
+REST_MARGIN_FRAMES = 15
+
+
+def leading_pause(speech: np.ndarray) -> np.ndarray:
+    """(T,) bool: the frames of a take before its first speech frame, less
+    :data:`REST_MARGIN_FRAMES` (none without speech: all frames)."""
+    first = int(np.argmax(speech)) if speech.any() else len(speech) + REST_MARGIN_FRAMES
+    return np.arange(len(speech)) < first - REST_MARGIN_FRAMES
+
+
+def speaker_calibration(faps: np.ndarray, columns: list[str], speech: np.ndarray,
+                        rest: np.ndarray) -> dict:
+    """{"rest": {column: FAPU}, "range": {"V", "W", "C"}, "rest_frames": n} of one speaker's
+    valid frames faps (T, F), with ``speech`` (T,) bool its speech frames and ``rest`` (T,)
+    bool those of its takes' leading pauses (module docstring); a range whose FAPs are
+    missing is 1."""
+    rest_rows = faps[rest] if rest.any() else faps[~speech] if (~speech).any() else faps
+    pose = dict(zip(columns, rest_rows.mean(0).tolist()))
+    moving = faps[speech] if speech.any() else faps
+    d = {c: moving[:, k] - pose[c] for k, c in enumerate(columns)}
+    pct = lambda parts: (float(max(np.percentile(np.concatenate(parts), RANGE_PERCENTILE),
+                                   1e-6)) if parts else 1.0)
+    have = lambda *cs: [d[c] for c in cs if c in d]
+    return {"rest": pose, "rest_frames": int(len(rest_rows)),
+            "range": {"V": pct([np.maximum(-x, 0) for x in have("fap52")]),
+                      "W": pct([np.abs(x) for x in have("fap53", "fap54")]),
+                      "C": pct([np.abs(x) for x in have("fap59", "fap60")])}}
+
+
+def calibrate(fs: windows.FrameSet) -> dict:
+    """The ARKit calibration of the training frames ``fs`` (augmented copies, which repeat
+    their take's lips, left out): {"speakers": {name: :func:`speaker_calibration`},
+    "pooled": their rest frames' mean rest and their median ranges}."""
+    per = {}
+    for utt, spk, vis, aud, valid in zip(fs.utterances, fs.speakers, fs.visual, fs.audio,
+                                         fs.valid):
+        if ".aug" in utt:
+            continue
+        speech = features.speech_frames(aud[:, 0])
+        raw = (vis * fs.visual_std + fs.visual_mean)[valid]
+        per.setdefault(spk, []).append((raw, speech[valid], leading_pause(speech)[valid]))
+    if not per:
+        raise ValueError("no training frames to calibrate the ARKit mapping on")
+    speakers = {s: speaker_calibration(np.vstack([t[0] for t in takes]), fs.visual_columns,
+                                       np.concatenate([t[1] for t in takes]),
+                                       np.concatenate([t[2] for t in takes]))
+                for s, takes in sorted(per.items())}
+    cals = list(speakers.values())
+    weights = np.array([c["rest_frames"] for c in cals], float)
+    pooled = {"rest": {col: float(np.average([c["rest"][col] for c in cals], weights=weights))
+                       for col in fs.visual_columns},
+              "range": {k: float(np.median([c["range"][k] for c in cals]))
+                        for k in ("V", "W", "C")}}
+    return {"speakers": speakers, "pooled": pooled}
+
+
+def take_calibration(faps: dict[str, np.ndarray], speech: np.ndarray,
+                     calibration: dict) -> dict:
+    """``calibration`` with the rest pose of one input: the mean of its FAP streams (column ->
+    (T,)) over its leading pause (:func:`leading_pause` of ``speech`` (T,) bool), as a
+    capture is calibrated on the neutral face at its start; the calibration's own rest when
+    the input starts with speech."""
+    pause = leading_pause(np.asarray(speech, bool))
+    if not pause.any():
+        return calibration
+    rest = {c: float(np.mean(np.asarray(v, float)[pause])) for c, v in faps.items()}
+    return {"rest": {**calibration["rest"], **rest}, "range": calibration["range"]}
+
+
+def save(directory, calibration: dict) -> Path:
+    """Write ``directory``/arkit.json."""
+    path = Path(directory) / FILE
+    path.write_text(json.dumps(calibration, indent=1))
+    return path
+
+
+def load(directory) -> dict | None:
+    """The pooled calibration of the model set in ``directory``, None without arkit.json."""
+    path = Path(directory) / FILE
+    return json.loads(path.read_text())["pooled"] if path.exists() else None
+
+
+def arkit_weights(faps: dict[str, np.ndarray], calibration: dict) -> dict[str, np.ndarray]:
+    """ARKit weights in [0, 1]: name -> (T,) for :data:`SHAPES` (module docstring), from FAP
+    streams ``faps`` (column -> (T,) FAPU) and a calibration {"rest", "range"}. A shape whose
+    FAPs the stream lacks is 0."""
+    n = len(next(iter(faps.values())))
+    rest, rng = calibration["rest"], calibration["range"]
+    zero = np.zeros(n)
+    d = {c: np.nan_to_num(np.asarray(faps[c], float) - rest.get(c, 0.0)) if c in faps
+         else zero for c in FAP_COLUMNS}
+    m = lambda x: np.maximum(x, 0.0)
+    v, w, c = rng["V"], rng["W"], rng["C"]
+    jaw = np.minimum(m(-d["fap52"]) / v, 1.0)
+    inward = (m(-d["fap53"]) + m(-d["fap54"])) / 2 / w
+    shift = (d["fap53"] - d["fap54"]) / 2
+    out = {
+        "JawOpen": jaw,
+        "MouthClose": np.minimum(m(d["fap51"]) / v, jaw),
+        "MouthRollUpper": m(m(d["fap51"]) - m(-d["fap52"])) / v,
+        "MouthRollLower": m(d["fap52"]) / v,
+        "MouthPressLeft": m(d["fap55"] + d["fap57"]) / v,
+        "MouthPressRight": m(d["fap56"] + d["fap58"]) / v,
+        "MouthUpperUpLeft": m(-d["fap55"]) / v,
+        "MouthUpperUpRight": m(-d["fap56"]) / v,
+        "MouthLowerDownLeft": m(m(-d["fap57"]) - m(-d["fap52"])) / v,
+        "MouthLowerDownRight": m(m(-d["fap58"]) - m(-d["fap52"])) / v,
+        "MouthPucker": inward * (1 - jaw),
+        "MouthFunnel": inward * jaw,
+        "MouthStretchLeft": m(d["fap53"]) / w,
+        "MouthStretchRight": m(d["fap54"]) / w,
+        "MouthSmileLeft": m(d["fap59"]) / c,
+        "MouthSmileRight": m(d["fap60"]) / c,
+        "MouthFrownLeft": m(-d["fap59"]) / c,
+        "MouthFrownRight": m(-d["fap60"]) / c,
+        "MouthLeft": m(shift) / w,
+        "MouthRight": m(-shift) / w,
+    }
+    return {k: np.clip(out[k], 0.0, 1.0) for k in SHAPES}
+
+
+def live_link_timecode(frame: int, fps: int) -> str:
+    """Timecode HH:MM:SS:FF.mmm of a frame counted from 0 at ``fps``, as Live Link Face writes
+    it (FF the frame within the second, .mmm its sub-frame part: 0 here)."""
+    seconds, ff = divmod(int(frame), int(fps))
+    hh, rest = divmod(seconds, 3600)
+    mm, ss = divmod(rest, 60)
+    return f"{hh:02d}:{mm:02d}:{ss:02d}:{ff:02d}.000"
+
+
+def write_live_link_csv(path, weights: dict[str, np.ndarray], fps: int) -> int:
+    """Write blendshape weights (name -> (T,), sampled at ``fps``) as a Live Link Face CSV
+    take: Timecode, BlendshapeCount (61), the 61 columns with 10 decimals as the app writes
+    them; missing ones 0. Returns T."""
+    n = len(next(iter(weights.values())))
+    lines = [",".join(("Timecode", "BlendshapeCount") + LIVE_LINK_COLUMNS)]
+    zeros = f"{0:.10f}"
+    for t in range(n):
+        values = [f"{weights[c][t]:.10f}" if c in weights else zeros
+                  for c in LIVE_LINK_COLUMNS]
+        lines.append(",".join([live_link_timecode(t, fps), str(len(LIVE_LINK_COLUMNS))]
+                              + values))
+    Path(path).write_text("\n".join(lines) + "\n")
+    return n
