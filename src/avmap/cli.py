@@ -229,6 +229,19 @@ def _synthesize(args) -> int:
     return 0
 
 
+def _serve(args) -> int:
+    from avmap.live import server
+
+    if not 1 <= args.port <= 65535:
+        raise ValueError(f"--port {args.port}: a TCP port is 1..65535")
+    if args.max_connections < 1 or args.workers < 1:
+        raise ValueError(f"--max-connections {args.max_connections}, --workers "
+                         f"{args.workers}: at least 1")
+    server.serve(args.models, args.host, args.port, args.method, args.allow_origin,
+                 args.max_connections, args.workers)
+    return 0
+
+
 def _stream(args) -> int:
     _check_output(args.out)
     _check_em_flags(args)
@@ -385,6 +398,24 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--chunk-ms", type=float, default=10.0, help="audio per push (ms)")
     _em_flags(p)
     p.set_defaults(func=_stream)
+    p = sub.add_parser("serve", help="serve live lips: a WebSocket for audio streams "
+                                     "(/ws) and a page that uses the microphone (/)")
+    p.add_argument("--models", required=True,
+                   help="a trained model set (a pipeline's results/models)")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="address to bind (default 127.0.0.1: this machine only)")
+    p.add_argument("--port", type=int, default=8765)
+    p.add_argument("--method", choices=stream.STREAMABLE,
+                   help="default: the model set's streamable method (synthesis.json)")
+    p.add_argument("--allow-origin", action="append", default=[],
+                   help="a web origin (e.g. https://example.org) whose pages may connect, "
+                        "besides the server's own; repeatable")
+    p.add_argument("--max-connections", type=int, default=64,
+                   help="streams served at once by each worker (default 64)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="processes sharing the port (default 1; one per core serves more "
+                        "streams: see docs/live.md)")
+    p.set_defaults(func=_serve)
     p = sub.add_parser("render", help="2D outer-lip animation (GIF / MP4) or frame strip (PNG) "
                                       "of FAP streams, optionally beside the ground truth")
     p.add_argument("--faps", required=True,

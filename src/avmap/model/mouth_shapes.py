@@ -98,8 +98,11 @@ class ShapeClassifier(BaseEstimator, ClassifierMixin):
         return self
 
     def predict_proba(self, x: np.ndarray) -> np.ndarray:
-        """(N, C) shape probabilities, columns in ``classes_`` order (float32 compute)."""
-        logits = baselines.forward(baselines.in_float32(self.layers_), x)
+        """(N, C) shape probabilities, columns in ``classes_`` order (float32 compute; the
+        float32 layers are made once)."""
+        if getattr(self, "_layers32", (None,))[0] is not self.layers_:
+            self._layers32 = (self.layers_, baselines.in_float32(self.layers_))
+        logits = baselines.forward(self._layers32[1], x)
         if logits.shape[1] == 1:                   # scikit-learn's binary output unit
             logits = np.hstack([np.zeros_like(logits), logits])
         return softmax(logits, axis=1)

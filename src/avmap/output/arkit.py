@@ -169,39 +169,51 @@ def arkit_weights(faps: dict[str, np.ndarray], calibration: dict) -> dict[str, n
     """ARKit weights in [0, 1]: name -> (T,) for :data:`SHAPES` (module docstring), from FAP
     streams ``faps`` (column -> (T,) FAPU) and a calibration {"rest", "range"}. A shape whose
     FAPs the stream lacks is 0."""
+    table = weight_table(faps, calibration)
+    return {k: table[:, i] for i, k in enumerate(SHAPES)}
+
+
+#: The rectified displacements the mapping reads: (name, {FAP: coefficient}); their values
+#: are m(sum of coefficient x d), one matrix product and one maximum for all frames.
+_TERMS = (("up51", {51: 1}), ("down52", {52: -1}), ("up52", {52: 1}),
+          ("pressL", {55: 1, 57: 1}), ("pressR", {56: 1, 58: 1}), ("down55", {55: -1}),
+          ("down56", {56: -1}), ("down57", {57: -1}), ("down58", {58: -1}),
+          ("up53", {53: 1}), ("up54", {54: 1}), ("down53", {53: -1}), ("down54", {54: -1}),
+          ("up59", {59: 1}), ("up60", {60: 1}), ("down59", {59: -1}), ("down60", {60: -1}),
+          ("left", {53: 0.5, 54: -0.5}), ("right", {53: -0.5, 54: 0.5}))
+_TERM_MATRIX = np.zeros((len(FAP_COLUMNS), len(_TERMS)))
+for _j, (_, _coef) in enumerate(_TERMS):
+    for _fap, _a in _coef.items():
+        _TERM_MATRIX[_fap - 51, _j] = _a
+_T = {name: j for j, (name, _) in enumerate(_TERMS)}
+
+
+def weight_table(faps: dict[str, np.ndarray], calibration: dict) -> np.ndarray:
+    """:func:`arkit_weights` as one array (T, len(SHAPES)), columns in :data:`SHAPES` order."""
     n = len(next(iter(faps.values())))
-    rest, rng = calibration["rest"], calibration["range"]
-    zero = np.zeros(n)
-    d = {c: np.nan_to_num(np.asarray(faps[c], float) - rest.get(c, 0.0)) if c in faps
-         else zero for c in FAP_COLUMNS}
-    m = lambda x: np.maximum(x, 0.0)
-    v, w, c = rng["V"], rng["W"], rng["C"]
-    jaw = np.minimum(m(-d["fap52"]) / v, 1.0)
-    inward = (m(-d["fap53"]) + m(-d["fap54"])) / 2 / w
-    shift = (d["fap53"] - d["fap54"]) / 2
-    out = {
-        "JawOpen": jaw,
-        "MouthClose": np.minimum(m(d["fap51"]) / v, jaw),
-        "MouthRollUpper": m(m(d["fap51"]) - m(-d["fap52"])) / v,
-        "MouthRollLower": m(d["fap52"]) / v,
-        "MouthPressLeft": m(d["fap55"] + d["fap57"]) / v,
-        "MouthPressRight": m(d["fap56"] + d["fap58"]) / v,
-        "MouthUpperUpLeft": m(-d["fap55"]) / v,
-        "MouthUpperUpRight": m(-d["fap56"]) / v,
-        "MouthLowerDownLeft": m(m(-d["fap57"]) - m(-d["fap52"])) / v,
-        "MouthLowerDownRight": m(m(-d["fap58"]) - m(-d["fap52"])) / v,
-        "MouthPucker": inward * (1 - jaw),
-        "MouthFunnel": inward * jaw,
-        "MouthStretchLeft": m(d["fap53"]) / w,
-        "MouthStretchRight": m(d["fap54"]) / w,
-        "MouthSmileLeft": m(d["fap59"]) / c,
-        "MouthSmileRight": m(d["fap60"]) / c,
-        "MouthFrownLeft": m(-d["fap59"]) / c,
-        "MouthFrownRight": m(-d["fap60"]) / c,
-        "MouthLeft": m(shift) / w,
-        "MouthRight": m(-shift) / w,
-    }
-    return {k: np.clip(out[k], 0.0, 1.0) for k in SHAPES}
+    rest = calibration["rest"]
+    d = np.zeros((n, len(FAP_COLUMNS)))
+    for k, c in enumerate(FAP_COLUMNS):
+        if c in faps:
+            d[:, k] = np.asarray(faps[c], float) - rest.get(c, 0.0)
+    m = np.maximum(np.nan_to_num(d) @ _TERM_MATRIX, 0.0)                  # (T, terms)
+    v, w, c = (calibration["range"][k] for k in ("V", "W", "C"))
+    col = lambda name: m[:, _T[name]]
+    jaw = np.minimum(col("down52") / v, 1.0)
+    inward = (col("down53") + col("down54")) / (2 * w)
+    out = np.empty((n, len(SHAPES)))
+    out[:, 0] = jaw                                                        # JawOpen
+    out[:, 1] = np.minimum(col("up51") / v, jaw)                           # MouthClose
+    out[:, 2] = np.maximum(col("up51") - col("down52"), 0) / v             # MouthRollUpper
+    out[:, 3:10] = m[:, [_T[k] for k in ("up52", "pressL", "pressR", "down55", "down56",
+                                         "down57", "down58")]] / v
+    out[:, 8:10] = np.maximum(out[:, 8:10] - col("down52")[:, None] / v, 0)  # LowerDown L/R
+    out[:, 10] = inward * (1 - jaw)                                        # MouthPucker
+    out[:, 11] = inward * jaw                                              # MouthFunnel
+    out[:, 12:14] = m[:, [_T["up53"], _T["up54"]]] / w                     # Stretch L/R
+    out[:, 14:18] = m[:, [_T[k] for k in ("up59", "up60", "down59", "down60")]] / c
+    out[:, 18:20] = m[:, [_T["left"], _T["right"]]] / w                    # MouthLeft/Right
+    return np.clip(out, 0.0, 1.0, out=out)
 
 
 def live_link_timecode(frame: int, fps: int) -> str:

@@ -32,8 +32,9 @@ def missing() -> str:
     return ", ".join(absent)
 
 
-def chrome(width: int = 1280, height: int = 1600):
-    """A headless Chromium WebDriver (audio may play without a user gesture)."""
+def chrome(width: int = 1280, height: int = 1600, extra_args=()):
+    """A headless Chromium WebDriver (audio may play without a user gesture); ``extra_args``:
+    more command-line switches (e.g. a fake microphone)."""
     absent = missing()
     if absent:
         raise BrowserUnavailable(f"no headless browser: {absent} not installed "
@@ -44,9 +45,17 @@ def chrome(width: int = 1280, height: int = 1600):
     opts = Options()
     opts.binary_location = _find(CHROMIUM)
     for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--mute-audio",
-                "--autoplay-policy=no-user-gesture-required", f"--window-size={width},{height}"):
+                "--autoplay-policy=no-user-gesture-required", f"--window-size={width},{height}",
+                *extra_args):
         opts.add_argument(arg)
     return webdriver.Chrome(service=Service(_find(DRIVER)), options=opts)
+
+
+def fake_microphone(wav) -> tuple:
+    """Chromium switches that grant the microphone and feed it the WAV file ``wav`` (once,
+    not looped)."""
+    return ("--use-fake-ui-for-media-stream", "--use-fake-device-for-media-stream",
+            f"--use-file-for-fake-audio-capture={Path(wav).resolve()}%noloop")
 
 
 def seek(driver, player: int, seconds: float, timeout: float = 5.0) -> dict:

@@ -4,7 +4,8 @@
 // [[F values] or null per frame]}, colours {name: css}}. The contour's control points of frame
 // k are base + map . faps[k] (avmap.render.control_map); the curve is a closed Catmull-Rom
 // spline through them. window.avmapPlayers[i] exposes each player's current frame, time,
-// method and control points, for tests.
+// method and control points, for tests. window.avmapDraw exposes the drawing itself, which the
+// live page of avmap serve uses.
 (function () {
   "use strict";
   const X0 = -40, X1 = 40, Y0 = -58, Y1 = -12;        // mm shown, as avmap.render
@@ -122,5 +123,7 @@
     render();
   }
 
+  // the drawing, shared with the live page (avmap serve)
+  window.avmapDraw = { controlPoints, closedCurve, drawLips };
   document.querySelectorAll(".avmap-player").forEach(setUp);
 })();

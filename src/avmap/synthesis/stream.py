@@ -9,6 +9,8 @@ waits.
 """
 from __future__ import annotations
 
+import collections
+
 import numpy as np
 
 from avmap.evaluation import scoring
@@ -16,6 +18,8 @@ from avmap.frontend import features, windows
 from avmap.synthesis import assembly, guard, inversion, methods, subsets, synthesize
 from avmap.model.bank import ModelBank
 
+#: Frames (10 ms) of the voice score's memory: the last 10 minutes.
+VOICE_FRAMES = 60000
 #: The methods that stream (their records' ``streamable``).
 STREAMABLE = tuple(m.name for m in methods.REGISTRY.values() if m.streamable)
 
@@ -26,13 +30,17 @@ class StreamingSynthesizer:
     bank: the subsets' models; norm: the front end's normalisation statistics
     ({"columns", "mean", "std"}); rate: audio sample rate in Hz; method: one of STREAMABLE;
     hybrid: the model set's :class:`avmap.synthesis.hybrid.Hybrid` (needed by the fhmmi-hybrid
-    methods). :meth:`push` takes mono float samples and returns the new frames as (frame
-    index, FAP values (Dv,) in FAPU); :meth:`flush` ends the utterance.
+    methods); on_frame: called as on_frame(t, audio window (length, Da)) as frame t becomes
+    final, with the standardised audio window centred on it (edges repeated), e.g. for a
+    classifier of the frame's mouth shape. :meth:`push` takes mono float samples and returns
+    the new frames as (frame index, FAP values (Dv,) in FAPU); :meth:`flush` ends the
+    utterance. The voice score covers the last :data:`VOICE_FRAMES` frames, so a stream that
+    runs for hours keeps bounded memory.
     """
 
     def __init__(self, bank: ModelBank, norm: dict, rate: float,
                  cfg: synthesize.SynthesisConfig, method: str = "fhmmi-causal",
-                 length: int = 13, hybrid=None):
+                 length: int = 13, hybrid=None, on_frame=None):
         if method not in STREAMABLE:
             raise ValueError(f"method {method!r} cannot stream; one of {STREAMABLE}")
         self._method = methods.get(method)
@@ -67,7 +75,9 @@ class StreamingSynthesizer:
         self._emis = np.empty((self._cap,) + bank.a_means.shape[:2])
         self._windows = np.empty((self._cap, length, len(self.faps)))
         self._n = 0
-        self._heard = []            # (best audio-state log-likelihood, energy) per frame
+        # (best audio-state log-likelihood, energy) of the last frames heard
+        self._heard = collections.deque(maxlen=VOICE_FRAMES)
+        self._on_frame = on_frame
         self._inverted = 0
         self._emitted = 0
         self._done = False
@@ -130,7 +140,11 @@ class StreamingSynthesizer:
         """Append to ``out`` the frames whose windows are all inverted, as (index, FAPs)."""
         n = self._n
         while self._emitted < n and self._ready(self._emitted, n):
-            out.append((self._emitted, self._frame(self._emitted, n)))
+            t = self._emitted
+            out.append((t, self._frame(t, n)))
+            if self._on_frame is not None:
+                rows = windows.edge_index(t - self.half, t + self.half + 1, n) % self._cap
+                self._on_frame(t, self._audio[rows])
             self._emitted += 1
 
     def _invert(self, c: int, n: int) -> np.ndarray:
