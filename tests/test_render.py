@@ -46,13 +46,27 @@ def test_animation_and_strip_files(tmp_path):
         render.animate(tracks, tmp_path / "a.avi")
 
 
+def test_the_inner_lip_follows_the_outer_and_closes():
+    outer = render.control_points({"fap51": np.array([0.0, 0.0, 200.0]),
+                                   "fap52": np.array([0.0, -300.0, 100.0])})
+    base = render.control_map(["fap51", "fap52"])[0]
+    inner = render.inner_points(outer, base)
+    up, down = render.VERTICAL_PAIRS[0]
+    assert inner[0, up, 1] == inner[0, down, 1]                      # at rest: closed
+    assert inner[1, up, 1] - inner[1, down, 1] == pytest.approx(
+        outer[1, up, 1] - outer[1, down, 1] - (base[up, 1] - base[down, 1]))   # opens with it
+    assert inner[2, up, 1] == inner[2, down, 1]                      # pressed: closed, no overlap
+    geometry = render.drawing_geometry(["fap51", "fap52"])
+    assert np.allclose(geometry["inner_base"], render.INNER_BASE, atol=1e-4)
+
+
 def test_blitted_frames_redraw_the_lips_and_cursor_of_each_frame():
     """Each frame shows its own lip curve and cursor over the static figure drawn once: the
     red pixels of the face panel span the lip opening of that frame, the cursor (red, in the
     waveform panel) moves right with time, and nothing else changes between frames."""
     t = np.linspace(0, 1, 11)
     opening = -300 * np.sin(np.pi * t)                         # closed, open, closed
-    curves = [render.contour({"fap52": opening})]
+    curves = [render.mouth({"fap52": opening})]
     wav = (np.sin(np.arange(16000) * 0.05), 16000)
     frames = list(render.frame_images(["a"], curves, t, wav, 0.0, 1.1, dpi=70))
     assert len(frames) == 11 and frames[0].dtype == np.uint8 and frames[0].shape[2] == 4
@@ -60,6 +74,11 @@ def test_blitted_frames_redraw_the_lips_and_cursor_of_each_frame():
     split = int(frames[0].shape[0] * 0.6)                     # face panel above, wave below
     heights = [np.ptp(np.flatnonzero(r[:split].any(axis=1))) for r in red]
     assert np.corrcoef(heights, -opening)[0, 1] > 0.95
+    # the mouth opening is painted dark between the lips, none when they close
+    dark = [int(((f[..., 0] < 90) & (f[..., 1] < 50) & (f[..., 2] < 50))[:split].sum())
+            for f in frames]
+    assert dark[0] == dark[-1] and dark[5] - dark[0] > 200        # frame 0: the frame's text
+    assert np.corrcoef(dark, -opening)[0, 1] > 0.95
     cursor_x = [np.flatnonzero(r[split:].any(axis=0)).mean() for r in red]
     assert np.all(np.diff(cursor_x) > 0)
     changed = np.zeros(frames[0].shape[:2], bool)

@@ -107,13 +107,7 @@ class LiveSession:
                 "faps": list(self.synth.faps),
                 "arkit": list(arkit.SHAPES) if self.calibration else [],
                 "shapes": "ABCDEFGHX", "max_chunk_s": MAX_CHUNK_S,
-                "geometry": self.geometry()}
-
-    def geometry(self) -> dict:
-        """The drawing's linear map from the FAPs to the contour's control points (mm):
-        {"base": (8, 2), "map": (8, 2, Dv)} (:func:`avmap.output.render.control_map`)."""
-        base, cmap = render.control_map(self.synth.faps)
-        return {"base": np.round(base, 4).tolist(), "map": np.round(cmap, 6).tolist()}
+                "geometry": render.drawing_geometry(self.synth.faps)}
 
     def push(self, samples: np.ndarray) -> list[dict]:
         return self._frames(self.synth.push(samples))

@@ -1,9 +1,10 @@
-// avmap report player: outer-lip contours drawn from FAP streams, in sync with the audio.
+// avmap report player: filled lips drawn from FAP streams, in sync with the audio.
 // Plain JavaScript, no library, works from file://. Each <div class="avmap-player"> holds its
-// data as JSON: {fps, t0, base (8 x 2 mm), map (8 x 2 x F), faps [names], tracks {name:
-// [[F values] or null per frame]}, colours {name: css}}. The contour's control points of frame
-// k are base + map . faps[k] (avmap.render.control_map); the curve is a closed Catmull-Rom
-// spline through them. window.avmapPlayers[i] exposes each player's current frame, time,
+// data as JSON: {fps, t0, base (8 x 2 mm), map (8 x 2 x F), inner_base (8 x 2), pairs, faps
+// [names], tracks {name: [[F values] or null per frame]}, colours {name: css}} (the geometry:
+// avmap.output.render.drawing_geometry). The outer contour's control points of frame k are
+// base + map . faps[k]; the inner contour follows them (innerPoints); each curve is a closed
+// Catmull-Rom spline through its points. window.avmapPlayers[i] exposes each player's current frame, time,
 // method and control points, for tests. window.avmapDraw exposes the drawing itself, which the
 // live page of avmap serve uses.
 (function () {
@@ -31,6 +32,22 @@
     ctx.closePath();
   }
 
+  // The inner contour (avmap.output.render.inner_points): its rest shape moved as the outer
+  // points are, an upper point never below its lower one.
+  function innerPoints(data, pts) {
+    const inner = data.inner_base.map((b, p) => [b[0] + pts[p][0] - data.base[p][0],
+                                                 b[1] + pts[p][1] - data.base[p][1]]);
+    data.pairs.forEach(([u, d]) => {
+      if (inner[u][1] < inner[d][1]) {
+        const meet = (inner[u][1] + inner[d][1]) / 2;
+        inner[u][1] = meet;
+        inner[d][1] = meet;
+      }
+    });
+    return inner;
+  }
+
+  // Filled lips, the dark opening between them and a faint chin, as avmap.output.render.
   function drawLips(canvas, data, panels) {
     const ctx = canvas.getContext("2d"), w = canvas.width / panels.length, h = canvas.height;
     ctx.clearRect(0, 0, canvas.width, h);
@@ -38,11 +55,26 @@
       const s = Math.min(w / (X1 - X0), (h - 24) / (Y1 - Y0));
       const toPx = (p) => [j * w + w / 2 + p[0] * s, 24 + (Y1 - p[1]) * s];
       ctx.lineWidth = 1;
-      ctx.strokeStyle = "#ccc";
+      ctx.strokeStyle = "#bfbfbf";
+      ctx.beginPath();
+      for (let i = 0; i <= 80; i++) {
+        const t = Math.PI * (1.05 + 0.9 * i / 80), p = toPx([36 * Math.cos(t), -22 + 34 * Math.sin(t)]);
+        if (i === 0) ctx.moveTo(p[0], p[1]); else ctx.lineTo(p[0], p[1]);
+      }
+      ctx.stroke();
+      ctx.strokeStyle = "#d9d9d9";
       closedCurve(ctx, data.base, toPx);
       ctx.stroke();
       if (pts) {
-        ctx.lineWidth = 3;
+        ctx.fillStyle = "#c9757d";
+        closedCurve(ctx, pts, toPx);
+        ctx.fill();
+        if (data.inner_base) {
+          ctx.fillStyle = "#3b1416";
+          closedCurve(ctx, innerPoints(data, pts), toPx);
+          ctx.fill();
+        }
+        ctx.lineWidth = 2;
         ctx.strokeStyle = colour;
         closedCurve(ctx, pts, toPx);
         ctx.stroke();
@@ -124,6 +156,6 @@
   }
 
   // the drawing, shared with the live page (avmap serve)
-  window.avmapDraw = { controlPoints, closedCurve, drawLips };
+  window.avmapDraw = { controlPoints, innerPoints, closedCurve, drawLips };
   document.querySelectorAll(".avmap-player").forEach(setUp);
 })();

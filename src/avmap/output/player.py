@@ -3,8 +3,9 @@ truth and of each method drawn from their FAP streams, in sync (plain JavaScript
 ``player.js``; no server, no CDN, works from file://).
 
 The page carries per utterance the FAP streams (FAPU, rounded to integers, 100 fps, null
-where invalid), the linear map from FAPs to the contour's control points
-(:func:`avmap.output.render.control_map`) and the audio as a 16 kHz WAV data URI.
+where invalid), the drawing's geometry (:func:`avmap.output.render.drawing_geometry`: the
+linear map from FAPs to the outer contour's control points and the inner contour's rest
+shape) and the audio as a 16 kHz WAV data URI.
 """
 from __future__ import annotations
 
@@ -59,10 +60,8 @@ def player_html(label: str, columns: list[str], truth: np.ndarray,
         out[:min(n, len(v))] = v[:n]
         return out
 
-    base, cmap = render.control_map(columns)
     data = {"fps": round(1 / features.STEP_S), "t0": features.WIN_S / 2,
-            "faps": list(columns), "base": np.round(base, 4).tolist(),
-            "map": np.round(cmap, 6).tolist(), "colours": colours,
+            "faps": list(columns), **render.drawing_geometry(columns), "colours": colours,
             "tracks": {"ground truth": _rows(truth),
                        **{m: _rows(fit(v)) for m, v in tracks.items()}}}
     options = "".join(f"<option value='{html.escape(m)}'"

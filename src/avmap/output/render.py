@@ -1,10 +1,15 @@
-"""2D lip animation from FAP streams: the outer-lip contour deformed from a neutral shape.
+"""2D lip animation from FAP streams: filled lips and the mouth opening between them.
 
-The contour runs through the eight outer-lip FDPs (8.1-8.8) of a neutral face (default: the
-demo face, :data:`avmap.demo.face.NEUTRAL`), each moved by its group-8 FAPs (:func:`avmap.frontend.fap.
-positions_from_faps`) and joined by a closed cubic spline, seen from the front (x, y in mm).
-A point whose FAP is not in the stream (a reduced marker set) moves with the mean of its
-two contour neighbours. Output: animated GIF (Pillow), MP4 (H.264 video and, given the
+The outer contour runs through the eight outer-lip FDPs (8.1-8.8) of a neutral face (default:
+the demo face, :data:`avmap.demo.face.NEUTRAL`), each moved by its group-8 FAPs
+(:func:`avmap.frontend.fap.positions_from_faps`) and joined by a closed cubic spline, seen from
+the front (x, y in mm). A point whose FAP is not in the stream (a reduced marker set) moves
+with the mean of its two contour neighbours. The inner contour follows the outer one as
+MPEG-4 players move the inner lip with the outer (:func:`inner_points`): each inner point is
+its neutral position (on the closed mouth's line) moved as its outer point is, an upper point
+never below its lower one. The lips are filled between the two contours, the opening dark,
+on a faint outline of the chin; :func:`drawing_geometry` gives the browser's painter (the
+report's player and the live page, ``player.js``) the same geometry. Output: animated GIF (Pillow), MP4 (H.264 video and, given the
 audio, its sound in AAC: plays in a browser) or a frame strip PNG like the paper's Fig. 3.
 MP4 uses the ffmpeg of the ``imageio-ffmpeg`` package (a static binary in its wheel; set
 IMAGEIO_FFMPEG_EXE to use another).
@@ -115,6 +120,39 @@ def control_map(columns) -> tuple[np.ndarray, np.ndarray]:
     return base, a
 
 
+#: The inner contour at rest, in :data:`CONTOUR` order: the closed lips meet on the line
+#: half-way between the outer mid points; the corners are 8 % inside the outer ones.
+_MOUTH_LINE = (_NEUTRAL_XY["8.1"][1] + _NEUTRAL_XY["8.2"][1]) / 2
+INNER_BASE = np.array([[_NEUTRAL_XY[n][0] * (0.92 if n in ("8.3", "8.4") else 1.0),
+                        _MOUTH_LINE] for n in CONTOUR])
+#: (upper, lower) inner points, as :data:`CONTOUR` indices, that meet when the lips close.
+VERTICAL_PAIRS = tuple((CONTOUR.index(u), CONTOUR.index(d))
+                       for u, d in (("8.1", "8.2"), ("8.5", "8.7"), ("8.6", "8.8")))
+
+
+def drawing_geometry(columns) -> dict:
+    """The drawing as data for the browser's painter: {"base" (8, 2), "map" (8, 2, F):
+    :func:`control_map`, "inner_base" (8, 2): :data:`INNER_BASE`, "pairs":
+    :data:`VERTICAL_PAIRS`}."""
+    base, cmap = control_map(columns)
+    return {"base": np.round(base, 4).tolist(), "map": np.round(cmap, 6).tolist(),
+            "inner_base": np.round(INNER_BASE, 4).tolist(),
+            "pairs": [list(p) for p in VERTICAL_PAIRS]}
+
+
+def inner_points(outer: np.ndarray, base: np.ndarray) -> np.ndarray:
+    """The inner contour's control points (T, 8, 2) mm of outer ones (T, 8, 2) whose rest
+    shape is ``base`` (8, 2): :data:`INNER_BASE` moved as the outer points are, each upper
+    point at least as high as its lower one (:data:`VERTICAL_PAIRS`; closed lips meet)."""
+    inner = INNER_BASE[None] + (outer - base[None])
+    for u, d in VERTICAL_PAIRS:
+        meet = (inner[:, u, 1] + inner[:, d, 1]) / 2
+        closed = inner[:, u, 1] < inner[:, d, 1]
+        inner[closed, u, 1] = meet[closed]
+        inner[closed, d, 1] = meet[closed]
+    return inner
+
+
 def control_points(faps: dict[str, np.ndarray]) -> np.ndarray:
     """The contour's control points (T, 8, 2) mm of FAP tracks {column: (T,)}."""
     cols = [c for c in faps if c in {f.column for f in fap.GROUP8}]
@@ -129,7 +167,20 @@ def contour(faps: dict[str, np.ndarray], n_points: int = 60) -> np.ndarray:
 
     A frame where a FAP is NaN (an invalid motion-capture frame) gets a NaN curve (not drawn).
     """
-    xy = control_points(faps)
+    return _splines(control_points(faps), n_points)
+
+
+def mouth(faps: dict[str, np.ndarray], n_points: int = 60) -> tuple[np.ndarray, np.ndarray]:
+    """(outer curves, inner curves), each (T, n_points + 1, 2) mm, of FAP tracks (T,)."""
+    cols = [c for c in faps if c in {f.column for f in fap.GROUP8}]
+    outer = control_points(faps)
+    return _splines(outer, n_points), _splines(inner_points(outer, control_map(cols)[0]),
+                                               n_points)
+
+
+def _splines(xy: np.ndarray, n_points: int) -> np.ndarray:
+    """Periodic cubic splines (T, n_points + 1, 2) through control points (T, 8, 2); NaN
+    for a frame with a NaN point."""
     k = len(CONTOUR)
     closed = np.concatenate([xy, xy[:, :1]], axis=1)
     s = np.linspace(0, 1, k + 1)
@@ -138,6 +189,16 @@ def contour(faps: dict[str, np.ndarray], n_points: int = 60) -> np.ndarray:
     for k in np.flatnonzero(np.isfinite(closed).all(axis=(1, 2))):
         out[k] = CubicSpline(s, closed[k], axis=0, bc_type="periodic")(fine)
     return out
+
+
+#: Colours of the painted mouth: lips, opening, outline of the chin.
+LIP_COLOUR, OPENING_COLOUR, FACE_COLOUR = "#c9757d", "#3b1416", "0.75"
+
+
+def _face_outline(ax) -> None:
+    """A faint arc of the lower face (chin and cheeks) around the mouth."""
+    t = np.linspace(np.pi * 1.05, np.pi * 1.95, 80)
+    ax.plot(36 * np.cos(t), -22 + 34 * np.sin(t), color=FACE_COLOUR, lw=1)
 
 
 #: The neutral outer-lip curve (n_points + 1, 2) in mm.
@@ -188,7 +249,7 @@ def animate(tracks: list[tuple[str, np.ndarray, dict]], out, fps: int = 25, wav=
     for _, times, faps in tracks:
         grid, values = fapfile.resample(times, np.column_stack(list(faps.values())), fps,
                                         start, end)
-        curves.append(contour(dict(zip(faps, values.T))))
+        curves.append(mouth(dict(zip(faps, values.T))))
     labels = [label for label, _, _ in tracks]
     frames = frame_images(labels, curves, grid, wav, start, end,
                           70 if kind == ".gif" else 140)                     # MP4: sharp
@@ -202,8 +263,8 @@ def animate(tracks: list[tuple[str, np.ndarray, dict]], out, fps: int = 25, wav=
 def frame_images(labels: list[str], curves: list[np.ndarray], grid: np.ndarray, wav,
                  start: float, end: float, dpi: int):
     """The animation's frames, RGBA images (H, W, 4) uint8, one per time of ``grid`` (T,) s:
-    a face panel per label with its lip curve (curves: (T, P, 2) mm each) over the neutral
-    shape, and the waveform ``wav`` (or None) from ``start`` to ``end`` s with a cursor.
+    a face panel per label with its mouth (curves: (outer, inner), each (T, P, 2) mm, of
+    :func:`mouth`) over the neutral shape, and the waveform ``wav`` (or None) from ``start`` to ``end`` s with a cursor.
 
     Blitting: the static figure is drawn once; each frame restores it and draws only the lip
     curves and the cursor (a full redraw per frame, tick labels and all, was ~90 % of the
@@ -211,8 +272,11 @@ def frame_images(labels: list[str], curves: list[np.ndarray], grid: np.ndarray, 
     fig, faces, wave = _axes(len(labels), wav, dpi)
     moving = []
     for ax, label in zip(faces, labels):
-        ax.plot(*NEUTRAL_CURVE.T, color="0.8", lw=1)                 # the neutral shape
-        moving.append(ax.plot([], [], lw=2.5, color="firebrick", animated=True)[0])
+        _face_outline(ax)
+        ax.plot(*NEUTRAL_CURVE.T, color="0.85", lw=1)                # the neutral shape
+        moving.append((ax.fill([], [], color=LIP_COLOUR, animated=True)[0],
+                       ax.fill([], [], color=OPENING_COLOUR, animated=True)[0],
+                       ax.plot([], [], lw=1.5, color="firebrick", animated=True)[0]))
         ax.set_title(label, fontsize=9)
     cursor = None
     if wave is not None:
@@ -228,8 +292,12 @@ def frame_images(labels: list[str], curves: list[np.ndarray], grid: np.ndarray, 
     try:
         for k in range(len(grid)):
             canvas.restore_region(background)
-            for line, c in zip(moving, curves):
-                line.set_data(c[k, :, 0], c[k, :, 1])
+            for (lips, opening, line), (outer, inner) in zip(moving, curves):
+                for artist, xy in ((lips, outer[k]), (opening, inner[k])):
+                    artist.set_xy(np.nan_to_num(xy) if np.isfinite(xy).all() else
+                                  np.zeros((1, 2)))
+                    artist.axes.draw_artist(artist)
+                line.set_data(outer[k, :, 0], outer[k, :, 1])
                 line.axes.draw_artist(line)
             if cursor is not None:
                 cursor.set_xdata([grid[k]] * 2)
@@ -287,10 +355,14 @@ def strip(tracks: list[tuple[str, np.ndarray, dict]], out, times: np.ndarray) ->
     fig, axes = plt.subplots(len(tracks), len(times), squeeze=False,
                              figsize=(1.3 * len(times), 0.8 * len(tracks) + 0.4), dpi=100)
     for i, (label, t, faps) in enumerate(tracks):
-        curves = contour({c: np.interp(times, t, v) for c, v in faps.items()})
+        outer, inner = mouth({c: np.interp(times, t, v) for c, v in faps.items()})
         for j, ax in enumerate(axes[i]):
-            ax.plot(*NEUTRAL_CURVE.T, color="0.8", lw=0.8)
-            ax.plot(*curves[j].T, color="firebrick", lw=1.8)
+            _face_outline(ax)
+            ax.plot(*NEUTRAL_CURVE.T, color="0.85", lw=0.8)
+            if np.isfinite(outer[j]).all():
+                ax.fill(*outer[j].T, color=LIP_COLOUR)
+                ax.fill(*inner[j].T, color=OPENING_COLOUR)
+            ax.plot(*outer[j].T, color="firebrick", lw=1.2)
             ax.set_aspect("equal")
             ax.set_xlim(-38, 38)
             ax.set_ylim(-56, -14)

@@ -32,8 +32,8 @@
 
   function draw() {
     if (latest && latest.index !== drawnIndex && live.ready) {
-      const r = live.ready, data = { base: r.geometry.base, map: r.geometry.map,
-                                     tracks: { live: [latest.faps] } };
+      const r = live.ready, data = Object.assign({ tracks: { live: [latest.faps] } },
+                                                 r.geometry);
       live.points = window.avmapDraw.controlPoints(data, "live", 0);
       window.avmapDraw.drawLips($("lips"), data, [["live", live.points, "#c00"]]);
       drawnIndex = latest.index;
@@ -45,7 +45,7 @@
         live.latencies.push(now - at);
         if (live.latencies.length > 3000) live.latencies.shift();
         const recent = live.latencies.slice(-300);
-        $("latency").textContent = "latency p50 " + percentile(recent, 0.5).toFixed(0) +
+        $("latency").textContent = "+ latency p50 " + percentile(recent, 0.5).toFixed(0) +
           " ms, p95 " + percentile(recent, 0.95).toFixed(0) + " ms";
       }
       $("shape").textContent = "shape: " + latest.shape;
@@ -144,5 +144,5 @@
 
   $("start").addEventListener("click", start);
   $("stop").addEventListener("click", stop);
-  window.avmapDraw.drawLips($("lips"), { base: [[0, 0]] }, []);
+  window.avmapDraw.drawLips($("lips"), { base: [[0, 0]] }, []);   // the empty canvas
 })();
