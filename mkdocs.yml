@@ -11,6 +11,7 @@ nav:
   - Home: index.md
   - Drive a face from audio: usage.md
   - Integration and exports: integration.md
+  - Live from a microphone: live.md
   - Corpora: corpus.md
   - New voices and speakers: voices.md
   - The method: method.md
