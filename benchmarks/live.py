@@ -17,8 +17,9 @@ sample is captured):
 Capacity: N clients streaming at once (one client process, asyncio); N is sustained when
 every client's overhead stays below 100 ms at p95, no frame is dropped and no client falls
 behind (its overhead over the last 5 s no more than 50 ms above the first 5 s). For each N,
-the server's CPU (user + system over wall time, 100 % = one core) and resident memory. The
-drawing of a browser is not included here; the live page shows its own figure.
+the server's CPU (user + system over wall time, 100 % = one core) and resident memory, and the
+clients' CPU, which the same cores must give. The drawing of a browser is not included here;
+the live page shows its own figure.
 """
 import argparse
 import asyncio
@@ -69,6 +70,12 @@ def _cpu_seconds(pid: int) -> float:
         fields = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()
         total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
     return total
+
+
+def _own_cpu() -> float:
+    """User + system CPU seconds of this process (the clients)."""
+    t = os.times()
+    return t.user + t.system
 
 
 def _rss_mb(pid: int) -> float:
@@ -158,9 +165,11 @@ def main():
         print(f"{args.seconds:g} s per stream, 10 ms chunks sent in real time; delays in ms "
               f"(p50 / p95 / p99); server CPU (100 % = one core) and memory")
         for n in (int(s) for s in args.streams.split(",")):
-            cpu0, t0 = _cpu_seconds(server.pid), time.perf_counter()
+            cpu0, own0, t0 = _cpu_seconds(server.pid), _own_cpu(), time.perf_counter()
             out = asyncio.run(_run(url, audio, rate, n, args.seconds))
-            cpu = (_cpu_seconds(server.pid) - cpu0) / (time.perf_counter() - t0) * 100
+            wall = time.perf_counter() - t0
+            cpu = (_cpu_seconds(server.pid) - cpu0) / wall * 100
+            clients = (_own_cpu() - own0) / wall * 100
             delays = np.concatenate([d for d, _, _, _ in out])
             over = np.concatenate([o for _, o, _, _ in out])
             dropped = sum(d for _, _, _, d in out)
@@ -169,8 +178,9 @@ def main():
                   and dropped == 0 and drift < DRIFT_LIMIT_MS)
             p = lambda v: " / ".join(f"{np.percentile(v, q):.1f}" for q in (50, 95, 99))
             print(f"{n:3d} streams: delay {p(delays)}; overhead {p(over)}; drift "
-                  f"{drift:+.1f} ms; dropped {dropped}; CPU {cpu:.0f} %, RSS "
-                  f"{_rss_mb(server.pid):.0f} MB -> {'sustained' if ok else 'NOT sustained'}")
+                  f"{drift:+.1f} ms; dropped {dropped}; server CPU {cpu:.0f} %, RSS "
+                  f"{_rss_mb(server.pid):.0f} MB; clients' CPU {clients:.0f} % -> "
+                  f"{'sustained' if ok else 'NOT sustained'}")
         status = json.loads(subprocess.run(["curl", "-s", f"http://127.0.0.1:{port}/status"],
                                            capture_output=True, text=True).stdout or "{}")
         print(f"one worker after the runs (its /status): {status.get('open')} open connections, "
