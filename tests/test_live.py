@@ -129,6 +129,9 @@ def test_frames_follow_the_schema_and_equal_the_streaming_synthesiser(models, ru
     assert frames[3]["t"] == pytest.approx(features.frame_times(4)[-1])
     assert all(len(f["arkit"]) == len(arkit.SHAPES) and f["shape"] in "ABCDEFGHX"
                for f in frames)
+    received = np.array([f["faps"] for f in frames])
+    np.testing.assert_allclose([f["arkit"] for f in frames], arkit.weight_table(
+        dict(zip(FAPS, received.T)), ms.arkit), atol=1e-3)      # the offline mapping's
     # 16-bit PCM: the same frames within its quantisation
     _, pcm, _ = asyncio.run(_stream(running.url, x, rate, [441] * (len(x) // 441 + 1), "s16le"))
     assert len(pcm) == len(frames)

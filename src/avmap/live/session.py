@@ -92,6 +92,11 @@ class LiveSession:
             ms.bank, ms.norm, int(ms.norm["audio_rate"]), ms.synthesis,
             method or ms.stream_method, ms.window, ms.hybrid(), on_frame=on_frame)
         self.calibration = ms.arkit
+        if self.calibration:                     # the mapping's inputs, in its FAP order
+            cols = list(self.synth.faps)
+            self._fap_index = [cols.index(c) if c in cols else None for c in arkit.FAP_COLUMNS]
+            self._rest = arkit.rest_vector(self.calibration,
+                                           [i is not None for i in self._fap_index])
         self.frames_out = 0
 
     @property
@@ -122,18 +127,22 @@ class LiveSession:
             return []
         index = np.array([t for t, _ in rows])
         values = np.stack([v for _, v in rows])                     # (N, Dv)
-        named = dict(zip(self.synth.faps, values.T))
         if self.classifier is not None:
-            x = np.stack([self._windows.pop(int(t)).reshape(-1) for t in index])
-            shapes = self.classifier.predict(x)
+            shapes = self.classifier.predict(np.stack([self._windows.pop(int(t)).reshape(-1)
+                                                       for t in index]))
         else:
-            shapes = rhubarb.prototype_shapes(named, np.ones(len(index), bool))
+            shapes = rhubarb.prototype_shapes(dict(zip(self.synth.faps, values.T)),
+                                              np.ones(len(index), bool))
         stamps = index * features.STEP_S + features.WIN_S / 2
         out = [{"index": int(t), "t": round(float(stamp), 4),
                 "faps": np.round(v, 2).tolist(), "shape": str(shape)}
                for t, stamp, v, shape in zip(index, stamps, values, shapes)]
         if self.calibration:
-            table = np.round(arkit.weight_table(named, self.calibration), 4)
+            x = np.zeros((len(values), len(arkit.FAP_COLUMNS)))
+            for k, i in enumerate(self._fap_index):
+                if i is not None:
+                    x[:, k] = values[:, i]
+            table = np.round(arkit.weight_matrix(x, self._rest, self.calibration["range"]), 4)
             for frame, row in zip(out, table.tolist()):
                 frame["arkit"] = row
         self.frames_out += len(out)

@@ -191,29 +191,48 @@ _T = {name: j for j, (name, _) in enumerate(_TERMS)}
 def weight_table(faps: dict[str, np.ndarray], calibration: dict) -> np.ndarray:
     """:func:`arkit_weights` as one array (T, len(SHAPES)), columns in :data:`SHAPES` order."""
     n = len(next(iter(faps.values())))
-    rest = calibration["rest"]
-    d = np.zeros((n, len(FAP_COLUMNS)))
+    x = np.zeros((n, len(FAP_COLUMNS)))
     for k, c in enumerate(FAP_COLUMNS):
         if c in faps:
-            d[:, k] = np.asarray(faps[c], float) - rest.get(c, 0.0)
-    m = np.maximum(np.nan_to_num(d) @ _TERM_MATRIX, 0.0)                  # (T, terms)
-    v, w, c = (calibration["range"][k] for k in ("V", "W", "C"))
-    col = lambda name: m[:, _T[name]]
-    jaw = np.minimum(col("down52") / v, 1.0)
-    inward = (col("down53") + col("down54")) / (2 * w)
-    out = np.empty((n, len(SHAPES)))
+            x[:, k] = faps[c]
+    return weight_matrix(x, rest_vector(calibration, [c in faps for c in FAP_COLUMNS]),
+                         calibration["range"])
+
+
+def rest_vector(calibration: dict, present=None) -> np.ndarray:
+    """The calibration's rest pose (10,) in :data:`FAP_COLUMNS` order; 0 where ``present``
+    (10,) bool says the stream lacks the FAP (its displacement is then 0)."""
+    rest = np.array([calibration["rest"].get(c, 0.0) for c in FAP_COLUMNS])
+    return rest if present is None else np.where(present, rest, 0.0)
+
+
+def weight_matrix(x: np.ndarray, rest: np.ndarray, ranges: dict) -> np.ndarray:
+    """The weights (T, len(SHAPES)) of FAPs x (T, 10) in :data:`FAP_COLUMNS` order with rest
+    pose ``rest`` (10,) and ``ranges`` {"V", "W", "C"}: the mapping of the module docstring
+    as one matrix product, one maximum and a few column operations."""
+    m = np.maximum(np.nan_to_num(x - rest) @ _TERM_MATRIX, 0.0)            # (T, terms)
+    v, w, c = ranges["V"], ranges["W"], ranges["C"]
+    down52 = m[:, _T["down52"]]
+    jaw = np.minimum(down52 / v, 1.0)
+    inward = (m[:, _T["down53"]] + m[:, _T["down54"]]) / (2 * w)
+    out = np.empty((len(x), len(SHAPES)))
     out[:, 0] = jaw                                                        # JawOpen
-    out[:, 1] = np.minimum(col("up51") / v, jaw)                           # MouthClose
-    out[:, 2] = np.maximum(col("up51") - col("down52"), 0) / v             # MouthRollUpper
-    out[:, 3:10] = m[:, [_T[k] for k in ("up52", "pressL", "pressR", "down55", "down56",
-                                         "down57", "down58")]] / v
-    out[:, 8:10] = np.maximum(out[:, 8:10] - col("down52")[:, None] / v, 0)  # LowerDown L/R
+    out[:, 1] = np.minimum(m[:, _T["up51"]] / v, jaw)                      # MouthClose
+    out[:, 2] = np.maximum(m[:, _T["up51"]] - down52, 0) / v               # MouthRollUpper
+    out[:, 3:10] = m[:, _V_TERMS] / v
+    out[:, 8:10] = np.maximum(out[:, 8:10] - (down52 / v)[:, None], 0)    # LowerDown L/R
     out[:, 10] = inward * (1 - jaw)                                        # MouthPucker
     out[:, 11] = inward * jaw                                              # MouthFunnel
-    out[:, 12:14] = m[:, [_T["up53"], _T["up54"]]] / w                     # Stretch L/R
-    out[:, 14:18] = m[:, [_T[k] for k in ("up59", "up60", "down59", "down60")]] / c
-    out[:, 18:20] = m[:, [_T["left"], _T["right"]]] / w                    # MouthLeft/Right
+    out[:, 12:14] = m[:, _W_TERMS[:2]] / w                                 # Stretch L/R
+    out[:, 14:18] = m[:, _C_TERMS] / c                                     # Smile, Frown
+    out[:, 18:20] = m[:, _W_TERMS[2:]] / w                                 # MouthLeft/Right
     return np.clip(out, 0.0, 1.0, out=out)
+
+
+_V_TERMS = [_T[k] for k in ("up52", "pressL", "pressR", "down55", "down56", "down57",
+                            "down58")]
+_W_TERMS = [_T[k] for k in ("up53", "up54", "left", "right")]
+_C_TERMS = [_T[k] for k in ("up59", "up60", "down59", "down60")]
 
 
 def live_link_timecode(frame: int, fps: int) -> str:
