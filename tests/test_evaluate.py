@@ -67,6 +67,7 @@ def test_report_figures_and_page():
                                                   "fhmmi-middle", frames_, preds,
                                                   wavs={"v1": wav, "t1": wav}))
     assert pngs["traces"][:4] == b"\x89PNG" and pngs["bars"][:4] == b"\x89PNG"
+    assert "1 / 1 takes (validation / test)" in page              # the splits it has
     for text in ("Fig. 1", "Fig. 2", "fhmmi-middle (default)", "ridge",
                  "Within 112.5 ms: the best FHMM method, fhmmi-middle, is ahead of ridge"):
         assert text in page

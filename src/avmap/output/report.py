@@ -304,7 +304,8 @@ def _qc_context(frames_qc: pd.DataFrame, training_qc: pd.DataFrame, default: str
                        (("resampled to the corpus rate", "resampled"),
                         ("truncated", "truncated"),
                         ("with float samples beyond +/-1", "beyond"))]
-    return {"takes": takes, "takes_total": len(frames_qc), "minutes": n_frames / 100 / 60,
+    return {"takes": takes, "split_names": " / ".join(s.replace("_", " ") for s in splits),
+            "takes_total": len(frames_qc), "minutes": n_frames / 100 / 60,
             "run": _table(run), "qc_sum": _table(frames_qc[qc_cols].sum().to_frame("total").T),
             "failed": _table(failed) if len(failed) else "", "neutral": neutral,
             "audio_notes": audio_notes}
