@@ -97,11 +97,15 @@ class _Log:
     def _emit(self, line: str) -> None:
         print(line, file=sys.stderr, flush=True)
 
-    def log(self, level: str, message: str, force: bool = False) -> None:
+    def _to_file(self, level: str, message: str) -> None:
+        """The entry in the log file, at or above --logLevel (Rhubarb's file layout)."""
         if self.file and LEVELS.index(level) >= LEVELS.index(self.args.logLevel):
             stamp = datetime.datetime.now().strftime("%Y-%m-%d %H:%M:%S")
             self.file.write(f"[{stamp}] 0 [{level}] {message}\n")
             self.file.flush()
+
+    def log(self, level: str, message: str, force: bool = False) -> None:
+        self._to_file(level, message)
         shown = force or LEVELS.index(level) >= LEVELS.index(self.args.consoleLevel)
         if not shown or (self.args.quiet and LEVELS.index(level) < LEVELS.index("Warn")):
             return
@@ -111,8 +115,7 @@ class _Log:
             self._emit(f"[{level}] {message}")
 
     def _semantic(self, entry: dict, level: str, message: str) -> None:
-        if self.file and LEVELS.index(level) >= LEVELS.index(self.args.logLevel):
-            self.log(level, message)
+        self._to_file(level, message)                 # the console gets the entry below
         if self.machine:
             entry["log"] = {"level": level, "message": message}
             self._emit(json.dumps(entry))

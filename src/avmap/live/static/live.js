@@ -12,7 +12,7 @@
   if (record) live.sent = [];
   const $ = (id) => document.getElementById(id);
   let ws = null, ctx = null, media = null, latest = null, drawnIndex = -1;
-  let sent = 0, pending = [], pendingLen = 0;
+  let pending = [], pendingLen = 0;
   const arrivals = [];                  // [last sample index + 1, performance.now()] per quantum
 
   function setState(s) { live.state = s; $("state").textContent = s; }
@@ -66,7 +66,6 @@
         if (take === head.length) pending.shift(); else pending[0] = head.subarray(take);
       }
       pendingLen -= n;
-      sent += n;
       if (record) out.forEach((v) => live.sent.push(v));
       ws.send(out.buffer);
     }
