@@ -53,5 +53,6 @@ rule all:
         f"{RESULTS}/qc/training.csv",
         f"{RESULTS}/metrics.csv",
         f"{RESULTS}/mouth_cues.csv",
+        f"{RESULTS}/adaptation.csv",
         f"{RESULTS}/report.html",
         SCREENSHOTS,

@@ -14,6 +14,7 @@ corpus:
     sentences: 12          # S phoneme-balanced sentences (paper: 129)
     repetitions: 5         # reps 1-4 train, rep 5 validation
     test_sentences: 9      # M other sentences for test (as the paper)
+    adaptation_takes: 10   # training sentences each new speaker reads once (adaptation split)
     mocap_rate: 75.0       # Hz
     audio_rate: 44100      # Hz
     marker_set: full       # full (50 FDP markers) or reduced (8.1-8.4, no head markers)
@@ -94,6 +95,12 @@ baselines:
   mlp_pca_dims: 128        # whitened PCA of the audio window it reads
   mlp_max_frames: 100000   # it trains on an even stride of at most this many frames
   seed: 0
+
+adaptation:                # avmap adapt, and the curve on the adaptation split (results/adaptation.csv)
+  takes: [0, 1, 3, 10]     # adaptation takes per new speaker the curve measures
+  taus: [10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0, 10000.0, 30000.0, 100000.0]  # regression prior weights (frames) tried
+  fhmm_tau: 5.0            # relevance (frames) of the Fused HMMs' trained visual / coupling means
+  max_folds: 5             # cross-validation folds over the adaptation takes
 
 mouth_shapes:              # Rhubarb shapes from the audio (needs phone alignments in the corpus)
   hidden: 256              # classifier: ReLU units

@@ -17,7 +17,8 @@ SMALL = dict(seed=7, sentences=2, repetitions=3, test_sentences=1, realism="clea
 
 @pytest.fixture(scope="session")
 def small_corpus(tmp_path_factory):
-    """11 utterances of 5 speakers, full marker set, 75 Hz mocap, 44.1 kHz audio."""
+    """15 utterances of 5 speakers (4 adaptation takes), full marker set, 75 Hz mocap, 44.1 kHz
+    audio."""
     out = tmp_path_factory.mktemp("corpus_full")
     generator.generate(out, generator.DemoConfig(**SMALL, long_gap_fraction=0.5))
     return out

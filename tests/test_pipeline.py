@@ -19,6 +19,7 @@ from scipy.signal import resample_poly
 
 from avmap import cli, corpus
 from avmap.demo import generator
+from avmap.evaluation import adaptation as adaptation_curve
 from avmap.frontend import features
 from avmap.model import fhmm, modelset
 from avmap.output import browser, fapfile, rhubarb
@@ -121,10 +122,10 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path, capsys):
     res = _snakemake(tmp_path)
     assert res.returncode == 0, res.stderr[-3000:]
     qc = pd.read_csv(tmp_path / "results" / "qc" / "frames.csv")
-    assert len(qc) == 11 and (qc["status"] == "ok").all()
+    assert len(qc) == 15 and (qc["status"] == "ok").all()   # 11 + 2 adaptation takes x 2
     table = pd.read_parquet(tmp_path / "results" / "frames" / "b0000.parquet")
     assert {"utterance", "frame", "time", "valid", "fap51", "a38"} <= set(table.columns)
-    assert table["source"].nunique() == 3      # 11 takes in batches of 3, 3, 3 and 2
+    assert table["source"].nunique() == 3      # 15 takes in batches of 3
     # each training take with its two copies in other voices (frontend.augment: 2), the same
     # lips, other audio
     train = table[table["split"] == "train"]
@@ -201,6 +202,7 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path, capsys):
     assert "Rhubarb mouth cues" in (tmp_path / "results" / "report.html").read_text()
     assert set(agreement["split"]) == {"validation", "test", "new_speaker"}
     assert agreement["agreement"].between(0, 1).all()
+    _adaptation_to_a_new_face(tmp_path, models, capsys)
     assert cli.main(["synthesize", "--models", models, "--wav", str(wav),
                      "--out", str(tmp_path / "t001.fap"), "--fps", "30"]) == 0
     fap = fapfile.read(tmp_path / "t001.fap")
@@ -286,7 +288,7 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path, capsys):
     jobs = _jobs(_snakemake(tmp_path, "-n").stdout)
     assert "demo_corpus" not in jobs and "prepare_batch" not in jobs
     assert jobs == {"hybrid": 1, "synthesize": 3, "evaluate": 1, "mouth_cues": 1, "animate": 2,
-                    "report": 1, "all": 1}
+                    "adaptation": 1, "report": 1, "all": 1}
 
     # the audio sub-cluster count reruns the audio clustering and training only
     cfg["clustering"]["n_audio"] = 2
@@ -294,7 +296,43 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path, capsys):
     jobs = _jobs(_snakemake(tmp_path, "-n").stdout)
     assert jobs == {"audio_subclasses": 1, "train_shard": 3, "training_summary": 1,
                     "hybrid": 1, "synthesize": 3, "evaluate": 1, "mouth_cues": 1, "animate": 2,
-                    "report": 1, "all": 1}
+                    "adaptation": 1, "report": 1, "all": 1}
+
+
+def _adaptation_to_a_new_face(tmp_path: Path, models: str, capsys) -> None:
+    """The pipeline's adaptation curve, and avmap adapt on a new speaker's adaptation takes."""
+    curve = pd.read_csv(tmp_path / "results" / "adaptation.csv")
+    # two adaptation takes per new speaker: the curve's 3 and 10 are left out
+    assert set(curve["speaker"]) == {"dee", "eli"} and set(curve["takes"]) == {0, 1}
+    assert set(curve["method"]) == set(adaptation_curve.adapted_methods("core"))
+    assert curve["acc"].notna().all() and (curve.loc[curve["takes"] == 1, "tau"] > 0).all()
+    assert "Adaptation to a new face" in (tmp_path / "results" / "report.html").read_text()
+    manifest = str(tmp_path / "results" / "corpus" / "manifest.csv")
+    out = tmp_path / "adapted_dee"
+    capsys.readouterr()
+    assert cli.main(["adapt", "--models", models, "--corpus", manifest, "--out", str(out)]) == 2
+    assert "adaptation takes of 2 speakers (dee, eli): say which with --speaker" in \
+        capsys.readouterr().err
+    assert cli.main(["adapt", "--models", models, "--corpus", manifest, "--speaker", "dee",
+                     "--out", str(out)]) == 0
+    assert "adapted to dee: 2 of 2 takes" in capsys.readouterr().out
+    trained, adapted = modelset.open_model_set(models), modelset.open_model_set(out)
+    assert adapted.manifest["adaptation"]["takes"] == ["a001_dee", "a002_dee"]
+    assert adapted.manifest["adaptation"]["subsets_adapted"] > 0
+    moved = [s for s in trained.models if not np.array_equal(
+        trained.models[s].visual_hmm_.means_, adapted.models[s].visual_hmm_.means_)]
+    assert 0 < len(moved) == adapted.manifest["adaptation"]["subsets_adapted"]
+    assert all(np.array_equal(trained.models[s].audio_hmm_.means_,
+                              adapted.models[s].audio_hmm_.means_) for s in trained.models)
+    assert not np.array_equal(trained.hybrid().regression.layers[-1][0],
+                              adapted.hybrid().regression.layers[-1][0])
+    wav = str(tmp_path / "results" / "corpus" / "wav" / "t001_dee.wav")
+    for name, m in (("dee_trained.csv", models), ("dee_adapted.csv", str(out))):
+        assert cli.main(["synthesize", "--models", m, "--wav", wav,
+                         "--out", str(tmp_path / name)]) == 0
+    a, b = (pd.read_csv(tmp_path / n).filter(like="fap") for n in ("dee_trained.csv",
+                                                                   "dee_adapted.csv"))
+    assert a.shape == b.shape and np.abs(a - b).max().max() > 0.1
 
 
 def _rhubarbs_integrations_run_avmap(tmp_path: Path, models: str, wav: Path, cues) -> None:
@@ -479,7 +517,7 @@ def test_own_corpus_unlike_the_demo_end_to_end(tmp_path):
     assert res.returncode == 0, res.stderr[-3000:]
     out = tmp_path / "results_own"
     qc = pd.read_csv(out / "qc" / "frames.csv")
-    assert len(qc) == 11 and (qc["status"] == "ok").all()
+    assert len(qc) == 15 and (qc["status"] == "ok").all()   # 11 + 2 adaptation takes x 2
     assert (qc["head_compensation"] == "skipped").all() and (qc["mocap_rate"] == 120).all()
     assert set(qc["faps"]) == {"fap51 fap52 fap53 fap54 fap59 fap60"}
     metrics = pd.read_csv(out / "metrics.csv")

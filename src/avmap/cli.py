@@ -11,11 +11,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from avmap import corpus
+from avmap import corpus, settings
 from avmap.demo import generator, tts
 from avmap.evaluation import corpus_stats
-from avmap.frontend import features
-from avmap.model import modelset
+from avmap.frontend import features, frames
+from avmap.model import adaptation, modelset
 from avmap.output import arkit, fapfile, render, rhubarb, rhubarb_cli
 from avmap.synthesis import guard, methods, stream, synthesize, vtln
 
@@ -303,6 +303,29 @@ def _say(args) -> int:
     return 0
 
 
+def _adapt(args) -> int:
+    ms = modelset.open_model_set(args.models)
+    front = None
+    if args.config:
+        front = frames.FrontEndConfig.from_dict(settings.read_yaml(args.config).get("frontend"))
+    fs, qc = adaptation.corpus_takes(ms, args.corpus, args.speaker, args.takes, front)
+    failed = qc[qc["status"] != "ok"]
+    for utt, err in zip(failed["utterance"], failed["error"]):
+        print(f"avmap adapt: {utt} left out: {err}", file=sys.stderr)
+    cfg = adaptation.AdaptationConfig(fhmm_tau=args.fhmm_tau)
+    adapted = adaptation.adapt(ms, fs, cfg)
+    out = adaptation.save(ms, adapted, args.out)
+    r = adapted.report
+    seconds = sum(map(len, fs.valid)) * features.STEP_S
+    print(f"adapted to {', '.join(r['speakers'])}: {len(fs.utterances)} of {len(qc)} takes "
+          f"({seconds:.1f} s of valid frames, {r['windows']} windows); regression prior tau "
+          f"{r['regression']['tau']:g} frames (cross-validated over {r['folds']} folds: "
+          f"held-out MSE {r['regression']['cv_mse'][str(r['regression']['tau'])]:.3f}, "
+          f"as trained {r['regression']['trained_mse']:.3f}); {r['subsets_adapted']} of "
+          f"{r['subsets']} subsets adapted; model set in {out}")
+    return 0
+
+
 def _corpus_stats(args) -> int:
     table = corpus_stats.from_files(args.frames, args.manifest)
     print(corpus_stats.format_table(table))
@@ -345,6 +368,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--manifest", required=True, help="the corpus manifest.csv")
     p.add_argument("--out", help="also write the table as CSV")
     p.set_defaults(func=_corpus_stats)
+    p = sub.add_parser("adapt", help="adapt a trained model set to a new face from a few "
+                                     "takes of its lips (a corpus's adaptation split)")
+    p.add_argument("--models", required=True,
+                   help="a trained model set (a pipeline's results/models)")
+    p.add_argument("--corpus", required=True,
+                   help="a corpus manifest.csv whose adaptation takes are the new speaker's")
+    p.add_argument("--out", required=True, help="folder for the adapted model set")
+    p.add_argument("--speaker", help="whose adaptation takes (needed when there are several)")
+    p.add_argument("--takes", type=int, help="use the first N of them (default: all)")
+    p.add_argument("--config", help="the corpus's config.yaml (its frontend section: marker "
+                                    "labels, head markers, ...; default: the defaults)")
+    p.add_argument("--fhmm-tau", type=float, default=adaptation.AdaptationConfig.fhmm_tau,
+                   help="relevance (frames) of the Fused HMMs' trained visual and coupling "
+                        "means; 0 leaves them as trained (default %(default)s)")
+    p.set_defaults(func=_adapt)
     p = sub.add_parser("synthesize", help="FAP streams from a WAV with a trained model set "
                                           "(CSV, Parquet or MPEG-4 .fap)")
     p.add_argument("--models", required=True,

@@ -4,7 +4,9 @@ repetition, split and (optionally) speaker, audio offset and phone alignment (a
 any user corpus.
 
 Splits: ``train``, ``validation`` and ``test`` (required), and ``new_speaker`` (optional): takes
-of speakers who have no training take, the voices and faces a model set never saw.
+of speakers who have no training take, the voices and faces a model set never saw; and
+``adaptation`` (optional): other takes of such speakers, to adapt a model set to them
+(:mod:`avmap.model.adaptation`), never trained on nor scored.
 """
 from __future__ import annotations
 
@@ -16,7 +18,7 @@ from pathlib import Path
 
 MANIFEST_COLUMNS = ("utterance", "sentence", "repetition", "split", "c3d", "wav", "text")
 OPTIONAL_COLUMNS = ("offset_s", "speaker", "phones")
-SPLITS = ("train", "validation", "test", "new_speaker")
+SPLITS = ("train", "validation", "test", "new_speaker", "adaptation")
 REQUIRED_SPLITS = ("train", "validation", "test")
 #: The splits every method is synthesised and scored on (those the corpus has).
 EVALUATED_SPLITS = ("validation", "test", "new_speaker")
@@ -77,10 +79,10 @@ def read_manifest(path: str | Path) -> list[Utterance]:
     """Read and check a corpus manifest; paths in the result stay relative to the manifest.
 
     Refused, naming file, line and column: missing columns, a split other than train /
-    validation / test / new_speaker, a repetition that is no integer or an offset_s that is no number,
+    validation / test / new_speaker / adaptation, a repetition that is no integer or an offset_s that is no number,
     utterance ids that are not safe as file names or not unique, paths that are absolute
     or leave the corpus folder; a manifest without a train, validation or test take; and a
-    new_speaker take whose speaker has training takes.
+    new_speaker or adaptation take whose speaker has training takes.
     """
     path = Path(path)
     if not path.exists():
@@ -114,9 +116,9 @@ def read_manifest(path: str | Path) -> list[Utterance]:
                 else ""))
     trained = {r.speaker for r in rows if r.split == "train"}
     for i, r in enumerate(rows, start=2):
-        if r.split == "new_speaker" and r.speaker in trained:
+        if r.split in ("new_speaker", "adaptation") and r.speaker in trained:
             raise ManifestError(f"{path}, line {i}, column speaker: {r.speaker!r} has training "
-                                "takes, so this take cannot be of a new speaker")
+                                f"takes, so this {r.split} take cannot be of a new speaker")
     for split in REQUIRED_SPLITS:
         if not any(r.split == split for r in rows):
             raise ManifestError(f"{path}: no {split} take ({len(rows)} rows); the pipeline "

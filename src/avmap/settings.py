@@ -25,6 +25,19 @@ def from_mapping(cls, section: dict | None, name: str):
     return cls(**d)
 
 
+def read_yaml(path) -> dict:
+    """A YAML config file as a dict; a one-line error naming the file if it is not one."""
+    try:
+        with open(path) as h:
+            out = yaml.safe_load(h)
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{path}: not valid YAML ({exc.__class__.__name__}: "
+                         f"{str(exc).splitlines()[0]})") from None
+    if not isinstance(out, dict):
+        raise ValueError(f"{path}: not a YAML mapping of config sections")
+    return out
+
+
 def config_errors(config: dict, schema: dict) -> list[str]:
     """Every violation of the JSON ``schema`` by ``config``, one line each, naming the key.
 

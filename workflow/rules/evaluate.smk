@@ -68,3 +68,30 @@ rule mouth_cues:
         splits=EVAL_SPLITS,
     script:
         "../scripts/mouth_cues.py"
+
+
+rule adaptation:
+    input:
+        tables=FRAME_TABLES,
+        norm=f"{RESULTS}/features/norm.json",
+        checksums=f"{RESULTS}/models/checksums.json",
+    output:
+        curve=report(
+            f"{RESULTS}/adaptation.csv",
+            caption="../report/adaptation.rst",
+            category="Results",
+        ),
+    log:
+        f"{LOGS}/evaluate/adaptation.log",
+    benchmark:
+        f"{LOGS}/benchmarks/adaptation.tsv"
+    conda:
+        "../envs/avmap.yaml"
+    resources:
+        mem_mb=frames_mem_mb,
+        runtime=15,
+    params:
+        adaptation=config["adaptation"],
+        methods=config["synthesis"]["methods"],
+    script:
+        "../scripts/adaptation.py"

@@ -7,6 +7,7 @@ rule report:
         metrics=f"{RESULTS}/metrics.csv",
         ci=f"{RESULTS}/metrics_ci.csv",
         mouth_cues=f"{RESULTS}/mouth_cues.csv",
+        adaptation=f"{RESULTS}/adaptation.csv",
         default=f"{RESULTS}/default_method.json",
         synthesis=expand(f"{RESULTS}/synthesis/{{split}}.parquet", split=EVAL_SPLITS),
         baselines=f"{RESULTS}/synthesis/baselines.parquet",

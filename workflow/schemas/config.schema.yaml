@@ -62,6 +62,11 @@ properties:
             description: 'other sentences M, one take each, for the test split (the paper: 9)'
             minimum: 0
             default: 9
+          adaptation_takes:
+            type: integer
+            description: 'training sentences each speaker of role new reads once (at most sentences), the adaptation split (takes to adapt a model set to a new face: avmap adapt)'
+            minimum: 0
+            default: 10
           mocap_rate:
             type: number
             description: marker sampling rate of the C3D files (Hz)
@@ -143,7 +148,7 @@ properties:
             default: true
           speakers:
             type: array
-            description: 'who speaks (avmap.demo.speakers): each a voice and a face of its own. Role train: takes of the training sentences go round these speakers, each reads every test sentence (test: within speaker); role new: reads the test sentences only (the new_speaker split)'
+            description: 'who speaks (avmap.demo.speakers): each a voice and a face of its own. Role train: takes of the training sentences go round these speakers, each reads every test sentence (test: within speaker); role new: reads the test sentences (the new_speaker split) and adaptation_takes training sentences (the adaptation split)'
             minItems: 1
             default: [{name: ava, role: train, voice: en-us, variant: f1, pitch: 62, rate: 1.0, vtl: 1.08, tilt_db: 0.0, rt60_s: 0.0, snr_db: 45.0, size: 0.95, seed: 1}, {name: ben, role: train, voice: en-gb-x-rp, variant: m3, pitch: 42, rate: 0.95, vtl: 0.95, tilt_db: -2.0, rt60_s: 0.25, snr_db: 35.0, size: 1.05, seed: 2}, {name: cal, role: train, voice: en-us-nyc, variant: m1, pitch: 48, rate: 1.08, vtl: 1.0, tilt_db: 1.5, rt60_s: 0.0, snr_db: 40.0, size: 1.0, seed: 3}, {name: dee, role: new, voice: en-gb-scotland, variant: f4, pitch: 58, rate: 0.92, vtl: 1.14, tilt_db: -3.0, rt60_s: 0.4, snr_db: 25.0, size: 0.9, seed: 4}, {name: eli, role: new, voice: en-029, variant: m7, pitch: 40, rate: 1.05, vtl: 0.9, tilt_db: 2.5, rt60_s: 0.15, snr_db: 20.0, size: 1.1, seed: 5}]
             items:
@@ -153,7 +158,7 @@ properties:
               required: [name]
               properties:
                 name: {type: string, description: 'the speaker id (letters, digits, _ and -; in utterance ids)', pattern: '^[A-Za-z0-9_-]+$'}
-                role: {type: string, description: 'train (training, validation and test takes) or new (new_speaker takes only)', enum: [train, new], default: train}
+                role: {type: string, description: 'train (training, validation and test takes) or new (new_speaker and adaptation takes)', enum: [train, new], default: train}
                 voice: {type: string, description: 'espeak-ng voice (accent), e.g. en-us, en-gb-x-rp, en-gb-scotland, en-029, en-us-nyc', default: en-us}
                 variant: {type: string, description: 'espeak-ng voice variant (f1, f4, m1-m7, ...; f2, f3, f5 are refused: their audio differs from run to run); empty: the speaking style''s', default: ''}
                 pitch: {type: integer, description: 'espeak-ng base pitch (0-100)', minimum: 0, maximum: 100, default: 50}
@@ -577,6 +582,33 @@ properties:
         type: integer
         description: seed of the GMM and MLP fits
         default: 0
+  adaptation:
+    type: object
+    description: 'adaptation of a model set to a new face from a few takes of its lips (avmap adapt, avmap.model.adaptation): the window regression''s output layer by MAP, the Fused HMMs'' visual and coupling means by relevance MAP; and the curve the pipeline measures on the corpus''s adaptation and new_speaker takes (results/adaptation.csv)'
+    additionalProperties: false
+    default: {}
+    properties:
+      takes:
+        type: array
+        description: counts of a new speaker's adaptation takes the curve adapts with (0, the model set as trained)
+        items: {type: integer, minimum: 0}
+        default: [0, 1, 3, 10]
+      taus:
+        type: array
+        description: weights (frames' worth of the hidden activations) of the regression prior centred on the trained output layer; cross-validation over the adaptation takes picks one
+        items: {type: number, exclusiveMinimum: 0}
+        minItems: 1
+        default: [10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0, 10000.0, 30000.0, 100000.0]
+      fhmm_tau:
+        type: number
+        description: relevance (frames) of the Fused HMMs' trained visual and coupling means in their MAP update; 0 leaves the Fused HMMs as trained
+        minimum: 0
+        default: 5.0
+      max_folds:
+        type: integer
+        description: folds of that cross-validation (one per take, at most this many; one take is cut in two halves)
+        minimum: 2
+        default: 5
   mouth_shapes:
     type: object
     description: the classifier of Rhubarb mouth shapes from the audio window, trained on the takes with a phone alignment (the manifest's phones column); without any, the cues come from the FAPs

@@ -29,7 +29,8 @@ page, pngs = report.build(report.ReportInputs(
             for p in snakemake.input.strips},
     corpus_stats=pd.read_csv(snakemake.input.corpus_stats),
     intervals=pd.read_csv(snakemake.input.ci), wavs=wavs,
-    mouth_cues=pd.read_csv(snakemake.input.mouth_cues)))
+    mouth_cues=pd.read_csv(snakemake.input.mouth_cues),
+    adaptation=pd.read_csv(snakemake.input.adaptation)))
 Path(snakemake.output.html).write_text(page)
 Path(snakemake.output.traces).write_bytes(pngs["traces"])
 Path(snakemake.output.bars).write_bytes(pngs["bars"])

@@ -6,7 +6,9 @@ at MPEG-4 FDPs captured at 75 Hz with rigid head motion, measurement noise, drop
 Several speakers (:mod:`avmap.demo.speakers`): the takes of the S sentences go round the
 training speakers (take r of sentence s: training speaker (s + r) mod n), every training speaker
 reads every test sentence (test: within speaker), and every new speaker reads them too (the
-``new_speaker`` split).
+``new_speaker`` split) and the first ``adaptation_takes`` training sentences once (the
+``adaptation`` split: a few takes of a new face to adapt a model set to,
+:mod:`avmap.model.adaptation`).
 Beside every C3D the generator writes the noise-free truth (``truth/{utterance}.npz`` and
 ``.json``) for tests, and ``manifest.csv``, the corpus contract (:mod:`avmap.corpus`) that users'
 corpora follow too.
@@ -70,6 +72,7 @@ class DemoConfig:
     sentences: int = 12
     repetitions: int = 5
     test_sentences: int = 9
+    adaptation_takes: int = 10    # training sentences each new speaker reads once (adaptation)
     mocap_rate: float = 75.0
     audio_rate: int = 44100
     marker_set: str = "full"
@@ -149,7 +152,18 @@ def plan(cfg: DemoConfig) -> list[Take]:
             takes.append(Take(f"t{m:03d}_{speaker.name}", cfg.sentences + m, 1,
                               "test" if speaker.role == "train" else "new_speaker",
                               speaker.name, cfg.sentences + m - 1))
-    return takes
+    return takes + adaptation_plan(cfg)
+
+
+def adaptation_plan(cfg: DemoConfig) -> list[Take]:
+    """The adaptation takes: each new speaker reads the first ``adaptation_takes`` training
+    sentences once (all of them when there are fewer), planned after every other take so
+    that they change none of them."""
+    if cfg.adaptation_takes < 0:
+        raise ValueError(f"corpus.demo.adaptation_takes {cfg.adaptation_takes} must be >= 0")
+    return [Take(f"a{s:03d}_{sp.name}", s, 1, "adaptation", sp.name, s - 1)
+            for sp in cfg.speaker_list() if sp.role == "new"
+            for s in range(1, min(cfg.adaptation_takes, cfg.sentences) + 1)]
 
 
 def utterance_ids(cfg: DemoConfig) -> list[str]:
@@ -493,11 +507,20 @@ def generate(out_dir: str | Path, cfg: DemoConfig, processes: int = 2) -> Path:
     phones = _isolated(_phoneme_lists, [(cfg.voice, pool)], 1)[0]
     texts = select_sentences(pool, phones, n_texts)
     takes = plan(cfg)
-    n_long = int(round(cfg.long_gap_fraction * len(takes)))
-    long_files = set(rng.choice(len(takes), size=n_long, replace=False).tolist())
-    styles = realism.assign_styles([(t.sentence, t.repetition, t.split) for t in takes],
-                                   np.random.default_rng([cfg.seed, 2]),
-                                   cfg.realism_switches().styles)
+    extra = adaptation_plan(cfg)
+    main = takes[:len(takes) - len(extra)]
+    # long gaps and styles of the adaptation takes from streams of their own (the others'
+    # stay those of a corpus without adaptation takes)
+    long_files = set()
+    styles = []
+    for group, gap_rng, style_seed in ((main, rng, 2),
+                                       (extra, np.random.default_rng([cfg.seed, 3]), 4)):
+        n_long = int(round(cfg.long_gap_fraction * len(group)))
+        long_files |= {len(styles) + k for k in
+                       gap_rng.choice(len(group), size=n_long, replace=False).tolist()}
+        styles += realism.assign_styles([(t.sentence, t.repetition, t.split) for t in group],
+                                        np.random.default_rng([cfg.seed, style_seed]),
+                                        cfg.realism_switches().styles)
     tasks = [(out, cfg, i, take, texts[take.text], i in long_files, style)
              for i, (take, style) in enumerate(zip(takes, styles))]
     rows = _isolated(_make_utterance, tasks, processes)

@@ -108,8 +108,8 @@ MECHANISMS = Realism._fields
 def assign_styles(plan_reps: list[tuple[int, int, str]], rng: np.random.Generator,
                   on: bool) -> list[str]:
     """Style of every take of a plan [(sentence, repetition, split)]: training repetitions of a
-    sentence in a seeded order of the training styles, validation in the held-out style, test
-    and new-speaker takes in a random training style. All "neutral" when styles are off."""
+    sentence in a seeded order of the training styles, validation in the held-out style, test,
+    new-speaker and adaptation takes in a random training style. All "neutral" when styles are off."""
     if not on:
         return ["neutral"] * len(plan_reps)
     order: dict[int, list[str]] = {}
@@ -117,7 +117,7 @@ def assign_styles(plan_reps: list[tuple[int, int, str]], rng: np.random.Generato
     for sentence, rep, split in plan_reps:
         if split == "validation":
             out.append(HELD_OUT_STYLE)
-        elif split in ("test", "new_speaker"):
+        elif split in ("test", "new_speaker", "adaptation"):
             out.append(TRAIN_STYLES[int(rng.integers(len(TRAIN_STYLES)))])
         else:
             if sentence not in order:

@@ -12,7 +12,7 @@ That split is what real lips show (:mod:`avmap.evaluation.corpus_stats`, cross-s
 statistics): a regression trained on one speaker keeps ~2/3 of its correlation for the lower
 lip's opening (FAP 52) on other speakers, ~0 for the upper lip (FAP 51) and 0.02-0.33 for the
 corners. Speakers of role ``train`` give the training, validation and test takes; speakers of
-role ``new`` only the ``new_speaker`` split.
+role ``new`` the ``new_speaker`` and ``adaptation`` splits.
 """
 from __future__ import annotations
 

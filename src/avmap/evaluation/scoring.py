@@ -42,6 +42,10 @@ def _joined(predictions: pd.DataFrame, truth: pd.DataFrame, faps: list[str]) -> 
     return predictions.merge(t, on=["utterance", "frame"], suffixes=("", "_true"))
 
 
+#: The columns of :func:`metrics`.
+COLUMNS = ["method", "split", "fap", "acc", "mse", "amplitude", "step_ratio", "frames"]
+
+
 def metrics(predictions: pd.DataFrame, truth: pd.DataFrame, faps: list[str]) -> pd.DataFrame:
     """ACC and MSE per method, split and FAP, plus their mean over FAPs (fap = "mean").
 
@@ -60,8 +64,7 @@ def metrics(predictions: pd.DataFrame, truth: pd.DataFrame, faps: list[str]) -> 
                for f in faps]
         rows += [(method, split, *p, len(g)) for p in per]
         rows.append((method, split, "mean", *np.mean([p[1:] for p in per], axis=0), len(g)))
-    return pd.DataFrame(rows, columns=["method", "split", "fap", "acc", "mse", "amplitude",
-                                       "step_ratio", "frames"])
+    return pd.DataFrame(rows, columns=COLUMNS)
 
 
 def best_method(table: pd.DataFrame, candidates, split: str = "validation",

@@ -100,6 +100,15 @@ class FrameSet:
         """Utterance id -> position."""
         return {u: i for i, u in enumerate(self.utterances)}
 
+    def select(self, indices) -> "FrameSet":
+        """The utterances at ``indices`` (in that order), as a FrameSet of their own."""
+        idx = list(indices)
+        pick = lambda values: [values[i] for i in idx] if values else []
+        return FrameSet(pick(self.utterances), pick(self.splits), pick(self.visual),
+                        pick(self.audio), pick(self.valid), self.visual_columns,
+                        self.audio_columns, self.visual_mean, self.visual_std, {},
+                        pick(self.speakers), pick(self.mouth_shapes))
+
     def prediction_table(self, i: int, method: str, z: np.ndarray) -> pd.DataFrame:
         """Standardised visual frames ``z`` (T_i, Dv) of utterance i as a table in FAPU."""
         table = pd.DataFrame(z * self.visual_std + self.visual_mean, columns=self.visual_columns)
@@ -116,12 +125,17 @@ def load_frames(paths, norm: dict, splits=("train",)) -> FrameSet:
     has no rows). norm: {"columns", "mean", "std"} from the front end (training split only).
     An utterance that lacks a column of ``norm`` is skipped and named in ``skipped``.
     """
+    return frames_of_tables((pd.read_parquet(p) for p in paths), norm, splits)
+
+
+def frames_of_tables(tables, norm: dict, splits=("train",)) -> FrameSet:
+    """:func:`load_frames` of frame tables (DataFrames) already read."""
     st = Standardiser.from_norm(norm)
     cols = st.visual_columns + st.audio_columns
     out = FrameSet([], [], [], [], [], st.visual_columns, st.audio_columns, st.visual_mean,
                    st.visual_std)
-    tables = (t for p in paths for _, t in pd.read_parquet(p).groupby("utterance", sort=False))
-    for t in tables:
+    takes = (t for table in tables for _, t in table.groupby("utterance", sort=False))
+    for t in takes:
         utt, split = t["utterance"].iloc[0], t["split"].iloc[0]
         if split not in splits:
             continue

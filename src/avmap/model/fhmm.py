@@ -262,7 +262,8 @@ class FusedHMM(BaseEstimator):
         return model
 
 
-def map_adapt(prior: FusedHMM, audio: np.ndarray, visual: np.ndarray, tau: float) -> FusedHMM:
+def map_adapt(prior: FusedHMM, audio: np.ndarray, visual: np.ndarray, tau: float,
+              adapt_audio: bool = True) -> FusedHMM:
     """A copy of ``prior`` whose Gaussian means are MAP-adapted to paired windows.
 
     One E-step of ``prior`` on the windows (audio (N, T, Da), visual (N, T, Dv)); every mean
@@ -271,7 +272,9 @@ def map_adapt(prior: FusedHMM, audio: np.ndarray, visual: np.ndarray, tau: float
     systems (Gauvain & Lee 1994; Reynolds et al. 2000), here from the pooled model of a
     visual class to one of its subsets. A component the windows hardly visit keeps the prior
     mean; one they visit much more than ``tau`` frames takes theirs. Weights, variances and
-    transitions stay the prior's. Diagonal covariances only.
+    transitions stay the prior's. Diagonal covariances only. Without ``adapt_audio`` the audio
+    HMM stays the prior's too (only the visual and coupling means move: a new face, not a new
+    voice, :mod:`avmap.model.adaptation`).
     """
     if prior.covariance_type != "diag":
         raise ValueError("MAP adaptation supports covariance_type = diag only")
@@ -280,11 +283,12 @@ def map_adapt(prior: FusedHMM, audio: np.ndarray, visual: np.ndarray, tau: float
     model = copy.deepcopy(prior)
     a, v = model.audio_hmm_, model.visual_hmm_
     adapt = lambda mu, g, x: (tau * mu + g.T @ x) / (tau + g.sum(axis=0))[:, None]
-    a.means_ = adapt(a.means_, posteriors_windows(a, audio)[0].reshape(n * t, -1), xa)
+    if adapt_audio:
+        a.means_ = adapt(a.means_, posteriors_windows(a, audio)[0].reshape(n * t, -1), xa)
     post, within = posteriors_windows(v, visual)                          # (N, T, Kv[, Mv])
     resp = (post[..., None] * within).reshape(n * t, v.n_components, v.n_mix)
     v.means_ = np.stack([adapt(v.means_[i], resp[:, i], xv) for i in range(v.n_components)])
-    states = decode_windows(a, audio)                     # along the adapted audio HMM
+    states = decode_windows(a, audio)                     # along the (adapted) audio HMM
     coupling = []
     for j, (w, mu, var) in enumerate(model.coupling_):
         x = xv[states == j]

@@ -250,6 +250,7 @@ class ReportInputs:
     wavs : {utterance: (samples, rate)} of the shown ones.
     mouth_cues : :func:`avmap.evaluation.mouth_cues.evaluate`'s agreement table (empty for a
     corpus without phone alignments).
+    adaptation : :func:`avmap.evaluation.adaptation.curve` (empty without adaptation takes).
     """
 
     config: dict
@@ -265,6 +266,19 @@ class ReportInputs:
     intervals: pd.DataFrame | None = None
     wavs: dict = field(default_factory=dict)
     mouth_cues: pd.DataFrame | None = None
+    adaptation: pd.DataFrame | None = None
+
+
+def adaptation_table(curve: pd.DataFrame, metrics: pd.DataFrame) -> pd.DataFrame:
+    """Mean ACC over FAPs of each method on the new speakers' takes (mean over speakers) per
+    count of adaptation takes, columns "n takes (s)", beside its within-speaker test ACC."""
+    mean = curve[curve["fap"] == "mean"]
+    seconds = mean.groupby("takes")["seconds"].mean()
+    table = mean.pivot_table(index="method", columns="takes", values="acc")
+    table.columns = [f"{n} takes ({seconds[n]:.0f} s)" for n in table.columns]
+    own = metrics[(metrics["fap"] == "mean") & (metrics["split"] == "test")]
+    table["within speaker (test)"] = own.set_index("method")["acc"].reindex(table.index)
+    return table.round(3).reset_index()
 
 
 def _b64(data: bytes) -> str:
@@ -358,6 +372,8 @@ def build(inputs: ReportInputs) -> tuple[str, dict[str, bytes]]:
         "realism_total": len(r.corpus_stats) if r.corpus_stats is not None else 0,
         "mouth_cues": (_table(r.mouth_cues) if r.mouth_cues is not None and len(r.mouth_cues)
                        else ""),
+        "adaptation": (_table(adaptation_table(r.adaptation, r.metrics))
+                       if r.adaptation is not None and len(r.adaptation) else ""),
         "notes": _table(notes),
         "deltas": r.config.get("frontend", {}).get("deltas", "centred"),
         "per_fap": _table(r.metrics.pivot_table(index=["method", "split"], columns="fap",

@@ -1,0 +1,72 @@
+"""Adaptation to a new face on a finished run: ACC of the model set's methods on each new
+speaker's new_speaker takes after adapting it to 0, 1, 3 and 10 of that speaker's adaptation
+takes (avmap adapt), beside the within-speaker test ACC of the model set as trained.
+
+    python benchmarks/adaptation.py --results results [--takes 0 1 3 10] [--fhmm-tau 20]
+        [--methods fhmmi-hybrid-trajectory ...] [--record]
+
+Reads results/models, results/frames and results/metrics.csv (the test split's row).
+"""
+import argparse
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+import _record  # noqa: E402
+
+import pandas as pd  # noqa: E402
+
+from avmap.evaluation import adaptation as curve_mod  # noqa: E402
+from avmap.frontend import windows  # noqa: E402
+from avmap.model import adaptation, modelset  # noqa: E402
+
+FAPS = ["fap51", "fap52", "fap53", "fap54", "fap59", "fap60"]
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--results", default="results")
+    ap.add_argument("--takes", nargs="+", type=int,
+                    default=list(adaptation.AdaptationConfig.takes))
+    ap.add_argument("--fhmm-tau", type=float, default=adaptation.AdaptationConfig.fhmm_tau)
+    ap.add_argument("--methods", nargs="+", help="default: the core methods a model set "
+                    "synthesises (FHMM, hybrid, expert)")
+    args = ap.parse_args()
+    results = Path(args.results)
+    ms = modelset.open_model_set(results / "models")
+    which = args.methods or curve_mod.adapted_methods("core")
+    paths = sorted((results / "frames").glob("*.parquet"))
+    adapt_fs = windows.load_frames(paths, ms.norm, ("adaptation",))
+    eval_fs = windows.load_frames(paths, ms.norm, ("new_speaker",))
+    truth = pd.concat([pd.read_parquet(p) for p in paths], ignore_index=True)
+    cfg = adaptation.AdaptationConfig(fhmm_tau=args.fhmm_tau, takes=tuple(args.takes))
+    start = time.perf_counter()
+    table = curve_mod.curve(ms, adapt_fs, eval_fs, truth, which, cfg, log=print)
+    print(f"\n{time.perf_counter() - start:.0f} s for the curve; model set {results / 'models'}, "
+          f"fhmm_tau {args.fhmm_tau}")
+    mean = table[table["fap"] == "mean"]
+    print("\nmean ACC over FAPs on the new speakers' new_speaker takes, per adaptation takes:")
+    print(mean.pivot_table(index=["method"], columns="takes", values="acc").round(3).to_string())
+    print("\nper speaker:")
+    print(mean.pivot_table(index=["speaker", "method"], columns="takes", values="acc")
+          .round(3).to_string())
+    print("\nmean normalised MSE:")
+    print(mean.pivot_table(index=["method"], columns="takes", values="mse").round(3).to_string())
+    print("\nACC per FAP (mean over speakers):")
+    per = table[table["fap"].isin(FAPS)]
+    print(per.pivot_table(index=["method", "takes"], columns="fap", values="acc")
+          .round(3).to_string())
+    seconds = mean.groupby("takes")["seconds"].mean()
+    print("\nvalid seconds per speaker's adaptation takes: "
+          + ", ".join(f"{n}: {s:.1f}" for n, s in seconds.items()))
+    metrics = pd.read_csv(results / "metrics.csv")
+    own = metrics[(metrics["fap"] == "mean") & (metrics["split"] == "test")
+                  & metrics["method"].isin(which)].set_index("method")["acc"]
+    print("\nwithin speaker (test split, the model set as trained): "
+          + ", ".join(f"{m} {v:.3f}" for m, v in own.items()))
+
+
+if __name__ == "__main__":
+    with _record.recorded(Path(__file__).stem):
+        main()

@@ -1,0 +1,84 @@
+"""How adaptation to a new face pays: ACC and MSE on a new speaker's held-out takes against
+the number of that speaker's takes the model set was adapted with
+(:mod:`avmap.model.adaptation`).
+
+For every speaker with both ``adaptation`` and ``new_speaker`` takes, and every count n of
+``counts`` (0: the model set as trained), the model set adapted to that speaker's first n
+adaptation takes (in utterance order) synthesises the speaker's new_speaker takes with each
+method of ``which``; the table has the columns of :func:`avmap.evaluation.scoring.metrics`
+plus ``speaker`` and ``takes`` (n), ``seconds`` (of the n takes) and ``tau`` (the
+regression prior's weight the cross-validation chose).
+"""
+from __future__ import annotations
+
+import tempfile
+
+import numpy as np
+import pandas as pd
+
+from avmap.evaluation import scoring
+from avmap.frontend import features, windows
+from avmap.model import adaptation, modelset
+from avmap.synthesis import methods, synthesize
+
+#: The curve's columns (those of scoring.metrics, then these).
+EXTRA = ["speaker", "takes", "seconds", "tau"]
+
+def predictions(ms, fs: windows.FrameSet, which) -> pd.DataFrame:
+    """The methods ``which`` of the opened model set ``ms`` on every take of ``fs``: a table
+    utterance, frame, method, FAPs (FAPU)."""
+    parts = []
+    for i, audio in enumerate(fs.audio):
+        out = synthesize.synthesize_all(ms.bank, audio, ms.synthesis, ms.window,
+                                        dynamics=ms.dynamics(), hybrid=ms.hybrid(), which=which)
+        parts += [fs.prediction_table(i, m, z) for m, z in out.items()]
+    return pd.concat(parts, ignore_index=True)
+
+
+def adapted_methods(which: str = "core") -> list[str]:
+    """The methods of a set that a model set synthesises from any audio, those adaptation
+    changes: the FHMM, hybrid and expert ones (the blockwise methods; not the baselines,
+    which are no part of a model set)."""
+    return methods.names(m for m in methods.selected(which) if m.blockwise)
+
+
+def curve(ms, adapt_fs: windows.FrameSet, eval_fs: windows.FrameSet, truth: pd.DataFrame,
+          which, cfg: adaptation.AdaptationConfig | None = None, log=None) -> pd.DataFrame:
+    """The adaptation curve (module docstring) of the opened model set ``ms`` over the
+    counts ``cfg.takes``: adaptation takes ``adapt_fs``, evaluated takes ``eval_fs`` (both
+    standardised with ``ms``'s normalisation), ``truth`` the frame tables of the evaluated
+    takes. Counts above a speaker's number of adaptation takes are left out (and logged);
+    no speaker with both kinds of takes gives an empty table (logged)."""
+    cfg = cfg or adaptation.AdaptationConfig()
+    rows = []
+    speakers = sorted(set(adapt_fs.speakers) & set(eval_fs.speakers))
+    if not speakers:
+        if log:
+            log("no speaker has both adaptation and new_speaker takes: no adaptation curve")
+        return pd.DataFrame(columns=scoring.COLUMNS + EXTRA)
+    for speaker in speakers:
+        own = sorted((u, i) for i, (u, s) in enumerate(zip(adapt_fs.utterances,
+                                                          adapt_fs.speakers)) if s == speaker)
+        held = eval_fs.select(i for i, s in enumerate(eval_fs.speakers) if s == speaker)
+        for n in cfg.takes:
+            if n > len(own):
+                if log:
+                    log(f"{speaker}: {n} adaptation takes asked, {len(own)} exist: left out")
+                continue
+            takes = adapt_fs.select(i for _, i in own[:n])
+            seconds = sum(map(len, takes.valid)) * features.STEP_S
+            tau = np.nan
+            with tempfile.TemporaryDirectory() as tmp:
+                model = ms
+                if n:
+                    adapted = adaptation.adapt(ms, takes, cfg)
+                    tau = adapted.report["regression"]["tau"]
+                    model = modelset.open_model_set(adaptation.save(ms, adapted, tmp))
+                table = scoring.metrics(predictions(model, held, which), truth,
+                                        held.visual_columns)
+            rows.append(table.assign(speaker=speaker, takes=n, seconds=seconds, tau=tau))
+            if log:
+                mean = table[table["fap"] == "mean"].set_index("method")["acc"]
+                log(f"{speaker}: {n} takes ({seconds:.1f} s), tau {tau}: " + ", ".join(
+                    f"{m} {v:.3f}" for m, v in mean.items()))
+    return pd.concat(rows, ignore_index=True)

@@ -1,0 +1,263 @@
+"""Supervised adaptation of a trained model set to a new face, from a few takes of its lips.
+
+The lips of each speaker move their own way: the opening follows the phones alike for
+everyone, the upper lip and the corners do not (:mod:`avmap.evaluation.corpus_stats`,
+cross-speaker statistics). A few takes of a new speaker's lips and voice (the corpus's
+``adaptation`` split, or any takes in the corpus layout) adapt the parts of the model set that
+map speech onto a face; the audio side (the audio HMMs, the features' normalisation) stays as
+trained:
+
+- the window regression's output layer (the hybrid and expert methods' MLP or ridge,
+  :class:`avmap.synthesis.hybrid.WindowRegression`) by MAP: a Gaussian prior centred on the
+  trained layer whose weight is ``tau`` frames' worth of the hidden activations, ``tau``
+  chosen by cross-validation over the adaptation takes (one take: its two halves); its
+  residual variances move toward the held-out residuals of that choice with the same weight;
+- the Fused HMMs' visual and coupling means by relevance MAP
+  (:func:`avmap.model.fhmm.map_adapt`, audio untouched), each subset from the adaptation
+  windows whose audio selects it (the synthesis's best subset of the window).
+
+Units: the frames are standardised with the model set's normalisation (FrameSet); ``tau`` in
+frames (windows of the regression, frames of the subsets' Gaussians).
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from avmap import baselines, corpus, settings
+from avmap.frontend import features, frames, windows
+from avmap.model import fhmm
+from avmap.synthesis import hybrid as hybrid_mod, subsets
+
+#: The model set's manifest key that records an adaptation.
+KEY = "adaptation"
+
+
+@dataclass
+class AdaptationConfig:
+    """The ``adaptation`` section of config.yaml: settings of :func:`adapt` (``avmap adapt``).
+
+    taus: the regression prior's weights (frames) the cross-validation chooses among;
+    fhmm_tau: the subsets' relevance (frames; 0 leaves the Fused HMMs as trained);
+    max_folds: folds of the cross-validation (one per take, at most this many);
+    takes: the counts of adaptation takes the pipeline's curve measures
+    (:mod:`avmap.evaluation.adaptation`).
+    """
+
+    takes: tuple = (0, 1, 3, 10)
+    taus: tuple = (10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0, 10000.0, 30000.0, 100000.0)
+    fhmm_tau: float = 5.0
+    max_folds: int = 5
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> "AdaptationConfig":
+        cfg = settings.from_mapping(cls, d, "adaptation")
+        if not cfg.taus or min(cfg.taus) <= 0 or cfg.fhmm_tau < 0 or cfg.max_folds < 2 \
+                or min(cfg.takes, default=0) < 0:
+            raise ValueError(f"adaptation: taus {cfg.taus} must be > 0, fhmm_tau "
+                             f"{cfg.fhmm_tau} >= 0, max_folds {cfg.max_folds} >= 2 and takes "
+                             f"{cfg.takes} >= 0")
+        cfg.taus = tuple(float(t) for t in cfg.taus)
+        cfg.takes = tuple(int(n) for n in cfg.takes)
+        return cfg
+
+
+@dataclass
+class Adapted:
+    """What :func:`adapt` changed: the hybrid (its regression adapted), the adapted subsets
+    {subset id: FusedHMM} and a record of the choices (``report``, JSON-ready)."""
+
+    hybrid: hybrid_mod.Hybrid
+    models: dict
+    report: dict = field(default_factory=dict)
+
+
+def corpus_takes(ms, manifest, speaker: str | None = None, takes: int | None = None,
+                 frontend: frames.FrontEndConfig | None = None):
+    """The adaptation takes of a corpus (manifest rows of split ``adaptation``, of ``speaker``;
+    the first ``takes`` in utterance order) through the front end, standardised with the
+    model set ``ms``'s normalisation: (FrameSet, QC table of the takes). The front end's
+    mocap settings are ``frontend``'s (the corpus's config.yaml section); its audio settings
+    (deltas, cmvn, speaker normalisation, sample rate) the model set's. A take that fails is
+    in the QC table with its error; none processed is an error naming the manifest."""
+    manifest = Path(manifest)
+    rows = [r for r in corpus.read_manifest(manifest) if r.split == "adaptation"]
+    who = sorted({r.speaker for r in rows})
+    if speaker is None and len(who) > 1:
+        raise ValueError(f"{manifest}: adaptation takes of {len(who)} speakers ({', '.join(who)}):"
+                         " say which with --speaker")
+    rows = sorted((r for r in rows if speaker is None or r.speaker == speaker),
+                  key=lambda r: r.utterance)[:takes]
+    if not rows:
+        raise ValueError(f"{manifest}: no adaptation take" + (f" of speaker {speaker!r}"
+                                                              if speaker else ""))
+    norm = ms.norm
+    cfg = dataclasses.replace(frontend or frames.FrontEndConfig(), deltas=norm["deltas"],
+                              cmvn=norm.get("cmvn", "none"), augment=0,
+                              speaker_norm=norm.get("speaker_norm", "none"),
+                              audio_rate=norm.get("audio_rate"))
+    table, qc = frames.process_batch(rows, manifest.parent, cfg)
+    if not (qc["status"] == "ok").any():
+        raise ValueError(f"{manifest}: none of the {len(rows)} adaptation takes could be "
+                         f"processed: " + "; ".join(f"{u}: {e}" for u, e in
+                                                      zip(qc["utterance"], qc["error"])))
+    if norm.get("speaker_norm", "none") != "none":      # the new voice's own statistics
+        norm = {**norm, "speakers": {**norm.get("speakers", {}), **{
+            str(s): features.speaker_statistics(g[list(features.FEATURE_COLUMNS)].to_numpy())
+            for s, g in table.groupby("speaker")}}}
+    return windows.frames_of_tables([table], norm, ("adaptation",)), qc
+
+
+def take_windows(fs: windows.FrameSet, length: int):
+    """Every valid window of the takes of ``fs``: audio (N, W, Da), visual (N, W, Dv), the
+    take each comes from (N,) and its centre frame (N,)."""
+    audio, visual, take, centre = [], [], [], []
+    for i, ok in enumerate(fs.valid):
+        c = windows.valid_centres(ok, length)
+        audio.append(windows.stack(fs.audio[i], c, length))
+        visual.append(windows.stack(fs.visual[i], c, length))
+        take.append(np.full(len(c), i))
+        centre.append(c)
+    if not sum(map(len, take)):
+        raise ValueError("no valid window in the adaptation takes")
+    return (np.concatenate(audio), np.concatenate(visual), np.concatenate(take),
+            np.concatenate(centre))
+
+
+def cv_folds(take: np.ndarray, max_folds: int) -> np.ndarray:
+    """The fold (N,) of each window: by take (take i in fold i mod ``max_folds``); a single
+    take is cut into its two halves."""
+    if len(np.unique(take)) > 1:
+        return baselines.folds(take, max_folds)
+    return (np.arange(len(take)) >= len(take) // 2).astype(np.int64)
+
+
+def hidden(regression: hybrid_mod.WindowRegression, x: np.ndarray) -> np.ndarray:
+    """The input of the regression's output layer for flattened audio windows ``x`` (N, W Da):
+    the MLP's hidden ReLU units (N, H), or the window itself for the ridge (one layer)."""
+    h = x.astype(regression.layers[0][0].dtype, copy=False)
+    for weights, bias in regression.layers[:-1]:
+        h = np.maximum(h @ weights + bias, 0.0)
+    return h.astype(np.float64, copy=False)
+
+
+def map_layer(gram: np.ndarray, cross: np.ndarray, prior: np.ndarray, lam: float) -> np.ndarray:
+    """The MAP layer [weights; bias] (H + 1, O) under a Gaussian prior centred on ``prior``
+    (H + 1, O) of precision ``lam``: solves (G + lam I) theta = C + lam prior, with the
+    statistics G = [h 1]' [h 1] (H + 1, H + 1) and C = [h 1]' y (H + 1, O)."""
+    return np.linalg.solve(gram + lam * np.eye(len(gram)), cross + lam * prior)
+
+
+def adapt_regression(regression: hybrid_mod.WindowRegression, x: np.ndarray, y: np.ndarray,
+                     folds: np.ndarray, taus) -> tuple:
+    """The regression with its output layer MAP-adapted to audio windows ``x`` (N, W Da) and
+    visual windows ``y`` (N, W Dv), and a record {tau, cv_mse per tau, cv_mse of the trained
+    layer}. The prior's precision is tau x the mean of diag(G) / N (tau frames' worth of the
+    activations); tau is the one of ``taus`` whose held-out squared error over ``folds`` is
+    least; the residual variances become (tau v0 + N v_cv) / (tau + N), v0 the trained ones,
+    v_cv the held-out residuals' at that tau (per window position and FAP)."""
+    h = np.hstack([hidden(regression, x), np.ones((len(x), 1))])
+    weights, bias = regression.layers[-1]
+    prior = np.vstack([weights, bias[None]]).astype(np.float64)
+    gram, cross = h.T @ h, h.T @ y
+    scale = np.trace(gram) / len(gram) / len(h)
+    held = np.zeros((len(taus),) + y.shape)
+    for f in np.unique(folds):
+        out = folds == f
+        g = gram - h[out].T @ h[out]
+        c = cross - h[out].T @ y[out]
+        for k, tau in enumerate(taus):
+            held[k][out] = h[out] @ map_layer(g, c, prior, tau * scale)
+    errors = ((held - y) ** 2).mean(axis=(1, 2))
+    best = int(np.argmin(errors))
+    tau = float(taus[best])
+    theta = map_layer(gram, cross, prior, tau * scale)
+    v0 = 1.0 / regression.precision.reshape(-1)
+    v_cv = ((held[best] - y) ** 2).mean(axis=0)
+    var = (tau * v0 + len(y) * v_cv) / (tau + len(y))
+    layers = regression.layers[:-1] + [(theta[:-1].astype(weights.dtype),
+                                        theta[-1].astype(bias.dtype))]
+    adapted = hybrid_mod.WindowRegression(layers, (1.0 / var).reshape(regression.precision.shape),
+                                          regression.alpha)
+    trained = float(((h @ prior - y) ** 2).mean())
+    return adapted, {"tau": tau, "cv_mse": dict(zip(map(str, taus), errors.tolist())),
+                     "trained_mse": trained}
+
+
+def selected_subsets(bank, fs: windows.FrameSet, length: int) -> np.ndarray:
+    """The subset index (into ``bank``) each valid window of ``fs`` selects, in the order of
+    :func:`take_windows`: the best audio Viterbi score, as synthesis picks (N,)."""
+    out = []
+    for audio, ok in zip(fs.audio, fs.valid):
+        best = subsets.best_subsets(bank, subsets.frame_emissions(bank, audio), length)[0]
+        out.append(best[windows.valid_centres(ok, length) - length // 2])
+    return np.concatenate(out)
+
+
+def adapt_fhmms(models: dict, bank, chosen: np.ndarray, audio: np.ndarray,
+                visual: np.ndarray, tau: float) -> dict:
+    """The subsets whose means the windows (audio (N, W, Da), visual (N, W, Dv)) adapt
+    (:func:`avmap.model.fhmm.map_adapt`, audio untouched), each window that of the subset
+    ``chosen`` (N,) (indices into ``bank``, :func:`selected_subsets`). {subset id: model}."""
+    out = {}
+    for s in np.unique(chosen):
+        rows = chosen == s
+        sid = int(bank.subsets[s])
+        out[sid] = fhmm.map_adapt(models[sid], audio[rows], visual[rows], tau,
+                                  adapt_audio=False)
+    return out
+
+
+def adapt(ms, fs: windows.FrameSet, cfg: AdaptationConfig | None = None) -> Adapted:
+    """Adapt the opened model set ``ms`` (:class:`avmap.model.modelset.ModelSet`) to the
+    takes of ``fs`` (standardised with ``ms``'s normalisation): its hybrid's regression and,
+    with ``cfg.fhmm_tau`` > 0, the subsets their audio selects. The model set is not changed
+    (:func:`save` writes the adapted one)."""
+    cfg = cfg or AdaptationConfig()
+    h = ms.hybrid()
+    if h is None:
+        raise ValueError(f"{ms.directory}: no {hybrid_mod.FILE}: nothing to adapt the "
+                         "regression of (rerun the pipeline's hybrid rule)")
+    audio, visual, take, _ = take_windows(fs, ms.window)
+    folds = cv_folds(take, cfg.max_folds)
+    regression, record = adapt_regression(h.regression, audio.reshape(len(audio), -1),
+                                          visual.reshape(len(visual), -1), folds, cfg.taus)
+    models = {}
+    if cfg.fhmm_tau > 0:
+        chosen = selected_subsets(ms.bank, fs, ms.window)
+        models = adapt_fhmms(ms.models, ms.bank, chosen, audio, visual, cfg.fhmm_tau)
+    adapted = hybrid_mod.Hybrid(regression, h.trust, h.delta_precision,
+                                h.expert_delta_precision)
+    report = {"takes": list(fs.utterances), "speakers": sorted(set(fs.speakers)),
+              "windows": int(len(audio)), "folds": int(len(np.unique(folds))),
+              "regression": record, "fhmm_tau": cfg.fhmm_tau,
+              "subsets_adapted": len(models), "subsets": len(ms.models)}
+    return Adapted(adapted, models, report)
+
+
+def save(ms, adapted: Adapted, out) -> Path:
+    """Write the adapted model set to the folder ``out`` (a new one): ``ms``'s files, with
+    the shards holding adapted subsets, hybrid.npz / .json and manifest.json (its
+    ``adaptation`` record) rewritten, and checksums.json made anew."""
+    from avmap.model import modelset
+    src, out = Path(ms.directory), Path(out)
+    if out.resolve() == src.resolve():
+        raise ValueError(f"{out}: the adapted model set needs a folder of its own, not the "
+                         "trained one's")
+    out.mkdir(parents=True, exist_ok=True)
+    for name in modelset.model_files(src):
+        shutil.copyfile(src / name, out / name)
+    for shard in ms.manifest["shards"]:
+        ids = shard["subsets"]
+        if any(i in adapted.models for i in ids):
+            fhmm.save({i: adapted.models.get(i, ms.models[i]) for i in ids}, out / shard["file"])
+    adapted.hybrid.save(out)
+    manifest = {**ms.manifest, KEY: adapted.report}
+    (out / modelset.MANIFEST).write_text(json.dumps(manifest, indent=1))
+    modelset.write_checksums(out)
+    return out

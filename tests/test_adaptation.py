@@ -1,0 +1,70 @@
+"""Adaptation to a new face (avmap.model.adaptation): the MAP output layer, its
+cross-validated prior weight, and the relevance MAP of the subsets' visual means."""
+import numpy as np
+
+from avmap import baselines
+from avmap.model import adaptation, fhmm
+from avmap.synthesis.hybrid import WindowRegression
+
+
+def _regression(rng, n_in=12, n_hidden=16, n_out=6):
+    layers = [(rng.normal(size=(n_in, n_hidden)) / np.sqrt(n_in), rng.normal(size=n_hidden)),
+              (rng.normal(size=(n_hidden, n_out)) / 4, rng.normal(size=n_out))]
+    return WindowRegression(layers, np.full((3, n_out // 3), 2.0), 1.0)
+
+
+def test_the_map_layer_is_least_squares_without_prior_and_the_prior_without_data():
+    rng = np.random.default_rng(0)
+    h = np.hstack([rng.normal(size=(50, 4)), np.ones((50, 1))])
+    y = rng.normal(size=(50, 3))
+    prior = rng.normal(size=(5, 3))
+    g, c = h.T @ h, h.T @ y
+    assert np.allclose(adaptation.map_layer(g, c, prior, 1e-9),
+                       np.linalg.lstsq(h, y, rcond=None)[0], atol=1e-6)
+    assert np.allclose(adaptation.map_layer(g, c, prior, 1e12), prior, atol=1e-6)
+
+
+def test_one_take_is_cut_in_halves_and_several_takes_fold_by_take():
+    assert adaptation.cv_folds(np.zeros(7, int), 5).tolist() == [0, 0, 0, 1, 1, 1, 1]
+    assert adaptation.cv_folds(np.repeat([4, 9, 2], 2), 5).tolist() == [1, 1, 2, 2, 0, 0]
+
+
+def test_a_new_output_layer_is_learned_and_the_trained_one_kept_when_it_fits():
+    rng = np.random.default_rng(1)
+    reg = _regression(rng)
+    x = rng.normal(size=(900, 12))
+    folds = np.repeat(np.arange(3), 300)
+    h = adaptation.hidden(reg, x)
+    taus = (1.0, 10.0, 100.0, 1000.0, 10000.0, 100000.0)
+    # a face of its own: another output layer on the same hidden units
+    w_new, b_new = rng.normal(size=(16, 6)) / 4, rng.normal(size=6)
+    y = h @ w_new + b_new + 0.05 * rng.normal(size=(900, 6))
+    adapted, record = adaptation.adapt_regression(reg, x, y, folds, taus)
+    x_new = rng.normal(size=(300, 12))
+    truth = adaptation.hidden(reg, x_new) @ w_new + b_new
+    err = lambda r: ((baselines.forward(r.layers, x_new) - truth) ** 2).mean()
+    assert err(adapted) < 0.05 * err(reg)
+    assert record["tau"] <= 10.0 and record["cv_mse"]["1.0"] < record["trained_mse"]
+    # the residual variances move toward the small held-out residuals
+    assert (adapted.precision > reg.precision).all()
+    # the trained face itself: the prior wins, the layer stays
+    y_same = baselines.forward(reg.layers, x) + 0.05 * rng.normal(size=(900, 6))
+    kept, record = adaptation.adapt_regression(reg, x, y_same, folds, taus)
+    assert record["tau"] >= 1000.0
+    assert np.allclose(kept.layers[-1][0], reg.layers[-1][0], atol=0.02)
+
+
+def test_subsets_take_the_visual_means_of_their_windows_audio_stays():
+    rng = np.random.default_rng(2)
+    audio = rng.normal(size=(60, 5, 3))
+    visual = rng.normal(size=(60, 5, 2))
+    model = fhmm.FusedHMM(n_iter=3, random_state=0).fit(audio, visual)
+    moved = fhmm.map_adapt(model, audio, visual + 3.0, tau=1.0, adapt_audio=False)
+    assert np.array_equal(moved.audio_hmm_.means_, model.audio_hmm_.means_)
+    # every mean moves toward the new lips (3 std up), the most visited ones nearly all the way
+    shift = moved.visual_hmm_.means_ - model.visual_hmm_.means_
+    assert (shift > 0.3).all() and shift.max() > 2.5
+    for (_, m0, _), (_, m1, _) in zip(model.coupling_, moved.coupling_):
+        assert (m1 - m0 > 0).all() and (m1 - m0).max() > 2.5
+    held = fhmm.map_adapt(model, audio, visual + 3.0, tau=1e9, adapt_audio=False)
+    assert np.allclose(held.visual_hmm_.means_, model.visual_hmm_.means_, rtol=0, atol=1e-5)
