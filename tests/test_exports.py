@@ -211,7 +211,7 @@ def test_calibration_takes_each_speakers_rest_and_range():
     audio = np.where(speech, 5.0, -5.0)[:, None] + rng.normal(0, 0.1, (n, 1))
     fs = windows.FrameSet(["u1", "u1.aug1"], ["train"] * 2, [vis, vis + 100], [audio, audio],
                           [np.ones(n, bool)] * 2, ["fap52", "fap53"], ["a00"], np.zeros(2),
-                          np.ones(2), speakers=["s", "s.aug1"])
+                          np.ones(2), speakers=["s", "s.aug1"], sources=["u1", "u1"])
     cal = arkit.calibrate(fs)
     assert list(cal["speakers"]) == ["s"]                  # the augmented copy left out
     assert cal["pooled"]["rest"]["fap52"] == pytest.approx(10.0)   # the frames without speech

@@ -194,13 +194,8 @@ def _synthesize(args) -> int:
         out = out * st.visual_std + st.visual_mean
     times = features.frame_times(len(out))
     if args.format == "rhubarb":
-        if silent:
-            labels = np.full(len(z), "X")
-        elif ms.mouth_shapes is not None:
-            labels = rhubarb.classified_shapes(ms.mouth_shapes, z, ms.window)
-        else:
-            labels = rhubarb.prototype_shapes(dict(zip(faps, out.T)),
-                                              features.speech_frames(z[:, 0]))
+        labels = rhubarb.frame_shapes(z, ms.window, ms.mouth_shapes,
+                                      lambda: dict(zip(faps, out.T)), silent)
         cues = rhubarb.cues_from_frames(labels, len(x) / rate, args.extended_shapes)
         kind = Path(args.out).suffix.lower().lstrip(".").replace("txt", "tsv")
         rhubarb.write_cues(args.out, cues, kind, args.wav, args.extended_shapes)

@@ -80,7 +80,8 @@ class FrameSet:
     visual[i] (T_i, Dv) and audio[i] (T_i, Da) are z-scored with the training statistics;
     valid[i] (T_i,) bool. skipped: utterances left out, with the reason; speakers[i]: who
     speaks utterance i; mouth_shapes[i] (T_i,) its frames' Rhubarb shapes from its phone
-    alignment (:mod:`avmap.frontend.phones`), None without one.
+    alignment (:mod:`avmap.frontend.phones`), None without one; sources[i]: the take it comes
+    from (itself, or for an augmented copy in another voice its original).
     """
 
     utterances: list[str]
@@ -95,6 +96,11 @@ class FrameSet:
     skipped: dict[str, str] = field(default_factory=dict)
     speakers: list[str] = field(default_factory=list)
     mouth_shapes: list = field(default_factory=list)
+    sources: list[str] = field(default_factory=list)
+
+    def __post_init__(self):
+        if not self.sources:                 # no augmented copies: each take its own source
+            self.sources = list(self.utterances)
 
     def index(self) -> dict[str, int]:
         """Utterance id -> position."""
@@ -107,7 +113,7 @@ class FrameSet:
         return FrameSet(pick(self.utterances), pick(self.splits), pick(self.visual),
                         pick(self.audio), pick(self.valid), self.visual_columns,
                         self.audio_columns, self.visual_mean, self.visual_std, {},
-                        pick(self.speakers), pick(self.mouth_shapes))
+                        pick(self.speakers), pick(self.mouth_shapes), pick(self.sources))
 
     def prediction_table(self, i: int, method: str, z: np.ndarray) -> pd.DataFrame:
         """Standardised visual frames ``z`` (T_i, Dv) of utterance i as a table in FAPU."""
@@ -155,4 +161,5 @@ def frames_of_tables(tables, norm: dict, splits=("train",)) -> FrameSet:
         out.valid.append(t["valid"].to_numpy(bool))
         out.mouth_shapes.append(t["mouth_shape"].to_numpy(str) if "mouth_shape" in t
                                 and t["mouth_shape"].notna().all() else None)
+        out.sources.append(str(t["source"].iloc[0]) if "source" in t else utt)
     return out

@@ -168,12 +168,12 @@ def training_windows(fs: windows.FrameSet, length: int):
     takes of ``fs`` that have mouth shapes, edges padded (:func:`windows.pad_edges`); an
     augmented copy's rows belong to its take (for the held-out folds)."""
     xs, ys, gs = [], [], []
-    for utt, audio, shapes in zip(fs.utterances, fs.audio, fs.mouth_shapes):
+    for source, audio, shapes in zip(fs.sources, fs.audio, fs.mouth_shapes):
         if shapes is None:
             continue
         xs.append(frame_windows(audio, length))
         ys.append(shapes)
-        gs.append(np.full(len(audio), utt.split(".aug")[0], dtype=object))
+        gs.append(np.full(len(audio), source, dtype=object))
     if not xs:
         return None
     return np.vstack(xs), np.concatenate(ys), np.concatenate(gs)

@@ -117,9 +117,9 @@ def calibrate(fs: windows.FrameSet) -> dict:
     their take's lips, left out): {"speakers": {name: :func:`speaker_calibration`},
     "pooled": their rest frames' mean rest and their median ranges}."""
     per = {}
-    for utt, spk, vis, aud, valid in zip(fs.utterances, fs.speakers, fs.visual, fs.audio,
-                                         fs.valid):
-        if ".aug" in utt:
+    for utt, source, spk, vis, aud, valid in zip(fs.utterances, fs.sources, fs.speakers,
+                                                 fs.visual, fs.audio, fs.valid):
+        if source != utt:
             continue
         speech = features.speech_frames(aud[:, 0])
         raw = (vis * fs.visual_std + fs.visual_mean)[valid]

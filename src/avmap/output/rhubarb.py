@@ -28,7 +28,7 @@ from xml.sax.saxutils import escape
 import numpy as np
 
 from avmap.demo import articulation, face
-from avmap.frontend import fap
+from avmap.frontend import fap, features
 from avmap.frontend.phones import SHAPES
 from avmap.model import mouth_shapes
 
@@ -262,6 +262,20 @@ def read_cues(path) -> list[tuple[float, float, str]]:
 
 
 # ---------------------------------------------------------------- shapes per frame
+
+def frame_shapes(z: np.ndarray, window: int, classifier=None, faps=None,
+                 silent: bool = False) -> np.ndarray:
+    """Per-frame shapes (T,) of an input's standardised audio features z (T, Da): X
+    throughout for a silent input; else the model set's shape ``classifier`` reading
+    ``window``-frame windows (:func:`classified_shapes`); without one the FAP prototype rule
+    (:func:`prototype_shapes`) on ``faps()``, a callable giving the input's FAP streams
+    {column: (T,)} in FAPU (called only then)."""
+    if silent:
+        return np.full(len(z), "X")
+    if classifier is not None:
+        return classified_shapes(classifier, z, window)
+    return prototype_shapes(faps(), features.speech_frames(z[:, 0]))
+
 
 def classified_shapes(classifier, z: np.ndarray, window: int) -> np.ndarray:
     """Per-frame shapes (T,) of standardised audio features z (T, Da) by a shape classifier

@@ -156,17 +156,16 @@ def cues_for_wav(ms: modelset.ModelSet, wav, extended: str, jobs: int = 1,
     progress(0.1)
     z = vtln.standardised_features(ms, x, rate, 1.0)
     progress(0.4)
-    if features.peak_dbfs(x, rate) < features.SILENCE_DBFS:
-        labels = np.full(len(z), "X")
-    elif ms.mouth_shapes is not None:
-        labels = rhubarb.classified_shapes(ms.mouth_shapes, z, ms.window)
-    else:
+
+    def faps():
         st = ms.standardiser
         out = synthesize.synthesize_method(ms.bank, z, ms.synthesis, ms.default_method,
                                            ms.window, dynamics=ms.dynamics(), jobs=jobs,
                                            hybrid=ms.hybrid())
-        faps = dict(zip(st.visual_columns, (out * st.visual_std + st.visual_mean).T))
-        labels = rhubarb.prototype_shapes(faps, features.speech_frames(z[:, 0]))
+        return dict(zip(st.visual_columns, (out * st.visual_std + st.visual_mean).T))
+
+    labels = rhubarb.frame_shapes(z, ms.window, ms.mouth_shapes, faps,
+                                  silent=features.peak_dbfs(x, rate) < features.SILENCE_DBFS)
     progress(0.9)
     return rhubarb.cues_from_frames(labels, duration, extended)
 
