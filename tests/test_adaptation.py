@@ -1,9 +1,14 @@
-"""Adaptation to a new face (avmap.model.adaptation): the MAP output layer, its
-cross-validated prior weight, and the relevance MAP of the subsets' visual means."""
+"""Adaptation to a new speaker (avmap.model.adaptation): the MAP output layer, its
+cross-validated prior weight, the relevance MAP of the subsets' visual means, and the
+feature-space MLLR transform of a new voice (avmap.model.fmllr)."""
+from types import SimpleNamespace
+
 import numpy as np
+import pytest
 
 from avmap import baselines
-from avmap.model import adaptation, fhmm
+from avmap.frontend import windows
+from avmap.model import adaptation, fhmm, fmllr
 from avmap.synthesis.hybrid import WindowRegression
 
 
@@ -68,3 +73,47 @@ def test_subsets_take_the_visual_means_of_their_windows_audio_stays():
         assert (m1 - m0 > 0).all() and (m1 - m0).max() > 2.5
     held = fhmm.map_adapt(model, audio, visual + 3.0, tau=1e9, adapt_audio=False)
     assert np.allclose(held.visual_hmm_.means_, model.visual_hmm_.means_, rtol=0, atol=1e-5)
+
+
+def _voice(rng, a0, b0, n=3000):
+    """A toy pool of audio Gaussians and a new voice: frames drawn from them, then moved by
+    x -> a0 x + b0."""
+    means = rng.uniform(-3, 3, size=(5, 4, 3))
+    var = np.full_like(means, 0.05)
+    pick = rng.integers(20, size=n)
+    x = means.reshape(-1, 3)[pick] + np.sqrt(0.05) * rng.normal(size=(n, 3))
+    return SimpleNamespace(a_means=means, a_vars=var), x @ a0.T + b0
+
+
+@pytest.mark.parametrize("diagonal", [True, False])
+def test_fmllr_hears_a_moved_voice_as_the_models_do(diagonal):
+    rng = np.random.default_rng(3)
+    a0 = np.diag([1.5, 0.7, 1.2]) if diagonal else np.array([[1.2, 0.3, 0.0],
+                                                             [-0.2, 0.9, 0.1],
+                                                             [0.1, 0.0, 1.1]])
+    b0 = np.array([0.5, -0.4, 0.3])
+    bank, z = _voice(rng, a0, b0)
+    a, b, before, after = fmllr.estimate([z[:1000], z[1000:]], bank, diagonal=diagonal)
+    # the inverse of the move: the frames land back on the models' Gaussians
+    assert np.allclose(a, np.linalg.inv(a0), atol=0.05)
+    assert np.allclose(b, -np.linalg.inv(a0) @ b0, atol=0.05)
+    assert after > before + 1.0
+    if diagonal:
+        assert np.count_nonzero(a - np.diag(np.diag(a))) == 0
+
+
+def test_an_adapted_sets_audio_transform_applies_after_the_z_score_and_composes():
+    norm = {"columns": ["fap51", "a00", "a01"], "mean": [0.0, 1.0, 2.0], "std": [1.0, 2.0, 4.0]}
+    a1, b1 = np.array([[2.0, 0.0], [1.0, 1.0]]), np.array([0.5, -1.0])
+    once = adaptation.composed(norm, (a1, b1))
+    st = windows.Standardiser.from_norm(once)
+    x = np.array([[3.0, 6.0], [1.0, 2.0]])
+    z = (x - [1.0, 2.0]) / [2.0, 4.0]
+    assert np.allclose(st.audio(x), z @ a1.T + b1)
+    assert np.allclose(st.audio(x[0]), (z @ a1.T + b1)[0])        # one streamed frame
+    a2, b2 = np.array([[1.0, 0.5], [0.0, 3.0]]), np.array([0.0, 2.0])
+    twice = windows.Standardiser.from_norm(adaptation.composed(once, (a2, b2)))
+    assert np.allclose(twice.audio(x), (z @ a1.T + b1) @ a2.T + b2)
+    assert windows.Standardiser.from_norm(norm).audio_transform is None
+    with pytest.raises(ValueError, match="audio_transform of shapes"):
+        windows.Standardiser.from_norm({**norm, "audio_transform": {"A": [[1.0]], "b": [0.0]}})

@@ -60,7 +60,7 @@ def test_dry_run_of_the_default_config_shows_the_dag(tmp_path):
     res = _snakemake(tmp_path, "-n")
     assert res.returncode == 0, res.stderr
     jobs = _jobs(res.stdout + res.stderr)
-    assert jobs["demo_corpus"] == 1 and jobs["prepare_batch"] == 2  # 105 takes, 64 per job
+    assert jobs["demo_corpus"] == 1 and jobs["prepare_batch"] == 2  # 125 takes, 64 per job
     assert jobs["prepare_summary"] == 1 and jobs["visual_classes"] == 1
     assert jobs["train_shard"] == 8 and jobs["training_summary"] == 1
 
@@ -278,7 +278,7 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path, capsys):
     cfg["frontend"]["lowpass_hz"] = 12.0
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
     jobs = _jobs(_snakemake(tmp_path, "-n").stdout)
-    assert "demo_corpus" not in jobs and jobs["prepare_batch"] == 4
+    assert "demo_corpus" not in jobs and jobs["prepare_batch"] == 5
 
     # k1 / k2 rerun synthesis, the hybrid's calibration (it measures the inversion's
     # errors), evaluation and the report only
@@ -304,8 +304,10 @@ def _adaptation_to_a_new_face(tmp_path: Path, models: str, capsys) -> None:
     curve = pd.read_csv(tmp_path / "results" / "adaptation.csv")
     # two adaptation takes per new speaker: the curve's 3 and 10 are left out
     assert set(curve["speaker"]) == {"dee", "eli"} and set(curve["takes"]) == {0, 1}
+    assert set(curve["adaptation"]) == {"none", "lips", "voice"}
     assert set(curve["method"]) == set(adaptation_curve.adapted_methods("core"))
-    assert curve["acc"].notna().all() and (curve.loc[curve["takes"] == 1, "tau"] > 0).all()
+    assert curve["acc"].notna().all()
+    assert (curve.loc[curve["adaptation"] == "lips", "tau"] > 0).all()
     assert "Adaptation to a new face" in (tmp_path / "results" / "report.html").read_text()
     manifest = str(tmp_path / "results" / "corpus" / "manifest.csv")
     out = tmp_path / "adapted_dee"
@@ -333,6 +335,19 @@ def _adaptation_to_a_new_face(tmp_path: Path, models: str, capsys) -> None:
     a, b = (pd.read_csv(tmp_path / n).filter(like="fap") for n in ("dee_trained.csv",
                                                                    "dee_adapted.csv"))
     assert a.shape == b.shape and np.abs(a - b).max().max() > 0.1
+    # to a voice alone, from its recordings: an audio transform, the models untouched
+    voiced = tmp_path / "voiced_dee"
+    wavs = [str(tmp_path / "results" / "corpus" / "wav" / f"a00{k}_dee.wav") for k in (1, 2)]
+    assert cli.main(["adapt", "--models", models, "--wav", *wavs, "--out", str(voiced)]) == 0
+    said = capsys.readouterr().out
+    assert "adapted to voice: 2 of 2 takes" in said and "audio transform fmllr-diag" in said
+    heard = modelset.open_model_set(voiced)
+    a_t = np.asarray(heard.norm["audio_transform"]["A"])
+    assert a_t.shape == (39, 39) and np.count_nonzero(a_t - np.diag(np.diag(a_t))) == 0
+    assert heard.hybrid().regression.layers[-1][0].tolist() == \
+        trained.hybrid().regression.layers[-1][0].tolist()
+    assert cli.main(["synthesize", "--models", str(voiced), "--wav", wav,
+                     "--out", str(tmp_path / "dee_voiced.csv")]) == 0
 
 
 def _rhubarbs_integrations_run_avmap(tmp_path: Path, models: str, wav: Path, cues) -> None:

@@ -300,24 +300,38 @@ def _say(args) -> int:
 
 def _adapt(args) -> int:
     ms = modelset.open_model_set(args.models)
-    front = None
-    if args.config:
-        front = frames.FrontEndConfig.from_dict(settings.read_yaml(args.config).get("frontend"))
-    fs, qc = adaptation.corpus_takes(ms, args.corpus, args.speaker, args.takes, front)
-    failed = qc[qc["status"] != "ok"]
-    for utt, err in zip(failed["utterance"], failed["error"]):
-        print(f"avmap adapt: {utt} left out: {err}", file=sys.stderr)
     cfg = adaptation.AdaptationConfig(fhmm_tau=args.fhmm_tau)
-    adapted = adaptation.adapt(ms, fs, cfg)
+    if args.audio:
+        cfg = dataclasses.replace(cfg, audio=args.audio, voice=args.audio)
+    if args.wav:
+        fs, n_takes = adaptation.voice_takes(ms, args.wav), len(args.wav)
+    else:
+        front = None
+        if args.config:
+            front = frames.FrontEndConfig.from_dict(
+                settings.read_yaml(args.config).get("frontend"))
+        fs, qc = adaptation.corpus_takes(ms, args.corpus, args.speaker, args.takes, front)
+        failed = qc[qc["status"] != "ok"]
+        for utt, err in zip(failed["utterance"], failed["error"]):
+            print(f"avmap adapt: {utt} left out: {err}", file=sys.stderr)
+        n_takes = len(qc)
+    adapted = adaptation.adapt(ms, fs, cfg, lips=not args.wav)
     out = adaptation.save(ms, adapted, args.out)
     r = adapted.report
     seconds = sum(map(len, fs.valid)) * features.STEP_S
-    print(f"adapted to {', '.join(r['speakers'])}: {len(fs.utterances)} of {len(qc)} takes "
-          f"({seconds:.1f} s of valid frames, {r['windows']} windows); regression prior tau "
-          f"{r['regression']['tau']:g} frames (cross-validated over {r['folds']} folds: "
-          f"held-out MSE {r['regression']['cv_mse'][str(r['regression']['tau'])]:.3f}, "
-          f"as trained {r['regression']['trained_mse']:.3f}); {r['subsets_adapted']} of "
-          f"{r['subsets']} subsets adapted; model set in {out}")
+    parts = [f"adapted to {', '.join(r['speakers'])}: {len(fs.utterances)} of {n_takes} takes "
+             f"({seconds:.1f} s)"]
+    if "fmllr" in r:
+        f = r["fmllr"]
+        parts.append(f"audio transform {f['kind']}: log-likelihood per frame "
+                     f"{f['loglik_before']:.2f} -> {f['loglik_after']:.2f}")
+    if r["lips"]:
+        reg = r["regression"]
+        parts.append(f"regression prior tau {reg['tau']:g} frames (cross-validated over "
+                     f"{r['folds']} folds: held-out MSE {reg['cv_mse'][str(reg['tau'])]:.3f}, "
+                     f"as trained {reg['trained_mse']:.3f}); {r['subsets_adapted']} of "
+                     f"{r['subsets']} subsets adapted")
+    print("; ".join(parts) + f"; model set in {out}")
     return 0
 
 
@@ -363,12 +377,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--manifest", required=True, help="the corpus manifest.csv")
     p.add_argument("--out", help="also write the table as CSV")
     p.set_defaults(func=_corpus_stats)
-    p = sub.add_parser("adapt", help="adapt a trained model set to a new face from a few "
-                                     "takes of its lips (a corpus's adaptation split)")
+    p = sub.add_parser("adapt", help="adapt a trained model set to a new speaker: to a face "
+                                     "from a few takes of its lips (--corpus), or to a voice "
+                                     "from its recordings alone (--wav)")
     p.add_argument("--models", required=True,
                    help="a trained model set (a pipeline's results/models)")
-    p.add_argument("--corpus", required=True,
-                   help="a corpus manifest.csv whose adaptation takes are the new speaker's")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--corpus",
+                     help="a corpus manifest.csv whose adaptation takes are the new speaker's")
+    src.add_argument("--wav", nargs="+",
+                     help="recordings of the new voice (no lips: its audio transform only)")
     p.add_argument("--out", required=True, help="folder for the adapted model set")
     p.add_argument("--speaker", help="whose adaptation takes (needed when there are several)")
     p.add_argument("--takes", type=int, help="use the first N of them (default: all)")
@@ -377,6 +395,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--fhmm-tau", type=float, default=adaptation.AdaptationConfig.fhmm_tau,
                    help="relevance (frames) of the Fused HMMs' trained visual and coupling "
                         "means; 0 leaves them as trained (default %(default)s)")
+    p.add_argument("--audio", choices=adaptation.AUDIO,
+                   help="the audio transform of the new voice (feature-space MLLR, full or "
+                        "diagonal; default: none with --corpus, fmllr-diag with --wav)")
     p.set_defaults(func=_adapt)
     p = sub.add_parser("synthesize", help="FAP streams from a WAV with a trained model set "
                                           "(CSV, Parquet or MPEG-4 .fap)")

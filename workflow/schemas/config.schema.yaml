@@ -604,6 +604,16 @@ properties:
         description: relevance (frames) of the Fused HMMs' trained visual and coupling means in their MAP update; 0 leaves the Fused HMMs as trained
         minimum: 0
         default: 5.0
+      audio:
+        type: string
+        description: 'the audio transform of the new voice estimated beside an adaptation to lips (avmap.model.fmllr): none, fmllr (feature-space MLLR, a full matrix) or fmllr-diag (a scale and offset per feature)'
+        enum: [none, fmllr, fmllr-diag]
+        default: none
+      voice:
+        type: string
+        description: 'the audio transform of an adaptation to a voice alone, from its recordings without lips (avmap adapt --wav; the curve''s voice rows)'
+        enum: [none, fmllr, fmllr-diag]
+        default: fmllr-diag
       max_folds:
         type: integer
         description: folds of that cross-validation (one per take, at most this many; one take is cut in two halves)

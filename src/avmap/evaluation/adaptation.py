@@ -3,14 +3,17 @@ the number of that speaker's takes the model set was adapted with
 (:mod:`avmap.model.adaptation`).
 
 For every speaker with both ``adaptation`` and ``new_speaker`` takes, and every count n of
-``counts`` (0: the model set as trained), the model set adapted to that speaker's first n
-adaptation takes (in utterance order) synthesises the speaker's new_speaker takes with each
-method of ``which``; the table has the columns of :func:`avmap.evaluation.scoring.metrics`
-plus ``speaker`` and ``takes`` (n), ``seconds`` (of the n takes) and ``tau`` (the
+adaptation takes (0: the model set as trained), the model set adapted to that speaker's first
+n adaptation takes (in utterance order) synthesises the speaker's new_speaker takes with each
+method of ``which``: adapted to the face (``adaptation`` "lips": the takes' lips and audio) and
+to the voice alone (``adaptation`` "voice": the takes' audio only, no lips). The table has the
+columns of :func:`avmap.evaluation.scoring.metrics` plus ``adaptation`` ("none" for n = 0),
+``speaker``, ``takes`` (n), ``seconds`` (the valid frames of the n takes) and ``tau`` (the
 regression prior's weight the cross-validation chose).
 """
 from __future__ import annotations
 
+import dataclasses
 import tempfile
 
 import numpy as np
@@ -22,7 +25,9 @@ from avmap.model import adaptation, modelset
 from avmap.synthesis import methods, synthesize
 
 #: The curve's columns (those of scoring.metrics, then these).
-EXTRA = ["speaker", "takes", "seconds", "tau"]
+EXTRA = ["adaptation", "speaker", "takes", "seconds", "tau"]
+#: The kinds of adaptation the curve measures: {name: adapt's ``lips``}.
+KINDS = {"lips": True, "voice": False}
 
 def predictions(ms, fs: windows.FrameSet, which) -> pd.DataFrame:
     """The methods ``which`` of the opened model set ``ms`` on every take of ``fs``: a table
@@ -40,6 +45,22 @@ def adapted_methods(which: str = "core") -> list[str]:
     changes: the FHMM, hybrid and expert ones (the blockwise methods; not the baselines,
     which are no part of a model set)."""
     return methods.names(m for m in methods.selected(which) if m.blockwise)
+
+
+def _adapted_scores(ms, takes, held, truth, which, cfg, lips: bool, n: int):
+    """Scores (scoring.metrics) of ``which`` on the takes ``held`` after adapting ``ms`` to
+    ``takes`` (none for n = 0), and the regression prior's tau (NaN: none)."""
+    if not n:
+        return scoring.metrics(predictions(ms, held, which), truth, held.visual_columns), np.nan
+    adapted = adaptation.adapt(ms, takes, cfg, lips=lips)
+    tau = adapted.report["regression"]["tau"] if lips else np.nan
+    if adapted.audio_transform is not None:
+        a, b = adapted.audio_transform
+        held = dataclasses.replace(held, audio=[z @ a.T + b for z in held.audio])
+    with tempfile.TemporaryDirectory() as tmp:
+        model = modelset.open_model_set(adaptation.save(ms, adapted, tmp))
+        return scoring.metrics(predictions(model, held, which), truth,
+                               held.visual_columns), tau
 
 
 def curve(ms, adapt_fs: windows.FrameSet, eval_fs: windows.FrameSet, truth: pd.DataFrame,
@@ -67,18 +88,12 @@ def curve(ms, adapt_fs: windows.FrameSet, eval_fs: windows.FrameSet, truth: pd.D
                 continue
             takes = adapt_fs.select(i for _, i in own[:n])
             seconds = sum(map(len, takes.valid)) * features.STEP_S
-            tau = np.nan
-            with tempfile.TemporaryDirectory() as tmp:
-                model = ms
-                if n:
-                    adapted = adaptation.adapt(ms, takes, cfg)
-                    tau = adapted.report["regression"]["tau"]
-                    model = modelset.open_model_set(adaptation.save(ms, adapted, tmp))
-                table = scoring.metrics(predictions(model, held, which), truth,
-                                        held.visual_columns)
-            rows.append(table.assign(speaker=speaker, takes=n, seconds=seconds, tau=tau))
-            if log:
-                mean = table[table["fap"] == "mean"].set_index("method")["acc"]
-                log(f"{speaker}: {n} takes ({seconds:.1f} s), tau {tau}: " + ", ".join(
-                    f"{m} {v:.3f}" for m, v in mean.items()))
+            for kind, lips in (KINDS.items() if n else [("none", True)]):
+                table, tau = _adapted_scores(ms, takes, held, truth, which, cfg, lips, n)
+                rows.append(table.assign(adaptation=kind, speaker=speaker, takes=n,
+                                         seconds=seconds, tau=tau))
+                if log:
+                    mean = table[table["fap"] == "mean"].set_index("method")["acc"]
+                    log(f"{speaker}: {kind}, {n} takes ({seconds:.1f} s), tau {tau}: "
+                        + ", ".join(f"{m} {v:.3f}" for m, v in mean.items()))
     return pd.concat(rows, ignore_index=True)

@@ -52,7 +52,9 @@ def pad_edges(x: np.ndarray, half: int) -> np.ndarray:
 class Standardiser:
     """The front end's normalisation statistics (norm.json), split into FAPs and audio.
 
-    Columns in norm.json order; means and standard deviations (D,) in FAPU / feature units.
+    Columns in norm.json order; means and standard deviations (D,) in FAPU / feature units;
+    audio_transform: None, or (A (Da, Da), b (Da,)) applied to the z-scored audio of an
+    adapted model set (:mod:`avmap.model.fmllr`).
     """
 
     visual_columns: list[str]
@@ -61,16 +63,35 @@ class Standardiser:
     visual_std: np.ndarray
     audio_mean: np.ndarray
     audio_std: np.ndarray
+    audio_transform: tuple | None = None
 
     @classmethod
     def from_norm(cls, norm: dict) -> "Standardiser":
-        """From norm.json's {"columns", "mean", "std"} (FAP columns start with "fap")."""
+        """From norm.json's {"columns", "mean", "std"} (FAP columns start with "fap") and an
+        adapted model set's "audio_transform" {"A", "b"}."""
         cols = list(norm["columns"])
         mean, std = dict(zip(cols, norm["mean"])), dict(zip(cols, norm["std"]))
         vis = [c for c in cols if c.startswith("fap")]
         aud = [c for c in cols if not c.startswith("fap")]
         pick = lambda d, names: np.array([d[c] for c in names], dtype=np.float64)
-        return cls(vis, aud, pick(mean, vis), pick(std, vis), pick(mean, aud), pick(std, aud))
+        t = norm.get("audio_transform")
+        transform = None if t is None else (np.asarray(t["A"], np.float64),
+                                            np.asarray(t["b"], np.float64))
+        if transform is not None and (transform[0].shape != (len(aud), len(aud))
+                                      or transform[1].shape != (len(aud),)):
+            raise ValueError(f"audio_transform of shapes {transform[0].shape} and "
+                             f"{transform[1].shape} for {len(aud)} audio features")
+        return cls(vis, aud, pick(mean, vis), pick(std, vis), pick(mean, aud), pick(std, aud),
+                   transform)
+
+    def audio(self, feats: np.ndarray) -> np.ndarray:
+        """Audio features (T, Da) or one frame (Da,) as the models read them: z-scored with
+        the training statistics, then the adapted set's audio transform."""
+        z = (feats - self.audio_mean) / self.audio_std
+        if self.audio_transform is None:
+            return z
+        a, b = self.audio_transform
+        return z @ a.T + b
 
 
 @dataclass
@@ -157,7 +178,7 @@ def frames_of_tables(tables, norm: dict, splits=("train",)) -> FrameSet:
         audio = t[st.audio_columns].to_numpy(np.float64)
         if norm.get("speaker_norm", "none") != "none":
             audio = speaker_normalise(audio, norm["speakers"][str(t["speaker"].iloc[0])])
-        out.audio.append((audio - st.audio_mean) / st.audio_std)
+        out.audio.append(st.audio(audio))
         out.valid.append(t["valid"].to_numpy(bool))
         out.mouth_shapes.append(t["mouth_shape"].to_numpy(str) if "mouth_shape" in t
                                 and t["mouth_shape"].notna().all() else None)

@@ -31,11 +31,13 @@ import numpy as np
 
 from avmap import baselines, corpus, settings
 from avmap.frontend import features, frames, windows
-from avmap.model import fhmm
+from avmap.model import fhmm, fmllr
 from avmap.synthesis import hybrid as hybrid_mod, subsets
 
 #: The model set's manifest key that records an adaptation.
 KEY = "adaptation"
+#: Audio adaptations: none, or feature-space MLLR.
+AUDIO = ("none", "fmllr", "fmllr-diag")
 
 
 @dataclass
@@ -46,10 +48,14 @@ class AdaptationConfig:
     fhmm_tau: the subsets' relevance (frames; 0 leaves the Fused HMMs as trained);
     max_folds: folds of the cross-validation (one per take, at most this many);
     takes: the counts of adaptation takes the pipeline's curve measures
-    (:mod:`avmap.evaluation.adaptation`).
+    (:mod:`avmap.evaluation.adaptation`); audio: the audio transform (:data:`AUDIO`,
+    :mod:`avmap.model.fmllr`) estimated beside an adaptation to lips; voice: the one of an
+    adaptation to a voice alone (no lips: ``avmap adapt --wav``).
     """
 
     takes: tuple = (0, 1, 3, 10)
+    audio: str = "none"
+    voice: str = "fmllr-diag"
     taus: tuple = (10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0, 10000.0, 30000.0, 100000.0)
     fhmm_tau: float = 5.0
     max_folds: int = 5
@@ -62,6 +68,10 @@ class AdaptationConfig:
             raise ValueError(f"adaptation: taus {cfg.taus} must be > 0, fhmm_tau "
                              f"{cfg.fhmm_tau} >= 0, max_folds {cfg.max_folds} >= 2 and takes "
                              f"{cfg.takes} >= 0")
+        for key in ("audio", "voice"):
+            if getattr(cfg, key) not in AUDIO:
+                raise ValueError(f"adaptation.{key}: {getattr(cfg, key)!r} is not one of "
+                                 f"{AUDIO}")
         cfg.taus = tuple(float(t) for t in cfg.taus)
         cfg.takes = tuple(int(n) for n in cfg.takes)
         return cfg
@@ -69,12 +79,14 @@ class AdaptationConfig:
 
 @dataclass
 class Adapted:
-    """What :func:`adapt` changed: the hybrid (its regression adapted), the adapted subsets
-    {subset id: FusedHMM} and a record of the choices (``report``, JSON-ready)."""
+    """What :func:`adapt` changed: the hybrid (its regression adapted; None: as trained),
+    the adapted subsets {subset id: FusedHMM}, a record of the choices (``report``,
+    JSON-ready) and the audio transform (A, b) (None: none)."""
 
-    hybrid: hybrid_mod.Hybrid
+    hybrid: hybrid_mod.Hybrid | None
     models: dict
     report: dict = field(default_factory=dict)
+    audio_transform: tuple | None = None
 
 
 def corpus_takes(ms, manifest, speaker: str | None = None, takes: int | None = None,
@@ -111,6 +123,24 @@ def corpus_takes(ms, manifest, speaker: str | None = None, takes: int | None = N
             str(s): features.speaker_statistics(g[list(features.FEATURE_COLUMNS)].to_numpy())
             for s, g in table.groupby("speaker")}}}
     return windows.frames_of_tables([table], norm, ("adaptation",)), qc
+
+
+def voice_takes(ms, wavs) -> windows.FrameSet:
+    """Recordings of a new voice (WAV paths) as the takes of a voice-only adaptation: their
+    features standardised as ``ms`` reads them (:func:`avmap.synthesis.vtln.standardised_features`),
+    no lips (zero FAPs)."""
+    from avmap.synthesis import vtln
+    st = ms.standardiser
+    audio = []
+    for wav in wavs:
+        x, rate = features.read_wav(wav)
+        audio.append(vtln.standardised_features(ms, *features.to_rate(
+            x, rate, ms.norm.get("audio_rate"))))
+    return windows.FrameSet([Path(w).stem for w in wavs], ["adaptation"] * len(wavs),
+                            [np.zeros((len(z), len(st.visual_columns))) for z in audio], audio,
+                            [np.ones(len(z), bool) for z in audio], st.visual_columns,
+                            st.audio_columns, st.visual_mean, st.visual_std,
+                            speakers=["voice"] * len(wavs))
 
 
 def take_windows(fs: windows.FrameSet, length: int):
@@ -213,12 +243,37 @@ def adapt_fhmms(models: dict, bank, chosen: np.ndarray, audio: np.ndarray,
     return out
 
 
-def adapt(ms, fs: windows.FrameSet, cfg: AdaptationConfig | None = None) -> Adapted:
+def adapt_voice(ms, audio: list, kind: str = "fmllr-diag") -> tuple:
+    """The audio transform (A (Da, Da), b (Da,)) of a new voice (:mod:`avmap.model.fmllr`;
+    ``kind`` "fmllr": a full A, "fmllr-diag": a diagonal one) from its standardised features
+    ``audio`` [(T_i, Da)] under ``ms``'s audio models, and a record {frames, loglik_before,
+    loglik_after} (mean log-likelihood per frame)."""
+    a, b, before, after = fmllr.estimate(audio, ms.bank, diagonal=kind == "fmllr-diag")
+    return (a, b), {"frames": int(sum(map(len, audio))), "loglik_before": before,
+                    "loglik_after": after}
+
+
+def adapt(ms, fs: windows.FrameSet, cfg: AdaptationConfig | None = None,
+          lips: bool = True) -> Adapted:
     """Adapt the opened model set ``ms`` (:class:`avmap.model.modelset.ModelSet`) to the
-    takes of ``fs`` (standardised with ``ms``'s normalisation): its hybrid's regression and,
-    with ``cfg.fhmm_tau`` > 0, the subsets their audio selects. The model set is not changed
+    takes of ``fs`` (standardised with ``ms``'s normalisation). With ``lips`` (the takes'
+    FAPs are the new face's): the audio transform ``cfg.audio`` from the takes' audio
+    (:func:`adapt_voice`), then its hybrid's regression and, with ``cfg.fhmm_tau`` > 0, the
+    subsets their audio selects, on the transformed audio; without (a voice alone, the FAPs
+    unused): the audio transform ``cfg.voice`` only. The model set is not changed
     (:func:`save` writes the adapted one)."""
     cfg = cfg or AdaptationConfig()
+    kind = cfg.audio if lips else cfg.voice
+    report = {"takes": list(fs.utterances), "speakers": sorted(set(fs.speakers)),
+              "audio": kind, "lips": bool(lips)}
+    transform = None
+    if kind != "none":
+        transform, report["fmllr"] = adapt_voice(ms, fs.audio, kind)
+        a, b = transform
+        report["fmllr"]["kind"] = kind
+        fs = dataclasses.replace(fs, audio=[z @ a.T + b for z in fs.audio])
+    if not lips:
+        return Adapted(None, {}, report, transform)
     h = ms.hybrid()
     if h is None:
         raise ValueError(f"{ms.directory}: no {hybrid_mod.FILE}: nothing to adapt the "
@@ -233,11 +288,22 @@ def adapt(ms, fs: windows.FrameSet, cfg: AdaptationConfig | None = None) -> Adap
         models = adapt_fhmms(ms.models, ms.bank, chosen, audio, visual, cfg.fhmm_tau)
     adapted = hybrid_mod.Hybrid(regression, h.trust, h.delta_precision,
                                 h.expert_delta_precision)
-    report = {"takes": list(fs.utterances), "speakers": sorted(set(fs.speakers)),
-              "windows": int(len(audio)), "folds": int(len(np.unique(folds))),
-              "regression": record, "fhmm_tau": cfg.fhmm_tau,
-              "subsets_adapted": len(models), "subsets": len(ms.models)}
-    return Adapted(adapted, models, report)
+    report.update({"windows": int(len(audio)), "folds": int(len(np.unique(folds))),
+                   "regression": record, "fhmm_tau": cfg.fhmm_tau,
+                   "subsets_adapted": len(models), "subsets": len(ms.models)})
+    return Adapted(adapted, models, report, transform)
+
+
+def composed(norm: dict, transform) -> dict:
+    """``norm`` with ``transform`` (A, b) applied after its own audio transform, if any."""
+    if transform is None:
+        return norm
+    a, b = transform
+    old = norm.get("audio_transform")
+    if old is not None:
+        a0, b0 = np.asarray(old["A"]), np.asarray(old["b"])
+        a, b = a @ a0, a @ b0 + b
+    return {**norm, "audio_transform": {"A": a.tolist(), "b": b.tolist()}}
 
 
 def save(ms, adapted: Adapted, out) -> Path:
@@ -256,8 +322,10 @@ def save(ms, adapted: Adapted, out) -> Path:
         ids = shard["subsets"]
         if any(i in adapted.models for i in ids):
             fhmm.save({i: adapted.models.get(i, ms.models[i]) for i in ids}, out / shard["file"])
-    adapted.hybrid.save(out)
-    manifest = {**ms.manifest, KEY: adapted.report}
+    if adapted.hybrid is not None:
+        adapted.hybrid.save(out)
+    manifest = {**ms.manifest, "norm": composed(ms.norm, adapted.audio_transform),
+                KEY: adapted.report}
     (out / modelset.MANIFEST).write_text(json.dumps(manifest, indent=1))
     modelset.write_checksums(out)
     return out

@@ -271,13 +271,19 @@ class ReportInputs:
 
 def adaptation_table(curve: pd.DataFrame, metrics: pd.DataFrame) -> pd.DataFrame:
     """Mean ACC over FAPs of each method on the new speakers' takes (mean over speakers) per
-    count of adaptation takes, columns "n takes (s)", beside its within-speaker test ACC."""
+    kind of adaptation (lips, voice) and count of adaptation takes, columns "n takes (s)"
+    (0: as trained, shown with each kind), beside its within-speaker test ACC."""
     mean = curve[curve["fap"] == "mean"]
+    kinds = [k for k in ("lips", "voice") if k in set(mean["adaptation"])]
+    none = mean[mean["adaptation"] == "none"]
+    mean = pd.concat([mean[mean["adaptation"] != "none"]]
+                     + [none.assign(adaptation=k) for k in kinds], ignore_index=True)
     seconds = mean.groupby("takes")["seconds"].mean()
-    table = mean.pivot_table(index="method", columns="takes", values="acc")
+    table = mean.pivot_table(index=["adaptation", "method"], columns="takes", values="acc")
     table.columns = [f"{n} takes ({seconds[n]:.0f} s)" for n in table.columns]
     own = metrics[(metrics["fap"] == "mean") & (metrics["split"] == "test")]
-    table["within speaker (test)"] = own.set_index("method")["acc"].reindex(table.index)
+    table["within speaker (test)"] = own.set_index("method")["acc"].reindex(
+        table.index.get_level_values("method")).to_numpy()
     return table.round(3).reset_index()
 
 

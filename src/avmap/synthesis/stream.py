@@ -117,7 +117,7 @@ class StreamingSynthesizer:
         for f in feats:
             if self._speaker is not None:
                 f = self._speaker(f)
-            z = (f - self._st.audio_mean) / self._st.audio_std
+            z = self._st.audio(f)
             self._audio[self._n % self._cap] = z
             self._emis[self._n % self._cap] = subsets.frame_emissions(self.bank, z[None])[0]
             self._heard.append((self._emis[self._n % self._cap].max(), z[0]))

@@ -21,12 +21,12 @@ def standardised_features(ms, x: np.ndarray, rate: int, warp: float = 1.0) -> np
     """The audio features (T, 39) of samples ``x`` at ``rate`` Hz as the model set ``ms``
     (:class:`avmap.model.modelset.ModelSet`) was trained on them: its deltas and per-utterance
     normalisation, per-speaker normalisation by the input's own statistics when it was trained
-    with it, z-scored by its training statistics; the filter bank warped by ``warp``."""
+    with it, z-scored by its training statistics (and an adapted set's audio transform); the
+    filter bank warped by ``warp``."""
     feats = features.utterance_features(x, rate, ms.deltas, ms.norm.get("cmvn", "none"), warp)
     if ms.norm.get("speaker_norm", "none") != "none":      # the input voice's own statistics
         feats = features.speaker_normalise(feats, features.speaker_statistics(feats))
-    st = ms.standardiser
-    return (feats - st.audio_mean) / st.audio_std
+    return ms.standardiser.audio(feats)
 
 
 def choose_warp(ms, x: np.ndarray, rate: int, grid=WARPS) -> tuple[float, dict]:

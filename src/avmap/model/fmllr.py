@@ -1,0 +1,110 @@
+"""Feature-space MLLR: the affine map of a new voice's features under which a model set's
+audio models find them most likely, from its audio alone (no lips, no transcript).
+
+A new voice's standardised features z (T, Da) become z' = A z + b, (A, b) maximising the
+likelihood of z' under the audio HMMs' Gaussians of every subset, pooled as one mixture of
+equal weights, with the Jacobian log |det A| (constrained MLLR, Gales 1998: "Maximum
+likelihood linear transformations for HMM-based speech recognition", Computer Speech and
+Language 12). EM: the posteriors of the Gaussians given the current z', then the rows of
+W = [A b] one at a time in closed form (each row's update solves a quadratic in the
+cofactor direction). The models are untouched: every consumer of an adapted model set
+(:class:`avmap.frontend.windows.Standardiser`) applies (A, b) to its z-scored features, so
+the Fused HMMs, the window regression and the shape classifier all hear the new voice as one
+of the training voices. Diagonal covariances.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+
+def gaussians(bank) -> tuple[np.ndarray, np.ndarray]:
+    """The audio states of every subset of ``bank`` as one pool: means and variances (M, Da)."""
+    da = bank.a_means.shape[-1]
+    return bank.a_means.reshape(-1, da), bank.a_vars.reshape(-1, da)
+
+
+#: Frames per block of the E-step (bounds its (frames x Gaussians) arrays).
+BLOCK = 2000
+
+
+def _logliks(z: np.ndarray, means: np.ndarray, var: np.ndarray) -> np.ndarray:
+    """log of each pooled Gaussian's weight (1 / M) times its density at each frame: (T, M)
+    for frames z (T, Da)."""
+    prec = 1.0 / var
+    const = -0.5 * (((means ** 2) * prec).sum(1) + np.log(var).sum(1)
+                    + z.shape[1] * np.log(2 * np.pi)) - np.log(len(means))
+    return -0.5 * (z ** 2) @ prec.T + z @ (means * prec).T + const
+
+
+def statistics(z: np.ndarray, zt: np.ndarray, means: np.ndarray, var: np.ndarray):
+    """The E-step: the rows' sufficient statistics G (Da, Da + 1, Da + 1), k (Da, Da + 1)
+    and beta (frames) from the posteriors of the pooled Gaussians at the transformed frames
+    ``zt`` (T, Da), for the frames z (T, Da) before the transform; and the mean
+    log-likelihood per frame of ``zt`` (without the Jacobian)."""
+    da = z.shape[1]
+    g, k, beta, total = np.zeros((da, da + 1, da + 1)), np.zeros((da, da + 1)), 0.0, 0.0
+    for a in range(0, len(z), BLOCK):
+        ll = _logliks(zt[a:a + BLOCK], means, var)
+        top = ll.max(axis=1, keepdims=True)
+        gap = ll - top
+        post = np.where(gap > -50.0, np.exp(np.maximum(gap, -50.0)), 0.0)  # no denormals
+        mass = post.sum(axis=1, keepdims=True)
+        post /= mass
+        xi = np.hstack([z[a:a + BLOCK], np.ones((len(ll), 1))])
+        outer = (xi[:, :, None] * xi[:, None, :]).reshape(len(xi), -1)
+        g += ((post @ (1.0 / var)).T @ outer).reshape(g.shape)   # sum_m gamma / var_mi
+        k += (post @ (means / var)).T @ xi                       # sum_m gamma mu_mi / var_mi
+        beta += float(post.sum())
+        total += float((top + np.log(mass)).sum())
+    return g, k, beta, total / len(z)
+
+
+def _row(w: np.ndarray, i: int, g_inv: np.ndarray, k: np.ndarray, beta: float) -> np.ndarray:
+    """Row i of W = [A b] maximising beta log|det A| - 1/2 w G w' + w k' with the other rows
+    fixed (Gales 1998, eq. 5-6): w = (alpha p + k) G^-1, p the extended cofactor row."""
+    a = w[:, :-1]
+    cof = np.linalg.det(a) * np.linalg.inv(a).T[i]              # cofactors of row i
+    p = np.append(cof, 0.0)
+    e1, e2 = p @ g_inv @ p, p @ g_inv @ k
+    roots = np.roots([e1, e2, -beta]).real
+    score = lambda al: beta * np.log(abs(al * e1 + e2)) - 0.5 * al ** 2 * e1
+    alpha = max(roots, key=score)
+    return (alpha * p + k) @ g_inv
+
+
+def _diagonal_row(i: int, g: np.ndarray, k: np.ndarray, beta: float) -> tuple:
+    """(a_ii, b_i) maximising beta log a - 1/2 [a b] G [a b]' + [a b] k over the row's scale
+    and offset alone (a diagonal A): b = (k_b - a g_ab) / g_bb and the positive root of
+    P a^2 - Q a - beta = 0, P = g_aa - g_ab^2 / g_bb, Q = k_a - g_ab k_b / g_bb."""
+    g_aa, g_ab, g_bb = g[i, i], g[i, -1], g[-1, -1]
+    p = g_aa - g_ab ** 2 / g_bb
+    q = k[i] - g_ab * k[-1] / g_bb
+    a = (q + np.sqrt(q ** 2 + 4 * p * beta)) / (2 * p)
+    return a, (k[-1] - a * g_ab) / g_bb
+
+
+def estimate(z_list, bank, n_iter: int = 5, n_rows: int = 10, diagonal: bool = False) -> tuple:
+    """(A (Da, Da), b (Da,), mean log-likelihood per frame before and after, Jacobian
+    included) for the takes of one voice, z_list [(T_i, Da)] standardised features;
+    ``n_iter`` EM iterations, each with ``n_rows`` passes over the rows (a full A), or
+    with ``diagonal`` a scale and an offset per feature (closed form per row)."""
+    z = np.vstack(list(z_list))
+    means, var = gaussians(bank)
+    da = z.shape[1]
+    w = np.hstack([np.eye(da), np.zeros((da, 1))])
+    loglik = []
+    for it in range(n_iter + 1):
+        g, k, beta, ll = statistics(z, z @ w[:, :-1].T + w[:, -1], means, var)
+        loglik.append(ll + np.log(abs(np.linalg.det(w[:, :-1]))))
+        if it == n_iter:
+            break
+        if diagonal:
+            for i in range(da):
+                w[i, i], w[i, -1] = _diagonal_row(i, g[i], k[i], beta)
+            continue
+        g_inv = np.linalg.inv(g)
+        for _ in range(n_rows):
+            for i in range(da):
+                w[i] = _row(w, i, g_inv[i], k[i], beta)
+    return w[:, :-1], w[:, -1], loglik[0], loglik[-1]
