@@ -328,6 +328,9 @@ def _adaptation_to_a_new_face(tmp_path: Path, models: str, capsys) -> None:
                               adapted.models[s].audio_hmm_.means_) for s in trained.models)
     assert not np.array_equal(trained.hybrid().regression.layers[-1][0],
                               adapted.hybrid().regression.layers[-1][0])
+    # ARKit weights in the new face's units: its rest pose and ranges
+    face = json.loads((out / "arkit.json").read_text())
+    assert face["adapted_to"] == ["dee"] and face["pooled"] == face["speakers"]["dee"]
     wav = str(tmp_path / "results" / "corpus" / "wav" / "t001_dee.wav")
     for name, m in (("dee_trained.csv", models), ("dee_adapted.csv", str(out))):
         assert cli.main(["synthesize", "--models", m, "--wav", wav,

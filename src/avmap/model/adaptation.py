@@ -1,11 +1,12 @@
-"""Supervised adaptation of a trained model set to a new face, from a few takes of its lips.
+"""Adaptation of a trained model set to a new speaker: to a face from a few takes of its lips,
+or to a voice from its recordings alone.
 
 The lips of each speaker move their own way: the opening follows the phones alike for
 everyone, the upper lip and the corners do not (:mod:`avmap.evaluation.corpus_stats`,
 cross-speaker statistics). A few takes of a new speaker's lips and voice (the corpus's
 ``adaptation`` split, or any takes in the corpus layout) adapt the parts of the model set that
-map speech onto a face; the audio side (the audio HMMs, the features' normalisation) stays as
-trained:
+map speech onto a face; the audio HMMs stay as trained (``adaptation.audio`` may add the
+voice's audio transform, below):
 
 - the window regression's output layer (the hybrid and expert methods' MLP or ridge,
   :class:`avmap.synthesis.hybrid.WindowRegression`) by MAP: a Gaussian prior centred on the
@@ -14,7 +15,11 @@ trained:
   residual variances move toward the held-out residuals of that choice with the same weight;
 - the Fused HMMs' visual and coupling means by relevance MAP
   (:func:`avmap.model.fhmm.map_adapt`, audio untouched), each subset from the adaptation
-  windows whose audio selects it (the synthesis's best subset of the window).
+  windows whose audio selects it (the synthesis's best subset of the window);
+- the ARKit calibration (:mod:`avmap.output.arkit`): the new face's rest pose and ranges.
+
+A voice alone (recordings without lips) adapts the audio standardisation instead: a
+feature-space MLLR transform (:mod:`avmap.model.fmllr`), which every consumer applies.
 
 Units: the frames are standardised with the model set's normalisation (FrameSet); ``tau`` in
 frames (windows of the regression, frames of the subsets' Gaussians).
@@ -32,6 +37,7 @@ import numpy as np
 from avmap import baselines, corpus, settings
 from avmap.frontend import features, frames, windows
 from avmap.model import fhmm, fmllr
+from avmap.output import arkit
 from avmap.synthesis import hybrid as hybrid_mod, subsets
 
 #: The model set's manifest key that records an adaptation.
@@ -81,12 +87,14 @@ class AdaptationConfig:
 class Adapted:
     """What :func:`adapt` changed: the hybrid (its regression adapted; None: as trained),
     the adapted subsets {subset id: FusedHMM}, a record of the choices (``report``,
-    JSON-ready) and the audio transform (A, b) (None: none)."""
+    JSON-ready), the audio transform (A, b) (None: none) and the new face's ARKit calibration
+    (:func:`avmap.output.arkit.calibrate` of the takes; None without lips)."""
 
     hybrid: hybrid_mod.Hybrid | None
     models: dict
     report: dict = field(default_factory=dict)
     audio_transform: tuple | None = None
+    arkit: dict | None = None
 
 
 def corpus_takes(ms, manifest, speaker: str | None = None, takes: int | None = None,
@@ -291,7 +299,7 @@ def adapt(ms, fs: windows.FrameSet, cfg: AdaptationConfig | None = None,
     report.update({"windows": int(len(audio)), "folds": int(len(np.unique(folds))),
                    "regression": record, "fhmm_tau": cfg.fhmm_tau,
                    "subsets_adapted": len(models), "subsets": len(ms.models)})
-    return Adapted(adapted, models, report, transform)
+    return Adapted(adapted, models, report, transform, arkit.calibrate(fs))
 
 
 def composed(norm: dict, transform) -> dict:
@@ -324,6 +332,12 @@ def save(ms, adapted: Adapted, out) -> Path:
             fhmm.save({i: adapted.models.get(i, ms.models[i]) for i in ids}, out / shard["file"])
     if adapted.hybrid is not None:
         adapted.hybrid.save(out)
+    if adapted.arkit is not None and (src / arkit.FILE).exists():
+        # the synthesised FAPs are the new face's now: its rest pose and ranges map them
+        trained = modelset.read_json(src / arkit.FILE)
+        arkit.save(out, {"speakers": {**trained["speakers"], **adapted.arkit["speakers"]},
+                         "pooled": adapted.arkit["pooled"],
+                         "adapted_to": sorted(adapted.arkit["speakers"])})
     manifest = {**ms.manifest, "norm": composed(ms.norm, adapted.audio_transform),
                 KEY: adapted.report}
     (out / modelset.MANIFEST).write_text(json.dumps(manifest, indent=1))
