@@ -52,6 +52,7 @@ def main():
     table = curve_mod.curve(ms, adapt_fs, eval_fs, truth, which, cfg, log=print)
     print(f"\n{time.perf_counter() - start:.0f} s for the curve; model set {results / 'models'}, "
           f"fhmm_tau {args.fhmm_tau}, audio {args.audio}, voice {args.voice}")
+    table = curve_mod.by_kind(table)
     mean = table[table["fap"] == "mean"]
     print("\nmean ACC over FAPs on the new speakers' new_speaker takes (mean over speakers), "
           "per adaptation takes (0: as trained):")

@@ -8,8 +8,9 @@ n adaptation takes (in utterance order) synthesises the speaker's new_speaker ta
 method of ``which``: adapted to the face (``adaptation`` "lips": the takes' lips and audio) and
 to the voice alone (``adaptation`` "voice": the takes' audio only, no lips). The table has the
 columns of :func:`avmap.evaluation.scoring.metrics` plus ``adaptation`` ("none" for n = 0),
-``speaker``, ``takes`` (n), ``seconds`` (the valid frames of the n takes) and ``tau`` (the
-regression prior's weight the cross-validation chose).
+``speaker``, ``takes`` (n), ``seconds`` (the valid frames of the n takes), ``tau`` (the
+regression prior's weight the cross-validation chose), and on the rows of the mean over FAPs
+95 % bootstrap intervals over the speaker's held-out takes (``acc_lo`` ... ``mse_hi``).
 """
 from __future__ import annotations
 
@@ -25,7 +26,10 @@ from avmap.model import adaptation, modelset
 from avmap.synthesis import methods, synthesize
 
 #: The curve's columns (those of scoring.metrics, then these).
-EXTRA = ["adaptation", "speaker", "takes", "seconds", "tau"]
+EXTRA = ["acc_lo", "acc_hi", "mse_lo", "mse_hi", "adaptation", "speaker", "takes",
+         "seconds", "tau"]
+#: The bootstrap intervals of the mean rows.
+BOUNDS = ["acc_lo", "acc_hi", "mse_lo", "mse_hi"]
 #: The kinds of adaptation the curve measures: {name: adapt's ``lips``}.
 KINDS = {"lips": True, "voice": False}
 
@@ -47,11 +51,28 @@ def adapted_methods(which: str = "core") -> list[str]:
     return methods.names(m for m in methods.selected(which) if m.blockwise)
 
 
+def by_kind(curve: pd.DataFrame) -> pd.DataFrame:
+    """The curve with its rows of the model set as trained (``adaptation`` "none", 0 takes)
+    repeated under each kind of adaptation it has, the start of each kind's curve."""
+    none = curve[curve["adaptation"] == "none"]
+    kinds = [k for k in KINDS if k in set(curve["adaptation"])]
+    return pd.concat([curve[curve["adaptation"] != "none"]]
+                     + [none.assign(adaptation=k) for k in kinds], ignore_index=True)
+
+
+def scores(preds: pd.DataFrame, truth: pd.DataFrame, faps) -> pd.DataFrame:
+    """:func:`avmap.evaluation.scoring.metrics` of ``preds``, the rows of the mean over FAPs
+    with 95 % bootstrap intervals over the takes (acc_lo, acc_hi, mse_lo, mse_hi)."""
+    table = scoring.metrics(preds, truth, faps)
+    ci = scoring.bootstrap(preds, truth, faps)[["method", "split"] + BOUNDS]
+    return table.merge(ci.assign(fap="mean"), on=["method", "split", "fap"], how="left")
+
+
 def _adapted_scores(ms, takes, held, truth, which, cfg, lips: bool, n: int):
-    """Scores (scoring.metrics) of ``which`` on the takes ``held`` after adapting ``ms`` to
-    ``takes`` (none for n = 0), and the regression prior's tau (NaN: none)."""
+    """:func:`scores` of ``which`` on the takes ``held`` after adapting ``ms`` to ``takes``
+    (none for n = 0), and the regression prior's tau (NaN: none)."""
     if not n:
-        return scoring.metrics(predictions(ms, held, which), truth, held.visual_columns), np.nan
+        return scores(predictions(ms, held, which), truth, held.visual_columns), np.nan
     adapted = adaptation.adapt(ms, takes, cfg, lips=lips)
     tau = adapted.report["regression"]["tau"] if lips else np.nan
     if adapted.audio_transform is not None:
@@ -59,8 +80,7 @@ def _adapted_scores(ms, takes, held, truth, which, cfg, lips: bool, n: int):
         held = dataclasses.replace(held, audio=[z @ a.T + b for z in held.audio])
     with tempfile.TemporaryDirectory() as tmp:
         model = modelset.open_model_set(adaptation.save(ms, adapted, tmp))
-        return scoring.metrics(predictions(model, held, which), truth,
-                               held.visual_columns), tau
+        return scores(predictions(model, held, which), truth, held.visual_columns), tau
 
 
 def curve(ms, adapt_fs: windows.FrameSet, eval_fs: windows.FrameSet, truth: pd.DataFrame,

@@ -15,7 +15,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from avmap import corpus  # noqa: E402
-from avmap.evaluation import scoring  # noqa: E402
+from avmap.evaluation import adaptation as adaptation_curve, scoring  # noqa: E402
 from avmap.frontend import features  # noqa: E402
 from avmap.model import training  # noqa: E402
 from avmap.output import player  # noqa: E402
@@ -273,11 +273,7 @@ def adaptation_table(curve: pd.DataFrame, metrics: pd.DataFrame) -> pd.DataFrame
     """Mean ACC over FAPs of each method on the new speakers' takes (mean over speakers) per
     kind of adaptation (lips, voice) and count of adaptation takes, columns "n takes (s)"
     (0: as trained, shown with each kind), beside its within-speaker test ACC."""
-    mean = curve[curve["fap"] == "mean"]
-    kinds = [k for k in ("lips", "voice") if k in set(mean["adaptation"])]
-    none = mean[mean["adaptation"] == "none"]
-    mean = pd.concat([mean[mean["adaptation"] != "none"]]
-                     + [none.assign(adaptation=k) for k in kinds], ignore_index=True)
+    mean = adaptation_curve.by_kind(curve[curve["fap"] == "mean"])
     seconds = mean.groupby("takes")["seconds"].mean()
     table = mean.pivot_table(index=["adaptation", "method"], columns="takes", values="acc")
     table.columns = [f"{n} takes ({seconds[n]:.0f} s)" for n in table.columns]
