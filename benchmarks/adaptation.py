@@ -36,6 +36,7 @@ def main():
                     help="the audio transform beside the lips' adaptation")
     ap.add_argument("--voice", choices=adaptation.AUDIO, default=adaptation.AdaptationConfig.voice,
                     help="the audio transform of the voice-only adaptation")
+    ap.add_argument("--jobs", type=int, default=2, help="threads (default 2)")
     ap.add_argument("--methods", nargs="+", help="default: the core methods a model set "
                     "synthesises (FHMM, hybrid, expert)")
     args = ap.parse_args()
@@ -49,7 +50,7 @@ def main():
     cfg = adaptation.AdaptationConfig(fhmm_tau=args.fhmm_tau, takes=tuple(args.takes),
                                       audio=args.audio, voice=args.voice)
     start = time.perf_counter()
-    table = curve_mod.curve(ms, adapt_fs, eval_fs, truth, which, cfg, log=print)
+    table = curve_mod.curve(ms, adapt_fs, eval_fs, truth, which, cfg, log=print, jobs=args.jobs)
     print(f"\n{time.perf_counter() - start:.0f} s for the curve; model set {results / 'models'}, "
           f"fhmm_tau {args.fhmm_tau}, audio {args.audio}, voice {args.voice}")
     table = curve_mod.by_kind(table)

@@ -4,11 +4,12 @@ feature-space MLLR transform of a new voice (avmap.model.fmllr)."""
 from types import SimpleNamespace
 
 import numpy as np
+import pandas as pd
 import pytest
 
-from avmap import baselines
-from avmap.frontend import windows
-from avmap.model import adaptation, fhmm, fmllr
+from avmap import baselines, cli
+from avmap.frontend import features, windows
+from avmap.model import adaptation, fhmm, fmllr, modelset
 from avmap.synthesis.hybrid import WindowRegression
 
 
@@ -117,3 +118,54 @@ def test_an_adapted_sets_audio_transform_applies_after_the_z_score_and_composes(
     assert windows.Standardiser.from_norm(norm).audio_transform is None
     with pytest.raises(ValueError, match="audio_transform of shapes"):
         windows.Standardiser.from_norm({**norm, "audio_transform": {"A": [[1.0]], "b": [0.0]}})
+
+
+@pytest.fixture(scope="module")
+def toy_models(small_corpus, tmp_path_factory):
+    """A model set of three toy subsets on one demo take's audio (no hybrid)."""
+    x, rate = features.read_wav(small_corpus / "wav" / "s001_r1.wav")
+    feats = features.mfcc39(x, rate, "centred")
+    mean, std = feats.mean(axis=0), feats.std(axis=0)
+    z = (feats - mean) / std
+    faps = [f"fap{n}" for n in range(51, 61)]
+    visual = np.cumsum(np.random.default_rng(0).normal(size=(len(z), 10)), axis=0) * 0.1
+    c = windows.valid_centres(np.ones(len(z), bool))
+    aw, vw = windows.stack(z, c, 13), windows.stack(visual, c, 13)
+    out = tmp_path_factory.mktemp("toy_models")
+    fhmm.save({s: fhmm.FusedHMM(n_iter=3, random_state=s).fit(aw[s::3], vw[s::3])
+               for s in range(3)}, out / "shard0")
+    norm = {"columns": faps + list(features.FEATURE_COLUMNS),
+            "mean": [0.0] * 10 + mean.tolist(), "std": [50.0] * 10 + std.tolist(),
+            "deltas": "centred", "audio_rate": rate}
+    modelset.write_manifest(out, {"shard0": [0, 1, 2]}, {}, 13, norm)
+    modelset.write_checksums(out)
+    return out
+
+
+def test_avmap_adapt_to_a_voice_alone_writes_a_set_every_command_reads(toy_models, small_corpus,
+                                                                      tmp_path, capsys):
+    wav = str(small_corpus / "wav" / "t001_dee.wav")
+    out = tmp_path / "voiced"
+    assert cli.main(["adapt", "--models", str(toy_models), "--wav", wav, "--out",
+                     str(out)]) == 0
+    assert "audio transform fmllr-diag" in capsys.readouterr().out
+    voiced = modelset.open_model_set(out)                     # checksums verified
+    assert voiced.manifest["adaptation"]["lips"] is False
+    assert voiced.standardiser.audio_transform is not None
+    for command in ("synthesize", "stream"):
+        assert cli.main([command, "--models", str(out), "--wav", wav, "--method",
+                         "fhmmi-causal", "--out", str(tmp_path / f"{command}.csv")]) == 0
+    np.testing.assert_allclose(pd.read_csv(tmp_path / "stream.csv").filter(like="fap"),
+                               pd.read_csv(tmp_path / "synthesize.csv").filter(like="fap"),
+                               atol=2e-3)                     # the CSVs' 3 decimals
+    # bad requests: said in one line, nothing written
+    assert cli.main(["adapt", "--models", str(toy_models), "--wav", wav, "--out",
+                     str(toy_models)]) == 2
+    assert "needs a folder of its own" in capsys.readouterr().err
+    manifest = str(small_corpus / "manifest.csv")
+    assert cli.main(["adapt", "--models", str(toy_models), "--corpus", manifest,
+                     "--speaker", "zed", "--out", str(tmp_path / "x")]) == 2
+    assert "no adaptation take of speaker 'zed'" in capsys.readouterr().err
+    assert cli.main(["adapt", "--models", str(toy_models), "--corpus", manifest,
+                     "--speaker", "dee", "--out", str(tmp_path / "x")]) == 2
+    assert "no hybrid.npz: nothing to adapt the regression of" in capsys.readouterr().err

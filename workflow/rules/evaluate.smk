@@ -85,6 +85,7 @@ rule adaptation:
         f"{LOGS}/evaluate/adaptation.log",
     benchmark:
         f"{LOGS}/benchmarks/adaptation.tsv"
+    threads: 2
     conda:
         "../envs/avmap.yaml"
     resources:

@@ -18,5 +18,5 @@ table = curve.curve(ms, _frames.frames(snakemake, ("adaptation",)),
                               ignore_index=True),
                     curve.adapted_methods(snakemake.params.methods),
                     adaptation.AdaptationConfig.from_dict(snakemake.params.adaptation),
-                    log=lambda line: _log.progress(snakemake, line))
+                    log=lambda line: _log.progress(snakemake, line), jobs=snakemake.threads)
 table.to_csv(snakemake.output.curve, index=False)

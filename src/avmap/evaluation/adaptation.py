@@ -19,7 +19,9 @@ import tempfile
 
 import numpy as np
 import pandas as pd
+from joblib import delayed
 
+from avmap import parallel
 from avmap.evaluation import scoring
 from avmap.frontend import features, windows
 from avmap.model import adaptation, modelset
@@ -84,12 +86,14 @@ def _adapted_scores(ms, takes, held, truth, which, cfg, lips: bool, n: int):
 
 
 def curve(ms, adapt_fs: windows.FrameSet, eval_fs: windows.FrameSet, truth: pd.DataFrame,
-          which, cfg: adaptation.AdaptationConfig | None = None, log=None) -> pd.DataFrame:
+          which, cfg: adaptation.AdaptationConfig | None = None, log=None,
+          jobs: int = 1) -> pd.DataFrame:
     """The adaptation curve (module docstring) of the opened model set ``ms`` over the
     counts ``cfg.takes``: adaptation takes ``adapt_fs``, evaluated takes ``eval_fs`` (both
     standardised with ``ms``'s normalisation), ``truth`` the frame tables of the evaluated
     takes. Counts above a speaker's number of adaptation takes are left out (and logged);
-    no speaker with both kinds of takes gives an empty table (logged)."""
+    no speaker with both kinds of takes gives an empty table (logged). ``jobs`` threads
+    adapt and score at once (the same table)."""
     cfg = cfg or adaptation.AdaptationConfig()
     rows = []
     speakers = sorted(set(adapt_fs.speakers) & set(eval_fs.speakers))
@@ -97,6 +101,7 @@ def curve(ms, adapt_fs: windows.FrameSet, eval_fs: windows.FrameSet, truth: pd.D
         if log:
             log("no speaker has both adaptation and new_speaker takes: no adaptation curve")
         return pd.DataFrame(columns=scoring.COLUMNS + EXTRA)
+    plan = []
     for speaker in speakers:
         own = sorted((u, i) for i, (u, s) in enumerate(zip(adapt_fs.utterances,
                                                           adapt_fs.speakers)) if s == speaker)
@@ -107,13 +112,16 @@ def curve(ms, adapt_fs: windows.FrameSet, eval_fs: windows.FrameSet, truth: pd.D
                     log(f"{speaker}: {n} adaptation takes asked, {len(own)} exist: left out")
                 continue
             takes = adapt_fs.select(i for _, i in own[:n])
-            seconds = sum(map(len, takes.valid)) * features.STEP_S
             for kind, lips in (KINDS.items() if n else [("none", True)]):
-                table, tau = _adapted_scores(ms, takes, held, truth, which, cfg, lips, n)
-                rows.append(table.assign(adaptation=kind, speaker=speaker, takes=n,
-                                         seconds=seconds, tau=tau))
-                if log:
-                    mean = table[table["fap"] == "mean"].set_index("method")["acc"]
-                    log(f"{speaker}: {kind}, {n} takes ({seconds:.1f} s), tau {tau}: "
-                        + ", ".join(f"{m} {v:.3f}" for m, v in mean.items()))
+                plan.append((speaker, kind, n, sum(map(len, takes.valid)) * features.STEP_S,
+                             delayed(_adapted_scores)(ms, takes, held, truth, which, cfg,
+                                                      lips, n)))
+    done = parallel.ordered((task for *_, task in plan), jobs, threads=True)
+    for (speaker, kind, n, seconds, _), (table, tau) in zip(plan, done):
+        rows.append(table.assign(adaptation=kind, speaker=speaker, takes=n, seconds=seconds,
+                                 tau=tau))
+        if log:
+            mean = table[table["fap"] == "mean"].set_index("method")["acc"]
+            log(f"{speaker}: {kind}, {n} takes ({seconds:.1f} s), tau {tau}: "
+                + ", ".join(f"{m} {v:.3f}" for m, v in mean.items()))
     return pd.concat(rows, ignore_index=True)
