@@ -102,6 +102,7 @@ adaptation:                # avmap adapt, and the curve on the adaptation split 
   fhmm_tau: 5.0            # relevance (frames) of the Fused HMMs' trained visual / coupling means
   audio: none              # audio transform beside the lips: none, fmllr, fmllr-diag
   voice: fmllr-diag        # audio transform of a voice alone (avmap adapt --wav)
+  recalibrate: true        # the hybrid's trust in the adapted FHMMs from held-out adaptation windows
   max_folds: 5             # cross-validation folds over the adaptation takes
 
 mouth_shapes:              # Rhubarb shapes from the audio (needs phone alignments in the corpus)

@@ -321,6 +321,9 @@ def _adaptation_to_a_new_face(tmp_path: Path, models: str, capsys) -> None:
     trained, adapted = modelset.open_model_set(models), modelset.open_model_set(out)
     assert adapted.manifest["adaptation"]["takes"] == ["a001_dee", "a002_dee"]
     assert adapted.manifest["adaptation"]["subsets_adapted"] > 0
+    trust = adapted.manifest["adaptation"]["trust"]           # measured on held-out windows
+    assert len(trust["adapted"]) == 10 and trust["adapted"] != trust["trained"]
+    assert np.allclose(adapted.hybrid().trust, trust["adapted"])
     moved = [s for s in trained.models if not np.array_equal(
         trained.models[s].visual_hmm_.means_, adapted.models[s].visual_hmm_.means_)]
     assert 0 < len(moved) == adapted.manifest["adaptation"]["subsets_adapted"]

@@ -614,6 +614,10 @@ properties:
         description: 'the audio transform of an adaptation to a voice alone, from its recordings without lips (avmap adapt --wav; the curve''s voice rows)'
         enum: [none, fmllr, fmllr-diag]
         default: fmllr-diag
+      recalibrate:
+        type: boolean
+        description: the hybrid's calibration (its trust in the FHMMs' precisions) measured anew on held-out adaptation windows (each fold's takes inverted by the subsets adapted to the others), as training measures it on the training takes
+        default: true
       max_folds:
         type: integer
         description: folds of that cross-validation (one per take, at most this many; one take is cut in two halves)

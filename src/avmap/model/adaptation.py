@@ -56,12 +56,14 @@ class AdaptationConfig:
     takes: the counts of adaptation takes the pipeline's curve measures
     (:mod:`avmap.evaluation.adaptation`); audio: the audio transform (:data:`AUDIO`,
     :mod:`avmap.model.fmllr`) estimated beside an adaptation to lips; voice: the one of an
-    adaptation to a voice alone (no lips: ``avmap adapt --wav``).
+    adaptation to a voice alone (no lips: ``avmap adapt --wav``); recalibrate: the hybrid's
+    trust in the adapted FHMMs from held-out adaptation windows (:func:`held_out_trust`).
     """
 
     takes: tuple = (0, 1, 3, 10)
     audio: str = "none"
     voice: str = "fmllr-diag"
+    recalibrate: bool = True
     taus: tuple = (10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0, 10000.0, 30000.0, 100000.0)
     fhmm_tau: float = 5.0
     max_folds: int = 5
@@ -251,6 +253,31 @@ def adapt_fhmms(models: dict, bank, chosen: np.ndarray, audio: np.ndarray,
     return out
 
 
+def held_out_trust(ms, fs: windows.FrameSet, chosen: np.ndarray, audio: np.ndarray,
+                   visual: np.ndarray, take: np.ndarray, centre: np.ndarray,
+                   folds: np.ndarray, tau: float) -> np.ndarray:
+    """The hybrid's calibration trust (Dv,) for the new face
+    (:func:`avmap.synthesis.hybrid.calibration`, the rule training uses), from held-out
+    windows: for each fold, the subsets adapted to the other folds' windows
+    (:func:`adapt_fhmms`) soft-invert the fold's takes, and their precisions and errors at the
+    fold's windows (take ``take``, centre ``centre``) are pooled."""
+    from avmap.model.bank import ModelBank
+    from avmap.synthesis import synthesize
+    half = ms.window // 2
+    prec, err = [], []
+    for f in np.unique(folds):
+        fit = folds != f
+        models = adapt_fhmms(ms.models, ms.bank, chosen[fit], audio[fit], visual[fit], tau)
+        bank = ModelBank.from_models({**ms.models, **models})
+        for i in np.unique(take[~fit]):
+            rows = np.flatnonzero(~fit & (take == i))
+            mean, p = synthesize.window_sources(bank, windows.pad_edges(fs.audio[i], half),
+                                                ms.synthesis, ms.window, ("soft",))["soft"]
+            prec.append(p[centre[rows]])
+            err.append(mean[centre[rows]] - visual[rows])
+    return hybrid_mod.calibration(np.concatenate(prec), np.concatenate(err))
+
+
 def adapt_voice(ms, audio: list, kind: str = "fmllr-diag") -> tuple:
     """The audio transform (A (Da, Da), b (Da,)) of a new voice (:mod:`avmap.model.fmllr`;
     ``kind`` "fmllr": a full A, "fmllr-diag": a diagonal one) from its standardised features
@@ -286,15 +313,19 @@ def adapt(ms, fs: windows.FrameSet, cfg: AdaptationConfig | None = None,
     if h is None:
         raise ValueError(f"{ms.directory}: no {hybrid_mod.FILE}: nothing to adapt the "
                          "regression of (rerun the pipeline's hybrid rule)")
-    audio, visual, take, _ = take_windows(fs, ms.window)
+    audio, visual, take, centre = take_windows(fs, ms.window)
     folds = cv_folds(take, cfg.max_folds)
     regression, record = adapt_regression(h.regression, audio.reshape(len(audio), -1),
                                           visual.reshape(len(visual), -1), folds, cfg.taus)
-    models = {}
+    models, trust = {}, h.trust
     if cfg.fhmm_tau > 0:
         chosen = selected_subsets(ms.bank, fs, ms.window)
         models = adapt_fhmms(ms.models, ms.bank, chosen, audio, visual, cfg.fhmm_tau)
-    adapted = hybrid_mod.Hybrid(regression, h.trust, h.delta_precision,
+        if cfg.recalibrate:
+            trust = held_out_trust(ms, fs, chosen, audio, visual, take, centre, folds,
+                                   cfg.fhmm_tau)
+            report["trust"] = {"trained": h.trust.tolist(), "adapted": trust.tolist()}
+    adapted = hybrid_mod.Hybrid(regression, trust, h.delta_precision,
                                 h.expert_delta_precision)
     report.update({"windows": int(len(audio)), "folds": int(len(np.unique(folds))),
                    "regression": record, "fhmm_tau": cfg.fhmm_tau,
