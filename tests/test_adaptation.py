@@ -10,6 +10,7 @@ import pytest
 from avmap import baselines, cli
 from avmap.frontend import features, windows
 from avmap.model import adaptation, fhmm, fmllr, modelset
+from avmap.synthesis import stream
 from avmap.synthesis.hybrid import WindowRegression
 
 
@@ -169,3 +170,34 @@ def test_avmap_adapt_to_a_voice_alone_writes_a_set_every_command_reads(toy_model
     assert cli.main(["adapt", "--models", str(toy_models), "--corpus", manifest,
                      "--speaker", "dee", "--out", str(tmp_path / "x")]) == 2
     assert "no hybrid.npz: nothing to adapt the regression of" in capsys.readouterr().err
+
+
+def test_the_running_voice_transform_moves_toward_the_offline_one_as_it_listens():
+    rng = np.random.default_rng(4)
+    a0, b0 = np.diag([1.5, 0.7, 1.2]), np.array([0.5, -0.4, 0.3])
+    bank, z = _voice(rng, a0, b0)
+    a_off, b_off, _, _ = fmllr.estimate([z], bank, diagonal=True)
+    running = fmllr.RunningVoice(bank, prior_frames=500, every=100)
+    means, var = fmllr.gaussians(bank)
+    for k, frame in enumerate(z):
+        zt = running.transform(frame)
+        if k < 100:
+            assert np.array_equal(zt, frame)                  # the identity until the first update
+        ll = (-0.5 * ((zt - means) ** 2 / var).sum(1) - 0.5 * np.log(var).sum(1))
+        running.update(frame, ll)
+    far = np.abs(1.0 - np.diag(a_off))
+    assert (np.abs(running.scale - np.diag(a_off)) < 0.5 * far).all()
+    assert (np.abs(running.offset - b_off) < 0.5 * np.abs(b_off)).all()
+
+
+def test_a_stream_that_adapts_to_the_voice_starts_as_the_trained_one(toy_models, small_corpus):
+    ms = modelset.open_model_set(toy_models)
+    x, rate = features.read_wav(small_corpus / "wav" / "t001_dee.wav")
+    out = {}
+    for adapt in (False, True):
+        synth = stream.StreamingSynthesizer(ms.bank, ms.norm, rate, ms.synthesis,
+                                            "fhmmi-causal", ms.window, adapt_voice=adapt)
+        out[adapt] = np.array([v for _, v in synth.push(x) + synth.flush()])
+    # before its first update (100 frames) the transform is the identity
+    assert np.array_equal(out[True][:90], out[False][:90])
+    assert np.abs(out[True][150:] - out[False][150:]).max() > 1e-3

@@ -233,7 +233,7 @@ def _serve(args) -> int:
         raise ValueError(f"--max-connections {args.max_connections}, --workers "
                          f"{args.workers}: at least 1")
     server.serve(args.models, args.host, args.port, args.method, args.allow_origin,
-                 args.max_connections, args.workers)
+                 args.max_connections, args.workers, args.adapt_voice)
     return 0
 
 
@@ -246,7 +246,7 @@ def _stream(args) -> int:
     x, rate = _read_at_model_rate(args.wav, ms.norm)
     synth = stream.StreamingSynthesizer(ms.bank, ms.norm, rate, _synthesis_settings(ms, args),
                                         args.method or ms.stream_method, ms.window,
-                                        ms.hybrid())
+                                        ms.hybrid(), adapt_voice=args.adapt_voice)
     chunk = max(1, int(round(args.chunk_ms / 1000 * rate)))
     rows, compute = [], []
     for i in range(0, len(x), chunk):
@@ -450,6 +450,10 @@ def main(argv: list[str] | None = None) -> int:
                    help="default: the model set's streamable method with the lowest "
                         "validation MSE (synthesis.json)")
     p.add_argument("--chunk-ms", type=float, default=10.0, help="audio per push (ms)")
+    p.add_argument("--adapt-voice", action="store_true",
+                   help="adapt to the voice while listening (a diagonal feature-space MLLR "
+                        "transform, estimated anew every second; the output then differs from "
+                        "avmap synthesize's)")
     _em_flags(p)
     p.set_defaults(func=_stream)
     p = sub.add_parser("serve", help="serve live lips: a WebSocket for audio streams "
@@ -469,6 +473,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workers", type=int, default=1,
                    help="processes sharing the port (default 1; one per core serves more "
                         "streams: see docs/live.md)")
+    p.add_argument("--adapt-voice", action="store_true",
+                   help="each stream adapts to its voice while listening (see avmap stream "
+                        "--adapt-voice)")
     p.set_defaults(func=_serve)
     p = sub.add_parser("render", help="2D outer-lip animation (GIF / MP4) or frame strip (PNG) "
                                       "of FAP streams, optionally beside the ground truth")

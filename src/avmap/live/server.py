@@ -61,8 +61,9 @@ class LiveServer:
 
     def __init__(self, models, method: str | None = None, allowed_origins=(),
                  max_connections: int = 64, queue_frames: int = QUEUE_FRAMES,
-                 max_dropped_s: float = MAX_DROPPED_S):
+                 max_dropped_s: float = MAX_DROPPED_S, adapt_voice: bool = False):
         self.ms = modelset.open_model_set(models)
+        self.adapt_voice = adapt_voice
         self.queue_frames, self.max_dropped_s = queue_frames, max_dropped_s
         self.method = method
         self.allowed_origins = {o.rstrip("/") for o in allowed_origins}
@@ -119,7 +120,7 @@ class LiveServer:
             if first.get("text") is None:
                 raise ProtocolError("the first message must be the start message (JSON text)")
             start = parse_start(first["text"], self.rate)
-            session = LiveSession(self.ms, self.method)
+            session = LiveSession(self.ms, self.method, self.adapt_voice)
             await ws.send_text(json.dumps(session.ready_message(start["format"])))
             while state["close"] is None:
                 msg = await ws.receive()
@@ -253,7 +254,7 @@ def _worker(settings: dict, reuse_port: bool, ready=None) -> None:
     import uvicorn
 
     server = LiveServer(settings["models"], settings["method"], settings["allowed_origins"],
-                        settings["max_connections"])
+                        settings["max_connections"], adapt_voice=settings["adapt_voice"])
     sock = _listening_socket(settings["host"], settings["port"], reuse_port)
     if ready is not None:
         ready.set()
@@ -262,18 +263,22 @@ def _worker(settings: dict, reuse_port: bool, ready=None) -> None:
 
 
 def serve(models, host: str = "127.0.0.1", port: int = 8765, method: str | None = None,
-          allowed_origins=(), max_connections: int = 64, workers: int = 1) -> None:
+          allowed_origins=(), max_connections: int = 64, workers: int = 1,
+          adapt_voice: bool = False) -> None:
     """Run the server until interrupted. ``workers`` processes each load the model set and
     bind the port with SO_REUSEPORT, the kernel spreading connections over them (Python runs
-    one synthesis at a time per process); each takes up to ``max_connections`` streams."""
+    one synthesis at a time per process); each takes up to ``max_connections`` streams, with
+    ``adapt_voice`` each adapting to its voice as it listens."""
     import multiprocessing
 
-    server = LiveServer(models, method, allowed_origins, max_connections)   # checks it all
+    server = LiveServer(models, method, allowed_origins, max_connections,
+                        adapt_voice=adapt_voice)                             # checks it all
     line = (f"avmap serve: http://{host}:{port}/ (the live page), ws://{host}:{port}/ws; "
             f"{server.rate} Hz audio, method {server.method or server.ms.stream_method}, "
             f"{workers} worker process{'es' if workers > 1 else ''}")
     settings = {"models": str(models), "method": method, "allowed_origins": list(allowed_origins),
-                "max_connections": max_connections, "host": host, "port": port}
+                "max_connections": max_connections, "host": host, "port": port,
+                "adapt_voice": adapt_voice}
     del server
     if workers == 1:
         print(line, flush=True)

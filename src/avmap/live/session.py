@@ -78,19 +78,22 @@ def decode_chunk(data: bytes, fmt: str, rate: int) -> np.ndarray:
 class LiveSession:
     """The frames of one live stream from a shared model set ``ms``.
 
-    method: the streaming method (default: the model set's streaming default).
+    method: the streaming method (default: the model set's streaming default); adapt_voice:
+    adapt to the voice as it listens (:class:`avmap.model.fmllr.RunningVoice`).
     :meth:`push` takes samples and returns the frames that became final as dicts {"index",
     "t" (s), "faps" [Dv] FAPU, "arkit" [len(arkit.SHAPES)], "shape"}; :meth:`flush` ends it.
     """
 
-    def __init__(self, ms: modelset.ModelSet, method: str | None = None):
+    def __init__(self, ms: modelset.ModelSet, method: str | None = None,
+                 adapt_voice: bool = False):
         self.ms = ms
         self.classifier = ms.mouth_shapes
         self._windows: dict[int, np.ndarray] = {}      # audio windows of frames to classify
         on_frame = None if self.classifier is None else self._windows.__setitem__
         self.synth = stream.StreamingSynthesizer(
             ms.bank, ms.norm, int(ms.norm["audio_rate"]), ms.synthesis,
-            method or ms.stream_method, ms.window, ms.hybrid(), on_frame=on_frame)
+            method or ms.stream_method, ms.window, ms.hybrid(), on_frame=on_frame,
+            adapt_voice=adapt_voice)
         self.calibration = ms.arkit
         if self.calibration:                     # the mapping's inputs, in its FAP order
             cols = list(self.synth.faps)

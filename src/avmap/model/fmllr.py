@@ -73,15 +73,15 @@ def _row(w: np.ndarray, i: int, g_inv: np.ndarray, k: np.ndarray, beta: float) -
     return (alpha * p + k) @ g_inv
 
 
-def _diagonal_row(i: int, g: np.ndarray, k: np.ndarray, beta: float) -> tuple:
-    """(a_ii, b_i) maximising beta log a - 1/2 [a b] G [a b]' + [a b] k over the row's scale
-    and offset alone (a diagonal A): b = (k_b - a g_ab) / g_bb and the positive root of
-    P a^2 - Q a - beta = 0, P = g_aa - g_ab^2 / g_bb, Q = k_a - g_ab k_b / g_bb."""
-    g_aa, g_ab, g_bb = g[i, i], g[i, -1], g[-1, -1]
+def diagonal_rows(g_aa, g_ab, g_bb, k_a, k_b, beta: float) -> tuple:
+    """The scales a (Da,) and offsets b (Da,) of a diagonal A maximising, per feature,
+    beta log a - 1/2 [a b] G [a b]' + [a b] k, from its statistics (each (Da,)): b = (k_b -
+    a g_ab) / g_bb and a the positive root of P a^2 - Q a - beta = 0, P = g_aa - g_ab^2 /
+    g_bb, Q = k_a - g_ab k_b / g_bb."""
     p = g_aa - g_ab ** 2 / g_bb
-    q = k[i] - g_ab * k[-1] / g_bb
+    q = k_a - g_ab * k_b / g_bb
     a = (q + np.sqrt(q ** 2 + 4 * p * beta)) / (2 * p)
-    return a, (k[-1] - a * g_ab) / g_bb
+    return a, (k_b - a * g_ab) / g_bb
 
 
 def estimate(z_list, bank, n_iter: int = 5, n_rows: int = 10, diagonal: bool = False) -> tuple:
@@ -100,11 +100,48 @@ def estimate(z_list, bank, n_iter: int = 5, n_rows: int = 10, diagonal: bool = F
         if it == n_iter:
             break
         if diagonal:
-            for i in range(da):
-                w[i, i], w[i, -1] = _diagonal_row(i, g[i], k[i], beta)
+            rows = np.arange(da)
+            a, b = diagonal_rows(g[rows, rows, rows], g[rows, rows, -1], g[:, -1, -1],
+                                 k[rows, rows], k[:, -1], beta)
+            w[rows, rows], w[:, -1] = a, b
             continue
         g_inv = np.linalg.inv(g)
         for _ in range(n_rows):
             for i in range(da):
                 w[i] = _row(w, i, g_inv[i], k[i], beta)
     return w[:, :-1], w[:, -1], loglik[0], loglik[-1]
+
+
+class RunningVoice:
+    """Diagonal feature-space MLLR while listening (``avmap stream`` / ``serve``
+    ``--adapt-voice``): each frame z (Da,) is transformed with the current scales and offsets,
+    and its statistics, from the posteriors of the pooled Gaussians at the transformed frame
+    (the stream's own frame emissions), are added; every ``every`` frames the transform is
+    estimated anew (:func:`diagonal_rows`: one EM step per update, online) and shrunk toward
+    the identity with the weight of ``prior_frames`` frames: (n a + prior) / (n + prior)."""
+
+    def __init__(self, bank, prior_frames: float = 500.0, every: int = 100):
+        self.means, var = gaussians(bank)
+        self.prec = 1.0 / var
+        self.target = self.means * self.prec
+        da = self.means.shape[1]
+        self.scale, self.offset = np.ones(da), np.zeros(da)
+        self.stats = np.zeros((5, da))           # g_aa, g_ab, g_bb, k_a, k_b
+        self.frames, self.prior_frames, self.every = 0, float(prior_frames), int(every)
+
+    def transform(self, z: np.ndarray) -> np.ndarray:
+        """The frame z (Da,) as the models hear it now."""
+        return self.scale * z + self.offset
+
+    def update(self, z: np.ndarray, logliks: np.ndarray) -> None:
+        """Add the frame z (Da,) before the transform, with the log-likelihoods (M,) of the
+        pooled Gaussians at its transformed value."""
+        post = np.exp(logliks - logliks.max())
+        post /= post.sum()
+        weight, target = post @ self.prec, post @ self.target
+        self.stats += np.stack([weight * z ** 2, weight * z, weight, target * z, target])
+        self.frames += 1
+        if self.frames % self.every == 0:
+            a, b = diagonal_rows(*self.stats, float(self.frames))
+            n, prior = self.frames, self.prior_frames
+            self.scale, self.offset = (n * a + prior) / (n + prior), n * b / (n + prior)

@@ -16,6 +16,7 @@ import numpy as np
 from avmap.evaluation import scoring
 from avmap.frontend import features, windows
 from avmap.synthesis import assembly, guard, inversion, methods, subsets, synthesize
+from avmap.model import fmllr
 from avmap.model.bank import ModelBank
 
 #: Frames (10 ms) of the voice score's memory: the last 10 minutes.
@@ -32,7 +33,8 @@ class StreamingSynthesizer:
     hybrid: the model set's :class:`avmap.synthesis.hybrid.Hybrid` (needed by the fhmmi-hybrid
     methods); on_frame: called as on_frame(t, audio window (length, Da)) as frame t becomes
     final, with the standardised audio window centred on it (edges repeated), e.g. for a
-    classifier of the frame's mouth shape. :meth:`push` takes mono float samples and returns
+    classifier of the frame's mouth shape; adapt_voice: adapt to the voice as it listens
+    (:class:`avmap.model.fmllr.RunningVoice`). :meth:`push` takes mono float samples and returns
     the new frames as (frame index, FAP values (Dv,) in FAPU); :meth:`flush` ends the
     utterance. The voice score covers the last :data:`VOICE_FRAMES` frames, so a stream that
     runs for hours keeps bounded memory.
@@ -40,7 +42,7 @@ class StreamingSynthesizer:
 
     def __init__(self, bank: ModelBank, norm: dict, rate: float,
                  cfg: synthesize.SynthesisConfig, method: str = "fhmmi-causal",
-                 length: int = 13, hybrid=None, on_frame=None):
+                 length: int = 13, hybrid=None, on_frame=None, adapt_voice: bool = False):
         if method not in STREAMABLE:
             raise ValueError(f"method {method!r} cannot stream; one of {STREAMABLE}")
         self._method = methods.get(method)
@@ -66,6 +68,8 @@ class StreamingSynthesizer:
         # per-speaker normalisation: a running estimate from the training speakers' statistics
         self._speaker = (features.RunningSpeakerNorm(norm["speaker_prior"])
                          if norm.get("speaker_norm", "none") != "none" else None)
+        # adaptation to the voice while listening (fmllr.RunningVoice)
+        self._voice = fmllr.RunningVoice(bank) if adapt_voice else None
         # the last frames' standardised audio, emissions and inverted windows, frame or
         # centre i in row i % cap: a window is inverted as soon as its last frame arrives,
         # so it needs at most the last length + 1 frames, and a frame leaves as soon as its
@@ -118,8 +122,12 @@ class StreamingSynthesizer:
             if self._speaker is not None:
                 f = self._speaker(f)
             z = self._st.audio(f)
+            if self._voice is not None:
+                raw, z = z, self._voice.transform(z)
             self._audio[self._n % self._cap] = z
             self._emis[self._n % self._cap] = subsets.frame_emissions(self.bank, z[None])[0]
+            if self._voice is not None:
+                self._voice.update(raw, self._emis[self._n % self._cap].reshape(-1))
             self._heard.append((self._emis[self._n % self._cap].max(), z[0]))
             self._n += 1
             self._invert_ready(ended=False)
