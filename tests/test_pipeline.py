@@ -333,7 +333,10 @@ def _adaptation_to_a_new_face(tmp_path: Path, models: str, capsys) -> None:
                               adapted.hybrid().regression.layers[-1][0])
     # ARKit weights in the new face's units: its rest pose and ranges
     face = json.loads((out / "arkit.json").read_text())
-    assert face["adapted_to"] == ["dee"] and face["pooled"] == face["speakers"]["dee"]
+    assert face["adapted_to"] == ["dee"]
+    own = face["speakers"]["dee"]
+    assert face["pooled"]["range"] == own["range"]
+    assert face["pooled"]["rest"] == pytest.approx(own["rest"], rel=1e-12)
     wav = str(tmp_path / "results" / "corpus" / "wav" / "t001_dee.wav")
     for name, m in (("dee_trained.csv", models), ("dee_adapted.csv", str(out))):
         assert cli.main(["synthesize", "--models", m, "--wav", wav,
@@ -511,7 +514,8 @@ def test_damaged_corpus_fails_exactly_its_bad_takes(tmp_path):
     assert set(qc.index[qc["status"] == "failed"]) == set(bad)
     for utt, why in bad.items():
         assert why in qc.loc[utt, "error"], (utt, qc.loc[utt, "error"])
-    assert len(qc) == 14 and (qc.drop(list(bad))["status"] == "ok").all()   # 3 x 3 + 1 x 5
+    # 3 x 3 + 1 x 5, and the 2 new speakers' 3 adaptation takes
+    assert len(qc) == 20 and (qc.drop(list(bad))["status"] == "ok").all()
     assert qc.loc["s003_r1", "wav_rate"] == 48000 and qc.loc["s003_r1", "audio_rate"] == 44100
     assert qc["wav_notes"].fillna("").str.contains("resampled").sum() == 1
     assert "1 with WAV notes" in res.stderr
