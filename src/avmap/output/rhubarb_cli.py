@@ -21,8 +21,6 @@ import os
 import sys
 import time
 
-import numpy as np
-
 from avmap.frontend import features
 from avmap.model import modelset
 from avmap.output import rhubarb

@@ -15,7 +15,7 @@ import numpy as np
 
 from avmap.evaluation import scoring
 from avmap.frontend import features, windows
-from avmap.synthesis import assembly, guard, inversion, methods, subsets, synthesize
+from avmap.synthesis import assembly, guard, methods, subsets, synthesize
 from avmap.model import fmllr
 from avmap.model.bank import ModelBank
 
