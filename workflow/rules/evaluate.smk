@@ -85,9 +85,9 @@ rule adaptation:
         f"{LOGS}/evaluate/adaptation.log",
     benchmark:
         f"{LOGS}/benchmarks/adaptation.tsv"
-    threads: 2
     conda:
         "../envs/avmap.yaml"
+    threads: 2
     resources:
         mem_mb=frames_mem_mb,
         runtime=15,
