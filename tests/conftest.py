@@ -43,6 +43,28 @@ def process_corpus(root: Path, cfg: frames.FrontEndConfig):
     return out
 
 
+def toy_model_set(wav: Path, out: Path):
+    """A model set in ``out`` of three toy subsets (random-walk lips) on the audio of ``wav``,
+    its manifest written, no checksums yet; returns (samples, rate) of the WAV."""
+    from avmap.frontend import features, windows
+    from avmap.model import fhmm, modelset
+    x, rate = features.read_wav(wav)
+    feats = features.mfcc39(x, rate, "centred")
+    mean, std = feats.mean(axis=0), feats.std(axis=0)
+    z = (feats - mean) / std
+    faps = [f"fap{n}" for n in range(51, 61)]
+    visual = np.cumsum(np.random.default_rng(0).normal(size=(len(z), len(faps))), axis=0) * 0.1
+    c = windows.valid_centres(np.ones(len(z), bool))
+    aw, vw = windows.stack(z, c, 13), windows.stack(visual, c, 13)
+    fhmm.save({s: fhmm.FusedHMM(n_iter=3, random_state=s).fit(aw[s::3], vw[s::3])
+               for s in range(3)}, out / "shard0")
+    norm = {"columns": faps + list(features.FEATURE_COLUMNS),
+            "mean": [0.0] * len(faps) + mean.tolist(), "std": [50.0] * len(faps) + std.tolist(),
+            "deltas": "centred", "audio_rate": rate}
+    modelset.write_manifest(out, {"shard0": [0, 1, 2]}, {}, 13, norm)
+    return x, rate
+
+
 def float32_tolerance(values: np.ndarray, terms: int) -> float:
     """Absolute tolerance on results that went through float32 sums of ``terms`` products
     (the window MLP): the standard rounding bound, terms x float32's machine epsilon, times

@@ -11,6 +11,7 @@ from avmap import baselines, cli
 from avmap.frontend import features, windows
 from avmap.model import adaptation, fhmm, fmllr, modelset
 from avmap.synthesis import stream
+from conftest import toy_model_set
 from avmap.synthesis.hybrid import WindowRegression
 
 
@@ -124,21 +125,8 @@ def test_an_adapted_sets_audio_transform_applies_after_the_z_score_and_composes(
 @pytest.fixture(scope="module")
 def toy_models(small_corpus, tmp_path_factory):
     """A model set of three toy subsets on one demo take's audio (no hybrid)."""
-    x, rate = features.read_wav(small_corpus / "wav" / "s001_r1.wav")
-    feats = features.mfcc39(x, rate, "centred")
-    mean, std = feats.mean(axis=0), feats.std(axis=0)
-    z = (feats - mean) / std
-    faps = [f"fap{n}" for n in range(51, 61)]
-    visual = np.cumsum(np.random.default_rng(0).normal(size=(len(z), 10)), axis=0) * 0.1
-    c = windows.valid_centres(np.ones(len(z), bool))
-    aw, vw = windows.stack(z, c, 13), windows.stack(visual, c, 13)
     out = tmp_path_factory.mktemp("toy_models")
-    fhmm.save({s: fhmm.FusedHMM(n_iter=3, random_state=s).fit(aw[s::3], vw[s::3])
-               for s in range(3)}, out / "shard0")
-    norm = {"columns": faps + list(features.FEATURE_COLUMNS),
-            "mean": [0.0] * 10 + mean.tolist(), "std": [50.0] * 10 + std.tolist(),
-            "deltas": "centred", "audio_rate": rate}
-    modelset.write_manifest(out, {"shard0": [0, 1, 2]}, {}, 13, norm)
+    toy_model_set(small_corpus / "wav" / "s001_r1.wav", out)
     modelset.write_checksums(out)
     return out
 

@@ -12,11 +12,12 @@ import pytest
 import uvicorn
 import websockets
 
-from avmap.frontend import features, windows
+from avmap.frontend import features
 from avmap.live import server as live_server, session as live_session
-from avmap.model import fhmm, modelset
+from avmap.model import modelset
 from avmap.output import arkit, browser
 from avmap.synthesis import stream, synthesize
+from conftest import toy_model_set
 
 FAPS = [f"fap{n}" for n in range(51, 61)]
 
@@ -24,21 +25,8 @@ FAPS = [f"fap{n}" for n in range(51, 61)]
 @pytest.fixture(scope="module")
 def models(small_corpus, tmp_path_factory):
     """A model set of three toy subsets on one demo take's audio, with an ARKit calibration."""
-    x, rate = features.read_wav(small_corpus / "wav" / "s001_r1.wav")
-    feats = features.mfcc39(x, rate, "centred")
-    mean, std = feats.mean(axis=0), feats.std(axis=0)
-    z = (feats - mean) / std
-    rng = np.random.default_rng(0)
-    visual = np.cumsum(rng.normal(size=(len(z), len(FAPS))), axis=0) * 0.1
-    c = windows.valid_centres(np.ones(len(z), bool))
-    aw, vw = windows.stack(z, c, 13), windows.stack(visual, c, 13)
     out = tmp_path_factory.mktemp("live_models")
-    fhmm.save({s: fhmm.FusedHMM(n_iter=3, random_state=s).fit(aw[s::3], vw[s::3])
-               for s in range(3)}, out / "shard0")
-    norm = {"columns": FAPS + list(features.FEATURE_COLUMNS),
-            "mean": [0.0] * len(FAPS) + mean.tolist(), "std": [50.0] * len(FAPS) + std.tolist(),
-            "deltas": "centred", "audio_rate": rate}
-    modelset.write_manifest(out, {"shard0": [0, 1, 2]}, {}, 13, norm)
+    x, rate = toy_model_set(small_corpus / "wav" / "s001_r1.wav", out)
     arkit.save(out, {"speakers": {}, "pooled": {"rest": dict.fromkeys(FAPS, 0.0),
                                                 "range": {"V": 300.0, "W": 200.0, "C": 100.0}}})
     modelset.write_checksums(out)
