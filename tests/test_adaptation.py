@@ -1,8 +1,6 @@
 """Adaptation to a new speaker (avmap.model.adaptation): the MAP output layer, its
 cross-validated prior weight, the relevance MAP of the subsets' visual means, and the
 feature-space MLLR transform of a new voice (avmap.model.fmllr)."""
-from types import SimpleNamespace
-
 import numpy as np
 import pandas as pd
 import pytest
@@ -10,6 +8,7 @@ import pytest
 from avmap import baselines, cli
 from avmap.frontend import features, windows
 from avmap.model import adaptation, fhmm, fmllr, modelset
+from avmap.model.bank import ModelBank
 from avmap.synthesis import stream
 from conftest import toy_model_set
 from avmap.synthesis.hybrid import WindowRegression
@@ -85,7 +84,12 @@ def _voice(rng, a0, b0, n=3000):
     var = np.full_like(means, 0.05)
     pick = rng.integers(20, size=n)
     x = means.reshape(-1, 3)[pick] + np.sqrt(0.05) * rng.normal(size=(n, 3))
-    return SimpleNamespace(a_means=means, a_vars=var), x @ a0.T + b0
+    s, k = means.shape[:2]
+    one = lambda *shape, v=0.0: np.full(shape, v)
+    bank = ModelBank(np.arange(s), one(s, k), one(s, k, k), means, var, one(s, 1),
+                     one(s, 1, 1), one(s, 1, 1), one(s, 1, 1, 1), one(s, 1, 1, 1, v=1.0),
+                     one(s, k, 1), one(s, k, 1, 1), one(s, k, 1, 1, v=1.0))
+    return bank, x @ a0.T + b0
 
 
 @pytest.mark.parametrize("diagonal", [True, False])

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from avmap.synthesis import subsets
 
 
 def gaussians(bank) -> tuple[np.ndarray, np.ndarray]:
@@ -28,24 +29,19 @@ def gaussians(bank) -> tuple[np.ndarray, np.ndarray]:
 BLOCK = 2000
 
 
-def _logliks(z: np.ndarray, means: np.ndarray, var: np.ndarray) -> np.ndarray:
-    """log of each pooled Gaussian's weight (1 / M) times its density at each frame: (T, M)
-    for frames z (T, Da)."""
-    prec = 1.0 / var
-    const = -0.5 * (((means ** 2) * prec).sum(1) + np.log(var).sum(1)
-                    + z.shape[1] * np.log(2 * np.pi)) - np.log(len(means))
-    return -0.5 * (z ** 2) @ prec.T + z @ (means * prec).T + const
-
-
-def statistics(z: np.ndarray, zt: np.ndarray, means: np.ndarray, var: np.ndarray):
+def statistics(z: np.ndarray, zt: np.ndarray, bank):
     """The E-step: the rows' sufficient statistics G (Da, Da + 1, Da + 1), k (Da, Da + 1)
-    and beta (frames) from the posteriors of the pooled Gaussians at the transformed frames
-    ``zt`` (T, Da), for the frames z (T, Da) before the transform; and the mean
-    log-likelihood per frame of ``zt`` (without the Jacobian)."""
-    da = z.shape[1]
+    and beta (frames) from the posteriors of the pooled Gaussians of ``bank`` at the
+    transformed frames ``zt`` (T, Da) (their densities are the frame emissions,
+    :func:`avmap.synthesis.subsets.frame_emissions`), for the frames z (T, Da) before the
+    transform; and the mean log-likelihood per frame of ``zt`` under the pool of equal weights
+    (without the Jacobian)."""
+    means, var = gaussians(bank)
+    da, log_m = z.shape[1], np.log(len(means))
     g, k, beta, total = np.zeros((da, da + 1, da + 1)), np.zeros((da, da + 1)), 0.0, 0.0
     for a in range(0, len(z), BLOCK):
-        ll = _logliks(zt[a:a + BLOCK], means, var)
+        block = zt[a:a + BLOCK]
+        ll = subsets.frame_emissions(bank, block).reshape(len(block), -1)
         top = ll.max(axis=1, keepdims=True)
         gap = ll - top
         post = np.where(gap > -50.0, np.exp(np.maximum(gap, -50.0)), 0.0)  # no denormals
@@ -56,7 +52,7 @@ def statistics(z: np.ndarray, zt: np.ndarray, means: np.ndarray, var: np.ndarray
         g += ((post @ (1.0 / var)).T @ outer).reshape(g.shape)   # sum_m gamma / var_mi
         k += (post @ (means / var)).T @ xi                       # sum_m gamma mu_mi / var_mi
         beta += float(post.sum())
-        total += float((top + np.log(mass)).sum())
+        total += float((top + np.log(mass) - log_m).sum())
     return g, k, beta, total / len(z)
 
 
@@ -90,12 +86,11 @@ def estimate(z_list, bank, n_iter: int = 5, n_rows: int = 10, diagonal: bool = F
     ``n_iter`` EM iterations, each with ``n_rows`` passes over the rows (a full A), or
     with ``diagonal`` a scale and an offset per feature (closed form per row)."""
     z = np.vstack(list(z_list))
-    means, var = gaussians(bank)
     da = z.shape[1]
     w = np.hstack([np.eye(da), np.zeros((da, 1))])
     loglik = []
     for it in range(n_iter + 1):
-        g, k, beta, ll = statistics(z, z @ w[:, :-1].T + w[:, -1], means, var)
+        g, k, beta, ll = statistics(z, z @ w[:, :-1].T + w[:, -1], bank)
         loglik.append(ll + np.log(abs(np.linalg.det(w[:, :-1]))))
         if it == n_iter:
             break
