@@ -14,7 +14,6 @@ regression prior's weight the cross-validation chose), and on the rows of the me
 """
 from __future__ import annotations
 
-import dataclasses
 import tempfile
 
 import numpy as np
@@ -38,10 +37,10 @@ KINDS = {"lips": True, "voice": False}
 def predictions(ms, fs: windows.FrameSet, which) -> pd.DataFrame:
     """The methods ``which`` of the opened model set ``ms`` on every take of ``fs``: a table
     utterance, frame, method, FAPs (FAPU)."""
-    parts = []
+    parts, dynamics, hybrid = [], ms.dynamics(), ms.hybrid()
     for i, audio in enumerate(fs.audio):
         out = synthesize.synthesize_all(ms.bank, audio, ms.synthesis, ms.window,
-                                        dynamics=ms.dynamics(), hybrid=ms.hybrid(), which=which)
+                                        dynamics=dynamics, hybrid=hybrid, which=which)
         parts += [fs.prediction_table(i, m, z) for m, z in out.items()]
     return pd.concat(parts, ignore_index=True)
 
@@ -77,9 +76,7 @@ def _adapted_scores(ms, takes, held, truth, which, cfg, lips: bool, n: int):
         return scores(predictions(ms, held, which), truth, held.visual_columns), np.nan
     adapted = adaptation.adapt(ms, takes, cfg, lips=lips)
     tau = adapted.report["regression"]["tau"] if lips else np.nan
-    if adapted.audio_transform is not None:
-        a, b = adapted.audio_transform
-        held = dataclasses.replace(held, audio=[z @ a.T + b for z in held.audio])
+    held = held.transformed(adapted.audio_transform)
     with tempfile.TemporaryDirectory() as tmp:
         model = modelset.open_model_set(adaptation.save(ms, adapted, tmp))
         return scores(predictions(model, held, which), truth, held.visual_columns), tau

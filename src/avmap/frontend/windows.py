@@ -1,6 +1,7 @@
 """Tapped-delay windows over frame tables: 13 frames (6 back, current, 6 ahead) by default."""
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -87,11 +88,17 @@ class Standardiser:
     def audio(self, feats: np.ndarray) -> np.ndarray:
         """Audio features (T, Da) or one frame (Da,) as the models read them: z-scored with
         the training statistics, then the adapted set's audio transform."""
-        z = (feats - self.audio_mean) / self.audio_std
-        if self.audio_transform is None:
-            return z
-        a, b = self.audio_transform
-        return z @ a.T + b
+        return transform_audio((feats - self.audio_mean) / self.audio_std,
+                               self.audio_transform)
+
+
+def transform_audio(z: np.ndarray, transform) -> np.ndarray:
+    """z-scored audio features (T, Da) or one frame (Da,) after an adapted model set's audio
+    transform (A (Da, Da), b (Da,)): z A' + b; ``z`` itself for None."""
+    if transform is None:
+        return z
+    a, b = transform
+    return z @ a.T + b
 
 
 @dataclass
@@ -135,6 +142,14 @@ class FrameSet:
                         pick(self.audio), pick(self.valid), self.visual_columns,
                         self.audio_columns, self.visual_mean, self.visual_std, {},
                         pick(self.speakers), pick(self.mouth_shapes), pick(self.sources))
+
+    def transformed(self, transform) -> "FrameSet":
+        """The frame set with its audio after the audio transform (A, b)
+        (:func:`transform_audio`; itself for None)."""
+        if transform is None:
+            return self
+        return dataclasses.replace(self, audio=[transform_audio(z, transform)
+                                                for z in self.audio])
 
     def prediction_table(self, i: int, method: str, z: np.ndarray) -> pd.DataFrame:
         """Standardised visual frames ``z`` (T_i, Dv) of utterance i as a table in FAPU."""

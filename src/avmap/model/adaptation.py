@@ -154,19 +154,17 @@ def voice_takes(ms, wavs) -> windows.FrameSet:
 
 
 def take_windows(fs: windows.FrameSet, length: int):
-    """Every valid window of the takes of ``fs``: audio (N, W, Da), visual (N, W, Dv), the
-    take each comes from (N,) and its centre frame (N,)."""
-    audio, visual, take, centre = [], [], [], []
-    for i, ok in enumerate(fs.valid):
-        c = windows.valid_centres(ok, length)
-        audio.append(windows.stack(fs.audio[i], c, length))
-        visual.append(windows.stack(fs.visual[i], c, length))
-        take.append(np.full(len(c), i))
-        centre.append(c)
-    if not sum(map(len, take)):
+    """Every valid window of the takes of ``fs`` (:func:`avmap.baselines.training_pairs`):
+    audio (N, W, Da), visual (N, W, Dv), the take each comes from (N,) and its centre frame
+    within that take (N,)."""
+    xa, visual, centres, take = baselines.training_pairs(fs, length)
+    if not len(take):
         raise ValueError("no valid window in the adaptation takes")
-    return (np.concatenate(audio), np.concatenate(visual), np.concatenate(take),
-            np.concatenate(centre))
+    starts = np.cumsum([0] + [len(v) for v in fs.visual])[take]
+    da, dv = fs.audio[0].shape[1], visual.shape[1]
+    return (xa.reshape(len(xa), length, da),
+            baselines.visual_windows(visual, centres, length).reshape(len(xa), length, dv),
+            take, centres - starts)
 
 
 def cv_folds(take: np.ndarray, max_folds: int) -> np.ndarray:
@@ -262,19 +260,17 @@ def held_out_trust(ms, fs: windows.FrameSet, chosen: np.ndarray, audio: np.ndarr
     (:func:`adapt_fhmms`) soft-invert the fold's takes, and their precisions and errors at the
     fold's windows (take ``take``, centre ``centre``) are pooled."""
     from avmap.model.bank import ModelBank
-    from avmap.synthesis import synthesize
-    half = ms.window // 2
     prec, err = [], []
     for f in np.unique(folds):
         fit = folds != f
         models = adapt_fhmms(ms.models, ms.bank, chosen[fit], audio[fit], visual[fit], tau)
         bank = ModelBank.from_models({**ms.models, **models})
         for i in np.unique(take[~fit]):
-            rows = np.flatnonzero(~fit & (take == i))
-            mean, p = synthesize.window_sources(bank, windows.pad_edges(fs.audio[i], half),
-                                                ms.synthesis, ms.window, ("soft",))["soft"]
-            prec.append(p[centre[rows]])
-            err.append(mean[centre[rows]] - visual[rows])
+            rows = ~fit & (take == i)
+            *_, p, e = hybrid_mod.soft_errors(bank, fs.audio[i], fs.visual[i], centre[rows],
+                                              ms.synthesis, ms.window)
+            prec.append(p)
+            err.append(e)
     return hybrid_mod.calibration(np.concatenate(prec), np.concatenate(err))
 
 
@@ -304,9 +300,8 @@ def adapt(ms, fs: windows.FrameSet, cfg: AdaptationConfig | None = None,
     transform = None
     if kind != "none":
         transform, report["fmllr"] = adapt_voice(ms, fs.audio, kind)
-        a, b = transform
         report["fmllr"]["kind"] = kind
-        fs = dataclasses.replace(fs, audio=[z @ a.T + b for z in fs.audio])
+        fs = fs.transformed(transform)
     if not lips:
         return Adapted(None, {}, report, transform)
     h = ms.hybrid()

@@ -215,17 +215,17 @@ def calibrate(bank, fs: windows.FrameSet, cfg, regression: WindowRegression,
     bank: the subsets' models (:class:`avmap.model.bank.ModelBank`); cfg: the synthesis
     settings (:class:`avmap.synthesis.synthesize.SynthesisConfig`).
     """
-    h = length // 2
     soft, prec, err = [], [], []
     for i in baselines.even_stride(len(fs.audio), max_utterances):
         centres = windows.valid_centres(fs.valid[i], length)
         if not len(centres):
             continue
-        padded = windows.pad_edges(fs.audio[i], h)
-        mean, p = synthesize.window_sources(bank, padded, cfg, length, ("soft",))["soft"]
-        soft.append((i, regression.prior(padded), mean, p))
-        prec.append(p[centres])
-        err.append(mean[centres] - windows.stack(fs.visual[i], centres, length))
+        mean, p, p_at, err_at = soft_errors(bank, fs.audio[i], fs.visual[i], centres, cfg,
+                                            length)
+        soft.append((i, regression.prior(windows.pad_edges(fs.audio[i], length // 2)),
+                     mean, p))
+        prec.append(p_at)
+        err.append(err_at)
     if not prec:
         raise ValueError("no valid training window to calibrate the hybrid on")
     trust = calibration(np.concatenate(prec), np.concatenate(err))
@@ -233,6 +233,17 @@ def calibrate(bank, fs: windows.FrameSet, cfg, regression: WindowRegression,
     return Hybrid(regression, trust,
                   delta_precision(fs, [(i, fuse(m, trust * p, r, q)[0]) for i, r, m, p in soft]),
                   delta_precision(fs, [(i, r) for i, r, _, _ in soft]))
+
+
+def soft_errors(bank, audio: np.ndarray, visual: np.ndarray, centres: np.ndarray, cfg,
+                length: int = 13) -> tuple:
+    """The soft inversion of one utterance, standardised audio (T, Da) and its FAPs (T, Dv):
+    every frame's window, mean and precision (T, W, Dv); and at the windows centred on
+    ``centres`` (N,) their precisions and their errors against the FAPs' windows (N, W, Dv)
+    each, what :func:`calibration` weighs. bank, cfg: as :func:`calibrate`'s."""
+    padded = windows.pad_edges(audio, length // 2)
+    mean, p = synthesize.window_sources(bank, padded, cfg, length, ("soft",))["soft"]
+    return mean, p, p[centres], mean[centres] - windows.stack(visual, centres, length)
 
 
 def fuse(mean: np.ndarray, p: np.ndarray, prior: np.ndarray, q: np.ndarray):
