@@ -45,6 +45,7 @@ frontend:
   deltas: centred          # centred (4 frames = 40 ms of audio look-ahead) or causal (none)
   cmvn: none               # per-utterance feature normalisation: none, mean, meanvar
   speaker_norm: none       # per-speaker feature normalisation: none, meanvar
+  phone_features: none     # beside the MFCCs: none, pocketsphinx (offline only)
   augment: 2               # copies of each training take in other voices (schema default 0: none)
   augment_seed: 0
   audio_rate: null         # Hz every WAV is resampled to; null: the training WAVs' usual rate

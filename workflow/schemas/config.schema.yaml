@@ -280,6 +280,15 @@ properties:
         - mean
         - meanvar
         default: none
+      phone_features:
+        type: string
+        description: 'phone features beside the 39 MFCCs: none, or pocketsphinx (the Rhubarb mouth
+          shapes of the phones PocketSphinx recognises, 9 columns, smoothed over 50 ms; English,
+          16 kHz model; needs the whole utterance, so streaming refuses models trained with it)'
+        enum:
+        - none
+        - pocketsphinx
+        default: none
       augment:
         type: integer
         description: 'copies of every training take with the audio of another voice (avmap.frontend.voice:

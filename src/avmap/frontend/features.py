@@ -18,6 +18,8 @@ from scipy.fftpack import dct
 from scipy.io import wavfile
 from scipy.signal import resample_poly
 
+from avmap.frontend import recognition
+
 log = logging.getLogger(__name__)
 
 WIN_S = 0.025
@@ -48,14 +50,37 @@ SPEAKER_NORM = ("none", "meanvar")
 SPEAKER_PRIOR_FRAMES = 300
 
 
+#: Phone features beside the MFCCs (``frontend.phone_features``): "none" or "pocketsphinx"
+#: (the mouth shapes of the phones PocketSphinx recognises, :mod:`avmap.frontend.recognition`;
+#: offline only).
+PHONE_FEATURES = ("none", "pocketsphinx")
+
+
+def audio_columns(phone_features: str = "none") -> list[str]:
+    """The audio columns of a frame table: the 39 MFCC features, then with
+    ``phone_features`` "pocketsphinx" the phone-shape columns
+    (:data:`avmap.frontend.recognition.COLUMNS`)."""
+    if phone_features not in PHONE_FEATURES:
+        raise ValueError(f"frontend.phone_features: {phone_features!r} is not one of "
+                         f"{PHONE_FEATURES}")
+    return list(FEATURE_COLUMNS) + (list(recognition.COLUMNS) if phone_features != "none"
+                                    else [])
+
+
 def speaker_statistics(feats: np.ndarray) -> dict:
-    """{"mean": (39,), "std": (39,)} lists of one speaker's features (T, 39), all frames."""
+    """{"mean": (39,), "std": (39,)} lists of one speaker's MFCC features (the first 39
+    columns of ``feats`` (T, D)), all frames."""
+    feats = feats[:, :N_FEATURES]
     return {"mean": feats.mean(0).tolist(), "std": np.maximum(feats.std(0), 1e-6).tolist()}
 
 
 def speaker_normalise(feats: np.ndarray, stats: dict) -> np.ndarray:
-    """Features (T, 39) normalised by a speaker's statistics (:func:`speaker_statistics`)."""
-    return (feats - np.asarray(stats["mean"])) / np.asarray(stats["std"])
+    """Features (T, D) with their first 39 (the MFCCs) normalised by a speaker's statistics
+    (:func:`speaker_statistics`); phone columns after them are left as they are."""
+    out = np.array(feats, dtype=np.float64)
+    out[..., :N_FEATURES] = ((out[..., :N_FEATURES] - np.asarray(stats["mean"]))
+                             / np.asarray(stats["std"]))
+    return out
 
 
 class RunningSpeakerNorm:
@@ -219,11 +244,20 @@ def normalise_utterance(feats: np.ndarray, mode: str = "none") -> np.ndarray:
 
 
 def utterance_features(signal: np.ndarray, rate: float, deltas: str = "centred",
-                       cmvn: str = "none", warp: float = 1.0) -> np.ndarray:
-    """The 39 features (T, 39) of one utterance's samples as the front end computes them:
-    :func:`mfcc39` (with the filter bank's vocal-tract ``warp``), then the per-utterance
-    normalisation ``cmvn``."""
-    return normalise_utterance(mfcc39(signal, rate, deltas, warp), cmvn)
+                       cmvn: str = "none", warp: float = 1.0, phone_features: str = "none",
+                       shapes: np.ndarray | None = None) -> np.ndarray:
+    """The audio features (T, len(audio_columns(phone_features))) of one utterance's
+    samples as the front end computes them: :func:`mfcc39` (with the filter bank's
+    vocal-tract ``warp``), then the per-utterance normalisation ``cmvn``; with
+    ``phone_features`` "pocketsphinx" the phone-shape columns beside them
+    (:func:`avmap.frontend.recognition.phone_features` of the signal as it is, or ``shapes``
+    (T, 9) when the caller has them, e.g. for several warps of one signal)."""
+    feats = normalise_utterance(mfcc39(signal, rate, deltas, warp), cmvn)
+    if audio_columns(phone_features) == list(FEATURE_COLUMNS):
+        return feats
+    if shapes is None:
+        shapes = recognition.phone_features(signal, rate, frame_times(len(feats)))
+    return np.hstack([feats, shapes])
 
 
 def nfft_for(rate: float) -> int:

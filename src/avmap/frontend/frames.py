@@ -13,7 +13,7 @@ from scipy.interpolate import CubicSpline
 from scipy.signal import butter, sosfiltfilt
 
 from avmap import corpus, settings
-from avmap.frontend import fap, features, mocap, phones, voice
+from avmap.frontend import fap, features, mocap, phones, recognition, voice
 
 log = logging.getLogger(__name__)
 
@@ -42,6 +42,7 @@ class FrontEndConfig:
     audio_rate: int | None = None
     cmvn: str = "none"
     speaker_norm: str = "none"
+    phone_features: str = "none"
     augment: int = 0         # the shipped config.yaml uses 2
     augment_seed: int = 0
 
@@ -55,6 +56,7 @@ class FrontEndConfig:
         if cfg.speaker_norm not in features.SPEAKER_NORM:
             raise ValueError(f"frontend.speaker_norm: {cfg.speaker_norm!r} is not one of "
                              f"{features.SPEAKER_NORM}")
+        features.audio_columns(cfg.phone_features)      # a clear error for an unknown value
         if cfg.neutral not in NEUTRAL_RULES:
             raise ValueError(f"frontend.neutral: {cfg.neutral!r} is not one of {NEUTRAL_RULES}")
         return cfg
@@ -206,7 +208,8 @@ def process_utterance(utt: str, split: str, c3d_path, wav_path, cfg: FrontEndCon
     qc["status"] is "failed" and qc["error"] says why.
     """
     qc = {"utterance": utt, "split": split, "speaker": speaker, "status": "ok", "error": "", "deltas": cfg.deltas,
-          "cmvn": cfg.cmvn, "speaker_norm": cfg.speaker_norm, "augmented": 0,
+          "cmvn": cfg.cmvn, "speaker_norm": cfg.speaker_norm,
+          "phone_features": cfg.phone_features, "augmented": 0,
           "mocap_rate": np.nan,
           "mocap_frames": 0, "c3d_frames_missing": 0, "frames": 0, "frames_invalid": 0,
           "markers_dropped": 0, "nan_samples": 0, "spikes_repaired": 0, "missing_samples": 0,
@@ -242,7 +245,8 @@ def _process(utt, split, c3d_path, wav_path, cfg, offset_s, qc):
         notes.append(f"resampled from {qc['wav_rate']} Hz to the corpus rate {rate} Hz")
         log.warning("%s: %s", wav_path, notes[-1])
     qc["audio_rate"], qc["wav_notes"] = rate, "; ".join(notes)
-    feats = features.utterance_features(signal, rate, cfg.deltas, cfg.cmvn)
+    feats = features.utterance_features(signal, rate, cfg.deltas, cfg.cmvn,
+                                        phone_features=cfg.phone_features)
     offset = cfg.av_offset_s + offset_s
     audio_dur = len(signal) / rate
     mocap_dur = m.points.shape[0] / m.rate
@@ -282,7 +286,8 @@ def _process(utt, split, c3d_path, wav_path, cfg, offset_s, qc):
     for col, v in cols.items():
         table[col] = v.astype(np.float32)
     table = pd.concat([table, pd.DataFrame(feats.astype(np.float32),
-                                           columns=list(features.FEATURE_COLUMNS))], axis=1)
+                                           columns=features.audio_columns(
+                                               cfg.phone_features))], axis=1)
     qc["frames"] = len(table)
     qc["frames_invalid"] = int((~valid).sum())
     table["source"] = utt
@@ -307,9 +312,9 @@ def _augmented_copy(table: pd.DataFrame, signal: np.ndarray, rate: int, keep: np
     rng = np.random.default_rng([cfg.augment_seed, zlib.crc32(utt.encode()), k])
     v = voice.random_voice(rng)
     feats = features.utterance_features(voice.augment(signal, rate, v, rng), rate, cfg.deltas,
-                                        cfg.cmvn, v["warp"])[keep]
+                                        cfg.cmvn, v["warp"], cfg.phone_features)[keep]
     out = table.copy()
-    out[list(features.FEATURE_COLUMNS)] = feats.astype(np.float32)
+    out[features.audio_columns(cfg.phone_features)] = feats.astype(np.float32)
     out["utterance"], out["speaker"] = f"{utt}.aug{k}", f"{table['speaker'].iloc[0]}.aug{k}"
     return out
 
@@ -375,7 +380,9 @@ def summarise(qc_paths, table_paths):
     tables = [t[_source(t).isin(set(qc.loc[ok, "utterance"]))]
               for t in map(pd.read_parquet, table_paths)]
     mode = str(qc["speaker_norm"].iloc[0]) if "speaker_norm" in qc else "none"
-    audio = list(features.FEATURE_COLUMNS)
+    phone_features = (str(qc["phone_features"].iloc[0]) if "phone_features" in qc
+                      else "none")
+    audio = features.audio_columns(phone_features)
     speakers = {}
     if mode == "meanvar":
         speakers = _speaker_statistics(tables)
@@ -385,12 +392,14 @@ def summarise(qc_paths, table_paths):
         raise ValueError("no training utterance was processed cleanly; see the QC table")
     data = pd.concat(train, ignore_index=True)
     data = data[data["valid"]]
-    cols = [c for c in data.columns if c.startswith("fap") or c in features.FEATURE_COLUMNS]
+    cols = [c for c in data.columns if c.startswith("fap") or c in audio]
     std = data[cols].std(ddof=0).clip(lower=1e-6)
+    shares = [c for c in cols if c in recognition.COLUMNS]   # a shape seldom heard in training
+    std[shares] = std[shares].clip(lower=recognition.MIN_STD)
     stats = {"columns": cols, "mean": data[cols].mean().tolist(), "std": std.tolist(),
              "frames": int(len(data)), "deltas": str(qc["deltas"].iloc[0]),
              "cmvn": str(qc["cmvn"].iloc[0]) if "cmvn" in qc else "none",
-             "speaker_norm": mode,
+             "speaker_norm": mode, "phone_features": phone_features,
              "audio_rate": int(qc.loc[qc["utterance"].isin(good), "audio_rate"].mode().iloc[0]),
              "visual_dynamics": visual_dynamics(train, [c for c in cols if c.startswith("fap")])}
     if speakers:

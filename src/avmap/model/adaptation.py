@@ -122,6 +122,7 @@ def corpus_takes(ms, manifest, speaker: str | None = None, takes: int | None = N
     cfg = dataclasses.replace(frontend or frames.FrontEndConfig(), deltas=norm["deltas"],
                               cmvn=norm.get("cmvn", "none"), augment=0,
                               speaker_norm=norm.get("speaker_norm", "none"),
+                              phone_features=norm.get("phone_features", "none"),
                               audio_rate=norm.get("audio_rate"))
     table, qc = frames.process_batch(rows, manifest.parent, cfg)
     if not (qc["status"] == "ok").any():

@@ -163,6 +163,11 @@ class ModelSet:
     def deltas(self) -> str:
         return self.manifest["deltas"]
 
+    @property
+    def phone_features(self) -> str:
+        """The phone features beside its MFCCs (``frontend.phone_features``; "none")."""
+        return self.norm.get("phone_features", "none")
+
     def dynamics(self):
         """Precisions (2, Dv) of the visual deltas for the trajectory methods, None when the
         model set predates them (:func:`avmap.synthesis.trajectory.dynamics`)."""

@@ -63,6 +63,11 @@ class StreamingSynthesizer:
             raise ValueError(f"the models were trained with per-utterance normalisation "
                              f"(frontend.cmvn: {norm['cmvn']}), which needs the whole "
                              "utterance: synthesise offline (avmap synthesize) instead")
+        if norm.get("phone_features", "none") != "none":
+            raise ValueError(f"the models were trained with phone features "
+                             f"(frontend.phone_features: {norm['phone_features']}), whose "
+                             "recogniser needs the whole utterance: synthesise offline "
+                             "(avmap synthesize) instead")
         self.deltas = norm.get("deltas", "centred")
         self._features = features.StreamingFeatures(rate, self.deltas)
         # per-speaker normalisation: a running estimate from the training speakers' statistics

@@ -10,20 +10,23 @@ from __future__ import annotations
 
 import numpy as np
 
-from avmap.frontend import features
+from avmap.frontend import features, recognition
 from avmap.synthesis import guard
 
 #: The warps searched: 0.86 to 1.16 in steps of 0.03.
 WARPS = tuple(np.round(np.arange(0.86, 1.1601, 0.03), 2).tolist())
 
 
-def standardised_features(ms, x: np.ndarray, rate: int, warp: float = 1.0) -> np.ndarray:
-    """The audio features (T, 39) of samples ``x`` at ``rate`` Hz as the model set ``ms``
-    (:class:`avmap.model.modelset.ModelSet`) was trained on them: its deltas and per-utterance
-    normalisation, per-speaker normalisation by the input's own statistics when it was trained
-    with it, z-scored by its training statistics (and an adapted set's audio transform); the
-    filter bank warped by ``warp``."""
-    feats = features.utterance_features(x, rate, ms.deltas, ms.norm.get("cmvn", "none"), warp)
+def standardised_features(ms, x: np.ndarray, rate: int, warp: float = 1.0,
+                          shapes: np.ndarray | None = None) -> np.ndarray:
+    """The audio features (T, Da) of samples ``x`` at ``rate`` Hz as the model set ``ms``
+    (:class:`avmap.model.modelset.ModelSet`) was trained on them: its deltas, per-utterance
+    normalisation and phone features (``shapes``: those of ``x`` if the caller has them),
+    per-speaker normalisation by the input's own statistics when it was trained with it,
+    z-scored by its training statistics (and an adapted set's audio transform); the filter
+    bank warped by ``warp``."""
+    feats = features.utterance_features(x, rate, ms.deltas, ms.norm.get("cmvn", "none"), warp,
+                                        ms.phone_features, shapes)
     if ms.norm.get("speaker_norm", "none") != "none":      # the input voice's own statistics
         feats = features.speaker_normalise(feats, features.speaker_statistics(feats))
     return ms.standardiser.audio(feats)
@@ -33,5 +36,10 @@ def choose_warp(ms, x: np.ndarray, rate: int, grid=WARPS) -> tuple[float, dict]:
     """The warp of ``grid`` with the highest voice score of ``x`` under the model set's audio
     models, and every warp's score {warp: score}."""
     bank = ms.bank
-    scores = {w: guard.voice_score(bank, standardised_features(ms, x, rate, w)) for w in grid}
+    shapes = None
+    if ms.phone_features != "none":          # the phones do not depend on the warp
+        shapes = recognition.phone_features(x, rate, features.frame_times(
+            features.frame_count(len(x), rate)))
+    scores = {w: guard.voice_score(bank, standardised_features(ms, x, rate, w, shapes))
+              for w in grid}
     return max(scores, key=scores.get), scores
