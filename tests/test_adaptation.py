@@ -109,6 +109,19 @@ def test_fmllr_hears_a_moved_voice_as_the_models_do(diagonal):
         assert np.count_nonzero(a - np.diag(np.diag(a))) == 0
 
 
+def test_fmllr_keeps_a_feature_the_voice_never_varies_finite():
+    """A column constant in the new voice's audio (a phone shape it never shows): the diagonal
+    transform keeps its scale 1 and moves it to the models' mean; the full one says why not."""
+    rng = np.random.default_rng(4)
+    bank, z = _voice(rng, np.diag([1.5, 0.7, 1.2]), np.zeros(3))
+    z[:, 2] = 0.25
+    a, b, before, after = fmllr.estimate([z], bank, diagonal=True)
+    assert np.isfinite(a).all() and np.isfinite(b).all() and a[2, 2] == 1.0
+    assert after > before
+    with pytest.raises(ValueError, match=r"features \[2\] are constant.*fmllr-diag"):
+        fmllr.estimate([z], bank, diagonal=False)
+
+
 def test_an_adapted_sets_audio_transform_applies_after_the_z_score_and_composes():
     norm = {"columns": ["fap51", "a00", "a01"], "mean": [0.0, 1.0, 2.0], "std": [1.0, 2.0, 4.0]}
     a1, b1 = np.array([[2.0, 0.0], [1.0, 1.0]]), np.array([0.5, -1.0])

@@ -73,10 +73,13 @@ def diagonal_rows(g_aa, g_ab, g_bb, k_a, k_b, beta: float) -> tuple:
     """The scales a (Da,) and offsets b (Da,) of a diagonal A maximising, per feature,
     beta log a - 1/2 [a b] G [a b]' + [a b] k, from its statistics (each (Da,)): b = (k_b -
     a g_ab) / g_bb and a the positive root of P a^2 - Q a - beta = 0, P = g_aa - g_ab^2 /
-    g_bb, Q = k_a - g_ab k_b / g_bb."""
+    g_bb, Q = k_a - g_ab k_b / g_bb. A feature that does not vary in the data (P ~ 0, e.g. a
+    phone-shape column of a shape never heard) keeps the scale 1 and gets the best offset."""
     p = g_aa - g_ab ** 2 / g_bb
     q = k_a - g_ab * k_b / g_bb
-    a = (q + np.sqrt(q ** 2 + 4 * p * beta)) / (2 * p)
+    varies = p > 1e-9 * g_aa
+    safe = np.where(varies, p, 1.0)
+    a = np.where(varies, (q + np.sqrt(q ** 2 + 4 * safe * beta)) / (2 * safe), 1.0)
     return a, (k_b - a * g_ab) / g_bb
 
 
@@ -87,6 +90,11 @@ def estimate(z_list, bank, n_iter: int = 5, n_rows: int = 10, diagonal: bool = F
     with ``diagonal`` a scale and an offset per feature (closed form per row)."""
     z = np.vstack(list(z_list))
     da = z.shape[1]
+    flat = np.flatnonzero(z.std(axis=0) < 1e-6)
+    if len(flat) and not diagonal:
+        raise ValueError(f"fMLLR with a full matrix needs features that vary in the new "
+                         f"voice's audio; features {flat.tolist()} are constant in it (e.g. "
+                         "phone shapes never heard): use the diagonal transform (fmllr-diag)")
     w = np.hstack([np.eye(da), np.zeros((da, 1))])
     loglik = []
     for it in range(n_iter + 1):
