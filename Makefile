@@ -7,6 +7,7 @@ $(VENV)/.installed: pyproject.toml
 	python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e ".[test,cluster,docs]"
+	$(PY) -m avmap.kernels
 	touch $@
 
 # Headless Chromium for the report's browser test and screenshots (Debian packages; needs
