@@ -1,9 +1,11 @@
 """Adaptation to a voice while streaming: each new speaker's takes streamed one after another
 in one stream (as a live session hears a voice), with and without ``--adapt-voice``
 (avmap.model.fmllr.RunningVoice), ACC of the streamed FAPs against the takes' lips; first
-after the speaker's adaptation takes' audio (about 45 s heard before), then cold.
+after the speaker's adaptation takes' audio (about 45 s heard before), then cold. With
+``--split test``: the training speakers' test takes, cold (what adaptation does to a voice
+the models know).
 
-    python benchmarks/live_voice.py --results results [--record]
+    python benchmarks/live_voice.py --results results [--split test] [--record]
 
 Reads results/models, results/frames and the demo corpus the run generated.
 """
@@ -49,6 +51,7 @@ def streamed(ms, takes, manifest, adapt: bool) -> dict:
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--results", default="results")
+    ap.add_argument("--split", choices=("new_speaker", "test"), default="new_speaker")
     args = ap.parse_args()
     results = Path(args.results)
     ms = modelset.open_model_set(results / "models")
@@ -58,12 +61,13 @@ def main():
                       ignore_index=True)
     faps = ms.standardiser.visual_columns
     parts = []
-    for speaker in sorted({r.speaker for r in rows if r.split == "new_speaker"}):
-        held = sorted((r for r in rows if r.split == "new_speaker" and r.speaker == speaker),
+    for speaker in sorted({r.speaker for r in rows if r.split == args.split}):
+        held = sorted((r for r in rows if r.split == args.split and r.speaker == speaker),
                       key=lambda r: r.utterance)
         before = sorted((r for r in rows if r.split == "adaptation" and r.speaker == speaker),
                         key=lambda r: r.utterance)
-        for heard, lead in (("after its adaptation takes", before), ("cold", [])):
+        for heard, lead in ((("after its adaptation takes", before),) if before else ()) + (
+                ("cold", []),):
             for adapt in (False, True):
                 got = streamed(ms, lead + held, manifest, adapt)
                 for r in held:
@@ -75,7 +79,7 @@ def main():
     table = scoring.metrics(pd.concat(parts, ignore_index=True), truth, faps)
     mean = table[table["fap"] == "mean"].set_index("method")["acc"]
     print(f"model set {results / 'models'}, streaming method {ms.stream_method}; mean ACC over "
-          "FAPs on each new speaker's new_speaker takes, streamed one after another:")
+          f"FAPs on each speaker's {args.split} takes, streamed one after another:")
     print(mean.round(3).to_string())
 
 
