@@ -26,13 +26,18 @@ SITE = ["--default-resources", "slurm_partition=main", "--slurm-no-account",
 
 @pytest.fixture(scope="module")
 def cluster():
-    """A running one-node Slurm cluster, or a skip saying why there is none."""
+    """A running one-node Slurm cluster, or a skip saying why there is none; stopped again
+    after the module's tests when this fixture started it (one that was up before is left
+    as it was)."""
     res = subprocess.run(["bash", str(REPO / "tests" / "slurm" / "up.sh")],
                          capture_output=True, text=True, timeout=600)
     if res.returncode == 77:
         pytest.skip(res.stderr.strip())
     assert res.returncode == 0, res.stdout + res.stderr
-    return res.stdout.strip()
+    yield res.stdout.strip()
+    if not res.stdout.startswith("slurm cluster already up"):
+        subprocess.run(["bash", str(REPO / "tests" / "slurm" / "down.sh")],
+                       capture_output=True, text=True, timeout=120)
 
 
 def _through_slurm(workdir: Path, *args: str, snakefile: Path = REPO / "Snakefile"):
