@@ -12,7 +12,6 @@ from avmap.frontend import frames, windows
 from avmap.model import clustering, modelset
 from avmap.output import render
 from avmap.synthesis import hybrid
-from test_inversion import toy_hybrid
 
 NORM = {"columns": ["fap51", "fap52", "a00", "a01", "a02"], "mean": [0.0] * 5,
         "std": [1.0] * 5}
@@ -36,7 +35,7 @@ def test_an_unknown_default_method_is_an_error_naming_synthesis_json(tmp_path):
 def test_checksums_catch_a_changed_truncated_or_missing_file(tmp_path):
     modelset.write_manifest(tmp_path, {}, {}, 13, NORM)
     modelset.write_synthesis(tmp_path, {}, "fhmmi-middle", "fhmmi-middle")
-    toy_hybrid(3, 2).save(tmp_path)
+    hybrid.Hybrid.random(3, 2).save(tmp_path)
     modelset.write_checksums(tmp_path)
     modelset.verify_checksums(tmp_path)                  # intact: no error
     saved = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
@@ -59,7 +58,7 @@ def test_checksums_catch_a_changed_truncated_or_missing_file(tmp_path):
 
 
 def test_a_nan_in_the_hybrid_is_refused_naming_file_and_array(tmp_path):
-    path = toy_hybrid(3, 2).save(tmp_path)
+    path = hybrid.Hybrid.random(3, 2).save(tmp_path)
     assert hybrid.Hybrid.load(path, 13, 3, 2).trust.shape == (2,)
     with np.load(path) as z:
         arrays = {k: z[k] for k in z.files}

@@ -9,7 +9,7 @@ from avmap.model import fhmm
 from avmap.synthesis import assembly, hybrid, synthesize, trajectory
 from avmap.model.bank import ModelBank
 from test_fhmm import draw
-from test_inversion import bank_and_data, toy_hybrid  # noqa: F401 (a fixture)
+from test_inversion import bank_and_data  # noqa: F401 (a fixture)
 
 
 def _utterances(audio, visual) -> windows.FrameSet:
@@ -41,7 +41,7 @@ def test_calibration_finds_how_much_too_sure_the_precisions_are():
 
 
 def test_fusion_is_the_product_of_the_two_gaussians():
-    h = toy_hybrid(3, 2)
+    h = hybrid.Hybrid.random(3, 2)
     reg = h.regression
     rng = np.random.default_rng(2)
     audio = rng.normal(size=(20, 3))
@@ -149,7 +149,7 @@ def test_calibration_on_training_utterances():
     fs.valid[2] = fs.valid[2].copy()
     fs.valid[2][10] = False                       # frames 9-11 lose their deltas
     cfg = synthesize.SynthesisConfig()
-    reg = toy_hybrid(3, 2).regression
+    reg = hybrid.Hybrid.random(3, 2).regression
     h = hybrid.calibrate(bank, fs, cfg, reg, 13, max_utterances=3)
     # the same figures by hand on utterances 0, 2, 4
     prec, err, e1, e2 = [], [], [], []
@@ -183,7 +183,7 @@ def test_expert_methods_assemble_the_regressions_windows_alone(bank_and_data):
     _, bank, rng = bank_and_data
     audio = rng.normal(size=(60, 3))
     dyn = np.array([[4.0, 3.0], [1.0, 1.0]])
-    h = toy_hybrid(3, 2)
+    h = hybrid.Hybrid.random(3, 2)
     out = synthesize.synthesize_all(bank, audio, synthesize.SynthesisConfig(methods="all"),
                                    dynamics=dyn, hybrid=h)
     prior = h.regression.prior(windows.pad_edges(audio, 6))

@@ -376,25 +376,12 @@ def test_lane_forward_backward_equals_the_scaled_one_per_lane():
     assert failed.tolist() == [False, True, False, True, False]
 
 
-def toy_hybrid(da: int, dv: int, length: int = 13, seed: int = 0,
-               hidden: int = 8) -> hybrid.Hybrid:
-    """A window regression with random weights (for equivalence tests): a ReLU network with
-    ``hidden`` units, or linear with ``hidden=0``."""
-    rng = np.random.default_rng(seed)
-    sizes = [length * da] + ([hidden] if hidden else []) + [length * dv]
-    layers = [(0.3 * rng.normal(size=(a, b)) / np.sqrt(a), rng.normal(size=b))
-              for a, b in zip(sizes[:-1], sizes[1:])]
-    return hybrid.Hybrid(hybrid.WindowRegression(layers, rng.uniform(0.5, 2, (length, dv)),
-                                                 1.0), rng.uniform(0.2, 1, dv),
-                         *rng.uniform(1, 5, (2, 2, dv)))
-
-
 @pytest.mark.parametrize("method", [m.name for m in registry.REGISTRY.values() if m.blockwise])
 def test_blockwise_synthesis_equals_whole_utterance(bank_and_data, method):
     _, bank, rng = bank_and_data
     audio = rng.normal(size=(75, 3)) * 2
     dyn = np.array([[4.0, 3.0], [1.0, 1.0]])           # (2, Dv) delta precisions
-    hyb = toy_hybrid(3, 2)
+    hyb = hybrid.Hybrid.random(3, 2)
     cfg = synthesize.SynthesisConfig(methods="all")
     whole = synthesize.synthesize_all(bank, audio, cfg, dynamics=dyn, hybrid=hyb)[method]
     seen = []
@@ -461,7 +448,7 @@ def test_with_one_candidate_the_soft_and_hybrid_windows_are_the_best_subsets(ban
     _, bank, rng = bank_and_data
     audio = rng.normal(size=(40, 3)) * 2
     cfg = synthesize.SynthesisConfig(n_best=1)
-    hyb = toy_hybrid(3, 2)
+    hyb = hybrid.Hybrid.random(3, 2)
     frames = windows.pad_edges(audio, 6)
     src = synthesize.window_sources(bank, frames, cfg, 13, ("hard", "soft", "hybrid"), hyb)
     np.testing.assert_array_equal(src["soft"][0], src["hard"][0])

@@ -4,10 +4,9 @@ import pytest
 
 from avmap.frontend import features, windows
 from avmap.model import fhmm
-from avmap.synthesis import methods as registry, stream, synthesize
+from avmap.synthesis import hybrid, methods as registry, stream, synthesize
 from avmap.model.bank import ModelBank
 from conftest import float32_tolerance
-from test_inversion import toy_hybrid
 
 FAPS = [f"fap{n}" for n in range(51, 54)]
 
@@ -34,7 +33,7 @@ def setup(small_corpus, request):
 def test_streaming_equals_offline(setup, method):
     bank, norm, x, rate, z = setup
     cfg = synthesize.SynthesisConfig()
-    hyb = toy_hybrid(z.shape[1], len(FAPS))
+    hyb = hybrid.Hybrid.random(z.shape[1], len(FAPS))
     offline = synthesize.synthesize_all(bank, z, cfg, hybrid=hyb, which=[method])[method] * 2.0 \
         + [1.0, 2.0, 3.0]
     synth = stream.StreamingSynthesizer(bank, norm, rate, cfg, method, hybrid=hyb)

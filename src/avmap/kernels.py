@@ -14,19 +14,10 @@ import time
 import numpy as np
 
 from avmap.evaluation import corpus_stats
-from avmap.frontend import features
+from avmap.frontend import features, windows
 from avmap.model import fhmm
 from avmap.model.bank import ModelBank
 from avmap.synthesis import hybrid, methods, stream, synthesize
-
-
-def _toy_hybrid(da: int, dv: int, length: int, rng) -> hybrid.Hybrid:
-    """A hybrid with random weights: a ReLU window regression of 8 hidden units."""
-    sizes = [length * da, 8, length * dv]
-    layers = [(rng.normal(size=(a, b)).astype(np.float32) / np.sqrt(a),
-               rng.normal(size=b).astype(np.float32)) for a, b in zip(sizes[:-1], sizes[1:])]
-    return hybrid.Hybrid(hybrid.WindowRegression(layers, np.ones((length, dv)), 1.0),
-                         np.full(dv, 0.5), np.ones((2, dv)), np.ones((2, dv)))
 
 
 def warm(rate: int = 16000, seconds: float = 1.0, length: int = 13) -> float:
@@ -38,15 +29,14 @@ def warm(rate: int = 16000, seconds: float = 1.0, length: int = 13) -> float:
     z = (z - z.mean(0)) / z.std(0)
     corpus_stats.dtw_path(z[:, :features.N_CEPS].copy(), z[::2, :features.N_CEPS].copy())
     da, dv = z.shape[1], 2
-    n = len(z) - length + 1
-    audio = np.stack([z[i:i + length] for i in range(n)])
-    visual = np.cumsum(rng.normal(size=(n, length, dv)), axis=1) * 0.1
+    audio = windows.stack(z, windows.valid_centres(np.ones(len(z), bool), length), length)
+    visual = np.cumsum(rng.normal(size=(len(audio), length, dv)), axis=1) * 0.1
     models = {s: fhmm.FusedHMM(n_iter=2, n_segmental=1, random_state=s).fit(
         audio[s::2], visual[s::2]) for s in range(2)}
     fhmm.map_adapt(models[0], audio, visual, 5.0, adapt_audio=False)
     bank = ModelBank.from_models(models)
     cfg = synthesize.SynthesisConfig(methods="all")
-    dyn, hyb = np.ones((2, dv)), _toy_hybrid(da, dv, length, rng)
+    dyn, hyb = np.ones((2, dv)), hybrid.Hybrid.random(da, dv, length)
     synthesize.synthesize_all(bank, z, cfg, length, dynamics=dyn, hybrid=hyb)
     for m in methods.REGISTRY.values():
         if m.blockwise:

@@ -186,6 +186,20 @@ class Hybrid:
         return path
 
     @classmethod
+    def random(cls, audio_dims: int, visual_dims: int, length: int = 13, seed: int = 0,
+               hidden: int = 8) -> "Hybrid":
+        """A hybrid with random weights, for the kernel warm-up and equivalence tests: a ReLU
+        window regression with ``hidden`` units (linear with ``hidden=0``) of ``length``-frame
+        windows, random trust and delta precisions."""
+        rng = np.random.default_rng(seed)
+        sizes = [length * audio_dims] + ([hidden] if hidden else []) + [length * visual_dims]
+        layers = [(0.3 * rng.normal(size=(a, b)) / np.sqrt(a), rng.normal(size=b))
+                  for a, b in zip(sizes[:-1], sizes[1:])]
+        precision = rng.uniform(0.5, 2, (length, visual_dims))
+        return cls(WindowRegression(layers, precision, 1.0), rng.uniform(0.2, 1, visual_dims),
+                   *rng.uniform(1, 5, (2, 2, visual_dims)))
+
+    @classmethod
     def load(cls, path, window: int, audio_dims: int, visual_dims: int) -> "Hybrid":
         """Read hybrid.npz, checking it fits a model set of ``window`` frames and
         ``audio_dims`` / ``visual_dims`` features (a clear error naming the file if not)."""
