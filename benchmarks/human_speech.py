@@ -30,12 +30,14 @@ from avmap.synthesis import guard, synthesize, vtln  # noqa: E402
 STATS = ("aperture_energy_r", "step_p95", "width_speed_lag_ms", "hf_pct")
 
 
-def take_table(ms, path: Path, warp: float = 1.0):
-    """One recording synthesised by the model set's default method: a frame table with the
-    predicted FAPs and the recording's own (unnormalised) audio features, its voice score."""
+def take_table(ms, path: Path):
+    """One recording synthesised by the model set's default method, unwarped: a frame table
+    with the predicted FAPs and the recording's own (unnormalised) audio features, its voice
+    score, the warp :func:`avmap.synthesis.vtln.choose_warp` would choose, its seconds."""
     x, rate = features.read_wav(path)
     x, rate = features.to_rate(x, rate, ms.norm.get("audio_rate"))
-    z = vtln.standardised_features(ms, x, rate, warp)
+    shapes = vtln.phone_shapes(ms, x, rate)
+    z = vtln.standardised_features(ms, x, rate, 1.0, shapes)
     st = ms.standardiser
     out = synthesize.synthesize_method(ms.bank, z, ms.synthesis, ms.default_method, ms.window,
                                        dynamics=ms.dynamics(), hybrid=ms.hybrid())
@@ -43,7 +45,8 @@ def take_table(ms, path: Path, warp: float = 1.0):
     raw = features.utterance_features(x, rate, ms.deltas)
     t[list(features.FEATURE_COLUMNS)] = raw[:len(t)]
     t = t.assign(utterance=path.stem, split="test", frame=np.arange(len(t)), valid=True)
-    return t, guard.voice_score(ms.bank, z), x, rate
+    warp, _ = vtln.choose_warp(ms, x, rate, shapes=shapes)
+    return t, guard.voice_score(ms.bank, z), warp, len(x) / rate
 
 
 def main():
@@ -56,11 +59,10 @@ def main():
         name, _, directory = item.partition("=")
         ms = modelset.open_model_set(directory)
         for wav in args.wav:
-            t, score, x, rate = take_table(ms, wav)
-            warp, _ = vtln.choose_warp(ms, x, rate)
+            t, score, warp, seconds = take_table(ms, wav)
             stats = corpus_stats.corpus_statistics(t, {}, window=ms.window)
             rows.append({"models": name, "recording": wav.name,
-                         "seconds": round(len(x) / rate, 1),
+                         "seconds": round(seconds, 1),
                          **{k: stats[k] for k in STATS},
                          "unlike training voices": ("n/a" if ms.voice is None else
                                                     guard.warning(score, ms.voice) is not None),

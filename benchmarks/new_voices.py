@@ -42,9 +42,10 @@ def main():
     for r in rows:
         x, rate = features.read_wav(manifest.parent / r.wav)
         x, rate = features.to_rate(x, rate, ms.norm.get("audio_rate"))
-        warp, _ = vtln.choose_warp(ms, x, rate)
+        shapes = vtln.phone_shapes(ms, x, rate)
+        warp, _ = vtln.choose_warp(ms, x, rate, shapes=shapes)
         for name, w in (("unwarped", 1.0), ("vtln", warp)):
-            z = vtln.standardised_features(ms, x, rate, w)
+            z = vtln.standardised_features(ms, x, rate, w, shapes)
             out = synthesize.synthesize_method(bank, z, ms.synthesis, method, ms.window,
                                                dynamics=ms.dynamics(), hybrid=ms.hybrid())
             t = pd.DataFrame(out * st.visual_std + st.visual_mean, columns=st.visual_columns)

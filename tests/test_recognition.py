@@ -78,3 +78,15 @@ def test_streaming_refuses_models_trained_with_phone_features():
             "mean": [0.0] * 49, "std": [1.0] * 49, "phone_features": "pocketsphinx"}
     with pytest.raises(ValueError, match="phone_features: pocketsphinx.*offline"):
         stream.StreamingSynthesizer(None, norm, 16000, synthesize.SynthesisConfig())
+
+
+def test_what_is_heard_does_not_depend_on_what_was_decoded_before(small_corpus):
+    """The decoder is shared within a process: a take must be heard the same whether it is
+    the process's first or comes after others (its features would depend on the job's order)."""
+    rows = [r for r in corpus.read_manifest(small_corpus / "manifest.csv")][:3]
+    takes = [features.read_wav(small_corpus / r.wav) for r in rows]
+    recognition.decoder.cache_clear()                      # a fresh decoder, as in a new job
+    first = recognition.recognise(*takes[0])
+    for x, rate in takes[1:]:
+        recognition.recognise(x, rate)
+    assert recognition.recognise(*takes[0]) == first

@@ -168,12 +168,12 @@ def _synthesize(args) -> int:
     t0 = time.perf_counter()
     st = ms.standardiser
     faps = st.visual_columns
-    warp = 1.0
+    warp, shapes = 1.0, vtln.phone_shapes(ms, x, rate)
     if args.vtln:
-        warp, _ = vtln.choose_warp(ms, x, rate)
+        warp, _ = vtln.choose_warp(ms, x, rate, shapes=shapes)
         print(f"{args.wav}: vocal-tract length warp {warp:.2f} (the most likely under the "
               "audio models)", file=sys.stderr)
-    z = vtln.standardised_features(ms, x, rate, warp)
+    z = vtln.standardised_features(ms, x, rate, warp, shapes)
     cfg = _synthesis_settings(ms, args)
     long_input = len(z) > args.block
 

@@ -11,8 +11,8 @@ of 5 frames): the share of the last 50 ms around a frame spent in each shape. Th
 What it costs: English only (the model's phone set is ARPAbet; other languages come out as
 the nearest English phones); 16 kHz audio (other rates are resampled; 8 kHz speech lacks the
 band above 4 kHz the model expects); the whole utterance (the best phone path is known at its
-end), so it is for offline synthesis: streaming refuses a model set trained with it; about a
-tenth of real time on one core.
+end), so it is for offline synthesis: streaming refuses a model set trained with it; 0.04 x real time
+on one core (``benchmarks/recognition.py``).
 """
 from __future__ import annotations
 
@@ -70,8 +70,9 @@ def pcm16(signal: np.ndarray, rate: int) -> bytes:
 def recognise(signal: np.ndarray, rate: int) -> list[tuple[float, float, str]]:
     """The phones [(start s, end s, ARPAbet phone or "sil")] PocketSphinx hears in one
     utterance's samples (N,) at ``rate`` Hz, in time order (its fillers, e.g. +NSN+, are
-    silence)."""
+    silence). The same samples are heard the same whatever was decoded before."""
     dec = decoder()
+    dec.reinit_feat()      # the feature state (its live cepstral mean) of a fresh decoder
     dec.start_utt()
     dec.process_raw(pcm16(signal, rate), full_utt=True)
     dec.end_utt()

@@ -32,14 +32,23 @@ def standardised_features(ms, x: np.ndarray, rate: int, warp: float = 1.0,
     return ms.standardiser.audio(feats)
 
 
-def choose_warp(ms, x: np.ndarray, rate: int, grid=WARPS) -> tuple[float, dict]:
+def phone_shapes(ms, x: np.ndarray, rate: int) -> np.ndarray | None:
+    """The phone-shape columns (T, 9) PocketSphinx hears in samples ``x`` at ``rate`` Hz when
+    the model set ``ms`` was trained with phone features, else None. They do not depend on
+    the warp: decode once, pass them to :func:`standardised_features` for every warp."""
+    if ms.phone_features == "none":
+        return None
+    return recognition.phone_features(x, rate, features.frame_times(
+        features.frame_count(len(x), rate)))
+
+
+def choose_warp(ms, x: np.ndarray, rate: int, grid=WARPS,
+                shapes: np.ndarray | None = None) -> tuple[float, dict]:
     """The warp of ``grid`` with the highest voice score of ``x`` under the model set's audio
-    models, and every warp's score {warp: score}."""
-    bank = ms.bank
-    shapes = None
-    if ms.phone_features != "none":          # the phones do not depend on the warp
-        shapes = recognition.phone_features(x, rate, features.frame_times(
-            features.frame_count(len(x), rate)))
-    scores = {w: guard.voice_score(bank, standardised_features(ms, x, rate, w, shapes))
+    models, and every warp's score {warp: score}; ``shapes``: :func:`phone_shapes` of ``x``
+    if the caller has them."""
+    if shapes is None:
+        shapes = phone_shapes(ms, x, rate)
+    scores = {w: guard.voice_score(ms.bank, standardised_features(ms, x, rate, w, shapes))
               for w in grid}
     return max(scores, key=scores.get), scores
