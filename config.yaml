@@ -1,6 +1,6 @@
 # avmap pipeline configuration. Every key is described in workflow/schemas/config.schema.yaml.
 results: results
-utterances_per_job: 64   # front-end batch size: utterances processed by one job
+utterances_per_job: 64   # front-end jobs: ceil(takes / this), of about equal work
 
 report:
   screenshots: false       # true: browser screenshots of report.html (needs chromium)

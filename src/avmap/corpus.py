@@ -10,7 +10,9 @@ of speakers who have no training take, the voices and faces a model set never sa
 """
 from __future__ import annotations
 
+import bisect
 import csv
+import itertools
 import math
 import re
 from dataclasses import asdict, dataclass
@@ -130,6 +132,23 @@ def evaluated_splits(rows: list[Utterance]) -> list[str]:
     """The evaluated splits (:data:`EVALUATED_SPLITS`) that ``rows`` have takes of."""
     have = {r.split for r in rows}
     return [s for s in EVALUATED_SPLITS if s in have]
+
+
+def front_end_batches(takes: list[tuple[str, str]], per_job: int,
+                      augment: int = 0) -> dict[str, list[str]]:
+    """The front end's jobs {"b0000": [utterance, ...], ...} for ``takes`` [(utterance,
+    split)] in corpus order: ceil(N / ``per_job``) batches of consecutive takes (the frame
+    tables keep the corpus order), cut where they hold about equal work, a training take
+    counting 1 + ``augment`` (its augmented copies), any other 1."""
+    if not takes:
+        return {}
+    n = math.ceil(len(takes) / per_job)
+    cost = list(itertools.accumulate(1 + augment if split == "train" else 1
+                                     for _, split in takes))
+    cuts = [bisect.bisect_right(cost, cost[-1] * k / n) for k in range(1, n)]
+    bounds = sorted({0, len(takes), *cuts})
+    return {f"b{k:04d}": [u for u, _ in takes[a:b]]
+            for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:]))}
 
 
 def write_manifest(path: Path, rows: list[Utterance]) -> None:

@@ -12,6 +12,7 @@ rule visual_classes:
         f"{LOGS}/cluster/visual_classes.log",
     benchmark:
         f"{LOGS}/benchmarks/visual_classes.tsv"
+    priority: 1
     conda:
         "../envs/avmap.yaml"
     resources:
@@ -36,6 +37,7 @@ rule audio_subclasses:
         f"{LOGS}/cluster/audio_subclasses.log",
     benchmark:
         f"{LOGS}/benchmarks/audio_subclasses.tsv"
+    priority: 1
     conda:
         "../envs/avmap.yaml"
     # One core: it runs beside the baselines job (which starts once the front end is done)

@@ -17,7 +17,7 @@ if DEMO:
     except ValueError as _err:
         raise WorkflowError(str(_err))
     _PLAN = _generator.plan(DEMO_CFG)
-    UTTERANCES = {t.utterance: None for t in _PLAN}
+    UTTERANCES = {t.utterance: t for t in _PLAN}
     _SPLITS = {t.split for t in _PLAN}
 else:
     try:
@@ -47,13 +47,13 @@ def frames_mem_mb(wildcards, input):
     return int(1000 + 20 * input.size_mb)
 
 
-#: The front end runs in batches of utterances (one Python start-up per batch, not per take).
-_PER_JOB = config["utterances_per_job"]
-_IDS = list(UTTERANCES)
-BATCHES = {
-    f"b{k // _PER_JOB:04d}": _IDS[k : k + _PER_JOB]
-    for k in range(0, len(_IDS), _PER_JOB)
-}
+#: The front end runs in batches of consecutive utterances of about equal work (one Python
+#: start-up per batch, not per take).
+BATCHES = _corpus.front_end_batches(
+    [(u, t.split) for u, t in UTTERANCES.items()],
+    config["utterances_per_job"],
+    config["frontend"].get("augment", 0),
+)
 FRAME_TABLES = expand(f"{RESULTS}/frames/{{batch}}.parquet", batch=BATCHES)
 FRAME_QC = expand(f"{RESULTS}/qc/frames/{{batch}}.csv", batch=BATCHES)
 
@@ -61,7 +61,7 @@ FRAME_QC = expand(f"{RESULTS}/qc/frames/{{batch}}.csv", batch=BATCHES)
 def _files(utt):
     """C3D and WAV of one utterance (the demo corpus's layout, or the user's manifest)."""
     row = UTTERANCES[utt]
-    if row is None:
+    if DEMO:
         return f"{DEMO_DIR}/c3d/{utt}.c3d", f"{DEMO_DIR}/wav/{utt}.wav"
     base = Path(MANIFEST).parent
     return str(base / row.c3d), str(base / row.wav)

@@ -15,6 +15,7 @@ rule synthesize:
         f"{LOGS}/benchmarks/synthesize/{{split}}.tsv"
     wildcard_constraints:
         split="|".join(EVAL_SPLITS),
+    priority: 1
     conda:
         "../envs/avmap.yaml"
     threads: 2
@@ -40,6 +41,9 @@ rule baselines:
         f"{LOGS}/synthesize/baselines.log",
     benchmark:
         f"{LOGS}/benchmarks/synthesize/baselines.tsv"
+    # Scheduling: the longest single job, which the hybrid waits for, first once the frames
+    # exist; then the Fused HMM's chain (priority 1); the reports' side jobs (0) fill in.
+    priority: 2
     conda:
         "../envs/avmap.yaml"
     resources:

@@ -20,6 +20,7 @@ rule train_shard:
         f"{LOGS}/train/shard{{shard}}.log",
     benchmark:
         f"{LOGS}/benchmarks/train/shard{{shard}}.tsv"
+    priority: 1
     conda:
         "../envs/avmap.yaml"
     resources:
@@ -77,6 +78,7 @@ rule hybrid:
         f"{LOGS}/train/hybrid.log",
     benchmark:
         f"{LOGS}/benchmarks/hybrid.tsv"
+    priority: 1
     conda:
         "../envs/avmap.yaml"
     resources:

@@ -11,8 +11,9 @@ properties:
     default: results
   utterances_per_job:
     type: integer
-    description: utterances processed by one front-end job (each job pays one Python start-up; a config
-      or input change reruns the batches it touches)
+    description: the front end runs in ceil(takes / this) jobs of consecutive takes of about equal work
+      (a training take counts once plus once per augmented copy; each job pays one Python start-up; a
+      config or input change reruns the batches it touches)
     minimum: 1
     default: 64
   report:
