@@ -1,15 +1,18 @@
 """Adaptation to a new speaker (avmap.model.adaptation): the MAP output layer, its
 cross-validated prior weight, the relevance MAP of the subsets' visual means, and the
 feature-space MLLR transform of a new voice (avmap.model.fmllr)."""
+import shutil
+
 import numpy as np
 import pandas as pd
 import pytest
 
 from avmap import baselines, cli
+from avmap.evaluation import adaptation as curve
 from avmap.frontend import features, windows
 from avmap.model import adaptation, fhmm, fmllr, modelset
 from avmap.model.bank import ModelBank
-from avmap.synthesis import stream
+from avmap.synthesis import hybrid, stream
 from conftest import toy_model_set
 from avmap.synthesis.hybrid import WindowRegression
 
@@ -175,6 +178,24 @@ def test_avmap_adapt_to_a_voice_alone_writes_a_set_every_command_reads(toy_model
     assert cli.main(["adapt", "--models", str(toy_models), "--corpus", manifest,
                      "--speaker", "dee", "--out", str(tmp_path / "x")]) == 2
     assert "no hybrid.npz: nothing to adapt the regression of" in capsys.readouterr().err
+
+
+def test_the_curve_scores_an_adapted_set_as_avmap_adapt_saves_it(toy_models, small_corpus,
+                                                                 tmp_path):
+    models = tmp_path / "models"
+    shutil.copytree(toy_models, models)
+    hybrid.Hybrid.random(39, 10, hidden=4).save(models)
+    modelset.write_checksums(models)
+    ms = modelset.open_model_set(models)
+    takes, _ = adaptation.corpus_takes(ms, small_corpus / "manifest.csv", "dee")
+    which = ["fhmmi-hybrid-trajectory", "fhmmi-middle", "expert-trajectory"]
+    for cfg in (adaptation.AdaptationConfig(), adaptation.AdaptationConfig(audio="fmllr-diag")):
+        adapted = adaptation.adapt(ms, takes, cfg)
+        assert adapted.models and adapted.hybrid is not None
+        held = takes.transformed(adapted.audio_transform)
+        saved = modelset.open_model_set(adaptation.save(ms, adapted, tmp_path / cfg.audio))
+        pd.testing.assert_frame_equal(curve.predictions(ms, held, which, adapted),
+                                      curve.predictions(saved, held, which), rtol=0, atol=0)
 
 
 def test_the_running_voice_transform_moves_toward_the_offline_one_as_it_listens():

@@ -18,7 +18,9 @@ rule synthesize:
     priority: 1
     conda:
         "../envs/avmap.yaml"
-    threads: 2
+    # One thread: the three splits' jobs run beside the side jobs still running (the exports)
+    # instead of waiting for both cores; --set-threads synthesize=N gives each N.
+    threads: 1
     resources:
         mem_mb=frames_mem_mb,
         runtime=60,

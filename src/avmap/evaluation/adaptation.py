@@ -14,8 +14,6 @@ regression prior's weight the cross-validation chose), and on the rows of the me
 """
 from __future__ import annotations
 
-import tempfile
-
 import numpy as np
 import pandas as pd
 from joblib import delayed
@@ -23,7 +21,8 @@ from joblib import delayed
 from avmap import parallel
 from avmap.evaluation import scoring
 from avmap.frontend import features, windows
-from avmap.model import adaptation, modelset
+from avmap.model import adaptation
+from avmap.model.bank import ModelBank
 from avmap.synthesis import methods, synthesize
 
 #: The curve's columns (those of scoring.metrics, then these).
@@ -34,12 +33,21 @@ BOUNDS = ["acc_lo", "acc_hi", "mse_lo", "mse_hi"]
 #: The kinds of adaptation the curve measures: {name: adapt's ``lips``}.
 KINDS = {"lips": True, "voice": False}
 
-def predictions(ms, fs: windows.FrameSet, which) -> pd.DataFrame:
+def predictions(ms, fs: windows.FrameSet, which,
+                adapted: adaptation.Adapted | None = None) -> pd.DataFrame:
     """The methods ``which`` of the opened model set ``ms`` on every take of ``fs``: a table
-    utterance, frame, method, FAPs (FAPU)."""
-    parts, dynamics, hybrid = [], ms.dynamics(), ms.hybrid()
+    utterance, frame, method, FAPs (FAPU). With ``adapted`` (:func:`avmap.model.adaptation.adapt`
+    of ``ms``), those of the adapted set as :func:`avmap.model.adaptation.save` writes it (its
+    subsets and hybrid in place of the trained ones; ``fs`` already in its audio transform),
+    without the round trip through files."""
+    bank, hybrid = ms.bank, ms.hybrid()
+    if adapted is not None and adapted.models:
+        bank = ModelBank.from_models({**ms.models, **adapted.models})
+    if adapted is not None and adapted.hybrid is not None:
+        hybrid = adapted.hybrid
+    parts, dynamics = [], ms.dynamics()
     for i, audio in enumerate(fs.audio):
-        out = synthesize.synthesize_all(ms.bank, audio, ms.synthesis, ms.window,
+        out = synthesize.synthesize_all(bank, audio, ms.synthesis, ms.window,
                                         dynamics=dynamics, hybrid=hybrid, which=which)
         parts += [fs.prediction_table(i, m, z) for m, z in out.items()]
     return pd.concat(parts, ignore_index=True)
@@ -77,9 +85,7 @@ def _adapted_scores(ms, takes, held, truth, which, cfg, lips: bool, n: int):
     adapted = adaptation.adapt(ms, takes, cfg, lips=lips)
     tau = adapted.report["regression"]["tau"] if lips else np.nan
     held = held.transformed(adapted.audio_transform)
-    with tempfile.TemporaryDirectory() as tmp:
-        model = modelset.open_model_set(adaptation.save(ms, adapted, tmp))
-        return scores(predictions(model, held, which), truth, held.visual_columns), tau
+    return scores(predictions(ms, held, which, adapted), truth, held.visual_columns), tau
 
 
 def curve(ms, adapt_fs: windows.FrameSet, eval_fs: windows.FrameSet, truth: pd.DataFrame,
