@@ -195,13 +195,14 @@ def test_manifest_without_a_split_is_refused_at_once(tmp_path, rows, split):
 
 
 def test_front_end_batches_keep_the_order_and_share_the_work():
-    # 40 training takes first (each with 2 augmented copies: 3 units), then 60 others (1)
+    # 40 training takes first (each with 2 augmented copies: 8 units), then 60 others (1)
     takes = [(f"t{i:03d}", "train" if i < 40 else "test") for i in range(100)]
     batches = corpus.front_end_batches(takes, per_job=64, augment=2)
     assert list(batches) == ["b0000", "b0001"]
     assert sum(batches.values(), []) == [u for u, _ in takes]       # corpus order, each once
-    work = [sum(3 if int(u[1:]) < 40 else 1 for u in b) for b in batches.values()]
-    assert abs(work[0] - work[1]) <= 3                               # 90 / 90 units
+    unit = 1 + 2 * corpus.COPY_COST
+    work = [sum(unit if int(u[1:]) < 40 else 1 for u in b) for b in batches.values()]
+    assert abs(work[0] - work[1]) <= unit                            # 190 / 190 units
     assert len(corpus.front_end_batches(takes, per_job=64)["b0000"]) == 50   # no copies: by count
     assert len(corpus.front_end_batches(takes[:3], per_job=1)) == 3
     assert corpus.front_end_batches([], per_job=8) == {}

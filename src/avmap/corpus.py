@@ -134,19 +134,29 @@ def evaluated_splits(rows: list[Utterance]) -> list[str]:
     return [s for s in EVALUATED_SPLITS if s in have]
 
 
+#: The front end's work on an augmented copy of a take, in takes: its signal-level voice
+#: (room, noise) and a second feature extraction. Measured on the demo corpus: 0.11 s per take,
+#: 0.85 s with 2 copies (``frames.process_utterance``, augment 0 against 2).
+COPY_COST = 3.5
+
+
 def front_end_batches(takes: list[tuple[str, str]], per_job: int,
                       augment: int = 0) -> dict[str, list[str]]:
     """The front end's jobs {"b0000": [utterance, ...], ...} for ``takes`` [(utterance,
     split)] in corpus order: ceil(N / ``per_job``) batches of consecutive takes (the frame
     tables keep the corpus order), cut where they hold about equal work, a training take
-    counting 1 + ``augment`` (its augmented copies), any other 1."""
+    counting 1 + :data:`COPY_COST` x ``augment`` (its augmented copies), any other 1."""
     if not takes:
         return {}
     n = math.ceil(len(takes) / per_job)
-    cost = list(itertools.accumulate(1 + augment if split == "train" else 1
+    cost = list(itertools.accumulate(1 + COPY_COST * augment if split == "train" else 1
                                      for _, split in takes))
-    cuts = [bisect.bisect_right(cost, cost[-1] * k / n) for k in range(1, n)]
-    bounds = sorted({0, len(takes), *cuts})
+    bounds = {0, len(takes)}
+    for k in range(1, n):                 # the cut whose work before it is nearest k / n
+        target = cost[-1] * k / n
+        j = bisect.bisect_left(cost, target)          # takes before: j or j + 1
+        bounds.add(j if j and target - cost[j - 1] <= cost[j] - target else j + 1)
+    bounds = sorted(bounds)
     return {f"b{k:04d}": [u for u, _ in takes[a:b]]
             for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:]))}
 

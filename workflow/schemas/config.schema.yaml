@@ -12,7 +12,7 @@ properties:
   utterances_per_job:
     type: integer
     description: the front end runs in ceil(takes / this) jobs of consecutive takes of about equal work
-      (a training take counts once plus once per augmented copy; each job pays one Python start-up; a
+      (a training take counts 1 + 3.5 per augmented copy; each job pays one Python start-up; a
       config or input change reruns the batches it touches)
     minimum: 1
     default: 64
