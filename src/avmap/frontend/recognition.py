@@ -11,7 +11,7 @@ of 5 frames): the share of the last 50 ms around a frame spent in each shape. Th
 What it costs: English only (the model's phone set is ARPAbet; other languages come out as
 the nearest English phones); 16 kHz audio (other rates are resampled; 8 kHz speech lacks the
 band above 4 kHz the model expects); the whole utterance (the best phone path is known at its
-end), so it is for offline synthesis: streaming refuses a model set trained with it; 0.04 x real time
+end), so it is for offline synthesis: streaming refuses a model set trained with it; 0.05 x real time
 on one core (``benchmarks/recognition.py``).
 """
 from __future__ import annotations
