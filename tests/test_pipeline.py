@@ -125,7 +125,10 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path, capsys):
     assert len(qc) == 15 and (qc["status"] == "ok").all()   # 11 + 2 adaptation takes x 2
     table = pd.read_parquet(tmp_path / "results" / "frames" / "b0000.parquet")
     assert {"utterance", "frame", "time", "valid", "fap51", "a38"} <= set(table.columns)
-    assert table["source"].nunique() == 3      # 15 takes in batches of 3
+    # ceil(15 takes / 3 per job) batches of consecutive takes, cut to equal work: a training
+    # take with its two augmented copies (1 + 2 x 3.5 units) is a batch of its own
+    assert len(list((tmp_path / "results" / "frames").glob("b*.parquet"))) == 5
+    assert table["source"].unique().tolist() == ["s001_r1"]
     # each training take with its two copies in other voices (frontend.augment: 2), the same
     # lips, other audio
     train = table[table["split"] == "train"]
@@ -242,7 +245,7 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path, capsys):
                                atol=2e-3)
     assert np.abs(one - streamed.filter(like="fap")).max().max() > 0.01
     assert cli.main(["render", "--faps", str(tmp_path / "t001.fap"), "--wav", str(wav),
-                     "--truth", str(tmp_path / "results" / "frames" / "b0002.parquet"),
+                     "--truth", str(tmp_path / "results" / "frames" / "b0004.parquet"),
                      "--truth-utterance", "t001_ava", "--out", str(tmp_path / "t001.gif"),
                      "--strip", str(tmp_path / "t001.png")]) == 0
     assert (tmp_path / "t001.gif").stat().st_size > 10000
