@@ -82,6 +82,22 @@ def test_the_speakers_faces_have_their_own_fapu(small_corpus):
     assert len(set(np.round(mw, 3))) == len(mw) == len(generator.DemoConfig(**SMALL).speakers)
 
 
+def test_a_take_with_another_face_keeps_its_timing_and_moves_that_face(small_corpus):
+    cfg = generator.DemoConfig(**SMALL, long_gap_fraction=0.5)      # small_corpus's settings
+    take = next(t for t in generator.plan(cfg) if t.split == "new_speaker")
+    truth = np.load(small_corpus / "truth" / f"{take.utterance}.npz")
+    trained = next(s.name for s in cfg.speaker_list() if s.role == "train")
+    mine, theirs = (generator.face_swapped_faps(cfg, [take.utterance], name, 1)[take.utterance]
+                    for name in (take.speaker, trained))
+    assert set(mine) == set(theirs) == {f for f in truth.files if f.startswith("fap")}
+    for f in mine:        # its own face: the take's truth, bit for bit
+        assert np.array_equal(mine[f], truth[f]) and len(theirs[f]) == len(truth[f])
+    assert not np.allclose(theirs["fap52"], truth["fap52"])
+    assert np.corrcoef(theirs["fap52"], truth["fap52"])[0, 1] > 0.5   # the same speech
+    with pytest.raises(ValueError, match="not takes of this demo corpus"):
+        generator.face_swapped_faps(cfg, ["zzz"], trained, 1)
+
+
 def _manifest(tmp_path, rows):
     lines = ["utterance,sentence,repetition,split,c3d,wav,text,speaker"] + rows
     (tmp_path / "m.csv").write_text("\n".join(lines) + "\n")

@@ -290,20 +290,25 @@ def _artefacts(cfg: DemoConfig, n_frames: int, names: list[str], long_gap: bool,
 
 def synthesize_take(text: str, cfg: DemoConfig, rng: np.random.Generator, long_gap: bool,
                     style: str = "neutral", realism_rng: np.random.Generator | None = None,
-                    speaker: speakers_mod.Speaker | None = None) -> dict:
+                    speaker: speakers_mod.Speaker | None = None,
+                    face_of: speakers_mod.Speaker | None = None) -> dict:
     """Audio, lab-frame marker tracks with artefacts, and the truth of one take.
 
     rng drives what the clean corpus has (speech settings, noise, head motion, artefacts);
     realism_rng the realism mechanisms (:mod:`avmap.demo.realism`), so that the clean corpus does
     not change when they are switched off; speaker: who speaks (:mod:`avmap.demo.speakers`; its
-    voice and face), the first configured speaker by default. Returns a dict with: audio
+    voice and face), the first configured speaker by default; face_of: whose face moves (its
+    lip style, :func:`speakers.lip_style <avmap.demo.speakers.lip_style>`), the speaker's own
+    by default: the same take with another speaker's face has the same audio, phoneme times
+    and take-level motion, only the face's own way of articulating differs
+    (:func:`face_swapped_faps`). Returns a dict with: audio
     (int16, (N,)), points (F, M, 3) mm lab frame, valid (F, M) bool, names (M FDP names),
     phonemes, truth arrays and the artefact lists.
     """
     r = cfg.realism_switches()
     rr = realism_rng if realism_rng is not None else np.random.default_rng(0)
     sp = speaker or cfg.speaker_list()[0]
-    ls = speakers_mod.lip_style(sp, cfg.seed)
+    ls = speakers_mod.lip_style(face_of or sp, cfg.seed)
     st = realism.STYLES[style]
     wpm, pitch, pitch_range = rng.uniform(150, 190), rng.uniform(38, 62), rng.uniform(35, 65)
     wpm, pitch = wpm * sp.rate, pitch - 50 + sp.pitch
@@ -491,16 +496,9 @@ def _write_npz(path: Path, **arrays) -> None:
                        buf.getvalue())
 
 
-def generate(out_dir: str | Path, cfg: DemoConfig, processes: int = 2) -> Path:
-    """Generate the demo corpus in ``out_dir``; returns the manifest path.
-
-    Layout: ``c3d/{utt}.c3d``, ``wav/{utt}.wav``, ``truth/{utt}.npz`` + ``.json``,
-    ``phones/{utt}.tsv`` (the phone alignment, :func:`phone_alignment`), ``manifest.csv`` and ``corpus.json`` (the settings and each speaker's FAPU).
-    Deterministic: the same settings give the same bytes, whatever ran before in the process.
-    """
-    out = Path(out_dir)
-    for sub in ("c3d", "wav", "truth", "phones"):
-        (out / sub).mkdir(parents=True, exist_ok=True)
+def _tasks(out: Path, cfg: DemoConfig) -> list[tuple]:
+    """The generation task of every take of the plan: (out, cfg, index, take, text, long gap,
+    style), the index seeding the take's random streams."""
     rng = np.random.default_rng(cfg.seed)
     n_texts = cfg.sentences + cfg.test_sentences
     pool = candidate_sentences(cfg.candidate_pool * n_texts, rng)
@@ -521,9 +519,49 @@ def generate(out_dir: str | Path, cfg: DemoConfig, processes: int = 2) -> Path:
         styles += realism.assign_styles([(t.sentence, t.repetition, t.split) for t in group],
                                         np.random.default_rng([cfg.seed, style_seed]),
                                         cfg.realism_switches().styles)
-    tasks = [(out, cfg, i, take, texts[take.text], i in long_files, style)
-             for i, (take, style) in enumerate(zip(takes, styles))]
-    rows = _isolated(_make_utterance, tasks, processes)
+    return [(out, cfg, i, take, texts[take.text], i in long_files, style)
+            for i, (take, style) in enumerate(zip(takes, styles))]
+
+
+def _face_faps(task):
+    """The truth FAPs of one take with the face of another speaker (runs in a fresh worker)."""
+    out, cfg, i, take, text, long_gap, style, face_name = task
+    sp = {s.name: s for s in cfg.speaker_list()}
+    u = synthesize_take(text, cfg, np.random.default_rng([cfg.seed, i]), long_gap, style,
+                        np.random.default_rng([cfg.seed, i, 1]), sp[take.speaker],
+                        sp[face_name])
+    return u["faps"]
+
+
+def face_swapped_faps(cfg: DemoConfig, utterances: list[str], face_name: str,
+                      processes: int = 2) -> dict[str, dict[str, np.ndarray]]:
+    """The noise-free truth FAPs {utterance: {fap column: (T,) FAPU of that face}} at 100 fps
+    of demo takes as the face of speaker ``face_name`` would articulate them: the same audio,
+    phoneme times and take-level motion as the corpus's take, another face's lip style.
+
+    What a model that hears a new voice perfectly can at best give: the motion of the faces it
+    was trained on. With ``face_name`` the take's own speaker it is the take's truth
+    (``truth/{utterance}.npz``).
+    """
+    by_id = {t[3].utterance: t for t in _tasks(Path("."), cfg)}
+    missing = [u for u in utterances if u not in by_id]
+    if missing:
+        raise ValueError(f"not takes of this demo corpus: {missing[:5]}")
+    tasks = [by_id[u] + (face_name,) for u in utterances]
+    return dict(zip(utterances, _isolated(_face_faps, tasks, processes)))
+
+
+def generate(out_dir: str | Path, cfg: DemoConfig, processes: int = 2) -> Path:
+    """Generate the demo corpus in ``out_dir``; returns the manifest path.
+
+    Layout: ``c3d/{utt}.c3d``, ``wav/{utt}.wav``, ``truth/{utt}.npz`` + ``.json``,
+    ``phones/{utt}.tsv`` (the phone alignment, :func:`phone_alignment`), ``manifest.csv`` and ``corpus.json`` (the settings and each speaker's FAPU).
+    Deterministic: the same settings give the same bytes, whatever ran before in the process.
+    """
+    out = Path(out_dir)
+    for sub in ("c3d", "wav", "truth", "phones"):
+        (out / sub).mkdir(parents=True, exist_ok=True)
+    rows = _isolated(_make_utterance, _tasks(out, cfg), processes)
     write_manifest(out / "manifest.csv", rows)
     faces = {}
     for sp in cfg.speaker_list():
