@@ -194,7 +194,7 @@ def test_the_curve_scores_an_adapted_set_as_avmap_adapt_saves_it(toy_models, sma
         assert adapted.models and adapted.hybrid is not None
         held = takes.transformed(adapted.audio_transform)
         saved = modelset.open_model_set(adaptation.save(ms, adapted, tmp_path / cfg.audio))
-        pd.testing.assert_frame_equal(curve.predictions(ms, held, which, adapted),
+        pd.testing.assert_frame_equal(curve.predictions(ms, takes, which, adapted),
                                       curve.predictions(saved, held, which), rtol=0, atol=0)
 
 

@@ -38,9 +38,11 @@ def predictions(ms, fs: windows.FrameSet, which,
     """The methods ``which`` of the opened model set ``ms`` on every take of ``fs``: a table
     utterance, frame, method, FAPs (FAPU). With ``adapted`` (:func:`avmap.model.adaptation.adapt`
     of ``ms``), those of the adapted set as :func:`avmap.model.adaptation.save` writes it (its
-    subsets and hybrid in place of the trained ones; ``fs`` already in its audio transform),
-    without the round trip through files."""
+    subsets and hybrid in place of the trained ones, ``fs`` in its audio transform), without
+    the round trip through files."""
     bank, hybrid = ms.bank, ms.hybrid()
+    if adapted is not None:
+        fs = fs.transformed(adapted.audio_transform)
     if adapted is not None and adapted.models:
         bank = ModelBank.from_models({**ms.models, **adapted.models})
     if adapted is not None and adapted.hybrid is not None:
@@ -84,7 +86,6 @@ def _adapted_scores(ms, takes, held, truth, which, cfg, lips: bool, n: int):
         return scores(predictions(ms, held, which), truth, held.visual_columns), np.nan
     adapted = adaptation.adapt(ms, takes, cfg, lips=lips)
     tau = adapted.report["regression"]["tau"] if lips else np.nan
-    held = held.transformed(adapted.audio_transform)
     return scores(predictions(ms, held, which, adapted), truth, held.visual_columns), tau
 
 
