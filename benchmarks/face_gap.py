@@ -13,8 +13,10 @@ speaker (all against the noise-free truth, per FAP over the takes' frames):
 - **face**: the new speaker's lips against that rendering, no model at all: the ceiling of
   any method that does not see the new speaker's lips.
 
-Beside them the same for the training speakers' test takes (the face rendering there: the
-other training faces), and each method's ACC on its own speakers' test takes.
+Beside them the same for the training speakers' validation and test takes (the face
+rendering there: the other training faces), and each method's ACC on its own speakers' takes.
+Against the noise-free truth the figures do not depend on how the run measured its FAPs
+(``frontend.neutral``), so runs with different front ends compare.
 """
 import argparse
 import json
@@ -31,7 +33,7 @@ from avmap import corpus  # noqa: E402
 from avmap.demo import generator  # noqa: E402
 from avmap.evaluation import scoring  # noqa: E402
 
-SPLITS = ("test", "new_speaker")
+SPLITS = ("validation", "test", "new_speaker")
 
 
 def truth_table(faps: dict[str, dict[str, np.ndarray]], split: str, columns) -> pd.DataFrame:

@@ -10,6 +10,7 @@ import pytest
 from python_speech_features import mfcc
 from scipy.io import wavfile
 
+from avmap import corpus
 from avmap.frontend import fap, features, frames, mocap
 from avmap.demo import generator
 from conftest import VENDOR, process_corpus
@@ -400,3 +401,47 @@ def test_take_speaking_at_once_gets_its_neutral_from_silence(one_take):
     _, qc = _run(c, w, neutral="silence")
     assert qc["status"] == "ok" and qc["neutral_source"] == "silence"
     assert qc["neutral_from_s"] > 0.5 and qc["neutral_speech_s"] == 0
+
+
+def test_one_neutral_per_speaker_measures_all_its_takes_from_the_same_face(tmp_path):
+    """Realistic demo takes start with the lips apart or a breath: each take's own start
+    offsets its FAPs; the speaker's neutral (the median start, takes aligned by the head)
+    offsets them all alike. A damaged take is skipped by the neutral and fails on its own."""
+    two = [{"name": "solo", "seed": 3}, {"name": "duo", "seed": 5}]
+    generator.generate(tmp_path, generator.DemoConfig(seed=4, sentences=3, repetitions=3,
+                                                      test_sentences=1, speakers=two))
+    rows = corpus.read_manifest(tmp_path / "manifest.csv")
+
+    def spread(neutral):
+        """Per FAP: the std over a speaker's takes of the take's mean offset from the truth,
+        over the std of the truth (mean over speakers)."""
+        table, qc = frames.process_batch(rows, tmp_path, frames.FrontEndConfig(neutral=neutral))
+        assert (qc["status"] == "ok").all(), qc["error"].tolist()
+        assert set(qc["neutral_source"]) == {"speaker" if neutral == "speaker" else "start"}
+        off, truth = [], []
+        for r in rows:
+            t = table[(table["utterance"] == r.utterance) & table["valid"]]
+            z = np.load(tmp_path / "truth" / f"{r.utterance}.npz")
+            cols = [c for c in z.files if c.startswith("fap")]
+            off.append(t[cols].mean().to_numpy()
+                       - np.array([z[c][t["frame"]].mean() for c in cols]))
+            truth.append((r.speaker, np.array([z[c] for c in cols])))
+        who = np.array([r.speaker for r in rows])
+        off = np.array(off)
+        return np.mean([off[who == s].std(axis=0)
+                        / np.concatenate([x for w, x in truth if w == s], axis=1).std(axis=1)
+                        for s in set(who)], axis=0)
+
+    own, shared = spread("start"), spread("speaker")
+    assert shared.max() < 0.02 and own.max() > 0.2, (own, shared)
+
+    bad = next(r for r in rows if r.speaker == "duo")
+    (tmp_path / bad.c3d).write_bytes(b"not a c3d file")
+    cfg = frames.FrontEndConfig(neutral="speaker")
+    neutrals = frames.speaker_neutrals(rows, tmp_path, cfg)
+    assert list(neutrals["duo"]["skipped"]) == [bad.utterance]
+    assert neutrals["duo"]["takes"] == sum(r.speaker == "duo" for r in rows) - 1
+    _, qc = frames.process_batch(rows, tmp_path, cfg, neutrals)
+    assert list(qc.loc[qc["status"] != "ok", "utterance"]) == [bad.utterance]
+    _, qc = frames.process_batch([bad], tmp_path, cfg)        # its speaker's only take
+    assert "no neutral face of speaker 'duo'" in qc["error"].iloc[0]

@@ -282,6 +282,12 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path, capsys):
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
     jobs = _jobs(_snakemake(tmp_path, "-n").stdout)
     assert "demo_corpus" not in jobs and jobs["prepare_batch"] == 5
+    # one neutral face per speaker: measured once from every take, before the front end
+    cfg["frontend"]["neutral"] = "speaker"
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
+    jobs = _jobs(_snakemake(tmp_path, "-n").stdout)
+    assert jobs["speaker_neutral"] == 1 and jobs["prepare_batch"] == 5
+    cfg["frontend"]["neutral"] = "start"
 
     # k1 / k2 rerun synthesis, the hybrid's calibration (it measures the inversion's
     # errors), evaluation and the report only

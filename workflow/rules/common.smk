@@ -77,3 +77,16 @@ def batch_inputs(wildcards):
         "c3d": [c for c, _ in files if keep(c)],
         "wav": [w for _, w in files if keep(w)],
     }
+
+
+#: With frontend.neutral: speaker, each speaker's neutral face, from all of its takes.
+NEUTRALS = (
+    f"{RESULTS}/qc/neutral.json"
+    if config["frontend"].get("neutral") == "speaker"
+    else []
+)
+
+
+def all_c3d(wildcards):
+    """Every take's C3D file (a user's file that does not exist left out, as in batch_inputs)."""
+    return [c for c, _ in map(_files, UTTERANCES) if DEMO or Path(c).exists()]

@@ -1,7 +1,29 @@
+rule speaker_neutral:
+    input:
+        c3d=all_c3d,
+        manifest=MANIFEST,
+    output:
+        f"{RESULTS}/qc/neutral.json",
+    log:
+        f"{LOGS}/prepare/speaker_neutral.log",
+    benchmark:
+        f"{LOGS}/benchmarks/speaker_neutral.tsv"
+    conda:
+        "../envs/avmap.yaml"
+    resources:
+        mem_mb=1000,
+        runtime=30,
+    params:
+        frontend=config["frontend"],
+    script:
+        "../scripts/speaker_neutral.py"
+
+
 rule prepare_batch:
     input:
         unpack(batch_inputs),
         manifest=MANIFEST,
+        neutral=NEUTRALS,
     output:
         table=f"{RESULTS}/frames/{{batch}}.parquet",
         qc=f"{RESULTS}/qc/frames/{{batch}}.csv",

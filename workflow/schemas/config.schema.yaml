@@ -224,11 +224,14 @@ properties:
         type: string
         description: 'where the neutral face is measured: start (the first neutral_s of each
           take) or silence (the first neutral_s of the earliest stretch of at least 0.1 s that
-          the audio says is silent, 0.2 s away from speech; the start when a take has none).
+          the audio says is silent, 0.2 s away from speech; the start when a take has none)
+          or speaker (one neutral for all takes of a speaker: per marker, the median of its
+          takes'' first neutral_s, the takes aligned by their head markers; results/qc/neutral.json).
           QC columns neutral_source, neutral_from_s, neutral_to_s'
         enum:
         - start
         - silence
+        - speaker
         default: start
       max_gap_s:
         type: number

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import logging
 import traceback
+import warnings
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -62,10 +63,12 @@ class FrontEndConfig:
         return cfg
 
 
-#: Where the neutral face is measured: "start" (the first ``neutral_s`` of every take) or
+#: Where the neutral face is measured: "start" (the first ``neutral_s`` of every take),
 #: "silence" (the first ``neutral_s`` of the earliest stretch the audio says is silent, away
-#: from speech by NEUTRAL_GUARD_S, falling back to the start when a take has none).
-NEUTRAL_RULES = ("start", "silence")
+#: from speech by NEUTRAL_GUARD_S, falling back to the start when a take has none) or
+#: "speaker" (one neutral for all takes of a speaker, :func:`speaker_neutrals`: the markers
+#: stay where they were glued for a whole session, the lips at the start of a take do not).
+NEUTRAL_RULES = ("start", "silence", "speaker")
 #: Lips move before the sound starts and after it stops (real read speech: lip onsets lead
 #: the audio by ~0.1 s): a silent stretch this close (s) to speech is not at rest.
 NEUTRAL_GUARD_S = 0.2
@@ -83,7 +86,7 @@ def neutral_frames(speech_times: np.ndarray, n_frames: int, rate: float,
     """
     n_ref = max(1, min(n_frames, int(round(cfg.neutral_s * rate))))
     start = np.arange(n_ref)
-    if cfg.neutral == "start":
+    if cfg.neutral in ("start", "speaker"):     # speaker: the head's reference pose
         return start, "start"
     t = np.arange(n_frames) / rate
     speech = np.sort(np.asarray(speech_times, np.float64))
@@ -141,9 +144,10 @@ def resample_track(values: np.ndarray, ok: np.ndarray, rate: float, times: np.nd
     return out, out_ok
 
 
-def _fdp_tracks(m: mocap.Mocap, cfg: FrontEndConfig, qc: dict, ref: np.ndarray):
-    """Repaired, head-compensated FDP tracks in the MPEG-4 frame, and their neutral measured
-    over the mocap frames ``ref`` (indices, :func:`neutral_frames`)."""
+def _repaired_tracks(m: mocap.Mocap, cfg: FrontEndConfig, qc: dict, ref: np.ndarray):
+    """FDP names, tracks (F, M, 3) mm with spikes repaired, gaps filled and head motion
+    removed (the head held in its pose over the mocap frames ``ref``), and validity (F, M);
+    counts of the repairs in ``qc``."""
     wanted = dict.fromkeys(list(cfg.required) + list(OPTIONAL_FDPS) + list(cfg.head_markers)
                            + list(cfg.labels))
     cols = mocap.map_labels(m, {f: cfg.labels.get(f, f) for f in wanted}, cfg.required)
@@ -181,7 +185,21 @@ def _fdp_tracks(m: mocap.Mocap, cfg: FrontEndConfig, qc: dict, ref: np.ndarray):
     else:
         log.info("%s: %d head markers, head-motion compensation skipped", m.path, len(head))
         qc["head_compensation"] = "skipped"
+    return names, pts, ok
+
+
+def _fdp_tracks(m: mocap.Mocap, cfg: FrontEndConfig, qc: dict, ref: np.ndarray,
+                speaker_neutral: dict | None = None):
+    """Repaired, head-compensated FDP tracks in the MPEG-4 frame, and their neutral: measured
+    over the mocap frames ``ref`` (indices, :func:`neutral_frames`), or the speaker's
+    (``speaker_neutral``: FDP -> (3,) mm, :func:`speaker_neutrals`) fitted onto it by the
+    head markers."""
+    names, pts, ok = _repaired_tracks(m, cfg, qc, ref)
     neutral = mocap.neutral_positions(pts, ok, ref)
+    if speaker_neutral is not None:
+        placed = moved_onto(speaker_neutral, {n: neutral[i] for i, n in enumerate(names)},
+                            cfg.head_markers)
+        neutral = np.array([placed.get(n, np.full(3, np.nan)) for n in names], float)
     for req in cfg.required:
         if not np.isfinite(neutral[names.index(req)]).all():
             raise mocap.MocapError(f"{m.path}: marker {req} has no valid sample in the neutral "
@@ -198,8 +216,11 @@ def _fdp_tracks(m: mocap.Mocap, cfg: FrontEndConfig, qc: dict, ref: np.ndarray):
 
 def process_utterance(utt: str, split: str, c3d_path, wav_path, cfg: FrontEndConfig,
                       offset_s: float = 0.0, speaker: str = corpus.DEFAULT_SPEAKER,
-                      phones_path=None):
+                      phones_path=None, speaker_neutral: dict | None = None):
     """Frame table and QC row of one utterance.
+
+    speaker_neutral: with ``neutral: speaker``, the speaker's neutral face (FDP -> (3,) mm,
+    :func:`speaker_neutrals`), which every FAP and FAPU of the take is measured from.
 
     Returns (table, qc). The table has columns utterance, split, speaker, frame, time (s), valid,
     the FAP columns the markers allow (FAPU), a00..a38, and with a phone alignment
@@ -221,7 +242,11 @@ def process_utterance(utt: str, split: str, c3d_path, wav_path, cfg: FrontEndCon
           "neutral_speech_s": np.nan, "neutral_motion": np.nan, "neutral_flag": "",
           "wav_rate": np.nan, "audio_rate": np.nan, "wav_notes": "", "phones": 0}
     try:
-        table = _process(utt, split, Path(c3d_path), Path(wav_path), cfg, offset_s, qc)
+        if cfg.neutral == "speaker" and speaker_neutral is None:
+            raise ValueError(f"{c3d_path}: no neutral face of speaker {speaker!r} (none of its "
+                             "takes could be read)")
+        table = _process(utt, split, Path(c3d_path), Path(wav_path), cfg, offset_s, qc,
+                         speaker_neutral)
         if phones_path:
             alignment = phones.read_phones(phones_path)
             qc["phones"] = sum(p != "sil" for _, _, p in alignment)
@@ -234,7 +259,7 @@ def process_utterance(utt: str, split: str, c3d_path, wav_path, cfg: FrontEndCon
     return table, qc
 
 
-def _process(utt, split, c3d_path, wav_path, cfg, offset_s, qc):
+def _process(utt, split, c3d_path, wav_path, cfg, offset_s, qc, speaker_neutral=None):
     m = mocap.read_c3d(c3d_path)
     qc.update(mocap_rate=m.rate, mocap_frames=m.points.shape[0], nan_samples=m.nan_samples,
               c3d_frames_missing=m.frames_missing)
@@ -263,7 +288,9 @@ def _process(utt, split, c3d_path, wav_path, cfg, offset_s, qc):
     ref, qc["neutral_source"] = neutral_frames(speech, m.points.shape[0], m.rate, cfg)
     qc["neutral_from_s"] = round(ref[0] / m.rate, 3)
     qc["neutral_to_s"] = round((ref[-1] + 1) / m.rate, 3)
-    names, face, ok, neutral = _fdp_tracks(m, cfg, qc, ref)
+    names, face, ok, neutral = _fdp_tracks(m, cfg, qc, ref, speaker_neutral)
+    if speaker_neutral is not None:
+        qc["neutral_source"] = "speaker"
     neutral_d = {n: neutral[i] for i, n in enumerate(names)}
     units = fap.fapu(neutral_d, cfg.mns_mm)
     qc["mns_source"] = units["mns_source"]
@@ -344,17 +371,86 @@ def neutral_check(log_energy: np.ndarray, faps: np.ndarray, neutral: np.ndarray)
             "neutral_flag": flag}
 
 
-def process_batch(rows, root, cfg: FrontEndConfig):
+def take_neutral(c3d_path, cfg: FrontEndConfig) -> dict[str, np.ndarray]:
+    """One take's neutral face: FDP -> (3,) mm, the median over its first ``neutral_s`` of
+    the tracks with spikes repaired, gaps filled and head motion removed (lab frame of the
+    head's pose in that window)."""
+    m = mocap.read_c3d(c3d_path)
+    ref = np.arange(max(1, min(m.points.shape[0], int(round(cfg.neutral_s * m.rate)))))
+    names, pts, ok = _repaired_tracks(m, cfg, {"markers_dropped": 0}, ref)
+    neutral = mocap.neutral_positions(pts, ok, ref)
+    return {n: neutral[i] for i, n in enumerate(names)}
+
+
+def moved_onto(positions: dict, reference: dict, head) -> dict:
+    """``positions`` (FDP -> (3,) mm) moved rigidly so that their head markers (FDPs ``head``)
+    fit those of ``reference`` (least squares); unchanged when the two share fewer than 3
+    head markers with finite positions (a set-up without head markers keeps the head still)."""
+    shared = [h for h in head if h in positions and h in reference
+              and np.isfinite(positions[h]).all() and np.isfinite(reference[h]).all()]
+    if len(shared) < 3:
+        return dict(positions)
+    r, t = mocap.kabsch(np.array([positions[h] for h in shared])[None],
+                        np.array([reference[h] for h in shared])[None],
+                        np.ones((1, len(shared))))
+    return {f: np.asarray(p, float) @ r[0].T + t[0] for f, p in positions.items()}
+
+
+def speaker_neutrals(rows, root, cfg: FrontEndConfig) -> dict:
+    """The neutral face of each speaker (``neutral: speaker``): per FDP, the median over the
+    speaker's takes of each take's neutral (:func:`take_neutral`), every take first moved
+    onto the speaker's first readable take by its head markers (:func:`moved_onto`).
+
+    A take at rest at its start counts as much as any other, and the median keeps a take
+    that starts with a breath or the lips apart from moving the whole speaker's neutral.
+    rows: manifest rows (paths relative to ``root``). Returns {speaker: {"fdps": {FDP: [x, y,
+    z] mm}, "takes": takes used, "skipped": {utterance: why}}}; a take that cannot be read is
+    skipped here and fails in its own front-end job (the QC table counts it).
+    """
+    by_speaker: dict[str, list] = {}
+    for row in rows:
+        by_speaker.setdefault(row.speaker, []).append(row)
+    out = {}
+    for who, takes in by_speaker.items():
+        aligned, skipped = [], {}
+        for row in takes:
+            try:
+                n = take_neutral(Path(root) / row.c3d, cfg)
+            except (mocap.MocapError, ValueError, OSError) as exc:
+                skipped[row.utterance] = str(exc)
+                continue
+            aligned.append(moved_onto(n, aligned[0], cfg.head_markers) if aligned else n)
+        if not aligned:
+            log.error("speaker %s: no take gives a neutral face (%d skipped)", who, len(skipped))
+            continue
+        fdps = sorted({f for a in aligned for f in a})
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)     # an FDP missing in some takes
+            out[who] = {"fdps": {f: np.nanmedian([a.get(f, np.full(3, np.nan)) for a in aligned],
+                                                 axis=0).tolist() for f in fdps},
+                        "takes": len(aligned), "skipped": skipped}
+        log.info("speaker %s: neutral face from %d takes (%d skipped)", who, len(aligned),
+                 len(skipped))
+    return out
+
+
+def process_batch(rows, root, cfg: FrontEndConfig, neutrals: dict | None = None):
     """Front end of several utterances in one job (manifest rows, paths relative to ``root``).
 
-    Returns (table of all their frames, QC table with one row per utterance); an utterance
-    that fails has a QC row with its error and no frames, the others go on.
+    neutrals: with ``neutral: speaker``, :func:`speaker_neutrals` of the corpus (default:
+    those of ``rows``). Returns (table of all their frames, QC table with one row per
+    utterance); an utterance that fails has a QC row with its error and no frames, the others
+    go on.
     """
+    if cfg.neutral == "speaker" and neutrals is None:
+        neutrals = speaker_neutrals(rows, root, cfg)
     tables, qcs = [], []
     for row in rows:
+        own = (neutrals or {}).get(row.speaker, {}).get("fdps")
         table, qc = process_utterance(row.utterance, row.split, Path(root) / row.c3d,
                                       Path(root) / row.wav, cfg, row.offset_s, row.speaker,
-                                      Path(root) / row.phones if row.phones else None)
+                                      Path(root) / row.phones if row.phones else None,
+                                      own if cfg.neutral == "speaker" else None)
         tables.append(table)
         qcs.append(qc)
         log.info("%s: %s (%d of %d in this job)", row.utterance, qc["status"], len(qcs),
