@@ -376,7 +376,7 @@ def take_neutral(c3d_path, cfg: FrontEndConfig) -> dict[str, np.ndarray]:
     the tracks with spikes repaired, gaps filled and head motion removed (lab frame of the
     head's pose in that window)."""
     m = mocap.read_c3d(c3d_path)
-    ref = np.arange(max(1, min(m.points.shape[0], int(round(cfg.neutral_s * m.rate)))))
+    ref, _ = neutral_frames(np.array([]), m.points.shape[0], m.rate, cfg)   # its start
     names, pts, ok = _repaired_tracks(m, cfg, {"markers_dropped": 0}, ref)
     neutral = mocap.neutral_positions(pts, ok, ref)
     return {n: neutral[i] for i, n in enumerate(names)}
