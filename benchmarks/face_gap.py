@@ -36,17 +36,18 @@ from avmap.evaluation import scoring  # noqa: E402
 SPLITS = ("validation", "test", "new_speaker")
 
 
-def truth_table(faps: dict[str, dict[str, np.ndarray]], split: str, columns) -> pd.DataFrame:
-    """{utterance: {fap: (T,)}} as a truth table of :func:`scoring.metrics`."""
+def truth_table(faps: dict[str, dict[str, np.ndarray]], split_of: dict, columns) -> pd.DataFrame:
+    """{utterance: {fap: (T,)}} as a truth table of :func:`scoring.metrics` (``split_of``:
+    utterance -> split)."""
     return pd.concat([pd.DataFrame({c: f[c] for c in columns})
-                      .assign(utterance=u, frame=np.arange(len(f[columns[0]])), split=split,
-                              valid=True) for u, f in faps.items()], ignore_index=True)
+                      .assign(utterance=u, frame=np.arange(len(f[columns[0]])),
+                              split=split_of[u], valid=True) for u, f in faps.items()],
+                     ignore_index=True)
 
 
-def mean_faps(renders: list[dict[str, dict[str, np.ndarray]]]) -> dict:
-    """The frame-wise mean of several faces' renderings of the same takes."""
-    return {u: {c: np.mean([r[u][c] for r in renders], axis=0) for c in renders[0][u]}
-            for u in renders[0]}
+def mean_faps(renders: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """The frame-wise mean of several faces' renderings {fap: (T,)} of one take."""
+    return {c: np.mean([r[c] for r in renders], axis=0) for c in renders[0]}
 
 
 def main():
@@ -69,28 +70,22 @@ def main():
         if r.speaker in faces:
             assert all(np.array_equal(faces[r.speaker][r.utterance][c], own[r.utterance][c])
                        for c in columns), r.utterance
-    others = {r.utterance: mean_faps([{r.utterance: faces[n][r.utterance]}
-                                      for n in trained if n != r.speaker])[r.utterance]
+    others = {r.utterance: mean_faps([faces[n][r.utterance] for n in trained if n != r.speaker])
               for r in rows}
     preds = pd.concat([pd.read_parquet(p) for p in (results / "synthesis").glob("*.parquet")],
                       ignore_index=True)
     preds = preds[preds["utterance"].isin(own)]
     split_of = {r.utterance: r.split for r in rows}
-
-    def truth(faps):
-        return pd.concat([truth_table({u: f}, split_of[u], columns) for u, f in faps.items()],
-                         ignore_index=True)
-
-    rendered = (truth_table(others, "", columns).drop(columns=["split", "valid"])
+    own_t, others_t = truth_table(own, split_of, columns), truth_table(others, split_of, columns)
+    rendered = (others_t.drop(columns=["split", "valid"])
                 .assign(method="(training faces, no model)"))
-    acc = pd.concat([scoring.metrics(preds, truth(own), columns).assign(what="own lips"),
-                     scoring.metrics(rendered, truth(own), columns).assign(what="own lips"),
-                     scoring.metrics(preds, truth(others), columns)
-                     .assign(what="training faces")])
+    acc = pd.concat([scoring.metrics(preds, own_t, columns).assign(what="own lips"),
+                     scoring.metrics(rendered, own_t, columns).assign(what="own lips"),
+                     scoring.metrics(preds, others_t, columns).assign(what="training faces")])
     wide = acc.pivot_table(index=["split", "method"], columns=["what", "fap"], values="acc")
     print(f"demo run {results} (training faces {', '.join(trained)}); ACC per FAP against "
           "the noise-free truth: the take's own lips, and the training faces' rendering of the "
-          "take (test takes: the other training faces):")
+          "take (validation and test takes: the other training faces):")
     with pd.option_context("display.width", 250, "display.max_columns", 40):
         for what in ("own lips", "training faces"):
             print(f"\n{what}:")
