@@ -99,12 +99,12 @@ baselines:
 
 adaptation:                # avmap adapt, and the curve on the adaptation split (results/adaptation.csv)
   takes: [0, 1, 3, 10]     # adaptation takes per new speaker the curve measures
-  taus: [10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0, 10000.0, 30000.0, 100000.0]  # regression prior weights (frames) tried
+  tau: 3000.0              # regression prior weight (frames), fixed: more takes, more adaptation
   fhmm_tau: 5.0            # relevance (frames) of the Fused HMMs' trained visual / coupling means
   audio: none              # audio transform beside the lips: none, fmllr, fmllr-diag
   voice: fmllr-diag        # audio transform of a voice alone (avmap adapt --wav)
   recalibrate: true        # the hybrid's trust in the adapted FHMMs from held-out adaptation windows
-  max_folds: 5             # cross-validation folds over the adaptation takes
+  max_folds: 5             # folds over the adaptation takes (held-out residuals, trust)
 
 mouth_shapes:              # Rhubarb shapes from the audio (needs phone alignments in the corpus)
   hidden: 256              # classifier: ReLU units

@@ -3,7 +3,7 @@ speaker's new_speaker takes after adapting it to 0, 1, 3 and 10 of that speaker'
 takes (avmap adapt: to the face from lips and audio, and to the voice from audio alone),
 beside the within-speaker test ACC of the model set as trained.
 
-    python benchmarks/adaptation.py --results results [--takes 0 1 3 10] [--fhmm-tau 5]
+    python benchmarks/adaptation.py --results results [--takes 0 1 3 10] [--tau 3000] [--fhmm-tau 5]
         [--audio none] [--voice fmllr-diag] [--methods fhmmi-hybrid-trajectory ...] [--record]
 
 Reads results/models, results/frames and results/metrics.csv (the test split's row).
@@ -31,6 +31,8 @@ def main():
     ap.add_argument("--results", default="results")
     ap.add_argument("--takes", nargs="+", type=int,
                     default=list(adaptation.AdaptationConfig.takes))
+    ap.add_argument("--tau", type=float, default=adaptation.AdaptationConfig.tau,
+                    help="the regression prior's weight (frames)")
     ap.add_argument("--fhmm-tau", type=float, default=adaptation.AdaptationConfig.fhmm_tau)
     ap.add_argument("--audio", choices=adaptation.AUDIO, default=adaptation.AdaptationConfig.audio,
                     help="the audio transform beside the lips' adaptation")
@@ -47,12 +49,13 @@ def main():
     adapt_fs = windows.load_frames(paths, ms.norm, ("adaptation",))
     eval_fs = windows.load_frames(paths, ms.norm, ("new_speaker",))
     truth = pd.concat([pd.read_parquet(p) for p in paths], ignore_index=True)
-    cfg = adaptation.AdaptationConfig(fhmm_tau=args.fhmm_tau, takes=tuple(args.takes),
-                                      audio=args.audio, voice=args.voice)
+    cfg = adaptation.AdaptationConfig(tau=args.tau, fhmm_tau=args.fhmm_tau,
+                                      takes=tuple(args.takes), audio=args.audio,
+                                      voice=args.voice)
     start = time.perf_counter()
     table = curve_mod.curve(ms, adapt_fs, eval_fs, truth, which, cfg, log=print, jobs=args.jobs)
     print(f"\n{time.perf_counter() - start:.0f} s for the curve; model set {results / 'models'}, "
-          f"fhmm_tau {args.fhmm_tau}, audio {args.audio}, voice {args.voice}")
+          f"tau {args.tau}, fhmm_tau {args.fhmm_tau}, audio {args.audio}, voice {args.voice}")
     table = curve_mod.by_kind(table)
     mean = table[table["fap"] == "mean"]
     print("\nmean ACC over FAPs on the new speakers' new_speaker takes (mean over speakers), "

@@ -39,28 +39,29 @@ def test_one_take_is_cut_in_halves_and_several_takes_fold_by_take():
     assert adaptation.cv_folds(np.repeat([4, 9, 2], 2), 5).tolist() == [1, 1, 2, 2, 0, 0]
 
 
-def test_a_new_output_layer_is_learned_and_the_trained_one_kept_when_it_fits():
+def test_a_new_output_layer_is_learned_more_with_more_takes_and_the_trained_one_kept():
     rng = np.random.default_rng(1)
     reg = _regression(rng)
     x = rng.normal(size=(900, 12))
     folds = np.repeat(np.arange(3), 300)
     h = adaptation.hidden(reg, x)
-    taus = (1.0, 10.0, 100.0, 1000.0, 10000.0, 100000.0)
     # a face of its own: another output layer on the same hidden units
     w_new, b_new = rng.normal(size=(16, 6)) / 4, rng.normal(size=6)
     y = h @ w_new + b_new + 0.05 * rng.normal(size=(900, 6))
-    adapted, record = adaptation.adapt_regression(reg, x, y, folds, taus)
     x_new = rng.normal(size=(300, 12))
     truth = adaptation.hidden(reg, x_new) @ w_new + b_new
     err = lambda r: ((baselines.forward(r.layers, x_new) - truth) ** 2).mean()
+    one, _ = adaptation.adapt_regression(reg, x[:300], y[:300], np.arange(300) >= 150, 100.0)
+    adapted, record = adaptation.adapt_regression(reg, x, y, folds, 100.0)
+    # the fixed prior gives way to the data as takes are added
+    assert err(adapted) < 0.6 * err(one) < 0.6 * err(reg)
     assert err(adapted) < 0.05 * err(reg)
-    assert record["tau"] <= 10.0 and record["cv_mse"]["1.0"] < record["trained_mse"]
+    assert record["tau"] == 100.0 and record["cv_mse"] < record["trained_mse"]
     # the residual variances move toward the small held-out residuals
     assert (adapted.precision > reg.precision).all()
-    # the trained face itself: the prior wins, the layer stays
+    # the trained face itself: the layer stays
     y_same = baselines.forward(reg.layers, x) + 0.05 * rng.normal(size=(900, 6))
-    kept, record = adaptation.adapt_regression(reg, x, y_same, folds, taus)
-    assert record["tau"] >= 1000.0
+    kept, record = adaptation.adapt_regression(reg, x, y_same, folds, 100.0)
     assert np.allclose(kept.layers[-1][0], reg.layers[-1][0], atol=0.02)
 
 

@@ -186,3 +186,40 @@ def test_gmm_baselines_fit_on_an_even_stride_of_at_most_gmm_max_frames():
     pick = baselines.even_stride(211282, 40000)                       # paper scale
     assert len(pick) <= 40000 and np.all(np.diff(pick) == 6) and pick[0] == 0
     assert len(baselines.even_stride(100, 10)) == 10 and len(baselines.even_stride(101, 10)) == 10
+
+
+def _takes_with_copies(rng, n_takes=10, copies=2, frames=60, da=12):
+    """A frame set whose visual frames are each take's own random offset, unrelated to its
+    audio's own random offset (nothing carries over from take to take), each take followed by
+    ``copies`` near copies (the same lips, its audio plus a little noise) as augmentation
+    gives."""
+    from avmap.frontend import windows
+    utts, sources, audio, visual = [], [], [], []
+    for t in range(n_takes):
+        a = rng.normal(size=(frames, da)) * 0.3 + rng.normal(size=da)
+        v = np.tile(rng.normal(size=2), (frames, 1)) + 0.1 * rng.normal(size=(frames, 2))
+        for c in range(copies + 1):
+            utts.append(f"t{t}" + (f".aug{c}" if c else ""))
+            sources.append(f"t{t}")
+            audio.append(a + (0.05 * rng.normal(size=a.shape) if c else 0))
+            visual.append(v)
+    return windows.FrameSet(utts, ["train"] * len(utts), visual, audio,
+                            [np.ones(frames, bool)] * len(utts), ["fap51", "fap52"],
+                            [f"a{i}" for i in range(da)], np.zeros(2), np.ones(2),
+                            sources=sources)
+
+
+def test_held_out_folds_keep_a_take_with_its_augmented_copies():
+    """Folds over utterances put a take's copies in the folds beside it, so every held-out
+    take is memorised from its copies: the ridge's cross-validation then picks its smallest
+    penalty though nothing generalises. Folds by source take see that and pick the largest."""
+    fs = _takes_with_copies(np.random.default_rng(3))
+    x, _, _, utterance = baselines.training_pairs(fs, 13)
+    groups = fs.source_ids()[utterance]
+    fold = baselines.folds(groups, 5)
+    assert all(len(np.unique(fold[groups == g])) == 1 for g in np.unique(groups))
+    assert len(np.unique(fold)) == 5
+    cfg = baselines.BaselineConfig(ridge_alphas=(0.1, 10.0, 1000.0, 1e5), mlp_hidden=8,
+                                   mlp_pca_dims=16)
+    ridge = baselines.fit(fs, cfg, which=("ridge",))[0]["ridge"]
+    assert ridge.alpha_ == 1e5

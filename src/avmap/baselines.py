@@ -55,22 +55,23 @@ class BaselineConfig:
 def training_pairs(fs: windows.FrameSet, length: int = 13):
     """Every valid training window: audio windows (N, W * Da), the visual frames of all
     utterances one after another (F, Dv), each window's centre among them (N,) and the
-    index of the utterance each comes from (N,). The audio windows are filled in place: they
+    index of the utterance each comes from (N,) (its held-out group:
+    ``fs.source_ids()[utterance]``). The audio windows are filled in place: they
     are the largest array of the baselines (0.86 GB at paper scale), so they are never held
     twice; visual windows are cut from the frames when needed (:func:`visual_windows`)."""
     centres = [windows.valid_centres(ok, length) for ok in fs.valid]
     n, da = sum(map(len, centres)), fs.audio[0].shape[1]
     xa = np.empty((n, length * da))
     starts = np.cumsum([0] + [len(v) for v in fs.visual])
-    groups = np.empty(n, np.int64)
+    utterance = np.empty(n, np.int64)
     at = 0
     for i, (audio, c) in enumerate(zip(fs.audio, centres)):
         rows = slice(at, at + len(c))
         xa[rows] = windows.stack(audio, c, length).reshape(len(c), -1)
-        groups[rows] = i
+        utterance[rows] = i
         at += len(c)
     return (xa, np.vstack(fs.visual), np.concatenate(centres).astype(np.int64) +
-            np.repeat(starts[:-1], [len(c) for c in centres]), groups)
+            np.repeat(starts[:-1], [len(c) for c in centres]), utterance)
 
 
 def visual_windows(visual: np.ndarray, centres: np.ndarray, length: int = 13) -> np.ndarray:
@@ -96,8 +97,9 @@ ROWS_PER_BLOCK = 20000
 
 
 def folds(groups: np.ndarray, n_folds: int = 5) -> np.ndarray:
-    """The fold (N,) of each row: the i-th utterance (in order of ``groups``' values) is in
-    fold i mod ``n_folds`` (fewer folds when there are fewer utterances)."""
+    """The fold (N,) of each row: the i-th group (in order of ``groups``' values; a source
+    take with its augmented copies, :meth:`FrameSet.source_ids`) is in fold i mod
+    ``n_folds`` (fewer folds when there are fewer groups)."""
     ids = np.unique(groups, return_inverse=True)[1]
     return ids % max(1, min(n_folds, ids.max() + 1))
 
@@ -127,8 +129,8 @@ class UtteranceRidge(BaseEstimator, RegressorMixin):
     Leave-one-out / generalised cross-validation (sklearn's RidgeCV) leaves out one window,
     whose neighbours one frame away are near copies of it, so it rewards fitting noise: on
     the demo corpus with ``frontend.cmvn: mean`` it picked the smallest penalty and the fit
-    exploded at utterance edges (up to 17 000 FAPU). Here each fold leaves out whole
-    utterances (utterance i in fold i mod ``n_folds``); the errors of all penalties come from
+    exploded at utterance edges (up to 17 000 FAPU). Here each fold leaves out whole takes,
+    each with its augmented copies (:func:`folds`); the errors of all penalties come from
     per-fold Gram matrices (Dx, Dx), accumulated over blocks of rows, so x is never copied
     whole. With one utterance the largest penalty is used. ``residual_var_`` (Dy,): each
     output's held-out mean squared error at the chosen penalty (in-sample with one
@@ -140,7 +142,7 @@ class UtteranceRidge(BaseEstimator, RegressorMixin):
         self.n_folds = n_folds
 
     def fit(self, x: np.ndarray, y: np.ndarray, groups: np.ndarray) -> "UtteranceRidge":
-        """x (N, Dx), y (N, Dy), groups (N,) utterance of each row."""
+        """x (N, Dx), y (N, Dy), groups (N,) source take of each row (:func:`folds`)."""
         return self.fit_stats(*fold_stats(x, [lambda rows: y[rows]], groups, self.n_folds))[0]
 
     def fit_stats(self, x_mean: np.ndarray, y_means: list, stats: list, n: int):
@@ -180,7 +182,7 @@ def fold_stats(x: np.ndarray, targets: list, groups: np.ndarray, n_folds: int = 
     (N, Dx), both centred on their overall means. targets: functions of row indices giving
     those rows' targets (rows, Dy), so that no target array need exist whole. Returns
     (x mean (Dx,), [y mean (Dy,)], stats, N); stats per fold: (Gram (Dx, Dx), [x'y (Dx, Dy)],
-    [sum of y^2 (Dy,)]), utterance i in fold i mod ``n_folds``; rows go in blocks of
+    [sum of y^2 (Dy,)]), the folds of :func:`folds`; rows go in blocks of
     :data:`ROWS_PER_BLOCK`."""
     blocks = lambda rows: (rows[at:at + ROWS_PER_BLOCK]
                            for at in range(0, len(rows), ROWS_PER_BLOCK))
@@ -211,8 +213,8 @@ def _blocks(rows: np.ndarray) -> list:
 
 def held_out_rows(groups: np.ndarray, n_folds: int, max_rows: int):
     """(fit rows, held-out rows) for training a network with early stopping: the held-out
-    ones are the rows of fold 0's utterances (:func:`folds`: held-out utterances, not frames,
-    whose neighbours 10 ms away are near copies), the fit ones those of the other folds (all
+    ones are the rows of fold 0's takes (:func:`folds`: held-out takes with their augmented
+    copies, not frames, whose neighbours 10 ms away are near copies), the fit ones those of the other folds (all
     rows with one utterance); both every k-th row, k the smallest leaving at most
     ``max_rows``."""
     out = folds(groups, n_folds) == 0
@@ -273,7 +275,7 @@ class WindowMLP(BaseEstimator, RegressorMixin):
 
     def fit(self, x: np.ndarray, y, groups: np.ndarray) -> "WindowMLP":
         """x (N, Dx); y: the targets (N, Dy) or a function of row indices giving them (as
-        :func:`fold_stats` takes); groups (N,) utterance of each row."""
+        :func:`fold_stats` takes); groups (N,) source take of each row (:func:`folds`)."""
         target = y if callable(y) else (lambda rows: y[rows])
         fit_rows, held = held_out_rows(groups, self.n_folds, self.max_rows)
         pca, z = whitened_pca(x, fit_rows, self.pca_dims, self.max_pca_rows, self.random_state)
@@ -417,7 +419,8 @@ def fit(fs: windows.FrameSet, cfg: BaselineConfig, length: int = 13,
     211 000 frames of the paper-scale corpus took 5 of the pipeline's 12.5 minutes (measured
     there: every 4th or 8th frame moved their test and validation ACC by at most 0.011).
     """
-    x, visual, centres, groups = training_pairs(fs, length)
+    x, visual, centres, utterance = training_pairs(fs, length)
+    groups = fs.source_ids()[utterance]
     target = lambda rows: visual_windows(visual, centres[rows], length)
     ridge, window = UtteranceRidge(cfg.ridge_alphas).fit_stats(*fold_stats(
         x, [lambda rows: visual[centres[rows]], target], groups))

@@ -327,9 +327,9 @@ def _adapt(args) -> int:
                      f"{f['loglik_before']:.2f} -> {f['loglik_after']:.2f}")
     if r["lips"]:
         reg = r["regression"]
-        parts.append(f"regression prior tau {reg['tau']:g} frames (cross-validated over "
-                     f"{r['folds']} folds: held-out MSE {reg['cv_mse'][str(reg['tau'])]:.3f}, "
-                     f"as trained {reg['trained_mse']:.3f}); {r['subsets_adapted']} of "
+        parts.append(f"regression prior tau {reg['tau']:g} frames (held-out MSE over "
+                     f"{r['folds']} folds {reg['cv_mse']:.3f}, as trained "
+                     f"{reg['trained_mse']:.3f}); {r['subsets_adapted']} of "
                      f"{r['subsets']} subsets adapted")
     print("; ".join(parts) + f"; model set in {out}")
     return 0

@@ -606,12 +606,11 @@ properties:
         description: counts of a new speaker's adaptation takes the curve adapts with (0, the model set as trained)
         items: {type: integer, minimum: 0}
         default: [0, 1, 3, 10]
-      taus:
-        type: array
-        description: weights (frames' worth of the hidden activations) of the regression prior centred on the trained output layer; cross-validation over the adaptation takes picks one
-        items: {type: number, exclusiveMinimum: 0}
-        minItems: 1
-        default: [10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0, 10000.0, 30000.0, 100000.0]
+      tau:
+        type: number
+        description: weight (frames' worth of the hidden activations) of the regression prior centred on the trained output layer, a fixed relevance so that the adaptation takes' share grows with their number
+        exclusiveMinimum: 0
+        default: 3000.0
       fhmm_tau:
         type: number
         description: relevance (frames) of the Fused HMMs' trained visual and coupling means in their MAP update; 0 leaves the Fused HMMs as trained
@@ -633,7 +632,7 @@ properties:
         default: true
       max_folds:
         type: integer
-        description: folds of that cross-validation (one per take, at most this many; one take is cut in two halves)
+        description: folds of the cross-validation over the adaptation takes that measures the adapted regression's held-out residuals and the hybrid's trust (one per take, at most this many; one take is cut in two halves)
         minimum: 2
         default: 5
   mouth_shapes:

@@ -134,6 +134,13 @@ class FrameSet:
         """Utterance id -> position."""
         return {u: i for i, u in enumerate(self.utterances)}
 
+    def source_ids(self) -> np.ndarray:
+        """(U,) int: the source take of each utterance, numbered in order of first
+        appearance: an augmented copy shares its original's number, so that a held-out
+        fold drawn over these numbers never has a near copy of its takes in training."""
+        number = {s: i for i, s in enumerate(dict.fromkeys(self.sources))}
+        return np.array([number[s] for s in self.sources], np.int64)
+
     def select(self, indices) -> "FrameSet":
         """The utterances at ``indices`` (in that order), as a FrameSet of their own."""
         idx = list(indices)

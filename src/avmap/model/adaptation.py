@@ -10,9 +10,10 @@ voice's audio transform, below):
 
 - the window regression's output layer (the hybrid and expert methods' MLP or ridge,
   :class:`avmap.synthesis.hybrid.WindowRegression`) by MAP: a Gaussian prior centred on the
-  trained layer whose weight is ``tau`` frames' worth of the hidden activations, ``tau``
-  chosen by cross-validation over the adaptation takes (one take: its two halves); its
-  residual variances move toward the held-out residuals of that choice with the same weight;
+  trained layer whose weight is ``tau`` frames' worth of the hidden activations, a fixed
+  relevance (the adaptation takes' share N / (N + tau) grows with their N frames); its
+  residual variances move toward the held-out residuals (cross-validation over the
+  adaptation takes; one take: its two halves) with the same weight;
 - the Fused HMMs' visual and coupling means by relevance MAP
   (:func:`avmap.model.fhmm.map_adapt`, audio untouched), each subset from the adaptation
   windows whose audio selects it (the synthesis's best subset of the window);
@@ -44,15 +45,17 @@ from avmap.synthesis import hybrid as hybrid_mod, subsets
 KEY = "adaptation"
 #: Audio adaptations: none, or feature-space MLLR.
 AUDIO = ("none", "fmllr", "fmllr-diag")
+#: The regression prior's default weight (frames' worth of the activations).
+TAU = 3000.0
 
 
 @dataclass
 class AdaptationConfig:
     """The ``adaptation`` section of config.yaml: settings of :func:`adapt` (``avmap adapt``).
 
-    taus: the regression prior's weights (frames) the cross-validation chooses among;
+    tau: the regression prior's weight (frames' worth of the activations);
     fhmm_tau: the subsets' relevance (frames; 0 leaves the Fused HMMs as trained);
-    max_folds: folds of the cross-validation (one per take, at most this many);
+    max_folds: folds of the held-out residuals and trust (one per take, at most this many);
     takes: the counts of adaptation takes the pipeline's curve measures
     (:mod:`avmap.evaluation.adaptation`); audio: the audio transform (:data:`AUDIO`,
     :mod:`avmap.model.fmllr`) estimated beside an adaptation to lips; voice: the one of an
@@ -64,23 +67,23 @@ class AdaptationConfig:
     audio: str = "none"
     voice: str = "fmllr-diag"
     recalibrate: bool = True
-    taus: tuple = (10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0, 10000.0, 30000.0, 100000.0)
+    tau: float = TAU
     fhmm_tau: float = 5.0
     max_folds: int = 5
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "AdaptationConfig":
         cfg = settings.from_mapping(cls, d, "adaptation")
-        if not cfg.taus or min(cfg.taus) <= 0 or cfg.fhmm_tau < 0 or cfg.max_folds < 2 \
+        if cfg.tau <= 0 or cfg.fhmm_tau < 0 or cfg.max_folds < 2 \
                 or min(cfg.takes, default=0) < 0:
-            raise ValueError(f"adaptation: taus {cfg.taus} must be > 0, fhmm_tau "
+            raise ValueError(f"adaptation: tau {cfg.tau} must be > 0, fhmm_tau "
                              f"{cfg.fhmm_tau} >= 0, max_folds {cfg.max_folds} >= 2 and takes "
                              f"{cfg.takes} >= 0")
         for key in ("audio", "voice"):
             if getattr(cfg, key) not in AUDIO:
                 raise ValueError(f"adaptation.{key}: {getattr(cfg, key)!r} is not one of "
                                  f"{AUDIO}")
-        cfg.taus = tuple(float(t) for t in cfg.taus)
+        cfg.tau = float(cfg.tau)
         cfg.takes = tuple(int(n) for n in cfg.takes)
         return cfg
 
@@ -169,8 +172,8 @@ def take_windows(fs: windows.FrameSet, length: int):
 
 
 def cv_folds(take: np.ndarray, max_folds: int) -> np.ndarray:
-    """The fold (N,) of each window: by take (take i in fold i mod ``max_folds``); a single
-    take is cut into its two halves."""
+    """The fold (N,) of each window: by source take (:func:`avmap.baselines.folds`, ``take``
+    (N,) its number); a single take is cut into its two halves."""
     if len(np.unique(take)) > 1:
         return baselines.folds(take, max_folds)
     return (np.arange(len(take)) >= len(take) // 2).astype(np.int64)
@@ -193,39 +196,34 @@ def map_layer(gram: np.ndarray, cross: np.ndarray, prior: np.ndarray, lam: float
 
 
 def adapt_regression(regression: hybrid_mod.WindowRegression, x: np.ndarray, y: np.ndarray,
-                     folds: np.ndarray, taus) -> tuple:
+                     folds: np.ndarray, tau: float) -> tuple:
     """The regression with its output layer MAP-adapted to audio windows ``x`` (N, W Da) and
-    visual windows ``y`` (N, W Dv), and a record {tau, cv_mse per tau, cv_mse of the trained
-    layer}. The prior's precision is tau x the mean of diag(G) / N (tau frames' worth of the
-    activations); tau is the one of ``taus`` whose held-out squared error over ``folds`` is
-    least; the residual variances become (tau v0 + N v_cv) / (tau + N), v0 the trained ones,
-    v_cv the held-out residuals' at that tau (per window position and FAP)."""
+    visual windows ``y`` (N, W Dv), and a record {tau, cv_mse, trained_mse}. The prior's
+    precision is ``tau`` x the mean of diag(G) / N (``tau`` frames' worth of the
+    activations), a fixed relevance: the data's share grows with N whatever the takes are
+    like; the residual variances become (tau v0 + N v_cv) / (tau + N), v0 the trained ones,
+    v_cv the held-out residuals' (per window position and FAP: each of ``folds`` predicted
+    by the layer adapted to the others)."""
     h = np.hstack([hidden(regression, x), np.ones((len(x), 1))])
     weights, bias = regression.layers[-1]
     prior = np.vstack([weights, bias[None]]).astype(np.float64)
     gram, cross = h.T @ h, h.T @ y
-    scale = np.trace(gram) / len(gram) / len(h)
-    held = np.zeros((len(taus),) + y.shape)
+    lam = tau * np.trace(gram) / len(gram) / len(h)
+    held = np.zeros(y.shape)
     for f in np.unique(folds):
         out = folds == f
-        g = gram - h[out].T @ h[out]
-        c = cross - h[out].T @ y[out]
-        for k, tau in enumerate(taus):
-            held[k][out] = h[out] @ map_layer(g, c, prior, tau * scale)
-    errors = ((held - y) ** 2).mean(axis=(1, 2))
-    best = int(np.argmin(errors))
-    tau = float(taus[best])
-    theta = map_layer(gram, cross, prior, tau * scale)
+        held[out] = h[out] @ map_layer(gram - h[out].T @ h[out], cross - h[out].T @ y[out],
+                                       prior, lam)
+    theta = map_layer(gram, cross, prior, lam)
     v0 = 1.0 / regression.precision.reshape(-1)
-    v_cv = ((held[best] - y) ** 2).mean(axis=0)
+    v_cv = ((held - y) ** 2).mean(axis=0)
     var = (tau * v0 + len(y) * v_cv) / (tau + len(y))
     layers = regression.layers[:-1] + [(theta[:-1].astype(weights.dtype),
                                         theta[-1].astype(bias.dtype))]
     adapted = hybrid_mod.WindowRegression(layers, (1.0 / var).reshape(regression.precision.shape),
                                           regression.alpha)
-    trained = float(((h @ prior - y) ** 2).mean())
-    return adapted, {"tau": tau, "cv_mse": dict(zip(map(str, taus), errors.tolist())),
-                     "trained_mse": trained}
+    return adapted, {"tau": float(tau), "cv_mse": float(v_cv.mean()),
+                     "trained_mse": float(((h @ prior - y) ** 2).mean())}
 
 
 def selected_subsets(bank, fs: windows.FrameSet, length: int) -> np.ndarray:
@@ -310,9 +308,9 @@ def adapt(ms, fs: windows.FrameSet, cfg: AdaptationConfig | None = None,
         raise ValueError(f"{ms.directory}: no {hybrid_mod.FILE}: nothing to adapt the "
                          "regression of (rerun the pipeline's hybrid rule)")
     audio, visual, take, centre = take_windows(fs, ms.window)
-    folds = cv_folds(take, cfg.max_folds)
+    folds = cv_folds(fs.source_ids()[take], cfg.max_folds)
     regression, record = adapt_regression(h.regression, audio.reshape(len(audio), -1),
-                                          visual.reshape(len(visual), -1), folds, cfg.taus)
+                                          visual.reshape(len(visual), -1), folds, cfg.tau)
     models, trust = {}, h.trust
     if cfg.fhmm_tau > 0:
         chosen = selected_subsets(ms.bank, fs, ms.window)
