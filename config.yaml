@@ -48,7 +48,7 @@ frontend:
   phone_features: none     # beside the MFCCs: none, pocketsphinx (offline only)
   augment: 2               # copies of each training take in other voices (schema default 0: none)
   augment_seed: 0
-  audio_rate: null         # Hz every WAV is resampled to; null: the training WAVs' usual rate
+  audio_rate: 16000        # Hz every WAV is resampled to (features 0-8 kHz); null: the training WAVs' usual rate
 
 clustering:
   n_pass1: 40              # visual k-means classes of single frames (pass 1)

@@ -283,9 +283,9 @@ def test_take_at_another_rate_is_resampled_to_the_corpus_rate(one_take):
     from scipy.signal import resample_poly
     c, w = one_take
     rate, x = wavfile.read(w)
-    ref, _ = _run(c, w)
+    ref, _ = _run(c, w, audio_rate=None)
     wavfile.write(w, 48000, resample_poly(x.astype(float), 160, 147).astype(np.int16))
-    used_as_is, qc_as_is = _run(c, w)
+    used_as_is, qc_as_is = _run(c, w, audio_rate=None)
     table, qc = _run(c, w, audio_rate=rate)
     assert qc["status"] == "ok" and qc["wav_rate"] == 48000 and qc["audio_rate"] == rate
     assert "resampled from 48000 Hz to the corpus rate 44100 Hz" in qc["wav_notes"]

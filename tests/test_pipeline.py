@@ -514,6 +514,7 @@ def test_damaged_corpus_fails_exactly_its_bad_takes(tmp_path):
     _config(tmp_path)
     cfg = yaml.safe_load((tmp_path / "config.yaml").read_text())
     cfg["corpus"]["manifest"] = str(manifest)
+    cfg["frontend"]["audio_rate"] = None                 # the training WAVs' usual rate
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
     res = _snakemake(tmp_path, "--until", "prepare_summary")
     assert res.returncode == 0, res.stderr[-3000:]

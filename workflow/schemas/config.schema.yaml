@@ -321,11 +321,13 @@ properties:
         type:
         - integer
         - 'null'
-        description: 'sample rate (Hz) every take is resampled to before its MFCCs; null: the
+        description: 'sample rate (Hz) every take is resampled to before its MFCCs, and every
+          input of the trained models: 16000 keeps the features to 0-8 kHz, a band most
+          recordings have, so that a 16 kHz WAV is heard as the training takes were; null: the
           most common rate of the training WAVs. Takes at another rate are resampled and counted
           (QC columns wav_rate, audio_rate, wav_notes)'
         minimum: 8000
-        default: null
+        default: 16000
   clustering:
     type: object
     description: subsets by visual k-means (passes 1 and 2) and audio sub-clusters

@@ -40,7 +40,7 @@ class FrontEndConfig:
     av_offset_s: float = 0.0
     max_length_mismatch_s: float = 0.1
     deltas: str = "centred"
-    audio_rate: int | None = None
+    audio_rate: int | None = 16000
     cmvn: str = "none"
     speaker_norm: str = "none"
     phone_features: str = "none"
