@@ -18,7 +18,7 @@ from scipy.io import wavfile
 from scipy.signal import resample_poly
 
 from avmap import cli, corpus
-from avmap.demo import generator
+from avmap.demo import generator, speakers
 from avmap.evaluation import adaptation as adaptation_curve
 from avmap.frontend import features
 from avmap.model import fhmm, modelset
@@ -46,6 +46,8 @@ SMALL_CLUSTERS = {"n_pass1": 6, "n_pass2": 6, "n_audio": 3, "min_windows": 15}
 
 def _config(workdir: Path, methods: str = "core", **demo) -> Path:
     cfg = yaml.safe_load((REPO / "config.yaml").read_text())
+    # espeak-ng's voices alone: the same corpus whether or not Festival is installed
+    cfg["corpus"]["demo"]["speakers"] = [dict(d) for d in speakers.DEFAULT_SPEAKERS]
     cfg["corpus"]["demo"].update(demo)
     cfg["synthesis"]["methods"] = methods
     cfg["clustering"].update(SMALL_CLUSTERS)
@@ -55,12 +57,20 @@ def _config(workdir: Path, methods: str = "core", **demo) -> Path:
     return workdir / "config.yaml"
 
 
+def _default_batches() -> int:
+    """The default config's front-end jobs: ceil(takes / utterances_per_job), the takes of
+    the speakers whose voices are installed (125 with espeak-ng's alone, 64 per job: 2)."""
+    cfg = yaml.safe_load((REPO / "config.yaml").read_text())
+    takes = generator.plan(generator.DemoConfig.from_dict(cfg["corpus"]["demo"]))
+    return -(-len(takes) // cfg["utterances_per_job"])
+
+
 def test_dry_run_of_the_default_config_shows_the_dag(tmp_path):
     shutil.copy(REPO / "config.yaml", tmp_path / "config.yaml")
     res = _snakemake(tmp_path, "-n")
     assert res.returncode == 0, res.stderr
     jobs = _jobs(res.stdout + res.stderr)
-    assert jobs["demo_corpus"] == 1 and jobs["prepare_batch"] == 2  # 125 takes, 64 per job
+    assert jobs["demo_corpus"] == 1 and jobs["prepare_batch"] == _default_batches()
     assert jobs["prepare_summary"] == 1 and jobs["visual_classes"] == 1
     assert jobs["train_shard"] == 8 and jobs["training_summary"] == 1
 
@@ -74,7 +84,7 @@ def test_cluster_profiles_build_the_dag(tmp_path, profile):
     assert res.returncode == 0, res.stderr[-3000:]
     out = res.stdout + res.stderr
     jobs = _jobs(out)
-    assert jobs["train_shard"] == 8 and jobs["prepare_batch"] == 2     # the parallel units
+    assert jobs["train_shard"] == 8 and jobs["prepare_batch"] == _default_batches()
     shard = out[out.index("rule train_shard:"):]
     shard = shard[:shard.index("\n\n")]
     assert "runtime=120" in shard and "mem_mb=2000" in shard        # the rule's own resources

@@ -228,3 +228,49 @@ def test_a_warped_filter_bank_hears_a_voice_as_the_unwarped_one_hears_another():
     ref = features.mfcc39(tone(1500), rate)[:, 1:13].mean(0)
     other = features.mfcc39(tone(1650), rate)[:, 1:13].mean(0)
     assert np.linalg.norm(high - ref) < 0.3 * np.linalg.norm(other - ref)
+
+
+FESTIVAL_VOICES = ("cmu_us_slt_arctic_hts", "ked_diphone", "kal_diphone")
+
+
+@pytest.mark.parametrize("voice", FESTIVAL_VOICES)
+def test_a_festival_voice_speaks_a_take_with_its_phoneme_times(voice):
+    """A voice built from a person's recordings: the same bytes twice, every phone one the
+    lip model knows, the phones' times inside the speech, the speaking rate followed."""
+    from avmap.demo import articulation, tts
+    if tts.festival_missing(voice):
+        pytest.skip(f"{voice}: {tts.festival_missing(voice)}")
+    sp = speakers.Speaker(name="x", voice=f"festival:{voice}")
+    cfg = generator.DemoConfig(speakers=[dict(name="x", voice=f"festival:{voice}")])
+    text = "She sells sea shells by the sea shore."
+    take = lambda: generator.synthesize_take(text, cfg, np.random.default_rng(0), False,
+                                             speaker=sp)
+    a, b = take(), take()
+    assert np.array_equal(a["audio"], b["audio"]) and a["phonemes"] == b["phonemes"]
+    names = [p for p, _ in a["phonemes"]]
+    assert set(names) <= set(tts.FESTIVAL_TO_ESPEAK.values()), names
+    assert {"S", "s", "b"} <= set(names)                       # sh, s, b of the text
+    assert {articulation.phoneme_class(p) for p in names} >= {"bilabial", "postalveolar",
+                                                             "coronal", "spread"}
+    times = [t for _, t in a["phonemes"]]
+    assert times == sorted(times) and times[-1] < len(a["audio"]) / cfg.audio_rate
+    fast = tts.engine(f"festival:{voice}").synthesize(text, words_per_minute=220)
+    slow = tts.engine(f"festival:{voice}").synthesize(text, words_per_minute=130)
+    assert len(slow.audio) / slow.rate > 1.3 * len(fast.audio) / fast.rate
+
+
+def test_a_speaker_whose_voice_is_not_installed_is_left_out_and_named():
+    cfg = generator.DemoConfig(speakers=[
+        *[dict(d) for d in speakers.DEFAULT_SPEAKERS],
+        dict(name="zed", role="new", voice="festival:no_such_voice")])
+    assert "zed" not in {s.name for s in cfg.speaker_list()}
+    from avmap.demo import tts
+    assert cfg.speakers_left_out() == {"zed": tts.missing("festival:no_such_voice")}
+    assert "Festival" in cfg.speakers_left_out()["zed"] or "festival" in \
+        cfg.speakers_left_out()["zed"]
+    assert not any(t.speaker == "zed" for t in generator.plan(cfg))
+    only = generator.DemoConfig(speakers=[dict(name="zed", voice="festival:no_such_voice")])
+    with pytest.raises(ValueError, match="no speaker of role train; zed left out"):
+        only.speaker_list()
+    with pytest.raises(ValueError, match="Festival voice .* has no variant"):
+        speakers.Speaker.from_dict(dict(name="y", voice="festival:kal_diphone", variant="f1"))

@@ -34,6 +34,7 @@ from avmap.corpus import SAFE_ID, Utterance, write_manifest
 from avmap.demo import articulation, face, realism, speakers as speakers_mod
 from avmap.frontend import fap, features, voice as voice_mod
 from avmap.frontend.phones import arpabet_of_espeak, write_phones
+from avmap.demo import tts as tts_mod
 from avmap.demo.tts import Espeak
 
 log = logging.getLogger(__name__)
@@ -107,15 +108,27 @@ class DemoConfig:
         return cfg
 
     def speaker_list(self) -> list[speakers_mod.Speaker]:
-        """The speakers, checked: unique safe names, at least one of role train."""
+        """The speakers whose voices are installed (:meth:`speakers_left_out` names the
+        others), checked: unique safe names, at least one of role train."""
+        out = [s for s in self._configured() if tts_mod.missing(s.voice) is None]
+        if not any(s.role == "train" for s in out):
+            raise ValueError("corpus.demo.speakers: no speaker of role train"
+                             + "".join(f"; {n} left out: {why}"
+                                       for n, why in self.speakers_left_out().items()))
+        return out
+
+    def speakers_left_out(self) -> dict[str, str]:
+        """{name: why} of the configured speakers whose voice is not installed here (a
+        Festival voice without Festival): the corpus is made of the others."""
+        return {s.name: why for s in self._configured() if (why := tts_mod.missing(s.voice))}
+
+    def _configured(self) -> list[speakers_mod.Speaker]:
         out = [s if isinstance(s, speakers_mod.Speaker) else speakers_mod.Speaker.from_dict(s)
                for s in self.speakers]
         names = [s.name for s in out]
         bad = [n for n in names if not SAFE_ID.fullmatch(str(n))]
         if bad or len(set(names)) < len(names):
             raise ValueError(f"corpus.demo.speakers: names must be unique safe ids, got {names}")
-        if not any(s.role == "train" for s in out):
-            raise ValueError("corpus.demo.speakers: no speaker of role train")
         return out
 
     def realism_switches(self) -> realism.Realism:
@@ -312,11 +325,13 @@ def synthesize_take(text: str, cfg: DemoConfig, rng: np.random.Generator, long_g
     st = realism.STYLES[style]
     wpm, pitch, pitch_range = rng.uniform(150, 190), rng.uniform(38, 62), rng.uniform(35, 65)
     wpm, pitch = wpm * sp.rate, pitch - 50 + sp.pitch
-    variant = sp.variant or (st.variant if r.styles else "")
-    tts = Espeak(sp.voice + (f"+{variant}" if variant else ""))
+    festival = sp.voice.startswith(tts_mod.FESTIVAL)
+    variant = sp.variant or (st.variant if r.styles and not festival else "")
+    tts = tts_mod.engine(sp.voice, variant)
     if r.styles:
         wpm, pitch, pitch_range = wpm * st.rate, pitch - 50 + st.pitch, pitch_range - 50 + st.pitch_range
     markup = realism.speech_markup(text, rr) if r.take_variation else None
+    markup = markup if tts.takes_markup else None
     speech = tts.synthesize(markup or text, words_per_minute=int(wpm),
                             pitch=int(np.clip(pitch, 0, 100)),
                             pitch_range=int(np.clip(pitch_range, 0, 100)), ssml=bool(markup))
@@ -561,6 +576,9 @@ def generate(out_dir: str | Path, cfg: DemoConfig, processes: int = 2) -> Path:
     out = Path(out_dir)
     for sub in ("c3d", "wav", "truth", "phones"):
         (out / sub).mkdir(parents=True, exist_ok=True)
+    left_out = cfg.speakers_left_out()
+    for name, why in left_out.items():
+        log.warning("demo corpus: speaker %s left out: %s", name, why)
     rows = _isolated(_make_utterance, _tasks(out, cfg), processes)
     write_manifest(out / "manifest.csv", rows)
     faces = {}
@@ -570,7 +588,8 @@ def generate(out_dir: str | Path, cfg: DemoConfig, processes: int = 2) -> Path:
                           face.scaled_neutral(ls.size, ls.mouth_width).items()})
         faces[sp.name] = {"role": sp.role, "mns_mm": units["MNS"] * 1024,
                           "mw_mm": units["MW"] * 1024}
-    info = {"settings": asdict(cfg), "markers": markers_for(cfg.marker_set), "speakers": faces}
+    info = {"settings": asdict(cfg), "markers": markers_for(cfg.marker_set), "speakers": faces,
+            "speakers_left_out": left_out}
     (out / "corpus.json").write_text(json.dumps(info, indent=1))
     log.info("demo corpus: %d utterances in %s", len(rows), out)
     return out / "manifest.csv"

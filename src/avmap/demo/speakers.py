@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from avmap import settings
+from avmap.demo import tts
 from avmap.demo.articulation import CLASSES, PARAMS, class_aperture, class_targets
 
 ROLES = ("train", "new")
@@ -34,9 +35,12 @@ IRREPRODUCIBLE_VARIANTS = ("f2", "f3", "f5")
 class Speaker:
     """One demo speaker (an entry of ``corpus.demo.speakers``).
 
-    voice: espeak-ng voice (e.g. en-us, en-gb-x-rp, en-gb-scotland, en-029, en-us-nyc);
-    variant: espeak-ng variant (f1-f5, m1-m7, ...; empty: the speaking style's); pitch: espeak-ng
-    base pitch 0-100; rate: factor on the speaking rate; vtl: vocal-tract length warp (every
+    voice: espeak-ng voice (e.g. en-us, en-gb-x-rp, en-gb-scotland, en-029, en-us-nyc), or
+    ``festival:<voice>``, a Festival voice built from a person's recordings
+    (:class:`avmap.demo.tts.Festival`: e.g. ``festival:cmu_us_slt_arctic_hts``, a woman;
+    ``festival:kal_diphone``, ``festival:ked_diphone``, men);
+    variant: espeak-ng variant (f1-f5, m1-m7, ...; empty: the speaking style's; none for
+    Festival); pitch: espeak-ng base pitch 0-100 (a Festival voice keeps its own); rate: factor on the speaking rate; vtl: vocal-tract length warp (every
     frequency x vtl); tilt_db: spectral tilt in dB per octave; rt60_s: the room's reverberation
     time (0: dry); snr_db: pink background noise below the speech (dB); size: the face's
     scale (lip dimensions, FAPU); seed: seeds the speaker's lip style (:class:`LipStyle`).
@@ -63,6 +67,9 @@ class Speaker:
             raise ValueError(f"corpus.demo.speakers: {sp.name}: espeak-ng variant "
                              f"{sp.variant!r} does not give the same audio twice; choose "
                              "another (e.g. f1, f4, m1-m7)")
+        if sp.voice.startswith(tts.FESTIVAL) and sp.variant:
+            raise ValueError(f"corpus.demo.speakers: {sp.name}: a Festival voice "
+                             f"({sp.voice}) has no variant (got {sp.variant!r})")
         if sp.role not in ROLES:
             raise ValueError(f"corpus.demo.speakers: {sp.name}: role {sp.role!r} is not one "
                              f"of {ROLES}")
