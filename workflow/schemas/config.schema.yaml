@@ -149,7 +149,7 @@ properties:
             default: true
           speakers:
             type: array
-            description: 'who speaks (avmap.demo.speakers): each a voice and a face of its own. Role train: takes of the training sentences go round these speakers, each reads every test sentence (test: within speaker); role new: reads the test sentences (the new_speaker split) and adaptation_takes training sentences (the adaptation split)'
+            description: 'who speaks (avmap.demo.speakers): each a voice and a face of its own. Role train: takes of the training sentences go round these speakers, each reads every test sentence (test: within speaker); role new: reads the test sentences (the new_speaker split) and adaptation_takes training sentences (the adaptation split). The default is espeak-ng''s five, which need nothing beyond the Python packages; config.yaml adds three Festival voices'
             minItems: 1
             default: [{name: ava, role: train, voice: en-us, variant: f1, pitch: 62, rate: 1.0, vtl: 1.08, tilt_db: 0.0, rt60_s: 0.0, snr_db: 45.0, size: 0.95, seed: 1}, {name: ben, role: train, voice: en-gb-x-rp, variant: m3, pitch: 42, rate: 0.95, vtl: 0.95, tilt_db: -2.0, rt60_s: 0.25, snr_db: 35.0, size: 1.05, seed: 2}, {name: cal, role: train, voice: en-us-nyc, variant: m1, pitch: 48, rate: 1.08, vtl: 1.0, tilt_db: 1.5, rt60_s: 0.0, snr_db: 40.0, size: 1.0, seed: 3}, {name: dee, role: new, voice: en-gb-scotland, variant: f4, pitch: 58, rate: 0.92, vtl: 1.14, tilt_db: -3.0, rt60_s: 0.4, snr_db: 25.0, size: 0.9, seed: 4}, {name: eli, role: new, voice: en-029, variant: m7, pitch: 40, rate: 1.05, vtl: 0.9, tilt_db: 2.5, rt60_s: 0.15, snr_db: 20.0, size: 1.1, seed: 5}]
             items:
@@ -160,9 +160,9 @@ properties:
               properties:
                 name: {type: string, description: 'the speaker id (letters, digits, _ and -; in utterance ids)', pattern: '^[A-Za-z0-9_-]+$'}
                 role: {type: string, description: 'train (training, validation and test takes) or new (new_speaker and adaptation takes)', enum: [train, new], default: train}
-                voice: {type: string, description: 'espeak-ng voice (accent), e.g. en-us, en-gb-x-rp, en-gb-scotland, en-029, en-us-nyc', default: en-us}
+                voice: {type: string, description: 'espeak-ng voice (accent), e.g. en-us, en-gb-x-rp, en-gb-scotland, en-029, en-us-nyc; or festival:<voice>, a Festival voice built from a person''s recordings (festival:cmu_us_slt_arctic_hts, a woman; festival:ked_diphone, festival:kal_diphone, men; Debian packages that make voices installs): a speaker whose voice is not installed is left out, logged and listed in corpus.json', default: en-us}
                 variant: {type: string, description: 'espeak-ng voice variant (f1, f4, m1-m7, ...; f2, f3, f5 are refused: their audio differs from run to run); empty: the speaking style''s', default: ''}
-                pitch: {type: integer, description: 'espeak-ng base pitch (0-100)', minimum: 0, maximum: 100, default: 50}
+                pitch: {type: integer, description: 'espeak-ng base pitch (0-100; a Festival voice keeps its own)', minimum: 0, maximum: 100, default: 50}
                 rate: {type: number, description: factor on the speaking rate, exclusiveMinimum: 0, default: 1.0}
                 vtl: {type: number, description: 'vocal-tract length warp by resampling: every frequency x vtl, durations / vtl', minimum: 0.7, maximum: 1.4, default: 1.0}
                 tilt_db: {type: number, description: 'spectral tilt about 1 kHz (dB per octave; positive: brighter)', default: 0.0}
