@@ -1,6 +1,7 @@
 from pathlib import Path
 
 from snakemake.exceptions import WorkflowError
+from snakemake.logging import logger
 
 from avmap import corpus as _corpus
 from avmap.demo import generator as _generator
@@ -16,6 +17,8 @@ if DEMO:
         DEMO_CFG = _generator.DemoConfig.from_dict(config["corpus"]["demo"])
     except ValueError as _err:
         raise WorkflowError(str(_err))
+    for _name, _why in DEMO_CFG.speakers_left_out().items():
+        logger.warning(f"demo corpus: speaker {_name} left out: {_why}")
     _PLAN = _generator.plan(DEMO_CFG)
     UTTERANCES = {t.utterance: t for t in _PLAN}
     _SPLITS = {t.split for t in _PLAN}
