@@ -19,7 +19,7 @@ browser:
 	   chromium chromium-driver) >/dev/null 2>&1 && echo "installed chromium" || \
 	  echo "chromium not installed (needs root and apt-get): the browser test will skip"; }
 
-# Festival and its voices built from people's recordings, for the demo's speakers fay, gus and
+# Festival and its voices built from people's recordings, for the demo's speakers gus, fay and
 # hal (Debian packages; needs root: elsewhere the demo leaves those speakers out and says so).
 FESTIVAL_VOICES := festvox-us-slt-hts festvox-kdlpc16k festvox-kallpc16k
 voices:

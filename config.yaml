@@ -25,14 +25,16 @@ corpus:
     # festival:<voice>: a voice built from a person's recordings (Debian packages festival,
     # festvox-us-slt-hts, festvox-kdlpc16k, festvox-kallpc16k; `make voices` installs them);
     # where one is not installed its speaker is left out, said in the log and corpus.json.
+    # At most 4 training speakers with 5 repetitions: the validation take's speaker then
+    # read the same sentence in training (take r of sentence s: training speaker (s + r) mod n).
     speakers:
       - {name: ava, role: train, voice: en-us, variant: f1, pitch: 62, rate: 1.0, vtl: 1.08, tilt_db: 0.0, rt60_s: 0.0, snr_db: 45.0, size: 0.95, seed: 1}
       - {name: ben, role: train, voice: en-gb-x-rp, variant: m3, pitch: 42, rate: 0.95, vtl: 0.95, tilt_db: -2.0, rt60_s: 0.25, snr_db: 35.0, size: 1.05, seed: 2}
       - {name: cal, role: train, voice: en-us-nyc, variant: m1, pitch: 48, rate: 1.08, vtl: 1.0, tilt_db: 1.5, rt60_s: 0.0, snr_db: 40.0, size: 1.0, seed: 3}
       - {name: dee, role: new, voice: en-gb-scotland, variant: f4, pitch: 58, rate: 0.92, vtl: 1.14, tilt_db: -3.0, rt60_s: 0.4, snr_db: 25.0, size: 0.9, seed: 4}
       - {name: eli, role: new, voice: en-029, variant: m7, pitch: 40, rate: 1.05, vtl: 0.9, tilt_db: 2.5, rt60_s: 0.15, snr_db: 20.0, size: 1.1, seed: 5}
-      - {name: fay, role: train, voice: "festival:cmu_us_slt_arctic_hts", rate: 1.0, vtl: 1.0, tilt_db: 0.0, rt60_s: 0.2, snr_db: 40.0, size: 0.95, seed: 6}
       - {name: gus, role: train, voice: "festival:ked_diphone", rate: 1.0, vtl: 1.0, tilt_db: -1.0, rt60_s: 0.0, snr_db: 35.0, size: 1.05, seed: 7}
+      - {name: fay, role: new, voice: "festival:cmu_us_slt_arctic_hts", rate: 1.0, vtl: 1.0, tilt_db: 0.0, rt60_s: 0.2, snr_db: 40.0, size: 0.95, seed: 6}
       - {name: hal, role: new, voice: "festival:kal_diphone", rate: 1.0, vtl: 1.0, tilt_db: 1.0, rt60_s: 0.3, snr_db: 30.0, size: 1.0, seed: 8}
 
 frontend:
