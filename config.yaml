@@ -107,7 +107,7 @@ baselines:
 
 adaptation:                # avmap adapt, and the curve on the adaptation split (results/adaptation.csv)
   takes: [0, 1, 3, 10]     # adaptation takes per new speaker the curve measures
-  tau: 3000.0              # regression prior weight (frames), fixed: more takes, more adaptation
+  tau: 300.0               # regression prior weight (frames), fixed: more takes, more adaptation
   fhmm_tau: 5.0            # relevance (frames) of the Fused HMMs' trained visual / coupling means
   audio: none              # audio transform beside the lips: none, fmllr, fmllr-diag
   voice: fmllr-diag        # audio transform of a voice alone (avmap adapt --wav)

@@ -3,7 +3,7 @@ speaker's new_speaker takes after adapting it to 0, 1, 3 and 10 of that speaker'
 takes (avmap adapt: to the face from lips and audio, and to the voice from audio alone),
 beside the within-speaker test ACC of the model set as trained.
 
-    python benchmarks/adaptation.py --results results [--takes 0 1 3 10] [--tau 3000] [--fhmm-tau 5]
+    python benchmarks/adaptation.py --results results [--takes 0 1 3 10] [--tau 300] [--fhmm-tau 5]
         [--audio none] [--voice fmllr-diag] [--methods fhmmi-hybrid-trajectory ...] [--record]
 
 Reads results/models, results/frames and results/metrics.csv (the test split's row).

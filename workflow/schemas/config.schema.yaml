@@ -612,7 +612,7 @@ properties:
         type: number
         description: weight (frames' worth of the hidden activations) of the regression prior centred on the trained output layer, a fixed relevance so that the adaptation takes' share grows with their number
         exclusiveMinimum: 0
-        default: 3000.0
+        default: 300.0
       fhmm_tau:
         type: number
         description: relevance (frames) of the Fused HMMs' trained visual and coupling means in their MAP update; 0 leaves the Fused HMMs as trained

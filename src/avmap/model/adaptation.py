@@ -46,7 +46,7 @@ KEY = "adaptation"
 #: Audio adaptations: none, or feature-space MLLR.
 AUDIO = ("none", "fmllr", "fmllr-diag")
 #: The regression prior's default weight (frames' worth of the activations).
-TAU = 3000.0
+TAU = 300.0
 
 
 @dataclass
