@@ -465,8 +465,8 @@ def _every_damaged_model_file_is_refused(tmp_path: Path, models: str, wav: Path,
 
 
 def test_a_run_killed_mid_training_resumes_to_the_same_metrics(tmp_path):
-    """A run killed during training leaves Snakemake's lock: the next run is refused until
-    --unlock, and --rerun-incomplete then finishes it with a metrics.csv byte-identical to
+    """A run killed during training leaves Snakemake's lock (and any running job's outputs
+    incomplete): the next run is refused until --unlock, and --rerun-incomplete then finishes it with a metrics.csv byte-identical to
     an uninterrupted run's (the troubleshooting page says so)."""
     ref, run = tmp_path / "ref", tmp_path / "killed"
     for d in (ref, run):
@@ -486,7 +486,10 @@ def test_a_run_killed_mid_training_resumes_to_the_same_metrics(tmp_path):
     proc.wait()
     assert not (run / "results" / "metrics.csv").exists()
     res = _snakemake(run, "--until", "evaluate")
-    assert res.returncode != 0 and "cannot be locked" in res.stdout + res.stderr
+    # refused: for the lock, or (Snakemake checks this first) for the outputs of a job that
+    # was running beside training, depending on which jobs the kill caught
+    out = res.stdout + res.stderr
+    assert res.returncode != 0 and ("cannot be locked" in out or "Incomplete files" in out)
     assert _snakemake(run, "--unlock").returncode == 0
     res = _snakemake(run, "--until", "evaluate", "--rerun-incomplete")
     assert res.returncode == 0, res.stderr[-3000:]
