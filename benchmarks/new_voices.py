@@ -14,29 +14,22 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
 import _record  # noqa: E402
+import _run  # noqa: E402
 
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from avmap import corpus  # noqa: E402
 from avmap.evaluation import scoring  # noqa: E402
 from avmap.frontend import features  # noqa: E402
-from avmap.model import modelset  # noqa: E402
 from avmap.synthesis import guard, synthesize, vtln  # noqa: E402
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--results", default="results")
-    ap.add_argument("--splits", nargs="+", default=["new_speaker", "test"])
-    ap.add_argument("--manifest", help="the corpus manifest (default: the demo corpus's)")
+    _run.add_flags(ap, ["new_speaker", "test"])
     args = ap.parse_args()
     results = Path(args.results)
-    ms = modelset.open_model_set(results / "models")
-    manifest = Path(args.manifest or results / "corpus" / "manifest.csv")
-    rows = [r for r in corpus.read_manifest(manifest) if r.split in args.splits]
-    truth = pd.concat([pd.read_parquet(p) for p in sorted((results / "frames").glob("*.parquet"))],
-                      ignore_index=True)
+    ms, manifest, rows, truth = _run.open_run(args)
     st, method, bank = ms.standardiser, ms.default_method, ms.bank
     preds, notes = [], []
     for r in rows:
