@@ -40,8 +40,8 @@ class Speaker:
     (:class:`avmap.demo.tts.Festival`: e.g. ``festival:cmu_us_slt_arctic_hts``, a woman;
     ``festival:kal_diphone``, ``festival:ked_diphone``, men);
     variant: espeak-ng variant (f1-f5, m1-m7, ...; empty: the speaking style's; none for
-    Festival); pitch: espeak-ng base pitch 0-100 (a Festival voice keeps its own); rate: factor on the speaking rate; vtl: vocal-tract length warp (every
-    frequency x vtl); tilt_db: spectral tilt in dB per octave; rt60_s: the room's reverberation
+    Festival); pitch: espeak-ng base pitch 0-100 (a Festival voice keeps its own); rate:
+    factor on the speaking rate; vtl: vocal-tract length warp (every frequency x vtl); tilt_db: spectral tilt in dB per octave; rt60_s: the room's reverberation
     time (0: dry); snr_db: pink background noise below the speech (dB); size: the face's
     scale (lip dimensions, FAPU); seed: seeds the speaker's lip style (:class:`LipStyle`).
     """

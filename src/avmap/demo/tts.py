@@ -23,9 +23,8 @@ import threading
 from dataclasses import dataclass
 from pathlib import Path
 
-from scipy.io import wavfile
-
 import numpy as np
+from scipy.io import wavfile
 
 _EVENT_LIST_TERMINATED = 0
 _EVENT_PHONEME = 7
@@ -194,9 +193,8 @@ class Festival:
     """A Festival voice, e.g. ``kal_diphone``, ``ked_diphone``, ``cmu_us_slt_arctic_hts``.
 
     The speaking rate is Festival's duration stretch (an HTS voice's speech rate); pitch is
-    the voice's own (the
-    demo's vocal-tract warp moves it with the formants), and markup is not read: a take's
-    rate varies, its words' rates and pauses do not (as espeak-ng's do).
+    the voice's own (the demo's vocal-tract warp moves it with the formants), and markup is
+    not read: a take's rate varies, its words' rates and pauses do not (as espeak-ng's do).
     """
 
     takes_markup = False
