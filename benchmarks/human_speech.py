@@ -35,23 +35,30 @@ STATS = ("aperture_energy_r", "step_p95", "width_speed_lag_ms", "hf_pct")
 EXPERTS = ("ridge", "mlp")
 
 
-def method_frames(ms, directory: Path, z: np.ndarray, method: str) -> np.ndarray:
-    """One method's FAPs (T, Dv), FAPU, from standardised audio ``z`` (T, Da): a method of
-    the registry, or the centre frame of a stored window regression (:data:`EXPERTS`)."""
+def load_experts(ms, directory: Path, methods: list[str]) -> dict:
+    """{name: WindowRegression} of the :data:`EXPERTS` among ``methods``, read once."""
     st = ms.standardiser
-    if method in EXPERTS:
-        reg = hybrid.WindowRegression.load(directory / f"expert_{method}.npz", ms.window,
-                                           len(st.audio_columns), len(st.visual_columns))
-        out = reg.prior(windows.pad_edges(z, ms.window // 2))[:, ms.window // 2]
+    return {m: hybrid.WindowRegression.load(directory / f"expert_{m}.npz", ms.window,
+                                            len(st.audio_columns), len(st.visual_columns))
+            for m in methods if m in EXPERTS}
+
+
+def method_frames(ms, experts: dict, z: np.ndarray, method: str) -> np.ndarray:
+    """One method's FAPs (T, Dv), FAPU, from standardised audio ``z`` (T, Da): a method of
+    the registry, or the centre frame of a stored window regression (``experts``,
+    :func:`load_experts`)."""
+    st = ms.standardiser
+    if method in experts:
+        out = experts[method].prior(windows.pad_edges(z, ms.window // 2))[:, ms.window // 2]
     else:
         out = synthesize.synthesize_method(ms.bank, z, ms.synthesis, method, ms.window,
                                            dynamics=ms.dynamics(), hybrid=ms.hybrid())
     return out * st.visual_std + st.visual_mean
 
 
-def take_tables(ms, directory: Path, path: Path, methods: list[str]):
-    """One recording synthesised unwarped by each of ``methods`` (None: the model set's
-    default): {method: frame table with the predicted FAPs and the recording's own
+def take_tables(ms, experts: dict, path: Path, methods: list[str]):
+    """One recording synthesised unwarped by each of ``methods`` (experts: as for
+    :func:`method_frames`): {method: frame table with the predicted FAPs and the recording's own
     (unnormalised) audio features}, its voice score, the warp
     :func:`avmap.synthesis.vtln.choose_warp` would choose, its seconds."""
     x, rate = features.read_wav(path)
@@ -60,8 +67,8 @@ def take_tables(ms, directory: Path, path: Path, methods: list[str]):
     z = vtln.standardised_features(ms, x, rate, 1.0, shapes)
     raw = features.utterance_features(x, rate, ms.deltas)
     tables = {}
-    for method in methods or [ms.default_method]:
-        t = pd.DataFrame(method_frames(ms, directory, z, method),
+    for method in methods:
+        t = pd.DataFrame(method_frames(ms, experts, z, method),
                          columns=ms.standardiser.visual_columns)
         t[list(features.FEATURE_COLUMNS)] = raw[:len(t)]
         tables[method] = t.assign(utterance=path.stem, split="test", frame=np.arange(len(t)),
@@ -82,8 +89,10 @@ def main():
     for item in args.models:
         name, _, directory = item.partition("=")
         ms = modelset.open_model_set(directory)
+        methods = args.methods or [ms.default_method]
+        experts = load_experts(ms, Path(directory), methods)
         for wav in args.wav:
-            tables, score, warp, seconds = take_tables(ms, Path(directory), wav, args.methods)
+            tables, score, warp, seconds = take_tables(ms, experts, wav, methods)
             for method, t in tables.items():
                 stats = corpus_stats.corpus_statistics(t, {}, window=ms.window)
                 rows.append({"models": name, "method": method, "recording": wav.name,

@@ -211,8 +211,9 @@ def _takes_with_copies(rng, n_takes=10, copies=2, frames=60, da=12):
 
 def test_held_out_folds_keep_a_take_with_its_augmented_copies():
     """Folds over utterances put a take's copies in the folds beside it, so every held-out
-    take is memorised from its copies: the ridge's cross-validation then picks its smallest
-    penalty though nothing generalises. Folds by source take see that and pick the largest."""
+    take is memorised from its copies: the ridge's cross-validation then picks a small
+    penalty (10 of 0.1 .. 1e5) though nothing generalises. Folds by source take see that and
+    pick the largest."""
     fs = _takes_with_copies(np.random.default_rng(3))
     x, _, _, utterance = baselines.training_pairs(fs, 13)
     groups = fs.source_ids()[utterance]

@@ -214,9 +214,9 @@ def _blocks(rows: np.ndarray) -> list:
 def held_out_rows(groups: np.ndarray, n_folds: int, max_rows: int):
     """(fit rows, held-out rows) for training a network with early stopping: the held-out
     ones are the rows of fold 0's takes (:func:`folds`: held-out takes with their augmented
-    copies, not frames, whose neighbours 10 ms away are near copies), the fit ones those of the other folds (all
-    rows with one utterance); both every k-th row, k the smallest leaving at most
-    ``max_rows``."""
+    copies, not frames, whose neighbours 10 ms away are near copies), the fit ones those of
+    the other folds (all rows with one utterance); both every k-th row, k the smallest
+    leaving at most ``max_rows``."""
     out = folds(groups, n_folds) == 0
     k = max(1, -(-len(groups) // max_rows))
     fit_rows = (np.flatnonzero(~out) if (~out).any() else np.flatnonzero(out))[::k]

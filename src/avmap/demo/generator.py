@@ -31,11 +31,9 @@ from scipy.spatial.transform import Rotation
 
 from avmap import settings
 from avmap.corpus import SAFE_ID, Utterance, write_manifest
-from avmap.demo import articulation, face, realism, speakers as speakers_mod
+from avmap.demo import articulation, face, realism, speakers as speakers_mod, tts as tts_mod
 from avmap.frontend import fap, features, voice as voice_mod
 from avmap.frontend.phones import arpabet_of_espeak, write_phones
-from avmap.demo import tts as tts_mod
-from avmap.demo.tts import Espeak
 
 log = logging.getLogger(__name__)
 
@@ -464,7 +462,7 @@ def _isolated(fn, tasks, processes: int):
 
 def _phoneme_lists(args):
     voice, texts = args
-    tts = Espeak(voice)
+    tts = tts_mod.Espeak(voice)
     return [tts.phonemes(t) for t in texts]
 
 
