@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 $(VENV)/.installed: pyproject.toml
 	python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e ".[test,cluster,docs]"
+	$(PY) -m pip install --quiet -e ".[test,cluster,docs,encoder]"
 	$(PY) -m avmap.kernels
 	touch $@
 

@@ -90,6 +90,25 @@ NEUTRALS = (
 )
 
 
+#: With an encoder front end (frontend.audio), the basis of its states from the training takes.
+ENCODER_BASIS = (
+    f"{RESULTS}/features/encoder_basis.json"
+    if config["frontend"].get("audio", "mfcc") != "mfcc"
+    else []
+)
+
+
+def training_wavs(wildcards):
+    """The training takes' WAV files (a user's file that does not exist left out)."""
+    return [
+        w
+        for u, row in UTTERANCES.items()
+        if row.split == "train"
+        for _, w in [_files(u)]
+        if DEMO or Path(w).exists()
+    ]
+
+
 def all_c3d(wildcards):
     """Every take's C3D file (a user's file that does not exist left out, as in batch_inputs)."""
     return [c for c, _ in map(_files, UTTERANCES) if DEMO or Path(c).exists()]

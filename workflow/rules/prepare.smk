@@ -19,11 +19,33 @@ rule speaker_neutral:
         "../scripts/speaker_neutral.py"
 
 
+rule encoder_basis:
+    input:
+        wav=training_wavs,
+        manifest=MANIFEST,
+    output:
+        f"{RESULTS}/features/encoder_basis.json",
+    log:
+        f"{LOGS}/prepare/encoder_basis.log",
+    benchmark:
+        f"{LOGS}/benchmarks/encoder_basis.tsv"
+    conda:
+        "../envs/avmap.yaml"
+    resources:
+        mem_mb=2000,
+        runtime=60,
+    params:
+        frontend=config["frontend"],
+    script:
+        "../scripts/encoder_basis.py"
+
+
 rule prepare_batch:
     input:
         unpack(batch_inputs),
         manifest=MANIFEST,
         neutral=NEUTRALS,
+        basis=ENCODER_BASIS,
     output:
         table=f"{RESULTS}/frames/{{batch}}.parquet",
         qc=f"{RESULTS}/qc/frames/{{batch}}.csv",
@@ -34,7 +56,7 @@ rule prepare_batch:
     conda:
         "../envs/avmap.yaml"
     resources:
-        mem_mb=1000,
+        mem_mb=1500,
         runtime=30,
     params:
         utterances=lambda wc: BATCHES[wc.batch],
@@ -47,6 +69,7 @@ rule prepare_summary:
     input:
         tables=FRAME_TABLES,
         qc=FRAME_QC,
+        basis=ENCODER_BASIS,
     output:
         qc=report(
             f"{RESULTS}/qc/frames.csv",

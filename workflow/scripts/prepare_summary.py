@@ -9,7 +9,8 @@ import _log  # noqa: E402
 from avmap.frontend import frames  # noqa: E402
 
 _log.setup(snakemake)
-qc, stats = frames.summarise(snakemake.input.qc, snakemake.input.tables)
+basis = json.loads(Path(snakemake.input.basis).read_text()) if snakemake.input.basis else None
+qc, stats = frames.summarise(snakemake.input.qc, snakemake.input.tables, basis)
 qc.to_csv(snakemake.output.qc, index=False)
 Path(snakemake.output.norm).write_text(json.dumps(stats, indent=1))
 failed = qc[qc["status"] != "ok"]

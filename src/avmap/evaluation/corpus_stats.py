@@ -174,8 +174,17 @@ def _xcorr(x: np.ndarray, y: np.ndarray, max_lag: int = MAX_LAG) -> np.ndarray:
     return out
 
 
+def _static_columns(table: pd.DataFrame) -> list[str]:
+    """The audio columns the DTW of two takes compares: the static MFCCs (13) when the frame
+    table has them, else (an encoder front end) all of its audio columns."""
+    if all(c in table for c in STATIC):
+        return list(STATIC)
+    return [c for c in table.columns if c == ENERGY or c.startswith("w")]
+
+
 class _Take:
-    """One take's arrays: FAPs (T, F) with NaN where invalid, static MFCCs (T, 13), energy."""
+    """One take's arrays: FAPs (T, F) with NaN where invalid, static audio features
+    (:func:`_static_columns`), energy."""
 
     def __init__(self, t: pd.DataFrame, faps: list[str]):
         t = t.sort_values("frame")
@@ -185,7 +194,7 @@ class _Take:
         valid = t["valid"].to_numpy(bool)
         self.faps = t[faps].to_numpy(np.float64, copy=True)
         self.faps[~valid] = np.nan
-        self.static = t[list(STATIC)].to_numpy(np.float64)
+        self.static = t[_static_columns(t)].to_numpy(np.float64)
         self.energy = t[ENERGY].to_numpy(np.float64)
 
 
@@ -244,7 +253,8 @@ def _hf_power(x: np.ndarray, cutoff_hz: float = 8.0):
 
 def _standardiser(train: pd.DataFrame, faps: list[str]) -> windows.Standardiser:
     """z-scoring statistics of the FAPs and audio features of ``train``'s valid frames."""
-    cols = faps + list(features.FEATURE_COLUMNS)
+    cols = faps + (list(features.FEATURE_COLUMNS) if all(c in train for c in STATIC)
+                   else _static_columns(train))
     ok = train[train["valid"]]
     return windows.Standardiser.from_norm({"columns": cols, "mean": ok[cols].mean().tolist(),
                                            "std": ok[cols].std(ddof=0).clip(lower=1e-6).tolist()})

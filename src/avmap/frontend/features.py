@@ -18,7 +18,7 @@ from scipy.fftpack import dct
 from scipy.io import wavfile
 from scipy.signal import resample_poly
 
-from avmap.frontend import recognition
+from avmap.frontend import encoders, recognition, whisper
 
 log = logging.getLogger(__name__)
 
@@ -56,15 +56,16 @@ SPEAKER_PRIOR_FRAMES = 300
 PHONE_FEATURES = ("none", "pocketsphinx")
 
 
-def audio_columns(phone_features: str = "none") -> list[str]:
-    """The audio columns of a frame table: the 39 MFCC features, then with
+def audio_columns(phone_features: str = "none", audio: str = "mfcc") -> list[str]:
+    """The audio columns of a frame table: those of the front end ``audio``
+    (:mod:`avmap.frontend.encoders`; "mfcc": the 39 MFCC features), then with
     ``phone_features`` "pocketsphinx" the phone-shape columns
     (:data:`avmap.frontend.recognition.COLUMNS`)."""
     if phone_features not in PHONE_FEATURES:
         raise ValueError(f"frontend.phone_features: {phone_features!r} is not one of "
                          f"{PHONE_FEATURES}")
-    return list(FEATURE_COLUMNS) + (list(recognition.COLUMNS) if phone_features != "none"
-                                    else [])
+    return encoders.get(audio).columns() + (list(recognition.COLUMNS)
+                                            if phone_features != "none" else [])
 
 
 def speaker_statistics(feats: np.ndarray) -> dict:
@@ -245,15 +246,30 @@ def normalise_utterance(feats: np.ndarray, mode: str = "none") -> np.ndarray:
 
 def utterance_features(signal: np.ndarray, rate: float, deltas: str = "centred",
                        cmvn: str = "none", warp: float = 1.0, phone_features: str = "none",
-                       shapes: np.ndarray | None = None) -> np.ndarray:
-    """The audio features (T, len(audio_columns(phone_features))) of one utterance's
-    samples as the front end computes them: :func:`mfcc39` (with the filter bank's
-    vocal-tract ``warp``), then the per-utterance normalisation ``cmvn``; with
-    ``phone_features`` "pocketsphinx" the phone-shape columns beside them
+                       shapes: np.ndarray | None = None, audio: str = "mfcc",
+                       basis: dict | None = None, encoder_dir: str | None = None) -> np.ndarray:
+    """The audio features (T, len(audio_columns(phone_features, audio))) of one utterance's
+    samples as the front end computes them, T = :func:`frame_count`: with ``audio`` "mfcc"
+    :func:`mfcc39` (with the filter bank's vocal-tract ``warp``), with "whisper-base" the
+    log energy and the encoder's states reduced by ``basis``
+    (:func:`avmap.frontend.whisper.reduced`; the signal at 16 kHz, weights from
+    ``encoder_dir`` or the installed wheels); then the per-utterance normalisation ``cmvn``;
+    with ``phone_features`` "pocketsphinx" the phone-shape columns beside them
     (:func:`avmap.frontend.recognition.phone_features` of the signal as it is, or ``shapes``
     (T, 9) when the caller has them, e.g. for several warps of one signal)."""
-    feats = normalise_utterance(mfcc39(signal, rate, deltas, warp), cmvn)
-    if audio_columns(phone_features) == list(FEATURE_COLUMNS):
+    if audio == "mfcc":
+        feats = mfcc39(signal, rate, deltas, warp)
+    else:
+        encoders.get(audio)
+        if warp != 1.0:
+            raise ValueError(f"a vocal-tract warp ({warp}) is a filter-bank option of the "
+                             f"MFCC front end; the {audio} front end hears the voice as it is")
+        times = frame_times(frame_count(len(signal), rate))
+        x16, _ = to_rate(signal, int(rate), whisper.RATE)
+        feats = np.hstack([log_energy(signal, rate)[:, None],
+                           whisper.reduced(x16, basis, times, encoder_dir)])
+    feats = normalise_utterance(feats, cmvn)
+    if phone_features == "none":
         return feats
     if shapes is None:
         shapes = recognition.phone_features(signal, rate, frame_times(len(feats)))
@@ -300,14 +316,25 @@ def warped_filterbanks(nfft: int, rate: float, warp: float) -> np.ndarray:
     return np.stack([np.interp(h, f, band) for band in fb])
 
 
+def _power_spectra(signal: np.ndarray, rate: float) -> np.ndarray:
+    """Power spectra (T, nfft // 2 + 1) of the pre-emphasised (0.97), Hamming-windowed 25 ms
+    frames every 10 ms, as python_speech_features' mfcc computes them."""
+    frames = sigproc.framesig(sigproc.preemphasis(signal, 0.97), WIN_S * rate, STEP_S * rate,
+                              np.hamming)
+    return sigproc.powspec(frames, nfft_for(rate))
+
+
+def log_energy(signal: np.ndarray, rate: float) -> np.ndarray:
+    """The log frame energy (T,): feature a00 of every front end (MFCC's c0)."""
+    return np.log(np.maximum(_power_spectra(signal, rate).sum(1), np.finfo(float).eps))
+
+
 def _static_mfcc(signal: np.ndarray, rate: float, warp: float = 1.0) -> np.ndarray:
     """python_speech_features' mfcc with the settings of :func:`mfcc39` (appendEnergy, 26
     filters, lifter 22) through the filter bank of :func:`warped_filterbanks`: (T, N_CEPS);
     with warp 1 the same numbers as its ``mfcc``."""
     nfft = nfft_for(rate)
-    frames = sigproc.framesig(sigproc.preemphasis(signal, 0.97), WIN_S * rate, STEP_S * rate,
-                              np.hamming)
-    pspec = sigproc.powspec(frames, nfft)
+    pspec = _power_spectra(signal, rate)
     eps = np.finfo(float).eps
     energy = np.maximum(pspec.sum(1), eps)
     feat = np.log(np.maximum(pspec @ warped_filterbanks(nfft, rate, warp).T, eps))

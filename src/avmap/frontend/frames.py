@@ -14,7 +14,7 @@ from scipy.interpolate import CubicSpline
 from scipy.signal import butter, sosfiltfilt
 
 from avmap import corpus, settings
-from avmap.frontend import fap, features, mocap, phones, recognition, voice
+from avmap.frontend import encoders, fap, features, mocap, phones, recognition, voice, whisper
 
 log = logging.getLogger(__name__)
 
@@ -40,6 +40,8 @@ class FrontEndConfig:
     av_offset_s: float = 0.0
     max_length_mismatch_s: float = 0.1
     deltas: str = "centred"
+    audio: str = "mfcc"
+    encoder_dir: str | None = None
     audio_rate: int | None = 16000
     cmvn: str = "none"
     speaker_norm: str = "none"
@@ -57,7 +59,10 @@ class FrontEndConfig:
         if cfg.speaker_norm not in features.SPEAKER_NORM:
             raise ValueError(f"frontend.speaker_norm: {cfg.speaker_norm!r} is not one of "
                              f"{features.SPEAKER_NORM}")
-        features.audio_columns(cfg.phone_features)      # a clear error for an unknown value
+        features.audio_columns(cfg.phone_features, cfg.audio)   # a clear error for unknowns
+        if cfg.audio != "mfcc" and cfg.speaker_norm != "none":
+            raise ValueError(f"frontend.speaker_norm: {cfg.speaker_norm!r} normalises MFCCs; "
+                             f"the {cfg.audio} front end (frontend.audio) takes none")
         if cfg.neutral not in NEUTRAL_RULES:
             raise ValueError(f"frontend.neutral: {cfg.neutral!r} is not one of {NEUTRAL_RULES}")
         return cfg
@@ -216,19 +221,24 @@ def _fdp_tracks(m: mocap.Mocap, cfg: FrontEndConfig, qc: dict, ref: np.ndarray,
 
 def process_utterance(utt: str, split: str, c3d_path, wav_path, cfg: FrontEndConfig,
                       offset_s: float = 0.0, speaker: str = corpus.DEFAULT_SPEAKER,
-                      phones_path=None, speaker_neutral: dict | None = None):
+                      phones_path=None, speaker_neutral: dict | None = None,
+                      basis: dict | None = None):
     """Frame table and QC row of one utterance.
 
     speaker_neutral: with ``neutral: speaker``, the speaker's neutral face (FDP -> (3,) mm,
     :func:`speaker_neutrals`), which every FAP and FAPU of the take is measured from.
+    basis: with an encoder front end (``frontend.audio``), the basis of its states
+    (:func:`encoder_basis`).
 
     Returns (table, qc). The table has columns utterance, split, speaker, frame, time (s), valid,
-    the FAP columns the markers allow (FAPU), a00..a38, and with a phone alignment
+    the FAP columns the markers allow (FAPU), the audio columns
+    (:func:`avmap.frontend.features.audio_columns`), and with a phone alignment
     (``phones_path``, :mod:`avmap.frontend.phones`) mouth_shape: each frame's Rhubarb shape
     (qc["phones"]: the phones read); empty when the utterance failed, in which case
     qc["status"] is "failed" and qc["error"] says why.
     """
     qc = {"utterance": utt, "split": split, "speaker": speaker, "status": "ok", "error": "", "deltas": cfg.deltas,
+          "audio": cfg.audio,
           "cmvn": cfg.cmvn, "speaker_norm": cfg.speaker_norm,
           "phone_features": cfg.phone_features, "augmented": 0,
           "mocap_rate": np.nan,
@@ -246,11 +256,13 @@ def process_utterance(utt: str, split: str, c3d_path, wav_path, cfg: FrontEndCon
             raise ValueError(f"{c3d_path}: no neutral face of speaker {speaker!r} (none of its "
                              "takes could be read)")
         table = _process(utt, split, Path(c3d_path), Path(wav_path), cfg, offset_s, qc,
-                         speaker_neutral)
+                         speaker_neutral, basis)
         if phones_path:
             alignment = phones.read_phones(phones_path)
             qc["phones"] = sum(p != "sil" for _, _, p in alignment)
             table["mouth_shape"] = phones.frame_shapes(alignment, table["time"].to_numpy())
+    except whisper.EncoderError:
+        raise                     # the front end cannot run at all: no take can succeed
     except (mocap.MocapError, features.AudioError, ValueError) as exc:
         log.error("%s failed: %s", utt, exc)
         log.debug("%s", traceback.format_exc())
@@ -259,7 +271,8 @@ def process_utterance(utt: str, split: str, c3d_path, wav_path, cfg: FrontEndCon
     return table, qc
 
 
-def _process(utt, split, c3d_path, wav_path, cfg, offset_s, qc, speaker_neutral=None):
+def _process(utt, split, c3d_path, wav_path, cfg, offset_s, qc, speaker_neutral=None,
+             basis=None):
     m = mocap.read_c3d(c3d_path)
     qc.update(mocap_rate=m.rate, mocap_frames=m.points.shape[0], nan_samples=m.nan_samples,
               c3d_frames_missing=m.frames_missing)
@@ -271,7 +284,8 @@ def _process(utt, split, c3d_path, wav_path, cfg, offset_s, qc, speaker_neutral=
         log.warning("%s: %s", wav_path, notes[-1])
     qc["audio_rate"], qc["wav_notes"] = rate, "; ".join(notes)
     feats = features.utterance_features(signal, rate, cfg.deltas, cfg.cmvn,
-                                        phone_features=cfg.phone_features)
+                                        phone_features=cfg.phone_features, audio=cfg.audio,
+                                        basis=basis, encoder_dir=cfg.encoder_dir)
     offset = cfg.av_offset_s + offset_s
     audio_dur = len(signal) / rate
     mocap_dur = m.points.shape[0] / m.rate
@@ -314,12 +328,12 @@ def _process(utt, split, c3d_path, wav_path, cfg, offset_s, qc, speaker_neutral=
         table[col] = v.astype(np.float32)
     table = pd.concat([table, pd.DataFrame(feats.astype(np.float32),
                                            columns=features.audio_columns(
-                                               cfg.phone_features))], axis=1)
+                                               cfg.phone_features, cfg.audio))], axis=1)
     qc["frames"] = len(table)
     qc["frames_invalid"] = int((~valid).sum())
     table["source"] = utt
     if split == "train" and cfg.augment > 0:
-        copies = [_augmented_copy(table, signal, rate, keep, cfg, k)
+        copies = [_augmented_copy(table, signal, rate, keep, cfg, k, basis)
                   for k in range(1, cfg.augment + 1)]
         qc["augmented"] = len(copies)
         table = pd.concat([table] + copies, ignore_index=True)
@@ -330,18 +344,22 @@ def _process(utt, split, c3d_path, wav_path, cfg, offset_s, qc, speaker_neutral=
 
 
 def _augmented_copy(table: pd.DataFrame, signal: np.ndarray, rate: int, keep: np.ndarray,
-                    cfg: FrontEndConfig, k: int) -> pd.DataFrame:
+                    cfg: FrontEndConfig, k: int, basis: dict | None = None) -> pd.DataFrame:
     """Copy ``k`` of a training take's frame table with the audio of another voice
     (:func:`avmap.frontend.voice.random_voice`, seeded by augment_seed, the take and k): the
     same lips, frames and validity; utterance "{take}.aug{k}", speaker "{speaker}.aug{k}" (a
-    voice of its own for per-speaker normalisation), source the take."""
+    voice of its own for per-speaker normalisation), source the take. The voice's
+    vocal-tract warp is a filter-bank option of the MFCCs: an encoder front end hears the
+    copy's tilt, room and noise only."""
     utt = str(table["utterance"].iloc[0])
     rng = np.random.default_rng([cfg.augment_seed, zlib.crc32(utt.encode()), k])
     v = voice.random_voice(rng)
     feats = features.utterance_features(voice.augment(signal, rate, v, rng), rate, cfg.deltas,
-                                        cfg.cmvn, v["warp"], cfg.phone_features)[keep]
+                                        cfg.cmvn, v["warp"] if cfg.audio == "mfcc" else 1.0,
+                                        cfg.phone_features, audio=cfg.audio, basis=basis,
+                                        encoder_dir=cfg.encoder_dir)[keep]
     out = table.copy()
-    out[features.audio_columns(cfg.phone_features)] = feats.astype(np.float32)
+    out[features.audio_columns(cfg.phone_features, cfg.audio)] = feats.astype(np.float32)
     out["utterance"], out["speaker"] = f"{utt}.aug{k}", f"{table['speaker'].iloc[0]}.aug{k}"
     return out
 
@@ -434,11 +452,12 @@ def speaker_neutrals(rows, root, cfg: FrontEndConfig) -> dict:
     return out
 
 
-def process_batch(rows, root, cfg: FrontEndConfig, neutrals: dict | None = None):
+def process_batch(rows, root, cfg: FrontEndConfig, neutrals: dict | None = None,
+                  basis: dict | None = None):
     """Front end of several utterances in one job (manifest rows, paths relative to ``root``).
 
     neutrals: with ``neutral: speaker``, :func:`speaker_neutrals` of the corpus (default:
-    those of ``rows``). Returns (table of all their frames, QC table with one row per
+    those of ``rows``); basis: with an encoder front end, :func:`encoder_basis`. Returns (table of all their frames, QC table with one row per
     utterance); an utterance that fails has a QC row with its error and no frames, the others
     go on.
     """
@@ -450,7 +469,7 @@ def process_batch(rows, root, cfg: FrontEndConfig, neutrals: dict | None = None)
         table, qc = process_utterance(row.utterance, row.split, Path(root) / row.c3d,
                                       Path(root) / row.wav, cfg, row.offset_s, row.speaker,
                                       Path(root) / row.phones if row.phones else None,
-                                      own if cfg.neutral == "speaker" else None)
+                                      own if cfg.neutral == "speaker" else None, basis)
         tables.append(table)
         qcs.append(qc)
         log.info("%s: %s (%d of %d in this job)", row.utterance, qc["status"], len(qcs),
@@ -458,14 +477,42 @@ def process_batch(rows, root, cfg: FrontEndConfig, neutrals: dict | None = None)
     return pd.concat(tables, ignore_index=True), pd.DataFrame(qcs)
 
 
-def summarise(qc_paths, table_paths):
+def encoder_basis(rows, root, cfg: FrontEndConfig) -> dict:
+    """The basis that reduces the encoder's states (``frontend.audio``), fitted on the
+    training takes' audio (:func:`avmap.frontend.whisper.fit_basis`; their augmented copies
+    are not heard). rows: manifest rows, paths relative to ``root``; a take whose WAV cannot
+    be read is left out here (its own front-end job reports it), counted in "skipped"."""
+    encoders.get(cfg.audio)
+    if cfg.audio != whisper.NAME:
+        raise ValueError(f"frontend.audio: {cfg.audio!r} has no basis to fit")
+    states, skipped = [], {}
+    for row in rows:
+        if row.split != "train":
+            continue
+        try:
+            x, rate = features.read_wav(Path(root) / row.wav)
+        except features.AudioError as exc:
+            skipped[row.utterance] = str(exc)
+            continue
+        states.append(whisper.states(features.to_rate(x, rate, whisper.RATE)[0],
+                                     cfg.encoder_dir)[0])
+    if not states:
+        raise ValueError("no training take's audio could be read: no encoder basis")
+    _, digest = whisper.load(cfg.encoder_dir)
+    out = whisper.fit_basis(states, whisper.DIMS, digest)
+    out["takes"], out["skipped"] = len(states), skipped
+    return out
+
+
+def summarise(qc_paths, table_paths, basis: dict | None = None):
     """QC table of all utterances and feature normalisation statistics of the training split.
 
     qc_paths: QC tables (CSV) and table_paths: frame tables (Parquet) of the batches.
     Returns (qc DataFrame, stats) with stats = {"columns": [...], "mean": [...], "std": [...],
     "frames": n, "deltas": the front end's delta mode, "audio_rate": the training audio's
     (most common) sample rate in Hz} over the valid frames of training utterances that
-    processed cleanly. With ``speaker_norm: meanvar`` also "speakers": {speaker:
+    processed cleanly, and "audio": the front end (``frontend.audio``); with an encoder also
+    "encoder": its ``basis`` (:func:`encoder_basis`). With ``speaker_norm: meanvar`` also "speakers": {speaker:
     :func:`avmap.frontend.features.speaker_statistics` over all frames of its takes that
     processed, any split (audio only)} and "speaker_prior" (their mean), and the audio
     columns' "mean" / "std" are those of the speaker-normalised features.
@@ -478,7 +525,8 @@ def summarise(qc_paths, table_paths):
     mode = str(qc["speaker_norm"].iloc[0]) if "speaker_norm" in qc else "none"
     phone_features = (str(qc["phone_features"].iloc[0]) if "phone_features" in qc
                       else "none")
-    audio = features.audio_columns(phone_features)
+    audio_name = str(qc["audio"].iloc[0]) if "audio" in qc else "mfcc"
+    audio = features.audio_columns(phone_features, audio_name)
     speakers = {}
     if mode == "meanvar":
         speakers = _speaker_statistics(tables)
@@ -495,9 +543,15 @@ def summarise(qc_paths, table_paths):
     stats = {"columns": cols, "mean": data[cols].mean().tolist(), "std": std.tolist(),
              "frames": int(len(data)), "deltas": str(qc["deltas"].iloc[0]),
              "cmvn": str(qc["cmvn"].iloc[0]) if "cmvn" in qc else "none",
-             "speaker_norm": mode, "phone_features": phone_features,
+             "speaker_norm": mode, "phone_features": phone_features, "audio": audio_name,
              "audio_rate": int(qc.loc[qc["utterance"].isin(good), "audio_rate"].mode().iloc[0]),
              "visual_dynamics": visual_dynamics(train, [c for c in cols if c.startswith("fap")])}
+    if audio_name != "mfcc":
+        if basis is None:
+            raise ValueError(f"the frame tables hold {audio_name} features: the encoder's "
+                             "basis is needed to summarise them")
+        stats["encoder"] = {k: basis[k] for k in ("encoder", "sha256", "states", "mean",
+                                                  "components", "explained")}
     if speakers:
         trained = sorted({str(s) for s in qc.loc[qc["utterance"].isin(good), "speaker"]})
         stats["speakers"] = speakers

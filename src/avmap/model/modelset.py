@@ -164,6 +164,11 @@ class ModelSet:
         return self.manifest["deltas"]
 
     @property
+    def audio(self) -> str:
+        """The audio front end it hears with (``frontend.audio``; "mfcc")."""
+        return self.norm.get("audio", "mfcc")
+
+    @property
     def phone_features(self) -> str:
         """The phone features beside its MFCCs (``frontend.phone_features``; "none")."""
         return self.norm.get("phone_features", "none")

@@ -14,7 +14,7 @@ import collections
 import numpy as np
 
 from avmap.evaluation import scoring
-from avmap.frontend import features, windows
+from avmap.frontend import encoders, features, windows
 from avmap.synthesis import assembly, guard, methods, subsets, synthesize
 from avmap.model import fmllr
 from avmap.model.bank import ModelBank
@@ -59,6 +59,10 @@ class StreamingSynthesizer:
         if trained and trained != rate:
             raise ValueError(f"the models were trained on {trained} Hz audio, not {rate} Hz: "
                              f"resample the input (MFCCs depend on the rate)")
+        if not encoders.get(norm.get("audio", "mfcc")).streamable:
+            raise ValueError(f"the models hear with the {norm['audio']} front end, which needs "
+                             "seconds of audio on both sides of a frame: synthesise offline "
+                             "(avmap synthesize) instead")
         if norm.get("cmvn", "none") != "none":
             raise ValueError(f"the models were trained with per-utterance normalisation "
                              f"(frontend.cmvn: {norm['cmvn']}), which needs the whole "

@@ -21,12 +21,14 @@ def standardised_features(ms, x: np.ndarray, rate: int, warp: float = 1.0,
                           shapes: np.ndarray | None = None) -> np.ndarray:
     """The audio features (T, Da) of samples ``x`` at ``rate`` Hz as the model set ``ms``
     (:class:`avmap.model.modelset.ModelSet`) was trained on them: its deltas, per-utterance
-    normalisation and phone features (``shapes``: those of ``x`` if the caller has them),
+    front end (:attr:`ModelSet.audio`), normalisation and phone features (``shapes``: those
+    of ``x`` if the caller has them),
     per-speaker normalisation by the input's own statistics when it was trained with it,
     z-scored by its training statistics (and an adapted set's audio transform); the filter
     bank warped by ``warp``."""
     feats = features.utterance_features(x, rate, ms.deltas, ms.norm.get("cmvn", "none"), warp,
-                                        ms.phone_features, shapes)
+                                        ms.phone_features, shapes, ms.audio,
+                                        ms.norm.get("encoder"))
     if ms.norm.get("speaker_norm", "none") != "none":      # the input voice's own statistics
         feats = features.speaker_normalise(feats, features.speaker_statistics(feats))
     return ms.standardiser.audio(feats)
