@@ -295,6 +295,13 @@ properties:
         - mfcc
         - whisper-base
         default: mfcc
+      encoder_dims:
+        type: integer
+        description: dimensions the encoder's states are reduced to (the PCA of the training
+          takes' states; with frontend.audio other than mfcc)
+        minimum: 1
+        maximum: 512
+        default: 64
       encoder_dir:
         type:
         - string

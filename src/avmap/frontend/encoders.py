@@ -11,7 +11,7 @@ class Encoder:
     """An audio front end: what it hears and what it gives, per 10 ms frame of the pipeline.
 
     rate: the sample rate (Hz) it hears (None: the corpus's, ``frontend.audio_rate``);
-    step_s: its own frame step (s); dims: the columns it gives each frame; lookahead_s: audio
+    step_s: its own frame step (s); dims: the columns it gives each frame (an encoder's by default); lookahead_s: audio
     after a frame's centre its features need; streamable: ``avmap stream`` / ``serve`` can
     use it; cost: CPU time per second of audio on one core (measured by
     benchmarks/encoders.py).
@@ -25,12 +25,13 @@ class Encoder:
     streamable: bool
     cost: str
 
-    def columns(self) -> list[str]:
+    def columns(self, reduced: int | None = None) -> list[str]:
         """The frame table's audio columns: a00 is the log frame energy in both front ends
-        (speech detection, the neutral check and the mouth cues read it), then the encoder's."""
+        (speech detection, the neutral check and the mouth cues read it), then the encoder's
+        ``reduced`` dims (``frontend.encoder_dims``; None: :attr:`dims` - 1)."""
         if self.name == "mfcc":
             return [f"a{i:02d}" for i in range(self.dims)]
-        return ["a00"] + [f"w{i:02d}" for i in range(self.dims - 1)]
+        return ["a00"] + [f"w{i:02d}" for i in range(reduced or self.dims - 1)]
 
 
 ENCODERS = {

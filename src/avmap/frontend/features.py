@@ -56,15 +56,17 @@ SPEAKER_PRIOR_FRAMES = 300
 PHONE_FEATURES = ("none", "pocketsphinx")
 
 
-def audio_columns(phone_features: str = "none", audio: str = "mfcc") -> list[str]:
+def audio_columns(phone_features: str = "none", audio: str = "mfcc",
+                  reduced: int | None = None) -> list[str]:
     """The audio columns of a frame table: those of the front end ``audio``
-    (:mod:`avmap.frontend.encoders`; "mfcc": the 39 MFCC features), then with
+    (:mod:`avmap.frontend.encoders`; "mfcc": the 39 MFCC features; an encoder: the log energy
+    and its ``reduced`` dims), then with
     ``phone_features`` "pocketsphinx" the phone-shape columns
     (:data:`avmap.frontend.recognition.COLUMNS`)."""
     if phone_features not in PHONE_FEATURES:
         raise ValueError(f"frontend.phone_features: {phone_features!r} is not one of "
                          f"{PHONE_FEATURES}")
-    return encoders.get(audio).columns() + (list(recognition.COLUMNS)
+    return encoders.get(audio).columns(reduced) + (list(recognition.COLUMNS)
                                             if phone_features != "none" else [])
 
 

@@ -42,6 +42,7 @@ class FrontEndConfig:
     deltas: str = "centred"
     audio: str = "mfcc"
     encoder_dir: str | None = None
+    encoder_dims: int = whisper.DIMS
     audio_rate: int | None = 16000
     cmvn: str = "none"
     speaker_norm: str = "none"
@@ -328,7 +329,8 @@ def _process(utt, split, c3d_path, wav_path, cfg, offset_s, qc, speaker_neutral=
         table[col] = v.astype(np.float32)
     table = pd.concat([table, pd.DataFrame(feats.astype(np.float32),
                                            columns=features.audio_columns(
-                                               cfg.phone_features, cfg.audio))], axis=1)
+                                               cfg.phone_features, cfg.audio,
+                                               cfg.encoder_dims))], axis=1)
     qc["frames"] = len(table)
     qc["frames_invalid"] = int((~valid).sum())
     table["source"] = utt
@@ -359,7 +361,8 @@ def _augmented_copy(table: pd.DataFrame, signal: np.ndarray, rate: int, keep: np
                                         cfg.phone_features, audio=cfg.audio, basis=basis,
                                         encoder_dir=cfg.encoder_dir)[keep]
     out = table.copy()
-    out[features.audio_columns(cfg.phone_features, cfg.audio)] = feats.astype(np.float32)
+    out[features.audio_columns(cfg.phone_features, cfg.audio, cfg.encoder_dims)] = \
+        feats.astype(np.float32)
     out["utterance"], out["speaker"] = f"{utt}.aug{k}", f"{table['speaker'].iloc[0]}.aug{k}"
     return out
 
@@ -499,7 +502,7 @@ def encoder_basis(rows, root, cfg: FrontEndConfig) -> dict:
     if not states:
         raise ValueError("no training take's audio could be read: no encoder basis")
     _, digest = whisper.load(cfg.encoder_dir)
-    out = whisper.fit_basis(states, whisper.DIMS, digest)
+    out = whisper.fit_basis(states, cfg.encoder_dims, digest)
     out["takes"], out["skipped"] = len(states), skipped
     return out
 
@@ -526,7 +529,8 @@ def summarise(qc_paths, table_paths, basis: dict | None = None):
     phone_features = (str(qc["phone_features"].iloc[0]) if "phone_features" in qc
                       else "none")
     audio_name = str(qc["audio"].iloc[0]) if "audio" in qc else "mfcc"
-    audio = features.audio_columns(phone_features, audio_name)
+    audio = features.audio_columns(phone_features, audio_name,
+                                   len(basis["components"]) if basis else None)
     speakers = {}
     if mode == "meanvar":
         speakers = _speaker_statistics(tables)

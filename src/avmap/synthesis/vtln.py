@@ -47,8 +47,11 @@ def phone_shapes(ms, x: np.ndarray, rate: int) -> np.ndarray | None:
 def choose_warp(ms, x: np.ndarray, rate: int, grid=WARPS,
                 shapes: np.ndarray | None = None) -> tuple[float, dict]:
     """The warp of ``grid`` with the highest voice score of ``x`` under the model set's audio
-    models, and every warp's score {warp: score}; ``shapes``: :func:`phone_shapes` of ``x``
+    models, and every warp's score {warp: score} (a model set of an encoder front end: warp 1
+    alone); ``shapes``: :func:`phone_shapes` of ``x``
     if the caller has them."""
+    if ms.audio != "mfcc":          # the warp is the MFCC filter bank's: an encoder has none
+        grid = (1.0,)
     if shapes is None:
         shapes = phone_shapes(ms, x, rate)
     scores = {w: guard.voice_score(ms.bank, standardised_features(ms, x, rate, w, shapes))
