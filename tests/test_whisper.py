@@ -77,7 +77,7 @@ def test_basis_and_features_at_the_pipelines_frames():
     feats = features.utterance_features(x, 16000, audio=whisper.NAME, basis=basis)
     assert feats.shape == (features.frame_count(len(x), 16000), 9)
     np.testing.assert_allclose(feats[:, 0], features.mfcc39(x, 16000)[:, 0])
-    with pytest.raises(ValueError, match="filter-bank option of the MFCC front end"):
+    with pytest.raises(ValueError, match="filter-bank option of the MFCCs"):
         features.utterance_features(x, 16000, warp=1.1, audio=whisper.NAME, basis=basis)
 
 
@@ -94,6 +94,8 @@ def test_a_damaged_basis_is_refused_naming_the_field():
 
 def test_registry_columns_and_streaming_refusal():
     assert encoders.get("mfcc").columns() == list(features.FEATURE_COLUMNS)
+    both = features.audio_columns("none", f"mfcc+{whisper.NAME}", 8)
+    assert both == list(features.FEATURE_COLUMNS) + [f"w{i:02d}" for i in range(8)]
     cols = features.audio_columns("none", whisper.NAME)
     assert cols[0] == "a00" and cols[1:] == [f"w{i:02d}" for i in range(whisper.DIMS)]
     with pytest.raises(ValueError, match="frontend.audio: 'hubert' is not one of"):

@@ -28,7 +28,7 @@ N_CEPS = 13  # c0 is replaced by the log frame energy: 12 MFCC + 1 energy
 DELTA_N = 2
 N_FEATURES = 3 * N_CEPS
 MIN_RATE = 8000
-FEATURE_COLUMNS = tuple(f"a{i:02d}" for i in range(N_FEATURES))
+FEATURE_COLUMNS = encoders.MFCC_COLUMNS
 
 #: How deltas are taken: "centred" (the usual regression over frames t-2..t+2, and t-4..t+4
 #: for the delta-deltas: 4 frames of look-ahead) or "causal" (the same regressions delayed,
@@ -253,23 +253,22 @@ def utterance_features(signal: np.ndarray, rate: float, deltas: str = "centred",
     """The audio features (T, len(audio_columns(phone_features, audio))) of one utterance's
     samples as the front end computes them, T = :func:`frame_count`: with ``audio`` "mfcc"
     :func:`mfcc39` (with the filter bank's vocal-tract ``warp``), with "whisper-base" the
-    log energy and the encoder's states reduced by ``basis``
+    log energy and the encoder's states reduced by ``basis``, with "mfcc+whisper-base" both
     (:func:`avmap.frontend.whisper.reduced`; the signal at 16 kHz, weights from
     ``encoder_dir`` or the installed wheels); then the per-utterance normalisation ``cmvn``;
     with ``phone_features`` "pocketsphinx" the phone-shape columns beside them
     (:func:`avmap.frontend.recognition.phone_features` of the signal as it is, or ``shapes``
     (T, 9) when the caller has them, e.g. for several warps of one signal)."""
-    if audio == "mfcc":
-        feats = mfcc39(signal, rate, deltas, warp)
-    else:
-        encoders.get(audio)
-        if warp != 1.0:
-            raise ValueError(f"a vocal-tract warp ({warp}) is a filter-bank option of the "
-                             f"MFCC front end; the {audio} front end hears the voice as it is")
-        times = frame_times(frame_count(len(signal), rate))
+    front = encoders.get(audio)
+    if not front.mfcc and warp != 1.0:
+        raise ValueError(f"a vocal-tract warp ({warp}) is a filter-bank option of the MFCCs; "
+                         f"the {audio} front end hears the voice as it is")
+    feats = mfcc39(signal, rate, deltas, warp) if front.mfcc else \
+        log_energy(signal, rate)[:, None]
+    if front.encoder:
         x16, _ = to_rate(signal, int(rate), whisper.RATE)
-        feats = np.hstack([log_energy(signal, rate)[:, None],
-                           whisper.reduced(x16, basis, times, encoder_dir)])
+        feats = np.hstack([feats, whisper.reduced(x16, basis, frame_times(len(feats)),
+                                                  encoder_dir)])
     feats = normalise_utterance(feats, cmvn)
     if phone_features == "none":
         return feats

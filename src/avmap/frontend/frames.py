@@ -61,7 +61,7 @@ class FrontEndConfig:
             raise ValueError(f"frontend.speaker_norm: {cfg.speaker_norm!r} is not one of "
                              f"{features.SPEAKER_NORM}")
         features.audio_columns(cfg.phone_features, cfg.audio)   # a clear error for unknowns
-        if cfg.audio != "mfcc" and cfg.speaker_norm != "none":
+        if not encoders.get(cfg.audio).mfcc and cfg.speaker_norm != "none":
             raise ValueError(f"frontend.speaker_norm: {cfg.speaker_norm!r} normalises MFCCs; "
                              f"the {cfg.audio} front end (frontend.audio) takes none")
         if cfg.neutral not in NEUTRAL_RULES:
@@ -357,7 +357,8 @@ def _augmented_copy(table: pd.DataFrame, signal: np.ndarray, rate: int, keep: np
     rng = np.random.default_rng([cfg.augment_seed, zlib.crc32(utt.encode()), k])
     v = voice.random_voice(rng)
     feats = features.utterance_features(voice.augment(signal, rate, v, rng), rate, cfg.deltas,
-                                        cfg.cmvn, v["warp"] if cfg.audio == "mfcc" else 1.0,
+                                        cfg.cmvn,
+                                        v["warp"] if encoders.get(cfg.audio).mfcc else 1.0,
                                         cfg.phone_features, audio=cfg.audio, basis=basis,
                                         encoder_dir=cfg.encoder_dir)[keep]
     out = table.copy()
@@ -485,8 +486,7 @@ def encoder_basis(rows, root, cfg: FrontEndConfig) -> dict:
     training takes' audio (:func:`avmap.frontend.whisper.fit_basis`; their augmented copies
     are not heard). rows: manifest rows, paths relative to ``root``; a take whose WAV cannot
     be read is left out here (its own front-end job reports it), counted in "skipped"."""
-    encoders.get(cfg.audio)
-    if cfg.audio != whisper.NAME:
+    if encoders.get(cfg.audio).encoder != whisper.NAME:
         raise ValueError(f"frontend.audio: {cfg.audio!r} has no basis to fit")
     states, skipped = [], {}
     for row in rows:
@@ -550,7 +550,7 @@ def summarise(qc_paths, table_paths, basis: dict | None = None):
              "speaker_norm": mode, "phone_features": phone_features, "audio": audio_name,
              "audio_rate": int(qc.loc[qc["utterance"].isin(good), "audio_rate"].mode().iloc[0]),
              "visual_dynamics": visual_dynamics(train, [c for c in cols if c.startswith("fap")])}
-    if audio_name != "mfcc":
+    if encoders.get(audio_name).encoder:
         if basis is None:
             raise ValueError(f"the frame tables hold {audio_name} features: the encoder's "
                              "basis is needed to summarise them")

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from avmap.frontend import features, recognition
+from avmap.frontend import encoders, features, recognition
 from avmap.synthesis import guard
 
 #: The warps searched: 0.86 to 1.16 in steps of 0.03.
@@ -50,7 +50,7 @@ def choose_warp(ms, x: np.ndarray, rate: int, grid=WARPS,
     models, and every warp's score {warp: score} (a model set of an encoder front end: warp 1
     alone); ``shapes``: :func:`phone_shapes` of ``x``
     if the caller has them."""
-    if ms.audio != "mfcc":          # the warp is the MFCC filter bank's: an encoder has none
+    if not encoders.get(ms.audio).mfcc:     # the warp is the MFCC filter bank's
         grid = (1.0,)
     if shapes is None:
         shapes = phone_shapes(ms, x, rate)
