@@ -573,3 +573,41 @@ def test_own_corpus_unlike_the_demo_end_to_end(tmp_path):
     assert {"fhmmi-middle", "ridge", "gmm-mlpg"} <= set(mean["method"])
     assert mean[["acc", "mse"]].notna().all().all()
     assert (out / "report.html").exists() and not (tmp_path / "results").exists()
+
+
+def test_encoder_front_end_end_to_end(tmp_path, capsys):
+    """frontend.audio: mfcc+whisper-base through the whole DAG on a tiny corpus with one
+    unreadable training WAV: the basis is fitted on the other training takes (the bad one
+    counted as skipped, and failed in the QC table), every core method is scored, the model
+    set carries the basis, `avmap synthesize` reads a WAV through it and `avmap stream`
+    refuses it."""
+    cfg_path = _config(tmp_path, sentences=1, repetitions=3, test_sentences=1)
+    cfg = yaml.safe_load(cfg_path.read_text())
+    cfg["frontend"]["audio"] = "mfcc+whisper-base"
+    cfg["frontend"]["encoder_dims"] = 16
+    cfg_path.write_text(yaml.safe_dump(cfg))
+    assert _snakemake(tmp_path, "--until", "demo_corpus").returncode == 0
+    (tmp_path / "results" / "corpus" / "wav" / "s001_r2.wav").write_bytes(b"not a wav")
+    res = _snakemake(tmp_path)
+    assert res.returncode == 0, res.stderr[-3000:]
+    basis = json.loads((tmp_path / "results" / "features" / "encoder_basis.json").read_text())
+    assert list(basis["skipped"]) == ["s001_r2"] and len(basis["components"]) == 16
+    qc = pd.read_csv(tmp_path / "results" / "qc" / "frames.csv").set_index("utterance")
+    assert qc.loc["s001_r2", "status"] == "failed"
+    metrics = pd.read_csv(tmp_path / "results" / "metrics.csv")
+    assert {"ridge", "fhmmi-hybrid-trajectory"} <= set(metrics["method"])
+    assert metrics["acc"].notna().all()
+    models = str(tmp_path / "results" / "models")
+    ms = modelset.open_model_set(models)
+    assert ms.audio == "mfcc+whisper-base" and ms.norm["encoder"]["sha256"] == basis["sha256"]
+    wav = tmp_path / "results" / "corpus" / "wav" / "t001_ava.wav"
+    out = tmp_path / "ava.csv"
+    assert cli.main(["synthesize", "--models", models, "--wav", str(wav), "--out",
+                     str(out)]) == 0
+    faps = pd.read_csv(out)
+    rate, samples = wavfile.read(wav)
+    assert abs(len(faps) - 100 * len(samples) / rate) <= 2
+    assert np.isfinite(faps.filter(like="fap").to_numpy()).all()
+    assert cli.main(["stream", "--models", models, "--wav", str(wav), "--out",
+                     str(tmp_path / "s.csv")]) == 2
+    assert "synthesise offline" in capsys.readouterr().err

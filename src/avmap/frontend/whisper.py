@@ -65,9 +65,9 @@ ENV_DIR = "AVMAP_ENCODER_DIR"
 VOCABULARIES = ("vocabulary.json", "vocabulary.txt")
 
 
-class EncoderError(RuntimeError):
+class EncoderError(OSError):
     """The encoder cannot run: its library or weights are missing or altered (the message
-    names the file and what to do)."""
+    names the file and what to do; the command line prints it as an error)."""
 
 
 def mel_filters(rate: int = RATE, n_fft: int = N_FFT, n_mels: int = N_MELS) -> np.ndarray:
