@@ -54,7 +54,7 @@ def main():
         for s in SPLITS:
             cols = [c for c in t.columns if c.endswith(f" {s}")]
             print(f"\n{s}:")
-            print(t[cols].to_markdown() if hasattr(t, "to_markdown") else t[cols].to_string())
+            print(t[cols].to_markdown(disable_numparse=True))
 
 
 if __name__ == "__main__":
