@@ -1,6 +1,6 @@
 """The audio front ends' cost, and the two repackagings of Whisper base's weights compared.
 
-    python benchmarks/encoders.py [--seconds 20] [--repeats 3] [--wav FILE]
+    python benchmarks/encoders.py [--seconds 20] [--repeats 3] [--wav FILE] [--record]
 
 Prints, for each front end of :mod:`avmap.frontend.encoders`, the CPU seconds per second of
 audio on one core (the best of ``--repeats`` runs of the features of a ``--seconds`` long
@@ -12,11 +12,16 @@ differ: the converter's metadata does).
 import _onecore  # noqa: F401  (one thread, before numpy)
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
 from avmap.frontend import encoders, features, whisper
+
+sys.path.insert(0, str(Path(__file__).parent))
+import _record  # noqa: E402
 
 
 def _signal(seconds: float, rate: int = 16000) -> np.ndarray:
@@ -73,4 +78,5 @@ def main():
           f" (states' scale {np.abs(out[0]).max():.3g})")
 
 if __name__ == "__main__":
-    main()
+    with _record.recorded(Path(__file__).stem):
+        main()
