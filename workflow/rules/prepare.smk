@@ -56,7 +56,7 @@ rule prepare_batch:
     conda:
         "../envs/avmap.yaml"
     resources:
-        mem_mb=1500,
+        mem_mb=1000,
         runtime=30,
     params:
         utterances=lambda wc: BATCHES[wc.batch],
