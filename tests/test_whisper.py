@@ -63,7 +63,9 @@ def test_states_cover_the_take_and_keep_the_chunk_nearest_their_time():
     # the first 3 s come from the first chunk (0-4 s): the same as encoding those 4 s alone
     first, _ = whisper.states(x[:64000])
     n = int(3.0 / 0.02)
-    np.testing.assert_allclose(s[:n], first[:n], rtol=1e-4, atol=1e-4)
+    # float32 through six transformer layers: a chunk encoded alone or in a batch differs by
+    # rounding (6e-5 seen on AVX2 and on CT2_FORCE_CPU_ISA=GENERIC; states reach ~24)
+    np.testing.assert_allclose(s[:n], first[:n], rtol=1e-4, atol=5e-4)
     # states after 3 s come from the next chunk (2-6 s), which hears other context
     assert np.abs(s[n + 5] - first[n + 5]).max() > 1e-3
 

@@ -262,8 +262,6 @@ def process_utterance(utt: str, split: str, c3d_path, wav_path, cfg: FrontEndCon
             alignment = phones.read_phones(phones_path)
             qc["phones"] = sum(p != "sil" for _, _, p in alignment)
             table["mouth_shape"] = phones.frame_shapes(alignment, table["time"].to_numpy())
-    except whisper.EncoderError:
-        raise                     # the front end cannot run at all: no take can succeed
     except (mocap.MocapError, features.AudioError, ValueError) as exc:
         log.error("%s failed: %s", utt, exc)
         log.debug("%s", traceback.format_exc())
