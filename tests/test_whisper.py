@@ -25,7 +25,7 @@ def test_log_mel_matches_faster_whisper():
     np.testing.assert_allclose(mine, ref, atol=1e-5)
 
 
-def test_mel_filters_have_unit_area_on_the_slaney_scale():
+def test_mel_filters_rise_linearly_then_logarithmically_to_8_khz():
     fb = whisper.mel_filters()
     assert fb.shape == (80, 201)
     f = np.linspace(0, 8000, 201)

@@ -245,8 +245,8 @@ def fit_basis(state_list: list[np.ndarray], dims: int = DIMS, digest: str = "") 
 
     data = np.concatenate(state_list).astype(np.float64)
     if len(data) <= dims:
-        raise ValueError(f"{NAME} basis: {len(data)} states of training audio, more than "
-                         f"{dims} needed")
+        raise ValueError(f"{NAME} basis: {len(data)} states of training audio, fewer than "
+                         f"the {dims + 1} a {dims}-dim PCA needs")
     pca = PCA(n_components=dims, svd_solver="full").fit(data)
     return {"encoder": NAME, "sha256": digest, "states": int(len(data)),
             "mean": pca.mean_.tolist(), "components": pca.components_.tolist(),
