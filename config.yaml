@@ -92,6 +92,7 @@ synthesis:
   max_iter: 5
   methods: core            # core (the default set) or all (every method: the ablation)
   assembly: auto           # auto (best on validation) or a method, e.g. fhmmi-middle
+  stream_max_delay_ms: 172.5  # avmap stream / serve's default: the best streamable within this
   n_best: 3                # fhmmi-soft-*: candidate subsets per window, mixed by posterior
   subset_scale: 0.02       # their posterior: softmax(subset_scale x window Viterbi score)
   hybrid_calibration: 32   # fhmmi-hybrid-*: training utterances calibrating the FHMM precisions

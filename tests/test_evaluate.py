@@ -22,6 +22,40 @@ def test_nmse_and_acc_as_the_paper_defines_them():
         scoring.delay_ms(6, "future")
 
 
+def test_delay_follows_the_front_end():
+    assert scoring.delay_ms(6, "centred", "mfcc") == pytest.approx(112.5)
+    # the live encoder's columns need its 80 ms hop and one 20 ms state after a frame
+    assert scoring.delay_ms(6, "centred", "mfcc+whisper-base-live") == pytest.approx(160.0)
+    assert scoring.delay_ms(12, "causal", "whisper-base-live") == pytest.approx(220.0)
+    assert scoring.delay_ms(6, "causal", "whisper-base") > 3000     # offline: 4 s chunks
+
+
+def test_streaming_default_keeps_to_its_delay_budget():
+    from avmap.synthesis import methods, synthesize
+
+    names = [m.name for m in methods.selected("core") if m.candidate]
+    order = ["fhmmi-hybrid-trajectory", "fhmmi-hybrid-overlap-add",
+             "fhmmi-hybrid-trajectory-lag"]
+    ranked = order + [n for n in names if n not in order]
+    table = pd.DataFrame({"method": ranked, "fap": "mean", "split": "validation",
+                          "mse": np.arange(len(ranked)) / 10, "acc": 0.5})
+    cfg = synthesize.SynthesisConfig()
+    # the MFCCs: the best method is offline, the best streamable one within 172.5 ms streams
+    assert scoring.default_methods(table, cfg, 6) == ("fhmmi-hybrid-trajectory",
+                                                      "fhmmi-hybrid-overlap-add")
+    # the live encoder: overlap-add would take 220 ms; the best within the budget streams
+    live = scoring.default_methods(table, cfg, 6, audio="mfcc+whisper-base-live")
+    assert live == ("fhmmi-hybrid-trajectory", "fhmmi-hybrid-trajectory-lag")
+    anything = synthesize.SynthesisConfig(stream_max_delay_ms=None)
+    assert scoring.default_methods(table, anything, 6, audio="mfcc+whisper-base-live")[1] \
+        == "fhmmi-hybrid-overlap-add"
+    # no streamable candidate within the budget: the fastest one
+    tight = synthesize.SynthesisConfig(stream_max_delay_ms=50.0)
+    fastest = scoring.default_methods(table, tight, 6)[1]
+    assert methods.get(fastest).lookahead(6) == min(
+        methods.get(n).lookahead(6) for n in names if methods.get(n).streamable)
+
+
 def test_metrics_table_uses_valid_frames_only_and_picks_the_best():
     truth = pd.DataFrame({"utterance": "u", "frame": range(6), "split": "validation",
                           "valid": [True] * 5 + [False], "fap51": [0, 1, 2, 3, 4, 100.0]})

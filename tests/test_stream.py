@@ -4,7 +4,7 @@ import pytest
 
 from avmap.frontend import features, windows
 from avmap.model import fhmm
-from avmap.synthesis import hybrid, methods as registry, stream, synthesize
+from avmap.synthesis import hybrid, methods as registry, stream, synthesize, trajectory
 from avmap.model.bank import ModelBank
 from conftest import float32_tolerance
 
@@ -25,7 +25,9 @@ def setup(small_corpus, request):
               for s in range(3)}
     norm = {"columns": FAPS + list(features.FEATURE_COLUMNS),
             "mean": [1.0, 2.0, 3.0] + mean.tolist(), "std": [2.0, 2.0, 2.0] + std.tolist(),
-            "deltas": request.param}
+            "deltas": request.param,
+            "visual_dynamics": {"delta_var": dict(zip(FAPS, [0.01, 0.02, 0.04])),
+                                "delta2_var": dict(zip(FAPS, [0.005, 0.01, 0.02]))}}
     return ModelBank.from_models(models), norm, x, rate, z
 
 
@@ -34,8 +36,9 @@ def test_streaming_equals_offline(setup, method):
     bank, norm, x, rate, z = setup
     cfg = synthesize.SynthesisConfig()
     hyb = hybrid.Hybrid.random(z.shape[1], len(FAPS))
-    offline = synthesize.synthesize_all(bank, z, cfg, hybrid=hyb, which=[method])[method] * 2.0 \
-        + [1.0, 2.0, 3.0]
+    dyn = trajectory.dynamics(norm, FAPS)
+    offline = synthesize.synthesize_all(bank, z, cfg, dynamics=dyn, hybrid=hyb,
+                                        which=[method])[method] * 2.0 + [1.0, 2.0, 3.0]
     synth = stream.StreamingSynthesizer(bank, norm, rate, cfg, method, hybrid=hyb)
     rng = np.random.default_rng(1)
     got, i = [], 0

@@ -94,6 +94,88 @@ def test_a_damaged_basis_is_refused_naming_the_field():
         whisper.check_basis({**good, "encoder": "other"})
 
 
+def test_sliding_states_do_not_depend_on_how_the_audio_arrives():
+    """The sliding chunking gives the same states pushed in pieces of any size as for the whole
+    take, one hop of states per 80 ms, and a hop's states hear no audio after its end."""
+    x = _signal(2.3)
+    s, t = whisper.sliding_states(x)
+    hop = whisper.LIVE_HOP_S
+    assert s.shape == (int(np.ceil(len(x) / (hop * 16000))) * round(hop / 0.02), 512)
+    np.testing.assert_allclose(t, np.arange(len(s)) * 0.02)
+    live, got, i = whisper.SlidingStates(), [], 0
+    rng = np.random.default_rng(0)
+    while i < len(x):
+        n = int(rng.integers(1, 3000))
+        got.append(live.push(x[i:i + n]))
+        i += n
+    got.append(live.flush())
+    # chunks encoded alone or in a batch round differently in float32 (see the test above)
+    np.testing.assert_allclose(np.concatenate(got), s, rtol=1e-4, atol=5e-4)
+    # the hops complete within the first 1.2 s: the same states without the audio after it
+    first, _ = whisper.sliding_states(x[:int(1.2 * 16000)])
+    n = int(round(1.2 / hop)) * round(hop / 0.02)
+    np.testing.assert_allclose(first[:n], s[:n], rtol=1e-4, atol=5e-4)
+    assert np.abs(first[n - 1] - whisper.states(x)[0][n - 1]).max() > 1e-2   # not centred
+
+
+def test_live_front_end_streams_its_offline_features():
+    x = _signal(2.3)
+    s, _ = whisper.sliding_states(x)
+    basis = whisper.fit_basis([s, s[::-1] * 0.5], 8, whisper.load()[1], "sliding")
+    for audio in (f"{whisper.NAME}-live", f"mfcc+{whisper.NAME}-live"):
+        offline = features.utterance_features(x, 16000, audio=audio, basis=basis)
+        live, got, i = features.StreamingAudio(16000, "centred", audio, basis), [], 0
+        rng = np.random.default_rng(1)
+        while i < len(x):
+            n = int(rng.integers(1, 3000))
+            got += live.push(x[i:i + n])
+            i += n
+        got += live.flush()
+        assert np.array(got).shape == offline.shape
+        np.testing.assert_allclose(np.array(got), offline, rtol=1e-4, atol=5e-3)
+    with pytest.raises(ValueError, match="fitted on states of the sliding chunking"):
+        features.utterance_features(x, 16000, audio=whisper.NAME, basis=basis)
+    with pytest.raises(ValueError, match="hears 16000 Hz audio, not 22050"):
+        features.StreamingAudio(22050, "centred", f"{whisper.NAME}-live", basis)
+
+
+def test_live_encoder_stream_keeps_its_stated_delay():
+    """A synthesiser of a model set that hears whisper-base-live: each frame leaves once the
+    audio up to its time stamp plus the stated delay (6 frames and the encoder's hop and
+    state, 160 ms) has arrived, and the slowest frame needs all of it."""
+    from avmap.evaluation import scoring
+    from avmap.frontend import windows
+    from avmap.model import fhmm
+    from avmap.model.bank import ModelBank
+    from avmap.synthesis import stream, synthesize
+
+    audio = f"{whisper.NAME}-live"
+    x = _signal(3.0)
+    s, _ = whisper.sliding_states(x)
+    basis = whisper.fit_basis([s], 4, whisper.load()[1], "sliding")
+    feats = features.utterance_features(x, 16000, audio=audio, basis=basis)
+    mean, std = feats.mean(0), feats.std(0)
+    z = (feats - mean) / std
+    c = windows.valid_centres(np.ones(len(z), bool))
+    visual = np.cumsum(np.random.default_rng(0).normal(size=(len(z), 2)), 0) * 0.1
+    bank = ModelBank.from_models({0: fhmm.FusedHMM(n_iter=3, random_state=0).fit(
+        windows.stack(z, c, 13), windows.stack(visual, c, 13))})
+    cols = features.audio_columns("none", audio, 4)
+    norm = {"columns": ["fap51", "fap52"] + cols, "mean": [0.0, 0.0] + mean.tolist(),
+            "std": [1.0, 1.0] + std.tolist(), "audio": audio, "audio_rate": 16000,
+            "encoder": basis}
+    synth = stream.StreamingSynthesizer(bank, norm, 16000, synthesize.SynthesisConfig(),
+                                        "fhmmi-causal")
+    assert synth.delay_ms == pytest.approx(160.0) == scoring.delay_ms(6, "centred", audio)
+    waits = []
+    for end in range(160, len(x) + 1, 160):            # 10 ms of audio at a time
+        for t, _ in synth.push(x[end - 160:end]):
+            waits.append(end / 16000 - features.frame_times(t + 1)[-1])
+    assert len(waits) > 200
+    assert max(waits) <= synth.delay_ms / 1000 + 1e-9
+    assert max(waits) > synth.delay_ms / 1000 - 0.0101
+
+
 def test_registry_columns_and_streaming_refusal():
     assert encoders.get("mfcc").columns() == list(features.FEATURE_COLUMNS)
     both = features.audio_columns("none", f"mfcc+{whisper.NAME}", 8)

@@ -34,6 +34,7 @@ rule evaluate:
         synthesis=config["synthesis"],
         window=config["clustering"]["window"],
         deltas=config["frontend"]["deltas"],
+        audio=config["frontend"]["audio"],
         splits=EVAL_SPLITS,
     script:
         "../scripts/evaluate.py"

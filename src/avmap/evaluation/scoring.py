@@ -78,43 +78,51 @@ def best_method(table: pd.DataFrame, candidates, split: str = "validation",
     return str(m.sort_values(by, ascending=by == "mse")["method"].iloc[0])
 
 
-def delay_ms(lookahead_frames: int | None, deltas: str = "centred") -> float:
+def delay_ms(lookahead_frames: int | None, deltas: str = "centred", audio: str = "mfcc") -> float:
     """Algorithmic delay (ms) of a method whose output at frame t needs features up to t + L.
 
-    From frame t's time stamp to the last audio sample it depends on: L frames, the features'
-    own look-ahead (4 frames with centred deltas, none with causal ones) and the half
-    analysis window (12.5 ms) after the time stamp.
+    From frame t's time stamp to the last audio sample it depends on: L frames and the audio
+    after a frame's time stamp that the front end ``audio`` needs for it
+    (:func:`avmap.frontend.features.lookahead_s`: with the MFCCs, 4 frames with centred
+    deltas, none with causal ones, and the half analysis window, 12.5 ms).
     """
     if lookahead_frames is None:
         return float("inf")
-    frames = lookahead_frames + features.feature_lookahead(deltas)
-    return frames * features.STEP_S * 1000 + features.WIN_S / 2 * 1000
+    return lookahead_frames * features.STEP_S * 1000 + features.lookahead_s(audio, deltas) * 1000
 
 
-def method_delay_ms(method: str, half: int, deltas: str = "centred") -> float:
+def method_delay_ms(method: str, half: int, deltas: str = "centred", audio: str = "mfcc") -> float:
     """Algorithmic delay (ms) of a method of :mod:`avmap.synthesis.methods` with half window
-    ``half``."""
-    return delay_ms(methods.get(method).lookahead(half), deltas)
+    ``half`` and the front end ``audio``."""
+    return delay_ms(methods.get(method).lookahead(half), deltas, audio)
 
 
 def default_methods(table: pd.DataFrame, cfg, half: int,
-                    deltas: str = "centred") -> tuple[str, str]:
+                    deltas: str = "centred", audio: str = "mfcc") -> tuple[str, str]:
     """The model set's default method and its streaming default, from a metrics table with
     ``delay_ms`` (:func:`metrics` of the evaluated methods) and the ``synthesis`` settings
     ``cfg`` (:class:`avmap.synthesis.synthesize.SynthesisConfig`): with ``assembly: auto``, the
     candidate of ``cfg.methods`` within ``cfg.max_delay_ms`` with the lowest validation MSE;
-    to stream, that one if it streams, else the best streamable candidate within the budget.
+    to stream, that one if it streams within ``cfg.stream_max_delay_ms`` too, else the best
+    streamable candidate within both budgets (the fastest streamable one when none is).
     """
     budget = np.inf if cfg.max_delay_ms is None else cfg.max_delay_ms
-    within = [m.name for m in methods.selected(cfg.methods) if m.candidate
-              and method_delay_ms(m.name, half, deltas) <= budget + 1e-9]
+    delay = {m.name: method_delay_ms(m.name, half, deltas, audio)
+             for m in methods.selected(cfg.methods) if m.candidate}
+    within = [m for m, d in delay.items() if d <= budget + 1e-9]
     if cfg.assembly == "auto" and not within:
         raise ValueError(f"synthesis.max_delay_ms = {budget} ms: no FHMM method is that fast")
     default = best_method(table, within) if cfg.assembly == "auto" else cfg.assembly
-    streamable = [m for m in within if methods.get(m).streamable]
-    if methods.get(default).streamable or not streamable:
+    live = min(budget, np.inf if cfg.stream_max_delay_ms is None else cfg.stream_max_delay_ms)
+    streamable = [m for m in delay if methods.get(m).streamable]
+    if not streamable:
         return default, default
-    return default, best_method(table, streamable)
+    fast = [m for m in streamable if delay[m] <= live + 1e-9]
+    if default in fast:
+        return default, default
+    if not fast:
+        return default, min(streamable, key=delay.get)
+    return default, best_method(table, fast)
 
 
 def best_baseline(table: pd.DataFrame, split: str = "validation") -> str:

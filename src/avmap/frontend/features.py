@@ -113,6 +113,16 @@ def feature_lookahead(deltas: str) -> int:
     return 2 * DELTA_N if deltas == "centred" else 0
 
 
+def lookahead_s(audio: str = "mfcc", deltas: str = "centred") -> float:
+    """Audio (s) after a frame's time stamp that the front end ``audio`` needs for the frame's
+    features: the MFCCs' half analysis window and delta look-ahead (the log energy alone: the
+    half window), or the encoder's (:attr:`avmap.frontend.encoders.Encoder.lookahead_s`) when
+    later."""
+    front = encoders.get(audio)
+    own = WIN_S / 2 + (feature_lookahead(deltas) * STEP_S if front.mfcc else 0.0)
+    return max(own, front.lookahead_s)
+
+
 class AudioError(ValueError):
     """An audio file that cannot be turned into features; the message names the file."""
 
@@ -268,7 +278,7 @@ def utterance_features(signal: np.ndarray, rate: float, deltas: str = "centred",
     if front.encoder:
         x16, _ = to_rate(signal, int(rate), whisper.RATE)
         feats = np.hstack([feats, whisper.reduced(x16, basis, frame_times(len(feats)),
-                                                  encoder_dir)])
+                                                  encoder_dir, front.chunking)])
     feats = normalise_utterance(feats, cmvn)
     if phone_features == "none":
         return feats
@@ -400,6 +410,11 @@ class StreamingFeatures:
         self._static, self._delta, self._feat = [], [], []
         self._done = False
 
+    @property
+    def frames(self) -> int:
+        """Frames of the samples pushed so far once flushed (:func:`frame_count`)."""
+        return frame_count(self._n, self.rate)
+
     def _static_of(self, frame: np.ndarray) -> np.ndarray:
         """python_speech_features' mfcc of one pre-emphasised frame (13,): the FFT here, the
         rest in :func:`avmap.frontend._mel.mel_cepstrum` (filter bank, DCT and lifter built once;
@@ -428,7 +443,7 @@ class StreamingFeatures:
 
     def flush(self) -> list[np.ndarray]:
         """End of the signal: the remaining frames (zero-padded like python_speech_features)."""
-        total = frame_count(self._n, self.rate)
+        total = self.frames
         while self._next < total:
             frame = np.zeros(self.win)
             part = self._buf[:self.win]
@@ -458,4 +473,55 @@ class StreamingFeatures:
             dd = self._delta_at(self._delta, t - self._lag, len(self._delta) - 1)
             self._feat.append(np.concatenate([self._static[t], self._delta[t], dd]))
             out.append(self._feat[-1])
+        return out
+
+
+class StreamingAudio:
+    """:func:`utterance_features` of a streamable front end ``audio``
+    (:mod:`avmap.frontend.encoders`) computed as the audio arrives: push samples, get each
+    frame's features (D,) once final, equal to the offline ones of the whole signal. The MFCCs
+    (or their log energy a00 alone) come from :class:`StreamingFeatures`, an encoder's columns
+    from :class:`avmap.frontend.whisper.LiveReduced` (``basis``: the model set's; the audio at
+    its 16 kHz); a frame leaves when both of its parts are final."""
+
+    def __init__(self, rate: float, deltas: str = "centred", audio: str = "mfcc",
+                 basis: dict | None = None, encoder_dir: str | None = None):
+        self.front = encoders.get(audio)
+        if not self.front.streamable:
+            raise ValueError(f"the {audio} front end needs seconds of audio on both sides of a "
+                             "frame: it cannot stream")
+        self._mfcc = StreamingFeatures(rate, deltas)
+        self.win, self.step = self._mfcc.win, self._mfcc.step
+        self._encoder = None
+        if self.front.encoder:
+            if int(rate) != self.front.rate:
+                raise ValueError(f"the {audio} front end hears {self.front.rate} Hz audio, "
+                                 f"not {rate} Hz: resample the input")
+            self._encoder = whisper.LiveReduced(basis, WIN_S / 2, STEP_S, encoder_dir)
+        self._own: list[np.ndarray] = []       # final MFCC rows waiting for their encoder part
+        self._enc: list[np.ndarray] = []       # ... and the reverse
+
+    def push(self, samples: np.ndarray) -> list[np.ndarray]:
+        """Add mono float samples; returns the features of the frames that became final."""
+        own = self._mfcc.push(samples)
+        enc = self._encoder.push(samples) if self._encoder else None
+        return self._pair(own, enc)
+
+    def flush(self) -> list[np.ndarray]:
+        """End of the signal: the remaining frames."""
+        own = self._mfcc.flush()
+        enc = (self._encoder.flush(self._mfcc.frames)
+               if self._encoder else None)
+        return self._pair(own, enc)
+
+    def _pair(self, own: list[np.ndarray], enc: list[np.ndarray] | None) -> list[np.ndarray]:
+        if not self.front.mfcc:
+            own = [f[:1] for f in own]
+        if enc is None:
+            return own
+        self._own += own
+        self._enc += enc
+        k = min(len(self._own), len(self._enc))
+        out = [np.concatenate([a, b]) for a, b in zip(self._own[:k], self._enc[:k])]
+        self._own, self._enc = self._own[k:], self._enc[k:]
         return out

@@ -484,7 +484,8 @@ def encoder_basis(rows, root, cfg: FrontEndConfig) -> dict:
     training takes' audio (:func:`avmap.frontend.whisper.fit_basis`; their augmented copies
     are not heard). rows: manifest rows, paths relative to ``root``; a take whose WAV cannot
     be read is left out here (its own front-end job reports it), counted in "skipped"."""
-    if encoders.get(cfg.audio).encoder != whisper.NAME:
+    front = encoders.get(cfg.audio)
+    if front.encoder != whisper.NAME:
         raise ValueError(f"frontend.audio: {cfg.audio!r} has no basis to fit")
     states, skipped = [], {}
     for row in rows:
@@ -495,12 +496,12 @@ def encoder_basis(rows, root, cfg: FrontEndConfig) -> dict:
         except features.AudioError as exc:
             skipped[row.utterance] = str(exc)
             continue
-        states.append(whisper.states(features.to_rate(x, rate, whisper.RATE)[0],
-                                     cfg.encoder_dir)[0])
+        states.append(whisper.CHUNKINGS[front.chunking](
+            features.to_rate(x, rate, whisper.RATE)[0], cfg.encoder_dir)[0])
     if not states:
         raise ValueError("no training take's audio could be read: no encoder basis")
     _, digest = whisper.load(cfg.encoder_dir)
-    out = whisper.fit_basis(states, cfg.encoder_dims, digest)
+    out = whisper.fit_basis(states, cfg.encoder_dims, digest, front.chunking)
     out["takes"], out["skipped"] = len(states), skipped
     return out
 
@@ -554,6 +555,7 @@ def summarise(qc_paths, table_paths, basis: dict | None = None):
                              "basis is needed to summarise them")
         stats["encoder"] = {k: basis[k] for k in ("encoder", "sha256", "states", "mean",
                                                   "components", "explained")}
+        stats["encoder"]["chunking"] = basis.get("chunking", "centred")
     if speakers:
         trained = sorted({str(s) for s in qc.loc[qc["utterance"].isin(good), "speaker"]})
         stats["speakers"] = speakers

@@ -14,6 +14,12 @@ a state is taken from the chunk whose centre it is nearest, so every state has a
 (CHUNK_S - HOP_S) / 2 = 1 s of audio on each side inside the take. A basis fitted on the
 training takes' states (:func:`fit_basis`, a PCA, stored in the model set's normalisation)
 reduces them to :data:`DIMS` dims, interpolated to the pipeline's 10 ms frames.
+
+Live, a frame cannot wait a second for its right context: the sliding chunking
+(:class:`SlidingStates`) encodes, every :data:`LIVE_HOP_S`, the last :data:`LIVE_CHUNK_S` of
+audio (silence before the start) and keeps the states of its last hop, so a state has at most
+one hop of audio after it. A model set trained on these states (front ends ``...-live``) hears
+the same numbers offline and live.
 """
 from __future__ import annotations
 
@@ -40,6 +46,8 @@ CHUNK_S = 4.0
 HOP_S = 2.0
 DIMS = 64              # reduced dimension (PCA of the training takes' states)
 BATCH = 8              # chunks encoded per call
+LIVE_CHUNK_S = 1.0     # sliding chunking: the audio each encoding hears
+LIVE_HOP_S = 0.08      # ... and how often it runs (the states of its last hop are kept)
 
 #: SHA-256 of the ``model.bin`` files known to hold Whisper base's weights: the two PyPI
 #: repackagings (they differ in the converter's metadata; their encoders' states are equal:
@@ -222,12 +230,7 @@ def states(x: np.ndarray, directory: str | None = None) -> tuple[np.ndarray, np.
     per = int(round(CHUNK_S / STATE_STEP_S))
     mels = np.stack([log_mel(np.pad(x[s:s + size], (0, max(0, s + size - len(x)))))
                      for s in starts])
-    out = []
-    for b in range(0, len(mels), BATCH):
-        enc = model.encode(ctranslate2.StorageView.from_array(np.ascontiguousarray(
-            mels[b:b + BATCH])), to_cpu=True)
-        out.append(np.asarray(enc, np.float32)[:, :per])
-    chunks = np.concatenate(out)                              # (K, per, 512)
+    chunks = _encode(model, mels)[:, :per]                    # (K, per, 512)
     n_states = max(1, int(math.ceil(len(x) / (RATE * STATE_STEP_S))))
     times = np.arange(n_states) * STATE_STEP_S
     centres = starts / RATE + CHUNK_S / 2
@@ -237,10 +240,79 @@ def states(x: np.ndarray, directory: str | None = None) -> tuple[np.ndarray, np.
     return chunks[owner, local], times
 
 
-def fit_basis(state_list: list[np.ndarray], dims: int = DIMS, digest: str = "") -> dict:
-    """The PCA basis of the training takes' states (list of (S_i, 512)): {"encoder": NAME,
-    "sha256": model.bin's digest, "mean": (512,), "components": (dims, 512) rows of unit
-    length, "explained": (dims,) share of the variance each keeps}, as JSON lists."""
+def _encode(model, mels: np.ndarray) -> np.ndarray:
+    """The encoder's states (K, M // 2, 512) of K log-mel chunks (K, 80, M), in batches of
+    :data:`BATCH`."""
+    import ctranslate2
+
+    out = [np.asarray(model.encode(ctranslate2.StorageView.from_array(
+        np.ascontiguousarray(mels[b:b + BATCH])), to_cpu=True), np.float32)
+        for b in range(0, len(mels), BATCH)]
+    return np.concatenate(out)
+
+
+class SlidingStates:
+    """The encoder's states of audio that arrives in pieces, by the sliding chunking: every
+    ``hop_s`` (a multiple of 20 ms) the chunk of the last ``chunk_s`` seconds (silence before
+    the start) is encoded and the states of its last hop kept; state j lies at 0.02 j s and
+    has heard the audio up to the end of its hop, at most ``hop_s`` after it.
+
+    :meth:`push` takes samples at 16 kHz and returns the new states (k, 512); :meth:`flush`
+    ends the audio (its last hop completed with silence). The same audio in any pieces gives
+    the same states; :func:`sliding_states` is the whole-take form. Memory: one chunk."""
+
+    def __init__(self, directory: str | None = None, chunk_s: float = LIVE_CHUNK_S,
+                 hop_s: float = LIVE_HOP_S):
+        self.size, self.hop = int(round(chunk_s * RATE)), int(round(hop_s * RATE))
+        if self.hop % (2 * HOP) or not 0 < self.hop <= self.size:
+            raise ValueError(f"sliding chunks: hop {hop_s} s must be a multiple of "
+                             f"{STATE_STEP_S} s, above 0 and at most the chunk ({chunk_s} s)")
+        self._model, self.sha256 = load(directory)
+        self._per, self._keep = self.size // (2 * HOP), self.hop // (2 * HOP)
+        self._buf = np.zeros(self.size, np.float32)    # the last chunk_s of audio
+        self._pending = 0                              # samples of the current hop
+        self._ended = False
+
+    def push(self, x: np.ndarray) -> np.ndarray:
+        """Add samples (N,) at 16 kHz; returns the states (k, 512) of the hops completed."""
+        x = np.asarray(x, np.float32)
+        mels = []
+        while len(x):
+            take = min(len(x), self.hop - self._pending)
+            self._buf = np.concatenate([self._buf[take:], x[:take]])
+            self._pending += take
+            x = x[take:]
+            if self._pending == self.hop:
+                mels.append(log_mel(self._buf))
+                self._pending = 0
+        if not mels:
+            return np.zeros((0, STATE_DIM), np.float32)
+        return _encode(self._model, np.stack(mels))[:, self._per - self._keep:self._per] \
+            .reshape(-1, STATE_DIM)
+
+    def flush(self) -> np.ndarray:
+        """End of the audio: the states of its last, partial hop (completed with silence)."""
+        if self._ended or not self._pending:
+            self._ended = True
+            return np.zeros((0, STATE_DIM), np.float32)
+        self._ended = True
+        return self.push(np.zeros(self.hop - self._pending, np.float32))
+
+
+def sliding_states(x: np.ndarray, directory: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The states (S, 512) of samples x (N,) at 16 kHz by the sliding chunking
+    (:class:`SlidingStates`) and their times (S,) s; S = ceil(N / hop) hops of states."""
+    s = SlidingStates(directory)
+    out = np.concatenate([s.push(x), s.flush()])
+    return out, np.arange(len(out)) * STATE_STEP_S
+
+
+def fit_basis(state_list: list[np.ndarray], dims: int = DIMS, digest: str = "",
+              chunking: str = "centred") -> dict:
+    """The PCA basis of the training takes' states (list of (S_i, 512)) heard by ``chunking``
+    (:data:`CHUNKINGS`): {"encoder": NAME, "chunking", "sha256": model.bin's digest,
+    "mean": (512,), "components": (dims, 512) rows of unit length, "explained": (dims,) share
+    of the variance each keeps}, as JSON lists."""
     from sklearn.decomposition import PCA
 
     data = np.concatenate(state_list).astype(np.float64)
@@ -248,17 +320,23 @@ def fit_basis(state_list: list[np.ndarray], dims: int = DIMS, digest: str = "") 
         raise ValueError(f"{NAME} basis: {len(data)} states of training audio, fewer than "
                          f"the {dims + 1} a {dims}-dim PCA needs")
     pca = PCA(n_components=dims, svd_solver="full").fit(data)
-    return {"encoder": NAME, "sha256": digest, "states": int(len(data)),
+    return {"encoder": NAME, "chunking": chunking, "sha256": digest, "states": int(len(data)),
             "mean": pca.mean_.tolist(), "components": pca.components_.tolist(),
             "explained": pca.explained_variance_ratio_.tolist()}
 
 
-def check_basis(basis: dict, where: str = "the model set") -> tuple[np.ndarray, np.ndarray]:
+def check_basis(basis: dict, where: str = "the model set",
+                chunking: str = "centred") -> tuple[np.ndarray, np.ndarray]:
     """(mean (512,), components (DIMS, 512)) of a basis (:func:`fit_basis`), checked: finite,
-    shaped, of this encoder; ValueError naming ``where`` and the field otherwise."""
+    shaped, of this encoder and ``chunking``; ValueError naming ``where`` and the field
+    otherwise."""
     if not isinstance(basis, dict) or basis.get("encoder") != NAME:
         raise ValueError(f"{where}: no {NAME} basis (norm 'encoder' is missing or of another "
                          "encoder): rerun the pipeline's encoder_basis rule")
+    if basis.get("chunking", "centred") != chunking:
+        raise ValueError(f"{where}: the {NAME} basis was fitted on states of the "
+                         f"{basis.get('chunking')} chunking, not the {chunking} one the front "
+                         "end hears with: rerun the pipeline's encoder_basis rule")
     try:
         mean = np.asarray(basis["mean"], np.float64)
         comp = np.asarray(basis["components"], np.float64)
@@ -272,17 +350,81 @@ def check_basis(basis: dict, where: str = "the model set") -> tuple[np.ndarray, 
     return mean, comp
 
 
-def reduced(x: np.ndarray, basis: dict, frame_times: np.ndarray,
-            directory: str | None = None) -> np.ndarray:
-    """The encoder's states of samples x (N,) at 16 kHz projected on ``basis``
-    (:func:`fit_basis`) and linearly interpolated to ``frame_times`` (T,) s: (T, k).
-
-    The weights loaded must be the file the basis was fitted with (its SHA-256) or one known to
-    encode identically (:data:`KNOWN`)."""
-    mean, comp = check_basis(basis)
+def _checked(basis: dict, chunking: str) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`check_basis`, and its weights a known file (EncoderError otherwise)."""
+    mean, comp = check_basis(basis, chunking=chunking)
     if basis.get("sha256") not in KNOWN:
         raise EncoderError(f"the model set's {NAME} basis was fitted with weights of SHA-256 "
                            f"{str(basis.get('sha256'))[:16]}..., not a known Whisper base file")
-    s, t = states(x, directory)
+    return mean, comp
+
+
+def reduced(x: np.ndarray, basis: dict, frame_times: np.ndarray,
+            directory: str | None = None, chunking: str = "centred") -> np.ndarray:
+    """The encoder's states of samples x (N,) at 16 kHz by ``chunking`` (:data:`CHUNKINGS`)
+    projected on ``basis`` (:func:`fit_basis`) and linearly interpolated to ``frame_times``
+    (T,) s: (T, k).
+
+    The weights loaded must be the file the basis was fitted with (its SHA-256) or one known to
+    encode identically (:data:`KNOWN`)."""
+    mean, comp = _checked(basis, chunking)
+    s, t = CHUNKINGS[chunking](x, directory)
     z = (s.astype(np.float64) - mean) @ comp.T
     return np.stack([np.interp(frame_times, t, z[:, j]) for j in range(z.shape[1])], axis=1)
+
+
+class LiveReduced:
+    """:func:`reduced` with the sliding chunking, as the audio arrives: push samples at
+    16 kHz, get the rows (k,) of the frames (frame i at ``first_s`` + ``step_s`` i seconds)
+    that the states have passed, equal to the offline rows; :meth:`flush` ends the audio and
+    returns the rows of its remaining frames up to ``n_frames`` (the last state repeated, as
+    np.interp does)."""
+
+    def __init__(self, basis: dict, first_s: float, step_s: float,
+                 directory: str | None = None):
+        self._mean, self._comp = _checked(basis, "sliding")
+        self._states = SlidingStates(directory)
+        self.first_s, self.step_s = first_s, step_s
+        self._z = np.zeros((0, len(self._comp)))       # the reduced states not yet passed
+        self._j0 = 0                                   # index of self._z's first state
+        self._frame = 0                                # next frame to give
+
+    def _time(self, j) -> np.ndarray:
+        return np.asarray(j) * STATE_STEP_S
+
+    def _give(self, until: int) -> list[np.ndarray]:
+        """The rows of frames self._frame .. until - 1."""
+        if until <= self._frame:
+            return []
+        times = self.first_s + self.step_s * np.arange(self._frame, until)
+        t = self._time(np.arange(self._j0, self._j0 + len(self._z)))
+        rows = np.stack([np.interp(times, t, self._z[:, j]) for j in range(self._z.shape[1])],
+                        axis=1)
+        self._frame = until
+        drop = max(0, int(np.searchsorted(t, self.first_s + self.step_s * until,
+                                          side="right")) - 1)
+        self._z, self._j0 = self._z[drop:], self._j0 + drop
+        return list(rows)
+
+    def _add(self, states: np.ndarray) -> None:
+        self._z = np.concatenate([self._z, (states.astype(np.float64) - self._mean)
+                                  @ self._comp.T])
+
+    def push(self, x: np.ndarray) -> list[np.ndarray]:
+        """Add samples (N,) at 16 kHz; returns the rows of the frames that became final."""
+        self._add(self._states.push(x))
+        if not len(self._z):
+            return []
+        last = float(self._time(self._j0 + len(self._z) - 1))
+        until = int(math.floor((last - self.first_s) / self.step_s)) + 1
+        return self._give(until)
+
+    def flush(self, n_frames: int) -> list[np.ndarray]:
+        """End of the audio: the rows of the frames left, up to ``n_frames``."""
+        self._add(self._states.flush())
+        return self._give(n_frames) if len(self._z) else []
+
+
+#: How a take's states are heard: "centred" (:func:`states`, offline) or "sliding"
+#: (:func:`sliding_states`, also live).
+CHUNKINGS = {"centred": states, "sliding": sliding_states}

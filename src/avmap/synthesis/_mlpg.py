@@ -128,7 +128,7 @@ def covering_gaussians(means, precisions, last):
 
 
 @njit(cache=True, nogil=True)
-def fixed_lag_mlpg(means, precisions, q1, q2, r1, r2, predicted, lag, history):
+def fixed_lag_mlpg(means, precisions, q1, q2, r1, r2, predicted, lag, history, first, stop):
     """Fixed-lag MLPG of every frame (see :func:`avmap.synthesis.trajectory.fixed_lag`): frame t of
     the trajectory over frames t - history .. t + lag whose static Gaussians combine, by
     precision (precisions averaged), the windows (T, W, D) centred on c <= t + lag - h that
@@ -136,17 +136,17 @@ def fixed_lag_mlpg(means, precisions, q1, q2, r1, r2, predicted, lag, history):
     ``predicted``, where such windows cover a frame at an inner position, the mean of their
     deltas there with precisions r1, r2 (D,) (:func:`avmap.synthesis.trajectory.window_deltas`).
     A frame f <= t + lag - 2h has all its windows by then: its Gaussians are computed once,
-    only the last 2h frames of each system again. Returns (T, D)."""
+    only the last 2h frames of each system again. Returns frames first..stop-1: (stop - first, D)."""
     t_count, w, d = means.shape
     h = w // 2
-    out = np.empty((t_count, d))
+    out = np.empty((stop - first, d))
     full = covering_gaussians(means, precisions, t_count)     # with every window
     size = history + lag + 1
     m0, p0, m1, p1, m2, p2 = (np.empty(size), np.empty(size), np.empty(size), np.empty(size),
                               np.empty(size), np.empty(size))
     main, off1, off2, rhs, col = (np.empty(size), np.empty(size), np.empty(size),
                                   np.empty(size), np.empty(size))
-    for t in range(t_count):
+    for t in range(first, stop):
         lo, hi = max(0, t - history), min(t_count, t + lag + 1)
         n, last = hi - lo, t + lag - h
         for k in range(d):
@@ -165,5 +165,5 @@ def fixed_lag_mlpg(means, precisions, q1, q2, r1, r2, predicted, lag, history):
                     m1[i], p1[i], m2[i], p2[i] = 0.0, q1[k], 0.0, q2[k]
             _mlpg_band(m0[:n], p0[:n], m1[:n], p1[:n], m2[:n], p2[:n], main, off1, off2, rhs,
                        col, t - lo)
-            out[t, k] = col[t - lo]
+            out[t - first, k] = col[t - lo]
     return out

@@ -80,7 +80,7 @@ class Method:
     def streamable(self) -> bool:
         """Whether :class:`avmap.synthesis.stream.StreamingSynthesizer` runs it frame by frame."""
         return self.source in ("hard", "soft", "hybrid") and \
-            self.assembly in ("middle", "causal", "overlap-add")
+            self.assembly in ("middle", "causal", "overlap-add", "trajectory-lag")
 
     @property
     def blockwise(self) -> bool:

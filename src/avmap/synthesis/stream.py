@@ -15,7 +15,7 @@ import numpy as np
 
 from avmap.evaluation import scoring
 from avmap.frontend import encoders, features, windows
-from avmap.synthesis import assembly, guard, methods, subsets, synthesize
+from avmap.synthesis import assembly, guard, methods, subsets, synthesize, trajectory
 from avmap.model import fmllr
 from avmap.model.bank import ModelBank
 
@@ -54,15 +54,22 @@ class StreamingSynthesizer:
         self.hybrid = hybrid if self._method.needs_regression else None
         self.half = length // 2
         self._assembly = self._method.assembly
-        self.lookahead = assembly.lookahead(self._assembly, self.half)
+        self.lookahead = self._method.lookahead(self.half)
+        # a fixed-lag trajectory: the visual dynamics' precisions, the hybrid's of its windows'
+        self._trajectory = self._assembly == "trajectory-lag"
+        if self._trajectory:
+            self._dyn = trajectory.dynamics(norm, self.faps)
+            self._predicted = self.hybrid.delta_precision if self.hybrid is not None else None
         trained = norm.get("audio_rate")
         if trained and trained != rate:
             raise ValueError(f"the models were trained on {trained} Hz audio, not {rate} Hz: "
                              f"resample the input (MFCCs depend on the rate)")
-        if not encoders.get(norm.get("audio", "mfcc")).streamable:
-            raise ValueError(f"the models hear with the {norm['audio']} front end, which needs "
+        self.audio = norm.get("audio", "mfcc")
+        if not encoders.get(self.audio).streamable:
+            raise ValueError(f"the models hear with the {self.audio} front end, which needs "
                              "seconds of audio on both sides of a frame: synthesise offline "
-                             "(avmap synthesize) instead")
+                             "(avmap synthesize) instead, or train with its live chunking "
+                             f"(frontend.audio: {self.audio}-live)")
         if norm.get("cmvn", "none") != "none":
             raise ValueError(f"the models were trained with per-utterance normalisation "
                              f"(frontend.cmvn: {norm['cmvn']}), which needs the whole "
@@ -73,20 +80,23 @@ class StreamingSynthesizer:
                              "recogniser needs the whole utterance: synthesise offline "
                              "(avmap synthesize) instead")
         self.deltas = norm.get("deltas", "centred")
-        self._features = features.StreamingFeatures(rate, self.deltas)
+        self._features = features.StreamingAudio(rate, self.deltas, self.audio,
+                                                 norm.get("encoder"))
         # per-speaker normalisation: a running estimate from the training speakers' statistics
         self._speaker = (features.RunningSpeakerNorm(norm["speaker_prior"])
                          if norm.get("speaker_norm", "none") != "none" else None)
         # adaptation to the voice while listening (fmllr.RunningVoice)
         self._voice = fmllr.RunningVoice(bank) if adapt_voice else None
-        # the last frames' standardised audio, emissions and inverted windows, frame or
-        # centre i in row i % cap: a window is inverted as soon as its last frame arrives,
-        # so it needs at most the last length + 1 frames, and a frame leaves as soon as its
-        # windows are in, so it needs at most the last length + 1 windows
-        self._cap = 4 * length
+        # the last frames' standardised audio, emissions and inverted windows (means and
+        # precisions), frame or centre i in row i % cap: a window is inverted as soon as its
+        # last frame arrives, so it needs at most the last length + 1 frames, and a frame
+        # leaves as soon as its windows are in, so it needs at most the last length + 1
+        # windows (a fixed-lag trajectory: its history too)
+        self._cap = 4 * length + (trajectory.HISTORY if self._trajectory else 0)
         self._audio = np.empty((self._cap, self._st.audio_mean.shape[0]))
         self._emis = np.empty((self._cap,) + bank.a_means.shape[:2])
         self._windows = np.empty((self._cap, length, len(self.faps)))
+        self._precisions = np.ones((self._cap, length, len(self.faps)))
         self._n = 0
         # (best audio-state log-likelihood, energy) of the last frames heard
         self._heard = collections.deque(maxlen=VOICE_FRAMES)
@@ -103,7 +113,7 @@ class StreamingSynthesizer:
     @property
     def delay_ms(self) -> float:
         """Algorithmic delay: from a frame's time stamp to the last audio sample it needs."""
-        return scoring.delay_ms(self.lookahead, self.deltas)
+        return scoring.delay_ms(self.lookahead, self.deltas, self.audio)
 
     @property
     def window_samples(self) -> int:
@@ -150,7 +160,8 @@ class StreamingSynthesizer:
         ``ended`` and all its frames are in)."""
         n = self._n
         while self._inverted < n and (ended or self._inverted + self.half < n):
-            self._windows[self._inverted % self._cap] = self._invert(self._inverted, n)
+            row = self._inverted % self._cap
+            self._windows[row], self._precisions[row] = self._invert(self._inverted, n)
             self._inverted += 1
 
     def _emit_ready(self, out: list) -> None:
@@ -164,8 +175,9 @@ class StreamingSynthesizer:
                 self._on_frame(t, self._audio[rows])
             self._emitted += 1
 
-    def _invert(self, c: int, n: int) -> np.ndarray:
-        """The inverted window (W, Dv) centred on frame c (edges repeated, as offline)."""
+    def _invert(self, c: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """The inverted window (W, Dv) centred on frame c (edges repeated, as offline) and its
+        precisions (W, Dv)."""
         a, b = c - self.half, c + self.half + 1
         start = a % self._cap
         if a >= 0 and b <= n and start + self.length <= self._cap:
@@ -175,15 +187,41 @@ class StreamingSynthesizer:
         emis = self._emis[rows]
         audio = None if self.hybrid is None else self._audio[rows]
         src = self._method.source
-        return synthesize.window_sources(self.bank, audio, self.cfg, self.length, (src,),
-                                        self.hybrid, emis=emis)[src][0][0]
+        win, prec = synthesize.window_sources(self.bank, audio, self.cfg, self.length, (src,),
+                                              self.hybrid, emis=emis)[src]
+        return win[0], prec[0]
+
+    def _last_centre(self, t: int, n: int) -> int:
+        """The last window centre that frame t needs (n: the frames known so far)."""
+        if self._trajectory:
+            last = t + self.lookahead - self.half
+            return min(last, n - 1) if self._done else last
+        return assembly.centres(self._assembly, t, n if self._done else t + self.half + 1,
+                                self.half)[-1]
 
     def _ready(self, t: int, n: int) -> bool:
         """Whether every window that frame t's assembly needs is inverted."""
-        last = assembly.centres(self._assembly, t, n if self._done else t + self.half + 1,
-                                self.half)[-1]
-        return self._inverted > last
+        return self._inverted > self._last_centre(t, n)
 
     def _frame(self, t: int, n: int) -> np.ndarray:
-        z = assembly.frame(self._windows, self._assembly, t, n, self.half)
+        if self._trajectory:
+            z = self._trajectory_frame(t, n)
+        else:
+            z = assembly.frame(self._windows, self._assembly, t, n, self.half)
         return z * self._st.visual_std + self._st.visual_mean
+
+    def _trajectory_frame(self, t: int, n: int) -> np.ndarray:
+        """Frame t (Dv,) of the fixed-lag MLPG (:func:`avmap.synthesis.trajectory.fixed_lag`)
+        from the windows centred on its system's frames, t - HISTORY - h .. the last it needs;
+        the frames after those up to t + lag, which its system spans but no window it
+        reads is centred on, get placeholder windows."""
+        first = max(0, max(0, t - trajectory.HISTORY) - self.half)
+        last = self._last_centre(t, n)
+        stop = min(n, t + self.lookahead + 1) if self._done else t + self.lookahead + 1
+        rows = np.arange(first, last + 1) % self._cap
+        pad = ((0, stop - 1 - last), (0, 0), (0, 0))
+        means = np.pad(self._windows[rows], pad)
+        precisions = np.pad(self._precisions[rows], pad, constant_values=1.0)
+        return trajectory.fixed_lag(means, precisions, self._dyn, self.lookahead,
+                                    predicted=self._predicted,
+                                    frames=(t - first, t - first + 1))[0]

@@ -35,6 +35,7 @@ class SynthesisConfig:
     methods: str = "core"
     assembly: str = "auto"
     max_delay_ms: float | None = None
+    stream_max_delay_ms: float | None = 172.5
     n_best: int = 3
     subset_scale: float = 0.02
     hybrid_calibration: int = 32

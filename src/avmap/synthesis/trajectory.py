@@ -100,14 +100,18 @@ def offline(means: np.ndarray, precisions: np.ndarray, dyn: np.ndarray,
 
 
 def fixed_lag(means: np.ndarray, precisions: np.ndarray, dyn: np.ndarray, lag: int,
-              history: int = HISTORY, predicted: np.ndarray | None = None) -> np.ndarray:
+              history: int = HISTORY, predicted: np.ndarray | None = None,
+              frames: tuple[int, int] | None = None) -> np.ndarray:
     """Frame t of the MLPG over frames t - history .. t + lag, from the windows complete by
-    frame t + lag (centred at most at t + lag - h): (T, D); ``predicted`` as for
+    frame t + lag (centred at most at t + lag - h): (T, D), or the frames first..stop-1 of
+    ``frames`` = (first, stop) alone; ``predicted`` as for
     :func:`offline`, from those windows only. Needs no audio beyond frame t + lag (plus the
     features' own look-ahead); equal to :func:`offline` when ``lag`` and ``history`` reach
     the utterance's ends. Compiled (:func:`avmap.synthesis._mlpg.fixed_lag_mlpg`): one small band
     system per frame and dimension."""
     c = lambda a: np.ascontiguousarray(a, dtype=float)
     r = dyn if predicted is None else predicted
+    first, stop = (0, len(means)) if frames is None else frames
     return _mlpg.fixed_lag_mlpg(c(means), c(precisions), c(dyn[0]), c(dyn[1]), c(r[0]),
-                                  c(r[1]), predicted is not None, int(lag), int(history))
+                                  c(r[1]), predicted is not None, int(lag), int(history),
+                                  int(first), int(stop))
