@@ -66,8 +66,8 @@ def main():
     print(f"compute per 10 ms frame: p50 {np.percentile(c, 50):.2f} ms, "
           f"p99 {np.percentile(c, 99):.2f} ms, max {c.max():.2f} ms (target p99 < 0.5 ms)")
     print(f"algorithmic delay {algorithmic:.1f} ms ({synth.lookahead} frames of window "
-          f"look-ahead + {features.feature_lookahead(synth.deltas)} of delta context "
-          f"({synth.deltas} deltas) + half the analysis window)")
+          f"look-ahead + {features.lookahead_s(synth.audio, synth.deltas) * 1000:.1f} ms of "
+          f"the {synth.audio} front end's ({synth.deltas} deltas))")
     print(f"end-to-end delay (algorithmic + p99 compute): "
           f"{algorithmic + np.percentile(c, 99):.1f} ms")
     print(f"real-time factor of the streaming path: {10.0 / np.percentile(c, 50):.1f}x (p50)")

@@ -343,6 +343,16 @@ def _process(utt, split, c3d_path, wav_path, cfg, offset_s, qc, speaker_neutral=
     return table
 
 
+def augmented_audio(signal: np.ndarray, rate: int, utterance: str, cfg: FrontEndConfig,
+                    k: int) -> tuple[np.ndarray, dict]:
+    """The samples (N,) of augmented copy ``k`` of the take ``utterance`` and its voice
+    (:func:`avmap.frontend.voice.random_voice`, seeded by augment_seed, the take and k; the
+    voice's warp is the features' to apply)."""
+    rng = np.random.default_rng([cfg.augment_seed, zlib.crc32(utterance.encode()), k])
+    v = voice.random_voice(rng)
+    return voice.augment(signal, rate, v, rng), v
+
+
 def _augmented_copy(table: pd.DataFrame, signal: np.ndarray, rate: int, keep: np.ndarray,
                     cfg: FrontEndConfig, k: int, basis: dict | None = None) -> pd.DataFrame:
     """Copy ``k`` of a training take's frame table with the audio of another voice
@@ -352,10 +362,8 @@ def _augmented_copy(table: pd.DataFrame, signal: np.ndarray, rate: int, keep: np
     vocal-tract warp is a filter-bank option of the MFCCs: an encoder front end hears the
     copy's tilt, room and noise only."""
     utt = str(table["utterance"].iloc[0])
-    rng = np.random.default_rng([cfg.augment_seed, zlib.crc32(utt.encode()), k])
-    v = voice.random_voice(rng)
-    feats = features.utterance_features(voice.augment(signal, rate, v, rng), rate, cfg.deltas,
-                                        cfg.cmvn,
+    copy, v = augmented_audio(signal, rate, utt, cfg, k)
+    feats = features.utterance_features(copy, rate, cfg.deltas, cfg.cmvn,
                                         v["warp"] if encoders.get(cfg.audio).mfcc else 1.0,
                                         cfg.phone_features, audio=cfg.audio, basis=basis,
                                         encoder_dir=cfg.encoder_dir)[keep]
