@@ -66,6 +66,10 @@ def test_shipped_config_is_valid():
     (("synthesis", "assembly", "nearest"), "synthesis.assembly: 'nearest' is not one of"),
     (("fhmm", "n_audio_states", 0), "fhmm.n_audio_states: 0 is less than the minimum of 1"),
     ((None, "results", ""), "results: '' names no folder"),
+    ((None, "results", "/"), "results: '/' names no folder"),
+    ((None, "results", "/tmp/.."), "results: '/tmp/..' names no folder"),
+    (("clustering", "window", 13.0), "clustering.window: 13.0 is not a whole number of frames "
+                                     "written as one; write 13"),
     (("clustering", "window", 12), "clustering.window: 12 is even"),
     (("synthesis", "k1", float("nan")), "synthesis.k1 / k2: nan / 0.2 must be finite"),
     (("fhmm", "covariance_type", "full"), "fhmm.covariance_type: 'full' is not one of ['diag']"),

@@ -187,6 +187,28 @@ def test_manifest_errors_name_file_line_and_column(tmp_path, line, message):
     assert str(path) in str(err.value) and message in str(err.value)
 
 
+def test_a_short_row_names_its_line_and_missing_cells(tmp_path):
+    path = _write(tmp_path, GOOD_ROWS, "s999_r1,9,1,train\n")
+    with pytest.raises(corpus.ManifestError, match=r"line 5: 4 cells, 8 columns: no c3d, wav, "
+                                                   r"text, offset_s"):
+        corpus.read_manifest(path)
+
+
+def test_a_spreadsheet_utf8_manifest_with_a_bom_is_read(tmp_path):
+    path = _write(tmp_path, GOOD_ROWS)
+    path.write_bytes(b"\xef\xbb\xbf" + path.read_bytes())
+    assert [r.utterance for r in corpus.read_manifest(path)] == ["a1", "a2", "b1"]
+
+
+def test_a_manifest_not_in_utf8_names_the_line(tmp_path):
+    path = _write(tmp_path, GOOD_ROWS)
+    lines = path.read_bytes().split(b"\n")
+    lines[2] = lines[2].replace(b"hello", "h\xe9llo".encode("latin-1"))
+    path.write_bytes(b"\n".join(lines))
+    with pytest.raises(corpus.ManifestError, match=r"line 3: byte 0xe9 is not UTF-8"):
+        corpus.read_manifest(path)
+
+
 @pytest.mark.parametrize("rows, split", [(GOOD_ROWS[:2], "test"), (GOOD_ROWS[1:], "train"),
                                          ([], "train")])
 def test_manifest_without_a_split_is_refused_at_once(tmp_path, rows, split):

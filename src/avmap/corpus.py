@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import bisect
 import csv
+import io
 import itertools
 import math
 import re
@@ -77,6 +78,19 @@ def _inside(path, line, column, rel: str) -> str:
     return rel
 
 
+def _manifest_text(path: Path) -> str:
+    """The manifest's text: UTF-8, with or without the byte-order mark a spreadsheet's
+    "CSV UTF-8" writes; ManifestError naming the line of the first byte that is not UTF-8."""
+    raw = path.read_bytes()
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw[:exc.start].count(b"\n") + 1
+        raise ManifestError(f"{path}, line {line}: byte 0x{raw[exc.start]:02x} is not UTF-8; "
+                            "save the manifest as UTF-8 (a spreadsheet's \"CSV UTF-8\")") \
+            from None
+
+
 def read_manifest(path: str | Path) -> list[Utterance]:
     """Read and check a corpus manifest; paths in the result stay relative to the manifest.
 
@@ -89,33 +103,37 @@ def read_manifest(path: str | Path) -> list[Utterance]:
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"{path}: no such manifest")
-    with open(path, newline="") as h:
-        reader = csv.DictReader(h)
-        missing = [c for c in MANIFEST_COLUMNS if c not in (reader.fieldnames or [])]
-        if missing:
-            raise ManifestError(f"{path}: manifest lacks columns {missing}; it has "
-                                f"{reader.fieldnames}")
-        rows, seen = [], {}
-        for i, r in enumerate(reader, start=2):
-            if r["split"] not in SPLITS:
-                raise ManifestError(f"{path}, line {i}, column split: {r['split']!r} is not "
-                                    f"one of {SPLITS}")
-            utt = r["utterance"] or ""
-            if not SAFE_ID.fullmatch(utt):
-                raise ManifestError(f"{path}, line {i}, column utterance: {utt!r} is not a "
-                                    "safe id (letters, digits, '.', '_', '-'; it names files)")
-            if utt in seen:
-                raise ManifestError(f"{path}, line {i}, column utterance: {utt!r} is already "
-                                    f"the id of line {seen[utt]}")
-            seen[utt] = i
-            rows.append(Utterance(
-                utt, str(r["sentence"]).strip(), _value(path, i, "repetition", r["repetition"], int),
-                r["split"], _inside(path, i, "c3d", r["c3d"]),
-                _inside(path, i, "wav", r["wav"]), r["text"],
-                _value(path, i, "offset_s", r.get("offset_s") or 0.0, float),
-                (r.get("speaker") or "").strip() or DEFAULT_SPEAKER,
-                _inside(path, i, "phones", r["phones"]) if (r.get("phones") or "").strip()
-                else ""))
+    reader = csv.DictReader(io.StringIO(_manifest_text(path), newline=""))
+    missing = [c for c in MANIFEST_COLUMNS if c not in (reader.fieldnames or [])]
+    if missing:
+        raise ManifestError(f"{path}: manifest lacks columns {missing}; it has "
+                            f"{reader.fieldnames}")
+    rows, seen = [], {}
+    for i, r in enumerate(reader, start=2):
+        short = [c for c in reader.fieldnames if r.get(c) is None]
+        if short:
+            raise ManifestError(f"{path}, line {i}: {len(reader.fieldnames) - len(short)} "
+                                f"cells, {len(reader.fieldnames)} columns: no "
+                                f"{', '.join(short)}")
+        if r["split"] not in SPLITS:
+            raise ManifestError(f"{path}, line {i}, column split: {r['split']!r} is not "
+                                f"one of {SPLITS}")
+        utt = r["utterance"] or ""
+        if not SAFE_ID.fullmatch(utt):
+            raise ManifestError(f"{path}, line {i}, column utterance: {utt!r} is not a "
+                                "safe id (letters, digits, '.', '_', '-'; it names files)")
+        if utt in seen:
+            raise ManifestError(f"{path}, line {i}, column utterance: {utt!r} is already "
+                                f"the id of line {seen[utt]}")
+        seen[utt] = i
+        rows.append(Utterance(
+            utt, str(r["sentence"]).strip(), _value(path, i, "repetition", r["repetition"], int),
+            r["split"], _inside(path, i, "c3d", r["c3d"]),
+            _inside(path, i, "wav", r["wav"]), r["text"],
+            _value(path, i, "offset_s", r.get("offset_s") or 0.0, float),
+            (r.get("speaker") or "").strip() or DEFAULT_SPEAKER,
+            _inside(path, i, "phones", r["phones"]) if (r.get("phones") or "").strip()
+            else ""))
     trained = {r.speaker for r in rows if r.split == "train"}
     for i, r in enumerate(rows, start=2):
         if r.split in ("new_speaker", "adaptation") and r.speaker in trained:

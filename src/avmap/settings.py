@@ -4,6 +4,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from pathlib import Path
 
 import yaml
 
@@ -66,11 +67,16 @@ def value_errors(config: dict) -> list[str]:
     positive sum (only k1 : k2 matters)."""
     out = []
     results = config.get("results")
-    if isinstance(results, str) and not results.strip():
+    if isinstance(results, str) and (not results.strip()
+                                     or Path(results.strip()).resolve() == Path("/")):
         out.append(f"results: {results!r} names no folder (every output would go to the "
                    "filesystem root); give a folder, e.g. results")
     window = config.get("clustering", {}).get("window")
-    if isinstance(window, int) and window % 2 == 0:
+    if isinstance(window, float):
+        out.append(f"clustering.window: {window} is not a whole number of frames written as "
+                   f"one; write {window:.0f}" if window.is_integer() else
+                   f"clustering.window: {window} is not a whole number of frames")
+    elif isinstance(window, int) and window % 2 == 0:
         out.append(f"clustering.window: {window} is even; a window is 6 frames back, the "
                    "current one and 6 ahead, so its length must be odd (e.g. 13)")
     synth = config.get("synthesis", {})
