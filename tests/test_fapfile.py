@@ -82,6 +82,10 @@ def test_resample_to_a_chosen_frame_rate():
     (["--out", "{tmp}/x.csv", "--jobs", "0"], "--jobs 0: at least 1 thread"),
     (["--max-iter", "0"], "--max-iter 0: the EM needs at least 1 iteration"),
     (["--tol", "-1"], "--tol -1.0: the EM's tolerance must be > 0"),
+    (["--k1", "nan"], "--k1 nan: an EM weight must be a finite number >= 0"),
+    (["--k1", "-5"], "--k1 -5.0: an EM weight must be a finite number >= 0"),
+    (["--k2", "inf"], "--k2 inf: an EM weight must be a finite number >= 0"),
+    (["--k1", "0", "--k2", "0"], "--k1 0.0 --k2 0.0: at least one EM weight must be positive"),
     (["--out", "{tmp}/no/such/x.csv"], "does not exist"),
 ])
 def test_synthesize_options_are_checked_before_any_work(tmp_path, capsys, args, message):

@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import logging
+import math
 import sys
 import time
 from pathlib import Path
@@ -115,12 +116,15 @@ def _save_tracks(path, times, names, values, fps: float | None) -> int:
 
 
 def _synthesis_settings(ms: modelset.ModelSet, args) -> synthesize.SynthesisConfig:
-    """The model set's synthesis settings (the pipeline's), with the flags given overriding."""
-    cfg = dataclasses.replace(ms.synthesis)
-    for key in ("k1", "k2", "max_iter", "tol"):
-        if getattr(args, key, None) is not None:
-            setattr(cfg, key, getattr(args, key))
-    return cfg
+    """The model set's synthesis settings (the pipeline's), with the flags given overriding,
+    checked as the pipeline checks its config (:meth:`SynthesisConfig.from_dict`)."""
+    given = {key: getattr(args, key) for key in ("k1", "k2", "max_iter", "tol")
+             if getattr(args, key, None) is not None}
+    try:
+        return synthesize.SynthesisConfig.from_dict({**dataclasses.asdict(ms.synthesis), **given})
+    except ValueError as exc:
+        raise ValueError(f"{exc} (given by --k1 / --k2 / --max-iter / --tol or the model "
+                         "set's synthesis.json)") from None
 
 
 def _check_em_flags(args) -> None:
@@ -129,6 +133,13 @@ def _check_em_flags(args) -> None:
         raise ValueError(f"--max-iter {args.max_iter}: the EM needs at least 1 iteration")
     if args.tol is not None and not args.tol > 0:
         raise ValueError(f"--tol {args.tol}: the EM's tolerance must be > 0")
+    for key in ("k1", "k2"):
+        value = getattr(args, key)
+        if value is not None and not (math.isfinite(value) and value >= 0):
+            raise ValueError(f"--{key} {value}: an EM weight must be a finite number >= 0")
+    if args.k1 is not None and args.k2 is not None and args.k1 + args.k2 <= 0:
+        raise ValueError(f"--k1 {args.k1} --k2 {args.k2}: at least one EM weight must be "
+                         "positive (only k1 : k2 matters)")
 
 
 def _em_flags(p) -> None:

@@ -82,12 +82,22 @@ def value_errors(config: dict) -> list[str]:
     synth = config.get("synthesis", {})
     k1, k2 = synth.get("k1", 0.8), synth.get("k2", 0.2)
     if all(isinstance(k, (int, float)) for k in (k1, k2)):
-        if not (math.isfinite(k1) and math.isfinite(k2)):
-            out.append(f"synthesis.k1 / k2: {k1} / {k2} must be finite numbers")
-        elif k1 + k2 <= 0:
-            out.append(f"synthesis.k1 + k2 is {k1 + k2}: the EM weighs the coupling and the "
-                       "visual HMM by k1 : k2, so at least one must be positive")
+        out += em_weight_errors(k1, k2, "synthesis.")
     return out
+
+
+def em_weight_errors(k1: float, k2: float, prefix: str = "") -> list[str]:
+    """What is wrong with the EM weights k1, k2 (the pipeline's ``synthesis`` and the
+    command line's ``--k1`` / ``--k2`` alike): each finite and >= 0, their sum positive (only
+    k1 : k2 matters)."""
+    if not (math.isfinite(k1) and math.isfinite(k2)):
+        return [f"{prefix}k1 / k2: {k1} / {k2} must be finite numbers"]
+    if min(k1, k2) < 0:
+        return [f"{prefix}k1 / k2: {k1} / {k2} must be >= 0"]
+    if k1 + k2 <= 0:
+        return [f"{prefix}k1 + k2 is {k1 + k2}: the EM weighs the coupling and the visual HMM "
+                "by k1 : k2, so at least one must be positive"]
+    return []
 
 
 def config_reference(schema: dict) -> str:

@@ -44,6 +44,12 @@ class SynthesisConfig:
     @classmethod
     def from_dict(cls, d: dict | None) -> "SynthesisConfig":
         cfg = settings.from_mapping(cls, d, "synthesis")
+        errors = settings.em_weight_errors(cfg.k1, cfg.k2, "synthesis.")
+        if errors:
+            raise ValueError(errors[0])
+        if cfg.max_iter < 1 or not cfg.tol > 0:
+            raise ValueError(f"synthesis.max_iter {cfg.max_iter} must be >= 1 and tol "
+                             f"{cfg.tol} > 0")
         methods.selected(cfg.methods)                 # a clear error for an unknown set
         names = candidates(cfg.methods)
         if cfg.assembly != "auto" and cfg.assembly not in names:
