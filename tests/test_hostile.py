@@ -139,3 +139,64 @@ def test_silence_is_measured_in_dbfs():
     assert features.peak_dbfs(noise, rate) < features.SILENCE_DBFS
     tone = 0.1 * np.sin(2 * np.pi * 200 * np.arange(rate) / rate)  # -23 dBFS
     assert features.peak_dbfs(tone, rate) == pytest.approx(-23.0, abs=0.1)
+
+
+@pytest.mark.parametrize("field, index, value, message", [
+    ("std", 3, 0.0, r"manifest\.json: norm std of a01 is 0.0, not a positive number"),
+    ("std", 0, float("nan"), r"manifest\.json: norm std of fap51 is nan, not a positive number"),
+    ("std", 4, float("nan"), r"manifest\.json: norm std of a02 is nan, not a positive number"),
+    ("mean", 2, float("inf"), r"manifest\.json: norm mean of a00 is inf, not a finite number"),
+    ("mean", None, None, r"manifest\.json: norm has 5 columns but 4 mean"),
+])
+def test_every_number_of_the_normalisation_is_checked_on_load(tmp_path, field, index, value,
+                                                               message):
+    norm = {k: list(v) for k, v in NORM.items()}
+    if index is None:
+        norm[field] = norm[field][:-1]
+    else:
+        norm[field][index] = value
+    modelset.write_manifest(tmp_path, {}, {}, 13, norm)
+    with pytest.raises(ValueError, match=message):
+        modelset.open_model_set(tmp_path, verify=False)
+
+
+def test_a_nan_in_the_mouth_shape_classifier_is_refused_naming_the_array(tmp_path):
+    from avmap.model import mouth_shapes
+
+    rng = np.random.default_rng(0)
+    arrays = {"w0": rng.normal(size=(6, 4)), "b0": np.zeros(4), "w1": rng.normal(size=(4, 3)),
+              "b1": np.zeros(3), "classes": np.array(list("ABC"))}
+    np.savez(tmp_path / mouth_shapes.FILE, **arrays)
+    assert mouth_shapes.load(tmp_path).predict(rng.normal(size=(2, 6))).shape == (2,)
+    arrays["w0"][1, 2] = np.nan
+    np.savez(tmp_path / mouth_shapes.FILE, **arrays)
+    with pytest.raises(ValueError, match=r"mouth_shapes\.npz: w0 holds NaN or infinite"):
+        mouth_shapes.load(tmp_path)
+    arrays["w0"], arrays["w1"] = rng.normal(size=(6, 4)), rng.normal(size=(5, 3))
+    np.savez(tmp_path / mouth_shapes.FILE, **arrays)
+    with pytest.raises(ValueError, match=r"mouth_shapes\.npz: w1 has shape \(5, 3\), the "
+                                         r"model set needs \(4, 3\)"):
+        mouth_shapes.load(tmp_path)
+
+
+@pytest.mark.parametrize("where, value, message", [
+    (("range", "V"), float("nan"), r"arkit\.json: pooled range V is nan, not a positive"),
+    (("range", "W"), 0.0, r"arkit\.json: pooled range W is 0.0, not a positive"),
+    (("rest", "fap52"), float("inf"), r"arkit\.json: pooled rest fap52 is inf, not a finite"),
+    (("range", "C"), None, r"arkit\.json: pooled range lacks C"),
+])
+def test_every_number_of_the_arkit_calibration_is_checked_on_load(tmp_path, where, value,
+                                                                 message):
+    from avmap.output import arkit
+
+    pooled = {"rest": {f"fap{n}": -1.0 for n in range(51, 61)},
+              "range": {"V": 700.0, "W": 380.0, "C": 600.0}}
+    arkit.save(tmp_path, {"speakers": {}, "pooled": pooled})
+    assert arkit.load(tmp_path) == pooled
+    if value is None:
+        del pooled[where[0]][where[1]]
+    else:
+        pooled[where[0]][where[1]] = value
+    arkit.save(tmp_path, {"speakers": {}, "pooled": pooled})
+    with pytest.raises(ValueError, match=message):
+        arkit.load(tmp_path)

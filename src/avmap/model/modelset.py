@@ -18,8 +18,8 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from avmap.frontend import features, windows
-from avmap.model import fhmm, mouth_shapes
+from avmap.frontend import features, whisper, windows
+from avmap.model import fhmm, files, mouth_shapes
 from avmap.model.bank import ModelBank
 from avmap.output import arkit
 from avmap.synthesis import hybrid, methods, trajectory
@@ -226,6 +226,11 @@ def open_model_set(directory, verify: bool = True) -> ModelSet:
         raise ValueError(f"{path}: not an avmap model-set manifest")
     models = {}
     norm = manifest.get("norm", {})
+    files.check_norm(path, norm)
+    if "encoder" in norm:
+        whisper.check_basis(norm["encoder"], str(path),
+                            norm["encoder"].get("chunking", "centred")
+                            if isinstance(norm["encoder"], dict) else "centred")
     columns = norm.get("columns", [])
     dv = sum(c.startswith("fap") for c in columns)
     for shard in manifest["shards"]:

@@ -22,6 +22,7 @@ from sklearn.neural_network import MLPClassifier
 
 from avmap import baselines, settings
 from avmap.frontend import windows
+from avmap.model import files
 
 #: The classifier's files in a model set.
 FILE = "mouth_shapes.npz"
@@ -137,9 +138,20 @@ def load(directory) -> ShapeClassifier | None:
     if not path.exists():
         return None
     est = ShapeClassifier()
-    with np.load(path, allow_pickle=False) as z:
-        est.layers_ = [(z["w0"], z["b0"]), (z["w1"], z["b1"])]
-        est.classes_ = z["classes"].astype(str)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except Exception as exc:  # noqa: BLE001 - any unreadable file: named
+        raise ValueError(f"{path}: not a readable .npz file ({type(exc).__name__}: {exc})") \
+            from None
+    w0, classes = arrays.get("w0"), arrays.get("classes")
+    if w0 is None or w0.ndim != 2 or classes is None or classes.ndim != 1:
+        raise ValueError(f"{path}: w0 (inputs, hidden) or classes missing or misshapen")
+    hidden, n = w0.shape[1], len(classes)
+    files.check_arrays(path, arrays, {"w0": w0.shape, "b0": (hidden,), "w1": (hidden, n),
+                                      "b1": (n,)})
+    est.layers_ = [(arrays["w0"], arrays["b0"]), (arrays["w1"], arrays["b1"])]
+    est.classes_ = classes.astype(str)
     return est
 
 

@@ -51,6 +51,7 @@ from pathlib import Path
 import numpy as np
 
 from avmap.frontend import features, windows
+from avmap.model import files
 
 #: The calibration's file in a model set.
 FILE = "arkit.json"
@@ -162,7 +163,15 @@ def save(directory, calibration: dict) -> Path:
 def load(directory) -> dict | None:
     """The pooled calibration of the model set in ``directory``, None without arkit.json."""
     path = Path(directory) / FILE
-    return json.loads(path.read_text())["pooled"] if path.exists() else None
+    if not path.exists():
+        return None
+    pooled = json.loads(path.read_text()).get("pooled")
+    if not isinstance(pooled, dict) or not all(isinstance(pooled.get(k), dict)
+                                               for k in ("rest", "range")):
+        raise ValueError(f"{path}: no pooled calibration with rest and range")
+    files.check_values(path, "pooled rest", pooled["rest"])
+    files.check_values(path, "pooled range", pooled["range"], ("V", "W", "C"), positive=True)
+    return pooled
 
 
 def arkit_weights(faps: dict[str, np.ndarray], calibration: dict) -> dict[str, np.ndarray]:

@@ -39,6 +39,7 @@ import numpy as np
 
 from avmap import baselines
 from avmap.frontend import windows
+from avmap.model import files
 from avmap.synthesis import synthesize, trajectory
 
 FILE = "hybrid.npz"
@@ -54,20 +55,6 @@ def _read_npz(path) -> dict:
     except Exception as exc:       # BadZipFile, EOFError, ValueError (pickled data), ...
         raise ValueError(f"{path}: not a readable .npz file ({type(exc).__name__}: {exc})") \
             from None
-
-
-def _check(path, arrays: dict, shapes: dict) -> None:
-    """A clear error naming the file unless each of ``shapes`` {key: shape} is in ``arrays``
-    with that shape."""
-    for key, shape in shapes.items():
-        if key not in arrays or arrays[key].shape != shape:
-            raise ValueError(f"{path}: {key} has shape "
-                             f"{arrays[key].shape if key in arrays else 'missing'}, the model "
-                             f"set needs {shape}")
-        if not np.issubdtype(arrays[key].dtype, np.floating):
-            raise ValueError(f"{path}: {key} holds {arrays[key].dtype} values, not floats")
-        if not np.isfinite(arrays[key]).all():
-            raise ValueError(f"{path}: {key} holds NaN or infinite values")
 
 
 @dataclass
@@ -145,7 +132,7 @@ class WindowRegression:
             raise ValueError(f"{path}: no weights0: not a window regression" + (
                 " (an older format, a ridge's coef / intercept: rerun the pipeline's baselines "
                 "and hybrid rules)" if "coef" in z else ""))
-        _check(path, z, shapes)
+        files.check_arrays(path, z, shapes)
         return cls([(z[f"weights{i}"], z[f"bias{i}"]) for i in range(n_layers)],
                    z["precision"], float(z["alpha"]))
 
@@ -207,7 +194,7 @@ class Hybrid:
         if "delta_precision" in z and "expert_delta_precision" not in z:
             raise ValueError(f"{path}: an older format without expert_delta_precision: "
                              "rerun the pipeline's hybrid rule")
-        _check(path, z, {"trust": (visual_dims,), "delta_precision": (2, visual_dims),
+        files.check_arrays(path, z, {"trust": (visual_dims,), "delta_precision": (2, visual_dims),
                          "expert_delta_precision": (2, visual_dims)})
         return cls(WindowRegression.from_arrays(path, z, window, audio_dims, visual_dims),
                    z["trust"], z["delta_precision"], z["expert_delta_precision"])
