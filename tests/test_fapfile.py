@@ -50,6 +50,30 @@ def test_reader_follows_the_format_definition(tmp_path):
     np.testing.assert_array_equal(out["faps"][51], [-15, -20])
 
 
+@pytest.mark.parametrize("value", ["inf", "nan", "0", "-10"])
+def test_stream_chunk_is_checked_before_any_work(tmp_path, capsys, value):
+    from avmap import cli
+    code = cli.main(["stream", "--models", str(tmp_path / "none"), "--wav",
+                     str(tmp_path / "none.wav"), "--out", str(tmp_path / "x.csv"),
+                     "--chunk-ms", value])
+    assert code == 2 and f"--chunk-ms {float(value)}: a chunk holds some audio" \
+        in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--fps", "0"], "--fps 0: the frame rate must be 1..1000"),
+    (["--fps", "-5"], "--fps -5: the frame rate must be 1..1000"),
+    (["--start", "3", "--end", "2"], "--end 2.0: after --start 3.0"),
+    (["--start", "nan"], "--start nan: a time (s) >= 0"),
+    (["--strip-frames", "0"], "--strip-frames 0: at least 1 frame"),
+])
+def test_render_options_are_checked_before_any_work(tmp_path, capsys, args, message):
+    from avmap import cli
+    code = cli.main(["render", "--faps", str(tmp_path / "none.csv"), "--out",
+                     str(tmp_path / "x.gif"), *args])
+    assert code == 2 and message in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("text, message", [
     ("2.0 x 25 0\n", "version 2.0"),
     ("2.1 x 25 2\n" + "0 " * 68 + "\n0\n", "announces 2 frames"),

@@ -251,8 +251,9 @@ def _serve(args) -> int:
 def _stream(args) -> int:
     _check_output(args.out)
     _check_em_flags(args)
-    if not args.chunk_ms > 0:
-        raise ValueError(f"--chunk-ms {args.chunk_ms}: a chunk holds some audio (> 0 ms)")
+    if not (math.isfinite(args.chunk_ms) and args.chunk_ms > 0):
+        raise ValueError(f"--chunk-ms {args.chunk_ms}: a chunk holds some audio (a finite "
+                         "number of ms > 0)")
     ms = modelset.open_model_set(args.models)
     x, rate = _read_at_model_rate(args.wav, ms.norm)
     synth = stream.StreamingSynthesizer(ms.bank, ms.norm, rate, _synthesis_settings(ms, args),
@@ -279,7 +280,20 @@ def _stream(args) -> int:
     return 0
 
 
+def _check_render_flags(args) -> None:
+    """Refuse a frame rate, time span or strip that cannot be drawn, before any work."""
+    if not 1 <= args.fps <= 1000:
+        raise ValueError(f"--fps {args.fps}: the frame rate must be 1..1000")
+    if not (math.isfinite(args.start) and args.start >= 0):
+        raise ValueError(f"--start {args.start}: a time (s) >= 0")
+    if args.end is not None and not (math.isfinite(args.end) and args.end > args.start):
+        raise ValueError(f"--end {args.end}: after --start {args.start}")
+    if args.strip_frames < 1:
+        raise ValueError(f"--strip-frames {args.strip_frames}: at least 1 frame")
+
+
 def _render(args) -> int:
+    _check_render_flags(args)
     tracks = [("synthesis", *render.load_tracks(args.faps, args.utterance))]
     if args.truth:
         truth_utt = args.truth_utterance or (args.utterance or "").partition(":")[0] or None
