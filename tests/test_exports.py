@@ -99,7 +99,7 @@ def test_shapes_outside_the_extended_set_become_basic_ones():
                                                             (40, 60, "H"), (60, 80, "X")]
     assert rhubarb.cues_from_frames(labels, 0.8, "") == [(0, 40, "A"), (40, 60, "C"),
                                                          (60, 80, "A")]
-    with pytest.raises(ValueError, match="Q is not an extended shape"):
+    with pytest.raises(ValueError, match="Q is not a shape"):
         rhubarb.cues_from_frames(labels, 0.8, "GQ")
 
 
@@ -271,3 +271,46 @@ def test_cue_agreement_is_measured_against_the_phone_shapes():
     assert got.loc["faps-synthesised", "balanced"] == pytest.approx(0.5, abs=0.05)
     m = mouth_cues.confusion_matrix(confusion, "test", "faps-synthesised")
     assert m.loc["X", "X"] > 90 and m.loc["B"].sum() == pytest.approx(100.0)   # less a tween
+
+
+def test_extended_shapes_are_case_insensitive_and_basic_ones_ignored():
+    assert rhubarb.target_set("ghx") == rhubarb.target_set("GHX") == set("ABCDEFGHX")
+    assert rhubarb.target_set("AGX") == set("ABCDEFGX")
+    assert rhubarb.extended_shapes("xagh") == "GHX" and rhubarb.extended_shapes("") == ""
+    with pytest.raises(ValueError, match=r"--extendedShapes 'GHZ': Z is not a shape"):
+        rhubarb.target_set("GHZ")
+
+
+def test_rhubarb_command_line_errors_are_failures_as_rhubarb_reports_them(tmp_path):
+    """An invalid command line exits 1 with a failure entry (JSON lines with
+    --machineReadable); a missing --dialogFile fails; --logFile starts afresh; with
+    --machineReadable every stderr line is JSON, a warning of the front end too."""
+    log = tmp_path / "rhubarb.log"
+    log.write_text("an earlier run\n")
+    code = rhubarb_cli.main(["--machineReadable", "--logFile", str(log), "--bogus",
+                             str(tmp_path / "a.wav")])
+    assert code == 1 and "an earlier run" not in log.read_text()
+    missing = rhubarb_cli.main(["--machineReadable", "-d", str(tmp_path / "none.txt"),
+                                str(tmp_path / "a.wav")])
+    assert missing == 1
+    exe = [sys.executable, "-m", "avmap.output.rhubarb_cli"]
+    res = subprocess.run(exe + ["--machineReadable", "--bogus", "a.wav"], capture_output=True,
+                         text=True)
+    lines = [json.loads(line) for line in res.stderr.splitlines()]
+    assert res.returncode == 1 and lines[-1]["type"] == "failure"
+    assert "--bogus" in lines[-1]["reason"]
+    res = subprocess.run(exe + ["-d", str(tmp_path / "none.txt"), "a.wav"],
+                         capture_output=True, text=True)
+    assert res.returncode == 1 and "none.txt" in res.stderr
+
+
+def test_machine_readable_warnings_of_the_front_end_are_json(tmp_path, capsys):
+    import logging
+
+    args = rhubarb_cli.parser().parse_args(["--machineReadable", "a.wav"])
+    sink = rhubarb_cli._Log(args)
+    with sink.routing():
+        logging.getLogger("avmap.frontend.features").warning("a.wav: truncated WAV")
+    err = capsys.readouterr().err.splitlines()
+    assert [json.loads(line)["log"] for line in err] == [
+        {"level": "Warn", "message": "a.wav: truncated WAV"}]

@@ -60,14 +60,22 @@ Cue = tuple[int, int, str]          # (start cs, end cs, shape)
 _QUOTES = {'"': "&quot;", "'": "&apos;"}      # escaped in XML text as Boost's writer does
 
 
-def target_set(extended: str) -> set[str]:
-    """The shapes allowed by ``--extendedShapes`` (e.g. "GHX"): the basic six plus those;
-    an unknown letter is an error naming it."""
-    bad = sorted(set(extended) - set(SHAPES[6:]))
+def extended_shapes(text: str) -> str:
+    """The extended shapes of an ``--extendedShapes`` value, as Rhubarb reads it: letters in
+    any case and order, basic shapes (A-F) allowed and ignored; e.g. "xagh" -> "GHX". A letter
+    that is no shape is an error naming it."""
+    letters = set(text.upper())
+    bad = sorted(letters - set(SHAPES))
     if bad:
-        raise ValueError(f"--extendedShapes {extended!r}: {', '.join(bad)} is not an extended "
-                         "shape (G, H, X)")
-    return set(BASIC) | set(extended)
+        raise ValueError(f"--extendedShapes {text!r}: {', '.join(bad)} is not a shape "
+                         "(A-F are always used; the extended ones are G, H, X)")
+    return "".join(s for s in SHAPES[6:] if s in letters)
+
+
+def target_set(extended: str) -> set[str]:
+    """The shapes allowed by ``--extendedShapes`` (e.g. "GHX", :func:`extended_shapes`): the
+    basic six plus those."""
+    return set(BASIC) | set(extended_shapes(extended))
 
 
 def to_target(shape: str, allowed: set[str]) -> str:

@@ -15,8 +15,10 @@ to the audio; a note says so).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime
 import json
+import logging
 import os
 import sys
 import time
@@ -24,7 +26,7 @@ import time
 from avmap.frontend import features
 from avmap.model import modelset
 from avmap.output import rhubarb
-from avmap.synthesis import synthesize, vtln
+from avmap.synthesis import guard, synthesize, vtln
 
 LEVELS = ("Trace", "Debug", "Info", "Warn", "Error", "Fatal")
 RECOGNIZERS = ("pocketsphinx", "phonetic")
@@ -48,8 +50,17 @@ def _choice(values):
     return parse
 
 
+class UsageError(ValueError):
+    """An invalid command line (Rhubarb reports it as a failure and exits 1)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise UsageError(message)
+
+
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="rhubarb", description="Rhubarb Lip Sync's command line, answered by avmap: "
         "mouth cues for a WAV from an avmap model set (--models or $AVMAP_MODELS).")
     p.add_argument("inputFile", help="the input file, a sound file in WAVE format")
@@ -89,8 +100,33 @@ class _Log:
     def __init__(self, args):
         self.args = args
         self.machine = args.machineReadable and not args.quiet
-        self.file = open(args.logFile, "a") if args.logFile else None
+        self.file = open(args.logFile, "w") if args.logFile else None   # afresh, as Rhubarb
         self.percent = 0
+
+    @contextlib.contextmanager
+    def routing(self):
+        """Log records of avmap's modules (a front end's repair warnings ...) through this
+        sink while in the block: JSON lines with --machineReadable, the log file's layout;
+        warnings and above shown whatever the console level (nothing repaired unsaid)."""
+        sink = self
+
+        class Handler(logging.Handler):
+            def emit(self, record):
+                level = {logging.DEBUG: "Debug", logging.INFO: "Info",
+                         logging.WARNING: "Warn", logging.ERROR: "Error"}.get(
+                    record.levelno, "Fatal" if record.levelno > logging.ERROR else "Trace")
+                sink.log(level, record.getMessage(), force=record.levelno >= logging.WARNING)
+
+        logger = logging.getLogger("avmap")
+        handler, propagate, level = Handler(), logger.propagate, logger.level
+        logger.addHandler(handler)
+        logger.propagate = False
+        logger.setLevel(logging.DEBUG)
+        try:
+            yield
+        finally:
+            logger.removeHandler(handler)
+            logger.propagate, logger.level = propagate, level
 
     def _emit(self, line: str) -> None:
         print(line, file=sys.stderr, flush=True)
@@ -145,14 +181,19 @@ class _Log:
 
 
 def cues_for_wav(ms: modelset.ModelSet, wav, extended: str, jobs: int = 1,
-                 progress=lambda value: None) -> list:
+                 progress=lambda value: None, warn=lambda line: None) -> list:
     """Rhubarb cues of the WAV ``wav`` from the model set ``ms``: its shape classifier on the
-    audio, or, without one, the FAP prototype rule on its default method's FAPs."""
+    audio, or, without one, the FAP prototype rule on its default method's FAPs. ``warn``
+    gets the voice guard's line when the voice is unlike every training voice."""
     x, rate = features.read_wav(wav, allow_silent=True)
     x, rate = features.to_rate(x, rate, ms.norm.get("audio_rate"))
     duration = len(x) / rate
+    silent = features.peak_dbfs(x, rate) < features.SILENCE_DBFS
     progress(0.1)
     z = vtln.standardised_features(ms, x, rate, 1.0)
+    line = None if silent else guard.warning(guard.voice_score(ms.bank, z), ms.voice)
+    if line:
+        warn(f"{wav}: {line}")
     progress(0.4)
 
     def faps():
@@ -162,8 +203,7 @@ def cues_for_wav(ms: modelset.ModelSet, wav, extended: str, jobs: int = 1,
                                            hybrid=ms.hybrid())
         return dict(zip(st.visual_columns, (out * st.visual_std + st.visual_mean).T))
 
-    labels = rhubarb.frame_shapes(z, ms.window, ms.mouth_shapes, faps,
-                                  silent=features.peak_dbfs(x, rate) < features.SILENCE_DBFS)
+    labels = rhubarb.frame_shapes(z, ms.window, ms.mouth_shapes, faps, silent=silent)
     progress(0.9)
     return rhubarb.cues_from_frames(labels, duration, extended)
 
@@ -171,15 +211,38 @@ def cues_for_wav(ms: modelset.ModelSet, wav, extended: str, jobs: int = 1,
 def main(argv=None) -> int:
     """Run Rhubarb's command line ``argv`` (default: sys.argv[1:]); 0 on success, 1 on an
     error (said as Rhubarb says it)."""
-    args = parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    try:
+        args, extra = parser().parse_known_args(argv)
+        error = f"unrecognised arguments: {' '.join(extra)}" if extra else None
+    except UsageError as exc:
+        args = argparse.Namespace(inputFile=None, machineReadable="--machineReadable" in argv,
+                                  quiet=False, logFile=None, logLevel="Debug",
+                                  consoleLevel="Error")
+        error = str(exc)
     log = _Log(args)
+    try:
+        with log.routing():
+            return _run(args, log, error)
+    finally:
+        if log.file:
+            log.file.close()
+
+
+def _run(args, log: _Log, usage_error: str | None) -> int:
+    """main's work once the command line is read (``usage_error``: what is wrong with it)."""
     t0 = time.perf_counter()
+    if usage_error:
+        log.failure(f"Invalid command line: {usage_error}")
+        return 1
     log.start(args.inputFile)
     try:
         if args.threads < 1:
             raise ValueError("Thread count must be 1 or higher.")
-        rhubarb.target_set(args.extendedShapes)
+        args.extendedShapes = rhubarb.extended_shapes(args.extendedShapes)
         if args.dialogFile:
+            if not os.path.isfile(args.dialogFile):
+                raise ValueError(f"{args.dialogFile}: dialog file not found")
             log.log("Warn", f"avmap listens to the audio and does not use dialog text: "
                             f"{args.dialogFile} ignored", force=True)
         models = args.models or os.environ.get(MODELS_ENV)
@@ -191,7 +254,7 @@ def main(argv=None) -> int:
             f"FAP prototypes of {ms.default_method}"
         log.log("Info", f"Starting animation ({source} of {models}).")
         cues = cues_for_wav(ms, args.inputFile, args.extendedShapes, args.threads,
-                            log.progress)
+                            log.progress, lambda line: log.log("Warn", line, force=True))
         log.log("Info", "Starting export.")
         text = rhubarb.write_cues(None, cues, args.exportFormat, args.inputFile,
                                   args.extendedShapes, args.datFrameRate,
@@ -210,9 +273,6 @@ def main(argv=None) -> int:
     except (ValueError, OSError) as exc:
         log.failure(f"Error processing file {args.inputFile}. {exc}")
         return 1
-    finally:
-        if log.file:
-            log.file.close()
 
 
 if __name__ == "__main__":
