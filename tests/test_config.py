@@ -102,3 +102,25 @@ def test_em_weights_need_a_positive_sum_and_only_their_ratio_matters():
     assert len(errors) == 1 and errors[0].startswith("synthesis.k1 + k2 is 0.0")
     cfg["synthesis"].update(k1=8.0, k2=2.0)                       # the same EM as 0.8 / 0.2
     assert settings.config_errors(cfg, SCHEMA) == []
+
+
+def test_the_demo_generators_minima_are_the_schemas():
+    demo = SCHEMA["properties"]["corpus"]["properties"]["demo"]["properties"]
+    minima = generator.DemoConfig.MINIMA
+    assert minima == {k: demo[k]["minimum"] for k in minima}
+    assert generator.DemoConfig.MOCAP_RATE_ABOVE == demo["mocap_rate"]["exclusiveMinimum"]
+
+
+@pytest.mark.parametrize("flags, message", [
+    (["--audio-rate", "4000"], "corpus.demo.audio_rate: 4000 is less than the minimum of 8000"),
+    (["--sentences", "0"], "corpus.demo.sentences: 0 is less than the minimum of 1"),
+    (["--mocap-rate", "10"], "corpus.demo.mocap_rate: 10.0 Hz must be above 20"),
+])
+def test_demo_corpus_refuses_bad_settings_before_writing_anything(tmp_path, capsys, flags,
+                                                                  message):
+    from avmap import cli
+
+    out = tmp_path / "corpus"
+    assert cli.main(["demo-corpus", str(out), *flags]) == 2
+    assert message in capsys.readouterr().err and not out.exists()
+

@@ -98,9 +98,22 @@ class DemoConfig:
     speakers: list = field(default_factory=lambda: [dict(d) for d in
                                                     speakers_mod.DEFAULT_SPEAKERS])
 
+    #: The smallest value of each count and rate (the config schema's ``minimum``; the
+    #: marker rate: above 20 Hz), checked before anything is written.
+    MINIMA = {"sentences": 1, "repetitions": 2, "test_sentences": 0, "adaptation_takes": 0,
+              "audio_rate": 8000}
+    MOCAP_RATE_ABOVE = 20.0
+
     @classmethod
     def from_dict(cls, d: dict | None) -> "DemoConfig":
         cfg = settings.from_mapping(cls, d, "corpus.demo")
+        for key, least in cls.MINIMA.items():
+            if getattr(cfg, key) < least:
+                raise ValueError(f"corpus.demo.{key}: {getattr(cfg, key)} is less than the "
+                                 f"minimum of {least}")
+        if not cfg.mocap_rate > cls.MOCAP_RATE_ABOVE:
+            raise ValueError(f"corpus.demo.mocap_rate: {cfg.mocap_rate} Hz must be above "
+                             f"{cls.MOCAP_RATE_ABOVE:g}")
         cfg.realism_switches()              # a clear error for an unknown realism level
         cfg.speaker_list()                  # and for a bad speaker
         return cfg
