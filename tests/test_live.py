@@ -327,6 +327,27 @@ def test_the_live_page_streams_a_microphone_and_draws_moving_lips(models, runnin
     assert max(_aligned(got[:, 1], offline[:, 1], lag)[0] for lag in range(-20, 21)) > 0.9
 
 
+@pytest.mark.skipif(bool(browser.missing()),
+                    reason=f"no headless browser here: {browser.missing()}")
+def test_the_live_page_keeps_a_bounded_number_of_frames(running, small_corpus):
+    """Without ?record=1 the page keeps the last ?keep=N frames and counts the rest."""
+    wav = small_corpus / "wav" / "s001_r1.wav"
+    driver = browser.chrome(height=900, extra_args=browser.fake_microphone(wav))
+    try:
+        driver.get(f"http://127.0.0.1:{running.port}/?keep=40")
+        driver.find_element("id", "start").click()
+        live = {}
+        for _ in range(300):
+            live = driver.execute_script("return window.avmapLive;")
+            if live["received"] > 120:
+                break
+            time.sleep(0.1)
+    finally:
+        driver.quit()
+    assert live["received"] > 120 and len(live["frames"]) == 40, live["error"]
+    assert live["frames"][-1]["index"] == live["received"] - 1
+
+
 def _overlap(a: np.ndarray, b: np.ndarray, lag: int):
     """a[lag:] and b beside each other (a lagging b by ``lag`` frames), cut to one length."""
     a, b = a[max(0, lag):], b[max(0, -lag):]

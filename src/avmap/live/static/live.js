@@ -3,12 +3,17 @@
 // samples go out in 10 ms chunks of little-endian float32. Each frame's latency is the time
 // from the arrival on this page of the last sample it needs (its time stamp + the algorithmic
 // delay) to its drawing. window.avmapLive exposes the state, for tests; with ?record=1 in the
-// address it also keeps every sample sent (avmapLive.sent), which a test compares.
+// address it also keeps every sample sent (avmapLive.sent) and every frame received, which a
+// test compares. Otherwise the page keeps the last ?keep=N frames (default 3000, 30 s), so
+// a page left open for hours holds bounded memory; avmapLive.received counts them all.
 (function () {
   "use strict";
   const live = (window.avmapLive = { state: "not connected", frames: [], latencies: [],
                                      drawn: 0, points: null, ready: null, error: "" });
-  const record = new URLSearchParams(location.search).get("record") === "1";
+  const query = new URLSearchParams(location.search);
+  const record = query.get("record") === "1";
+  const keep = Math.max(1, parseInt(query.get("keep") || "3000", 10) || 3000);
+  live.received = 0;
   if (record) live.sent = [];
   const $ = (id) => document.getElementById(id);
   let ws = null, ctx = null, media = null, latest = null, drawnIndex = -1;
@@ -49,7 +54,7 @@
           " ms, p95 " + percentile(recent, 0.95).toFixed(0) + " ms";
       }
       $("shape").textContent = "shape: " + latest.shape;
-      $("frames").textContent = "frames: " + live.frames.length;
+      $("frames").textContent = "frames: " + live.received;
     }
     if (live.state === "streaming" || live.state === "connected") requestAnimationFrame(draw);
   }
@@ -114,6 +119,8 @@
           requestAnimationFrame(draw);
         } else if (msg.type === "frames") {
           msg.frames.forEach((f) => live.frames.push(f));
+          live.received += msg.frames.length;
+          if (!record && live.frames.length > keep) live.frames.splice(0, live.frames.length - keep);
           latest = msg.frames[msg.frames.length - 1];
         } else if (msg.type === "end") {
           setState("ended (" + msg.frames + " frames, " + msg.dropped + " dropped)");
