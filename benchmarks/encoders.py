@@ -4,7 +4,9 @@
 
 Prints, for each front end of :mod:`avmap.frontend.encoders`, the CPU seconds per second of
 audio on one core (the best of ``--repeats`` runs of the features of a ``--seconds`` long
-signal: the WAV given, or a demo-like test tone), and the ratio to the MFCCs'. Then, when both
+signal: the WAV given, or a demo-like test tone), and the ratio to the MFCCs'; for those that
+stream, also streamed as a live stream hears them (10 ms pushes to
+:class:`avmap.frontend.features.StreamingAudio`: the encoder's chunks one at a time). Then, when both
 pairs of wheels of :data:`avmap.frontend.whisper.WHEELS` are installed, the largest
 difference between the states the two encode from the same audio (the weights' SHA-256
 differ: the converter's metadata does).
@@ -39,6 +41,14 @@ def _cost(fn, repeats: int) -> float:
     return best
 
 
+def _stream(x, rate, audio, basis) -> int:
+    """The features of x pushed 10 ms at a time, as a live stream computes them."""
+    live, step, n = features.StreamingAudio(rate, "centred", audio, basis), rate // 100, 0
+    for i in range(0, len(x), step):
+        n += len(live.push(x[i:i + step]))
+    return n + len(live.flush())
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--seconds", type=float, default=20.0)
@@ -51,15 +61,21 @@ def main():
     else:
         x, rate = _signal(args.seconds), 16000
     dur = len(x) / rate
-    s, _ = whisper.states(x)                 # loads the encoder once, outside the timing
-    basis = whisper.fit_basis([s], whisper.DIMS, whisper.load()[1])
-    costs = {}
-    for name in encoders.ENCODERS:
+    digest = whisper.load()[1]               # loads the encoder once, outside the timing
+    bases = {c: whisper.fit_basis([states(x)[0]], whisper.DIMS, digest, c)
+             for c, states in whisper.CHUNKINGS.items()}
+    costs, streamed = {}, {}
+    for name, front in encoders.ENCODERS.items():
+        basis = bases.get(front.chunking)
         costs[name] = _cost(lambda: features.utterance_features(
             x, rate, audio=name, basis=basis), args.repeats) / dur
+        if front.streamable:
+            streamed[name] = _cost(lambda: _stream(x, rate, name, basis), args.repeats) / dur
     print(f"{dur:.1f} s of audio, one core, CPU seconds per second of audio:")
     for name, c in costs.items():
-        print(f"  {name:14s} {c:.4f}   x{c / costs['mfcc']:.1f} the MFCCs'")
+        live = f"; streamed {streamed[name]:.4f} (x{streamed[name] / costs['mfcc']:.1f})" \
+            if name in streamed else ""
+        print(f"  {name:22s} {c:.4f}   x{c / costs['mfcc']:.1f} the MFCCs'{live}")
     pairs = whisper.installed_wheels()
     if len(pairs) < 2:
         print("repackagings: only one pair of wheels installed; pip install the other "

@@ -155,12 +155,17 @@ async def _refused(url, messages, **connect):
     ("partial sample", ["S", b"\x00" * 7], 1007, "not a whole number"),
     ("NaN", ["S", np.array([0.0, np.nan], "<f4").tobytes()], 1007, "NaN"),
     ("unknown text", ["S", '{"type": "pause"}'], 1008, "unknown message"),
+    ("deep nesting", ["[" * 100000], 1007, "must be JSON"),
+    ("nested stop", ["S", "[" * 100000], 1007, "must be JSON"),
+    ("format list", ['{"type": "start", "sample_rate": 16000, "format": ["f32le"]}'], 1003,
+     "format ['f32le'] is not supported"),
+    ("channels text", ["C:x"], 1003, "'x' channels: send mono"),
 ])
 def test_every_bad_input_is_closed_with_a_reason(models, running, name, messages, code,
                                                  reason):
     rate = models[2]
     start = {"S": _start(rate), "F:u8": _start(rate, "u8"), "R:48000": _start(48000),
-             "C:2": _start(rate, channels=2)}
+             "C:2": _start(rate, channels=2), "C:x": _start(rate, channels="x")}
     got = asyncio.run(_refused(running.url, [start.get(m, m) if isinstance(m, str) else m
                                              for m in messages]))
     assert got[0] == code and reason in got[1], got
@@ -178,6 +183,69 @@ def test_browser_origins_are_checked(models, running):
     _, frames, _ = asyncio.run(_stream(running.url, models[1][:rate // 2], rate, [rate // 2],
                                        origin=own))
     assert frames
+
+
+def test_a_foreign_host_is_refused_and_the_own_page_is_served(models, running):
+    """DNS rebinding: a page of evil.example whose name resolves to 127.0.0.1 sends
+    Host: evil.example and its own origin; the server answers only its own names."""
+    import http.client
+
+    rate = models[2]
+    code, _ = asyncio.run(_refused(running.url, [_start(rate)],
+                                   additional_headers={"Host": f"evil.example:{running.port}"},
+                                   origin=f"http://evil.example:{running.port}"))
+    assert code == 400
+    for host in (f"evil.example:{running.port}", f"localhost:{running.port}"):
+        conn = http.client.HTTPConnection("127.0.0.1", running.port, timeout=5)
+        conn.request("GET", "/status", headers={"Host": host})
+        status = conn.getresponse().status
+        conn.close()
+        assert status == (400 if host.startswith("evil") else 200)
+
+
+def test_a_client_that_never_starts_or_goes_silent_is_closed(models):
+    rate = models[2]
+    srv = _Running(models[0], start_timeout_s=0.5, idle_timeout_s=1.0)
+
+    async def idle(messages):
+        async with websockets.connect(srv.url) as ws:
+            for m in messages:
+                await ws.send(m)
+            try:
+                while True:
+                    await asyncio.wait_for(ws.recv(), 10)
+            except websockets.ConnectionClosed:
+                pass
+            return ws.close_code, ws.close_reason
+
+    try:
+        code, reason = asyncio.run(idle([]))
+        assert code == 1008 and "no start message within 0.5 s" in reason
+        code, reason = asyncio.run(idle([_start(rate)]))
+        assert code == 1008 and "no message for 1 s" in reason
+        for _ in range(100):                 # the handler ends just after the close it sent
+            if srv.live.connections == 0:
+                break
+            time.sleep(0.02)
+        assert srv.live.connections == 0
+    finally:
+        srv.stop()
+
+
+def test_a_client_faster_than_real_time_is_held_to_it(models):
+    """A client may run ahead of real time by a burst; beyond it the server reads its audio
+    no faster than real time (other streams get the event loop in between)."""
+    _, x, rate = models
+    srv = _Running(models[0], burst_s=0.5)
+    try:
+        audio = np.resize(x, int(rate * 2.5))
+        t0 = time.perf_counter()
+        _, frames, end = asyncio.run(_stream(srv.url, audio, rate, [rate // 10] * 25))
+        took = time.perf_counter() - t0
+        assert end["frames"] == len(frames) > 240
+        assert took > 2.5 - 0.5 - 0.2, took
+    finally:
+        srv.stop()
 
 
 def test_a_slow_reader_loses_counted_frames_and_is_closed(models):

@@ -28,9 +28,12 @@ import os
 import resource
 import signal
 import socket
+import urllib.parse
 from importlib import resources
 
 from starlette.applications import Starlette
+from starlette.middleware import Middleware
+from starlette.middleware.trustedhost import TrustedHostMiddleware
 from starlette.responses import HTMLResponse, JSONResponse, Response
 from starlette.routing import Route, WebSocketRoute
 from starlette.websockets import WebSocket, WebSocketDisconnect, WebSocketState
@@ -42,6 +45,15 @@ from avmap.model import modelset
 QUEUE_FRAMES = 200
 #: Seconds of frames a slow reader may lose before it is closed.
 MAX_DROPPED_S = 10.0
+#: Seconds a connection may wait before its start message, and between two messages after.
+START_TIMEOUT_S = 10.0
+IDLE_TIMEOUT_S = 30.0
+#: Seconds of audio a client may send ahead of real time (counted from its start); beyond
+#: them the server reads its audio no faster than real time.
+BURST_S = 3.0
+#: The Host names the server answers to besides the address it is bound to (a page of
+#: another name whose address resolves here, DNS rebinding, is refused).
+LOCAL_HOSTS = ("localhost", "127.0.0.1", "::1")
 #: Uvicorn's WebSocket settings: messages up to 2 MiB, keep-alive pings, and no
 #: per-message compression (audio does not compress, and deflating every frame message cost
 #: more CPU than the synthesis).
@@ -61,8 +73,12 @@ class LiveServer:
 
     def __init__(self, models, method: str | None = None, allowed_origins=(),
                  max_connections: int = 64, queue_frames: int = QUEUE_FRAMES,
-                 max_dropped_s: float = MAX_DROPPED_S, adapt_voice: bool = False):
+                 max_dropped_s: float = MAX_DROPPED_S, adapt_voice: bool = False,
+                 start_timeout_s: float = START_TIMEOUT_S,
+                 idle_timeout_s: float = IDLE_TIMEOUT_S, burst_s: float = BURST_S):
         self.ms = modelset.open_model_set(models)
+        self.start_timeout_s, self.idle_timeout_s = start_timeout_s, idle_timeout_s
+        self.burst_s = burst_s
         self.adapt_voice = adapt_voice
         self.queue_frames, self.max_dropped_s = queue_frames, max_dropped_s
         self.method = method
@@ -113,8 +129,10 @@ class LiveServer:
         queue: asyncio.Queue = asyncio.Queue(self.queue_frames)
         state = {"dropped": 0, "close": None}
         sender = asyncio.create_task(self._send_frames(ws, queue, state))
+        loop = asyncio.get_running_loop()
         try:
-            first = await ws.receive()
+            first = await _receive(ws, self.start_timeout_s, "no start message within "
+                                   f"{self.start_timeout_s:g} s")
             if first.get("type") == "websocket.disconnect":
                 return
             if first.get("text") is None:
@@ -122,12 +140,18 @@ class LiveServer:
             start = parse_start(first["text"], self.rate)
             session = LiveSession(self.ms, self.method, self.adapt_voice)
             await ws.send_text(json.dumps(session.ready_message(start["format"])))
+            began, heard = loop.time(), 0
             while state["close"] is None:
-                msg = await ws.receive()
+                msg = await _receive(ws, self.idle_timeout_s, "no message for "
+                                     f"{self.idle_timeout_s:g} s")
                 if msg["type"] == "websocket.disconnect":
                     return
                 if msg.get("bytes") is not None:
                     x = decode_chunk(msg["bytes"], start["format"], self.rate)
+                    heard += len(x)
+                    ahead = heard / self.rate - (loop.time() - began) - self.burst_s
+                    if ahead > 0:                    # faster than real time: wait for it
+                        await asyncio.sleep(ahead)
                     frames = session.push(x)
                     self._enqueue(queue, frames, state)
                     continue
@@ -184,13 +208,21 @@ def _control(text) -> bool:
     """Whether a text message is {"type": "stop"}; anything else is refused."""
     try:
         msg = json.loads(text)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, RecursionError):
         raise ProtocolError("a text message must be JSON ({\"type\": \"stop\"}); audio goes "
                             "in binary messages", 1007) from None
     if not isinstance(msg, dict) or msg.get("type") != "stop":
         raise ProtocolError(f"unknown message {str(text)[:80]!r}: after start, send binary "
                             "audio chunks and {\"type\": \"stop\"}")
     return True
+
+
+async def _receive(ws: WebSocket, timeout_s: float, reason: str) -> dict:
+    """The next message, or a policy close with ``reason`` after ``timeout_s`` without one."""
+    try:
+        return await asyncio.wait_for(ws.receive(), timeout_s)
+    except asyncio.TimeoutError:
+        raise ProtocolError(reason, CLOSE["policy"]) from None
 
 
 async def _close(ws: WebSocket, code: int, reason: str) -> None:
@@ -214,8 +246,24 @@ def _current_rss_kb() -> int:
     return 0
 
 
-def app(server: LiveServer) -> Starlette:
-    """The ASGI application of ``server``."""
+def allowed_hosts(host: str = "127.0.0.1", allowed_origins=()) -> list[str]:
+    """The Host names the server answers to: :data:`LOCAL_HOSTS`, the address it is bound to
+    (bound to every interface: this machine's names too) and the hosts of ``allowed_origins``
+    (a proxy's public name)."""
+    names = set(LOCAL_HOSTS) | {host.strip("[]")}
+    if host in ("0.0.0.0", "::", ""):
+        names |= {socket.gethostname(), socket.getfqdn()}
+        try:
+            names |= {a[4][0] for a in socket.getaddrinfo(socket.gethostname(), None)}
+        except OSError:
+            pass
+    names |= {urllib.parse.urlsplit(o).hostname or "" for o in allowed_origins}
+    return sorted(n.lower() for n in names if n and n not in ("0.0.0.0", "::"))
+
+
+def app(server: LiveServer, host: str = "127.0.0.1") -> Starlette:
+    """The ASGI application of ``server`` bound to ``host``: requests and WebSockets whose
+    Host header names another host are refused (400; :func:`allowed_hosts`)."""
     page = _static("live.html")
     scripts = {"/live.js": _static("live.js"), "/capture-worklet.js": _static(
         "capture-worklet.js"), "/player.js": resources.files("avmap.output").joinpath(
@@ -232,7 +280,9 @@ def app(server: LiveServer) -> Starlette:
     routes = [Route("/", index), Route("/status", server.status),
               WebSocketRoute("/ws", server.stream)]
     routes += [Route(path, script(text)) for path, text in scripts.items()]
-    return Starlette(routes=routes)
+    hosts = allowed_hosts(host, server.allowed_origins)
+    return Starlette(routes=routes, middleware=[Middleware(TrustedHostMiddleware,
+                                                           allowed_hosts=hosts)])
 
 
 def _listening_socket(host: str, port: int, reuse_port: bool) -> socket.socket:
@@ -258,7 +308,8 @@ def _worker(settings: dict, reuse_port: bool, ready=None) -> None:
     sock = _listening_socket(settings["host"], settings["port"], reuse_port)
     if ready is not None:
         ready.set()
-    config = uvicorn.Config(app(server), log_level="warning", **UVICORN_OPTIONS)
+    config = uvicorn.Config(app(server, settings["host"]), log_level="warning",
+                            **UVICORN_OPTIONS)
     uvicorn.Server(config).run(sockets=[sock])
 
 

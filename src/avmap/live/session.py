@@ -37,17 +37,17 @@ def parse_start(text: str, model_rate: int) -> dict:
     "f32le", "channels": 1}, checked; a clear :class:`ProtocolError` otherwise."""
     try:
         msg = json.loads(text)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, RecursionError):
         raise ProtocolError(f"the first message must be JSON, e.g. {{\"type\": \"start\", "
                             f"\"sample_rate\": {model_rate}, \"format\": \"f32le\"}}",
                             1007) from None
     if not isinstance(msg, dict) or msg.get("type") != "start":
         raise ProtocolError("the first message must be {\"type\": \"start\", ...}")
     rate, fmt, channels = msg.get("sample_rate"), msg.get("format"), msg.get("channels", 1)
-    if fmt not in SAMPLE_FORMATS:
+    if not isinstance(fmt, str) or fmt not in SAMPLE_FORMATS:
         raise ProtocolError(f"format {fmt!r} is not supported: one of "
                             f"{', '.join(SAMPLE_FORMATS)} (mono)", 1003)
-    if channels != 1:
+    if channels != 1 or isinstance(channels, bool):
         raise ProtocolError(f"{channels!r} channels: send mono audio", 1003)
     if not isinstance(rate, int) or isinstance(rate, bool) or rate != model_rate:
         raise ProtocolError(f"sample rate {rate!r} Hz is not supported: this model set takes "
