@@ -142,9 +142,10 @@ def main():
     args = ap.parse_args()
     results = Path(args.results)
     manifest = results / "corpus" / "manifest.csv"
-    takes = [features.read_wav(manifest.parent / r.wav) for r in corpus.read_manifest(manifest)
-             if r.split == "test"][:8]
-    rate = takes[0][1]
+    norm = json.loads((results / "models" / "manifest.json").read_text())["norm"]
+    takes = [features.to_rate(*features.read_wav(manifest.parent / r.wav), norm["audio_rate"])
+             for r in corpus.read_manifest(manifest) if r.split == "test"][:8]
+    rate = takes[0][1]                   # the models' rate, as a client resamples to it
     audio = [x for x, _ in takes]
     port = _free_port()
     cmd = [sys.executable, "-m", "avmap.cli", "serve", "--models", str(results / "models"),

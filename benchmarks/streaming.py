@@ -38,15 +38,19 @@ def main():
     args.method = args.method or ms.stream_method
     manifest = results / "corpus" / "manifest.csv"
     rows = [r for r in corpus.read_manifest(manifest) if r.split == "test"]
-    per_frame = []
-    x, rate = features.read_wav(manifest.parent / rows[0].wav)   # compile the kernels first
+    per_frame, waits = [], []
+    def read(row):               # at the models' rate, as avmap stream reads it
+        x, rate = features.read_wav(manifest.parent / row.wav)
+        return features.to_rate(x, rate, norm.get("audio_rate"))
+
+    x, rate = read(rows[0])                                       # compile the kernels first
     hyb = ms.hybrid()
     warm = stream.StreamingSynthesizer(bank, norm, rate, cfg, args.method,
                                        hybrid=hyb)
     warm.push(x[:rate // 2])
     warm.flush()
     for r in rows:
-        x, rate = features.read_wav(manifest.parent / r.wav)
+        x, rate = read(r)
         synth = stream.StreamingSynthesizer(bank, norm, rate, cfg,
                                             args.method, hybrid=hyb)
         win, step = synth.window_samples, synth.hop_samples
@@ -57,9 +61,10 @@ def main():
             out = synth.push(hop)
             dt = time.perf_counter() - t0
             if out:
-                per_frame.append(dt / len(out))
+                per_frame += [dt / len(out)] * len(out)     # each frame its share
+                waits += [dt] * len(out)       # ... and the push it waits for, whole
         synth.flush()
-    c = np.array(per_frame) * 1000
+    c, w = np.array(per_frame) * 1000, np.array(waits) * 1000
     algorithmic = synth.delay_ms
     print(f"subsets: {len(bank)}; method {args.method}; {len(c)} frames of {len(rows)} test "
           f"utterances; EM max_iter {cfg.max_iter}, tol {cfg.tol:g}")
@@ -68,9 +73,11 @@ def main():
     print(f"algorithmic delay {algorithmic:.1f} ms ({synth.lookahead} frames of window "
           f"look-ahead + {features.lookahead_s(synth.audio, synth.deltas) * 1000:.1f} ms of "
           f"the {synth.audio} front end's ({synth.deltas} deltas))")
-    print(f"end-to-end delay (algorithmic + p99 compute): "
-          f"{algorithmic + np.percentile(c, 99):.1f} ms")
-    print(f"real-time factor of the streaming path: {10.0 / np.percentile(c, 50):.1f}x (p50)")
+    print(f"compute of the push a frame waits for (a live encoder's hop makes 8 frames at "
+          f"once): p50 {np.percentile(w, 50):.2f} ms, p99 {np.percentile(w, 99):.2f} ms")
+    print(f"end-to-end delay (algorithmic + p99 of that push's compute): "
+          f"{algorithmic + np.percentile(w, 99):.1f} ms")
+    print(f"real-time factor of the streaming path: {10.0 / np.mean(c):.1f}x (mean; one core)")
 
 
 if __name__ == "__main__":

@@ -18,6 +18,7 @@ dependencies:
   - imageio-ffmpeg >=0.5,<0.7
   - selenium >=4.20,<5
   - joblib >=1.3,<2
+  - threadpoolctl >=3,<4
   - pip
   - pip:
       - python_speech_features==0.6

@@ -302,7 +302,11 @@ def _worker(settings: dict, reuse_port: bool, ready=None) -> None:
     """One server process: its own model set, its own socket on the shared port; sets the
     event ``ready`` once it listens."""
     import uvicorn
+    from threadpoolctl import threadpool_limits
 
+    # one synthesis at a time per worker: idle BLAS threads would spin between the chunks
+    # (with the live encoder a whole core per worker, measured by benchmarks/live.py)
+    threadpool_limits(1)
     server = LiveServer(settings["models"], settings["method"], settings["allowed_origins"],
                         settings["max_connections"], adapt_voice=settings["adapt_voice"])
     sock = _listening_socket(settings["host"], settings["port"], reuse_port)
