@@ -206,22 +206,10 @@ def test_a_foreign_host_is_refused_and_the_own_page_is_served(models, running):
 def test_a_client_that_never_starts_or_goes_silent_is_closed(models):
     rate = models[2]
     srv = _Running(models[0], start_timeout_s=0.5, idle_timeout_s=1.0)
-
-    async def idle(messages):
-        async with websockets.connect(srv.url) as ws:
-            for m in messages:
-                await ws.send(m)
-            try:
-                while True:
-                    await asyncio.wait_for(ws.recv(), 10)
-            except websockets.ConnectionClosed:
-                pass
-            return ws.close_code, ws.close_reason
-
     try:
-        code, reason = asyncio.run(idle([]))
+        code, reason = asyncio.run(_refused(srv.url, []))
         assert code == 1008 and "no start message within 0.5 s" in reason
-        code, reason = asyncio.run(idle([_start(rate)]))
+        code, reason = asyncio.run(_refused(srv.url, [_start(rate)]))
         assert code == 1008 and "no message for 1 s" in reason
         for _ in range(100):                 # the handler ends just after the close it sent
             if srv.live.connections == 0:
