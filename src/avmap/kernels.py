@@ -43,7 +43,9 @@ def warm(rate: int = 16000, seconds: float = 1.0, length: int = 13) -> float:
             synthesize.synthesize_method(bank, z, cfg, m.name, length, block=16,
                                          dynamics=dyn, hybrid=hyb)
     norm = {"columns": ["fap51", "fap52"] + list(features.FEATURE_COLUMNS),
-            "mean": [0.0] * (dv + da), "std": [1.0] * (dv + da), "deltas": "centred"}
+            "mean": [0.0] * (dv + da), "std": [1.0] * (dv + da), "deltas": "centred",
+            "visual_dynamics": {"delta_var": {"fap51": 1.0, "fap52": 1.0},
+                                "delta2_var": {"fap51": 1.0, "fap52": 1.0}}}
     for name in stream.STREAMABLE:
         synth = stream.StreamingSynthesizer(bank, norm, rate, cfg, name, length, hybrid=hyb)
         synth.push(x)

@@ -58,6 +58,10 @@ class StreamingSynthesizer:
         # a fixed-lag trajectory: the visual dynamics' precisions, the hybrid's of its windows'
         self._trajectory = self._assembly == "trajectory-lag"
         if self._trajectory:
+            if "visual_dynamics" not in norm:
+                raise ValueError(f"{method} needs the visual deltas' statistics of the model "
+                                 "set's normalisation (norm visual_dynamics), which this one "
+                                 "predates: rerun its pipeline, or stream another method")
             self._dyn = trajectory.dynamics(norm, self.faps)
             self._predicted = self.hybrid.delta_precision if self.hybrid is not None else None
         trained = norm.get("audio_rate")
