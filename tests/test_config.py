@@ -67,6 +67,8 @@ def test_shipped_config_is_valid():
     (("fhmm", "n_audio_states", 0), "fhmm.n_audio_states: 0 is less than the minimum of 1"),
     ((None, "results", ""), "results: '' names no folder"),
     ((None, "results", "/"), "results: '/' names no folder"),
+    (("clustering", "n_pass1", 100000), "clustering.n_pass1 + n_pass2 = 100040 visual classes "
+                                        "make 10004 training jobs"),
     ((None, "results", "/tmp/.."), "results: '/tmp/..' names no folder"),
     (("clustering", "window", 13.0), "clustering.window: 13.0 is not a whole number of frames "
                                      "written as one; write 13"),

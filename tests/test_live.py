@@ -203,6 +203,17 @@ def test_a_foreign_host_is_refused_and_the_own_page_is_served(models, running):
         assert status == (400 if host.startswith("evil") else 200)
 
 
+@pytest.mark.parametrize("workers", [1, 2])
+def test_serving_on_a_busy_port_is_one_line(models, running, capsys, workers):
+    from avmap import cli
+
+    code = cli.main(["serve", "--models", str(models[0]), "--port", str(running.port),
+                     "--workers", str(workers)])
+    err = capsys.readouterr().err
+    assert code == 2 and f"cannot listen on 127.0.0.1:{running.port}" in err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
 def test_a_client_that_never_starts_or_goes_silent_is_closed(models):
     rate = models[2]
     srv = _Running(models[0], start_timeout_s=0.5, idle_timeout_s=1.0)

@@ -61,6 +61,11 @@ def config_errors(config: dict, schema: dict) -> list[str]:
     return out + value_errors(config)
 
 
+#: Training jobs a config may ask for (classes / fhmm.shard_size): beyond, the workflow's DAG
+#: alone takes minutes to build (100 000 classes: 25 002 jobs, still building after 9 min).
+MAX_TRAINING_JOBS = 1000
+
+
 def value_errors(config: dict) -> list[str]:
     """The pipeline's rules that a JSON schema cannot say, one line each, naming the key: a
     results folder that is not empty, an odd window, EM weights that are finite with a
@@ -79,6 +84,14 @@ def value_errors(config: dict) -> list[str]:
     elif isinstance(window, int) and window % 2 == 0:
         out.append(f"clustering.window: {window} is even; a window is 6 frames back, the "
                    "current one and 6 ahead, so its length must be odd (e.g. 13)")
+    clus, fh = config.get("clustering", {}), config.get("fhmm", {})
+    n1, n2, size = clus.get("n_pass1", 40), clus.get("n_pass2", 40), fh.get("shard_size", 10)
+    if all(isinstance(v, int) and v > 0 for v in (n1, n2, size)):
+        jobs = -(-(n1 + n2) // size)
+        if jobs > MAX_TRAINING_JOBS:
+            out.append(f"clustering.n_pass1 + n_pass2 = {n1 + n2} visual classes make {jobs} "
+                       f"training jobs of fhmm.shard_size {size}, more than "
+                       f"{MAX_TRAINING_JOBS}: fewer classes or a larger shard_size")
     synth = config.get("synthesis", {})
     k1, k2 = synth.get("k1", 0.8), synth.get("k2", 0.2)
     if all(isinstance(k, (int, float)) for k in (k1, k2)):

@@ -298,6 +298,16 @@ def _listening_socket(host: str, port: int, reuse_port: bool) -> socket.socket:
     return sock
 
 
+def port_free(host: str, port: int) -> None:
+    """OSError in one line when ``host``:``port`` cannot be listened on (in use, or not an
+    address of this machine), before any worker starts."""
+    try:
+        _listening_socket(host, port, reuse_port=False).close()
+    except OSError as exc:
+        raise OSError(f"cannot listen on {host}:{port}: {exc.strerror or exc} (another "
+                      "server there? choose --port)") from None
+
+
 def _worker(settings: dict, reuse_port: bool, ready=None) -> None:
     """One server process: its own model set, its own socket on the shared port; sets the
     event ``ready`` once it listens."""
@@ -328,6 +338,7 @@ def serve(models, host: str = "127.0.0.1", port: int = 8765, method: str | None 
 
     server = LiveServer(models, method, allowed_origins, max_connections,
                         adapt_voice=adapt_voice)                             # checks it all
+    port_free(host, port)
     line = (f"avmap serve: http://{host}:{port}/ (the live page), ws://{host}:{port}/ws; "
             f"{server.rate} Hz audio, method {server.method or server.ms.stream_method}, "
             f"{workers} worker process{'es' if workers > 1 else ''}")
