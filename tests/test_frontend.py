@@ -445,3 +445,28 @@ def test_one_neutral_per_speaker_measures_all_its_takes_from_the_same_face(tmp_p
     assert list(qc.loc[qc["status"] != "ok", "utterance"]) == [bad.utterance]
     _, qc = frames.process_batch([bad], tmp_path, cfg)        # its speaker's only take
     assert "no neutral face of speaker 'duo'" in qc["error"].iloc[0]
+
+
+@pytest.mark.parametrize("suffix, fmt, subtype", [(".flac", "FLAC", "PCM_16"),
+                                                  (".ogg", "OGG", "VORBIS")])
+def test_flac_and_ogg_vorbis_are_read_like_the_wav(one_take, tmp_path, suffix, fmt, subtype):
+    import soundfile
+
+    _, w = one_take
+    x, rate = features.read_wav(w)
+    other = tmp_path / f"take{suffix}"
+    soundfile.write(other, x, rate, format=fmt, subtype=subtype)
+    y, rate2 = features.read_wav(other)
+    assert rate2 == rate
+    assert abs(len(y) - len(x)) <= (2048 if fmt == "OGG" else 0)     # Vorbis pads its blocks
+    n = min(len(x), len(y))
+    if fmt == "FLAC":                                  # lossless at 16 bits
+        np.testing.assert_allclose(y, x, atol=2 / 32768)
+    else:                                              # lossy: the same waveform
+        assert np.corrcoef(x[:n], y[:n])[0, 1] > 0.95
+    other.write_bytes(b"OggS not really")
+    with pytest.raises(features.AudioError, match=rf"{other.name}: not a readable "
+                                                  rf"{suffix[1:].upper()} file"):
+        features.read_wav(other)
+    with pytest.raises(features.AudioError, match="audio file not found"):
+        features.read_wav(tmp_path / f"none{suffix}")

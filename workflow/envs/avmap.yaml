@@ -19,6 +19,7 @@ dependencies:
   - selenium >=4.20,<5
   - joblib >=1.3,<2
   - threadpoolctl >=3,<4
+  - pysoundfile >=0.12,<0.15
   - pip
   - pip:
       - python_speech_features==0.6

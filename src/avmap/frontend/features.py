@@ -167,7 +167,8 @@ def peak_dbfs(x: np.ndarray, rate: float) -> float:
 
 def read_wav(path: str | Path, min_seconds: float = 0.2, notes: list[str] | None = None,
              allow_silent: bool = False) -> tuple[np.ndarray, int]:
-    """Read a WAV file as mono float samples; returns (samples (N,), rate in Hz).
+    """Read a WAV file (or Ogg Vorbis / FLAC: :data:`SNDFILE_SUFFIXES`) as mono float
+    samples; returns (samples (N,), rate in Hz).
 
     Any PCM bit depth (8, 16, 24, 32 bit) or float WAV is accepted; PCM is scaled to [-1, 1].
     Multi-channel files are averaged to mono (the documented rule: all channels carry the same
@@ -181,12 +182,18 @@ def read_wav(path: str | Path, min_seconds: float = 0.2, notes: list[str] | None
     path = Path(path)
     notes = [] if notes is None else notes
     first = len(notes)
+    caught, sndfile = [], path.suffix.lower() in SNDFILE_SUFFIXES
     try:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always", wavfile.WavFileWarning)
-            rate, data = wavfile.read(path)
+        if sndfile:
+            rate, data = _read_sndfile(path)
+        else:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", wavfile.WavFileWarning)
+                rate, data = wavfile.read(path)
     except FileNotFoundError:
-        raise AudioError(f"{path}: WAV file not found") from None
+        raise AudioError(f"{path}: {'audio' if sndfile else 'WAV'} file not found") from None
+    except AudioError:
+        raise
     except Exception as exc:  # scipy raises ValueError, EOFError, struct.error ...
         raise AudioError(f"{path}: not a readable WAV file ({exc})") from None
     if data.size == 0:
@@ -218,6 +225,26 @@ def read_wav(path: str | Path, min_seconds: float = 0.2, notes: list[str] | None
     for note in notes[first:]:
         log.warning("%s: %s", path, note)
     return x, int(rate)
+
+
+#: Compressed formats read through libsndfile (the ``soundfile`` package): Ogg Vorbis (what
+#: Rhubarb 1.14 reads besides WAV) and FLAC. WAV stays with scipy (its truncated-file and
+#: 24-bit handling above).
+SNDFILE_SUFFIXES = (".ogg", ".oga", ".flac")
+
+
+def _read_sndfile(path: Path) -> tuple[int, np.ndarray]:
+    """(rate, samples (N,) or (N, C) float64 in [-1, 1]) of an Ogg Vorbis or FLAC file."""
+    import soundfile
+
+    if not path.exists():
+        raise FileNotFoundError(path)
+    try:
+        data, rate = soundfile.read(path, dtype="float64", always_2d=False)
+    except (RuntimeError, soundfile.LibsndfileError) as exc:
+        raise AudioError(f"{path}: not a readable {path.suffix[1:].upper()} file ({exc})") \
+            from None
+    return int(rate), data
 
 
 def wav_rate(path: str | Path) -> int | None:
