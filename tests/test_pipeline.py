@@ -385,6 +385,7 @@ def _rhubarbs_integrations_run_avmap(tmp_path: Path, models: str, wav: Path, cue
     a fatal-only log file that stays empty), and Moho's DAT."""
     exe = str(Path(sys.executable).with_name("rhubarb"))
     env = {**os.environ, "AVMAP_MODELS": models}
+    (tmp_path / "dialog.txt").write_text("the dialog text the add-on writes\n")
     blender = [exe, "-f", "json", "--machineReadable", "--extendedShapes", "GHX", "-r",
                "pocketSphinx", str(wav), "--dialogFile", str(tmp_path / "dialog.txt")]
     res = subprocess.run(blender, capture_output=True, text=True, env=env)
@@ -411,7 +412,10 @@ def _rhubarbs_integrations_run_avmap(tmp_path: Path, models: str, wav: Path, cue
     dat = subprocess.run([exe, "-f", "dat", "--datUsePrestonBlair", "-q", str(wav)],
                          capture_output=True, text=True, env=env)
     assert dat.stdout.splitlines()[0] == "MohoSwitch1" and dat.stdout.splitlines()[1] == \
-        "1 rest" and dat.stderr == ""
+        "1 rest"
+    # quiet: warnings only (this tiny model set finds the take's voice unlike its training
+    # voices, and says so as avmap synthesize does)
+    assert all(line.startswith("[Warn] ") for line in dat.stderr.splitlines())
     assert cli.main(["rhubarb", "--models", models, "-o", str(tmp_path / "cli.tsv"),
                      str(wav)]) == 0
     assert [c[2] for c in rhubarb.read_cues(tmp_path / "cli.tsv")] == [c[2] for c in cues]
