@@ -36,14 +36,15 @@ def models(small_corpus, tmp_path_factory):
 class _Running:
     """The server in a thread of this process, on a free port."""
 
-    def __init__(self, directory, **kw):
+    def __init__(self, directory, options=None, **kw):
         with socket.socket() as s:
             s.bind(("127.0.0.1", 0))
             self.port = s.getsockname()[1]
         self.live = live_server.LiveServer(directory, **kw)
         self.loop = None
         cfg = uvicorn.Config(live_server.app(self.live), host="127.0.0.1", port=self.port,
-                             log_level="warning", **live_server.UVICORN_OPTIONS)
+                             log_level="warning",
+                             **{**live_server.UVICORN_OPTIONS, **(options or {})})
         self.uv = uvicorn.Server(cfg)
         self.thread = threading.Thread(target=self._run, daemon=True)
         self.thread.start()
@@ -279,6 +280,108 @@ def test_a_slow_reader_loses_counted_frames_and_is_closed(models):
         assert srv.live.totals["frames_dropped"] > 200 and srv.live.totals["closed_slow"] == 1
         assert srv.live.connections == 0
     finally:
+        srv.stop()
+
+
+def test_a_flood_to_a_reader_that_stalls_is_dropped_and_closed(models):
+    """A client with a client library's defaults that stops reading while the server has
+    frames in hand: the kernel must not absorb them (unbounded, its send buffer held them
+    all), so the server's queue sees it behind, drops and counts, and closes it with 1013;
+    read again, the client gets the reason."""
+    directory, x, rate = models
+    srv = _Running(directory, queue_frames=20, max_dropped_s=2.0, burst_s=60.0)
+
+    async def stall():
+        async with websockets.connect(srv.url, max_size=2 ** 22) as ws:
+            await ws.send(_start(rate))
+            await ws.recv()
+            audio = np.resize(x, rate * 24).astype("<f4")
+            t0 = time.perf_counter()
+            for i in range(0, len(audio), rate // 10):
+                await ws.send(audio[i:i + rate // 10].tobytes())
+            for _ in range(60):                      # not reading: until the server closes
+                if srv.live.totals["closed_slow"]:
+                    break
+                await asyncio.sleep(0.1)
+            took = time.perf_counter() - t0
+            try:
+                while True:
+                    await asyncio.wait_for(ws.recv(), 10)
+            except websockets.ConnectionClosed:
+                pass
+            return ws.close_code, ws.close_reason, took
+
+    try:
+        code, reason, took = asyncio.run(stall())
+        assert srv.live.totals["closed_slow"] == 1 and took < 6, took
+        assert code == 1013 and "reads too slowly" in reason, (code, reason)
+        assert srv.live.totals["frames_dropped"] > 200
+        for _ in range(100):
+            if srv.live.connections == 0:
+                break
+            time.sleep(0.05)
+        assert srv.live.connections == 0
+    finally:
+        srv.stop()
+
+
+def test_a_client_that_stops_reading_frees_its_slot_at_the_keepalive(models):
+    """A real-time client that never reads (its kernel keeps accepting frames, so no queue
+    fills): it stops answering pings and the server closes it within the ping interval plus
+    its timeout; the defaults keep that under 16 s."""
+    opts = live_server.UVICORN_OPTIONS
+    assert opts["ws_ping_interval"] + opts["ws_ping_timeout"] <= 15
+    directory, x, rate = models
+    srv = _Running(directory, options={"ws_ping_interval": 0.5, "ws_ping_timeout": 1.0})
+
+    async def never_read():
+        async with websockets.connect(srv.url, max_size=2 ** 22, ping_interval=None,
+                                      close_timeout=0.5) as ws:
+            await ws.send(_start(rate))
+            await ws.recv()
+            t0 = time.perf_counter()
+            audio = np.resize(x, rate * 10).astype("<f4")
+            try:
+                for i in range(0, len(audio), rate // 100):
+                    await ws.send(audio[i:i + rate // 100].tobytes())
+                    await asyncio.sleep(0.01)
+                    if srv.live.connections == 0:
+                        break
+            except websockets.ConnectionClosed:
+                pass
+            return time.perf_counter() - t0
+
+    try:
+        took = asyncio.run(never_read())
+        assert took < 3.0 and srv.live.connections == 0, took
+    finally:
+        srv.stop()
+
+
+def test_a_connection_that_never_finishes_its_request_is_closed(models, monkeypatch):
+    """Slow headers: raw TCP connections that send part of a request line are closed after
+    the header timeout, and a real client is served while they are open."""
+    monkeypatch.setattr(live_server, "HEADER_TIMEOUT_S", 0.5)
+    directory, x, rate = models
+    srv = _Running(directory)
+    socks = []
+    try:
+        for _ in range(50):
+            s = socket.create_connection(("127.0.0.1", srv.port))
+            s.sendall(b"GET / HT")
+            socks.append(s)
+        _, frames, _ = asyncio.run(_stream(srv.url, x[:rate // 2], rate, [rate // 2]))
+        assert frames
+        time.sleep(1.0)
+        for s in socks:
+            s.settimeout(2)
+            try:
+                assert s.recv(1024) == b""                       # closed by the server
+            except ConnectionResetError:
+                pass
+    finally:
+        for s in socks:
+            s.close()
         srv.stop()
 
 

@@ -37,6 +37,7 @@ from starlette.middleware.trustedhost import TrustedHostMiddleware
 from starlette.responses import HTMLResponse, JSONResponse, Response
 from starlette.routing import Route, WebSocketRoute
 from starlette.websockets import WebSocket, WebSocketDisconnect, WebSocketState
+from uvicorn.protocols.http.h11_impl import H11Protocol
 
 from avmap.live.session import LiveSession, ProtocolError, decode_chunk, parse_start
 from avmap.model import modelset
@@ -54,14 +55,58 @@ BURST_S = 3.0
 #: The Host names the server answers to besides the address it is bound to (a page of
 #: another name whose address resolves here, DNS rebinding, is refused).
 LOCAL_HOSTS = ("localhost", "127.0.0.1", "::1")
-#: Uvicorn's WebSocket settings: messages up to 2 MiB, keep-alive pings, and no
-#: per-message compression (audio does not compress, and deflating every frame message cost
-#: more CPU than the synthesis).
-UVICORN_OPTIONS = {"ws_max_size": 2 ** 21, "ws_ping_interval": 20, "ws_ping_timeout": 20,
-                   "ws_per_message_deflate": False}
+#: Seconds a connection may take to send a request's line and headers (from its opening, or
+#: from the end of its previous response); a slower one is closed (a slow-headers attack holds
+#: no socket for long).
+HEADER_TIMEOUT_S = 10.0
+#: Bytes the kernel may hold unsent per connection (it allots twice this): the server's queue,
+#: not the kernel's autotuned buffer (up to 4 MB), absorbs a reader that falls behind, so it
+#: is seen behind, its frames dropped and counted. A real-time stream sends 30-60 kB/s: this
+#: covers a round trip of a second.
+SEND_BUFFER_BYTES = 64 * 1024
 #: WebSocket close codes used (RFC 6455).
 CLOSE = {"normal": 1000, "policy": 1008, "unsupported": 1003, "too_big": 1009,
          "invalid": 1007, "busy": 1013}
+
+
+class HTTPProtocol(H11Protocol):
+    """Uvicorn's h11 protocol with a deadline for a request's head (:data:`HEADER_TIMEOUT_S`)
+    and a bounded kernel send buffer (:data:`SEND_BUFFER_BYTES`) on every connection."""
+
+    def connection_made(self, transport) -> None:
+        super().connection_made(transport)
+        sock = transport.get_extra_info("socket")
+        if sock is not None:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SEND_BUFFER_BYTES)
+        self._arm_head_deadline()
+
+    def on_response_complete(self) -> None:
+        super().on_response_complete()
+        self._arm_head_deadline()
+
+    def connection_lost(self, exc) -> None:
+        self._head_deadline.cancel()
+        super().connection_lost(exc)
+
+    def _arm_head_deadline(self) -> None:
+        self._head_deadline = self.loop.call_later(HEADER_TIMEOUT_S, self._head_late, self.cycle)
+
+    def _head_late(self, cycle) -> None:
+        """Close the connection if no new request began since the deadline was set (and it
+        has not become a WebSocket, whose own protocol then owns the transport)."""
+        if (self.cycle is cycle and self.transport.get_protocol() is self
+                and not self.transport.is_closing()):
+            self.transport.close()
+
+
+#: Uvicorn's settings: the HTTP protocol above, WebSocket messages up to 2 MiB, a keep-alive
+#: ping every 5 s that must be answered within 10 s, and no per-message compression (audio does
+#: not compress, and deflating every frame message cost more CPU than the synthesis). A client
+#: that stops reading altogether stops answering pings (its library no longer reads the
+#: socket) while its kernel still accepts frames (it held 600 kB, 20 s of them, and grows to
+#: megabytes): the ping, not the queue, is what frees its slot, within 15 s (close 1011).
+UVICORN_OPTIONS = {"http": HTTPProtocol, "ws_max_size": 2 ** 21, "ws_ping_interval": 5,
+                   "ws_ping_timeout": 10, "ws_per_message_deflate": False}
 
 
 def _static(name: str) -> str:
