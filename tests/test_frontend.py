@@ -96,9 +96,32 @@ def test_mfcc_39_dims_every_10ms_without_truncation():
     assert features.nfft_for(44100) == 2048 and features.nfft_for(16000) == 512
     f = features.mfcc39(x, rate)
     assert f.shape == (features.frame_count(len(x), rate), 39)
-    ref = mfcc(x, rate, numcep=13, nfft=2048, appendEnergy=True, winfunc=np.hamming)
+    ref = mfcc(features.DCBlocker(rate)(x), rate, numcep=13, nfft=2048, appendEnergy=True,
+               winfunc=np.hamming)
     np.testing.assert_allclose(f[:, :13], ref)
     assert np.isfinite(f).all()
+
+
+def test_a_dc_offset_leaves_the_features_and_the_stream_as_they_were():
+    """A 1 % DC offset on speech with digital-silence pauses: the features (offline and
+    streamed in odd pieces) equal those without it; the high-pass leaves speech's band be."""
+    rate = 16000
+    rng = np.random.default_rng(5)
+    t = np.arange(rate) / rate
+    speech = (0.3 * np.sin(2 * np.pi * 150 * t) + 0.05 * rng.normal(size=rate)) * (t < 0.5)
+    x = np.concatenate([np.zeros(rate // 2), speech, np.zeros(rate // 2)])
+    clean, offset = features.mfcc39(x, rate), features.mfcc39(x + 0.01, rate)
+    np.testing.assert_allclose(offset, clean, atol=1e-6 * np.abs(clean).max())
+    pauses = features.log_energy(x + 0.01, rate)[:40]
+    assert (pauses <= np.log(np.finfo(float).eps) + 1e-6).all()          # silence stays silent
+    streamer = features.StreamingFeatures(rate)
+    pieces = np.split(x + 0.01, [77, 1000, 1001, 9000, 20000])
+    streamed = np.array([f for piece in pieces for f in streamer.push(piece)]
+                        + streamer.flush())
+    np.testing.assert_allclose(streamed, offset, atol=1e-8 * np.abs(clean).max())
+    h = features.DCBlocker(rate)
+    tone = np.sin(2 * np.pi * 100 * np.arange(2 * rate) / rate)
+    assert abs(np.abs(h(tone)[rate:]).max() - 1) < 0.03                   # 100 Hz: -0.2 dB
 
 
 def test_causal_deltas_need_no_later_audio_and_are_the_centred_ones_delayed():

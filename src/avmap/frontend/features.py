@@ -16,7 +16,7 @@ from python_speech_features import sigproc
 from python_speech_features.base import get_filterbanks, lifter
 from scipy.fftpack import dct
 from scipy.io import wavfile
-from scipy.signal import resample_poly
+from scipy.signal import lfilter, resample_poly
 
 from avmap.frontend import encoders, recognition, whisper
 
@@ -48,6 +48,33 @@ CMVN = ("none", "mean", "meanvar")
 SPEAKER_NORM = ("none", "meanvar")
 #: Frames of weight the training speakers' statistics carry in the running estimate (3 s).
 SPEAKER_PRIOR_FRAMES = 300
+
+
+#: The front end's high-pass (Hz) before the pre-emphasis: below any voice's fundamental
+#: (>= 50 Hz), it takes a recording's DC offset away (Rhubarb subtracts it too): a 1 % offset
+#: had turned silent pauses into mouth shapes.
+DC_CUTOFF_HZ = 20.0
+
+
+class DCBlocker:
+    """The first-order high-pass y[n] = x[n] - x[n-1] + a y[n-1], a = exp(-2 pi
+    :data:`DC_CUTOFF_HZ` / rate), as if the signal had stood at its first sample before it (a
+    constant offset gives 0 from the start). Fed in pieces of any size, it gives the output of
+    the whole signal (the state carries over)."""
+
+    def __init__(self, rate: float):
+        self.a = math.exp(-2 * math.pi * DC_CUTOFF_HZ / rate)
+        self._state = None
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        """The filtered samples (N,) of the next N samples x (N,) of the signal."""
+        x = np.asarray(x, dtype=np.float64)
+        if len(x) == 0:
+            return x
+        if self._state is None:
+            self._state = np.array([-x[0]])
+        y, self._state = lfilter([1.0, -1.0], [1.0, -self.a], x, zi=self._state)
+        return y
 
 
 #: Phone features beside the MFCCs (``frontend.phone_features``): "none" or "pocketsphinx"
@@ -355,10 +382,11 @@ def warped_filterbanks(nfft: int, rate: float, warp: float) -> np.ndarray:
 
 
 def _power_spectra(signal: np.ndarray, rate: float) -> np.ndarray:
-    """Power spectra (T, nfft // 2 + 1) of the pre-emphasised (0.97), Hamming-windowed 25 ms
-    frames every 10 ms, as python_speech_features' mfcc computes them."""
-    frames = sigproc.framesig(sigproc.preemphasis(signal, 0.97), WIN_S * rate, STEP_S * rate,
-                              np.hamming)
+    """Power spectra (T, nfft // 2 + 1) of the DC-blocked (:class:`DCBlocker`),
+    pre-emphasised (0.97), Hamming-windowed 25 ms frames every 10 ms, as python_speech_features'
+    mfcc computes them."""
+    frames = sigproc.framesig(sigproc.preemphasis(DCBlocker(rate)(signal), 0.97), WIN_S * rate,
+                              STEP_S * rate, np.hamming)
     return sigproc.powspec(frames, nfft_for(rate))
 
 
@@ -430,6 +458,7 @@ class StreamingFeatures:
             lifter(np.ones((1, N_CEPS)), 22)
         self._k = np.arange(-DELTA_N, DELTA_N + 1)
         self._denominator = 2 * sum(i ** 2 for i in range(1, DELTA_N + 1))
+        self._dc = DCBlocker(rate)
         self._buf = np.zeros(0)        # pre-emphasised samples from frame self._next on
         self._last = None              # last raw sample, for the pre-emphasis
         self._n = 0                    # samples pushed
@@ -453,7 +482,7 @@ class StreamingFeatures:
 
     def push(self, samples: np.ndarray) -> list[np.ndarray]:
         """Add mono float samples; returns the features (39,) that became final, in order."""
-        x = np.asarray(samples, dtype=np.float64)
+        x = self._dc(samples)
         if len(x) == 0:
             return []
         prev = x[0] if self._last is None else self._last  # psf keeps the first sample as is
