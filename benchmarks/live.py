@@ -2,6 +2,7 @@
 
     python benchmarks/live.py [--results results] [--streams 1,8,16,24,32] [--seconds 20]
         [--method M] [--record]
+    python benchmarks/live.py --soak 10 [--streams 8]    # N streams for 10 minutes
 
 Starts ``avmap serve`` on the model set of a finished run (a subprocess on a free port), then
 streams the test takes' WAVs as a microphone would: 10 ms chunks of float32, each sent at its
@@ -20,6 +21,11 @@ behind (its overhead over the last 5 s no more than 50 ms above the first 5 s). 
 the server's CPU (user + system over wall time, 100 % = one core) and resident memory, and the
 clients' CPU, which the same cores must give. The drawing of a browser is not included here;
 the live page shows its own figure.
+
+Soak (``--soak MINUTES``): the first count of ``--streams`` streams at real time for that long;
+per minute, every stream's overhead (p50 / p95), the frames dropped and the server's resident
+memory at the minute's end. Flat when the last minute's p95 is within 20 ms of the first's
+and the memory grew by less than 20 MB from the end of the first minute.
 """
 import argparse
 import asyncio
@@ -42,6 +48,8 @@ from avmap.frontend import features  # noqa: E402
 
 OVERHEAD_LIMIT_MS = 100.0
 DRIFT_LIMIT_MS = 50.0
+SOAK_P95_DRIFT_MS = 20.0
+SOAK_RSS_GROWTH_MB = 20.0
 
 
 def _free_port() -> int:
@@ -132,6 +140,38 @@ async def _run(url, audio, rate, streams, seconds):
                                   for k in range(streams)))
 
 
+async def _soak(url, audio, rate, streams, minutes, pid):
+    """``streams`` real-time streams for ``minutes``; (their results, the server's RSS (MB)
+    at the end of each minute)."""
+    rss = []
+
+    async def sample():
+        for _ in range(int(minutes)):
+            await asyncio.sleep(60)
+            rss.append(_rss_mb(pid))
+
+    sampler = asyncio.create_task(sample())
+    out = await _run(url, audio, rate, streams, minutes * 60)
+    await sampler
+    return out, rss
+
+
+def _report_soak(out, rss, minutes) -> None:
+    p = lambda v, q: float(np.percentile(v, q)) if len(v) else float("nan")
+    rows = []
+    for m in range(int(minutes)):
+        over = np.concatenate([o[(t >= 60 * m) & (t < 60 * (m + 1))] for _, o, t, _ in out])
+        rows.append((p(over, 50), p(over, 95)))
+        print(f"minute {m + 1:2d}: overhead p50 {rows[-1][0]:.1f} ms, p95 {rows[-1][1]:.1f} ms; "
+              f"server RSS {rss[m]:.0f} MB")
+    dropped = sum(d for _, _, _, d in out)
+    drift, growth = rows[-1][1] - rows[0][1], rss[-1] - rss[0]
+    flat = abs(drift) <= SOAK_P95_DRIFT_MS and growth < SOAK_RSS_GROWTH_MB and dropped == 0
+    print(f"{len(out)} streams for {minutes:g} min: p95 drift {drift:+.1f} ms (limit "
+          f"{SOAK_P95_DRIFT_MS:g}), memory {growth:+.1f} MB after the first minute (limit "
+          f"{SOAK_RSS_GROWTH_MB:g}), {dropped} frames dropped -> {'flat' if flat else 'NOT flat'}")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--results", default="results")
@@ -139,6 +179,8 @@ def main():
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--method")
     ap.add_argument("--workers", type=int, default=2, help="server processes (default 2)")
+    ap.add_argument("--soak", type=float, metavar="MINUTES",
+                    help="the first --streams count of streams for MINUTES (whole minutes)")
     args = ap.parse_args()
     results = Path(args.results)
     manifest = results / "corpus" / "manifest.csv"
@@ -163,6 +205,13 @@ def main():
             except OSError:
                 time.sleep(0.1)
         asyncio.run(_run(url, audio, rate, 1, 3.0))               # warm the kernels up
+        if args.soak:
+            n = int(args.streams.split(",")[0])
+            print(f"soak: {n} streams, 10 ms chunks in real time, for {args.soak:g} min; "
+                  f"{args.workers} worker process(es)")
+            out, rss = asyncio.run(_soak(url, audio, rate, n, int(args.soak), server.pid))
+            _report_soak(out, rss, int(args.soak))
+            return
         print(f"{args.seconds:g} s per stream, 10 ms chunks sent in real time; delays in ms "
               f"(p50 / p95 / p99); server CPU (100 % = one core) and memory")
         for n in (int(s) for s in args.streams.split(",")):
