@@ -314,3 +314,19 @@ def test_machine_readable_warnings_of_the_front_end_are_json(tmp_path, capsys):
     err = capsys.readouterr().err.splitlines()
     assert [json.loads(line)["log"] for line in err] == [
         {"level": "Warn", "message": "a.wav: truncated WAV"}]
+
+
+def test_the_shapes_of_a_long_input_are_classified_a_block_at_a_time(monkeypatch):
+    """The shape classifier reads a long input in blocks of frames (here 7): the same shapes
+    as all frames at once."""
+    rng = np.random.default_rng(1)
+    takes = [rng.normal(size=(60, 4)) for _ in range(4)]
+    shapes = [rng.choice(list("ABX"), size=60) for _ in range(4)]
+    fs = windows.FrameSet([f"u{k}" for k in range(4)], ["train"] * 4, [np.zeros((60, 1))] * 4,
+                          takes, [np.ones(60, bool)] * 4, ["fap52"], ["a00"] * 4,
+                          np.zeros(1), np.ones(1), mouth_shapes=shapes)
+    est, _ = mouth_shapes.train(fs, 5, mouth_shapes.ShapeConfig(hidden=8, alpha=0.1))
+    z = rng.normal(size=(50, 4))
+    whole = est.predict(mouth_shapes.frame_windows(z, 5))
+    monkeypatch.setattr(rhubarb, "BLOCK_FRAMES", 7)
+    np.testing.assert_array_equal(rhubarb.classified_shapes(est, z, 5), whole)

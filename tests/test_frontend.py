@@ -493,3 +493,33 @@ def test_flac_and_ogg_vorbis_are_read_like_the_wav(one_take, tmp_path, suffix, f
         features.read_wav(other)
     with pytest.raises(features.AudioError, match="audio file not found"):
         features.read_wav(tmp_path / f"none{suffix}")
+
+
+@pytest.mark.parametrize("rate, channels, subtype, target", [
+    (44100, 2, "PCM_16", 16000), (16000, 1, "FLOAT", 16000), (22050, 1, "PCM_24", 16000),
+    (16000, 1, "PCM_U8", None)])
+def test_a_long_file_read_a_block_at_a_time_gives_the_whole_signals_features(
+        tmp_path, monkeypatch, rate, channels, subtype, target):
+    """File features read, resampled and analysed block by block (blocks of 2 s here; 30 s
+    by default) equal those of the whole signal read at once, bit for bit, with the level,
+    the length and the notes (samples beyond +/-1) the same."""
+    import soundfile
+
+    monkeypatch.setattr(features, "BLOCK_S", 2)
+    rng = np.random.default_rng(2)
+    n = int(5.3 * rate)
+    x = 0.3 * np.sin(2 * np.pi * 170 * np.arange(n) / rate) * (np.arange(n) % rate < rate / 2)
+    data = np.stack([x + 0.01 * rng.normal(size=n) for _ in range(channels)], axis=1)
+    if subtype == "FLOAT":
+        data[rate, 0] = 1.5                                  # one sample beyond +/-1
+    path = tmp_path / "long.wav"
+    soundfile.write(path, data if channels > 1 else data[:, 0], rate, subtype=subtype)
+    whole_notes, block_notes = [], []
+    y, r = features.to_rate(*features.read_wav(path, notes=whole_notes), target)
+    whole = features.utterance_features(y, r, cmvn="mean")
+    with features.AudioFile(path, notes=block_notes) as f:
+        feats, count, level = features.file_features(f, target, cmvn="mean")
+        f.finish()
+    np.testing.assert_array_equal(feats, whole)
+    assert count == len(y) and level == features.peak_dbfs(y, r)
+    assert block_notes == whole_notes and len(whole_notes) == (subtype == "FLOAT")

@@ -393,6 +393,7 @@ def test_blockwise_synthesis_equals_whole_utterance(bank_and_data, method):
     tol = float32_tolerance(whole, 3 * 13) if registry.get(method).needs_regression else 1e-12
     np.testing.assert_allclose(blocks, whole, rtol=0, atol=tol)
     assert seen[-1] == (75, 75) and len(seen) == 5
+    assert set(synthesize.REACH) == set(registry.ASSEMBLIES)
 
 
 def test_synthesis_in_two_threads_gives_the_same_output(bank_and_data):
@@ -458,3 +459,15 @@ def test_with_one_candidate_the_soft_and_hybrid_windows_are_the_best_subsets(ban
                                           block=16, hybrid=hyb)
     np.testing.assert_allclose(blocks, whole["fhmmi-hybrid-overlap-add"], rtol=0,
                                atol=float32_tolerance(blocks, 3 * 13))
+
+
+def test_the_voice_score_of_a_long_input_is_taken_a_block_at_a_time(bank_and_data, monkeypatch):
+    """frame_best in blocks of frames (here 7; 3000 by default, 1 GB of emissions per 10
+    minutes at once otherwise) gives every frame's best emission as all frames at once."""
+    from avmap.synthesis import guard, subsets
+
+    _, bank, rng = bank_and_data
+    audio = rng.normal(size=(50, 3))
+    whole = subsets.frame_emissions(bank, audio).max(axis=(1, 2))
+    monkeypatch.setattr(guard, "BLOCK_FRAMES", 7)
+    np.testing.assert_allclose(guard.frame_best(bank, audio), whole, rtol=1e-12)

@@ -49,15 +49,21 @@ def _read_at_model_rate(wav, norm: dict):
     """A WAV's samples at the sample rate the models were trained on (resampled if needed)."""
     x, rate = features.read_wav(wav, allow_silent=True)
     y, new = features.to_rate(x, rate, norm.get("audio_rate"))
-    if new != rate:
-        print(f"{wav}: resampled from {rate} Hz to the models' {new} Hz", file=sys.stderr)
+    _say_resampled(wav, rate, norm)
     return y, new
 
 
-def _silent(wav, x: np.ndarray, rate: int) -> bool:
-    """Whether the clip holds no sound (:data:`avmap.frontend.features.SILENCE_DBFS`): its
-    output is then the face at rest (every FAP 0, the neutral face), said on stderr."""
-    level = features.peak_dbfs(x, rate)
+def _say_resampled(wav, rate: int, norm: dict) -> None:
+    """Say on stderr when the audio's rate is not the models' (it is resampled to theirs)."""
+    new = norm.get("audio_rate") or rate
+    if new != rate:
+        print(f"{wav}: resampled from {rate} Hz to the models' {new} Hz", file=sys.stderr)
+
+
+def _silent(wav, level: float) -> bool:
+    """Whether the clip holds no sound: the level of its loudest window, ``level`` (dBFS),
+    below :data:`avmap.frontend.features.SILENCE_DBFS`. Its output is then the face at rest
+    (every FAP 0, the neutral face), said on stderr."""
     if level >= features.SILENCE_DBFS:
         return False
     print(f"{wav}: no sound (loudest window {level:.0f} dBFS, below "
@@ -175,16 +181,21 @@ def _synthesize(args) -> int:
               f"Viterbi; synthesising with {methods.PAPER} (choose one with --method)",
               file=sys.stderr)
         method = methods.PAPER
-    x, rate = _read_at_model_rate(args.wav, ms.norm)
     t0 = time.perf_counter()
     st = ms.standardiser
     faps = st.visual_columns
-    warp, shapes = 1.0, vtln.phone_shapes(ms, x, rate)
     if args.vtln:
+        x, rate = _read_at_model_rate(args.wav, ms.norm)
+        shapes = vtln.phone_shapes(ms, x, rate)
         warp, _ = vtln.choose_warp(ms, x, rate, shapes=shapes)
         print(f"{args.wav}: vocal-tract length warp {warp:.2f} (the most likely under the "
               "audio models)", file=sys.stderr)
-    z = vtln.standardised_features(ms, x, rate, warp, shapes)
+        z = vtln.standardised_features(ms, x, rate, warp, shapes)
+        duration, level = len(x) / rate, features.peak_dbfs(x, rate)
+    else:                                # read and analysed a block at a time
+        heard = vtln.heard(ms, args.wav)
+        _say_resampled(args.wav, heard.file_rate, ms.norm)
+        z, duration, level = heard.features, heard.duration_s, heard.peak_dbfs
     cfg = _synthesis_settings(ms, args)
     long_input = len(z) > args.block
 
@@ -193,7 +204,7 @@ def _synthesize(args) -> int:
             print(f"synthesising {args.wav}: {done / 100:.1f} of {total / 100:.1f} s of audio "
                   f"({100 * done / total:.0f} %)", file=sys.stderr, flush=True)
 
-    silent = _silent(args.wav, x, rate)
+    silent = _silent(args.wav, level)
     _guard(args.wav, ms, lambda: guard.voice_score(ms.bank, z), silent)
     if silent:
         out = np.zeros((len(z), len(faps)))
@@ -207,7 +218,7 @@ def _synthesize(args) -> int:
     if args.format == "rhubarb":
         labels = rhubarb.frame_shapes(z, ms.window, ms.mouth_shapes,
                                       lambda: dict(zip(faps, out.T)), silent)
-        cues = rhubarb.cues_from_frames(labels, len(x) / rate, args.extended_shapes)
+        cues = rhubarb.cues_from_frames(labels, duration, args.extended_shapes)
         kind = Path(args.out).suffix.lower().lstrip(".").replace("txt", "tsv")
         rhubarb.write_cues(args.out, cues, kind, args.wav, args.extended_shapes)
         what = f"{len(cues)} Rhubarb mouth cues"
@@ -230,7 +241,7 @@ def _synthesize(args) -> int:
         n = _save_tracks(args.out, times, faps, out, args.fps)
         what = f"{n} frames of {len(faps)} FAPs ({', '.join(faps)})"
     took = time.perf_counter() - t0
-    print(f"{what} to {args.out}; method {method}; {len(x) / rate:.1f} s of audio in "
+    print(f"{what} to {args.out}; method {method}; {duration:.1f} s of audio in "
           f"{took:.1f} s")
     return 0
 
@@ -267,7 +278,7 @@ def _stream(args) -> int:
         compute.append(time.perf_counter() - t0)
     rows += synth.flush()
     values = np.stack([v for _, v in rows])
-    silent = _silent(args.wav, x, rate)
+    silent = _silent(args.wav, features.peak_dbfs(x, rate))
     _guard(args.wav, ms, synth.voice_score, silent)
     if silent:
         values = np.zeros_like(values)

@@ -183,75 +183,211 @@ SILENCE_DBFS = -60.0
 def peak_dbfs(x: np.ndarray, rate: float) -> float:
     """The RMS level (dBFS; -inf for digital silence) of the loudest 25 ms analysis window of
     the samples x (N,) in [-1, 1], windows 10 ms apart."""
-    win, step = int(round(WIN_S * rate)), int(round(STEP_S * rate))
-    x = np.asarray(x, float)
-    if len(x) < win:
-        x = np.pad(x, (0, win - len(x)))
-    power = np.convolve(x ** 2, np.ones(win) / win, mode="valid")[::step]
-    peak = float(power.max(initial=0.0))
-    return 10 * math.log10(peak) if peak > 0 else -math.inf
+    level = PeakLevel(rate)
+    for piece in blocks_of(np.asarray(x, float), rate):
+        level.push(piece)
+    return level.dbfs()
+
+
+class PeakLevel:
+    """:func:`peak_dbfs` of a signal fed in consecutive pieces (bounded memory)."""
+
+    def __init__(self, rate: float):
+        self.win, self.step = int(round(WIN_S * rate)), int(round(STEP_S * rate))
+        self._held = np.zeros(0)         # the samples from the next window's start on
+        self._windows, self._peak = 0, 0.0
+
+    def push(self, piece: np.ndarray) -> None:
+        held = np.concatenate([self._held, piece])
+        k = (len(held) - self.win) // self.step + 1 if len(held) >= self.win else 0
+        if k:
+            self._level(held[:(k - 1) * self.step + self.win])
+            self._windows += k
+        self._held = held[k * self.step:]
+
+    def _level(self, x: np.ndarray) -> None:
+        power = np.convolve(x ** 2, np.ones(self.win) / self.win, mode="valid")[::self.step]
+        self._peak = max(self._peak, float(power.max(initial=0.0)))
+
+    def dbfs(self) -> float:
+        """The level of the signal pushed so far (shorter than a window: zero-padded)."""
+        if not self._windows:
+            self._level(np.pad(self._held, (0, self.win - len(self._held))))
+        return 10 * math.log10(self._peak) if self._peak > 0 else -math.inf
+
+
+#: Seconds of audio the front end analyses at a time: on an input of any length its working
+#: memory (frames, spectra, the samples read and resampled) is that of one block.
+BLOCK_S = 30
+
+
+def blocks_of(signal: np.ndarray, rate: float):
+    """``signal`` (N,) as consecutive pieces of :data:`BLOCK_S` seconds (the last shorter)."""
+    n = int(BLOCK_S * rate)
+    return (signal[i:i + n] for i in range(0, len(signal), n))
 
 
 def read_wav(path: str | Path, min_seconds: float = 0.2, notes: list[str] | None = None,
              allow_silent: bool = False) -> tuple[np.ndarray, int]:
     """Read a WAV file (or Ogg Vorbis / FLAC: :data:`SNDFILE_SUFFIXES`) as mono float
-    samples; returns (samples (N,), rate in Hz).
+    samples; returns (samples (N,), rate in Hz): :class:`AudioFile`'s checks, all at once."""
+    with AudioFile(path, min_seconds, notes, allow_silent) as f:
+        x = f.read(0, f.n)
+        f.finish()
+    return x, f.rate
+
+
+class AudioFile:
+    """An audio file's samples as mono float64, a span at a time (a long file costs the memory
+    of the span read): WAV memory-mapped (24-bit PCM and truncated files are read whole),
+    Ogg Vorbis / FLAC through libsndfile (seeking).
 
     Any PCM bit depth (8, 16, 24, 32 bit) or float WAV is accepted; PCM is scaled to [-1, 1].
     Multi-channel files are averaged to mono (the documented rule: all channels carry the same
     voice). Raises AudioError naming the file when it is unreadable, empty, shorter than
-    ``min_seconds``, silent (all samples zero; accepted with ``allow_silent``, as synthesis
-    does: a pause is a normal input), or sampled below 8 kHz. Two problems are repaired or tolerated,
-    logged as warnings and appended to ``notes`` (one line each, for a QC table): a truncated
-    file (its header announces more samples than it holds: the samples present are used) and
-    float samples beyond +/-1 (used as is; they shift the log energy, not the cepstra).
-    """
-    path = Path(path)
-    notes = [] if notes is None else notes
-    first = len(notes)
-    caught, sndfile = [], path.suffix.lower() in SNDFILE_SUFFIXES
-    try:
-        if sndfile:
-            rate, data = _read_sndfile(path)
+    ``min_seconds``, sampled below 8 kHz (on opening), holds NaN or infinity (when read), or
+    is silent (all samples zero, at :meth:`finish`; accepted with ``allow_silent``, as
+    synthesis does: a pause is a normal input). Two problems are repaired or tolerated, logged
+    as warnings at :meth:`finish` and appended to ``notes`` (one line each, for a QC table): a
+    truncated file (its header announces more samples than it holds: the samples present are
+    used) and float samples beyond +/-1 (used as is; they shift the log energy, not the
+    cepstra)."""
+
+    def __init__(self, path: str | Path, min_seconds: float = 0.2,
+                 notes: list[str] | None = None, allow_silent: bool = False):
+        self.path = Path(path)
+        self.notes = [] if notes is None else notes
+        self._first, self.allow_silent = len(self.notes), allow_silent
+        self._snd, self._data = None, None
+        self._counted, self._peak, self._over = 0, 0.0, 0
+        sndfile, truncated = self.path.suffix.lower() in SNDFILE_SUFFIXES, False
+        try:
+            if sndfile:
+                self._snd = _open_sndfile(self.path)
+                self.rate, self.n = int(self._snd.samplerate), int(self._snd.frames)
+            else:
+                rate, self._data, truncated = _open_wav(self.path)
+                self.rate, self.n = int(rate), int(self._data.shape[0] if self._data.size else 0)
+        except FileNotFoundError:
+            raise AudioError(f"{self.path}: {'audio' if sndfile else 'WAV'} file not found") \
+                from None
+        except AudioError:
+            raise
+        except Exception as exc:  # scipy raises ValueError, EOFError, struct.error ...
+            raise AudioError(f"{self.path}: not a readable WAV file ({exc})") from None
+        if self.n == 0:
+            self.close()
+            raise AudioError(f"{self.path}: WAV file has no samples")
+        if self.rate < MIN_RATE:
+            self.close()
+            raise AudioError(f"{self.path}: sample rate {self.rate} Hz is below {MIN_RATE} Hz; "
+                             "the 26-band mel filter bank needs at least 8 kHz")
+        if truncated:
+            self.notes.append(f"truncated WAV: the header announces more data than the file "
+                              f"holds; the {self.n / self.rate:.3f} s present are used")
+        if self.n < min_seconds * self.rate:
+            self.close()
+            raise AudioError(f"{self.path}: only {self.n / self.rate * 1000:.0f} ms of audio "
+                             f"(at least {min_seconds * 1000:.0f} ms needed)")
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self) -> None:
+        if self._snd is not None:
+            self._snd.close()
+        self._data = None
+
+    def read(self, start: int, stop: int) -> np.ndarray:
+        """Samples start..stop (mono float64); refuses NaN or infinity naming the file."""
+        stop = min(stop, self.n)
+        if self._snd is not None:
+            self._snd.seek(start)
+            data = self._snd.read(stop - start, dtype="float64", always_2d=False)
         else:
-            with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter("always", wavfile.WavFileWarning)
-                rate, data = wavfile.read(path)
-    except FileNotFoundError:
-        raise AudioError(f"{path}: {'audio' if sndfile else 'WAV'} file not found") from None
-    except AudioError:
-        raise
-    except Exception as exc:  # scipy raises ValueError, EOFError, struct.error ...
-        raise AudioError(f"{path}: not a readable WAV file ({exc})") from None
-    if data.size == 0:
-        raise AudioError(f"{path}: WAV file has no samples")
-    if rate < MIN_RATE:
-        raise AudioError(f"{path}: sample rate {rate} Hz is below {MIN_RATE} Hz; the 26-band "
-                         "mel filter bank needs at least 8 kHz")
-    if any("EOF prematurely" in str(w.message) for w in caught):
-        notes.append(f"truncated WAV: the header announces more data than the file holds; "
-                     f"the {data.shape[0] / rate:.3f} s present are used")
-    if data.dtype == np.uint8:
-        x = (data.astype(np.float64) - 128.0) / 128.0
-    elif np.issubdtype(data.dtype, np.integer):
-        x = data.astype(np.float64) / float(np.iinfo(data.dtype).max)
-    else:
-        x = data.astype(np.float64)
-    if x.ndim == 2:
-        x = x.mean(axis=1)
-    if len(x) < min_seconds * rate:
-        raise AudioError(f"{path}: only {len(x) / rate * 1000:.0f} ms of audio "
-                         f"(at least {min_seconds * 1000:.0f} ms needed)")
-    if not np.isfinite(x).all():
-        raise AudioError(f"{path}: WAV samples contain NaN or infinity")
-    if np.abs(x).max() == 0 and not allow_silent:
-        raise AudioError(f"{path}: WAV file is silent (all samples are zero)")
-    over = int((np.abs(x) > 1.0).sum())
-    if over:
-        notes.append(f"{over} float samples beyond +/-1 (peak {np.abs(x).max():.3g}); used as is")
-    for note in notes[first:]:
-        log.warning("%s: %s", path, note)
-    return x, int(rate)
+            data = self._data[start:stop]
+        if data.dtype == np.uint8:
+            x = (data.astype(np.float64) - 128.0) / 128.0
+        elif np.issubdtype(data.dtype, np.integer):
+            x = data.astype(np.float64) / float(np.iinfo(data.dtype).max)
+        else:
+            x = data.astype(np.float64)
+        if x.ndim == 2:
+            x = x.mean(axis=1)
+        if not np.isfinite(x).all():
+            raise AudioError(f"{self.path}: WAV samples contain NaN or infinity")
+        new = np.abs(x[max(0, self._counted - start):])      # each sample counted once
+        self._counted = max(self._counted, stop)
+        self._peak = max(self._peak, float(new.max(initial=0.0)))
+        self._over += int((new > 1.0).sum())
+        return x
+
+    def pieces(self, target: int | None = None):
+        """The whole signal at ``target`` Hz (None: as it is) as :func:`blocks_of` pieces
+        of :func:`to_rate` of it, resampled a block at a time: the same numbers (each block
+        resampled with a second of the signal on either side, blocks starting at whole
+        seconds, where the polyphase filter's phase is that of the whole signal's)."""
+        if not target or target == self.rate:
+            yield from (self.read(a, a + int(BLOCK_S * self.rate))
+                        for a in range(0, self.n, int(BLOCK_S * self.rate)))
+            return
+        g = math.gcd(self.rate, int(target))
+        up, down = int(target) // g, self.rate // g
+        block, margin = BLOCK_S * self.rate, self.rate
+        for a in range(0, self.n, block):
+            lo, b = max(0, a - margin), min(self.n, a + block)
+            y = resample_poly(self.read(lo, b + margin), up, down)
+            first = (a - lo) * up // down
+            yield y[first:first + (-(-b * up // down)) - a * up // down]
+
+    def finish(self) -> None:
+        """After the last read: refuse a silent file, note samples beyond +/-1, log the
+        notes."""
+        if self._peak == 0 and not self.allow_silent:
+            raise AudioError(f"{self.path}: WAV file is silent (all samples are zero)")
+        if self._over:
+            self.notes.append(f"{self._over} float samples beyond +/-1 (peak "
+                              f"{self._peak:.3g}); used as is")
+        for note in self.notes[self._first:]:
+            log.warning("%s: %s", self.path, note)
+
+
+def _open_wav(path: Path):
+    """(rate, samples (N,) or (N, C) as stored, truncated?) of a WAV file: the samples as
+    :class:`_WavSpans` where scipy can memory-map them (not 24-bit PCM, not a truncated file),
+    else read whole."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", wavfile.WavFileWarning)
+        try:
+            rate, data = wavfile.read(path, mmap=True)
+            data = _WavSpans(path, data)
+        except FileNotFoundError:
+            raise
+        except Exception:  # noqa: BLE001 - 24-bit, truncated, or unreadable: read it whole
+            caught.clear()
+            rate, data = wavfile.read(path)
+    return rate, data, any("EOF prematurely" in str(w.message) for w in caught)
+
+
+class _WavSpans:
+    """A WAV file's sample array (N,) or (N, C), read span by span from the file (a
+    memory-mapped array would count every page read in the process's resident memory)."""
+
+    def __init__(self, path: Path, mapped: np.memmap):
+        self.path, self.dtype, self.shape = path, mapped.dtype, mapped.shape
+        self.size, self._offset = mapped.size, mapped.offset
+        self._frame = mapped.dtype.itemsize * (mapped.shape[1] if mapped.ndim == 2 else 1)
+        del mapped
+
+    def __getitem__(self, span: slice) -> np.ndarray:
+        start, stop, _ = span.indices(self.shape[0])
+        n = max(0, stop - start)
+        x = np.fromfile(self.path, self.dtype, n * (self._frame // self.dtype.itemsize),
+                        offset=self._offset + start * self._frame)
+        return x.reshape((n,) + self.shape[1:])
 
 
 #: Compressed formats read through libsndfile (the ``soundfile`` package): Ogg Vorbis (what
@@ -260,18 +396,17 @@ def read_wav(path: str | Path, min_seconds: float = 0.2, notes: list[str] | None
 SNDFILE_SUFFIXES = (".ogg", ".oga", ".flac")
 
 
-def _read_sndfile(path: Path) -> tuple[int, np.ndarray]:
-    """(rate, samples (N,) or (N, C) float64 in [-1, 1]) of an Ogg Vorbis or FLAC file."""
+def _open_sndfile(path: Path):
+    """An Ogg Vorbis or FLAC file opened with libsndfile (``soundfile.SoundFile``)."""
     import soundfile
 
     if not path.exists():
         raise FileNotFoundError(path)
     try:
-        data, rate = soundfile.read(path, dtype="float64", always_2d=False)
+        return soundfile.SoundFile(path)
     except (RuntimeError, soundfile.LibsndfileError) as exc:
         raise AudioError(f"{path}: not a readable {path.suffix[1:].upper()} file ({exc})") \
             from None
-    return int(rate), data
 
 
 def wav_rate(path: str | Path) -> int | None:
@@ -327,8 +462,7 @@ def utterance_features(signal: np.ndarray, rate: float, deltas: str = "centred",
     if not front.mfcc and warp != 1.0:
         raise ValueError(f"a vocal-tract warp ({warp}) is a filter-bank option of the MFCCs; "
                          f"the {audio} front end hears the voice as it is")
-    feats = mfcc39(signal, rate, deltas, warp) if front.mfcc else \
-        log_energy(signal, rate)[:, None]
+    feats = _own_columns(static_mfcc(blocks_of(signal, rate), rate, warp), front, deltas)
     if front.encoder:
         x16, _ = to_rate(signal, int(rate), whisper.RATE)
         feats = np.hstack([feats, whisper.reduced(x16, basis, frame_times(len(feats)),
@@ -339,6 +473,36 @@ def utterance_features(signal: np.ndarray, rate: float, deltas: str = "centred",
     if shapes is None:
         shapes = recognition.phone_features(signal, rate, frame_times(len(feats)))
     return np.hstack([feats, shapes])
+
+
+def _own_columns(static: np.ndarray, front, deltas: str) -> np.ndarray:
+    """The columns a front end (an :mod:`avmap.frontend.encoders` record) takes from the
+    statics (T, 13): all 39 MFCCs, or the log energy a00 alone."""
+    return with_deltas(static, deltas) if front.mfcc else static[:, :1]
+
+
+def file_features(audio_file: AudioFile, target: int | None = None, deltas: str = "centred",
+                  cmvn: str = "none", warp: float = 1.0,
+                  audio: str = "mfcc") -> tuple[np.ndarray, int, float]:
+    """:func:`utterance_features` of an :class:`AudioFile`'s samples at ``target`` Hz (None:
+    its own rate) for a front end ``audio`` without an encoder and without phone features,
+    read, resampled and analysed a block at a time (:data:`BLOCK_S`; bounded memory on any
+    length, the same numbers as the whole signal's): (features (T, D), samples at that rate,
+    :func:`peak_dbfs` of them)."""
+    front = encoders.get(audio)
+    if front.encoder:
+        raise ValueError(f"the {audio} front end encodes the whole signal: read it whole")
+    rate = target or audio_file.rate
+    level, count = PeakLevel(rate), [0]
+
+    def pieces():
+        for piece in audio_file.pieces(target):
+            level.push(piece)
+            count[0] += len(piece)
+            yield piece
+
+    feats = _own_columns(static_mfcc(pieces(), rate, warp), front, deltas)
+    return normalise_utterance(feats, cmvn), count[0], level.dbfs()
 
 
 def nfft_for(rate: float) -> int:
@@ -354,8 +518,12 @@ def mfcc39(signal: np.ndarray, rate: float, deltas: str = "centred",
     their deltas and delta-deltas over +-2 frames, centred or causal (see :data:`DELTAS`).
     warp: vocal-tract length warp of the filter bank (:func:`warped_filterbanks`); 1: none.
     """
+    return with_deltas(static_mfcc(blocks_of(signal, rate), rate, warp), deltas)
+
+
+def with_deltas(static: np.ndarray, deltas: str = "centred") -> np.ndarray:
+    """The statics (T, 13) with their deltas and delta-deltas (:data:`DELTAS`): (T, 39)."""
     feature_lookahead(deltas)
-    static = _static_mfcc(signal, rate, warp)
     step = _delta if deltas == "centred" else _causal_delta
     d1 = step(static)
     return np.hstack([static, d1, step(d1)])
@@ -381,29 +549,47 @@ def warped_filterbanks(nfft: int, rate: float, warp: float) -> np.ndarray:
     return np.stack([np.interp(h, f, band) for band in fb])
 
 
-def _power_spectra(signal: np.ndarray, rate: float) -> np.ndarray:
-    """Power spectra (T, nfft // 2 + 1) of the DC-blocked (:class:`DCBlocker`),
-    pre-emphasised (0.97), Hamming-windowed 25 ms frames every 10 ms, as python_speech_features'
-    mfcc computes them."""
-    frames = sigproc.framesig(sigproc.preemphasis(DCBlocker(rate)(signal), 0.97), WIN_S * rate,
-                              STEP_S * rate, np.hamming)
-    return sigproc.powspec(frames, nfft_for(rate))
-
-
 def log_energy(signal: np.ndarray, rate: float) -> np.ndarray:
     """The log frame energy (T,): feature a00 of every front end (MFCC's c0)."""
-    return np.log(np.maximum(_power_spectra(signal, rate).sum(1), np.finfo(float).eps))
+    return static_mfcc(blocks_of(signal, rate), rate)[:, 0]
 
 
-def _static_mfcc(signal: np.ndarray, rate: float, warp: float = 1.0) -> np.ndarray:
+def static_mfcc(pieces, rate: float, warp: float = 1.0) -> np.ndarray:
     """python_speech_features' mfcc with the settings of :func:`mfcc39` (appendEnergy, 26
-    filters, lifter 22) through the filter bank of :func:`warped_filterbanks`: (T, N_CEPS);
-    with warp 1 the same numbers as its ``mfcc``."""
-    nfft = nfft_for(rate)
-    pspec = _power_spectra(signal, rate)
+    filters, lifter 22) through the filter bank of :func:`warped_filterbanks`, of the
+    DC-blocked signal (:class:`DCBlocker`) given as consecutive ``pieces`` (e.g.
+    :func:`blocks_of`; analysed a piece at a time): (T, N_CEPS), T = :func:`frame_count` of
+    all the samples; with warp 1 the same numbers as its ``mfcc`` of the DC-blocked signal."""
+    dc, fb = DCBlocker(rate), warped_filterbanks(nfft_for(rate), rate, warp)
+    win, step = int(math.floor(WIN_S * rate + 0.5)), int(math.floor(STEP_S * rate + 0.5))
+    held, last, n, rows = np.zeros(0), None, 0, []    # held: pre-emphasised, from next frame
+    for piece in pieces:
+        y = dc(piece)
+        if not len(y):
+            continue
+        head = y[0] if last is None else y[0] - 0.97 * last   # psf keeps the first sample
+        held = np.concatenate([held, [head], y[1:] - 0.97 * y[:-1]])
+        last, n = y[-1], n + len(y)
+        k = (len(held) - win) // step + 1 if len(held) >= win else 0
+        if k:
+            rows.append(_statics(held[:(k - 1) * step + win], rate, fb))
+            held = held[k * step:]
+    rest = frame_count(n, rate) - sum(map(len, rows))
+    if rest > 0:                                 # the end zero-padded, as psf pads it
+        tail = np.zeros((rest - 1) * step + win)
+        tail[:min(len(held), len(tail))] = held[:len(tail)]
+        rows.append(_statics(tail, rate, fb))
+    return np.vstack(rows) if rows else np.zeros((0, N_CEPS))
+
+
+def _statics(pre: np.ndarray, rate: float, fb: np.ndarray) -> np.ndarray:
+    """The statics (K, N_CEPS) of the K frames that tile the pre-emphasised samples ``pre``
+    exactly ((K - 1) step + win of them), through the filter bank fb (26, nfft // 2 + 1)."""
+    frames = sigproc.framesig(pre, WIN_S * rate, STEP_S * rate, np.hamming)
+    pspec = sigproc.powspec(frames, nfft_for(rate))
     eps = np.finfo(float).eps
     energy = np.maximum(pspec.sum(1), eps)
-    feat = np.log(np.maximum(pspec @ warped_filterbanks(nfft, rate, warp).T, eps))
+    feat = np.log(np.maximum(pspec @ fb.T, eps))
     feat = lifter(dct(feat, type=2, axis=1, norm="ortho")[:, :N_CEPS], 22)
     feat[:, 0] = np.log(energy)
     return feat

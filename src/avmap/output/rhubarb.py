@@ -20,6 +20,7 @@ input, duration, cues with start / end) and Moho's DAT (``MohoSwitch1``; frame n
 """
 from __future__ import annotations
 
+import heapq
 import json
 import os
 from pathlib import Path
@@ -28,7 +29,7 @@ from xml.sax.saxutils import escape
 import numpy as np
 
 from avmap.demo import articulation, face
-from avmap.frontend import fap, features
+from avmap.frontend import fap, features, windows
 from avmap.frontend.phones import SHAPES
 from avmap.model import mouth_shapes
 
@@ -124,20 +125,43 @@ def _join(cues) -> list:
 
 
 def _merge_short(runs: list[list], min_cs: int) -> list[list]:
-    """Merge every run shorter than ``min_cs`` into its longer neighbour, shortest first."""
+    """Merge every run shorter than ``min_cs`` into its longer neighbour (the earlier one on a
+    tie), shortest first (the earliest of equals), joining runs of one shape that meet: a heap
+    of the runs by (length, start) over a linked list, O(R log R) in R runs."""
     runs = [list(r) for r in _join(runs)]
-    while len(runs) > 1:
-        lengths = [b - a for a, b, _ in runs]
-        i = int(np.argmin(lengths))
-        if lengths[i] >= min_cs:
-            break
-        left = lengths[i - 1] if i > 0 else -1
-        right = lengths[i + 1] if i + 1 < len(runs) else -1
-        j = i - 1 if left >= right else i + 1
+    n = len(runs)
+    prev, nxt = list(range(-1, n - 1)), list(range(1, n + 1))
+    nxt[-1:] = [-1]
+    alive, count = [True] * n, n
+    heap = [(b - a, a, i) for i, (a, b, _) in enumerate(runs)]
+    heapq.heapify(heap)
+
+    def length(i):
+        return runs[i][1] - runs[i][0] if i >= 0 else -1
+
+    def absorb(j, i):                            # run i, a neighbour of j, into j
+        nonlocal count
         runs[j][0], runs[j][1] = min(runs[j][0], runs[i][0]), max(runs[j][1], runs[i][1])
-        del runs[i]
-        runs = [list(r) for r in _join(runs)]
-    return runs
+        if prev[i] >= 0:
+            nxt[prev[i]] = nxt[i]
+        if nxt[i] >= 0:
+            prev[nxt[i]] = prev[i]
+        alive[i], count = False, count - 1
+
+    while count > 1 and heap:
+        size, start, i = heapq.heappop(heap)
+        if not alive[i] or (size, start) != (length(i), runs[i][0]):
+            continue                             # an entry of a run since merged or grown
+        if size >= min_cs:
+            break
+        left, right = prev[i], nxt[i]
+        j = left if length(left) >= length(right) else right
+        absorb(j, i)
+        k = nxt[j] if j == left else prev[j]     # the run now meeting j where i was
+        if k >= 0 and runs[k][2] == runs[j][2]:
+            absorb(j, k)
+        heapq.heappush(heap, (length(j), runs[j][0], j))
+    return [r for r, keep in zip(runs, alive) if keep]
 
 
 def _pauses(runs: list[list]) -> list[tuple]:
@@ -285,10 +309,20 @@ def frame_shapes(z: np.ndarray, window: int, classifier=None, faps=None,
     return prototype_shapes(faps(), features.speech_frames(z[:, 0]))
 
 
+#: Frames whose windows the shape classifier reads at a time (a window of 13 frames of 39
+#: features each: 4 kB, 240 MB per 10 minutes of audio at once).
+BLOCK_FRAMES = 3000
+
+
 def classified_shapes(classifier, z: np.ndarray, window: int) -> np.ndarray:
     """Per-frame shapes (T,) of standardised audio features z (T, Da) by a shape classifier
-    (:class:`avmap.model.mouth_shapes.ShapeClassifier`) reading ``window``-frame windows."""
-    return classifier.predict(mouth_shapes.frame_windows(z, window))
+    (:class:`avmap.model.mouth_shapes.ShapeClassifier`) reading ``window``-frame windows
+    (:func:`avmap.model.mouth_shapes.frame_windows`), :data:`BLOCK_FRAMES` frames at a time."""
+    half = window // 2
+    padded = windows.pad_edges(z, half)
+    return np.concatenate([classifier.predict(mouth_shapes.frame_windows(
+        padded[a:a + BLOCK_FRAMES + 2 * half], window)[half:-half or None])
+        for a in range(0, len(z), BLOCK_FRAMES)] or [np.zeros(0, str)])
 
 
 #: Rhubarb shape -> the articulatory class of the demo face whose target is its prototype.

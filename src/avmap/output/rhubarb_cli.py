@@ -185,16 +185,13 @@ def cues_for_wav(ms: modelset.ModelSet, wav, extended: str, jobs: int = 1,
     """Rhubarb cues of the WAV ``wav`` from the model set ``ms``: its shape classifier on the
     audio, or, without one, the FAP prototype rule on its default method's FAPs. ``warn``
     gets the voice guard's line when the voice is unlike every training voice."""
-    x, rate = features.read_wav(wav, allow_silent=True)
-    x, rate = features.to_rate(x, rate, ms.norm.get("audio_rate"))
-    duration = len(x) / rate
-    silent = features.peak_dbfs(x, rate) < features.SILENCE_DBFS
-    progress(0.1)
-    z = vtln.standardised_features(ms, x, rate, 1.0)
+    heard = vtln.heard(ms, wav)
+    z, duration = heard.features, heard.duration_s
+    silent = heard.peak_dbfs < features.SILENCE_DBFS
+    progress(0.4)
     line = None if silent else guard.warning(guard.voice_score(ms.bank, z), ms.voice)
     if line:
         warn(f"{wav}: {line}")
-    progress(0.4)
 
     def faps():
         st = ms.standardiser

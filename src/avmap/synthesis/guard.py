@@ -16,10 +16,16 @@ from avmap.model.bank import ModelBank
 from avmap.synthesis import subsets
 
 
+#: Frames scored at a time: the emissions of every state of every subset (T, S, Ka) would
+#: take 1 GB per 10 minutes of audio at once.
+BLOCK_FRAMES = 3000
+
+
 def frame_best(bank: ModelBank, audio: np.ndarray) -> np.ndarray:
     """The best log-likelihood any audio state of any subset gives each frame (T,); audio
-    (T, Da) standardised."""
-    return subsets.frame_emissions(bank, audio).max(axis=(1, 2))
+    (T, Da) standardised; :data:`BLOCK_FRAMES` at a time."""
+    return np.concatenate([subsets.frame_emissions(bank, audio[a:a + BLOCK_FRAMES]).max(
+        axis=(1, 2)) for a in range(0, len(audio), BLOCK_FRAMES)] or [np.zeros(0)])
 
 
 def score(best: np.ndarray, energy: np.ndarray) -> float:

@@ -69,17 +69,32 @@ def candidates(which: str = "core") -> tuple[str, ...]:
     return methods.names(m for m in methods.selected(which) if m.candidate)
 
 
+def _predicted(method: methods.Method, hybrid=None) -> np.ndarray | None:
+    """The precisions (2, Dv) of the windows' own deltas in ``method``'s trajectory: the
+    hybrid's for the hybrid and expert sources, else None (deltas of mean 0)."""
+    if method.source == "hybrid":
+        return hybrid.delta_precision
+    if method.source == "expert":
+        return hybrid.expert_delta_precision
+    return None
+
+
+#: The windows on either side of frame t (their centres' distance, a function of the half
+#: window h) that an assembly reads for frame t (the offline trajectory: for frame t's
+#: Gaussians, its system solved over the utterance once they are all in). Frames are assembled
+#: as soon as these windows are in and the windows no frame still needs are let go: the
+#: memory of a block of windows, not of the utterance.
+REACH = {"middle": lambda h: 0, "causal": lambda h: h, "overlap-add": lambda h: h,
+         "trajectory-lag": lambda h: trajectory.HISTORY + 2 * h, "trajectory": lambda h: h}
+
+
 def _output(method: methods.Method, win: np.ndarray, prec: np.ndarray, dynamics,
             half: int, hybrid=None) -> np.ndarray:
     """Frames (T, Dv) of ``method`` from its windows (T, W, Dv) and their precisions: its
     assembly (:func:`avmap.synthesis.assembly.assemble`) or MLPG trajectory, offline or with
     a fixed lag; the hybrid and expert trajectories weigh the windows' own deltas by the hybrid's
     delta precisions (:func:`avmap.synthesis.trajectory.offline`)."""
-    predicted = None
-    if method.source == "hybrid":
-        predicted = hybrid.delta_precision
-    elif method.source == "expert":
-        predicted = hybrid.expert_delta_precision
+    predicted = _predicted(method, hybrid)
     if method.assembly == "trajectory":
         return trajectory.offline(win, prec, dynamics, predicted)
     if method.assembly == "trajectory-lag":
@@ -235,20 +250,36 @@ def synthesize_method(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig, 
     missing = _missing(rec, dynamics, hybrid)
     if missing:
         raise ValueError(f"{method} needs {missing}")
-    t = len(audio)
+    t, h = len(audio), length // 2
     if jobs > 1:
         block = max(1, min(block, -(-t // (4 * jobs))))
     spans = [(a, min(t, a + block)) for a in range(0, t, block)]
     tasks = (delayed(_block)(bank, audio, cfg, rec.source, length, a, b, hybrid)
              for a, b in spans)
     done = parallel.ordered(tasks, jobs, threads=True)
-    win = np.empty((t, length, bank.v_means.shape[-1]))
-    prec = np.empty_like(win)
+    reach = REACH[rec.assembly](h)
+    whole = rec.assembly == "trajectory"       # one system over the utterance, solved last
+    out, parts = np.empty((t, bank.v_means.shape[-1])), []
+    lo, win, prec, ready = 0, None, None, 0    # the windows lo.. held; frames ..ready done
     for (a, b), (w, p) in zip(spans, done):
-        win[a:b], prec[a:b] = w, p
+        win = w if win is None else np.concatenate([win, w])
+        prec = p if prec is None else np.concatenate([prec, p])
+        upto = t if b == t else b - reach      # frames whose windows have all arrived
+        if upto > ready:
+            if whole:
+                parts.append(trajectory.frame_gaussians(win, prec, ready - lo, upto - lo))
+            else:
+                out[ready:upto] = _output(rec, win, prec, dynamics, h, hybrid)[
+                    ready - lo:upto - lo]
+            ready = upto
+            keep = max(0, ready - reach) - lo  # windows no later frame reads are let go
+            win, prec, lo = win[keep:], prec[keep:], lo + keep
         if progress is not None:
             progress(b, t)
-    return _output(rec, win, prec, dynamics, length // 2, hybrid)
+    if whole:
+        out = trajectory.from_gaussians(tuple(np.concatenate(g) for g in zip(*parts)),
+                                        dynamics, _predicted(rec, hybrid))
+    return out
 
 
 def synthesize_frames(bank: ModelBank, fs: windows.FrameSet, cfg: SynthesisConfig,

@@ -91,7 +91,22 @@ def offline(means: np.ndarray, precisions: np.ndarray, dyn: np.ndarray,
     ``predicted`` (2, D), the windows' own deltas (:func:`window_deltas`) are the dynamic
     features' means, with those precisions (mean 0 and ``dyn`` where no window covers a frame
     at an inner position)."""
-    m0, p0, m1, m2, n = _gaussians(means, precisions, 0, None, None)
+    return from_gaussians(frame_gaussians(means, precisions), dyn, predicted)
+
+
+def frame_gaussians(means: np.ndarray, precisions: np.ndarray, lo: int = 0,
+                    hi: int | None = None) -> tuple:
+    """What :func:`offline` reads of the windows (T, W, D), per frame lo..hi-1: the combined
+    static Gaussian, the windows' own delta and delta-delta means and how many windows gave
+    them: (m0, p0, m1, m2 (hi - lo, D), n (hi - lo, D)). Frames of a block need only the
+    windows centred within h of them: a long input is read a block at a time."""
+    return tuple(_gaussians(means, precisions, lo, hi, None))
+
+
+def from_gaussians(gaussians: tuple, dyn: np.ndarray,
+                   predicted: np.ndarray | None = None) -> np.ndarray:
+    """:func:`offline`'s trajectory (T, D) from :func:`frame_gaussians` of all T frames."""
+    m0, p0, m1, m2, n = gaussians
     if predicted is None:
         return mlpg(m0, p0, dyn)
     inner = n > 0
