@@ -330,3 +330,24 @@ def test_the_shapes_of_a_long_input_are_classified_a_block_at_a_time(monkeypatch
     whole = est.predict(mouth_shapes.frame_windows(z, 5))
     monkeypatch.setattr(rhubarb, "BLOCK_FRAMES", 7)
     np.testing.assert_array_equal(rhubarb.classified_shapes(est, z, 5), whole)
+
+
+def test_rhubarb_reports_progress_as_the_blocks_advance(small_corpus, tmp_path, monkeypatch,
+                                                        capsys):
+    """Machine-readable progress comes after every block of audio read (1 s blocks here;
+    30 s by default) and of frames synthesised, rising to 1."""
+    from conftest import toy_model_set
+    from avmap.frontend import features
+    from avmap.model import modelset
+
+    wav = small_corpus / "wav" / "s001_r1.wav"
+    toy_model_set(wav, tmp_path)
+    modelset.write_checksums(tmp_path)
+    monkeypatch.setattr(features, "BLOCK_S", 1)
+    seconds = features.read_wav(wav)[0].size / features.wav_rate(wav)
+    assert rhubarb_cli.main(["--machineReadable", "--models", str(tmp_path), "-o",
+                             str(tmp_path / "cues.tsv"), str(wav)]) == 0
+    events = [json.loads(line) for line in capsys.readouterr().err.splitlines()]
+    values = [e["value"] for e in events if e["type"] == "progress"]
+    assert len(values) >= int(seconds) + 2 and values == sorted(set(values)), values
+    assert values[-1] == 1.0

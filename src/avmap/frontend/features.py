@@ -483,23 +483,27 @@ def _own_columns(static: np.ndarray, front, deltas: str) -> np.ndarray:
 
 def file_features(audio_file: AudioFile, target: int | None = None, deltas: str = "centred",
                   cmvn: str = "none", warp: float = 1.0,
-                  audio: str = "mfcc") -> tuple[np.ndarray, int, float]:
+                  audio: str = "mfcc", progress=None) -> tuple[np.ndarray, int, float]:
     """:func:`utterance_features` of an :class:`AudioFile`'s samples at ``target`` Hz (None:
     its own rate) for a front end ``audio`` without an encoder and without phone features,
     read, resampled and analysed a block at a time (:data:`BLOCK_S`; bounded memory on any
     length, the same numbers as the whole signal's): (features (T, D), samples at that rate,
-    :func:`peak_dbfs` of them)."""
+    :func:`peak_dbfs` of them). ``progress(share)`` after each block (share of the file
+    read, 0..1)."""
     front = encoders.get(audio)
     if front.encoder:
         raise ValueError(f"the {audio} front end encodes the whole signal: read it whole")
     rate = target or audio_file.rate
     level, count = PeakLevel(rate), [0]
+    expected = -(-audio_file.n * rate // audio_file.rate)
 
     def pieces():
         for piece in audio_file.pieces(target):
             level.push(piece)
             count[0] += len(piece)
             yield piece
+            if progress is not None:
+                progress(count[0] / expected)
 
     feats = _own_columns(static_mfcc(pieces(), rate, warp), front, deltas)
     return normalise_utterance(feats, cmvn), count[0], level.dbfs()

@@ -296,16 +296,17 @@ def read_cues(path) -> list[tuple[float, float, str]]:
 # ---------------------------------------------------------------- shapes per frame
 
 def frame_shapes(z: np.ndarray, window: int, classifier=None, faps=None,
-                 silent: bool = False) -> np.ndarray:
+                 silent: bool = False, progress=None) -> np.ndarray:
     """Per-frame shapes (T,) of an input's standardised audio features z (T, Da): X
     throughout for a silent input; else the model set's shape ``classifier`` reading
     ``window``-frame windows (:func:`classified_shapes`); without one the FAP prototype rule
     (:func:`prototype_shapes`) on ``faps()``, a callable giving the input's FAP streams
-    {column: (T,)} in FAPU (called only then)."""
+    {column: (T,)} in FAPU (called only then); ``progress(share)`` after each block the
+    classifier reads."""
     if silent:
         return np.full(len(z), "X")
     if classifier is not None:
-        return classified_shapes(classifier, z, window)
+        return classified_shapes(classifier, z, window, progress)
     return prototype_shapes(faps(), features.speech_frames(z[:, 0]))
 
 
@@ -314,15 +315,20 @@ def frame_shapes(z: np.ndarray, window: int, classifier=None, faps=None,
 BLOCK_FRAMES = 3000
 
 
-def classified_shapes(classifier, z: np.ndarray, window: int) -> np.ndarray:
+def classified_shapes(classifier, z: np.ndarray, window: int, progress=None) -> np.ndarray:
     """Per-frame shapes (T,) of standardised audio features z (T, Da) by a shape classifier
     (:class:`avmap.model.mouth_shapes.ShapeClassifier`) reading ``window``-frame windows
-    (:func:`avmap.model.mouth_shapes.frame_windows`), :data:`BLOCK_FRAMES` frames at a time."""
+    (:func:`avmap.model.mouth_shapes.frame_windows`), :data:`BLOCK_FRAMES` frames at a time
+    (``progress(share)`` after each block)."""
     half = window // 2
     padded = windows.pad_edges(z, half)
-    return np.concatenate([classifier.predict(mouth_shapes.frame_windows(
-        padded[a:a + BLOCK_FRAMES + 2 * half], window)[half:-half or None])
-        for a in range(0, len(z), BLOCK_FRAMES)] or [np.zeros(0, str)])
+    out = []
+    for a in range(0, len(z), BLOCK_FRAMES):
+        out.append(classifier.predict(mouth_shapes.frame_windows(
+            padded[a:a + BLOCK_FRAMES + 2 * half], window)[half:-half or None]))
+        if progress is not None:
+            progress(min(1.0, (a + BLOCK_FRAMES) / len(z)))
+    return np.concatenate(out or [np.zeros(0, str)])
 
 
 #: Rhubarb shape -> the articulatory class of the demo face whose target is its prototype.

@@ -184,8 +184,10 @@ def cues_for_wav(ms: modelset.ModelSet, wav, extended: str, jobs: int = 1,
                  progress=lambda value: None, warn=lambda line: None) -> list:
     """Rhubarb cues of the WAV ``wav`` from the model set ``ms``: its shape classifier on the
     audio, or, without one, the FAP prototype rule on its default method's FAPs. ``warn``
-    gets the voice guard's line when the voice is unlike every training voice."""
-    heard = vtln.heard(ms, wav)
+    gets the voice guard's line when the voice is unlike every training voice;
+    ``progress(value)`` rises from 0 to 0.4 as the audio is read and analysed, block by block,
+    and to 0.9 as the shapes (or the FAPs) are made."""
+    heard = vtln.heard(ms, wav, lambda share: progress(0.4 * share))
     z, duration = heard.features, heard.duration_s
     silent = heard.peak_dbfs < features.SILENCE_DBFS
     progress(0.4)
@@ -197,10 +199,15 @@ def cues_for_wav(ms: modelset.ModelSet, wav, extended: str, jobs: int = 1,
         st = ms.standardiser
         out = synthesize.synthesize_method(ms.bank, z, ms.synthesis, ms.default_method,
                                            ms.window, dynamics=ms.dynamics(), jobs=jobs,
-                                           hybrid=ms.hybrid())
+                                           hybrid=ms.hybrid(),
+                                           progress=lambda done, total: later(done / total))
         return dict(zip(st.visual_columns, (out * st.visual_std + st.visual_mean).T))
 
-    labels = rhubarb.frame_shapes(z, ms.window, ms.mouth_shapes, faps, silent=silent)
+    def later(share):
+        progress(0.4 + 0.5 * share)
+
+    labels = rhubarb.frame_shapes(z, ms.window, ms.mouth_shapes, faps, silent=silent,
+                                  progress=later)
     progress(0.9)
     return rhubarb.cues_from_frames(labels, duration, extended)
 

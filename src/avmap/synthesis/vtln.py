@@ -50,16 +50,17 @@ class Heard:
     file_rate: int
 
 
-def heard(ms, path) -> Heard:
+def heard(ms, path, progress=None) -> Heard:
     """:func:`standardised_features` of the audio file ``path`` at the model set's rate: read
-    and analysed a block at a time (bounded memory on any length) unless its front end needs
-    the whole signal (an encoder, phone features), then read whole."""
+    and analysed a block at a time (bounded memory on any length; ``progress(share)`` after
+    each) unless its front end needs the whole signal (an encoder, phone features), then read
+    whole."""
     target = ms.norm.get("audio_rate")
     with features.AudioFile(path, allow_silent=True) as f:
         if ms.phone_features == "none" and not encoders.get(ms.audio).encoder:
             feats, n, level = features.file_features(f, target, ms.deltas,
                                                      ms.norm.get("cmvn", "none"),
-                                                     audio=ms.audio)
+                                                     audio=ms.audio, progress=progress)
             z = _standardised(ms, feats)
         else:
             x, rate = features.to_rate(f.read(0, f.n), f.rate, target)

@@ -1,0 +1,105 @@
+"""Long inputs: peak memory and time of ``avmap synthesize`` and ``rhubarb`` on 1, 10 and 60
+minutes of audio.
+
+    python benchmarks/long_audio.py [--results results] [--minutes 1,10,60] [--record]
+
+The audio: the test takes of a finished run (its corpus WAVs, at the corpus's rate), one after
+another and repeated to each length, written as 16-bit WAVs in a temporary folder. Each
+command runs as its own process on the run's model set; its peak resident memory (the
+kernel's maximum RSS of that process) and wall time are printed, with the memory growth per
+minute of audio between the shortest and the longest input. The front end, the voice score,
+the shape classifier and the synthesis run a block at a time (30 s of audio, 3000 frames,
+2000 windows); what still grows with the input is its features (39 per 10 ms), the FAPs and
+the trajectory's per-frame Gaussians.
+"""
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+import _record  # noqa: E402
+
+import numpy as np  # noqa: E402
+import soundfile  # noqa: E402
+
+from avmap import corpus  # noqa: E402
+from avmap.frontend import features  # noqa: E402
+
+
+def _write(path: Path, takes: list[np.ndarray], rate: int, minutes: float) -> None:
+    """``minutes`` of the takes one after another, repeated, as a 16-bit WAV (written a take
+    at a time)."""
+    left = int(minutes * 60 * rate)
+    with soundfile.SoundFile(path, "w", rate, 1, subtype="PCM_16") as f:
+        while left > 0:
+            for x in takes:
+                f.write(x[:left])
+                left -= len(x[:left])
+                if left <= 0:
+                    break
+
+
+def _run(cmd: list[str]) -> tuple[float, float]:
+    """(wall s, peak RSS MB) of a command run as a child process; fails loudly on an error."""
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t0
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    err = proc.stderr.read().decode()
+    if proc.returncode:
+        raise SystemExit(f"{' '.join(cmd)} failed ({proc.returncode}):\n{err}")
+    return wall, usage.ru_maxrss / 1024
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--results", default="results")
+    ap.add_argument("--minutes", default="1,10,60")
+    args = ap.parse_args()
+    results = Path(args.results)
+    manifest = results / "corpus" / "manifest.csv"
+    rows = [r for r in corpus.read_manifest(manifest) if r.split == "test"]
+    read = [features.read_wav(manifest.parent / r.wav) for r in rows]
+    rate = read[0][1]
+    takes = [x for x, r in read if r == rate]
+    models = str(results / "models")
+    bin_dir = Path(sys.executable).parent
+    avmap, rhubarb = str(bin_dir / "avmap"), str(bin_dir / "rhubarb")
+    commands = {
+        "synthesize (FAP CSV)": lambda wav, out: [avmap, "synthesize", "--models", models,
+                                                  "--wav", wav, "--out", f"{out}.csv"],
+        "synthesize --format arkit": lambda wav, out: [avmap, "synthesize", "--models", models,
+                                                       "--wav", wav, "--out", f"{out}_a.csv",
+                                                       "--format", "arkit"],
+        "rhubarb (TSV)": lambda wav, out: [rhubarb, "--models", models, "-o", f"{out}.tsv",
+                                           wav],
+    }
+    minutes = [float(m) for m in args.minutes.split(",")]
+    print(f"{len(takes)} test takes at {rate} Hz repeated to {args.minutes} min; peak RSS of "
+          "each command's process and its wall time")
+    with tempfile.TemporaryDirectory() as tmp:
+        table = {name: [] for name in commands}
+        for m in minutes:
+            wav = str(Path(tmp) / f"long{m:g}.wav")
+            _write(Path(wav), takes, rate, m)
+            for name, cmd in commands.items():
+                wall, rss = _run(cmd(wav, str(Path(tmp) / f"out{m:g}")))
+                table[name].append((rss, wall))
+                print(f"{m:5g} min, {name:26s}: peak RSS {rss:6.0f} MB, {wall:6.1f} s "
+                      f"({m * 60 / wall:.0f}x real time)", flush=True)
+            os.remove(wav)
+        if len(minutes) > 1:
+            for name, rows in table.items():
+                growth = (rows[-1][0] - rows[0][0]) / (minutes[-1] - minutes[0])
+                print(f"{name:26s}: {growth:+.1f} MB per minute of audio "
+                      f"({minutes[0]:g} -> {minutes[-1]:g} min)")
+
+
+if __name__ == "__main__":
+    with _record.recorded(Path(__file__).stem):
+        main()
