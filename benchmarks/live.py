@@ -242,5 +242,5 @@ def main():
 
 
 if __name__ == "__main__":
-    with _record.recorded(Path(__file__).stem):
+    with _record.recorded("live_soak" if "--soak" in sys.argv else Path(__file__).stem):
         main()
