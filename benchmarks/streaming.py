@@ -23,13 +23,13 @@ import numpy as np  # noqa: E402
 from avmap import corpus  # noqa: E402
 from avmap.frontend import features  # noqa: E402
 from avmap.model import modelset  # noqa: E402
-from avmap.synthesis import stream  # noqa: E402
+from avmap.synthesis import methods, stream  # noqa: E402
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--results", default="results")
-    ap.add_argument("--method", choices=stream.STREAMABLE)
+    ap.add_argument("--method", choices=methods.STREAMABLE)
     _flags.add_flags(ap)
     args = ap.parse_args()
     results = Path(args.results)

@@ -126,3 +126,15 @@ def test_demo_corpus_refuses_bad_settings_before_writing_anything(tmp_path, caps
     assert cli.main(["demo-corpus", str(out), *flags]) == 2
     assert message in capsys.readouterr().err and not out.exists()
 
+
+
+def test_the_command_line_parser_loads_no_numerical_stack():
+    """``avmap --help`` (and any parse) imports the method registry alone: numpy, scipy,
+    pandas, matplotlib and scikit-learn load when a command runs (it took 2.8 s when the
+    command line imported every stage)."""
+    code = ("import sys; from avmap import cli\n"
+            "try:\n    cli.main(['--help'])\nexcept SystemExit:\n    pass\n"
+            "print(sorted(m for m in ('numpy', 'scipy', 'pandas', 'matplotlib', 'sklearn') "
+            "if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.strip().splitlines()[-1] == "[]", out

@@ -17,13 +17,13 @@ import yaml
 from scipy.io import wavfile
 from scipy.signal import resample_poly
 
-from avmap import cli, corpus
+from avmap import cli
 from avmap.demo import generator, speakers
 from avmap.evaluation import adaptation as adaptation_curve
 from avmap.frontend import features
 from avmap.model import fhmm, modelset
 from avmap.output import browser, fapfile, rhubarb
-from avmap.synthesis import methods as registry, stream, synthesize
+from avmap.synthesis import methods as registry
 from conftest import REPO
 
 SNAKEMAKE = str(Path(sys.executable).with_name("snakemake"))
@@ -237,7 +237,7 @@ def test_small_pipeline_end_to_end_and_targeted_reruns(tmp_path, capsys):
     assert live == json.loads((tmp_path / "results" / "models" / "synthesis.json").read_text()
                               )["stream_method"]
     val = metrics[(metrics["fap"] == "mean") & (metrics["split"] == "validation")]
-    assert live == val[val["method"].isin(stream.STREAMABLE)].sort_values("mse")["method"].iloc[0]
+    assert live == val[val["method"].isin(registry.STREAMABLE)].sort_values("mse")["method"].iloc[0]
     assert cli.main(["synthesize", "--models", models, "--wav", str(wav), "--method", live,
                      "--out", str(tmp_path / "t001_live.csv")]) == 0
     assert cli.main(["stream", "--models", models, "--wav", str(wav),

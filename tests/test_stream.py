@@ -31,7 +31,7 @@ def setup(small_corpus, request):
     return ModelBank.from_models(models), norm, x, rate, z
 
 
-@pytest.mark.parametrize("method", stream.STREAMABLE)
+@pytest.mark.parametrize("method", registry.STREAMABLE)
 def test_streaming_equals_offline(setup, method):
     bank, norm, x, rate, z = setup
     cfg = synthesize.SynthesisConfig()

@@ -1,4 +1,8 @@
-"""The ``avmap`` command line."""
+"""The ``avmap`` command line.
+
+Each command imports what it needs when it runs (the parser needs only the method registry):
+``avmap --help`` does not load numpy's, scipy's or matplotlib's stacks.
+"""
 from __future__ import annotations
 
 import argparse
@@ -8,23 +12,22 @@ import math
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
-import pandas as pd
+from avmap.synthesis import methods
 
-from avmap import corpus, settings
-from avmap.demo import generator, tts
-from avmap.evaluation import corpus_stats
-from avmap.frontend import features, frames
-from avmap.model import adaptation, modelset
-from avmap.output import arkit, fapfile, render, rhubarb, rhubarb_cli
-from avmap.synthesis import guard, methods, stream, synthesize, vtln
+if TYPE_CHECKING:
+    from avmap.model import modelset
+    from avmap.synthesis import synthesize
 
 #: The paper's corpus size: 129 sentences x 5 repetitions + 9 test sentences (about 3000 s).
 PAPER_SCALE = {"sentences": 129, "repetitions": 5, "test_sentences": 9}
 
 
 def _demo_corpus(args) -> int:
+    from avmap import corpus
+    from avmap.demo import generator
+
     settings = dict(PAPER_SCALE) if args.paper_scale else {}
     for key in ("seed", "sentences", "repetitions", "test_sentences", "mocap_rate",
                 "audio_rate", "marker_set", "realism"):
@@ -47,6 +50,8 @@ def _demo_corpus(args) -> int:
 
 def _read_at_model_rate(wav, norm: dict):
     """A WAV's samples at the sample rate the models were trained on (resampled if needed)."""
+    from avmap.frontend import features
+
     x, rate = features.read_wav(wav, allow_silent=True)
     y, new = features.to_rate(x, rate, norm.get("audio_rate"))
     _say_resampled(wav, rate, norm)
@@ -64,6 +69,8 @@ def _silent(wav, level: float) -> bool:
     """Whether the clip holds no sound: the level of its loudest window, ``level`` (dBFS),
     below :data:`avmap.frontend.features.SILENCE_DBFS`. Its output is then the face at rest
     (every FAP 0, the neutral face), said on stderr."""
+    from avmap.frontend import features
+
     if level >= features.SILENCE_DBFS:
         return False
     print(f"{wav}: no sound (loudest window {level:.0f} dBFS, below "
@@ -98,6 +105,11 @@ def _check_output(path, fps: int | None = None, block: int | None = None,
 def _save_tracks(path, times, names, values, fps: float | None) -> int:
     """Write FAP tracks (T, D) stamped ``times`` (s) as CSV, Parquet or .fap, at ``fps``
     (None: as they are, 100 fps). Returns the frames written."""
+    import numpy as np
+    import pandas as pd
+
+    from avmap.output import fapfile
+
     path = Path(path)
     kind = path.suffix.lower()
     if kind == ".fap" or fps:
@@ -124,6 +136,8 @@ def _save_tracks(path, times, names, values, fps: float | None) -> int:
 def _synthesis_settings(ms: modelset.ModelSet, args) -> synthesize.SynthesisConfig:
     """The model set's synthesis settings (the pipeline's), with the flags given overriding,
     checked as the pipeline checks its config (:meth:`SynthesisConfig.from_dict`)."""
+    from avmap.synthesis import synthesize
+
     given = {key: getattr(args, key) for key in ("k1", "k2", "max_iter", "tol")
              if getattr(args, key, None) is not None}
     try:
@@ -165,12 +179,21 @@ def _em_flags(p) -> None:
 def _guard(wav, ms, score, silent: bool) -> None:
     """Say on stderr, in one line, when the voice of ``wav`` (its voice score, a callable) is
     unlike every training voice of the model set (:mod:`avmap.synthesis.guard`)."""
+    from avmap.synthesis import guard
+
     line = None if silent else guard.warning(score(), ms.voice)
     if line:
         print(f"{wav}: {line}", file=sys.stderr)
 
 
 def _synthesize(args) -> int:
+    import numpy as np
+
+    from avmap.frontend import features
+    from avmap.model import modelset
+    from avmap.output import arkit, fapfile, rhubarb
+    from avmap.synthesis import guard, synthesize, vtln
+
     _check_output(args.out, args.fps, args.block, args.format, args.jobs)
     _check_em_flags(args)
     ms = modelset.open_model_set(args.models)
@@ -260,6 +283,12 @@ def _serve(args) -> int:
 
 
 def _stream(args) -> int:
+    import numpy as np
+
+    from avmap.frontend import features
+    from avmap.model import modelset
+    from avmap.synthesis import stream
+
     _check_output(args.out)
     _check_em_flags(args)
     if not (math.isfinite(args.chunk_ms) and args.chunk_ms > 0):
@@ -304,6 +333,11 @@ def _check_render_flags(args) -> None:
 
 
 def _render(args) -> int:
+    import numpy as np
+
+    from avmap.frontend import features
+    from avmap.output import render
+
     _check_render_flags(args)
     tracks = [("synthesis", *render.load_tracks(args.faps, args.utterance))]
     if args.truth:
@@ -326,6 +360,8 @@ def _render(args) -> int:
 def _say(args) -> int:
     """Speak a text with espeak-ng into a WAV: new audio to drive a face with, in any of
     espeak-ng's languages."""
+    from avmap.demo import generator, tts
+
     speech = tts.Espeak(args.voice).synthesize(args.text, args.wpm)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     generator.write_wav(Path(args.out), speech.audio, speech.rate)
@@ -335,10 +371,14 @@ def _say(args) -> int:
 
 
 def _adapt(args) -> int:
+    from avmap import settings
+    from avmap.frontend import features, frames
+    from avmap.model import adaptation, modelset
+
+    given = {"fhmm_tau": args.fhmm_tau, "audio": args.audio, "voice": args.audio}
+    cfg = adaptation.AdaptationConfig.from_dict({k: v for k, v in given.items()
+                                                 if v is not None})
     ms = modelset.open_model_set(args.models)
-    cfg = adaptation.AdaptationConfig(fhmm_tau=args.fhmm_tau)
-    if args.audio:
-        cfg = dataclasses.replace(cfg, audio=args.audio, voice=args.audio)
     if args.wav:
         fs, n_takes = adaptation.voice_takes(ms, args.wav), len(args.wav)
     else:
@@ -372,6 +412,8 @@ def _adapt(args) -> int:
 
 
 def _corpus_stats(args) -> int:
+    from avmap.evaluation import corpus_stats
+
     table = corpus_stats.from_files(args.frames, args.manifest)
     print(corpus_stats.format_table(table))
     print(f"{int(table['close'].sum())} of {len(table)} statistics close to real speech "
@@ -384,6 +426,8 @@ def _corpus_stats(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["rhubarb"]:             # Rhubarb's own flags, parsed by its parser
+        from avmap.output import rhubarb_cli
+
         return rhubarb_cli.main(argv[1:])
     parser = argparse.ArgumentParser(prog="avmap", description=__doc__)
     parser.add_argument("-v", "--verbose", action="store_true", help="log more")
@@ -428,12 +472,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--takes", type=int, help="use the first N of them (default: all)")
     p.add_argument("--config", help="the corpus's config.yaml (its frontend section: marker "
                                     "labels, head markers, ...; default: the defaults)")
-    p.add_argument("--fhmm-tau", type=float, default=adaptation.AdaptationConfig.fhmm_tau,
+    p.add_argument("--fhmm-tau", type=float,
                    help="relevance (frames) of the Fused HMMs' trained visual and coupling "
-                        "means; 0 leaves them as trained (default %(default)s)")
-    p.add_argument("--audio", choices=adaptation.AUDIO,
-                   help="the audio transform of the new voice (feature-space MLLR, full or "
-                        "diagonal; default: none with --corpus, fmllr-diag with --wav)")
+                        "means; 0 leaves them as trained (default: config.yaml's "
+                        "adaptation.fhmm_tau)")
+    p.add_argument("--audio",
+                   help="the audio transform of the new voice: none, or feature-space MLLR, "
+                        "full (fmllr) or diagonal (fmllr-diag); default: none with --corpus, "
+                        "fmllr-diag with --wav")
     p.set_defaults(func=_adapt)
     p = sub.add_parser("synthesize", help="FAP streams from a WAV with a trained model set "
                                           "(CSV, Parquet or MPEG-4 .fap)")
@@ -482,7 +528,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="a trained model set (a pipeline's results/models)")
     p.add_argument("--wav", required=True)
     p.add_argument("--out", required=True, help="CSV / Parquet of frame, time (s), FAPs (FAPU)")
-    p.add_argument("--method", choices=stream.STREAMABLE,
+    p.add_argument("--method", choices=methods.STREAMABLE,
                    help="default: the model set's streamable method with the lowest "
                         "validation MSE (synthesis.json)")
     p.add_argument("--chunk-ms", type=float, default=10.0, help="audio per push (ms)")
@@ -499,7 +545,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--host", default="127.0.0.1",
                    help="address to bind (default 127.0.0.1: this machine only)")
     p.add_argument("--port", type=int, default=8765)
-    p.add_argument("--method", choices=stream.STREAMABLE,
+    p.add_argument("--method", choices=methods.STREAMABLE,
                    help="default: the model set's streamable method (synthesis.json)")
     p.add_argument("--allow-origin", action="append", default=[],
                    help="a web origin (e.g. https://example.org) whose pages may connect, "

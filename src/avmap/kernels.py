@@ -46,7 +46,7 @@ def warm(rate: int = 16000, seconds: float = 1.0, length: int = 13) -> float:
             "mean": [0.0] * (dv + da), "std": [1.0] * (dv + da), "deltas": "centred",
             "visual_dynamics": {"delta_var": {"fap51": 1.0, "fap52": 1.0},
                                 "delta2_var": {"fap51": 1.0, "fap52": 1.0}}}
-    for name in stream.STREAMABLE:
+    for name in methods.STREAMABLE:
         synth = stream.StreamingSynthesizer(bank, norm, rate, cfg, name, length, hybrid=hyb)
         synth.push(x)
         synth.flush()

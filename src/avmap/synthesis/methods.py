@@ -149,6 +149,8 @@ def _registry() -> dict[str, Method]:
 
 #: Every method, by name, in the order the report lists them.
 REGISTRY: dict[str, Method] = _registry()
+#: The methods that stream (their records' ``streamable``).
+STREAMABLE = tuple(m.name for m in REGISTRY.values() if m.streamable)
 
 #: The values of ``synthesis.methods``.
 METHOD_SETS = ("core", "all")

@@ -21,17 +21,15 @@ from avmap.model.bank import ModelBank
 
 #: Frames (10 ms) of the voice score's memory: the last 10 minutes.
 VOICE_FRAMES = 60000
-#: The methods that stream (their records' ``streamable``).
-STREAMABLE = tuple(m.name for m in methods.REGISTRY.values() if m.streamable)
 
 
 class StreamingSynthesizer:
     """Incremental FHMM-inversion synthesiser for one utterance.
 
     bank: the subsets' models; norm: the front end's normalisation statistics
-    ({"columns", "mean", "std"}); rate: audio sample rate in Hz; method: one of STREAMABLE;
-    hybrid: the model set's :class:`avmap.synthesis.hybrid.Hybrid` (needed by the fhmmi-hybrid
-    methods); on_frame: called as on_frame(t, audio window (length, Da)) as frame t becomes
+    ({"columns", "mean", "std"}); rate: audio sample rate in Hz; method: one of
+    :data:`avmap.synthesis.methods.STREAMABLE`; hybrid: the model set's
+    :class:`avmap.synthesis.hybrid.Hybrid` (needed by the fhmmi-hybrid methods); on_frame: called as on_frame(t, audio window (length, Da)) as frame t becomes
     final, with the standardised audio window centred on it (edges repeated), e.g. for a
     classifier of the frame's mouth shape; adapt_voice: adapt to the voice as it listens
     (:class:`avmap.model.fmllr.RunningVoice`). :meth:`push` takes mono float samples and returns
@@ -43,8 +41,8 @@ class StreamingSynthesizer:
     def __init__(self, bank: ModelBank, norm: dict, rate: float,
                  cfg: synthesize.SynthesisConfig, method: str = "fhmmi-causal",
                  length: int = 13, hybrid=None, on_frame=None, adapt_voice: bool = False):
-        if method not in STREAMABLE:
-            raise ValueError(f"method {method!r} cannot stream; one of {STREAMABLE}")
+        if method not in methods.STREAMABLE:
+            raise ValueError(f"method {method!r} cannot stream; one of {methods.STREAMABLE}")
         self._method = methods.get(method)
         if self._method.needs_regression and hybrid is None:
             raise ValueError(f"{method} needs the model set's hybrid regression (hybrid.npz)")
