@@ -440,7 +440,8 @@ def test_pair_keys_group_windows_as_their_subset_and_path_rows_do():
 def test_invert_needs_one_iteration_at_least(bank_and_data):
     _, bank, _ = bank_and_data
     with pytest.raises(ValueError, match="max_iter must be at least 1"):
-        inversion.invert(bank, np.zeros(2, np.int64), np.zeros((2, 13), np.int64), max_iter=0)
+        inversion.invert(bank, np.zeros(2, np.int64), np.zeros((2, 13), np.int64), 0.8, 0.2,
+                         0.01, max_iter=0)
 
 
 def test_with_one_candidate_the_soft_and_hybrid_windows_are_the_best_subsets(bank_and_data):

@@ -58,13 +58,15 @@ def _pair_keys(chosen: np.ndarray, paths: np.ndarray, n_states: int) -> np.ndarr
         n_states ** np.arange(w, dtype=np.int64))
 
 
-def invert(bank: ModelBank, chosen: np.ndarray, paths: np.ndarray, k1: float = 0.8,
-           k2: float = 0.2, tol: float = 1e-3, max_iter: int = 20) -> Inversion:
+def invert(bank: ModelBank, chosen: np.ndarray, paths: np.ndarray, k1: float, k2: float,
+           tol: float, max_iter: int) -> Inversion:
     """Invert the chosen subsets' Fused HMMs for windows with audio state ``paths`` (N, W).
 
     EM: E-step h_tk (coupling responsibilities, eqs. 1, 3) and H_til (visual state x mixture
     posteriors, eqs. 2, 4); M-step the precision-weighted mean of eq. 5. A window stops when
-    no coordinate moves more than ``tol`` (standardised units) or after ``max_iter``.
+    no coordinate moves more than ``tol`` (standardised units) or after ``max_iter``; k1, k2,
+    tol and max_iter are a :class:`avmap.synthesis.synthesize.SynthesisConfig`'s (the
+    pipeline's defaults live there alone).
     The result depends on the window only through (subset, path), so from _em.BULK
     windows on (the bulk calls) each distinct pair is inverted once.
     """
