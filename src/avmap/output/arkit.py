@@ -258,12 +258,12 @@ def write_live_link_csv(path, weights: dict[str, np.ndarray], fps: int) -> int:
     take: Timecode, BlendshapeCount (61), the 61 columns with 10 decimals as the app writes
     them; missing ones 0. Returns T."""
     n = len(next(iter(weights.values())))
-    lines = [",".join(("Timecode", "BlendshapeCount") + LIVE_LINK_COLUMNS)]
     zeros = f"{0:.10f}"
-    for t in range(n):
-        values = [f"{weights[c][t]:.10f}" if c in weights else zeros
-                  for c in LIVE_LINK_COLUMNS]
-        lines.append(",".join([live_link_timecode(t, fps), str(len(LIVE_LINK_COLUMNS))]
-                              + values))
-    Path(path).write_text("\n".join(lines) + "\n")
+    with open(path, "w") as out:                  # a line at a time: long takes stay small
+        out.write(",".join(("Timecode", "BlendshapeCount") + LIVE_LINK_COLUMNS) + "\n")
+        for t in range(n):
+            values = [f"{weights[c][t]:.10f}" if c in weights else zeros
+                      for c in LIVE_LINK_COLUMNS]
+            out.write(",".join([live_link_timecode(t, fps), str(len(LIVE_LINK_COLUMNS))]
+                               + values) + "\n")
     return n
