@@ -138,3 +138,38 @@ def test_the_command_line_parser_loads_no_numerical_stack():
             "if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.returncode == 0 and out.stdout.strip().splitlines()[-1] == "[]", out
+
+
+#: pyproject dependencies the workflow's conda environment does without: the workflow
+#: engine itself and what only `avmap serve` or `snakemake --report` imports.
+NOT_IN_RULES = {"snakemake": "runs the rules, is not run by them",
+                "pygments": "snakemake --report's code highlighting",
+                "starlette": "avmap serve", "uvicorn": "avmap serve",
+                "websockets": "avmap serve"}
+#: conda-forge's names for PyPI packages.
+CONDA_NAMES = {"matplotlib": "matplotlib-base", "soundfile": "pysoundfile"}
+
+
+def test_the_workflow_environment_has_every_dependency_the_rules_import():
+    """workflow/envs/avmap.yaml (the rules' software under --software-deployment-method
+    conda) lists every dependency of pyproject.toml with the same bounds, but those of
+    NOT_IN_RULES."""
+    import tomllib
+
+    from packaging.requirements import Requirement
+
+    deps = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["dependencies"]
+    env = yaml.safe_load((REPO / "workflow" / "envs" / "avmap.yaml").read_text())
+    listed = {}
+    for entry in env["dependencies"]:
+        for spec in entry["pip"] if isinstance(entry, dict) else [entry]:
+            req = Requirement(spec.replace(" ", ""))
+            listed[req.name.lower()] = req.specifier
+    for spec in deps:
+        req = Requirement(spec)
+        name = req.name.lower()
+        if name in NOT_IN_RULES:
+            continue
+        conda = CONDA_NAMES.get(name, name)
+        assert conda in listed, f"{spec}: missing from workflow/envs/avmap.yaml"
+        assert listed[conda] == req.specifier, (spec, str(listed[conda]))

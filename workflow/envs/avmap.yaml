@@ -1,5 +1,6 @@
 # The software of every rule, for `snakemake --software-deployment-method conda` (the default
-# run uses the venv of the README instead). The same bounds as pyproject.toml; the scripts
+# run uses the venv of the README instead). The same bounds as pyproject.toml (checked by
+# tests/test_config.py, which names what the rules do without); the scripts
 # import avmap from the repository's src/ folder, so the package itself needs no install.
 channels:
   - conda-forge
@@ -14,6 +15,7 @@ dependencies:
   - pyyaml >=6,<7
   - jsonschema >=4,<5
   - matplotlib-base >=3.8,<4
+  - pillow >=9,<14
   - numba >=0.60,<1
   - imageio-ffmpeg >=0.5,<0.7
   - selenium >=4.20,<5
@@ -25,3 +27,4 @@ dependencies:
       - python_speech_features==0.6
       - c3d>=0.6,<0.7
       - espeakng-loader>=0.2.4,<0.3
+      - pocketsphinx>=5.0,<6
