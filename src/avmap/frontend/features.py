@@ -653,7 +653,8 @@ class StreamingFeatures:
         self._last = None              # last raw sample, for the pre-emphasis
         self._n = 0                    # samples pushed
         self._next = 0                 # next frame whose statics are to be computed
-        self._static, self._delta, self._feat = [], [], []
+        self._static, self._delta = _Recent(), _Recent()
+        self._made = 0                 # frames whose features were returned
         self._done = False
 
     @property
@@ -712,14 +713,42 @@ class StreamingFeatures:
                 self._done or len(self._delta) + self.ahead < len(self._static)):
             self._delta.append(self._delta_at(self._static, len(self._delta) - self._lag,
                                               len(self._static) - 1))
-        while len(self._feat) < len(self._delta) and (
+        while self._made < len(self._delta) and (
                 (self._done and len(self._delta) == len(self._static))
-                or len(self._feat) + self.ahead < len(self._delta)):
-            t = len(self._feat)
+                or self._made + self.ahead < len(self._delta)):
+            t = self._made
             dd = self._delta_at(self._delta, t - self._lag, len(self._delta) - 1)
-            self._feat.append(np.concatenate([self._static[t], self._delta[t], dd]))
-            out.append(self._feat[-1])
+            out.append(np.concatenate([self._static[t], self._delta[t], dd]))
+            self._made += 1
+        # what later frames still read: their statics and deltas from DELTA_N before the
+        # next delta's / feature's centre (a stream of any length holds a few frames)
+        self._static.forget_before(min(self._made, len(self._delta) - self._lag - DELTA_N))
+        self._delta.forget_before(self._made - self._lag - DELTA_N)
         return out
+
+
+class _Recent:
+    """The items appended so far, indexed from the first (``len`` counts them all), holding only
+    those from :meth:`forget_before`'s index on."""
+
+    def __init__(self):
+        self._items, self._first = [], 0
+
+    def __len__(self) -> int:
+        return self._first + len(self._items)
+
+    def __getitem__(self, i: int):
+        if i < self._first:
+            raise IndexError(f"item {i} was forgotten (items from {self._first} are held)")
+        return self._items[i - self._first]
+
+    def append(self, item) -> None:
+        self._items.append(item)
+
+    def forget_before(self, i: int) -> None:
+        if i > self._first:
+            del self._items[:i - self._first]
+            self._first = i
 
 
 class StreamingAudio:

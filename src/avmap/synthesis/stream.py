@@ -9,7 +9,6 @@ waits.
 """
 from __future__ import annotations
 
-import collections
 
 import numpy as np
 
@@ -100,8 +99,9 @@ class StreamingSynthesizer:
         self._windows = np.empty((self._cap, length, len(self.faps)))
         self._precisions = np.ones((self._cap, length, len(self.faps)))
         self._n = 0
-        # (best audio-state log-likelihood, energy) of the last frames heard
-        self._heard = collections.deque(maxlen=VOICE_FRAMES)
+        # (best audio-state log-likelihood, energy) of the last frames heard: a ring of
+        # VOICE_FRAMES rows (16 bytes a frame; a deque of tuples took 130)
+        self._heard = np.empty((VOICE_FRAMES, 2))
         self._on_frame = on_frame
         self._inverted = 0
         self._emitted = 0
@@ -109,8 +109,8 @@ class StreamingSynthesizer:
 
     def voice_score(self) -> float:
         """The voice score (:func:`avmap.synthesis.guard.score`) of the audio heard so far."""
-        best, energy = np.array(self._heard).T
-        return guard.score(best, energy)
+        heard = self._heard[:min(self._n, VOICE_FRAMES)]
+        return guard.score(heard[:, 0], heard[:, 1])
 
     @property
     def delay_ms(self) -> float:
@@ -149,7 +149,7 @@ class StreamingSynthesizer:
             self._emis[self._n % self._cap] = subsets.frame_emissions(self.bank, z[None])[0]
             if self._voice is not None:
                 self._voice.update(raw, self._emis[self._n % self._cap].reshape(-1))
-            self._heard.append((self._emis[self._n % self._cap].max(), z[0]))
+            self._heard[self._n % VOICE_FRAMES] = self._emis[self._n % self._cap].max(), z[0]
             self._n += 1
             self._invert_ready(ended=False)
             self._emit_ready(out)
