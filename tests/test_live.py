@@ -73,6 +73,15 @@ def running(models):
     srv.stop()
 
 
+def _open_after_closing(srv, seconds: float = 5.0) -> int:
+    """The server's open connections once they are 0 or ``seconds`` have passed (a handler
+    ends just after the close it sent)."""
+    deadline = time.perf_counter() + seconds
+    while srv.live.connections and time.perf_counter() < deadline:
+        time.sleep(0.02)
+    return srv.live.connections
+
+
 def _start(rate, fmt="f32le", **extra):
     return json.dumps({"type": "start", "sample_rate": rate, "format": fmt, **extra})
 
@@ -223,11 +232,7 @@ def test_a_client_that_never_starts_or_goes_silent_is_closed(models):
         assert code == 1008 and "no start message within 0.5 s" in reason
         code, reason = asyncio.run(_refused(srv.url, [_start(rate)]))
         assert code == 1008 and "no message for 1 s" in reason
-        for _ in range(100):                 # the handler ends just after the close it sent
-            if srv.live.connections == 0:
-                break
-            time.sleep(0.02)
-        assert srv.live.connections == 0
+        assert _open_after_closing(srv) == 0
     finally:
         srv.stop()
 
@@ -278,7 +283,7 @@ def test_a_slow_reader_loses_counted_frames_and_is_closed(models):
         code, reason = asyncio.run(flood())
         assert code == 1013 and "reads too slowly" in reason
         assert srv.live.totals["frames_dropped"] > 200 and srv.live.totals["closed_slow"] == 1
-        assert srv.live.connections == 0
+        assert _open_after_closing(srv) == 0
     finally:
         srv.stop()
 
@@ -316,11 +321,7 @@ def test_a_flood_to_a_reader_that_stalls_is_dropped_and_closed(models):
         assert srv.live.totals["closed_slow"] == 1 and took < 6, took
         assert code == 1013 and "reads too slowly" in reason, (code, reason)
         assert srv.live.totals["frames_dropped"] > 200
-        for _ in range(100):
-            if srv.live.connections == 0:
-                break
-            time.sleep(0.05)
-        assert srv.live.connections == 0
+        assert _open_after_closing(srv) == 0
     finally:
         srv.stop()
 
