@@ -7,7 +7,7 @@ $(VENV)/.installed: pyproject.toml
 	python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e ".[test,cluster,docs,encoder]"
-	$(PY) -m avmap.kernels
+	$(PY) -m avmap.app.kernels
 	touch $@
 
 # Headless Chromium for the report's browser test and screenshots (Debian packages; needs

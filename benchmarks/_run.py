@@ -5,7 +5,7 @@ from pathlib import Path
 import pandas as pd
 
 from avmap import corpus
-from avmap.model import modelset
+from avmap.app import modelset
 
 
 def add_flags(ap, splits: list[str]) -> None:

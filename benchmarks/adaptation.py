@@ -18,10 +18,9 @@ import _record  # noqa: E402
 
 import pandas as pd  # noqa: E402
 
-from avmap.evaluation import adaptation as curve_mod  # noqa: E402
+from avmap.app import adaptation, modelset  # noqa: E402
 from avmap.frontend import windows  # noqa: E402
-from avmap.model import adaptation, modelset  # noqa: E402
-from avmap.output import report  # noqa: E402
+from avmap.report import adaptation as curve_mod, document  # noqa: E402
 
 FAPS = ["fap51", "fap52", "fap53", "fap54", "fap59", "fap60"]
 
@@ -60,7 +59,7 @@ def main():
     mean = table[table["fap"] == "mean"]
     print("\nmean ACC over FAPs on the new speakers' new_speaker takes (mean over speakers), "
           "per adaptation takes (0: as trained):")
-    print(report.adaptation_table(table, pd.read_csv(results / "metrics.csv")).to_string(
+    print(document.adaptation_table(table, pd.read_csv(results / "metrics.csv")).to_string(
         index=False))
     print("\nper speaker:")
     print(mean.pivot_table(index=["adaptation", "speaker", "method"], columns="takes",

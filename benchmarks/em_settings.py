@@ -24,9 +24,9 @@ import _onecore  # noqa: E402,F401
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from avmap.app import modelset  # noqa: E402
 from avmap.evaluation import scoring  # noqa: E402
 from avmap.frontend import windows  # noqa: E402
-from avmap.model import modelset  # noqa: E402
 from avmap.synthesis import synthesize  # noqa: E402
 
 ROWS = ("", "max_iter=20,tol=0.001", "max_iter=10,tol=0.001", "n_best=2", "n_best=1")

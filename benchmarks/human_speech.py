@@ -21,9 +21,9 @@ import _record  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from avmap.app import modelset  # noqa: E402
 from avmap.evaluation import corpus_stats  # noqa: E402
 from avmap.frontend import features, windows  # noqa: E402
-from avmap.model import modelset  # noqa: E402
 from avmap.synthesis import guard, hybrid, synthesize, vtln  # noqa: E402
 
 #: The statistics that need only the audio and the FAPs.
@@ -53,7 +53,7 @@ def method_frames(ms, experts: dict, z: np.ndarray, method: str) -> np.ndarray:
     else:
         out = synthesize.synthesize_method(ms.bank, z, ms.synthesis, method, ms.window,
                                            dynamics=ms.dynamics(), hybrid=ms.hybrid())
-    return out * st.visual_std + st.visual_mean
+    return st.faps(out)
 
 
 def take_tables(ms, experts: dict, path: Path, methods: list[str]):

@@ -190,7 +190,7 @@ def main():
     rate = takes[0][1]                   # the models' rate, as a client resamples to it
     audio = [x for x, _ in takes]
     port = _free_port()
-    cmd = [sys.executable, "-m", "avmap.cli", "serve", "--models", str(results / "models"),
+    cmd = [sys.executable, "-m", "avmap.app.cli", "serve", "--models", str(results / "models"),
            "--port", str(port), "--max-connections", "256", "--workers", str(args.workers)]
     if args.method:
         cmd += ["--method", args.method]

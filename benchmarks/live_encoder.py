@@ -14,7 +14,7 @@ take (augmented copies too, their audio made again as the front end made it):
   (one ReLU layer of 512, early stopping) from 350 ms of causal log-mel (frames t - 30 .. t + 4,
   every second one) to the offline reduced states, trained on the training takes and copies.
 
-Each feature set drives the ridge baseline (:class:`avmap.baselines.UtteranceRidge`, 13-frame
+Each feature set drives the ridge baseline (:class:`avmap.synthesis.baselines.UtteranceRidge`, 13-frame
 windows, penalty by cross-validation over takes) alone and beside the MFCCs; ACC (mean over
 FAPs, :func:`avmap.evaluation.scoring.metrics`) on validation / test / new speakers. The cost
 of each chunking: CPU seconds per second of audio for one stream (chunks encoded one at a time,
@@ -33,9 +33,10 @@ import pandas as pd  # noqa: E402
 import yaml  # noqa: E402
 from joblib import Parallel, delayed  # noqa: E402
 
-from avmap import baselines, corpus  # noqa: E402
+from avmap import corpus  # noqa: E402
 from avmap.evaluation import scoring  # noqa: E402
 from avmap.frontend import features, frames, whisper  # noqa: E402
+from avmap.synthesis import baselines  # noqa: E402
 
 SPLITS = ("validation", "test", "new_speaker")
 STUDENT_CONTEXT = np.arange(-30, 5, 2)          # log-mel frames around t the student hears

@@ -1,6 +1,6 @@
 """Adaptation to a voice while streaming: each new speaker's takes streamed one after another
 in one stream (as a live session hears a voice), with and without ``--adapt-voice``
-(avmap.model.fmllr.RunningVoice), ACC of the streamed FAPs against the takes' lips; first
+(avmap.synthesis.fmllr.RunningVoice), ACC of the streamed FAPs against the takes' lips; first
 after the speaker's adaptation takes' audio (about 45 s heard before), then cold. With
 ``--split test``: the training speakers' test takes, cold (what adaptation does to a voice
 the models know).
@@ -20,9 +20,9 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from avmap import corpus  # noqa: E402
+from avmap.app import modelset  # noqa: E402
 from avmap.evaluation import scoring  # noqa: E402
 from avmap.frontend import features  # noqa: E402
-from avmap.model import modelset  # noqa: E402
 from avmap.synthesis import stream  # noqa: E402
 
 

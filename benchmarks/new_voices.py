@@ -19,9 +19,10 @@ import _run  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from avmap.app import pipeline  # noqa: E402
 from avmap.evaluation import scoring  # noqa: E402
 from avmap.frontend import features  # noqa: E402
-from avmap.synthesis import guard, synthesize, vtln  # noqa: E402
+from avmap.synthesis import guard, vtln  # noqa: E402
 
 
 def main():
@@ -38,13 +39,12 @@ def main():
         shapes = vtln.phone_shapes(ms, x, rate)
         warp, _ = vtln.choose_warp(ms, x, rate, shapes=shapes)
         for name, w in (("unwarped", 1.0), ("vtln", warp)):
-            z = vtln.standardised_features(ms, x, rate, w, shapes)
-            out = synthesize.synthesize_method(bank, z, ms.synthesis, method, ms.window,
-                                               dynamics=ms.dynamics(), hybrid=ms.hybrid())
-            t = pd.DataFrame(out * st.visual_std + st.visual_mean, columns=st.visual_columns)
+            heard = pipeline.hear_samples(ms, x, rate, w, shapes)
+            t = pd.DataFrame(pipeline.synthesize(ms, heard, method).values,
+                             columns=st.visual_columns)
             preds.append(t.assign(utterance=r.utterance, frame=np.arange(len(t)), method=name))
             if name == "unwarped":
-                score = guard.voice_score(bank, z)
+                score = guard.voice_score(bank, heard.features)
         notes.append((r.utterance, r.speaker, r.split, warp,
                       guard.warning(score, ms.voice) is not None))
     table = scoring.metrics(pd.concat(preds, ignore_index=True), truth, st.visual_columns)

@@ -20,8 +20,8 @@ import _onecore  # noqa: E402,F401
 
 import numpy as np  # noqa: E402
 
+from avmap.app import modelset
 from avmap.frontend import windows
-from avmap.model import modelset
 from avmap.synthesis import assembly, inversion, reference, subsets, synthesize
 from avmap.synthesis._em import LANES
 

@@ -19,9 +19,9 @@ import _run  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from avmap.app import pipeline  # noqa: E402
 from avmap.evaluation import scoring  # noqa: E402
 from avmap.frontend import features  # noqa: E402
-from avmap.synthesis import synthesize, vtln  # noqa: E402
 
 
 def main():
@@ -40,10 +40,8 @@ def main():
                        for k in args.rates if k < rate})
         for name, (x, at) in copies.items():
             x, at = features.to_rate(x, at, ms.norm.get("audio_rate"))
-            z = vtln.standardised_features(ms, x, at, 1.0, vtln.phone_shapes(ms, x, at))
-            out = synthesize.synthesize_method(ms.bank, z, ms.synthesis, method, ms.window,
-                                               dynamics=ms.dynamics(), hybrid=ms.hybrid())
-            t = pd.DataFrame(out * st.visual_std + st.visual_mean, columns=st.visual_columns)
+            t = pd.DataFrame(pipeline.synthesize(ms, pipeline.hear_samples(ms, x, at),
+                                                 method).values, columns=st.visual_columns)
             preds.append(t.assign(utterance=r.utterance, frame=np.arange(len(t)), method=name))
     table = scoring.metrics(pd.concat(preds, ignore_index=True), truth, st.visual_columns)
     mean = table[table["fap"] == "mean"].pivot_table(index="method", columns="split",

@@ -21,8 +21,8 @@ import _onecore  # noqa: E402,F401
 import numpy as np  # noqa: E402
 
 from avmap import corpus  # noqa: E402
+from avmap.app import modelset  # noqa: E402
 from avmap.frontend import features  # noqa: E402
-from avmap.model import modelset  # noqa: E402
 from avmap.synthesis import methods, stream  # noqa: E402
 
 

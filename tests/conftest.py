@@ -46,8 +46,9 @@ def process_corpus(root: Path, cfg: frames.FrontEndConfig):
 def toy_model_set(wav: Path, out: Path):
     """A model set in ``out`` of three toy subsets (random-walk lips) on the audio of ``wav``,
     its manifest written, no checksums yet; returns (samples, rate) of the WAV."""
+    from avmap.app import modelset
     from avmap.frontend import features, windows
-    from avmap.model import fhmm, modelset
+    from avmap.model import fhmm
     x, rate = features.read_wav(wav)
     feats = features.mfcc39(x, rate, "centred")
     mean, std = feats.mean(axis=0), feats.std(axis=0)

@@ -1,18 +1,18 @@
-"""Adaptation to a new speaker (avmap.model.adaptation): the MAP output layer, its
+"""Adaptation to a new speaker (avmap.app.adaptation): the MAP output layer, its
 cross-validated prior weight, the relevance MAP of the subsets' visual means, and the
-feature-space MLLR transform of a new voice (avmap.model.fmllr)."""
+feature-space MLLR transform of a new voice (avmap.synthesis.fmllr)."""
 import shutil
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from avmap import baselines, cli
-from avmap.evaluation import adaptation as curve
+from avmap.app import adaptation, cli, modelset
 from avmap.frontend import features, windows
-from avmap.model import adaptation, fhmm, fmllr, modelset
+from avmap.model import fhmm, network
 from avmap.model.bank import ModelBank
-from avmap.synthesis import hybrid, stream
+from avmap.report import adaptation as curve
+from avmap.synthesis import fmllr, hybrid, stream
 from conftest import toy_model_set
 from avmap.synthesis.hybrid import WindowRegression
 
@@ -50,7 +50,7 @@ def test_a_new_output_layer_is_learned_more_with_more_takes_and_the_trained_one_
     y = h @ w_new + b_new + 0.05 * rng.normal(size=(900, 6))
     x_new = rng.normal(size=(300, 12))
     truth = adaptation.hidden(reg, x_new) @ w_new + b_new
-    err = lambda r: ((baselines.forward(r.layers, x_new) - truth) ** 2).mean()
+    err = lambda r: ((network.forward(r.layers, x_new) - truth) ** 2).mean()
     one, _ = adaptation.adapt_regression(reg, x[:300], y[:300], np.arange(300) >= 150, 100.0)
     adapted, record = adaptation.adapt_regression(reg, x, y, folds, 100.0)
     # the fixed prior gives way to the data as takes are added
@@ -60,7 +60,7 @@ def test_a_new_output_layer_is_learned_more_with_more_takes_and_the_trained_one_
     # the residual variances move toward the small held-out residuals
     assert (adapted.precision > reg.precision).all()
     # the trained face itself: the layer stays
-    y_same = baselines.forward(reg.layers, x) + 0.05 * rng.normal(size=(900, 6))
+    y_same = network.forward(reg.layers, x) + 0.05 * rng.normal(size=(900, 6))
     kept, record = adaptation.adapt_regression(reg, x, y_same, folds, 100.0)
     assert np.allclose(kept.layers[-1][0], reg.layers[-1][0], atol=0.02)
 

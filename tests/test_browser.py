@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from avmap.frontend import features
-from avmap.output import browser, player, render, report
+from avmap.output import browser, player, render
+from avmap.report import document
 
 pytestmark = pytest.mark.skipif(bool(browser.missing()),
                                 reason=f"no headless browser here: {browser.missing()}")
@@ -23,8 +24,8 @@ def page(tmp_path_factory):
               "ridge": -truth[:, ::-1]}
     rate = 16000
     wav = (0.1 * np.sin(2 * np.pi * 220 * np.arange(3 * rate) / rate), rate)
-    colours = report.method_colours(tracks)
-    html = report.html_page([("Player", player.player_html("test: u1", cols, truth, tracks,
+    colours = document.method_colours(tracks)
+    html = document.html_page([("Player", player.player_html("test: u1", cols, truth, tracks,
                                                            wav, colours, "fhmmi-middle"))],
                             "player test", scripts=player.script())
     path = tmp_path_factory.mktemp("page") / "page.html"

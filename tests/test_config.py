@@ -7,11 +7,11 @@ from pathlib import Path
 import pytest
 import yaml
 
-from avmap import baselines, settings
+from avmap import settings
 from avmap.demo import generator
 from avmap.frontend import frames
 from avmap.model import clustering, mouth_shapes, training
-from avmap.synthesis import synthesize
+from avmap.synthesis import baselines, synthesize
 
 REPO = Path(__file__).resolve().parents[1]
 SCHEMA = yaml.safe_load((REPO / "workflow" / "schemas" / "config.schema.yaml").read_text())
@@ -120,7 +120,7 @@ def test_the_demo_generators_minima_are_the_schemas():
 ])
 def test_demo_corpus_refuses_bad_settings_before_writing_anything(tmp_path, capsys, flags,
                                                                   message):
-    from avmap import cli
+    from avmap.app import cli
 
     out = tmp_path / "corpus"
     assert cli.main(["demo-corpus", str(out), *flags]) == 2
@@ -132,7 +132,7 @@ def test_the_command_line_parser_loads_no_numerical_stack():
     """``avmap --help`` (and any parse) imports the method registry alone: numpy, scipy,
     pandas, matplotlib and scikit-learn load when a command runs (it took 2.8 s when the
     command line imported every stage)."""
-    code = ("import sys; from avmap import cli\n"
+    code = ("import sys; from avmap.app import cli\n"
             "try:\n    cli.main(['--help'])\nexcept SystemExit:\n    pass\n"
             "print(sorted(m for m in ('numpy', 'scipy', 'pandas', 'matplotlib', 'sklearn') "
             "if m in sys.modules))")

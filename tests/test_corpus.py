@@ -8,7 +8,8 @@ import pytest
 from scipy.io import wavfile
 
 from avmap import corpus
-from avmap.demo import articulation, generator
+from avmap.demo import generator
+from avmap.face import articulation
 from avmap.frontend import mocap
 from conftest import SMALL, truth_meta
 

@@ -5,9 +5,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from avmap import baselines
 from avmap.evaluation import scoring
-from avmap.output import report
+from avmap.model import network
+from avmap.report import document
+from avmap.synthesis import baselines, methods
 
 
 def test_nmse_and_acc_as_the_paper_defines_them():
@@ -16,18 +17,18 @@ def test_nmse_and_acc_as_the_paper_defines_them():
     assert scoring.nmse(np.full(4, v.mean()), v) == pytest.approx(1)   # the mean predictor
     assert scoring.nmse(v + 1, v) == pytest.approx(1 / np.var(v))
     assert scoring.acc(-v, v) == pytest.approx(-1) and scoring.acc(2 * v + 5, v) == pytest.approx(1)
-    assert scoring.delay_ms(6) == pytest.approx(112.5) and np.isinf(scoring.delay_ms(None))
-    assert scoring.delay_ms(6, "causal") == pytest.approx(72.5)
+    assert methods.delay_ms(6) == pytest.approx(112.5) and np.isinf(methods.delay_ms(None))
+    assert methods.delay_ms(6, "causal") == pytest.approx(72.5)
     with pytest.raises(ValueError, match="deltas"):
-        scoring.delay_ms(6, "future")
+        methods.delay_ms(6, "future")
 
 
 def test_delay_follows_the_front_end():
-    assert scoring.delay_ms(6, "centred", "mfcc") == pytest.approx(112.5)
+    assert methods.delay_ms(6, "centred", "mfcc") == pytest.approx(112.5)
     # the live encoder's columns need its 80 ms hop and one 20 ms state after a frame
-    assert scoring.delay_ms(6, "centred", "mfcc+whisper-base-live") == pytest.approx(160.0)
-    assert scoring.delay_ms(12, "causal", "whisper-base-live") == pytest.approx(220.0)
-    assert scoring.delay_ms(6, "causal", "whisper-base") > 3000     # offline: 4 s chunks
+    assert methods.delay_ms(6, "centred", "mfcc+whisper-base-live") == pytest.approx(160.0)
+    assert methods.delay_ms(12, "causal", "whisper-base-live") == pytest.approx(220.0)
+    assert methods.delay_ms(6, "causal", "whisper-base") > 3000     # offline: 4 s chunks
 
 
 def test_streaming_default_keeps_to_its_delay_budget():
@@ -97,7 +98,7 @@ def test_report_figures_and_page():
                         "markers_dropped": 0})
     tqc = pd.DataFrame({"status": ["trained", "merged into subset 1"]})
     wav = (np.sin(np.arange(8000) / 7) * 0.1, 16000)
-    page, pngs = report.build(report.ReportInputs({"k1": 0.8}, fqc, tqc, metrics,
+    page, pngs = document.build(document.ReportInputs({"k1": 0.8}, fqc, tqc, metrics,
                                                   "fhmmi-middle", frames_, preds,
                                                   wavs={"v1": wav, "t1": wav}))
     assert pngs["traces"][:4] == b"\x89PNG" and pngs["bars"][:4] == b"\x89PNG"
@@ -114,7 +115,7 @@ def test_report_figures_and_page():
     extra = preds[preds["method"] == "ridge"].assign(method="fhmmi-causal")
     wide = scoring.metrics(pd.concat([preds, extra]), frames_, ["fap51", "fap52"])
     wide["delay_ms"] = 112.5
-    page2, _ = report.build(report.ReportInputs({"k1": 0.8}, fqc, tqc, wide, "fhmmi-middle",
+    page2, _ = document.build(document.ReportInputs({"k1": 0.8}, fqc, tqc, wide, "fhmmi-middle",
                                                 frames_, pd.concat([preds, extra])))
     assert "Ablation: every method" in page2
     glance = page2[page2.index("Results at a glance"):page2.index("Fig. 1:")]
@@ -201,7 +202,7 @@ def test_utterance_ridge_picks_the_penalty_by_held_out_utterances():
     utterances prefers more regularisation than the noise-fitting smallest penalty, and its
     fit equals sklearn's Ridge at the chosen penalty."""
     from sklearn.linear_model import Ridge
-    from avmap.baselines import UtteranceRidge
+    from avmap.synthesis.baselines import UtteranceRidge
     rng = np.random.default_rng(0)
     n, d = 40, 30
     x = np.cumsum(rng.normal(size=(8 * n, d)), axis=0) * 0.1        # autocorrelated input
@@ -216,10 +217,10 @@ def test_utterance_ridge_picks_the_penalty_by_held_out_utterances():
 
 
 def test_gmm_baselines_fit_on_an_even_stride_of_at_most_gmm_max_frames():
-    assert len(baselines.even_stride(20911, 40000)) == 20911          # the demo: every frame
-    pick = baselines.even_stride(211282, 40000)                       # paper scale
+    assert len(network.even_stride(20911, 40000)) == 20911          # the demo: every frame
+    pick = network.even_stride(211282, 40000)                       # paper scale
     assert len(pick) <= 40000 and np.all(np.diff(pick) == 6) and pick[0] == 0
-    assert len(baselines.even_stride(100, 10)) == 10 and len(baselines.even_stride(101, 10)) == 10
+    assert len(network.even_stride(100, 10)) == 10 and len(network.even_stride(101, 10)) == 10
 
 
 def _takes_with_copies(rng, n_takes=10, copies=2, frames=60, da=12):
@@ -251,7 +252,7 @@ def test_held_out_folds_keep_a_take_with_its_augmented_copies():
     fs = _takes_with_copies(np.random.default_rng(3))
     x, _, _, utterance = baselines.training_pairs(fs, 13)
     groups = fs.source_ids()[utterance]
-    fold = baselines.folds(groups, 5)
+    fold = network.folds(groups, 5)
     assert all(len(np.unique(fold[groups == g])) == 1 for g in np.unique(groups))
     assert len(np.unique(fold)) == 5
     cfg = baselines.BaselineConfig(ridge_alphas=(0.1, 10.0, 1000.0, 1e5), mlp_hidden=8,

@@ -9,10 +9,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from avmap.app import rhubarb_cli
 from avmap.demo import generator
 from avmap.frontend import phones, windows
 from avmap.model import mouth_shapes
-from avmap.output import arkit, rhubarb, rhubarb_cli
+from avmap.output import arkit, rhubarb
 
 
 # ---------------------------------------------------------------- phones
@@ -236,7 +237,7 @@ def test_live_link_face_csv_loads_as_a_real_captures_loader_reads_it(tmp_path):
 
 
 def test_rhubarb_command_line_answers_version_and_fails_as_rhubarb_does(tmp_path):
-    exe = [sys.executable, "-m", "avmap.output.rhubarb_cli"]
+    exe = [sys.executable, "-m", "avmap.app.rhubarb_cli"]
     out = subprocess.run(exe + ["--version"], capture_output=True, text=True)
     assert out.returncode == 0 and f"Rhubarb Lip Sync version {rhubarb.RHUBARB_VERSION}" \
         in out.stdout
@@ -251,7 +252,7 @@ def test_rhubarb_command_line_answers_version_and_fails_as_rhubarb_does(tmp_path
 
 
 def test_cue_agreement_is_measured_against_the_phone_shapes():
-    from avmap.evaluation import mouth_cues
+    from avmap.report import mouth_cues
 
     n = 200
     speech = np.r_[np.zeros(50, bool), np.ones(100, bool), np.zeros(50, bool)]
@@ -293,7 +294,7 @@ def test_rhubarb_command_line_errors_are_failures_as_rhubarb_reports_them(tmp_pa
     missing = rhubarb_cli.main(["--machineReadable", "-d", str(tmp_path / "none.txt"),
                                 str(tmp_path / "a.wav")])
     assert missing == 1
-    exe = [sys.executable, "-m", "avmap.output.rhubarb_cli"]
+    exe = [sys.executable, "-m", "avmap.app.rhubarb_cli"]
     res = subprocess.run(exe + ["--machineReadable", "--bogus", "a.wav"], capture_output=True,
                          text=True)
     lines = [json.loads(line) for line in res.stderr.splitlines()]
@@ -337,8 +338,8 @@ def test_rhubarb_reports_progress_as_the_blocks_advance(small_corpus, tmp_path, 
     """Machine-readable progress comes after every block of audio read (1 s blocks here;
     30 s by default) and of frames synthesised, rising to 1."""
     from conftest import toy_model_set
+    from avmap.app import modelset
     from avmap.frontend import features
-    from avmap.model import modelset
 
     wav = small_corpus / "wav" / "s001_r1.wav"
     toy_model_set(wav, tmp_path)

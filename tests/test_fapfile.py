@@ -52,7 +52,7 @@ def test_reader_follows_the_format_definition(tmp_path):
 
 @pytest.mark.parametrize("value", ["inf", "nan", "0", "-10"])
 def test_stream_chunk_is_checked_before_any_work(tmp_path, capsys, value):
-    from avmap import cli
+    from avmap.app import cli
     code = cli.main(["stream", "--models", str(tmp_path / "none"), "--wav",
                      str(tmp_path / "none.wav"), "--out", str(tmp_path / "x.csv"),
                      "--chunk-ms", value])
@@ -68,7 +68,7 @@ def test_stream_chunk_is_checked_before_any_work(tmp_path, capsys, value):
     (["--strip-frames", "0"], "--strip-frames 0: at least 1 frame"),
 ])
 def test_render_options_are_checked_before_any_work(tmp_path, capsys, args, message):
-    from avmap import cli
+    from avmap.app import cli
     code = cli.main(["render", "--faps", str(tmp_path / "none.csv"), "--out",
                      str(tmp_path / "x.gif"), *args])
     assert code == 2 and message in capsys.readouterr().err
@@ -113,7 +113,7 @@ def test_resample_to_a_chosen_frame_rate():
     (["--out", "{tmp}/no/such/x.csv"], "does not exist"),
 ])
 def test_synthesize_options_are_checked_before_any_work(tmp_path, capsys, args, message):
-    from avmap import cli
+    from avmap.app import cli
     args = [a.replace("{tmp}", str(tmp_path)) for a in args]
     out = [] if "--out" in args else ["--out", str(tmp_path / "x.csv")]
     # no model set and no WAV exist: the options must be refused first

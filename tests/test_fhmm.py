@@ -218,7 +218,7 @@ def test_model_set_refuses_models_of_another_width(saved, tmp_path, audio_cols, 
     """A model set whose models do not match its normalisation's columns is refused on load,
     naming the shard, the subset and both widths (a model of 3 audio features would be fed
     39, or the wrong FAPs)."""
-    from avmap.model import modelset
+    from avmap.app import modelset
     for ext in (".npz", ".json"):
         (tmp_path / f"shard0{ext}").write_bytes(saved.with_suffix(ext).read_bytes())
     cols = faps + audio_cols

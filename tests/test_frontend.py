@@ -11,8 +11,8 @@ from python_speech_features import mfcc
 from scipy.io import wavfile
 
 from avmap import corpus
-from avmap.frontend import fap, features, frames, mocap
 from avmap.demo import generator
+from avmap.frontend import fap, features, frames, mocap
 from conftest import VENDOR, process_corpus
 
 

@@ -8,8 +8,9 @@ import pandas as pd
 import pytest
 
 from avmap import corpus
+from avmap.app import modelset
 from avmap.frontend import frames, windows
-from avmap.model import clustering, modelset
+from avmap.model import clustering
 from avmap.output import render
 from avmap.synthesis import hybrid
 

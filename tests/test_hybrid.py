@@ -3,11 +3,10 @@ Gaussian fusion, fitting and safe storage."""
 import numpy as np
 import pytest
 
-from avmap import baselines
 from avmap.frontend import windows
-from avmap.model import fhmm
-from avmap.synthesis import assembly, hybrid, synthesize, trajectory
+from avmap.model import fhmm, network
 from avmap.model.bank import ModelBank
+from avmap.synthesis import assembly, baselines, hybrid, synthesize, trajectory
 from test_fhmm import draw
 from test_inversion import bank_and_data  # noqa: F401 (a fixture)
 
@@ -127,7 +126,7 @@ def test_window_mlp_learns_a_nonlinear_map_and_measures_its_error_on_held_out_ut
     mlp = baselines.WindowMLP(hidden=32, alphas=(1e-4, 10.0), pca_dims=8, max_epochs=80,
                               batch_size=64).fit(x, y, groups)
     ridge = baselines.UtteranceRidge().fit(x, y, groups)
-    held = baselines.folds(groups) == 0
+    held = network.folds(groups) == 0
     err = ((mlp.predict(x[held]) - y[held]) ** 2).mean(axis=0)
     np.testing.assert_allclose(mlp.residual_var_, err, rtol=1e-4)   # float32 training
     # near the noise floor, where a linear map of this nonlinear one stays well above it

@@ -12,9 +12,9 @@ import pytest
 import uvicorn
 import websockets
 
+from avmap.app import modelset
 from avmap.frontend import features
 from avmap.live import server as live_server, session as live_session
-from avmap.model import modelset
 from avmap.output import arkit, browser
 from avmap.synthesis import stream, synthesize
 from conftest import toy_model_set
@@ -215,7 +215,7 @@ def test_a_foreign_host_is_refused_and_the_own_page_is_served(models, running):
 
 @pytest.mark.parametrize("workers", [1, 2])
 def test_serving_on_a_busy_port_is_one_line(models, running, capsys, workers):
-    from avmap import cli
+    from avmap.app import cli
 
     code = cli.main(["serve", "--models", str(models[0]), "--port", str(running.port),
                      "--workers", str(workers)])

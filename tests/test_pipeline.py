@@ -17,12 +17,12 @@ import yaml
 from scipy.io import wavfile
 from scipy.signal import resample_poly
 
-from avmap import cli
+from avmap.app import cli, modelset
 from avmap.demo import generator, speakers
-from avmap.evaluation import adaptation as adaptation_curve
 from avmap.frontend import features
-from avmap.model import fhmm, modelset
+from avmap.model import fhmm
 from avmap.output import browser, fapfile, rhubarb
+from avmap.report import adaptation as adaptation_curve
 from avmap.synthesis import methods as registry
 from conftest import REPO
 

@@ -5,9 +5,8 @@ import pytest
 
 from avmap import corpus
 from avmap.demo import generator, speakers
-from avmap.frontend import voice
 from avmap.evaluation import corpus_stats
-from avmap.frontend import features, frames, windows
+from avmap.frontend import features, frames, voice, windows
 from conftest import SMALL
 
 
@@ -237,7 +236,8 @@ FESTIVAL_VOICES = ("cmu_us_slt_arctic_hts", "ked_diphone", "kal_diphone")
 def test_a_festival_voice_speaks_a_take_with_its_phoneme_times(voice):
     """A voice built from a person's recordings: the same bytes twice, every phone one the
     lip model knows, the phones' times inside the speech, the speaking rate followed."""
-    from avmap.demo import articulation, tts
+    from avmap.demo import tts
+    from avmap.face import articulation
     if tts.festival_missing(voice):
         pytest.skip(f"{voice}: {tts.festival_missing(voice)}")
     sp = speakers.Speaker(name="x", voice=f"festival:{voice}")

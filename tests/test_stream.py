@@ -4,8 +4,8 @@ import pytest
 
 from avmap.frontend import features, windows
 from avmap.model import fhmm
-from avmap.synthesis import hybrid, methods as registry, stream, synthesize, trajectory
 from avmap.model.bank import ModelBank
+from avmap.synthesis import hybrid, methods as registry, stream, synthesize, trajectory
 from conftest import float32_tolerance
 
 FAPS = [f"fap{n}" for n in range(51, 54)]

@@ -143,11 +143,10 @@ def test_live_encoder_stream_keeps_its_stated_delay():
     """A synthesiser of a model set that hears whisper-base-live: each frame leaves once the
     audio up to its time stamp plus the stated delay (6 frames and the encoder's hop and
     state, 160 ms) has arrived, and the slowest frame needs all of it."""
-    from avmap.evaluation import scoring
     from avmap.frontend import windows
     from avmap.model import fhmm
     from avmap.model.bank import ModelBank
-    from avmap.synthesis import stream, synthesize
+    from avmap.synthesis import methods, stream, synthesize
 
     audio = f"{whisper.NAME}-live"
     x = _signal(3.0)
@@ -166,7 +165,7 @@ def test_live_encoder_stream_keeps_its_stated_delay():
             "encoder": basis}
     synth = stream.StreamingSynthesizer(bank, norm, 16000, synthesize.SynthesisConfig(),
                                         "fhmmi-causal")
-    assert synth.delay_ms == pytest.approx(160.0) == scoring.delay_ms(6, "centred", audio)
+    assert synth.delay_ms == pytest.approx(160.0) == methods.delay_ms(6, "centred", audio)
     waits = []
     for end in range(160, len(x) + 1, 160):            # 10 ms of audio at a time
         for t, _ in synth.push(x[end - 160:end]):

@@ -6,7 +6,7 @@ any user corpus.
 Splits: ``train``, ``validation`` and ``test`` (required), and ``new_speaker`` (optional): takes
 of speakers who have no training take, the voices and faces a model set never saw; and
 ``adaptation`` (optional): other takes of such speakers, to adapt a model set to them
-(:mod:`avmap.model.adaptation`), never trained on nor scored.
+(:mod:`avmap.app.adaptation`), never trained on nor scored.
 """
 from __future__ import annotations
 

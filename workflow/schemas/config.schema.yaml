@@ -638,7 +638,7 @@ properties:
         default: 0
   adaptation:
     type: object
-    description: 'adaptation of a model set to a new face from a few takes of its lips (avmap adapt, avmap.model.adaptation): the window regression''s output layer by MAP, the Fused HMMs'' visual and coupling means by relevance MAP; and the curve the pipeline measures on the corpus''s adaptation and new_speaker takes (results/adaptation.csv)'
+    description: 'adaptation of a model set to a new face from a few takes of its lips (avmap adapt, avmap.app.adaptation): the window regression''s output layer by MAP, the Fused HMMs'' visual and coupling means by relevance MAP; and the curve the pipeline measures on the corpus''s adaptation and new_speaker takes (results/adaptation.csv)'
     additionalProperties: false
     default: {}
     properties:
@@ -659,7 +659,7 @@ properties:
         default: 5.0
       audio:
         type: string
-        description: 'the audio transform of the new voice estimated beside an adaptation to lips (avmap.model.fmllr): none, fmllr (feature-space MLLR, a full matrix) or fmllr-diag (a scale and offset per feature)'
+        description: 'the audio transform of the new voice estimated beside an adaptation to lips (avmap.synthesis.fmllr): none, fmllr (feature-space MLLR, a full matrix) or fmllr-diag (a scale and offset per feature)'
         enum: [none, fmllr, fmllr-diag]
         default: none
       voice:

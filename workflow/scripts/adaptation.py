@@ -7,8 +7,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 import _frames  # noqa: E402
 import _log  # noqa: E402
 
-from avmap.evaluation import adaptation as curve  # noqa: E402
-from avmap.model import adaptation, modelset  # noqa: E402
+from avmap.app import adaptation, modelset  # noqa: E402
+from avmap.report import adaptation as curve  # noqa: E402
 
 _log.setup(snakemake)
 ms = modelset.open_model_set(Path(snakemake.input.checksums).parent)

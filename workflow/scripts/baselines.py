@@ -5,8 +5,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 import _frames  # noqa: E402
 import _log  # noqa: E402
 
-from avmap import baselines  # noqa: E402
-from avmap.synthesis import hybrid, methods  # noqa: E402
+from avmap.synthesis import baselines, hybrid, methods  # noqa: E402
 
 _log.setup(snakemake)
 which = [m.source for m in methods.selected(snakemake.params.methods)

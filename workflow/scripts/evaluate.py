@@ -8,9 +8,9 @@ sys.path.insert(0, str(Path(__file__).parent))
 import _frames  # noqa: E402
 import _log  # noqa: E402
 
+from avmap.app import modelset  # noqa: E402
 from avmap.evaluation import scoring  # noqa: E402
-from avmap.model import modelset  # noqa: E402
-from avmap.synthesis import guard, synthesize  # noqa: E402
+from avmap.synthesis import guard, methods as registry, synthesize  # noqa: E402
 
 _log.setup(snakemake)
 truth = pd.concat([pd.read_parquet(p) for p in snakemake.input.tables], ignore_index=True)
@@ -21,7 +21,7 @@ faps = [c for c in preds.columns if c.startswith("fap")]
 table = scoring.metrics(preds, truth, faps)
 cfg = synthesize.SynthesisConfig.from_dict(snakemake.params.synthesis)
 half, deltas, audio = snakemake.params.window // 2, snakemake.params.deltas, snakemake.params.audio
-table["delay_ms"] = table["method"].map(lambda m: scoring.method_delay_ms(m, half, deltas, audio))
+table["delay_ms"] = table["method"].map(lambda m: registry.get(m).delay_ms(half, deltas, audio))
 default, stream_default = scoring.default_methods(table, cfg, half, deltas, audio)
 table.to_csv(snakemake.output.metrics, index=False)
 baseline = scoring.best_baseline(table)

@@ -9,15 +9,15 @@ import _log  # noqa: E402
 
 from avmap import corpus  # noqa: E402
 from avmap.frontend import features  # noqa: E402
-from avmap.output import report  # noqa: E402
+from avmap.report import document  # noqa: E402
 
 _log.setup(snakemake)
 truth = pd.concat([pd.read_parquet(p) for p in snakemake.input.tables], ignore_index=True)
 manifest = Path(snakemake.input.manifest)
-shown = set(report.shown_utterances(truth).values())
+shown = set(document.shown_utterances(truth).values())
 wavs = {row.utterance: features.read_wav(manifest.parent / row.wav)
         for row in corpus.read_manifest(manifest) if row.utterance in shown}
-page, pngs = report.build(report.ReportInputs(
+page, pngs = document.build(document.ReportInputs(
     config=snakemake.params.config, frames_qc=pd.read_csv(snakemake.input.frames_qc),
     training_qc=pd.read_csv(snakemake.input.training_qc),
     metrics=pd.read_csv(snakemake.input.metrics),

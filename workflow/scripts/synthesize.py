@@ -7,7 +7,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 import _frames  # noqa: E402
 import _log  # noqa: E402
 
-from avmap.model import modelset  # noqa: E402
+from avmap.app import modelset  # noqa: E402
 from avmap.synthesis import subsets, synthesize, trajectory  # noqa: E402
 
 _log.setup(snakemake)

@@ -8,7 +8,8 @@ from pandas.errors import EmptyDataError
 sys.path.insert(0, str(Path(__file__).parent))
 import _log  # noqa: E402
 
-from avmap.model import modelset, training  # noqa: E402
+from avmap.app import modelset  # noqa: E402
+from avmap.model import training  # noqa: E402
 
 _log.setup(snakemake)
 

@@ -8,7 +8,7 @@ training speakers (take r of sentence s: training speaker (s + r) mod n), every 
 reads every test sentence (test: within speaker), and every new speaker reads them too (the
 ``new_speaker`` split) and the first ``adaptation_takes`` training sentences once (the
 ``adaptation`` split: a few takes of a new face to adapt a model set to,
-:mod:`avmap.model.adaptation`).
+:mod:`avmap.app.adaptation`).
 Beside every C3D the generator writes the noise-free truth (``truth/{utterance}.npz`` and
 ``.json``) for tests, and ``manifest.csv``, the corpus contract (:mod:`avmap.corpus`) that users'
 corpora follow too.
@@ -31,7 +31,8 @@ from scipy.spatial.transform import Rotation
 
 from avmap import settings
 from avmap.corpus import SAFE_ID, Utterance, write_manifest
-from avmap.demo import articulation, face, realism, speakers as speakers_mod, tts as tts_mod
+from avmap.demo import realism, speakers as speakers_mod, tts as tts_mod
+from avmap.face import articulation, markers
 from avmap.frontend import fap, features, voice as voice_mod
 from avmap.frontend.phones import arpabet_of_espeak, write_phones
 
@@ -198,7 +199,7 @@ def utterance_ids(cfg: DemoConfig) -> list[str]:
 def markers_for(marker_set: str) -> list[str]:
     """FDP names of a marker set: "full" (50 markers) or "reduced" (8.1-8.4 only)."""
     if marker_set == "full":
-        return face.marker_names()
+        return markers.marker_names()
     if marker_set == "reduced":
         return ["8.1", "8.2", "8.3", "8.4"]
     raise ValueError(f"unknown marker_set {marker_set!r} (full or reduced)")
@@ -291,7 +292,7 @@ def _artefacts(cfg: DemoConfig, n_frames: int, names: list[str], long_gap: bool,
     """
     n_markers = len(names)
     taken = np.zeros((n_frames, n_markers), bool)
-    lip = np.isin(names, face.OUTER_LIP)
+    lip = np.isin(names, markers.OUTER_LIP)
     weights = np.where(lip, 0.5 / max(1, lip.sum()), 0.5 / max(1, (~lip).sum()))
     weights /= weights.sum()
     fs = cfg.mocap_rate
@@ -387,12 +388,12 @@ def synthesize_take(text: str, cfg: DemoConfig, rng: np.random.Generator, long_g
                                         ls.offsets if r.independent_articulators else None)
         return p if motion is None else p + motion(times)
 
-    neutral = face.scaled_neutral(ls.size, ls.mouth_width)
+    neutral = markers.scaled_neutral(ls.size, ls.mouth_width)
     fs = cfg.mocap_rate
     n_frames = int(round(total * fs))
     t_mocap = np.arange(n_frames) / fs
     names = markers_for(cfg.marker_set)
-    clean_face = face.marker_positions(names, tracks(t_mocap), neutral)
+    clean_face = markers.marker_positions(names, tracks(t_mocap), neutral)
 
     moving_head = cfg.marker_set == "full"
     if moving_head:
@@ -416,9 +417,9 @@ def synthesize_take(text: str, cfg: DemoConfig, rng: np.random.Generator, long_g
     n100 = features.frame_count(len(audio), sr)
     t100 = features.frame_times(n100)
     params100 = tracks(t100)
-    full = face.marker_names()
+    full = markers.marker_names()
     neutral_mm = {n: np.asarray(p) for n, p in neutral.items()}
-    pos100 = face.marker_positions(full, params100, neutral)
+    pos100 = markers.marker_positions(full, params100, neutral)
     truth_faps = fap.faps_from_positions({n: pos100[:, i] for i, n in enumerate(full)},
                                          neutral_mm, fap.fapu(neutral_mm))
     allowed = {f.column for f in fap.available_faps(names)}
@@ -596,7 +597,7 @@ def generate(out_dir: str | Path, cfg: DemoConfig, processes: int = 2) -> Path:
     for sp in cfg.speaker_list():
         ls = speakers_mod.lip_style(sp, cfg.seed)
         units = fap.fapu({n: np.asarray(p) for n, p in
-                          face.scaled_neutral(ls.size, ls.mouth_width).items()})
+                          markers.scaled_neutral(ls.size, ls.mouth_width).items()})
         faces[sp.name] = {"role": sp.role, "mns_mm": units["MNS"] * 1024,
                           "mw_mm": units["MW"] * 1024}
     info = {"settings": asdict(cfg), "markers": markers_for(cfg.marker_set), "speakers": faces,

@@ -15,7 +15,7 @@ of them off (the earlier, much too regular corpus).
   word (12 % SD, espeak-ng SSML prosody), pauses at some word boundaries, silences of varying
   length before and after the speech.
 - ``independent_articulators``: the upper lip with its own targets (see
-  :mod:`avmap.demo.articulation`), a gain per articulator and gesture (25 % SD) and per corner and
+  :mod:`avmap.face.articulation`), a gain per articulator and gesture (25 % SD) and per corner and
   take, and a small physiological tremor (6-12 Hz) of each articulator.
 - ``anticipation``: gestures lead their sound by a lead per phoneme class (50 ms for opening
   up to 110 ms for rounding and closure) scaled per take; off: 40 +- 8 ms for every gesture.
@@ -32,7 +32,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from avmap.demo.articulation import class_lead, PARAMS, phoneme_class, Segment, SIDES
+from avmap.face.articulation import class_lead, PARAMS, phoneme_class, Segment, SIDES
 
 LEVELS = ("realistic", "clean")
 
@@ -161,7 +161,7 @@ def gesture_timing_and_gains(segments: list[Segment], r: Realism, style: Style,
                              rng: np.random.Generator):
     """Lead (s) and target gains (len(PARAMS),) of every segment of a take.
 
-    Returns (leads (S,), gains (S, len(PARAMS))) for :func:`avmap.demo.articulation.lip_parameters`.
+    Returns (leads (S,), gains (S, len(PARAMS))) for :func:`avmap.face.articulation.lip_parameters`.
     """
     n = len(segments)
     classes = [phoneme_class(s.name) for s in segments]

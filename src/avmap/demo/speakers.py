@@ -22,7 +22,7 @@ import numpy as np
 
 from avmap import settings
 from avmap.demo import tts
-from avmap.demo.articulation import CLASSES, PARAMS, class_aperture, class_targets
+from avmap.face.articulation import class_aperture, class_targets, CLASSES, PARAMS
 
 ROLES = ("train", "new")
 #: espeak-ng variants whose audio is not reproducible (it changes from run to run with what
@@ -114,7 +114,7 @@ class LipStyle:
     mm added to its targets (with the realism mechanism ``independent_articulators``); rest (len(PARAMS),) mm: added to the rest posture (with the
     realism mechanism ``posture``; else lips rest at the neutral face); lead: factor
     on the anticipation leads (with ``anticipation``); size, mouth_width: the face's geometry (:func:`face.scaled_neutral
-    <avmap.demo.face.scaled_neutral>`).
+    <avmap.face.markers.scaled_neutral>`).
     """
 
     gains: np.ndarray

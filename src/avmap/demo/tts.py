@@ -156,7 +156,7 @@ class Espeak:
 #: The prefix of a Festival voice's name in ``corpus.demo.speakers`` (``festival:kal_diphone``).
 FESTIVAL = "festival:"
 #: Festival's US phones (the radio phone set: ARPAbet in lower case) -> the espeak-ng
-#: names the lip model (:mod:`avmap.demo.articulation`) and the phone files know.
+#: names the lip model (:mod:`avmap.face.articulation`) and the phone files know.
 FESTIVAL_TO_ESPEAK = {
     "aa": "A:", "ae": "a", "ah": "V", "ao": "O:", "aw": "aU", "ax": "@", "ay": "aI", "eh": "E",
     "er": "3:", "ey": "eI", "ih": "I", "iy": "i:", "ow": "oU", "oy": "OI", "uh": "U",

@@ -1,3 +1,3 @@
-"""Evaluation (paper 4): ACC and normalised MSE per FAP, delays, bootstrap intervals, corpus
-statistics.
+"""Evaluation (paper 4): ACC and normalised MSE per FAP, the default methods' choice, bootstrap
+intervals, corpus statistics.
 """

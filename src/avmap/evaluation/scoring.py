@@ -13,7 +13,6 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from avmap.frontend import features
 from avmap.synthesis import methods
 
 
@@ -78,25 +77,6 @@ def best_method(table: pd.DataFrame, candidates, split: str = "validation",
     return str(m.sort_values(by, ascending=by == "mse")["method"].iloc[0])
 
 
-def delay_ms(lookahead_frames: int | None, deltas: str = "centred", audio: str = "mfcc") -> float:
-    """Algorithmic delay (ms) of a method whose output at frame t needs features up to t + L.
-
-    From frame t's time stamp to the last audio sample it depends on: L frames and the audio
-    after a frame's time stamp that the front end ``audio`` needs for it
-    (:func:`avmap.frontend.features.lookahead_s`: with the MFCCs, 4 frames with centred
-    deltas, none with causal ones, and the half analysis window, 12.5 ms).
-    """
-    if lookahead_frames is None:
-        return float("inf")
-    return lookahead_frames * features.STEP_S * 1000 + features.lookahead_s(audio, deltas) * 1000
-
-
-def method_delay_ms(method: str, half: int, deltas: str = "centred", audio: str = "mfcc") -> float:
-    """Algorithmic delay (ms) of a method of :mod:`avmap.synthesis.methods` with half window
-    ``half`` and the front end ``audio``."""
-    return delay_ms(methods.get(method).lookahead(half), deltas, audio)
-
-
 def default_methods(table: pd.DataFrame, cfg, half: int,
                     deltas: str = "centred", audio: str = "mfcc") -> tuple[str, str]:
     """The model set's default method and its streaming default, from a metrics table with
@@ -107,7 +87,7 @@ def default_methods(table: pd.DataFrame, cfg, half: int,
     streamable candidate within both budgets (the fastest streamable one when none is).
     """
     budget = np.inf if cfg.max_delay_ms is None else cfg.max_delay_ms
-    delay = {m.name: method_delay_ms(m.name, half, deltas, audio)
+    delay = {m.name: m.delay_ms(half, deltas, audio)
              for m in methods.selected(cfg.methods) if m.candidate}
     within = [m for m, d in delay.items() if d <= budget + 1e-9]
     if cfg.assembly == "auto" and not within:

@@ -55,7 +55,7 @@ class Standardiser:
 
     Columns in norm.json order; means and standard deviations (D,) in FAPU / feature units;
     audio_transform: None, or (A (Da, Da), b (Da,)) applied to the z-scored audio of an
-    adapted model set (:mod:`avmap.model.fmllr`).
+    adapted model set (:mod:`avmap.synthesis.fmllr`).
     """
 
     visual_columns: list[str]
@@ -90,6 +90,10 @@ class Standardiser:
         the training statistics, then the adapted set's audio transform."""
         return transform_audio((feats - self.audio_mean) / self.audio_std,
                                self.audio_transform)
+
+    def faps(self, z: np.ndarray) -> np.ndarray:
+        """Standardised visual frames z (T, Dv) or one frame (Dv,) in FAPU."""
+        return z * self.visual_std + self.visual_mean
 
 
 def transform_audio(z: np.ndarray, transform) -> np.ndarray:

@@ -39,8 +39,8 @@ from starlette.routing import Route, WebSocketRoute
 from starlette.websockets import WebSocket, WebSocketDisconnect, WebSocketState
 from uvicorn.protocols.http.h11_impl import H11Protocol
 
-from avmap.live.session import LiveSession, ProtocolError, decode_chunk, parse_start
-from avmap.model import modelset
+from avmap.app import modelset
+from avmap.live.session import decode_chunk, LiveSession, parse_start, ProtocolError
 
 #: Frames (10 ms each) a connection may hold unsent before the oldest are dropped.
 QUEUE_FRAMES = 200

@@ -13,8 +13,8 @@ import json
 
 import numpy as np
 
+from avmap.app import modelset
 from avmap.frontend import features
-from avmap.model import modelset
 from avmap.output import arkit, render, rhubarb
 from avmap.synthesis import stream
 
@@ -79,7 +79,7 @@ class LiveSession:
     """The frames of one live stream from a shared model set ``ms``.
 
     method: the streaming method (default: the model set's streaming default); adapt_voice:
-    adapt to the voice as it listens (:class:`avmap.model.fmllr.RunningVoice`).
+    adapt to the voice as it listens (:class:`avmap.synthesis.fmllr.RunningVoice`).
     :meth:`push` takes samples and returns the frames that became final as dicts {"index",
     "t" (s), "faps" [Dv] FAPU, "arkit" [len(arkit.SHAPES)], "shape"}; :meth:`flush` ends it.
     """

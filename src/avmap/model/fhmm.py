@@ -274,7 +274,7 @@ def map_adapt(prior: FusedHMM, audio: np.ndarray, visual: np.ndarray, tau: float
     mean; one they visit much more than ``tau`` frames takes theirs. Weights, variances and
     transitions stay the prior's. Diagonal covariances only. Without ``adapt_audio`` the audio
     HMM stays the prior's too (only the visual and coupling means move: a new face, not a new
-    voice, :mod:`avmap.model.adaptation`).
+    voice, :mod:`avmap.app.adaptation`).
     """
     if prior.covariance_type != "diag":
         raise ValueError("MAP adaptation supports covariance_type = diag only")

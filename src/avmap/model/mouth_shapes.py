@@ -5,7 +5,7 @@ Rhubarb Lip Sync's rules give each phone are the labels), from the same standard
 audio windows the Fused HMMs and the window regressions see, so it needs no phone recogniser
 at synthesis time and costs the same look-ahead (6 frames, 60 ms). A one-hidden-layer ReLU
 network (scikit-learn's MLPClassifier) on the whitened PCA of the window, stopped by its
-log-loss on held-out utterances (as :class:`avmap.baselines.WindowMLP`). Stored as .npz
+log-loss on held-out utterances (as :class:`avmap.synthesis.baselines.WindowMLP`). Stored as .npz
 (``allow_pickle=False``) + JSON (:func:`save`, :func:`load`); a corpus without phone alignments gets no classifier and the
 cues come from the FAPs (:func:`avmap.output.rhubarb.prototype_shapes`).
 """
@@ -20,9 +20,9 @@ from scipy.special import softmax
 from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.neural_network import MLPClassifier
 
-from avmap import baselines, settings
+from avmap import settings
 from avmap.frontend import windows
-from avmap.model import files
+from avmap.model import files, network
 
 #: The classifier's files in a model set.
 FILE = "mouth_shapes.npz"
@@ -69,8 +69,8 @@ class ShapeClassifier(BaseEstimator, ClassifierMixin):
     def fit(self, x: np.ndarray, y: np.ndarray, groups: np.ndarray) -> "ShapeClassifier":
         """x (N, Dx) audio windows, y (N,) shapes, groups (N,) the take of each row."""
         y = np.asarray(y).astype(str)
-        fit_rows, held = baselines.held_out_rows(groups, self.n_folds, self.max_rows)
-        pca, z = baselines.whitened_pca(x, fit_rows, self.pca_dims, self.max_pca_rows,
+        fit_rows, held = network.held_out_rows(groups, self.n_folds, self.max_rows)
+        pca, z = network.whitened_pca(x, fit_rows, self.pca_dims, self.max_pca_rows,
                                         self.random_state)
         z_fit, z_held = z(fit_rows), z(held)
         classes = np.unique(y)
@@ -94,7 +94,7 @@ class ShapeClassifier(BaseEstimator, ClassifierMixin):
         _, self.held_out_accuracy_, w, b = best
         self.n_epochs_ = epoch
         self.classes_ = classes
-        self.layers_ = [baselines.fold_pca(pca, w[0], b[0]),
+        self.layers_ = [network.fold_pca(pca, w[0], b[0]),
                         (w[1].astype(np.float64), b[1].astype(np.float64))]
         return self
 
@@ -102,8 +102,8 @@ class ShapeClassifier(BaseEstimator, ClassifierMixin):
         """(N, C) shape probabilities, columns in ``classes_`` order (float32 compute; the
         float32 layers are made once)."""
         if getattr(self, "_layers32", (None,))[0] is not self.layers_:
-            self._layers32 = (self.layers_, baselines.in_float32(self.layers_))
-        logits = baselines.forward(self._layers32[1], x)
+            self._layers32 = (self.layers_, network.in_float32(self.layers_))
+        logits = network.forward(self._layers32[1], x)
         if logits.shape[1] == 1:                   # scikit-learn's binary output unit
             logits = np.hstack([np.zeros_like(logits), logits])
         return softmax(logits, axis=1)

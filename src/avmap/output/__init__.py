@@ -1,3 +1,3 @@
-"""Outputs: the report (Jinja2 templates), its player, renders (GIF / MP4 / PNG), MPEG-4 FAP
-files, Rhubarb and ARKit exports, the headless browser.
+"""Outputs of a FAP stream: renders (GIF / MP4 / PNG) and the HTML player, MPEG-4 FAP files,
+Rhubarb and ARKit exports, the headless browser.
 """

@@ -1,7 +1,7 @@
 """2D lip animation from FAP streams: filled lips and the mouth opening between them.
 
 The outer contour runs through the eight outer-lip FDPs (8.1-8.8) of a neutral face (default:
-the demo face, :data:`avmap.demo.face.NEUTRAL`), each moved by its group-8 FAPs
+the demo face, :data:`avmap.face.markers.NEUTRAL`), each moved by its group-8 FAPs
 (:func:`avmap.frontend.fap.positions_from_faps`) and joined by a closed cubic spline, seen from
 the front (x, y in mm). A point whose FAP is not in the stream (a reduced marker set) moves
 with the mean of its two contour neighbours. The inner contour follows the outer one as
@@ -30,14 +30,14 @@ from PIL import Image  # noqa: E402
 from scipy.interpolate import CubicSpline  # noqa: E402
 from scipy.io import wavfile  # noqa: E402
 
-from avmap.demo import face  # noqa: E402
+from avmap.face import markers  # noqa: E402
 from avmap.frontend import fap, features  # noqa: E402
 from avmap.output import fapfile  # noqa: E402
 
 #: Outer-lip FDPs in contour order (around the mouth, from the subject's right corner).
-_NEUTRAL_XY = {n: np.asarray(face.NEUTRAL[n][:2]) for n in face.OUTER_LIP}
+_NEUTRAL_XY = {n: np.asarray(markers.NEUTRAL[n][:2]) for n in markers.OUTER_LIP}
 _CENTRE = np.mean(list(_NEUTRAL_XY.values()), axis=0)
-CONTOUR = tuple(sorted(face.OUTER_LIP,
+CONTOUR = tuple(sorted(markers.OUTER_LIP,
                        key=lambda n: np.arctan2(*(_NEUTRAL_XY[n] - _CENTRE)[::-1])))
 
 
@@ -102,7 +102,7 @@ def control_map(columns) -> tuple[np.ndarray, np.ndarray]:
     Each FAP moves its FDP along its axis (sign and FAPU of the demo face); a point whose FAP
     is not among ``columns`` moves with the mean of its two contour neighbours.
     """
-    neutral = {n: np.asarray(p, float) for n, p in face.NEUTRAL.items()}
+    neutral = {n: np.asarray(p, float) for n, p in markers.NEUTRAL.items()}
     units = fap.fapu(neutral)
     defs = {f.column: f for f in fap.GROUP8}
     base = np.stack([_NEUTRAL_XY[n] for n in CONTOUR])

@@ -28,7 +28,7 @@ from xml.sax.saxutils import escape
 
 import numpy as np
 
-from avmap.demo import articulation, face
+from avmap.face import articulation, markers
 from avmap.frontend import fap, features, windows
 from avmap.frontend.phones import SHAPES
 from avmap.model import mouth_shapes
@@ -334,16 +334,16 @@ def classified_shapes(classifier, z: np.ndarray, window: int, progress=None) -> 
 #: Rhubarb shape -> the articulatory class of the demo face whose target is its prototype.
 PROTOTYPE_CLASSES = {"A": "bilabial", "B": "coronal", "C": "mid", "D": "open",
                      "E": "round_mid", "F": "round_close", "G": "labiodental"}
-_LIPS = face.OUTER_LIP
-_NEUTRAL = {n: np.asarray(face.NEUTRAL[n], float) for n in _LIPS}
-_UNITS = fap.fapu(_NEUTRAL, mns_mm=float(face.NEUTRAL["9.15"][1] - face.NEUTRAL["2.2"][1]))
+_LIPS = markers.OUTER_LIP
+_NEUTRAL = {n: np.asarray(markers.NEUTRAL[n], float) for n in _LIPS}
+_UNITS = fap.fapu(_NEUTRAL, mns_mm=float(markers.NEUTRAL["9.15"][1] - markers.NEUTRAL["2.2"][1]))
 FAP_COLUMNS = tuple(f.column for f in fap.GROUP8)
 
 
 def _class_prototype(cls: str) -> np.ndarray:
     """FAPs (10,) of the demo face at the target of articulatory class ``cls``."""
     target, _ = articulation.class_targets(cls, independent=True)
-    moved = face.marker_positions(list(_LIPS), target[None])[0]
+    moved = markers.marker_positions(list(_LIPS), target[None])[0]
     pos = {n: moved[i][None] for i, n in enumerate(_LIPS)}
     f = fap.faps_from_positions(pos, _NEUTRAL, _UNITS)
     return np.array([f[c][0] for c in FAP_COLUMNS])

@@ -15,7 +15,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from avmap.model.hmm import (gauss_terms, hmm_posteriors, lane_forward_backward, lane_log_gauss,
+from avmap.model.hmm import (hmm_posteriors, lane_forward_backward, lane_log_gauss,
                              lane_normalise, log_space_posteriors, normalise, quad_forms)
 
 

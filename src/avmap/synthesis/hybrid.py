@@ -4,7 +4,7 @@ Each inverted window gives a Gaussian per frame and FAP: the fhmmi-soft mixture 
 candidate subsets' inversions, mean m and precision p (:func:`avmap.synthesis.inversion.mix`). A
 regression from the same audio window (W x Da values) to the whole visual window (W x Dv),
 the expert (``synthesis.hybrid_expert``: the window MLP or the window ridge of
-:mod:`avmap.baselines`), gives a second Gaussian, mean r and precision q: the inverse of its
+:mod:`avmap.synthesis.baselines`), gives a second Gaussian, mean r and precision q: the inverse of its
 held-out residual variance (on utterances it did not train on) at that window position and
 FAP. They are fused as a product of experts (the generative FHMM and a discriminative map of
 the same audio, as hybrid HMM / neural-network speech systems combine the two):
@@ -25,7 +25,7 @@ same training utterances.
 
 The pipeline fits both experts in the baselines rule (``models/expert_ridge.npz``,
 ``models/expert_mlp.npz``) and the calibration in the hybrid rule, once the subsets are
-trained (``models/hybrid.npz``, what :meth:`avmap.model.modelset.ModelSet.hybrid` reads).
+trained (``models/hybrid.npz``, what :meth:`avmap.app.modelset.ModelSet.hybrid` reads).
 
 Arrays: windows (N, W, Dv); audio frames (N + W - 1, Da) for N windows.
 """
@@ -37,9 +37,8 @@ from pathlib import Path
 
 import numpy as np
 
-from avmap import baselines
 from avmap.frontend import windows
-from avmap.model import files
+from avmap.model import files, network
 from avmap.synthesis import synthesize, trajectory
 
 FILE = "hybrid.npz"
@@ -73,15 +72,15 @@ class WindowRegression:
 
     @classmethod
     def from_fitted(cls, model, length: int) -> "WindowRegression":
-        """From a fitted :class:`avmap.baselines.UtteranceRidge` or
-        :class:`avmap.baselines.WindowMLP` of the visual windows."""
+        """From a fitted :class:`avmap.synthesis.baselines.UtteranceRidge` or
+        :class:`avmap.synthesis.baselines.WindowMLP` of the visual windows."""
         layers = getattr(model, "layers_", None) or [(model.coef_, model.intercept_)]
         return cls(layers, 1.0 / np.maximum(model.residual_var_.reshape(length, -1), 1e-12),
                    model.alpha_)
 
     def __post_init__(self):
         # the MLP runs in float32, as WindowMLP.predict does; a ridge in float64
-        self._compute = baselines.in_float32(self.layers) if self.kind == "mlp" else self.layers
+        self._compute = network.in_float32(self.layers) if self.kind == "mlp" else self.layers
 
     @property
     def window(self) -> int:
@@ -98,7 +97,7 @@ class WindowRegression:
         w = self.window
         n = len(audio) - w + 1
         x = windows.stack(audio, np.arange(n) + w // 2, w).reshape(n, -1)
-        return baselines.forward(self._compute, x).reshape((n,) + self.precision.shape)
+        return network.forward(self._compute, x).reshape((n,) + self.precision.shape)
 
     def precisions(self, n: int) -> np.ndarray:
         """Its precision for each of ``n`` windows (n, W, Dv): the windows of the expert
@@ -217,7 +216,7 @@ def calibrate(bank, fs: windows.FrameSet, cfg, regression: WindowRegression,
     settings (:class:`avmap.synthesis.synthesize.SynthesisConfig`).
     """
     soft, prec, err = [], [], []
-    for i in baselines.even_stride(len(fs.audio), max_utterances):
+    for i in network.even_stride(len(fs.audio), max_utterances):
         centres = windows.valid_centres(fs.valid[i], length)
         if not len(centres):
             continue

@@ -51,6 +51,20 @@ BASELINE_SOURCES = ("ridge", "mlp", "gmm", "gmm-mlpg")
 REGRESSION_SOURCES = ("hybrid", "expert")
 
 
+def delay_ms(lookahead_frames: int | None, deltas: str = "centred", audio: str = "mfcc") -> float:
+    """Algorithmic delay (ms) of a method whose output at frame t needs features up to t + L.
+
+    From frame t's time stamp to the last audio sample it depends on: L frames and the audio
+    after a frame's time stamp that the front end ``audio`` needs for it
+    (:func:`avmap.frontend.features.lookahead_s`: with the MFCCs, 4 frames with centred
+    deltas, none with causal ones, and the half analysis window, 12.5 ms).
+    """
+    from avmap.frontend import features      # the registry itself imports no numerical stack
+    if lookahead_frames is None:
+        return float("inf")
+    return lookahead_frames * features.STEP_S * 1000 + features.lookahead_s(audio, deltas) * 1000
+
+
 @dataclass(frozen=True)
 class Method:
     """One synthesis method.
@@ -75,6 +89,11 @@ class Method:
         if self.source == "smoothed":
             return None
         return ASSEMBLIES[self.assembly][1](half)
+
+    def delay_ms(self, half: int, deltas: str = "centred", audio: str = "mfcc") -> float:
+        """Algorithmic delay (ms) with half window ``half`` and the front end ``audio``
+        (:func:`delay_ms` of :meth:`lookahead`)."""
+        return delay_ms(self.lookahead(half), deltas, audio)
 
     @property
     def streamable(self) -> bool:

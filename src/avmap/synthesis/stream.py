@@ -12,11 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from avmap.evaluation import scoring
 from avmap.frontend import encoders, features, windows
-from avmap.synthesis import assembly, guard, methods, subsets, synthesize, trajectory
-from avmap.model import fmllr
 from avmap.model.bank import ModelBank
+from avmap.synthesis import assembly, fmllr, guard, methods, subsets, synthesize, trajectory
 
 #: Frames (10 ms) of the voice score's memory: the last 10 minutes.
 VOICE_FRAMES = 60000
@@ -31,7 +29,7 @@ class StreamingSynthesizer:
     :class:`avmap.synthesis.hybrid.Hybrid` (needed by the fhmmi-hybrid methods); on_frame: called as on_frame(t, audio window (length, Da)) as frame t becomes
     final, with the standardised audio window centred on it (edges repeated), e.g. for a
     classifier of the frame's mouth shape; adapt_voice: adapt to the voice as it listens
-    (:class:`avmap.model.fmllr.RunningVoice`). :meth:`push` takes mono float samples and returns
+    (:class:`avmap.synthesis.fmllr.RunningVoice`). :meth:`push` takes mono float samples and returns
     the new frames as (frame index, FAP values (Dv,) in FAPU); :meth:`flush` ends the
     utterance. The voice score covers the last :data:`VOICE_FRAMES` frames, so a stream that
     runs for hours keeps bounded memory.
@@ -115,7 +113,7 @@ class StreamingSynthesizer:
     @property
     def delay_ms(self) -> float:
         """Algorithmic delay: from a frame's time stamp to the last audio sample it needs."""
-        return scoring.delay_ms(self.lookahead, self.deltas, self.audio)
+        return methods.delay_ms(self.lookahead, self.deltas, self.audio)
 
     @property
     def window_samples(self) -> int:
@@ -210,7 +208,7 @@ class StreamingSynthesizer:
             z = self._trajectory_frame(t, n)
         else:
             z = assembly.frame(self._windows, self._assembly, t, n, self.half)
-        return z * self._st.visual_std + self._st.visual_mean
+        return self._st.faps(z)
 
     def _trajectory_frame(self, t: int, n: int) -> np.ndarray:
         """Frame t (Dv,) of the fixed-lag MLPG (:func:`avmap.synthesis.trajectory.fixed_lag`)

@@ -16,8 +16,8 @@ from joblib import delayed
 
 from avmap import parallel, settings
 from avmap.frontend import windows
-from avmap.synthesis import assembly, methods, subsets, trajectory
 from avmap.model.bank import ModelBank
+from avmap.synthesis import assembly, methods, subsets, trajectory
 from avmap.synthesis.inversion import coupling_means, invert, mix
 
 
@@ -222,8 +222,12 @@ def _block(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig, source: str
     return window_sources(bank, frames, cfg, length, (source,), hybrid)[source]
 
 
+#: Frames synthesised at a time by default (bounds memory on long inputs).
+BLOCK = 2000
+
+
 def synthesize_method(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig, method: str,
-                      length: int = 13, block: int = 2000, progress=None,
+                      length: int = 13, block: int = BLOCK, progress=None,
                       dynamics: np.ndarray | None = None, jobs: int = 1,
                       hybrid=None) -> np.ndarray:
     """One method's standardised visual frames for audio of any length, block by block.

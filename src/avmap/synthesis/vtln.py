@@ -8,8 +8,6 @@ data and no transcript are needed; the visual and coupling parts of the models a
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from avmap.frontend import encoders, features, recognition
@@ -22,7 +20,7 @@ WARPS = tuple(np.round(np.arange(0.86, 1.1601, 0.03), 2).tolist())
 def standardised_features(ms, x: np.ndarray, rate: int, warp: float = 1.0,
                           shapes: np.ndarray | None = None) -> np.ndarray:
     """The audio features (T, Da) of samples ``x`` at ``rate`` Hz as the model set ``ms``
-    (:class:`avmap.model.modelset.ModelSet`) was trained on them: its deltas, per-utterance
+    (:class:`avmap.app.modelset.ModelSet`) was trained on them: its deltas, per-utterance
     front end (:attr:`ModelSet.audio`), normalisation and phone features (``shapes``: those
     of ``x`` if the caller has them),
     per-speaker normalisation by the input's own statistics when it was trained with it,
@@ -31,42 +29,16 @@ def standardised_features(ms, x: np.ndarray, rate: int, warp: float = 1.0,
     feats = features.utterance_features(x, rate, ms.deltas, ms.norm.get("cmvn", "none"), warp,
                                         ms.phone_features, shapes, ms.audio,
                                         ms.norm.get("encoder"))
-    return _standardised(ms, feats)
+    return standardised(ms, feats)
 
 
-def _standardised(ms, feats: np.ndarray) -> np.ndarray:
+def standardised(ms, feats: np.ndarray) -> np.ndarray:
+    """Audio features (T, Da) of one input as the model set ``ms`` reads them: per-speaker
+    normalised by the input's own statistics when it was trained so, then z-scored (and an
+    adapted set's audio transform)."""
     if ms.norm.get("speaker_norm", "none") != "none":      # the input voice's own statistics
         feats = features.speaker_normalise(feats, features.speaker_statistics(feats))
     return ms.standardiser.audio(feats)
-
-
-@dataclass
-class Heard:
-    """An audio file as a model set hears it: its standardised features (T, Da), its
-    duration (s), the level of its loudest window (dBFS) and the file's own sample rate."""
-    features: np.ndarray
-    duration_s: float
-    peak_dbfs: float
-    file_rate: int
-
-
-def heard(ms, path, progress=None) -> Heard:
-    """:func:`standardised_features` of the audio file ``path`` at the model set's rate: read
-    and analysed a block at a time (bounded memory on any length; ``progress(share)`` after
-    each) unless its front end needs the whole signal (an encoder, phone features), then read
-    whole."""
-    target = ms.norm.get("audio_rate")
-    with features.AudioFile(path, allow_silent=True) as f:
-        if ms.phone_features == "none" and not encoders.get(ms.audio).encoder:
-            feats, n, level = features.file_features(f, target, ms.deltas,
-                                                     ms.norm.get("cmvn", "none"),
-                                                     audio=ms.audio, progress=progress)
-            z = _standardised(ms, feats)
-        else:
-            x, rate = features.to_rate(f.read(0, f.n), f.rate, target)
-            z, n, level = standardised_features(ms, x, rate), len(x), features.peak_dbfs(x, rate)
-        f.finish()
-    return Heard(z, n / (target or f.rate), level, f.rate)
 
 
 def phone_shapes(ms, x: np.ndarray, rate: int) -> np.ndarray | None:

@@ -142,7 +142,7 @@ class ModelSet:
     models: dict[int, fhmm.FusedHMM]
     manifest: dict
     synthesis: SynthesisConfig = field(default_factory=SynthesisConfig)
-    default_method: str = "fhmmi-middle"
+    default_method: str = methods.PAPER
     stream_method: str = "fhmmi-causal"
     voice: dict | None = None      # the training voices' range (synthesis.guard)
 

@@ -23,10 +23,8 @@ import os
 import sys
 import time
 
-from avmap.frontend import features
-from avmap.model import modelset
+from avmap.app import modelset, pipeline
 from avmap.output import rhubarb
-from avmap.synthesis import guard, synthesize, vtln
 
 LEVELS = ("Trace", "Debug", "Info", "Warn", "Error", "Fatal")
 RECOGNIZERS = ("pocketsphinx", "phonetic")
@@ -187,29 +185,26 @@ def cues_for_wav(ms: modelset.ModelSet, wav, extended: str, jobs: int = 1,
     gets the voice guard's line when the voice is unlike every training voice;
     ``progress(value)`` rises from 0 to 0.4 as the audio is read and analysed, block by block,
     and to 0.9 as the shapes (or the FAPs) are made."""
-    heard = vtln.heard(ms, wav, lambda share: progress(0.4 * share))
-    z, duration = heard.features, heard.duration_s
-    silent = heard.peak_dbfs < features.SILENCE_DBFS
+    heard = pipeline.hear(ms, wav, progress=lambda share: progress(0.4 * share))
     progress(0.4)
-    line = None if silent else guard.warning(guard.voice_score(ms.bank, z), ms.voice)
+    line = pipeline.voice_warning(ms, heard)
     if line:
         warn(f"{wav}: {line}")
 
     def faps():
-        st = ms.standardiser
-        out = synthesize.synthesize_method(ms.bank, z, ms.synthesis, ms.default_method,
-                                           ms.window, dynamics=ms.dynamics(), jobs=jobs,
-                                           hybrid=ms.hybrid(),
-                                           progress=lambda done, total: later(done / total))
-        return dict(zip(st.visual_columns, (out * st.visual_std + st.visual_mean).T))
+        method, why = pipeline.method_for(ms)
+        if why:
+            warn(why)
+        return pipeline.synthesize(ms, heard, method, jobs=jobs,
+                                   progress=lambda done, total: later(done / total)).as_dict()
 
     def later(share):
         progress(0.4 + 0.5 * share)
 
-    labels = rhubarb.frame_shapes(z, ms.window, ms.mouth_shapes, faps, silent=silent,
-                                  progress=later)
+    labels = rhubarb.frame_shapes(heard.features, ms.window, ms.mouth_shapes, faps,
+                                  silent=heard.silent, progress=later)
     progress(0.9)
-    return rhubarb.cues_from_frames(labels, duration, extended)
+    return rhubarb.cues_from_frames(labels, heard.duration_s, extended)
 
 
 def main(argv=None) -> int:

@@ -2,14 +2,14 @@
 
 Neutral positions are in mm in the MPEG-4 neutral-face frame (x to the subject's left, y up,
 z toward the viewer, origin near the nose). Each marker moves linearly with the articulatory
-articulators of :mod:`avmap.demo.articulation` (jaw, upper and lower lip, each corner's spread
+articulators of :mod:`avmap.face.articulation` (jaw, upper and lower lip, each corner's spread
 and raise, protrusion).
 """
 from __future__ import annotations
 
 import numpy as np
 
-from avmap.demo.articulation import PARAMS
+from avmap.face.articulation import PARAMS
 
 #: FDP name -> neutral xyz (mm).
 NEUTRAL = {

@@ -1,6 +1,6 @@
 """How adaptation to a new face pays: ACC and MSE on a new speaker's held-out takes against
 the number of that speaker's takes the model set was adapted with
-(:mod:`avmap.model.adaptation`).
+(:mod:`avmap.app.adaptation`).
 
 For every speaker with both ``adaptation`` and ``new_speaker`` takes, and every count n of
 adaptation takes (0: the model set as trained), the model set adapted to that speaker's first
@@ -19,9 +19,9 @@ import pandas as pd
 from joblib import delayed
 
 from avmap import parallel
+from avmap.app import adaptation
 from avmap.evaluation import scoring
 from avmap.frontend import features, windows
-from avmap.model import adaptation
 from avmap.model.bank import ModelBank
 from avmap.synthesis import methods, synthesize
 
@@ -36,8 +36,8 @@ KINDS = {"lips": True, "voice": False}
 def predictions(ms, fs: windows.FrameSet, which,
                 adapted: adaptation.Adapted | None = None) -> pd.DataFrame:
     """The methods ``which`` of the opened model set ``ms`` on every take of ``fs``: a table
-    utterance, frame, method, FAPs (FAPU). With ``adapted`` (:func:`avmap.model.adaptation.adapt`
-    of ``ms``), those of the adapted set as :func:`avmap.model.adaptation.save` writes it (its
+    utterance, frame, method, FAPs (FAPU). With ``adapted`` (:func:`avmap.app.adaptation.adapt`
+    of ``ms``), those of the adapted set as :func:`avmap.app.adaptation.save` writes it (its
     subsets and hybrid in place of the trained ones, ``fs`` in its audio transform), without
     the round trip through files."""
     bank, hybrid = ms.bank, ms.hybrid()

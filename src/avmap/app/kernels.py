@@ -2,7 +2,7 @@
 
 Every kernel is compiled on first use and cached next to its module (``cache=True``). On a
 fresh clone, the pipeline's parallel jobs would each compile the kernels they need at once;
-``python -m avmap.kernels`` (run by the Makefile's install step) runs the real code paths
+``python -m avmap.app.kernels`` (run by the Makefile's install step) runs the real code paths
 that use them (the MFCC filter bank, Fused HMM training and MAP adaptation, every synthesis
 method whole and blockwise, streaming, the corpus statistics' DTW) on a second of random data, so that the
 pipeline, the CLI and the tests load them compiled. Nothing it computes is kept.

@@ -22,15 +22,16 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
-from sklearn.decomposition import PCA
 from sklearn.base import BaseEstimator, RegressorMixin, clone
+from sklearn.decomposition import PCA
 from sklearn.mixture import GaussianMixture
 from sklearn.neural_network import MLPRegressor
 
 from avmap import settings
 from avmap.frontend import windows
-from avmap.synthesis import trajectory
+from avmap.model import network
 from avmap.model.hmm import logsumexp
+from avmap.synthesis import trajectory
 
 
 @dataclass
@@ -90,37 +91,6 @@ def audio_windows(audio: np.ndarray, length: int = 13) -> np.ndarray:
     h = length // 2
     return windows.stack(windows.pad_edges(audio, h), np.arange(len(audio)) + h,
                          length).reshape(len(audio), -1)
-
-
-#: Rows per block when the ridge's fold statistics are accumulated (bounds the copies).
-ROWS_PER_BLOCK = 20000
-
-
-def folds(groups: np.ndarray, n_folds: int = 5) -> np.ndarray:
-    """The fold (N,) of each row: the i-th group (in order of ``groups``' values; a source
-    take with its augmented copies, :meth:`FrameSet.source_ids`) is in fold i mod
-    ``n_folds`` (fewer folds when there are fewer groups)."""
-    ids = np.unique(groups, return_inverse=True)[1]
-    return ids % max(1, min(n_folds, ids.max() + 1))
-
-
-def forward(layers: list, x: np.ndarray) -> np.ndarray:
-    """x (N, Dx) through ``layers`` [(weights (n_in, n_out), bias (n_out,))], a ReLU between
-    consecutive layers (one layer: a linear map): (N, n_out of the last), float64, computed
-    in the layers' floating-point type (x is cast to it)."""
-    x = x.astype(layers[0][0].dtype, copy=False)
-    for weights, bias in layers[:-1]:
-        x = np.maximum(x @ weights + bias, 0.0)
-    weights, bias = layers[-1]
-    return (x @ weights + bias).astype(np.float64, copy=False)
-
-
-def in_float32(layers: list) -> list:
-    """``layers`` cast to float32, the window MLP's precision: it is trained in float32, and
-    its products then read half the bytes (the streaming path is bound by that: 1.3 MB of
-    float64 weights per frame at paper scale). Its outputs move by float32 rounding,
-    ~1e-6 relative."""
-    return [(w.astype(np.float32), b.astype(np.float32)) for w, b in layers]
 
 
 class UtteranceRidge(BaseEstimator, RegressorMixin):
@@ -183,13 +153,13 @@ def fold_stats(x: np.ndarray, targets: list, groups: np.ndarray, n_folds: int = 
     those rows' targets (rows, Dy), so that no target array need exist whole. Returns
     (x mean (Dx,), [y mean (Dy,)], stats, N); stats per fold: (Gram (Dx, Dx), [x'y (Dx, Dy)],
     [sum of y^2 (Dy,)]), the folds of :func:`folds`; rows go in blocks of
-    :data:`ROWS_PER_BLOCK`."""
-    blocks = lambda rows: (rows[at:at + ROWS_PER_BLOCK]
-                           for at in range(0, len(rows), ROWS_PER_BLOCK))
+    :data:`avmap.model.network.ROWS_PER_BLOCK`."""
+    blocks = lambda rows: (rows[at:at + network.ROWS_PER_BLOCK]
+                           for at in range(0, len(rows), network.ROWS_PER_BLOCK))
     every = np.arange(len(x))
     x_mean = x.mean(axis=0)
     y_means = [sum(y(r).sum(axis=0) for r in blocks(every)) / len(x) for y in targets]
-    fold = folds(groups, n_folds)
+    fold = network.folds(groups, n_folds)
     stats = []
     for f in np.unique(fold):
         gram = np.zeros((x.shape[1], x.shape[1]))
@@ -204,40 +174,6 @@ def fold_stats(x: np.ndarray, targets: list, groups: np.ndarray, n_folds: int = 
                 sq[t] += (yb ** 2).sum(axis=0)
         stats.append((gram, cross, sq))
     return x_mean, y_means, stats, len(x)
-
-
-def _blocks(rows: np.ndarray) -> list:
-    """``rows`` in blocks of about :data:`ROWS_PER_BLOCK`."""
-    return np.array_split(rows, max(1, len(rows) // ROWS_PER_BLOCK))
-
-
-def held_out_rows(groups: np.ndarray, n_folds: int, max_rows: int):
-    """(fit rows, held-out rows) for training a network with early stopping: the held-out
-    ones are the rows of fold 0's takes (:func:`folds`: held-out takes with their augmented
-    copies, not frames, whose neighbours 10 ms away are near copies), the fit ones those of
-    the other folds (all rows with one utterance); both every k-th row, k the smallest
-    leaving at most ``max_rows``."""
-    out = folds(groups, n_folds) == 0
-    k = max(1, -(-len(groups) // max_rows))
-    fit_rows = (np.flatnonzero(~out) if (~out).any() else np.flatnonzero(out))[::k]
-    return fit_rows, np.flatnonzero(out)[::k]
-
-
-def whitened_pca(x: np.ndarray, rows: np.ndarray, dims: int, max_rows: int, seed: int):
-    """(the whitened ``dims``-dim PCA of x (N, Dx) fitted on at most ``max_rows`` of ``rows``
-    (an even stride), a function of row indices giving their PCA scores (n, dims) in
-    float32, computed in blocks)."""
-    sample = x[rows[even_stride(len(rows), max_rows)]]
-    pca = PCA(min(dims, *sample.shape), whiten=True, random_state=seed).fit(sample)
-    return pca, lambda r: np.vstack([pca.transform(x[b]).astype(np.float32)
-                                     for b in _blocks(r)])
-
-
-def fold_pca(pca: PCA, weights: np.ndarray, bias: np.ndarray) -> tuple:
-    """A first layer (weights (P, H), bias (H,)) acting on whitened PCA scores, folded into
-    one acting on the raw input: (weights (Dx, H), bias (H,)), float64."""
-    w_in = (pca.components_.T / np.sqrt(pca.explained_variance_)) @ weights.astype(np.float64)
-    return w_in, bias.astype(np.float64) - pca.mean_ @ w_in
 
 
 class WindowMLP(BaseEstimator, RegressorMixin):
@@ -277,9 +213,11 @@ class WindowMLP(BaseEstimator, RegressorMixin):
         """x (N, Dx); y: the targets (N, Dy) or a function of row indices giving them (as
         :func:`fold_stats` takes); groups (N,) source take of each row (:func:`folds`)."""
         target = y if callable(y) else (lambda rows: y[rows])
-        fit_rows, held = held_out_rows(groups, self.n_folds, self.max_rows)
-        pca, z = whitened_pca(x, fit_rows, self.pca_dims, self.max_pca_rows, self.random_state)
-        t = lambda rows: np.vstack([target(b).astype(np.float32) for b in _blocks(rows)])
+        fit_rows, held = network.held_out_rows(groups, self.n_folds, self.max_rows)
+        pca, z = network.whitened_pca(x, fit_rows, self.pca_dims, self.max_pca_rows,
+                                      self.random_state)
+        t = lambda rows: np.vstack([target(b).astype(np.float32)
+                                    for b in network.blocks(rows)])
         z_fit, z_held, y_fit, y_held = z(fit_rows), z(held), t(fit_rows), t(held)
         best = None
         for alpha in sorted(self.alphas):
@@ -288,7 +226,7 @@ class WindowMLP(BaseEstimator, RegressorMixin):
                 best = (alpha, err, epochs, net)
         self.alpha_, err, self.n_epochs_, (w, b) = best
         self.residual_var_ = err.astype(np.float64)
-        self.layers_ = [fold_pca(pca, w[0], b[0]), (w[1].astype(np.float64),
+        self.layers_ = [network.fold_pca(pca, w[0], b[0]), (w[1].astype(np.float64),
                                                     b[1].astype(np.float64))]
         return self
 
@@ -314,8 +252,8 @@ class WindowMLP(BaseEstimator, RegressorMixin):
 
     def predict(self, x: np.ndarray) -> np.ndarray:
         """The visual windows (N, Dy) of audio windows x (N, Dx), computed in float32
-        (:func:`in_float32`)."""
-        return forward(in_float32(self.layers_), x)
+        (:func:`avmap.model.network.in_float32`)."""
+        return network.forward(network.in_float32(self.layers_), x)
 
 
 class CentreFrame:
@@ -399,11 +337,6 @@ class GMMMLPG(GMMRegression):
         return trajectory.mlpg_dynamic((m[0], p[0]), (m[1], p[1]), (m[2], p[2]))[:, :dv]
 
 
-def even_stride(n: int, max_rows: int) -> np.ndarray:
-    """Indices of every k-th of ``n`` rows, k the smallest stride leaving <= ``max_rows``."""
-    return np.arange(0, n, max(1, -(-n // max_rows)))
-
-
 def fit(fs: windows.FrameSet, cfg: BaselineConfig, length: int = 13,
         which=("ridge", "mlp", "gmm", "gmm-mlpg")):
     """Fit the baselines named in ``which`` on the training frames (the two window
@@ -427,7 +360,7 @@ def fit(fs: windows.FrameSet, cfg: BaselineConfig, length: int = 13,
     mlp = WindowMLP(cfg.mlp_hidden, cfg.mlp_alphas, cfg.mlp_pca_dims,
                     max_rows=cfg.mlp_max_frames, random_state=cfg.seed).fit(x, target, groups)
     fitted = {"ridge": ridge, "mlp": CentreFrame(mlp, length)}
-    pick = even_stride(len(x), cfg.gmm_max_frames)
+    pick = network.even_stride(len(x), cfg.gmm_max_frames)
     x, y = x[pick], dynamic_targets(visual, centres[pick])
     dv = visual.shape[1]
     if "gmm" in which:

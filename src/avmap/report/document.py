@@ -15,10 +15,11 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from avmap import corpus  # noqa: E402
-from avmap.evaluation import adaptation as adaptation_curve, scoring  # noqa: E402
+from avmap.evaluation import scoring  # noqa: E402
 from avmap.frontend import features  # noqa: E402
 from avmap.model import training  # noqa: E402
 from avmap.output import player  # noqa: E402
+from avmap.report import adaptation as adaptation_curve  # noqa: E402
 from avmap.synthesis import methods as registry  # noqa: E402
 
 
@@ -154,7 +155,7 @@ def _budget_table(metrics: pd.DataFrame) -> pd.DataFrame:
 
 
 def _environment() -> jinja2.Environment:
-    return jinja2.Environment(loader=jinja2.PackageLoader("avmap.output", "templates"),
+    return jinja2.Environment(loader=jinja2.PackageLoader("avmap.report", "templates"),
                               autoescape=jinja2.select_autoescape(["html", "j2"]),
                               undefined=jinja2.StrictUndefined, trim_blocks=True)
 
@@ -248,9 +249,9 @@ class ReportInputs:
     corpus_stats : :func:`avmap.evaluation.corpus_stats.compare`.
     intervals : :func:`avmap.evaluation.scoring.bootstrap` with a reference.
     wavs : {utterance: (samples, rate)} of the shown ones.
-    mouth_cues : :func:`avmap.evaluation.mouth_cues.evaluate`'s agreement table (empty for a
+    mouth_cues : :func:`avmap.report.mouth_cues.evaluate`'s agreement table (empty for a
     corpus without phone alignments).
-    adaptation : :func:`avmap.evaluation.adaptation.curve` (empty without adaptation takes).
+    adaptation : :func:`avmap.report.adaptation.curve` (empty without adaptation takes).
     """
 
     config: dict

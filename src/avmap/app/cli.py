@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 from avmap.synthesis import methods
 
 if TYPE_CHECKING:
-    from avmap.model import modelset
+    from avmap.app import modelset
     from avmap.synthesis import synthesize
 
 #: The paper's corpus size: 129 sentences x 5 repetitions + 9 test sentences (about 3000 s).
@@ -189,36 +189,23 @@ def _guard(wav, ms, score, silent: bool) -> None:
 def _synthesize(args) -> int:
     import numpy as np
 
+    from avmap.app import modelset, pipeline
     from avmap.frontend import features
-    from avmap.model import modelset
     from avmap.output import arkit, fapfile, rhubarb
-    from avmap.synthesis import guard, synthesize, vtln
 
     _check_output(args.out, args.fps, args.block, args.format, args.jobs)
     _check_em_flags(args)
     ms = modelset.open_model_set(args.models)
-    default = ms.default_method
-    method = args.method or default
-    if not methods.get(method).blockwise:
-        print(f"the model set's default method {method} needs the whole utterance's subset "
-              f"Viterbi; synthesising with {methods.PAPER} (choose one with --method)",
-              file=sys.stderr)
-        method = methods.PAPER
+    method, why = pipeline.method_for(ms, args.method)
+    if why:
+        print(why, file=sys.stderr)
     t0 = time.perf_counter()
-    st = ms.standardiser
-    faps = st.visual_columns
+    heard = pipeline.hear(ms, args.wav, vtln_search=args.vtln)   # a block at a time
+    _say_resampled(args.wav, heard.file_rate, ms.norm)
     if args.vtln:
-        x, rate = _read_at_model_rate(args.wav, ms.norm)
-        shapes = vtln.phone_shapes(ms, x, rate)
-        warp, _ = vtln.choose_warp(ms, x, rate, shapes=shapes)
-        print(f"{args.wav}: vocal-tract length warp {warp:.2f} (the most likely under the "
-              "audio models)", file=sys.stderr)
-        z = vtln.standardised_features(ms, x, rate, warp, shapes)
-        duration, level = len(x) / rate, features.peak_dbfs(x, rate)
-    else:                                # read and analysed a block at a time
-        heard = vtln.heard(ms, args.wav)
-        _say_resampled(args.wav, heard.file_rate, ms.norm)
-        z, duration, level = heard.features, heard.duration_s, heard.peak_dbfs
+        print(f"{args.wav}: vocal-tract length warp {heard.warp:.2f} (the most likely under "
+              "the audio models)", file=sys.stderr)
+    z, duration = heard.features, heard.duration_s
     cfg = _synthesis_settings(ms, args)
     long_input = len(z) > args.block
 
@@ -227,20 +214,14 @@ def _synthesize(args) -> int:
             print(f"synthesising {args.wav}: {done / 100:.1f} of {total / 100:.1f} s of audio "
                   f"({100 * done / total:.0f} %)", file=sys.stderr, flush=True)
 
-    silent = _silent(args.wav, level)
-    _guard(args.wav, ms, lambda: guard.voice_score(ms.bank, z), silent)
-    if silent:
-        out = np.zeros((len(z), len(faps)))
-    else:
-        out = synthesize.synthesize_method(ms.bank, z, cfg, method, ms.window,
-                                           block=args.block, progress=progress,
-                                           dynamics=ms.dynamics(), jobs=args.jobs,
-                                           hybrid=ms.hybrid())
-        out = out * st.visual_std + st.visual_mean
-    times = features.frame_times(len(out))
+    silent = _silent(args.wav, heard.peak_dbfs)
+    line = pipeline.voice_warning(ms, heard)
+    if line:
+        print(f"{args.wav}: {line}", file=sys.stderr)
+    tracks = pipeline.synthesize(ms, heard, method, cfg, args.block, args.jobs, progress)
+    faps, out, times = tracks.columns, tracks.values, tracks.times
     if args.format == "rhubarb":
-        labels = rhubarb.frame_shapes(z, ms.window, ms.mouth_shapes,
-                                      lambda: dict(zip(faps, out.T)), silent)
+        labels = rhubarb.frame_shapes(z, ms.window, ms.mouth_shapes, tracks.as_dict, silent)
         cues = rhubarb.cues_from_frames(labels, duration, args.extended_shapes)
         kind = Path(args.out).suffix.lower().lstrip(".").replace("txt", "tsv")
         rhubarb.write_cues(args.out, cues, kind, args.wav, args.extended_shapes)
@@ -254,8 +235,8 @@ def _synthesize(args) -> int:
             out = np.tile([ms.arkit["rest"][c] for c in faps], (len(out), 1))
             cal = ms.arkit
         else:
-            cal = arkit.take_calibration(dict(zip(faps, out.T)),
-                                         features.speech_frames(z[:, 0]), ms.arkit)
+            cal = arkit.take_calibration(tracks.as_dict(), features.speech_frames(z[:, 0]),
+                                         ms.arkit)
         _, values = fapfile.resample(times, out, fps)
         n = arkit.write_live_link_csv(args.out, arkit.arkit_weights(dict(zip(faps, values.T)),
                                                                     cal), fps)
@@ -285,8 +266,8 @@ def _serve(args) -> int:
 def _stream(args) -> int:
     import numpy as np
 
+    from avmap.app import modelset
     from avmap.frontend import features
-    from avmap.model import modelset
     from avmap.synthesis import stream
 
     _check_output(args.out)
@@ -372,8 +353,8 @@ def _say(args) -> int:
 
 def _adapt(args) -> int:
     from avmap import settings
+    from avmap.app import adaptation, modelset
     from avmap.frontend import features, frames
-    from avmap.model import adaptation, modelset
 
     given = {"fhmm_tau": args.fhmm_tau, "audio": args.audio, "voice": args.audio}
     cfg = adaptation.AdaptationConfig.from_dict({k: v for k, v in given.items()
@@ -426,7 +407,7 @@ def _corpus_stats(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["rhubarb"]:             # Rhubarb's own flags, parsed by its parser
-        from avmap.output import rhubarb_cli
+        from avmap.app import rhubarb_cli
 
         return rhubarb_cli.main(argv[1:])
     parser = argparse.ArgumentParser(prog="avmap", description=__doc__)

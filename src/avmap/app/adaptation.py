@@ -20,7 +20,7 @@ voice's audio transform, below):
 - the ARKit calibration (:mod:`avmap.output.arkit`): the new face's rest pose and ranges.
 
 A voice alone (recordings without lips) adapts the audio standardisation instead: a
-feature-space MLLR transform (:mod:`avmap.model.fmllr`), which every consumer applies.
+feature-space MLLR transform (:mod:`avmap.synthesis.fmllr`), which every consumer applies.
 
 Units: the frames are standardised with the model set's normalisation (FrameSet); ``tau`` in
 frames (windows of the regression, frames of the subsets' Gaussians).
@@ -35,11 +35,11 @@ from pathlib import Path
 
 import numpy as np
 
-from avmap import baselines, corpus, settings
+from avmap import corpus, settings
 from avmap.frontend import features, frames, windows
-from avmap.model import fhmm, fmllr
+from avmap.model import fhmm, network
 from avmap.output import arkit
-from avmap.synthesis import hybrid as hybrid_mod, subsets
+from avmap.synthesis import baselines, fmllr, hybrid as hybrid_mod, subsets
 
 #: The model set's manifest key that records an adaptation.
 KEY = "adaptation"
@@ -57,8 +57,8 @@ class AdaptationConfig:
     fhmm_tau: the subsets' relevance (frames; 0 leaves the Fused HMMs as trained);
     max_folds: folds of the held-out residuals and trust (one per take, at most this many);
     takes: the counts of adaptation takes the pipeline's curve measures
-    (:mod:`avmap.evaluation.adaptation`); audio: the audio transform (:data:`AUDIO`,
-    :mod:`avmap.model.fmllr`) estimated beside an adaptation to lips; voice: the one of an
+    (:mod:`avmap.report.adaptation`); audio: the audio transform (:data:`AUDIO`,
+    :mod:`avmap.synthesis.fmllr`) estimated beside an adaptation to lips; voice: the one of an
     adaptation to a voice alone (no lips: ``avmap adapt --wav``); recalibrate: the hybrid's
     trust in the adapted FHMMs from held-out adaptation windows (:func:`held_out_trust`).
     """
@@ -158,7 +158,7 @@ def voice_takes(ms, wavs) -> windows.FrameSet:
 
 
 def take_windows(fs: windows.FrameSet, length: int):
-    """Every valid window of the takes of ``fs`` (:func:`avmap.baselines.training_pairs`):
+    """Every valid window of the takes of ``fs`` (:func:`avmap.synthesis.baselines.training_pairs`):
     audio (N, W, Da), visual (N, W, Dv), the take each comes from (N,) and its centre frame
     within that take (N,)."""
     xa, visual, centres, take = baselines.training_pairs(fs, length)
@@ -172,10 +172,10 @@ def take_windows(fs: windows.FrameSet, length: int):
 
 
 def cv_folds(take: np.ndarray, max_folds: int) -> np.ndarray:
-    """The fold (N,) of each window: by source take (:func:`avmap.baselines.folds`, ``take``
+    """The fold (N,) of each window: by source take (:func:`avmap.model.network.folds`, ``take``
     (N,) its number); a single take is cut into its two halves."""
     if len(np.unique(take)) > 1:
-        return baselines.folds(take, max_folds)
+        return network.folds(take, max_folds)
     return (np.arange(len(take)) >= len(take) // 2).astype(np.int64)
 
 
@@ -274,7 +274,7 @@ def held_out_trust(ms, fs: windows.FrameSet, chosen: np.ndarray, audio: np.ndarr
 
 
 def adapt_voice(ms, audio: list, kind: str = "fmllr-diag") -> tuple:
-    """The audio transform (A (Da, Da), b (Da,)) of a new voice (:mod:`avmap.model.fmllr`;
+    """The audio transform (A (Da, Da), b (Da,)) of a new voice (:mod:`avmap.synthesis.fmllr`;
     ``kind`` "fmllr": a full A, "fmllr-diag": a diagonal one) from its standardised features
     ``audio`` [(T_i, Da)] under ``ms``'s audio models, and a record {frames, loglik_before,
     loglik_after} (mean log-likelihood per frame)."""
@@ -285,7 +285,7 @@ def adapt_voice(ms, audio: list, kind: str = "fmllr-diag") -> tuple:
 
 def adapt(ms, fs: windows.FrameSet, cfg: AdaptationConfig | None = None,
           lips: bool = True) -> Adapted:
-    """Adapt the opened model set ``ms`` (:class:`avmap.model.modelset.ModelSet`) to the
+    """Adapt the opened model set ``ms`` (:class:`avmap.app.modelset.ModelSet`) to the
     takes of ``fs`` (standardised with ``ms``'s normalisation). With ``lips`` (the takes'
     FAPs are the new face's): the audio transform ``cfg.audio`` from the takes' audio
     (:func:`adapt_voice`), then its hybrid's regression and, with ``cfg.fhmm_tau`` > 0, the
@@ -343,7 +343,7 @@ def save(ms, adapted: Adapted, out) -> Path:
     """Write the adapted model set to the folder ``out`` (a new one): ``ms``'s files, with
     the shards holding adapted subsets, hybrid.npz / .json and manifest.json (its
     ``adaptation`` record) rewritten, and checksums.json made anew."""
-    from avmap.model import modelset
+    from avmap.app import modelset
     src, out = Path(ms.directory), Path(out)
     if out.resolve() == src.resolve():
         raise ValueError(f"{out}: the adapted model set needs a folder of its own, not the "
