@@ -11,7 +11,7 @@ from avmap import settings
 from avmap.demo import generator
 from avmap.frontend import frames
 from avmap.model import clustering, mouth_shapes, training
-from avmap.synthesis import baselines, synthesize
+from avmap.synthesis import baselines, methods, synthesize
 
 REPO = Path(__file__).resolve().parents[1]
 SCHEMA = yaml.safe_load((REPO / "workflow" / "schemas" / "config.schema.yaml").read_text())
@@ -54,6 +54,15 @@ def test_schema_defaults_are_the_code_defaults(section):
             assert props[f.name]["default"] == want, (section, f.name)
     for name in props:                       # and the schema knows no key the code lacks
         assert name in {f.name for f in dataclasses.fields(SECTIONS[section])}, (section, name)
+
+
+def test_the_schemas_method_names_are_the_registrys():
+    """``synthesis.assembly`` offers auto and every candidate of the method registry, in its
+    order, and nothing else; ``synthesis.methods`` the registry's method sets."""
+    props = _section("synthesis")["properties"]
+    assert props["assembly"]["enum"] == ["auto"] + [m.name for m in methods.REGISTRY.values()
+                                                     if m.candidate]
+    assert props["methods"]["enum"] == list(methods.METHOD_SETS)
 
 
 def test_shipped_config_is_valid():

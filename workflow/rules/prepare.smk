@@ -53,6 +53,8 @@ rule prepare_batch:
         f"{LOGS}/prepare/{{batch}}.log",
     benchmark:
         f"{LOGS}/benchmarks/prepare/{{batch}}.tsv"
+    wildcard_constraints:
+        batch="|".join(BATCHES),
     conda:
         "../envs/avmap.yaml"
     resources:

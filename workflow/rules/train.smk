@@ -20,6 +20,8 @@ rule train_shard:
         f"{LOGS}/train/shard{{shard}}.log",
     benchmark:
         f"{LOGS}/benchmarks/train/shard{{shard}}.tsv"
+    wildcard_constraints:
+        shard=r"\d+",
     priority: 1
     conda:
         "../envs/avmap.yaml"
