@@ -1,15 +1,19 @@
 """Offline synthesis speed on one core: real-time factor of the bulk implementation, and its
 ratio against a straightforward one (hmmlearn decode per window and subset, EM in Python);
-the pipeline's default method on one core; and the speed-up of ``--jobs 2`` on a long input
-(the test audio repeated to at least 300 s; joblib threads), with its output compared to one process.
+the pipeline's default method on one core, from the test takes' features and as the whole
+``avmap synthesize`` command on one WAV of the test takes (start-up, reading, features,
+synthesis, the CSV); and the speed-up of ``--jobs 2`` on a long input (the test audio repeated
+to at least 300 s; joblib threads), with its output compared to one process.
 
-    python benchmarks/offline_synthesis.py [--results results] [--naive-windows 20]
-        [--max-iter N] [--tol T]
+    python benchmarks/offline_synthesis.py [--results results] [--manifest M]
+        [--naive-windows 20] [--max-iter N] [--tol T]
 
 Uses the models and frames of a finished pipeline run (results/models, results/frames).
 """
 import argparse
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -19,11 +23,13 @@ import _flags  # noqa: E402
 import _onecore  # noqa: E402,F401
 
 import numpy as np  # noqa: E402
+from scipy.io import wavfile  # noqa: E402
 
-from avmap.app import modelset
-from avmap.frontend import windows
-from avmap.synthesis import assembly, inversion, reference, subsets, synthesize
-from avmap.synthesis._em import LANES
+from avmap import corpus  # noqa: E402
+from avmap.app import modelset  # noqa: E402
+from avmap.frontend import features, windows  # noqa: E402
+from avmap.synthesis import assembly, inversion, reference, subsets, synthesize  # noqa: E402
+from avmap.synthesis._em import LANES  # noqa: E402
 
 
 def naive_window(models: dict, audio_win: np.ndarray, cfg) -> np.ndarray:
@@ -42,9 +48,29 @@ def bulk_middle(bank, audio, cfg):
     return assembly.assemble(inv.windows, "middle"), runs
 
 
+def command_line(results: Path, manifest: Path, ms) -> tuple[float, float, str]:
+    """(seconds of audio, wall seconds, the command's last line) of ``avmap synthesize`` with
+    the run's model set on one WAV of every test take of ``manifest`` end to end, at the
+    models' rate (a new process: start-up included)."""
+    takes = [r for r in corpus.read_manifest(manifest) if r.split == "test"]
+    rate = ms.norm.get("audio_rate")
+    audio = [features.to_rate(*features.read_wav(manifest.parent / r.wav), rate)[0]
+             for r in takes]
+    with tempfile.TemporaryDirectory() as tmp:
+        wav, out = Path(tmp) / "test_takes.wav", Path(tmp) / "faps.csv"
+        wavfile.write(wav, rate, np.concatenate(audio).astype(np.float32))
+        t0 = time.perf_counter()
+        run = subprocess.run([sys.executable, "-m", "avmap.app.cli", "synthesize", "--models",
+                              str(results / "models"), "--wav", str(wav), "--out", str(out)],
+                             capture_output=True, text=True, check=True)
+        wall = time.perf_counter() - t0
+    return sum(len(a) for a in audio) / rate, wall, run.stdout.strip().splitlines()[-1]
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--results", default="results")
+    ap.add_argument("--manifest", help="the corpus manifest (default: the demo corpus's)")
     ap.add_argument("--naive-windows", type=int, default=20)
     _flags.add_flags(ap)
     args = ap.parse_args()
@@ -87,8 +113,13 @@ def main():
     for audio in fs.audio:
         method(audio)
     took = time.perf_counter() - t0
-    print(f"default method {default} (avmap synthesize): {took:.2f} s -> "
+    print(f"default method {default}, synthesis from the test takes' features: {took:.2f} s -> "
           f"{frames * 0.01 / took:.1f}x real time on one core (target >= 300x)")
+    seconds, wall, line = command_line(results, Path(args.manifest or results / "corpus"
+                                                     / "manifest.csv"), ms)
+    print(f"the whole command, avmap synthesize on one WAV of the test takes ({seconds:.1f} s): "
+          f"{wall:.2f} s wall -> {seconds / wall:.1f}x real time on one core, start-up, "
+          f"reading, features and the CSV included; it says: {line}")
     long = np.concatenate(fs.audio * int(np.ceil(30000 / frames)))
     method(long[:2000], jobs=2)                 # load the kernels
     t0 = time.perf_counter()
