@@ -90,6 +90,7 @@ def test_cluster_profiles_build_the_dag(tmp_path, profile):
     assert "runtime=120" in shard and "mem_mb=2000" in shard        # the rule's own resources
 
 
+@pytest.mark.slow
 def test_jobs_submitted_through_the_cluster_generic_executor(tmp_path):
     """The small pipeline through the cluster-generic profile, with a local scheduler
     (tests/local_scheduler.sh) instead of qsub: every job a detached process, its resources
@@ -468,6 +469,7 @@ def _every_damaged_model_file_is_refused(tmp_path: Path, models: str, wav: Path,
         (damaged / name).write_bytes(original)
 
 
+@pytest.mark.slow
 def test_a_run_killed_mid_training_resumes_to_the_same_metrics(tmp_path):
     """A run killed during training leaves Snakemake's lock (and any running job's outputs
     incomplete): the next run is refused until --unlock, and --rerun-incomplete then finishes it with a metrics.csv byte-identical to
@@ -501,6 +503,7 @@ def test_a_run_killed_mid_training_resumes_to_the_same_metrics(tmp_path):
         (ref / "results" / "metrics.csv").read_bytes()
 
 
+@pytest.mark.slow
 def test_one_bad_utterance_does_not_stop_the_others(tmp_path):
     _config(tmp_path, sentences=1, repetitions=3, test_sentences=1)
     assert _snakemake(tmp_path, "--until", "demo_corpus").returncode == 0
@@ -550,6 +553,7 @@ def test_damaged_corpus_fails_exactly_its_bad_takes(tmp_path):
     assert norm["audio_rate"] == 44100
 
 
+@pytest.mark.slow
 def test_own_corpus_unlike_the_demo_end_to_end(tmp_path):
     """examples/own_corpus.yaml on a corpus with other labels, 4 markers, no head markers,
     120 Hz motion capture and 16 kHz audio, in a layout of its own."""
@@ -579,6 +583,7 @@ def test_own_corpus_unlike_the_demo_end_to_end(tmp_path):
     assert (out / "report.html").exists() and not (tmp_path / "results").exists()
 
 
+@pytest.mark.slow
 def test_encoder_front_end_end_to_end(tmp_path, capsys):
     """frontend.audio: mfcc+whisper-base through the whole DAG on a tiny corpus with one
     unreadable training WAV: the basis is fitted on the other training takes (the bad one

@@ -71,6 +71,7 @@ def _scontrol(job_id: str) -> dict[str, str]:
     return dict(kv.split("=", 1) for kv in text.split() if "=" in kv)
 
 
+@pytest.mark.slow
 def test_the_pipeline_through_slurm_equals_a_local_run(cluster, tmp_path):
     slurm, local = tmp_path / "slurm", tmp_path / "local"
     for d in (slurm, local):
@@ -100,6 +101,7 @@ def test_the_pipeline_through_slurm_equals_a_local_run(cluster, tmp_path):
         (local / "results" / "metrics.csv").read_bytes()
 
 
+@pytest.mark.slow
 def test_a_job_over_its_time_limit_is_ended_by_slurm_and_retried_once(cluster, tmp_path):
     shutil.copy(REPO / "tests" / "slurm" / "time_limit.smk", tmp_path / "Snakefile")
     res = _through_slurm(tmp_path, snakefile=tmp_path / "Snakefile")
