@@ -45,7 +45,7 @@ def test_a_file_becomes_the_registry_methods_frames_in_fapu(toy):
     assert len(heard.features) == features.frame_count(n, rate)
     tracks = pipeline.synthesize(ms, heard, "fhmmi-causal", block=50)
     z = synthesize.synthesize_method(ms.bank, heard.features, ms.synthesis, "fhmmi-causal",
-                                     ms.window)
+                                     ms.window, block=50)
     assert tracks.columns == ms.standardiser.visual_columns and tracks.method == "fhmmi-causal"
     np.testing.assert_array_equal(tracks.values, z * 50.0)          # std 50, mean 0
     assert np.all(np.diff(tracks.times) == pytest.approx(features.STEP_S))
