@@ -82,4 +82,5 @@ def test_rhubarb_falls_back_as_avmap_synthesize_does(toy, tmp_path, capsys):
     modelset.write_checksums(ms.directory)
     out = tmp_path / "cues.tsv"
     assert rhubarb_cli.main(["--models", str(ms.directory), "-o", str(out), str(wav)]) == 0
-    assert out.read_text().strip() and f"synthesising with {methods.PAPER}" in capsys.readouterr().err
+    assert out.read_text().strip()
+    assert f"synthesising with {methods.PAPER}" in capsys.readouterr().err

@@ -9,7 +9,6 @@ waits.
 """
 from __future__ import annotations
 
-
 import numpy as np
 
 from avmap.frontend import encoders, features, windows
@@ -26,11 +25,12 @@ class StreamingSynthesizer:
     bank: the subsets' models; norm: the front end's normalisation statistics
     ({"columns", "mean", "std"}); rate: audio sample rate in Hz; method: one of
     :data:`avmap.synthesis.methods.STREAMABLE`; hybrid: the model set's
-    :class:`avmap.synthesis.hybrid.Hybrid` (needed by the fhmmi-hybrid methods); on_frame: called as on_frame(t, audio window (length, Da)) as frame t becomes
-    final, with the standardised audio window centred on it (edges repeated), e.g. for a
-    classifier of the frame's mouth shape; adapt_voice: adapt to the voice as it listens
-    (:class:`avmap.synthesis.fmllr.RunningVoice`). :meth:`push` takes mono float samples and returns
-    the new frames as (frame index, FAP values (Dv,) in FAPU); :meth:`flush` ends the
+    :class:`avmap.synthesis.hybrid.Hybrid` (needed by the fhmmi-hybrid methods); on_frame:
+    called as on_frame(t, audio window (length, Da)) as frame t becomes final, with the
+    standardised audio window centred on it (edges repeated), e.g. for a classifier of the
+    frame's mouth shape; adapt_voice: adapt to the voice as it listens
+    (:class:`avmap.synthesis.fmllr.RunningVoice`). :meth:`push` takes mono float samples and
+    returns the new frames as (frame index, FAP values (Dv,) in FAPU); :meth:`flush` ends the
     utterance. The voice score covers the last :data:`VOICE_FRAMES` frames, so a stream that
     runs for hours keeps bounded memory.
     """
