@@ -73,6 +73,7 @@ rule hybrid:
         meta=expand(f"{RESULTS}/models/shard{{shard}}.json", shard=range(N_SHARDS)),
         manifest=f"{RESULTS}/models/manifest.json",
         regression=f"{RESULTS}/models/expert_{config['synthesis']['hybrid_expert']}.npz",
+        assignments=f"{RESULTS}/clusters/assignments.parquet",
     output:
         npz=f"{RESULTS}/models/hybrid.npz",
         meta=f"{RESULTS}/models/hybrid.json",
@@ -81,14 +82,17 @@ rule hybrid:
     benchmark:
         f"{LOGS}/benchmarks/hybrid.tsv"
     priority: 1
+    threads: 2
     conda:
         "../envs/avmap.yaml"
     resources:
         mem_mb=frames_mem_mb,
-        runtime=30,
+        runtime=60,
     params:
         synthesis=config["synthesis"],
+        fhmm=config["fhmm"],
         window=config["clustering"]["window"],
+        n_shards=N_SHARDS,
     script:
         "../scripts/hybrid.py"
 

@@ -547,6 +547,14 @@ properties:
           the window regression''s'
         minimum: 1
         default: 32
+      hybrid_folds:
+        type: integer
+        description: 'folds by source take over which the FHMMs are trained again for the
+          calibration: each calibration utterance is inverted by the subsets trained without
+          its fold, so that the trust measures audio the FHMMs have not heard; 1: by the
+          models trained on it (the in-sample errors, too small)'
+        minimum: 1
+        default: 5
       hybrid_expert:
         type: string
         description: the window regression the fhmmi-hybrid methods fuse the FHMM inversion

@@ -1,11 +1,14 @@
 import sys
 from pathlib import Path
 
+import pandas as pd
+
 sys.path.insert(0, str(Path(__file__).parent))
 import _frames  # noqa: E402
 import _log  # noqa: E402
 
 from avmap.app import modelset  # noqa: E402
+from avmap.model import training  # noqa: E402
 from avmap.synthesis import hybrid, synthesize  # noqa: E402
 
 _log.setup(snakemake)
@@ -15,9 +18,19 @@ st = ms.standardiser
 regression = hybrid.WindowRegression.load(snakemake.input.regression, ms.window,
                                           len(st.audio_columns), len(st.visual_columns))
 cfg = synthesize.SynthesisConfig.from_dict(snakemake.params.synthesis)
-fitted = hybrid.calibrate(ms.bank, _frames.training_frames(snakemake), cfg, regression,
-                          ms.window, cfg.hybrid_calibration)
+fs = _frames.training_frames(snakemake)
+held_out, how = None, "in-sample"
+if cfg.hybrid_folds > 1:
+    fold, banks, sizes = training.held_out_banks(
+        fs, pd.read_parquet(snakemake.input.assignments),
+        training.FhmmConfig.from_dict(snakemake.params.fhmm), ms.window,
+        snakemake.params.n_shards, cfg.hybrid_folds, snakemake.threads)
+    held_out = fold, banks
+    how = (f"held out, {len(banks)} folds by source take (subsets per fold "
+           f"{sizes} of {len(ms.models)})")
+fitted = hybrid.calibrate(ms.bank, fs, cfg, regression, ms.window, cfg.hybrid_calibration,
+                          held_out)
 fitted.save(Path(snakemake.output.npz).parent)
 _log.progress(snakemake, f"hybrid: window {regression.kind} expert, penalty "
-                         f"{regression.alpha:g}; FHMM precision trust "
+                         f"{regression.alpha:g}; FHMM precision trust ({how}) "
                          f"{fitted.trust.round(3).tolist()}")

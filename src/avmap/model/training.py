@@ -7,10 +7,12 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 import pandas as pd
+from joblib import delayed
 
-from avmap import settings
+from avmap import parallel, settings
 from avmap.frontend import windows
-from avmap.model import fhmm
+from avmap.model import fhmm, network
+from avmap.model.bank import ModelBank
 
 log = logging.getLogger(__name__)
 
@@ -144,6 +146,36 @@ def train_shard(fs: windows.FrameSet, assignments: pd.DataFrame, shard: int,
         log.info("shard %d: subset %d (%d windows) %s%s in %.2f s", shard, subset, len(rows),
                  row["status"], " (MAP)" if vc in pooled else "", row["seconds"])
     return models, pd.DataFrame(qc)
+
+
+def held_out_banks(fs: windows.FrameSet, assignments: pd.DataFrame, cfg: FhmmConfig,
+                   length: int = 13, n_shards: int = 1, n_folds: int = 5, jobs: int = 1):
+    """Cross-fitted subsets: for each of ``n_folds`` folds of the training takes by source take
+    (:func:`avmap.model.network.folds` of :meth:`avmap.frontend.windows.FrameSet.source_ids`:
+    a take with its augmented copies), every subset's Fused HMM trained as
+    :func:`train_shard` trains it, on the windows of the other folds' takes alone. The subsets
+    are the whole set's (its visual classes and audio sub-classes, not clustered again); a
+    subset with fewer than 2 windows outside a fold is missing from that fold's bank.
+
+    Returns (the fold of each utterance of ``fs`` (U,), [one ModelBank per fold], [subsets
+    each fold's bank holds]); ``jobs`` processes train the folds' shards.
+    """
+    fold = network.folds(fs.source_ids(), n_folds)
+    of_take = pd.Series(fold, index=fs.utterances)
+    fold_rows = []
+    for f in range(fold.max() + 1):
+        rows = assignments[assignments["utterance"].map(of_take) != f]
+        fold_rows.append(rows[rows.groupby("subset")["subset"].transform("size") >= 2])
+    done = iter(parallel.ordered((delayed(train_shard)(fs, rows, s, cfg, length, n_shards)
+                                  for rows in fold_rows for s in range(n_shards)), jobs))
+    banks, sizes = [], []
+    for _rows in fold_rows:
+        models = {}
+        for _shard in range(n_shards):
+            models.update(next(done)[0])
+        banks.append(ModelBank.from_models(models))
+        sizes.append(len(models))
+    return fold, banks, sizes
 
 
 def summarise(shard_qc: list[pd.DataFrame], cluster_qc: pd.DataFrame) -> pd.DataFrame:

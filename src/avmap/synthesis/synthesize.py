@@ -39,6 +39,7 @@ class SynthesisConfig:
     n_best: int = 3
     subset_scale: float = 0.02
     hybrid_calibration: int = 32
+    hybrid_folds: int = 5
     hybrid_expert: str = "mlp"
 
     @classmethod
