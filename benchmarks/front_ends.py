@@ -3,7 +3,9 @@ method's ACC with its 95 % interval (results/metrics_ci.csv: a bootstrap over th
 split, and each run's difference to the first.
 
     python benchmarks/front_ends.py --runs mfcc=RUN1/results whisper-base=RUN2/results
-        [--methods fhmmi-hybrid-trajectory ridge ...] [--record]
+        [--methods fhmmi-hybrid-trajectory ridge ...] [--per-speaker] [--record]
+
+``--per-speaker``: also each method's mean ACC on each held-out speaker's takes alone.
 
 A run is ``benchmarks/pipeline.py --workdir DIR [--set frontend.audio=whisper-base]``.
 """
@@ -15,6 +17,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 import _record  # noqa: E402
 
 import pandas as pd  # noqa: E402
+
+from avmap.evaluation import scoring  # noqa: E402
 
 #: The methods of the default set and the honest baselines beside them.
 CORE = ("fhmmi-hybrid-trajectory", "gmm-mlpg", "expert-trajectory", "mlp", "ridge",
@@ -43,19 +47,39 @@ def table(runs: dict[str, Path], methods) -> pd.DataFrame:
     return pd.DataFrame(rows).set_index("method")
 
 
+def per_speaker(results: Path, methods) -> pd.DataFrame:
+    """Mean ACC over FAPs (:func:`avmap.evaluation.scoring.metrics`) of each of ``methods``
+    on each speaker's takes of each split, one row per split and speaker."""
+    results = Path(results)
+    truth = pd.concat([pd.read_parquet(p) for p in sorted((results / "frames").glob("*.parquet"))],
+                      ignore_index=True)
+    truth = truth[truth["split"].isin(SPLITS)]
+    truth["split"] = truth["split"] + " " + truth["speaker"]
+    faps = [c for c in truth.columns if c.startswith("fap")]
+    preds = pd.concat([pd.read_parquet(p) for p in sorted((results / "synthesis").glob("*.parquet"))],
+                      ignore_index=True)
+    m = scoring.metrics(preds[preds["method"].isin(methods)], truth, faps)
+    t = m[m["fap"] == "mean"].pivot(index="split", columns="method", values="acc")
+    return t[[c for c in methods if c in t.columns]].round(3)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--runs", nargs="+", required=True, metavar="NAME=RESULTS")
     ap.add_argument("--methods", nargs="+", default=list(CORE))
+    ap.add_argument("--per-speaker", action="store_true")
     args = ap.parse_args()
     runs = dict(r.split("=", 1) for r in args.runs)
-    with _record.recorded(Path(__file__).stem):
-        t = table(runs, args.methods)
-        for s in SPLITS:
-            cols = [c for c in t.columns if c.endswith(f" {s}")]
-            print(f"\n{s}:")
-            print(t[cols].to_markdown(disable_numparse=True))
+    t = table(runs, args.methods)
+    for s in SPLITS:
+        cols = [c for c in t.columns if c.endswith(f" {s}")]
+        print(f"\n{s}:")
+        print(t[cols].to_markdown(disable_numparse=True))
+    for name, d in runs.items() if args.per_speaker else ():
+        print(f"\n{name}, per speaker:")
+        print(per_speaker(d, args.methods).to_markdown())
 
 
 if __name__ == "__main__":
-    main()
+    with _record.recorded(Path(__file__).stem):
+        main()

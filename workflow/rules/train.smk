@@ -82,9 +82,9 @@ rule hybrid:
     benchmark:
         f"{LOGS}/benchmarks/hybrid.tsv"
     priority: 1
-    threads: 2
     conda:
         "../envs/avmap.yaml"
+    threads: 2
     resources:
         mem_mb=frames_mem_mb,
         runtime=60,
