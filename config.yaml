@@ -96,7 +96,7 @@ synthesis:
   n_best: 3                # fhmmi-soft-*: candidate subsets per window, mixed by posterior
   subset_scale: 0.02       # their posterior: softmax(subset_scale x window Viterbi score)
   hybrid_calibration: 32   # fhmmi-hybrid-*: training utterances calibrating the FHMM precisions
-  hybrid_folds: 5          # ... each inverted by FHMMs trained without its fold (1: in-sample)
+  hybrid_folds: 5          # ... one fold of this many, inverted by FHMMs trained without it (1: in-sample)
   hybrid_expert: mlp       # fhmmi-hybrid-*: the window regression fused with: mlp or ridge
 
 baselines:

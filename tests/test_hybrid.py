@@ -204,42 +204,39 @@ def _two_subsets(fs: windows.FrameSet):
     return a.assign(visual_class=a["subset"], audio_class=0, **{"pass": 1})
 
 
-def test_held_out_banks_train_each_fold_without_its_takes_or_their_copies():
+def test_the_held_out_bank_trains_without_the_held_out_takes_or_their_copies():
     rng = np.random.default_rng(5)
     audio, visual, _ = draw(120, rng)
     fs = _utterances(audio, visual)
     fs.sources = ["u0", "u0", "u2", "u3", "u4", "u5"]      # u1: an augmented copy of u0
     assignments = _two_subsets(fs)
     cfg = training.FhmmConfig(n_iter=3, n_segmental=1)
-    fold, banks, sizes = training.held_out_banks(fs, assignments, cfg, 13, n_folds=2)
-    np.testing.assert_array_equal(fold, [0, 0, 1, 0, 1, 0])   # a take with its copy
-    # subset 1 learnt only from u1, held out with u0 in fold 0: missing from fold 0's bank
-    assert list(banks[0].subsets) == [0] and list(banks[1].subsets) == [0, 1]
-    assert sizes == [1, 2]
-    # each fold's subset 0: the model trained on the other fold's windows alone
-    for f in (0, 1):
-        outside = assignments[(assignments["subset"] == 0)
-                              & assignments["utterance"].isin(np.array(fs.utterances)[fold != f])]
-        model = cfg.estimator(0).fit(*training.subset_windows(fs, outside, 13))
-        np.testing.assert_array_equal(banks[f].a_means[0], ModelBank.from_models(
-            {0: model}).a_means[0])
+    held, bank = training.held_out_bank(fs, assignments, cfg, 13, n_folds=2)
+    np.testing.assert_array_equal(held, [0, 1, 3, 5])       # fold 0: u0 with its copy u1
+    # subset 1 learnt only from u1, a copy of a held-out take: missing from the bank
+    assert list(bank.subsets) == [0]
+    # subset 0: the model trained on the other takes' windows alone
+    outside = assignments[(assignments["subset"] == 0)
+                          & assignments["utterance"].isin(["u2", "u4"])]
+    model = cfg.estimator(0).fit(*training.subset_windows(fs, outside, 13))
+    np.testing.assert_array_equal(bank.a_means[0], ModelBank.from_models({0: model}).a_means[0])
 
 
-def test_a_held_out_calibration_inverts_each_take_with_the_models_of_its_fold():
+def test_a_held_out_calibration_inverts_only_the_held_out_takes_with_the_held_out_bank():
     rng = np.random.default_rng(6)
     audio, visual, _ = draw(120, rng)
     fs = _utterances(audio, visual)
     cfg = synthesize.SynthesisConfig()
-    fold, banks, _ = training.held_out_banks(fs, _two_subsets(fs), training.FhmmConfig(
+    held, bank = training.held_out_bank(fs, _two_subsets(fs), training.FhmmConfig(
         n_iter=3, n_segmental=1), 13, n_folds=3)
     reg = hybrid.Hybrid.random(3, 2).regression
     full = ModelBank.from_models({0: fhmm.FusedHMM(n_iter=3, random_state=0).fit(
         audio, visual)})
-    h = hybrid.calibrate(full, fs, cfg, reg, 13, max_utterances=6, held_out=(fold, banks))
+    h = hybrid.calibrate(bank, fs, cfg, reg, 13, max_utterances=6, among=held)
     prec, err = [], []
-    for i in range(6):
+    for i in held:
         c = windows.valid_centres(fs.valid[i], 13)
-        *_, p, e = hybrid.soft_errors(banks[fold[i]], fs.audio[i], fs.visual[i], c, cfg, 13)
+        *_, p, e = hybrid.soft_errors(bank, fs.audio[i], fs.visual[i], c, cfg, 13)
         prec.append(p)
         err.append(e)
     np.testing.assert_allclose(h.trust, hybrid.calibration(np.concatenate(prec),

@@ -549,10 +549,10 @@ properties:
         default: 32
       hybrid_folds:
         type: integer
-        description: 'folds by source take over which the FHMMs are trained again for the
-          calibration: each calibration utterance is inverted by the subsets trained without
-          its fold, so that the trust measures audio the FHMMs have not heard; 1: by the
-          models trained on it (the in-sample errors, too small)'
+        description: 'the calibration takes are one fold of this many, by source take, and the
+          FHMMs that invert them are trained again without that fold, so that the trust
+          measures audio the FHMMs have not heard; 1: every training take may calibrate,
+          inverted by the models trained on it (the in-sample errors, too small)'
         minimum: 1
         default: 5
       hybrid_expert:

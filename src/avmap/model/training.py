@@ -148,34 +148,27 @@ def train_shard(fs: windows.FrameSet, assignments: pd.DataFrame, shard: int,
     return models, pd.DataFrame(qc)
 
 
-def held_out_banks(fs: windows.FrameSet, assignments: pd.DataFrame, cfg: FhmmConfig,
-                   length: int = 13, n_shards: int = 1, n_folds: int = 5, jobs: int = 1):
-    """Cross-fitted subsets: for each of ``n_folds`` folds of the training takes by source take
-    (:func:`avmap.model.network.folds` of :meth:`avmap.frontend.windows.FrameSet.source_ids`:
-    a take with its augmented copies), every subset's Fused HMM trained as
-    :func:`train_shard` trains it, on the windows of the other folds' takes alone. The subsets
-    are the whole set's (its visual classes and audio sub-classes, not clustered again); a
-    subset with fewer than 2 windows outside a fold is missing from that fold's bank.
+def held_out_bank(fs: windows.FrameSet, assignments: pd.DataFrame, cfg: FhmmConfig,
+                  length: int = 13, n_shards: int = 1, n_folds: int = 5, jobs: int = 1):
+    """Subsets that have not heard one fold of the training takes: of ``n_folds`` folds by
+    source take (:func:`avmap.model.network.folds` of
+    :meth:`avmap.frontend.windows.FrameSet.source_ids`: a take with its augmented copies), the
+    first is held out and every subset's Fused HMM trained as :func:`train_shard` trains it,
+    on the other folds' windows alone. The subsets are the whole set's (its visual classes and
+    audio sub-classes, not clustered again); a subset with fewer than 2 windows outside the
+    fold is missing from the bank.
 
-    Returns (the fold of each utterance of ``fs`` (U,), [one ModelBank per fold], [subsets
-    each fold's bank holds]); ``jobs`` processes train the folds' shards.
+    Returns (the held-out utterances' indices into ``fs``, their ModelBank); ``jobs``
+    processes train the shards.
     """
-    fold = network.folds(fs.source_ids(), n_folds)
-    of_take = pd.Series(fold, index=fs.utterances)
-    fold_rows = []
-    for f in range(fold.max() + 1):
-        rows = assignments[assignments["utterance"].map(of_take) != f]
-        fold_rows.append(rows[rows.groupby("subset")["subset"].transform("size") >= 2])
-    done = iter(parallel.ordered((delayed(train_shard)(fs, rows, s, cfg, length, n_shards)
-                                  for rows in fold_rows for s in range(n_shards)), jobs))
-    banks, sizes = [], []
-    for _rows in fold_rows:
-        models = {}
-        for _shard in range(n_shards):
-            models.update(next(done)[0])
-        banks.append(ModelBank.from_models(models))
-        sizes.append(len(models))
-    return fold, banks, sizes
+    held = np.flatnonzero(network.folds(fs.source_ids(), n_folds) == 0)
+    rows = assignments[~assignments["utterance"].isin([fs.utterances[i] for i in held])]
+    rows = rows[rows.groupby("subset")["subset"].transform("size") >= 2]
+    models = {}
+    for trained, _ in parallel.ordered((delayed(train_shard)(fs, rows, s, cfg, length, n_shards)
+                                        for s in range(n_shards)), jobs):
+        models.update(trained)
+    return held, ModelBank.from_models(models)
 
 
 def summarise(shard_qc: list[pd.DataFrame], cluster_qc: pd.DataFrame) -> pd.DataFrame:

@@ -206,26 +206,26 @@ def calibration(prec: np.ndarray, errors: np.ndarray) -> np.ndarray:
 
 
 def calibrate(bank, fs: windows.FrameSet, cfg, regression: WindowRegression,
-              length: int = 13, max_utterances: int = 32, held_out=None) -> Hybrid:
+              length: int = 13, max_utterances: int = 32, among=None) -> Hybrid:
     """The hybrid of ``regression`` calibrated on at most ``max_utterances`` training
     utterances of ``fs`` (an even stride): trust (:func:`calibration`) from the soft
     inversion's errors on every valid window; then, with it, the delta precisions
     (:func:`delta_precision`) of the fused windows and of the regression's alone.
 
-    bank: the subsets' models (:class:`avmap.model.bank.ModelBank`); cfg: the synthesis
-    settings (:class:`avmap.synthesis.synthesize.SynthesisConfig`); held_out: None (each
-    utterance is inverted by ``bank``, which trained on it), or (the fold of each utterance
-    (U,), [a bank per fold]) of :func:`avmap.model.training.held_out_banks`: each is
-    inverted by the subsets that did not train on it, so that the trust measures the errors
-    of audio the FHMMs have not seen.
+    bank: the subsets' models (:class:`avmap.model.bank.ModelBank`) that invert them; cfg:
+    the synthesis settings (:class:`avmap.synthesis.synthesize.SynthesisConfig`); among: the
+    indices of the utterances to draw from (default: all). With the subsets of
+    :func:`avmap.model.training.held_out_bank` and its held-out utterances, the trust
+    measures the errors of audio the FHMMs have not heard; with the set's own, the in-sample
+    errors (too small: the models trained on those utterances).
     """
+    among = np.arange(len(fs.audio)) if among is None else np.asarray(among)
     soft, prec, err = [], [], []
-    for i in network.even_stride(len(fs.audio), max_utterances):
+    for i in among[network.even_stride(len(among), max_utterances)]:
         centres = windows.valid_centres(fs.valid[i], length)
         if not len(centres):
             continue
-        inverting = bank if held_out is None else held_out[1][held_out[0][i]]
-        mean, p, p_at, err_at = soft_errors(inverting, fs.audio[i], fs.visual[i], centres, cfg,
+        mean, p, p_at, err_at = soft_errors(bank, fs.audio[i], fs.visual[i], centres, cfg,
                                             length)
         soft.append((i, regression.prior(windows.pad_edges(fs.audio[i], length // 2)),
                      mean, p))
