@@ -58,21 +58,6 @@ def fast_exp(x):
 
 
 @njit(cache=True, nogil=True)
-def logsumexp_1d(v):
-    """log(sum(exp(v))) of a vector, without temporaries."""
-    m = -np.inf
-    for x in v:
-        m = max(m, x)
-    if m == -np.inf:
-        return m
-    acc = 0.0
-    for x in v:
-        if x > -np.inf:
-            acc += np.exp(x - m)
-    return m + np.log(acc)
-
-
-@njit(cache=True, nogil=True)
 def normalise(v):
     """Turn log-weights v into their normalised exponentials in place.
 
@@ -140,6 +125,24 @@ def _viterbi(emis, t, s, logstart, logtrans, length, delta, new, back):
                 back[j, b] = arg
         delta[:] = new
     return delta.max()
+
+
+@njit(cache=True, nogil=True)
+def window_viterbi(logstart, logtrans, logb):
+    """:func:`viterbi`'s paths (N, W) and log-likelihoods (N,) of N windows of state
+    log-likelihoods logb (N, W, K): each window the recursion of :func:`_viterbi` as a
+    one-subset bank (ties to the lowest state, as numpy's argmax)."""
+    n, w, k = logb.shape
+    start, trans = logstart.reshape(1, k), logtrans.reshape(1, k, k)
+    delta, new, back = np.empty(k), np.empty(k), np.zeros((w, k), np.int64)
+    loglik, paths = np.empty(n), np.empty((n, w), np.int64)
+    for q in range(n):
+        loglik[q] = _viterbi(logb[q].reshape(w, 1, k), 0, 0, start, trans, w, delta, new,
+                             back)
+        paths[q, w - 1] = np.argmax(delta)
+        for j in range(w - 1, 0, -1):
+            paths[q, j - 1] = back[j, paths[q, j]]
+    return loglik, paths
 
 
 @njit(cache=True, nogil=True)
@@ -407,25 +410,40 @@ def forward_backward_scaled(start, trans, logm, acc, alpha, beta, b, scale, xi):
 
 
 @njit(cache=True, nogil=True)
-def forward_backward_log(logstart, logtrans, logb, alpha, beta, xi):
-    """Forward-backward in log space; leaves the state posteriors in alpha, adds the summed
-    transition posteriors to xi (K, K) (shape (0, 0): not wanted), returns loglik."""
+def log_passes(logstart, logtrans, logb, alpha, beta):
+    """The log-space forward and backward variables of one window, into alpha and beta (W, K),
+    from the state log-likelihoods logb (W, K) under logstart (K,) and logtrans (K, K); returns
+    the window's log-likelihood. Each sum over states is a left-to-right chain of logaddexp, as
+    numpy's ``np.logaddexp.reduce`` does it (equal to it bit for bit)."""
     w, k = logb.shape
-    tmp = np.empty(k)
     for i in range(k):
         alpha[0, i] = logstart[i] + logb[0, i]
-    for t in range(1, w):
-        for j in range(k):
-            for i in range(k):
-                tmp[i] = alpha[t - 1, i] + logtrans[i, j]
-            alpha[t, j] = logsumexp_1d(tmp) + logb[t, j]
+    for j in range(1, w):
+        for b in range(k):
+            acc = alpha[j - 1, 0] + logtrans[0, b]
+            for a in range(1, k):
+                acc = np.logaddexp(acc, alpha[j - 1, a] + logtrans[a, b])
+            alpha[j, b] = acc + logb[j, b]
     beta[w - 1] = 0.0
-    for t in range(w - 2, -1, -1):
-        for i in range(k):
-            for j in range(k):
-                tmp[j] = logtrans[i, j] + logb[t + 1, j] + beta[t + 1, j]
-            beta[t, i] = logsumexp_1d(tmp)
-    loglik = logsumexp_1d(alpha[w - 1])
+    for j in range(w - 2, -1, -1):
+        for a in range(k):
+            acc = logtrans[a, 0] + (logb[j + 1, 0] + beta[j + 1, 0])
+            for b in range(1, k):
+                acc = np.logaddexp(acc, logtrans[a, b] + (logb[j + 1, b] + beta[j + 1, b]))
+            beta[j, a] = acc
+    acc = alpha[w - 1, 0]
+    for i in range(1, k):
+        acc = np.logaddexp(acc, alpha[w - 1, i])
+    return acc
+
+
+@njit(cache=True, nogil=True)
+def forward_backward_log(logstart, logtrans, logb, alpha, beta, xi):
+    """Forward-backward in log space (:func:`log_passes`); leaves the state posteriors in
+    alpha, adds the summed transition posteriors to xi (K, K) (shape (0, 0): not wanted),
+    returns loglik."""
+    w, k = logb.shape
+    loglik = log_passes(logstart, logtrans, logb, alpha, beta)
     if xi.shape[0] > 0:
         for t in range(w - 1):
             for i in range(k):
@@ -475,34 +493,12 @@ def log_space_posteriors(logstart, logtrans, logm, acc, logb, alpha, beta, xi):
 def log_forward_backward(logstart, logtrans, logb):
     """Log-space forward and backward variables (N, W, K) of N windows of state
     log-likelihoods logb (N, W, K) under logstart (K,) and logtrans (K, K), and their
-    log-likelihoods (N,): :func:`avmap.model.hmm.forward_backward`'s recursions, each sum over
-    states a left-to-right chain of logaddexp as numpy's reduction does it (equal to it bit
-    for bit), without its (N, K, K) temporaries."""
+    log-likelihoods (N,): :func:`log_passes` of each window."""
     n, w, k = logb.shape
     alpha, beta = np.empty((n, w, k)), np.zeros((n, w, k))
     loglik = np.empty(n)
-    tail = np.empty(k)
     for q in range(n):
-        for i in range(k):
-            alpha[q, 0, i] = logstart[i] + logb[q, 0, i]
-        for j in range(1, w):
-            for b in range(k):
-                acc = alpha[q, j - 1, 0] + logtrans[0, b]
-                for a in range(1, k):
-                    acc = np.logaddexp(acc, alpha[q, j - 1, a] + logtrans[a, b])
-                alpha[q, j, b] = acc + logb[q, j, b]
-        for j in range(w - 2, -1, -1):
-            for b in range(k):
-                tail[b] = logb[q, j + 1, b] + beta[q, j + 1, b]
-            for a in range(k):
-                acc = logtrans[a, 0] + tail[0]
-                for b in range(1, k):
-                    acc = np.logaddexp(acc, logtrans[a, b] + tail[b])
-                beta[q, j, a] = acc
-        acc = alpha[q, w - 1, 0]
-        for i in range(1, k):
-            acc = np.logaddexp(acc, alpha[q, w - 1, i])
-        loglik[q] = acc
+        loglik[q] = log_passes(logstart, logtrans, logb[q], alpha[q], beta[q])
     return loglik, alpha, beta
 
 
@@ -705,17 +701,7 @@ def forward_backward(logstart: np.ndarray, logtrans: np.ndarray, logb: np.ndarra
 
 def viterbi(logstart: np.ndarray, logtrans: np.ndarray, logb: np.ndarray):
     """Most likely state paths of N windows at once: logb (N, W, K) state log-likelihoods,
-    logstart (K,), logtrans (K, K). Returns (log-likelihoods (N,), paths (N, W))."""
-    n, w, k = logb.shape
-    back = np.zeros((n, w, k), dtype=np.intp)
-    delta = logstart + logb[:, 0]
-    for j in range(1, w):
-        cand = delta[:, :, None] + logtrans                              # (N, K from, K to)
-        back[:, j] = cand.argmax(axis=1)
-        delta = np.take_along_axis(cand, back[:, j, None], axis=1)[:, 0] + logb[:, j]
-    path = np.empty((n, w), dtype=np.intp)
-    path[:, -1] = delta.argmax(axis=1)
-    rows = np.arange(n)
-    for j in range(w - 1, 0, -1):
-        path[:, j - 1] = back[rows, j, path[:, j]]
-    return delta[rows, path[:, -1]], path
+    logstart (K,), logtrans (K, K). Returns (log-likelihoods (N,), paths (N, W)):
+    :func:`_viterbi` of each window (compiled: :func:`window_viterbi`)."""
+    c = lambda a: np.ascontiguousarray(a, dtype=np.float64)
+    return window_viterbi(c(logstart), c(logtrans), c(logb))
