@@ -47,7 +47,8 @@ def run_table(results: Path, splits) -> pd.DataFrame:
     """One row per split: the two mean standardised squared errors, and the trust."""
     ms = modelset.open_model_set(results / "models")
     hyb, st = ms.hybrid(), ms.standardiser
-    frames = pd.concat([pd.read_parquet(p) for p in sorted((results / "frames").glob("*.parquet"))],
+    frames = pd.concat([pd.read_parquet(p)
+                        for p in sorted((results / "frames").glob("*.parquet"))],
                        ignore_index=True)
     rows = []
     for split in splits:

@@ -51,12 +51,14 @@ def per_speaker(results: Path, methods) -> pd.DataFrame:
     """Mean ACC over FAPs (:func:`avmap.evaluation.scoring.metrics`) of each of ``methods``
     on each speaker's takes of each split, one row per split and speaker."""
     results = Path(results)
-    truth = pd.concat([pd.read_parquet(p) for p in sorted((results / "frames").glob("*.parquet"))],
+    truth = pd.concat([pd.read_parquet(p)
+                       for p in sorted((results / "frames").glob("*.parquet"))],
                       ignore_index=True)
     truth = truth[truth["split"].isin(SPLITS)]
     truth["split"] = truth["split"] + " " + truth["speaker"]
     faps = [c for c in truth.columns if c.startswith("fap")]
-    preds = pd.concat([pd.read_parquet(p) for p in sorted((results / "synthesis").glob("*.parquet"))],
+    preds = pd.concat([pd.read_parquet(p)
+                       for p in sorted((results / "synthesis").glob("*.parquet"))],
                       ignore_index=True)
     m = scoring.metrics(preds[preds["method"].isin(methods)], truth, faps)
     t = m[m["fap"] == "mean"].pivot(index="split", columns="method", values="acc")

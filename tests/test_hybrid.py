@@ -226,13 +226,14 @@ def test_a_held_out_calibration_inverts_only_the_held_out_takes_with_the_held_ou
     rng = np.random.default_rng(6)
     audio, visual, _ = draw(120, rng)
     fs = _utterances(audio, visual)
-    cfg = synthesize.SynthesisConfig()
-    held, bank = training.held_out_bank(fs, _two_subsets(fs), training.FhmmConfig(
-        n_iter=3, n_segmental=1), 13, n_folds=3)
+    assignments, fhmm_cfg = _two_subsets(fs), training.FhmmConfig(n_iter=3, n_segmental=1)
+    cfg = synthesize.SynthesisConfig(hybrid_folds=3, hybrid_calibration=6)
     reg = hybrid.Hybrid.random(3, 2).regression
     full = ModelBank.from_models({0: fhmm.FusedHMM(n_iter=3, random_state=0).fit(
         audio, visual)})
-    h = hybrid.calibrate(bank, fs, cfg, reg, 13, max_utterances=6, among=held)
+    h, how = hybrid.held_out_calibration(full, fs, cfg, reg, assignments, fhmm_cfg, 13)
+    held, bank = training.held_out_bank(fs, assignments, fhmm_cfg, 13, n_folds=3)
+    assert how.startswith("held out: 2 takes") and list(held) == [0, 3]
     prec, err = [], []
     for i in held:
         c = windows.valid_centres(fs.valid[i], 13)
@@ -241,5 +242,13 @@ def test_a_held_out_calibration_inverts_only_the_held_out_takes_with_the_held_ou
         err.append(e)
     np.testing.assert_allclose(h.trust, hybrid.calibration(np.concatenate(prec),
                                                            np.concatenate(err)))
-    # the in-sample trust differs: the full bank trained on these takes
-    assert not np.allclose(hybrid.calibrate(full, fs, cfg, reg, 13, 6).trust, h.trust)
+    # in-sample: with hybrid_folds 1, or when every take is one source's copy
+    in_sample = hybrid.calibrate(full, fs, cfg, reg, 13, 6)
+    assert not np.allclose(in_sample.trust, h.trust)
+    for fold_cfg, sources in ((synthesize.SynthesisConfig(hybrid_folds=1, hybrid_calibration=6),
+                               fs.sources), (cfg, ["u0"] * 6)):
+        fs.sources = list(sources)
+        h1, how = hybrid.held_out_calibration(full, fs, fold_cfg, reg, assignments, fhmm_cfg,
+                                              13)
+        assert how.startswith("in-sample")
+        np.testing.assert_array_equal(h1.trust, in_sample.trust)

@@ -18,16 +18,11 @@ st = ms.standardiser
 regression = hybrid.WindowRegression.load(snakemake.input.regression, ms.window,
                                           len(st.audio_columns), len(st.visual_columns))
 cfg = synthesize.SynthesisConfig.from_dict(snakemake.params.synthesis)
-fs = _frames.training_frames(snakemake)
-bank, among, how = ms.bank, None, "in-sample"
-if cfg.hybrid_folds > 1:
-    among, bank = training.held_out_bank(
-        fs, pd.read_parquet(snakemake.input.assignments),
-        training.FhmmConfig.from_dict(snakemake.params.fhmm), ms.window,
-        snakemake.params.n_shards, cfg.hybrid_folds, snakemake.threads)
-    how = (f"held out: {len(among)} takes of 1 fold in {cfg.hybrid_folds}, inverted by "
-           f"{len(bank.subsets)} of the {len(ms.models)} subsets trained without them")
-fitted = hybrid.calibrate(bank, fs, cfg, regression, ms.window, cfg.hybrid_calibration, among)
+fitted, how = hybrid.held_out_calibration(
+    ms.bank, _frames.training_frames(snakemake), cfg, regression,
+    pd.read_parquet(snakemake.input.assignments),
+    training.FhmmConfig.from_dict(snakemake.params.fhmm), ms.window, snakemake.params.n_shards,
+    snakemake.threads)
 fitted.save(Path(snakemake.output.npz).parent)
 _log.progress(snakemake, f"hybrid: window {regression.kind} expert, penalty "
                          f"{regression.alpha:g}; FHMM precision trust ({how}) "

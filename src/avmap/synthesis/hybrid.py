@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from avmap.frontend import windows
-from avmap.model import files, network
+from avmap.model import files, network, training
 from avmap.synthesis import synthesize, trajectory
 
 FILE = "hybrid.npz"
@@ -238,6 +238,24 @@ def calibrate(bank, fs: windows.FrameSet, cfg, regression: WindowRegression,
     return Hybrid(regression, trust,
                   delta_precision(fs, [(i, fuse(m, trust * p, r, q)[0]) for i, r, m, p in soft]),
                   delta_precision(fs, [(i, r) for i, r, _, _ in soft]))
+
+
+def held_out_calibration(bank, fs: windows.FrameSet, cfg, regression: WindowRegression,
+                         assignments, fhmm_cfg, length: int = 13, n_shards: int = 1,
+                         jobs: int = 1) -> tuple[Hybrid, str]:
+    """:func:`calibrate` on held-out takes: one fold of ``cfg.hybrid_folds`` by source take,
+    inverted by the subsets trained again without it (:func:`avmap.model.training.held_out_bank`
+    of the subsets' ``assignments`` and ``fhmm_cfg``, ``n_shards`` shards in ``jobs``
+    processes); in-sample, by ``bank``, when ``cfg.hybrid_folds`` is 1 or ``fs`` has a
+    single source take. Returns the hybrid and how it was calibrated (a phrase for the log)."""
+    if cfg.hybrid_folds < 2 or fs.source_ids().max() == 0:
+        how = "in-sample" + ("" if cfg.hybrid_folds < 2 else ": one source take, none held out")
+        return calibrate(bank, fs, cfg, regression, length, cfg.hybrid_calibration), how
+    among, held_out = training.held_out_bank(fs, assignments, fhmm_cfg, length, n_shards,
+                                             cfg.hybrid_folds, jobs)
+    how = (f"held out: {len(among)} takes of 1 fold in {cfg.hybrid_folds}, inverted by "
+           f"{len(held_out.subsets)} of the {len(bank.subsets)} subsets trained without them")
+    return calibrate(held_out, fs, cfg, regression, length, cfg.hybrid_calibration, among), how
 
 
 def soft_errors(bank, audio: np.ndarray, visual: np.ndarray, centres: np.ndarray, cfg,
