@@ -14,6 +14,13 @@ def add_flags(ap, splits: list[str]) -> None:
     ap.add_argument("--manifest", help="the corpus manifest (default: the demo corpus's)")
 
 
+def tables(results, kind: str = "frames") -> pd.DataFrame:
+    """Every table of a finished run's ``results``/``kind`` (frames: the truth and the
+    features; synthesis: the methods' predictions) concatenated, in file order."""
+    return pd.concat([pd.read_parquet(p) for p in sorted((Path(results) / kind).glob("*.parquet"))],
+                     ignore_index=True)
+
+
 def open_run(args):
     """(model set, manifest path, its rows of ``args.splits``, every frame table of the run
     concatenated) of ``args.results``."""
@@ -21,6 +28,4 @@ def open_run(args):
     ms = modelset.open_model_set(results / "models")
     manifest = Path(args.manifest or results / "corpus" / "manifest.csv")
     rows = [r for r in corpus.read_manifest(manifest) if r.split in args.splits]
-    truth = pd.concat([pd.read_parquet(p) for p in sorted((results / "frames").glob("*.parquet"))],
-                      ignore_index=True)
-    return ms, manifest, rows, truth
+    return ms, manifest, rows, tables(results)

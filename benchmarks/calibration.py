@@ -15,6 +15,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
 import _record  # noqa: E402
+import _run  # noqa: E402
 
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
@@ -24,12 +25,6 @@ from avmap.frontend import windows  # noqa: E402
 from avmap.synthesis import synthesize  # noqa: E402
 
 
-def covering(frames: np.ndarray, length: int) -> np.ndarray:
-    """(T, W, ...) the frames (T, ...) each window centred on 0..T-1 covers, edges repeated."""
-    t = len(frames)
-    return frames[np.clip(np.arange(t)[:, None] - length // 2 + np.arange(length), 0, t - 1)]
-
-
 def take_errors(ms, hyb, audio: np.ndarray, visual: np.ndarray, valid: np.ndarray):
     """Sums of e^2 trust p (FHMM) and e^2 q (regression) over one take's valid window
     positions and FAPs, and their count: standardised audio (T, Da), FAPs (T, Dv)."""
@@ -37,7 +32,8 @@ def take_errors(ms, hyb, audio: np.ndarray, visual: np.ndarray, valid: np.ndarra
     src = synthesize.window_sources(ms.bank, windows.pad_edges(audio, w // 2), ms.synthesis,
                                     w, ("soft", "expert"), hyb)
     (mean, prec), prior = src["soft"], src["expert"][0]
-    truth, ok = covering(visual, w), covering(valid, w)
+    centred = lambda x: windows.stack(windows.pad_edges(x, w // 2), np.arange(len(x)) + w // 2, w)
+    truth, ok = centred(visual), centred(valid)
     fhmm = (hyb.trust * prec * (mean - truth) ** 2)[ok]
     expert = (hyb.regression.precision * (prior - truth) ** 2)[ok]
     return fhmm.sum(), expert.sum(), fhmm.size
@@ -47,9 +43,7 @@ def run_table(results: Path, splits) -> pd.DataFrame:
     """One row per split: the two mean standardised squared errors, and the trust."""
     ms = modelset.open_model_set(results / "models")
     hyb, st = ms.hybrid(), ms.standardiser
-    frames = pd.concat([pd.read_parquet(p)
-                        for p in sorted((results / "frames").glob("*.parquet"))],
-                       ignore_index=True)
+    frames = _run.tables(results)
     rows = []
     for split in splits:
         utts = frames.loc[frames["split"] == split, "utterance"].unique()

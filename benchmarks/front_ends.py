@@ -15,6 +15,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
 import _record  # noqa: E402
+import _run  # noqa: E402
 
 import pandas as pd  # noqa: E402
 
@@ -51,15 +52,11 @@ def per_speaker(results: Path, methods) -> pd.DataFrame:
     """Mean ACC over FAPs (:func:`avmap.evaluation.scoring.metrics`) of each of ``methods``
     on each speaker's takes of each split, one row per split and speaker."""
     results = Path(results)
-    truth = pd.concat([pd.read_parquet(p)
-                       for p in sorted((results / "frames").glob("*.parquet"))],
-                      ignore_index=True)
+    truth = _run.tables(results)
     truth = truth[truth["split"].isin(SPLITS)]
     truth["split"] = truth["split"] + " " + truth["speaker"]
     faps = [c for c in truth.columns if c.startswith("fap")]
-    preds = pd.concat([pd.read_parquet(p)
-                       for p in sorted((results / "synthesis").glob("*.parquet"))],
-                      ignore_index=True)
+    preds = _run.tables(results, "synthesis")
     m = scoring.metrics(preds[preds["method"].isin(methods)], truth, faps)
     t = m[m["fap"] == "mean"].pivot(index="split", columns="method", values="acc")
     return t[[c for c in methods if c in t.columns]].round(3)

@@ -27,6 +27,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
 import _record  # noqa: E402
+import _run  # noqa: E402
 
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
@@ -125,8 +126,7 @@ def main():
     results = Path(args.results)
     run = yaml.safe_load((results.parent / "config.yaml").read_text())
     cfg = frames.FrontEndConfig.from_dict(run["frontend"])
-    table = pd.concat([pd.read_parquet(p) for p in sorted((results / "frames").glob("*.parquet"))],
-                      ignore_index=True)
+    table = _run.tables(results)
     enc = [c for c in table.columns if c.startswith("w")]
     if not enc:
         raise SystemExit(f"{results}: the frame tables hold no encoder columns; run the "

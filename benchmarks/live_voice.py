@@ -15,6 +15,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
 import _record  # noqa: E402
+import _run  # noqa: E402
 
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
@@ -57,8 +58,7 @@ def main():
     ms = modelset.open_model_set(results / "models")
     manifest = results / "corpus" / "manifest.csv"
     rows = corpus.read_manifest(manifest)
-    truth = pd.concat([pd.read_parquet(p) for p in sorted((results / "frames").glob("*.parquet"))],
-                      ignore_index=True)
+    truth = _run.tables(results)
     faps = ms.standardiser.visual_columns
     parts = []
     for speaker in sorted({r.speaker for r in rows if r.split == args.split}):
