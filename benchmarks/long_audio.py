@@ -1,16 +1,16 @@
 """Long inputs: peak memory and time of ``avmap synthesize`` and ``rhubarb`` on 1, 10 and 60
 minutes of audio.
 
-    python benchmarks/long_audio.py [--results results] [--minutes 1,10,60] [--record]
+    python benchmarks/long_audio.py [--results results] [--minutes 1,10,60]
+        [--against OTHER/src] [--record]
 
 The audio: the test takes of a finished run (its corpus WAVs, at the corpus's rate), one after
 another and repeated to each length, written as 16-bit WAVs in a temporary folder. Each
 command runs as its own process on the run's model set; its peak resident memory (the
 kernel's maximum RSS of that process) and wall time are printed, with the memory growth per
-minute of audio between the shortest and the longest input. The front end, the voice score,
-the shape classifier and the synthesis run a block at a time (30 s of audio, 3000 frames,
-2000 windows); what still grows with the input is its features (39 per 10 ms), the FAPs and
-the trajectory's per-frame Gaussians.
+minute of audio between the shortest and the longest input. With ``--against`` each command
+runs a second time on another checkout's package (``PYTHONPATH=OTHER/src``) in the same run,
+its figures beside this one's and whether the two wrote the same bytes.
 """
 import argparse
 import os
@@ -43,10 +43,12 @@ def _write(path: Path, takes: list[np.ndarray], rate: int, minutes: float) -> No
                     break
 
 
-def _run(cmd: list[str]) -> tuple[float, float]:
-    """(wall s, peak RSS MB) of a command run as a child process; fails loudly on an error."""
+def _run(cmd: list[str], src: str | None = None) -> tuple[float, float]:
+    """(wall s, peak RSS MB) of a command run as a child process (on the package in ``src``
+    when given); fails loudly on an error."""
+    env = {**os.environ, "PYTHONPATH": src} if src else None
     t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
     _, status, usage = os.wait4(proc.pid, 0)
     wall = time.perf_counter() - t0
     proc.returncode = os.waitstatus_to_exitcode(status)
@@ -60,6 +62,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--results", default="results")
     ap.add_argument("--minutes", default="1,10,60")
+    ap.add_argument("--against", help="another checkout's src folder, run beside this one")
     args = ap.parse_args()
     results = Path(args.results)
     manifest = results / "corpus" / "manifest.csv"
@@ -82,21 +85,34 @@ def main():
     minutes = [float(m) for m in args.minutes.split(",")]
     print(f"{len(takes)} test takes at {rate} Hz repeated to {args.minutes} min; peak RSS of "
           "each command's process and its wall time")
+    variants = {"this": None} | ({"against": args.against} if args.against else {})
     with tempfile.TemporaryDirectory() as tmp:
-        table = {name: [] for name in commands}
+        table = {(name, v): [] for name in commands for v in variants}
         for m in minutes:
             wav = str(Path(tmp) / f"long{m:g}.wav")
             _write(Path(wav), takes, rate, m)
             for name, cmd in commands.items():
-                wall, rss = _run(cmd(wav, str(Path(tmp) / f"out{m:g}")))
-                table[name].append((rss, wall))
-                print(f"{m:5g} min, {name:26s}: peak RSS {rss:6.0f} MB, {wall:6.1f} s "
-                      f"({m * 60 / wall:.0f}x real time)", flush=True)
+                written = []
+                for v, src in variants.items():
+                    out = Path(tmp) / v / f"out{m:g}"
+                    out.parent.mkdir(exist_ok=True)
+                    wall, rss = _run(cmd(wav, str(out)), src)
+                    table[name, v].append((rss, wall))
+                    written.append(sorted(out.parent.glob(f"{out.name}*")))
+                    print(f"{m:5g} min, {name:26s} {v:7s}: peak RSS {rss:6.0f} MB, "
+                          f"{wall:6.1f} s ({m * 60 / wall:.0f}x real time)", flush=True)
+                if len(written) > 1:
+                    same = [a.read_bytes() == b.read_bytes() for a, b in zip(*written)]
+                    print(f"{m:5g} min, {name:26s}: the same bytes written: "
+                          f"{'yes' if all(same) and same else 'NO'}", flush=True)
+                    for files in written:
+                        for f in files:
+                            f.unlink()
             os.remove(wav)
         if len(minutes) > 1:
-            for name, rows in table.items():
+            for (name, v), rows in table.items():
                 growth = (rows[-1][0] - rows[0][0]) / (minutes[-1] - minutes[0])
-                print(f"{name:26s}: {growth:+.1f} MB per minute of audio "
+                print(f"{name:26s} {v:7s}: {growth:+.1f} MB per minute of audio "
                       f"({minutes[0]:g} -> {minutes[-1]:g} min)")
 
 

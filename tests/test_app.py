@@ -8,7 +8,7 @@ from scipy.io import wavfile
 
 from avmap.app import modelset, pipeline, rhubarb_cli
 from avmap.frontend import features
-from avmap.synthesis import methods, synthesize, vtln
+from avmap.synthesis import guard, methods, synthesize, vtln
 from conftest import toy_model_set
 
 
@@ -67,10 +67,55 @@ def test_a_silent_file_is_the_face_at_rest_without_a_voice_warning(toy, tmp_path
     wav = tmp_path / "silence.wav"
     wavfile.write(wav, 16000, np.zeros(16000, np.int16))
     heard = pipeline.hear(ms, wav)
-    assert heard.silent and pipeline.voice_warning(ms, heard) is None
+    assert heard.silent
     tracks = pipeline.synthesize(ms, heard, "fhmmi-causal")
     assert tracks.values.shape == (len(heard.features), len(tracks.columns))
     assert not tracks.values.any()
+    with pipeline.Listening(ms, wav) as listening:
+        streamed = np.vstack(list(pipeline.fap_blocks(ms, listening, "fhmmi-causal", block=30)))
+    assert listening.silent and listening.voice_warning() is None
+    np.testing.assert_array_equal(streamed, tracks.values)
+
+
+def test_a_file_listened_to_a_block_at_a_time_is_heard_and_synthesised_as_a_whole(
+        toy, monkeypatch):
+    """Listening to a file (features read, analysed and synthesised as the blocks are drawn;
+    1 s blocks here, 30 s by default) gives the features of the whole file, the same FAPs as
+    the whole file's synthesis, its length, level and voice warning, bit for bit."""
+    ms, wav = toy
+    monkeypatch.setattr(features, "BLOCK_S", 1)
+    heard = pipeline.hear(ms, wav)
+    whole = pipeline.synthesize(ms, heard, "fhmmi-causal", block=40)
+    with pipeline.Listening(ms, wav) as listening:
+        assert listening.frames == len(heard.features)
+        assert listening.duration_s == heard.duration_s
+        blocks = list(listening)
+    assert len(blocks) > 2 and max(map(len, blocks)) <= 101
+    np.testing.assert_array_equal(np.vstack(blocks), heard.features)
+    np.testing.assert_array_equal(listening.energy, heard.features[:, 0])
+    assert listening.peak_dbfs == heard.peak_dbfs and not listening.silent
+    score = guard.voice_score(ms.bank, heard.features)
+    assert listening.voice_warning() == guard.warning(score, ms.voice)
+    with pipeline.Listening(ms, wav) as listening:
+        streamed = list(pipeline.fap_blocks(ms, listening, "fhmmi-causal", block=40))
+    assert len(streamed) > 2
+    np.testing.assert_array_equal(np.vstack(streamed), whole.values)
+
+
+def test_a_file_that_starts_silent_is_synthesised_once_it_is_loud(toy, tmp_path, monkeypatch):
+    """The FAP blocks of a file whose first seconds are digital silence are held until it is
+    loud, then given: the whole file's synthesis, not the face at rest."""
+    ms, wav = toy
+    rate, x = wavfile.read(wav)
+    quiet = tmp_path / "late.wav"
+    wavfile.write(quiet, rate, np.concatenate([np.zeros(3 * rate, x.dtype), x]))
+    monkeypatch.setattr(features, "BLOCK_S", 1)
+    whole = pipeline.synthesize(ms, pipeline.hear(ms, quiet), "fhmmi-causal", block=40)
+    with pipeline.Listening(ms, quiet) as listening:
+        streamed = np.vstack(list(pipeline.fap_blocks(ms, listening, "fhmmi-causal",
+                                                      block=40)))
+    assert not listening.silent and np.abs(streamed[-100:]).max() > 0
+    np.testing.assert_array_equal(streamed, whole.values)
 
 
 def test_rhubarb_falls_back_as_avmap_synthesize_does(toy, tmp_path, capsys):

@@ -145,3 +145,60 @@ def test_render_explains_binary_files_and_files_without_lip_faps(tmp_path):
     fapfile.write(other, {31: np.zeros(5)}, 25)
     with pytest.raises(ValueError, match="no outer-lip FAP .51-60. to draw; the file sets FAPs .31."):
         render.load_tracks(other)
+
+
+def test_frames_resampled_a_block_at_a_time_are_those_of_the_whole_take():
+    """Resampler interpolates each block with the frame before it: the frames k / fps of the
+    whole take, bit for bit, whatever the blocks."""
+    from avmap.frontend import features
+    from avmap.output import tables
+
+    rng = np.random.default_rng(3)
+    values = np.cumsum(rng.normal(size=(517, 3)), axis=0)
+    times = features.frame_times(len(values))
+    for fps in (25, 30, 60, 100, 7):
+        grid, whole = fapfile.resample(times, values, fps)
+        r = tables.Resampler(fps, times[-1])
+        cuts = np.sort(rng.choice(np.arange(1, 517), 9, replace=False))
+        parts = [r.push(t, v, last=k == len(cuts)) for k, (t, v) in
+                 enumerate(zip(np.split(times, cuts), np.split(values, cuts)))]
+        np.testing.assert_array_equal(np.concatenate([t for t, _ in parts]), grid)
+        np.testing.assert_array_equal(np.vstack([v for _, v in parts]), whole)
+
+
+@pytest.mark.parametrize("name, fps", [("t.csv", None), ("t.csv", 30), ("t.parquet", None),
+                                       ("t.fap", None)])
+def test_tracks_written_a_block_at_a_time_are_the_whole_takes_table(tmp_path, name, fps):
+    """write_tracks writes the blocks as they come: the table of the whole take (CSV with its
+    header once, 3 decimals; Parquet; .fap at 25 fps by default), the frames counted."""
+    import pandas as pd
+
+    from avmap.frontend import features
+    from avmap.output import tables
+
+    rng = np.random.default_rng(6)
+    values = rng.normal(scale=100, size=(431, 2))
+    columns = ["fap51", "fap52"]
+    path = tmp_path / name
+    n, filled = tables.write_tracks(path, columns, np.split(values, [1, 50, 300]), len(values),
+                                    fps)
+    times = features.frame_times(len(values))
+    if name.endswith(".fap"):
+        grid, want = fapfile.resample(times, values, 25)
+        back = fapfile.read(path)
+        assert n == len(grid) and filled == 0 and back["fps"] == 25
+        np.testing.assert_array_equal(back["faps"][52], np.rint(want[:, 1]))
+        return
+    want = fapfile.resample(times, values, fps) if fps else (times, values)
+    table = pd.DataFrame(want[1], columns=columns)
+    table.insert(0, "time", np.round(want[0], 6))
+    table.insert(0, "frame", np.arange(len(table)))
+    assert n == len(table)
+    if name.endswith(".csv"):
+        whole = tmp_path / "whole.csv"
+        table.to_csv(whole, index=False, float_format="%.3f")
+        assert path.read_bytes() == whole.read_bytes()
+    else:
+        pd.testing.assert_frame_equal(pd.read_parquet(path), table)
+    with pytest.raises(ValueError, match="300 frames given of 431"):
+        tables.write_tracks(tmp_path / "short.csv", columns, [values[:300]], 431)

@@ -12,7 +12,7 @@ from scipy.io import wavfile
 
 from avmap import corpus
 from avmap.demo import generator
-from avmap.frontend import fap, features, frames, mocap
+from avmap.frontend import fap, features, frames, mocap, windows
 from conftest import VENDOR, process_corpus
 
 
@@ -523,3 +523,43 @@ def test_a_long_file_read_a_block_at_a_time_gives_the_whole_signals_features(
     np.testing.assert_array_equal(feats, whole)
     assert count == len(y) and level == features.peak_dbfs(y, r)
     assert block_notes == whole_notes and len(whole_notes) == (subtype == "FLOAT")
+
+
+@pytest.mark.parametrize("deltas", ["centred", "causal"])
+def test_a_files_features_come_a_block_at_a_time(tmp_path, monkeypatch, deltas):
+    """FileFeatures yields the features of consecutive frames in blocks of about a block's
+    frames (1 s here): together those of the whole signal, bit for bit, the total known
+    before the first block."""
+    import soundfile
+
+    monkeypatch.setattr(features, "BLOCK_S", 1)
+    rate = 16000
+    x = 0.2 * np.random.default_rng(4).normal(size=int(4.37 * rate))
+    path = tmp_path / "x.wav"
+    soundfile.write(path, x, rate, subtype="FLOAT")
+    y, _ = features.read_wav(path)
+    whole = features.utterance_features(y, rate, deltas)
+    with features.AudioFile(path) as f:
+        stream = features.FileFeatures(f, None, deltas)
+        assert stream.frames == len(whole)
+        blocks = list(stream)
+    assert len(blocks) >= 4 and max(map(len, blocks)) <= 100
+    np.testing.assert_array_equal(np.vstack(blocks), whole)
+    assert stream.samples == len(y) and stream.dbfs() == features.peak_dbfs(y, rate)
+
+
+def test_a_stream_of_frames_is_cut_into_spans_with_their_edges():
+    """padded_spans gives every span's frames with ``half`` frames either side, edges
+    repeated, whatever the blocks the stream comes in; a stream short of its total is an
+    error."""
+    rng = np.random.default_rng(5)
+    x = rng.normal(size=(53, 2))
+    cuts = np.sort(rng.choice(np.arange(1, 53), 7, replace=False))
+    for size, half in ((10, 3), (4, 6), (60, 2), (1, 0)):
+        spans = list(windows.padded_spans(np.split(x, cuts), len(x), size, half))
+        assert [(a, b) for a, b, _ in spans] == [(a, min(53, a + size))
+                                                 for a in range(0, 53, size)]
+        for a, b, got in spans:
+            np.testing.assert_array_equal(got, windows.edge_frames(x, a - half, b + half))
+    with pytest.raises(ValueError, match="ended after 40 of its 53 frames"):
+        list(windows.padded_spans([x[:40]], 53, 10, 3))

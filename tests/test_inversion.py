@@ -6,7 +6,7 @@ import pytest
 from avmap.frontend import windows
 from avmap.model import fhmm, hmm
 from avmap.synthesis import (_em, assembly, hybrid, inversion, methods as registry, reference,
-                             subsets, synthesize)
+                             subsets, synthesize, trajectory)
 from avmap.model.bank import ModelBank
 from conftest import float32_tolerance
 from test_fhmm import C_MEANS, draw
@@ -472,3 +472,30 @@ def test_the_voice_score_of_a_long_input_is_taken_a_block_at_a_time(bank_and_dat
     whole = subsets.frame_emissions(bank, audio).max(axis=(1, 2))
     monkeypatch.setattr(guard, "BLOCK_FRAMES", 7)
     np.testing.assert_allclose(guard.frame_best(bank, audio), whole, rtol=1e-12)
+
+
+def test_a_long_inputs_offline_trajectory_is_solved_a_stretch_at_a_time(bank_and_data,
+                                                                        monkeypatch):
+    """Beyond a block and MARGIN frames the offline trajectory is solved in stretches, each
+    with MARGIN frames of the input on either side (1000 by default, 40 here): the whole
+    utterance's trajectory to rounding; with too little context (1 frame) it is not. The
+    audio may come in blocks of any size."""
+    _, bank, rng = bank_and_data
+    audio = rng.normal(size=(400, 3)) * 2
+    dyn = np.array([[4.0, 3.0], [1.0, 1.0]])
+    cfg = synthesize.SynthesisConfig()
+    method = "fhmmi-soft-trajectory"
+    whole = synthesize.synthesize_all(bank, audio, cfg, dynamics=dyn, which=[method])[method]
+    solves = []
+    solve = trajectory.from_gaussians
+    monkeypatch.setattr(trajectory, "from_gaussians",
+                        lambda g, *a: solves.append(len(g[0])) or solve(g, *a))
+    monkeypatch.setattr(synthesize, "MARGIN", 40)
+    parts = np.split(audio, [7, 100, 101, 250])
+    stretched = np.vstack(list(synthesize.synthesize_blocks(bank, parts, len(audio), cfg,
+                                                            method, block=16, dynamics=dyn)))
+    assert len(solves) > 5 and max(solves) < len(audio) / 2
+    np.testing.assert_allclose(stretched, whole, rtol=0, atol=1e-12)
+    monkeypatch.setattr(synthesize, "MARGIN", 1)
+    cut = synthesize.synthesize_method(bank, audio, cfg, method, block=16, dynamics=dyn)
+    assert np.abs(cut - whole).max() > 1e-6

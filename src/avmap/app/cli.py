@@ -102,37 +102,6 @@ def _check_output(path, fps: int | None = None, block: int | None = None,
         raise ValueError(f"--jobs {jobs}: at least 1 thread")
 
 
-def _save_tracks(path, times, names, values, fps: float | None) -> int:
-    """Write FAP tracks (T, D) stamped ``times`` (s) as CSV, Parquet or .fap, at ``fps``
-    (None: as they are, 100 fps). Returns the frames written."""
-    import numpy as np
-    import pandas as pd
-
-    from avmap.output import fapfile
-
-    path = Path(path)
-    kind = path.suffix.lower()
-    if kind == ".fap" or fps:
-        fps = fps or 25
-        times, values = fapfile.resample(times, values, fps)
-    if kind == ".fap":
-        filled = fapfile.write(path, {int(n[3:]): values[:, j] for j, n in enumerate(names)},
-                               int(fps))
-        if filled:
-            print(f"{path}: {filled} FAP values in gaps of up to {fapfile.MAX_FILL_FRAMES} "
-                  "frames interpolated (players read a missing value as neutral)",
-                  file=sys.stderr)
-        return len(values)
-    table = pd.DataFrame(values, columns=names)
-    table.insert(0, "time", np.round(times, 6))
-    table.insert(0, "frame", np.arange(len(table)))
-    if kind == ".csv":
-        table.to_csv(path, index=False, float_format="%.3f")
-    else:
-        table.to_parquet(path, index=False)
-    return len(table)
-
-
 def _synthesis_settings(ms: modelset.ModelSet, args) -> synthesize.SynthesisConfig:
     """The model set's synthesis settings (the pipeline's), with the flags given overriding,
     checked as the pipeline checks its config (:meth:`SynthesisConfig.from_dict`)."""
@@ -191,61 +160,68 @@ def _synthesize(args) -> int:
 
     from avmap.app import modelset, pipeline
     from avmap.frontend import features
-    from avmap.output import arkit, fapfile, rhubarb
+    from avmap.output import arkit, fapfile, rhubarb, tables
 
     _check_output(args.out, args.fps, args.block, args.format, args.jobs)
     _check_em_flags(args)
     ms = modelset.open_model_set(args.models)
+    if args.format == "arkit" and ms.arkit is None:
+        raise ValueError(f"{args.models}: no {arkit.FILE} (the pipeline's exports rule "
+                         "writes it): rerun the pipeline for ARKit weights")
     method, why = pipeline.method_for(ms, args.method)
     if why:
         print(why, file=sys.stderr)
-    t0 = time.perf_counter()
-    heard = pipeline.hear(ms, args.wav, vtln_search=args.vtln)   # a block at a time
-    _say_resampled(args.wav, heard.file_rate, ms.norm)
-    if args.vtln:
-        print(f"{args.wav}: vocal-tract length warp {heard.warp:.2f} (the most likely under "
-              "the audio models)", file=sys.stderr)
-    z, duration = heard.features, heard.duration_s
     cfg = _synthesis_settings(ms, args)
-    long_input = len(z) > args.block
+    t0 = time.perf_counter()
+    warn = lambda line: print(line, file=sys.stderr)
+    with pipeline.Listening(ms, args.wav, vtln_search=args.vtln) as heard:  # block by block
+        _say_resampled(args.wav, heard.file_rate, ms.norm)
+        if args.vtln:
+            print(f"{args.wav}: vocal-tract length warp {heard.warp:.2f} (the most likely "
+                  "under the audio models)", file=sys.stderr)
+        long_input = heard.frames > args.block
 
-    def progress(done, total):
-        if long_input:
-            print(f"synthesising {args.wav}: {done / 100:.1f} of {total / 100:.1f} s of audio "
-                  f"({100 * done / total:.0f} %)", file=sys.stderr, flush=True)
+        def progress(done, total):
+            if long_input:
+                print(f"synthesising {args.wav}: {done / 100:.1f} of {total / 100:.1f} s of "
+                      f"audio ({100 * done / total:.0f} %)", file=sys.stderr, flush=True)
 
-    silent = _silent(args.wav, heard.peak_dbfs)
-    line = pipeline.voice_warning(ms, heard)
+        faps = ms.standardiser.visual_columns
+        blocks = lambda: pipeline.fap_blocks(ms, heard, method, cfg, args.block, args.jobs,
+                                             progress)
+        if args.format == "rhubarb":
+            labels = pipeline.mouth_shapes(ms, heard, args.jobs, warn, method, cfg)
+            cues = rhubarb.cues_from_frames(labels, heard.duration_s, args.extended_shapes)
+            kind = Path(args.out).suffix.lower().lstrip(".").replace("txt", "tsv")
+            rhubarb.write_cues(args.out, cues, kind, args.wav, args.extended_shapes)
+            what = f"{len(cues)} Rhubarb mouth cues"
+        elif args.format == "arkit":
+            fps = args.fps or 60
+            out = np.vstack(list(blocks()))  # the take's rest pose: the mean of its leading pause
+            if heard.silent:                 # the face at rest: the calibration's rest pose
+                out = np.tile([ms.arkit["rest"][c] for c in faps], (len(out), 1))
+                cal = ms.arkit
+            else:
+                cal = arkit.take_calibration(dict(zip(faps, out.T)),
+                                             features.speech_frames(heard.energy), ms.arkit)
+            n = arkit.write_live_link_csv(args.out, (
+                arkit.arkit_weights(dict(zip(faps, v.T)), cal)
+                for _, v in tables.resampled(out, fps, args.block)), fps)
+            what = f"{n} frames of ARKit blendshape weights at {fps} fps"
+        else:
+            n, filled = tables.write_tracks(args.out, faps, blocks(), heard.frames,
+                                            args.fps)
+            if filled:
+                print(f"{args.out}: {filled} FAP values in gaps of up to "
+                      f"{fapfile.MAX_FILL_FRAMES} frames interpolated (players read a missing "
+                      "value as neutral)", file=sys.stderr)
+            what = f"{n} frames of {len(faps)} FAPs ({', '.join(faps)})"
+    _silent(args.wav, heard.peak_dbfs)
+    line = heard.voice_warning()
     if line:
         print(f"{args.wav}: {line}", file=sys.stderr)
-    tracks = pipeline.synthesize(ms, heard, method, cfg, args.block, args.jobs, progress)
-    faps, out, times = tracks.columns, tracks.values, tracks.times
-    if args.format == "rhubarb":
-        labels = rhubarb.frame_shapes(z, ms.window, ms.mouth_shapes, tracks.as_dict, silent)
-        cues = rhubarb.cues_from_frames(labels, duration, args.extended_shapes)
-        kind = Path(args.out).suffix.lower().lstrip(".").replace("txt", "tsv")
-        rhubarb.write_cues(args.out, cues, kind, args.wav, args.extended_shapes)
-        what = f"{len(cues)} Rhubarb mouth cues"
-    elif args.format == "arkit":
-        if ms.arkit is None:
-            raise ValueError(f"{args.models}: no {arkit.FILE} (the pipeline's exports rule "
-                             "writes it): rerun the pipeline for ARKit weights")
-        fps = args.fps or 60
-        if silent:                       # the face at rest: the calibration's rest pose
-            out = np.tile([ms.arkit["rest"][c] for c in faps], (len(out), 1))
-            cal = ms.arkit
-        else:
-            cal = arkit.take_calibration(tracks.as_dict(), features.speech_frames(z[:, 0]),
-                                         ms.arkit)
-        _, values = fapfile.resample(times, out, fps)
-        n = arkit.write_live_link_csv(args.out, arkit.arkit_weights(dict(zip(faps, values.T)),
-                                                                    cal), fps)
-        what = f"{n} frames of ARKit blendshape weights at {fps} fps"
-    else:
-        n = _save_tracks(args.out, times, faps, out, args.fps)
-        what = f"{n} frames of {len(faps)} FAPs ({', '.join(faps)})"
     took = time.perf_counter() - t0
-    print(f"{what} to {args.out}; method {method}; {duration:.1f} s of audio in "
+    print(f"{what} to {args.out}; method {method}; {heard.duration_s:.1f} s of audio in "
           f"{took:.1f} s")
     return 0
 
@@ -268,6 +244,7 @@ def _stream(args) -> int:
 
     from avmap.app import modelset
     from avmap.frontend import features
+    from avmap.output import tables
     from avmap.synthesis import stream
 
     _check_output(args.out)
@@ -292,7 +269,7 @@ def _stream(args) -> int:
     _guard(args.wav, ms, synth.voice_score, silent)
     if silent:
         values = np.zeros_like(values)
-    _save_tracks(args.out, features.frame_times(len(rows)), synth.faps, values, None)
+    tables.write_tracks(args.out, synth.faps, [values], len(values))
     c = np.array(compute) * 1000
     print(f"{len(rows)} frames to {args.out}; algorithmic delay {synth.delay_ms:.1f} ms; "
           f"compute per "

@@ -180,30 +180,17 @@ class _Log:
 
 def cues_for_wav(ms: modelset.ModelSet, wav, extended: str, jobs: int = 1,
                  progress=lambda value: None, warn=lambda line: None) -> list:
-    """Rhubarb cues of the WAV ``wav`` from the model set ``ms``: its shape classifier on the
-    audio, or, without one, the FAP prototype rule on its default method's FAPs. ``warn``
-    gets the voice guard's line when the voice is unlike every training voice;
-    ``progress(value)`` rises from 0 to 0.4 as the audio is read and analysed, block by block,
-    and to 0.9 as the shapes (or the FAPs) are made."""
-    heard = pipeline.hear(ms, wav, progress=lambda share: progress(0.4 * share))
-    progress(0.4)
-    line = pipeline.voice_warning(ms, heard)
+    """Rhubarb cues of the WAV ``wav`` from the model set ``ms``
+    (:func:`avmap.app.pipeline.mouth_shapes`: its shape classifier on the audio, or, without
+    one, the FAP prototype rule on its default method's FAPs), the audio read, analysed and
+    shaped a block at a time. ``warn`` gets the voice guard's line when the voice is unlike
+    every training voice; ``progress(value)`` rises from 0 to 0.9 as the file is read (as
+    the work advances: it is read as the shapes need it)."""
+    with pipeline.Listening(ms, wav, progress=lambda share: progress(0.9 * share)) as heard:
+        labels = pipeline.mouth_shapes(ms, heard, jobs, warn)
+    line = heard.voice_warning()
     if line:
         warn(f"{wav}: {line}")
-
-    def faps():
-        method, why = pipeline.method_for(ms)
-        if why:
-            warn(why)
-        return pipeline.synthesize(ms, heard, method, jobs=jobs,
-                                   progress=lambda done, total: later(done / total)).as_dict()
-
-    def later(share):
-        progress(0.4 + 0.5 * share)
-
-    labels = rhubarb.frame_shapes(heard.features, ms.window, ms.mouth_shapes, faps,
-                                  silent=heard.silent, progress=later)
-    progress(0.9)
     return rhubarb.cues_from_frames(labels, heard.duration_s, extended)
 
 

@@ -485,28 +485,82 @@ def file_features(audio_file: AudioFile, target: int | None = None, deltas: str 
                   cmvn: str = "none", warp: float = 1.0,
                   audio: str = "mfcc", progress=None) -> tuple[np.ndarray, int, float]:
     """:func:`utterance_features` of an :class:`AudioFile`'s samples at ``target`` Hz (None:
-    its own rate) for a front end ``audio`` without an encoder and without phone features,
-    read, resampled and analysed a block at a time (:data:`BLOCK_S`; bounded memory on any
-    length, the same numbers as the whole signal's): (features (T, D), samples at that rate,
-    :func:`peak_dbfs` of them). ``progress(share)`` after each block (share of the file
-    read, 0..1)."""
-    front = encoders.get(audio)
-    if front.encoder:
-        raise ValueError(f"the {audio} front end encodes the whole signal: read it whole")
-    rate = target or audio_file.rate
-    level, count = PeakLevel(rate), [0]
-    expected = -(-audio_file.n * rate // audio_file.rate)
+    its own rate) for a front end ``audio`` without an encoder and without phone features
+    (:class:`FileFeatures`, gathered, then the per-utterance normalisation ``cmvn``):
+    (features (T, D), samples at that rate, :func:`peak_dbfs` of them). ``progress(share)``
+    after each block (share of the file read, 0..1)."""
+    stream = FileFeatures(audio_file, target, deltas, warp, audio, progress)
+    feats = np.vstack(list(stream) or [np.zeros((0, stream.columns))])
+    return normalise_utterance(feats, cmvn), stream.samples, stream.dbfs()
 
-    def pieces():
-        for piece in audio_file.pieces(target):
-            level.push(piece)
-            count[0] += len(piece)
+
+class FileFeatures:
+    """:func:`utterance_features` (without per-utterance normalisation) of an
+    :class:`AudioFile`'s samples at ``target`` Hz (None: its own rate), for a front end
+    ``audio`` without an encoder, read, resampled and analysed a block at a time
+    (:data:`BLOCK_S`): iterating yields the features of consecutive frames, blocks (n, D)
+    that together equal the whole signal's (bounded memory on any length). ``frames`` (the
+    total T) is known before the first block; ``samples`` (at that rate) and :meth:`dbfs`
+    (:func:`peak_dbfs`) count what has been read so far. ``progress(share)`` after each block
+    (share of the file read, 0..1)."""
+
+    def __init__(self, audio_file: AudioFile, target: int | None = None,
+                 deltas: str = "centred", warp: float = 1.0, audio: str = "mfcc",
+                 progress=None):
+        self.front = encoders.get(audio)
+        if self.front.encoder:
+            raise ValueError(f"the {audio} front end encodes the whole signal: read it whole")
+        feature_lookahead(deltas)
+        self.file, self.target, self.deltas, self.warp = audio_file, target, deltas, warp
+        self.rate = target or audio_file.rate
+        self.expected = -(-audio_file.n * self.rate // audio_file.rate)
+        self.frames = frame_count(self.expected, self.rate)
+        self.columns = 3 * N_CEPS if self.front.mfcc else 1
+        self.samples, self._level, self._progress = 0, PeakLevel(self.rate), progress
+
+    def dbfs(self) -> float:
+        """:func:`peak_dbfs` of the samples read so far."""
+        return self._level.dbfs()
+
+    def _pieces(self):
+        for piece in self.file.pieces(self.target):
+            self._level.push(piece)
+            self.samples += len(piece)
             yield piece
-            if progress is not None:
-                progress(count[0] / expected)
+            if self._progress is not None:
+                self._progress(self.samples / self.expected)
 
-    feats = _own_columns(static_mfcc(pieces(), rate, warp), front, deltas)
-    return normalise_utterance(feats, cmvn), count[0], level.dbfs()
+    def __iter__(self):
+        statics = static_blocks(self._pieces(), self.rate, self.warp)
+        if not self.front.mfcc:
+            yield from (s[:, :1] for s in statics)
+            return
+        yield from delta_blocks(statics, self.deltas)
+
+
+#: Frames of context either side that make a block's deltas and delta-deltas those of the
+#: whole signal (:data:`DELTA_N` for each, causal ones looking back twice as far).
+DELTA_CONTEXT = 4 * DELTA_N
+
+
+def delta_blocks(statics, deltas: str = "centred"):
+    """:func:`with_deltas` of statics given as consecutive blocks (n, 13): consecutive blocks
+    (m, 39) that together equal :func:`with_deltas` of all of them, each computed over the
+    frames it needs (:data:`DELTA_CONTEXT` either side) alone."""
+    c = DELTA_CONTEXT
+    held, done = np.zeros((0, N_CEPS)), 0       # held: frames done - c .. ; done: emitted
+    first = 0                                    # frame index of held[0]
+    for block in statics:
+        held = np.vstack([held, block])
+        stop = first + len(held) - c             # frames whose right context has arrived
+        if stop > done:
+            out = with_deltas(held, deltas)
+            yield out[done - first:stop - first]
+            done = stop
+            keep = max(0, done - c - first)
+            held, first = held[keep:], first + keep
+    if first + len(held) > done:
+        yield with_deltas(held, deltas)[done - first:]
 
 
 def nfft_for(rate: float) -> int:
@@ -562,11 +616,18 @@ def static_mfcc(pieces, rate: float, warp: float = 1.0) -> np.ndarray:
     """python_speech_features' mfcc with the settings of :func:`mfcc39` (appendEnergy, 26
     filters, lifter 22) through the filter bank of :func:`warped_filterbanks`, of the
     DC-blocked signal (:class:`DCBlocker`) given as consecutive ``pieces`` (e.g.
-    :func:`blocks_of`; analysed a piece at a time): (T, N_CEPS), T = :func:`frame_count` of
-    all the samples; with warp 1 the same numbers as its ``mfcc`` of the DC-blocked signal."""
+    :func:`blocks_of`): (T, N_CEPS), T = :func:`frame_count` of all the samples; with warp 1
+    the same numbers as its ``mfcc`` of the DC-blocked signal (:func:`static_blocks`
+    gathered)."""
+    return np.vstack(list(static_blocks(pieces, rate, warp)) or [np.zeros((0, N_CEPS))])
+
+
+def static_blocks(pieces, rate: float, warp: float = 1.0):
+    """:func:`static_mfcc` a piece at a time: the statics (n, N_CEPS) of the frames each
+    piece completes (the last block: the zero-padded end, as psf pads it)."""
     dc, fb = DCBlocker(rate), warped_filterbanks(nfft_for(rate), rate, warp)
     win, step = int(math.floor(WIN_S * rate + 0.5)), int(math.floor(STEP_S * rate + 0.5))
-    held, last, n, rows = np.zeros(0), None, 0, []    # held: pre-emphasised, from next frame
+    held, last, n, made = np.zeros(0), None, 0, 0    # held: pre-emphasised, from next frame
     for piece in pieces:
         y = dc(piece)
         if not len(y):
@@ -576,14 +637,14 @@ def static_mfcc(pieces, rate: float, warp: float = 1.0) -> np.ndarray:
         last, n = y[-1], n + len(y)
         k = (len(held) - win) // step + 1 if len(held) >= win else 0
         if k:
-            rows.append(_statics(held[:(k - 1) * step + win], rate, fb))
+            yield _statics(held[:(k - 1) * step + win], rate, fb)
+            made += k
             held = held[k * step:]
-    rest = frame_count(n, rate) - sum(map(len, rows))
+    rest = frame_count(n, rate) - made
     if rest > 0:                                 # the end zero-padded, as psf pads it
         tail = np.zeros((rest - 1) * step + win)
         tail[:min(len(held), len(tail))] = held[:len(tail)]
-        rows.append(_statics(tail, rate, fb))
-    return np.vstack(rows) if rows else np.zeros((0, N_CEPS))
+        yield _statics(tail, rate, fb)
 
 
 def _statics(pre: np.ndarray, rate: float, fb: np.ndarray) -> np.ndarray:

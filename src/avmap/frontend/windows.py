@@ -49,6 +49,27 @@ def pad_edges(x: np.ndarray, half: int) -> np.ndarray:
     return edge_frames(x, -half, len(x) + half)
 
 
+def padded_spans(blocks, total: int, size: int, half: int):
+    """A stream of frames cut into spans: ``blocks`` are consecutive arrays (n, D) of
+    ``total`` frames in all; yields (a, b, frames a - half .. b + half - 1 (b - a + 2 half,
+    D), the first / last frame repeated beyond the edges, as :func:`edge_frames`) for the
+    spans a..b-1 of ``size`` frames, each as soon as the blocks reach frame b + half, holding
+    only the frames a later span still reads (bounded memory on a stream of any length)."""
+    source, held, first = iter(blocks), None, 0      # held: frames first..
+    for a in range(0, total, size):
+        b = min(total, a + size)
+        while held is None or first + len(held) < min(total, b + half):
+            piece = next(source, None)
+            if piece is None:
+                have = first + (0 if held is None else len(held))
+                raise ValueError(f"the stream ended after {have} of its {total} frames")
+            held = piece if held is None else np.concatenate([held, piece])
+        yield a, b, held[edge_index(a - half - first, b + half - first,
+                                    min(len(held), total - first))]
+        keep = max(0, b - half) - first                # the next span reads from b - half
+        held, first = held[keep:], first + keep
+
+
 @dataclass(frozen=True)
 class Standardiser:
     """The front end's normalisation statistics (norm.json), split into FAPs and audio.

@@ -253,17 +253,19 @@ def live_link_timecode(frame: int, fps: int) -> str:
     return f"{hh:02d}:{mm:02d}:{ss:02d}:{ff:02d}.000"
 
 
-def write_live_link_csv(path, weights: dict[str, np.ndarray], fps: int) -> int:
-    """Write blendshape weights (name -> (T,), sampled at ``fps``) as a Live Link Face CSV
-    take: Timecode, BlendshapeCount (61), the 61 columns with 10 decimals as the app writes
-    them; missing ones 0. Returns T."""
-    n = len(next(iter(weights.values())))
-    zeros = f"{0:.10f}"
+def write_live_link_csv(path, weights, fps: int) -> int:
+    """Write blendshape weights (name -> (T,), sampled at ``fps``; or consecutive blocks of
+    them, an iterable of such dicts) as a Live Link Face CSV take: Timecode, BlendshapeCount
+    (61), the 61 columns with 10 decimals as the app writes them; missing ones 0. Returns T."""
+    blocks = [weights] if isinstance(weights, dict) else weights
+    zeros, n = f"{0:.10f}", 0
     with open(path, "w") as out:                  # a line at a time: long takes stay small
         out.write(",".join(("Timecode", "BlendshapeCount") + LIVE_LINK_COLUMNS) + "\n")
-        for t in range(n):
-            values = [f"{weights[c][t]:.10f}" if c in weights else zeros
-                      for c in LIVE_LINK_COLUMNS]
-            out.write(",".join([live_link_timecode(t, fps), str(len(LIVE_LINK_COLUMNS))]
-                               + values) + "\n")
+        for block in blocks:
+            for t in range(len(next(iter(block.values())))):
+                values = [f"{block[c][t]:.10f}" if c in block else zeros
+                          for c in LIVE_LINK_COLUMNS]
+                out.write(",".join([live_link_timecode(n, fps), str(len(LIVE_LINK_COLUMNS))]
+                                   + values) + "\n")
+                n += 1
     return n

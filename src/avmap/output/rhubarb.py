@@ -29,7 +29,7 @@ from xml.sax.saxutils import escape
 import numpy as np
 
 from avmap.face import articulation, markers
-from avmap.frontend import fap, features, windows
+from avmap.frontend import fap, windows
 from avmap.frontend.phones import SHAPES
 from avmap.model import mouth_shapes
 
@@ -295,21 +295,6 @@ def read_cues(path) -> list[tuple[float, float, str]]:
 
 # ---------------------------------------------------------------- shapes per frame
 
-def frame_shapes(z: np.ndarray, window: int, classifier=None, faps=None,
-                 silent: bool = False, progress=None) -> np.ndarray:
-    """Per-frame shapes (T,) of an input's standardised audio features z (T, Da): X
-    throughout for a silent input; else the model set's shape ``classifier`` reading
-    ``window``-frame windows (:func:`classified_shapes`); without one the FAP prototype rule
-    (:func:`prototype_shapes`) on ``faps()``, a callable giving the input's FAP streams
-    {column: (T,)} in FAPU (called only then); ``progress(share)`` after each block the
-    classifier reads."""
-    if silent:
-        return np.full(len(z), "X")
-    if classifier is not None:
-        return classified_shapes(classifier, z, window, progress)
-    return prototype_shapes(faps(), features.speech_frames(z[:, 0]))
-
-
 #: Frames whose windows the shape classifier reads at a time (a window of 13 frames of 39
 #: features each: 4 kB, 240 MB per 10 minutes of audio at once).
 BLOCK_FRAMES = 3000
@@ -318,17 +303,21 @@ BLOCK_FRAMES = 3000
 def classified_shapes(classifier, z: np.ndarray, window: int, progress=None) -> np.ndarray:
     """Per-frame shapes (T,) of standardised audio features z (T, Da) by a shape classifier
     (:class:`avmap.model.mouth_shapes.ShapeClassifier`) reading ``window``-frame windows
-    (:func:`avmap.model.mouth_shapes.frame_windows`), :data:`BLOCK_FRAMES` frames at a time
-    (``progress(share)`` after each block)."""
+    (:func:`stream_shapes` of z; ``progress(share)`` after each block)."""
+    done = (lambda n: progress(n / len(z))) if progress is not None else None
+    return np.concatenate(list(stream_shapes(classifier, [z], len(z), window, done))
+                          or [np.zeros(0, str)])
+
+
+def stream_shapes(classifier, blocks, total: int, window: int, progress=None):
+    """:func:`classified_shapes` of a stream of standardised audio features (consecutive
+    blocks (n, Da), ``total`` frames), :data:`BLOCK_FRAMES` frames at a time: consecutive
+    shape blocks (m,) (``progress(frames done)`` after each)."""
     half = window // 2
-    padded = windows.pad_edges(z, half)
-    out = []
-    for a in range(0, len(z), BLOCK_FRAMES):
-        out.append(classifier.predict(mouth_shapes.frame_windows(
-            padded[a:a + BLOCK_FRAMES + 2 * half], window)[half:-half or None]))
+    for a, b, frames in windows.padded_spans(blocks, total, BLOCK_FRAMES, half):
+        yield classifier.predict(mouth_shapes.frame_windows(frames, window)[half:-half or None])
         if progress is not None:
-            progress(min(1.0, (a + BLOCK_FRAMES) / len(z)))
-    return np.concatenate(out or [np.zeros(0, str)])
+            progress(b)
 
 
 #: Rhubarb shape -> the articulatory class of the demo face whose target is its prototype.

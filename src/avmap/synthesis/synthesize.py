@@ -214,39 +214,53 @@ def synthesize_all(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig,
     return {m.name: _output(m, *src[m.source], dynamics, h, hybrid) for m in chosen}
 
 
-def _block(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig, source: str,
-           length: int, a: int, b: int, hybrid=None):
-    """The windows and precisions of ``source`` centred on frames a..b-1 of ``audio`` (edges
-    repeated)."""
-    h = length // 2
-    frames = windows.edge_frames(audio, a - h, b + h)
-    return window_sources(bank, frames, cfg, length, (source,), hybrid)[source]
-
-
 #: Frames synthesised at a time by default (bounds memory on long inputs).
 BLOCK = 2000
+
+#: Frames of context either side of each stretch of the offline trajectory solved on its
+#: own on a long input. MLPG's band system couples frames by a factor that falls
+#: exponentially with their distance (measured on the default demo run's trajectory:
+#: 3e-5 at 100 frames, 2e-9 at 200, 6e-14 at 400, the rounding of float64 beyond), so each
+#: stretch equals the whole utterance's solve to rounding.
+MARGIN = 1000
 
 
 def synthesize_method(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig, method: str,
                       length: int = 13, block: int = BLOCK, progress=None,
                       dynamics: np.ndarray | None = None, jobs: int = 1,
                       hybrid=None) -> np.ndarray:
-    """One method's standardised visual frames for audio of any length, block by block.
+    """One method's standardised visual frames (T, Dv) for audio (T, Da) of any length:
+    :func:`synthesize_blocks` of it, gathered; equal to ``synthesize_all(...)[method]`` (the
+    offline trajectory to rounding beyond ``block`` + :data:`MARGIN` frames)."""
+    out = list(synthesize_blocks(bank, [audio], len(audio), cfg, method, length, block,
+                                 progress, dynamics, jobs, hybrid))
+    return np.concatenate(out) if out else np.empty((0, bank.v_means.shape[-1]))
+
+
+def synthesize_blocks(bank: ModelBank, blocks, total: int, cfg: SynthesisConfig, method: str,
+                      length: int = 13, block: int = BLOCK, progress=None,
+                      dynamics: np.ndarray | None = None, jobs: int = 1, hybrid=None):
+    """One method's standardised visual frames for a stream of audio, block by block.
 
     Parameters
     ----------
     bank, cfg, length, dynamics, hybrid : as for :func:`synthesize_all` (``dynamics`` needed
         by the trajectory methods, ``hybrid`` by the hybrid and expert ones).
-    audio : (T, Da) standardised audio features.
+    blocks : consecutive arrays (n, Da) of standardised audio features, ``total`` frames in
+        all (e.g. :class:`avmap.frontend.features.FileFeatures`, standardised), drawn as the
+        synthesis needs them.
     method : the name of a method whose record is ``blockwise``.
     block : window centres per block (bounds the inversion's memory on long inputs).
     progress : called as ``progress(done, total)`` after each block.
     jobs : threads (joblib) inverting blocks at once; blocks shrink to give each at least
         4 (the output does not depend on the block size).
 
-    Returns
-    -------
-    (T, Dv) standardised visual frames, equal to ``synthesize_all(...)[method]``.
+    Yields
+    ------
+    consecutive (n, Dv) standardised visual frames, as soon as every window they read is in
+    (the offline trajectory: each stretch once :data:`MARGIN` frames beyond it are), the
+    windows no later frame reads let go: the memory of a few blocks on an input of any
+    length.
     """
     rec = methods.get(method)
     if not rec.blockwise:
@@ -255,36 +269,44 @@ def synthesize_method(bank: ModelBank, audio: np.ndarray, cfg: SynthesisConfig, 
     missing = _missing(rec, dynamics, hybrid)
     if missing:
         raise ValueError(f"{method} needs {missing}")
-    t, h = len(audio), length // 2
+    t, h = total, length // 2
     if jobs > 1:
         block = max(1, min(block, -(-t // (4 * jobs))))
     spans = [(a, min(t, a + block)) for a in range(0, t, block)]
-    tasks = (delayed(_block)(bank, audio, cfg, rec.source, length, a, b, hybrid)
-             for a, b in spans)
+    tasks = (delayed(window_sources)(bank, frames, cfg, length, (rec.source,), hybrid)
+             for _, _, frames in windows.padded_spans(blocks, t, block, h))
     done = parallel.ordered(tasks, jobs, threads=True)
     reach = REACH[rec.assembly](h)
-    whole = rec.assembly == "trajectory"       # one system over the utterance, solved last
-    out, parts = np.empty((t, bank.v_means.shape[-1])), []
+    whole = rec.assembly == "trajectory"       # solved a stretch at a time, MARGIN around it
+    predicted = _predicted(rec, hybrid)
     lo, win, prec, ready = 0, None, None, 0    # the windows lo.. held; frames ..ready done
-    for (a, b), (w, p) in zip(spans, done):
+    gauss, g_lo, sent = None, 0, 0             # trajectory: frames g_lo..ready; ..sent out
+    for (a, b), src in zip(spans, done):
+        w, p = src[rec.source]
         win = w if win is None else np.concatenate([win, w])
         prec = p if prec is None else np.concatenate([prec, p])
         upto = t if b == t else b - reach      # frames whose windows have all arrived
         if upto > ready:
             if whole:
-                parts.append(trajectory.frame_gaussians(win, prec, ready - lo, upto - lo))
+                part = trajectory.frame_gaussians(win, prec, ready - lo, upto - lo)
+                gauss = part if gauss is None else tuple(
+                    np.concatenate(x) for x in zip(gauss, part))
             else:
-                out[ready:upto] = _output(rec, win, prec, dynamics, h, hybrid)[
-                    ready - lo:upto - lo]
+                yield _output(rec, win, prec, dynamics, h, hybrid)[ready - lo:upto - lo]
             ready = upto
             keep = max(0, ready - reach) - lo  # windows no later frame reads are let go
             win, prec, lo = win[keep:], prec[keep:], lo + keep
+        stop = t if ready == t else ready - MARGIN
+        if whole and (stop - sent >= block or ready == t and stop > sent):
+            first = max(0, sent - MARGIN)
+            path = trajectory.from_gaussians(tuple(x[first - g_lo:] for x in gauss),
+                                             dynamics, predicted)
+            yield path[sent - first:stop - first]
+            sent = stop
+            cut = max(0, sent - MARGIN) - g_lo
+            gauss, g_lo = tuple(x[cut:] for x in gauss), g_lo + cut
         if progress is not None:
             progress(b, t)
-    if whole:
-        out = trajectory.from_gaussians(tuple(np.concatenate(g) for g in zip(*parts)),
-                                        dynamics, _predicted(rec, hybrid))
-    return out
 
 
 def synthesize_frames(bank: ModelBank, fs: windows.FrameSet, cfg: SynthesisConfig,
