@@ -88,8 +88,7 @@ class Listening:
                  score_voice: bool = True):
         self.ms, self.path, self.score_voice = ms, path, score_voice
         self._file = features.AudioFile(path, allow_silent=True)
-        self.file_rate, self.warp, self._read = self._file.rate, 1.0, False
-        self._energy, self._best = [], []
+        self.file_rate, self.warp, self._read, self._done = self._file.rate, 1.0, False, 0
         target = ms.norm.get("audio_rate")
         whole = ms.phone_features != "none" or encoders.get(ms.audio).encoder or vtln_search \
             or ms.norm.get("cmvn", "none") != "none" \
@@ -110,6 +109,9 @@ class Listening:
                                                  progress)
             self.frames = self._stream.frames
             self.duration_s = self._stream.expected / self._stream.rate
+        # per frame, filled as the blocks are read (allocated once: arrays appended block by
+        # block would pin the heap between the blocks' large transient ones)
+        self._energy, self._best = np.empty(self.frames), np.empty(self.frames)
 
     def __enter__(self):
         return self
@@ -127,9 +129,10 @@ class Listening:
         else:
             blocks = (self.ms.standardiser.audio(b) for b in self._stream)
         for z in blocks:
-            self._energy.append(z[:, 0].copy())     # not a view: the block is let go
+            a, self._done = self._done, self._done + len(z)
+            self._energy[a:self._done] = z[:, 0]
             if self.score_voice:
-                self._best.append(guard.frame_best(self.ms.bank, z))
+                self._best[a:self._done] = guard.frame_best(self.ms.bank, z)
             yield z
         self._file.finish()
 
@@ -150,8 +153,8 @@ class Listening:
 
     @property
     def energy(self) -> np.ndarray:
-        """The a00 feature (T,) of the frames read so far."""
-        return np.concatenate(self._energy or [np.zeros(0)])
+        """The a00 feature (n,) of the n frames read so far."""
+        return self._energy[:self._done]
 
     def voice_warning(self) -> str | None:
         """The voice guard's line (:func:`avmap.synthesis.guard.warning`) when the voice of
@@ -159,7 +162,7 @@ class Listening:
         or for a silent file (after the last block)."""
         if self.silent:
             return None
-        return guard.warning(guard.score(np.concatenate(self._best), self.energy),
+        return guard.warning(guard.score(self._best[:self._done], self.energy),
                              self.ms.voice)
 
 
@@ -237,8 +240,10 @@ def mouth_shapes(ms, heard: Listening, jobs: int = 1, warn=lambda line: None,
     take's FAPs); X throughout for a silent file. ``warn`` gets the reason when the default
     method is replaced."""
     if ms.mouth_shapes is not None:
-        labels = np.concatenate(list(rhubarb.stream_shapes(ms.mouth_shapes, heard,
-                                                           heard.frames, ms.window)))
+        labels, done = np.empty(heard.frames, "<U1"), 0          # allocated once, filled
+        for block in rhubarb.stream_shapes(ms.mouth_shapes, heard, heard.frames, ms.window):
+            labels[done:done + len(block)] = block
+            done += len(block)
     else:
         if method is None:
             method, why = method_for(ms)
