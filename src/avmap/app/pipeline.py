@@ -86,8 +86,20 @@ class Listening:
 
     def __init__(self, ms, path, vtln_search: bool = False, progress=None,
                  score_voice: bool = True):
-        self.ms, self.path, self.score_voice = ms, path, score_voice
+        self.ms, self.path = ms, path
         self._file = features.AudioFile(path, allow_silent=True)
+        try:
+            self._open(ms, vtln_search, progress)
+        except BaseException:
+            self._file.close()
+            raise
+        # per frame, filled as the blocks are read (allocated once: arrays appended block by
+        # block would pin the heap between the blocks' large transient ones)
+        self._energy = np.empty(self.frames)
+        self._best = np.empty(self.frames) if score_voice else None
+
+    def _open(self, ms, vtln_search: bool, progress) -> None:
+        """Read the file whole when its front end needs it, else set the stream up."""
         self.file_rate, self.warp, self._read, self._done = self._file.rate, 1.0, False, 0
         target = ms.norm.get("audio_rate")
         whole = ms.phone_features != "none" or encoders.get(ms.audio).encoder or vtln_search \
@@ -109,9 +121,6 @@ class Listening:
                                                  progress)
             self.frames = self._stream.frames
             self.duration_s = self._stream.expected / self._stream.rate
-        # per frame, filled as the blocks are read (allocated once: arrays appended block by
-        # block would pin the heap between the blocks' large transient ones)
-        self._energy, self._best = np.empty(self.frames), np.empty(self.frames)
 
     def __enter__(self):
         return self
@@ -131,7 +140,7 @@ class Listening:
         for z in blocks:
             a, self._done = self._done, self._done + len(z)
             self._energy[a:self._done] = z[:, 0]
-            if self.score_voice:
+            if self._best is not None:
                 self._best[a:self._done] = guard.frame_best(self.ms.bank, z)
             yield z
         self._file.finish()
@@ -160,6 +169,8 @@ class Listening:
         """The voice guard's line (:func:`avmap.synthesis.guard.warning`) when the voice of
         the file is unlike every training voice of the model set; None when it is like one,
         or for a silent file (after the last block)."""
+        if self._best is None:
+            raise RuntimeError(f"{self.path}: listened to without score_voice")
         if self.silent:
             return None
         return guard.warning(guard.score(self._best[:self._done], self.energy),
