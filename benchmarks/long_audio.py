@@ -13,6 +13,7 @@ runs a second time on another checkout's package (``PYTHONPATH=OTHER/src``) in t
 its figures beside this one's and whether the two wrote the same bytes.
 """
 import argparse
+import filecmp
 import os
 import subprocess
 import sys
@@ -43,19 +44,31 @@ def _write(path: Path, takes: list[np.ndarray], rate: int, minutes: float) -> No
                     break
 
 
+#: Runs the command in a child of a small process and prints the child's peak RSS (kB): a
+#: process spawned by this one (vfork) would report this process's peak as its own.
+_MEASURE = """
+import os, sys
+pid = os.fork()
+if pid == 0:
+    os.dup2(os.open(os.devnull, os.O_WRONLY), 1)
+    os.execv(sys.argv[1], sys.argv[1:])
+_, status, usage = os.wait4(pid, 0)
+print(usage.ru_maxrss)
+sys.exit(os.waitstatus_to_exitcode(status))
+"""
+
+
 def _run(cmd: list[str], src: str | None = None) -> tuple[float, float]:
     """(wall s, peak RSS MB) of a command run as a child process (on the package in ``src``
     when given); fails loudly on an error."""
     env = {**os.environ, "PYTHONPATH": src} if src else None
     t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
-    _, status, usage = os.wait4(proc.pid, 0)
+    proc = subprocess.run([sys.executable, "-c", _MEASURE, *cmd], capture_output=True,
+                          text=True, env=env)
     wall = time.perf_counter() - t0
-    proc.returncode = os.waitstatus_to_exitcode(status)
-    err = proc.stderr.read().decode()
     if proc.returncode:
-        raise SystemExit(f"{' '.join(cmd)} failed ({proc.returncode}):\n{err}")
-    return wall, usage.ru_maxrss / 1024
+        raise SystemExit(f"{' '.join(cmd)} failed ({proc.returncode}):\n{proc.stderr}")
+    return wall, int(proc.stdout.split()[-1]) / 1024
 
 
 def main():
@@ -102,7 +115,9 @@ def main():
                     print(f"{m:5g} min, {name:26s} {v:7s}: peak RSS {rss:6.0f} MB, "
                           f"{wall:6.1f} s ({m * 60 / wall:.0f}x real time)", flush=True)
                 if len(written) > 1:
-                    same = [a.read_bytes() == b.read_bytes() for a, b in zip(*written)]
+                    # compared a block at a time: this process's memory stays small (a child
+                    # spawned by vfork reports its parent's resident memory as its own peak)
+                    same = [filecmp.cmp(a, b, shallow=False) for a, b in zip(*written)]
                     print(f"{m:5g} min, {name:26s}: the same bytes written: "
                           f"{'yes' if all(same) and same else 'NO'}", flush=True)
                     for files in written:

@@ -93,8 +93,7 @@ class Listening:
         except BaseException:
             self._file.close()
             raise
-        # per frame, filled as the blocks are read (allocated once: arrays appended block by
-        # block would pin the heap between the blocks' large transient ones)
+        # per frame, filled as the blocks are read
         self._energy = np.empty(self.frames)
         self._best = np.empty(self.frames) if score_voice else None
 
@@ -251,7 +250,7 @@ def mouth_shapes(ms, heard: Listening, jobs: int = 1, warn=lambda line: None,
     take's FAPs); X throughout for a silent file. ``warn`` gets the reason when the default
     method is replaced."""
     if ms.mouth_shapes is not None:
-        labels, done = np.empty(heard.frames, "<U1"), 0          # allocated once, filled
+        labels, done = np.empty(heard.frames, "<U1"), 0
         for block in rhubarb.stream_shapes(ms.mouth_shapes, heard, heard.frames, ms.window):
             labels[done:done + len(block)] = block
             done += len(block)
