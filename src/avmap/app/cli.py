@@ -10,6 +10,7 @@ import dataclasses
 import logging
 import math
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -155,11 +156,39 @@ def _guard(wav, ms, score, silent: bool) -> None:
         print(f"{wav}: {line}", file=sys.stderr)
 
 
+def _arkit_weights(spill, heard, ms, faps: list[str], fps: int, block: int):
+    """ARKit weights, a block at a time, of the FAPs (T, F) float64 in the file ``spill``
+    of the take ``heard`` (:class:`avmap.app.pipeline.Listening`, read to its end): their
+    calibration's rest pose the mean of the take's leading pause (the calibration's own
+    rest pose for a silent take), the FAPs read back in blocks of ``block`` frames."""
+    import numpy as np
+
+    from avmap.frontend import features
+    from avmap.output import arkit, tables
+
+    width, total = len(faps), heard.frames
+
+    def rows(a: int, b: int) -> np.ndarray:
+        spill.seek(a * width * 8)
+        return np.frombuffer(spill.read((b - a) * width * 8), np.float64).reshape(-1, width)
+
+    if heard.silent:                     # the face at rest: the calibration's rest pose
+        rest = np.array([ms.arkit["rest"][c] for c in faps])
+        cal, read = ms.arkit, lambda a, b: np.tile(rest, (b - a, 1))
+    else:
+        speech = features.speech_frames(heard.energy)
+        k = int(arkit.leading_pause(speech).sum())           # the pause is a prefix
+        cal = arkit.take_calibration(dict(zip(faps, rows(0, k).T)), speech[:k], ms.arkit)
+        read = rows
+    spans = (read(a, min(total, a + block)) for a in range(0, total, block))
+    for _, values in tables.resampled(spans, total, fps):
+        yield arkit.arkit_weights(dict(zip(faps, values.T)), cal)
+
+
 def _synthesize(args) -> int:
     import numpy as np
 
     from avmap.app import modelset, pipeline
-    from avmap.frontend import features
     from avmap.output import arkit, fapfile, rhubarb, tables
 
     _check_output(args.out, args.fps, args.block, args.format, args.jobs)
@@ -197,16 +226,11 @@ def _synthesize(args) -> int:
             what = f"{len(cues)} Rhubarb mouth cues"
         elif args.format == "arkit":
             fps = args.fps or 60
-            out = np.vstack(list(blocks()))  # the take's rest pose: the mean of its leading pause
-            if heard.silent:                 # the face at rest: the calibration's rest pose
-                out = np.tile([ms.arkit["rest"][c] for c in faps], (len(out), 1))
-                cal = ms.arkit
-            else:
-                cal = arkit.take_calibration(dict(zip(faps, out.T)),
-                                             features.speech_frames(heard.energy), ms.arkit)
-            n = arkit.write_live_link_csv(args.out, (
-                arkit.arkit_weights(dict(zip(faps, v.T)), cal)
-                for _, v in tables.resampled(out, fps, args.block)), fps)
+            with tempfile.TemporaryFile() as spill:   # the take's FAPs, read back twice
+                for block in blocks():
+                    spill.write(np.ascontiguousarray(block, np.float64).tobytes())
+                n = arkit.write_live_link_csv(args.out, _arkit_weights(
+                    spill, heard, ms, faps, fps, args.block), fps)
             what = f"{n} frames of ARKit blendshape weights at {fps} fps"
         else:
             n, filled = tables.write_tracks(args.out, faps, blocks(), heard.frames,

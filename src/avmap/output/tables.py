@@ -51,14 +51,17 @@ class Resampler:
             if len(grid) else np.zeros((0, values.shape[1]))
 
 
-def resampled(values: np.ndarray, fps: float, block: int):
-    """FAP frames (T, D) at 100 fps interpolated to ``fps`` (:class:`Resampler`), ``block``
-    frames of them at a time: consecutive (times (n,), values (n, D)) blocks."""
-    times = features.frame_times(len(values))
-    resampler = Resampler(fps, times[-1])
-    for a in range(0, len(values), block):
-        yield resampler.push(times[a:a + block], values[a:a + block],
-                             last=a + block >= len(values))
+def resampled(blocks, total: int, fps: float):
+    """Consecutive FAP blocks (n, D) of ``total`` frames at 100 fps interpolated to ``fps``
+    (:class:`Resampler`) as they come: consecutive (times (m,), values (m, D)) blocks."""
+    times = features.frame_times(total)
+    resampler, done = Resampler(fps, times[-1]), 0
+    for block in blocks:
+        t = times[done:done + len(block)]
+        done += len(block)
+        yield resampler.push(t, block, last=done == total)
+    if done != total:
+        raise ValueError(f"{done} frames given of {total}")
 
 
 def write_tracks(path, columns: list[str], blocks, total: int,
@@ -72,27 +75,33 @@ def write_tracks(path, columns: list[str], blocks, total: int,
     if kind == ".fap":
         fps = fps or FAP_FPS
     times = features.frame_times(total)
-    resampler = Resampler(fps, times[-1]) if fps else None
-    out, done, written = _TableFile(path, columns), 0, 0
-    held = []
-    for block in blocks:
-        t = times[done:done + len(block)]
-        done += len(block)
-        if resampler is not None:
-            t, block = resampler.push(t, block, last=done == total)
-        if kind == ".fap":
-            held.append(block)
-        else:
-            out.write(written, t, block)
-        written += len(block)
-    if done != total:
-        raise ValueError(f"{path}: {done} frames given of {total}")
+    stamped = resampled(blocks, total, fps) if fps else _stamped(blocks, times)
+    out, written, held = _TableFile(path, columns), 0, []
+    try:
+        for t, block in stamped:
+            if kind == ".fap":
+                held.append(block)
+            else:
+                out.write(written, t, block)
+            written += len(block)
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
     if kind != ".fap":
         out.close()
         return written, 0
     values = np.vstack(held)
     return written, fapfile.write(path, {int(n[3:]): values[:, j]
                                          for j, n in enumerate(columns)}, int(fps))
+
+
+def _stamped(blocks, times: np.ndarray):
+    """(times, block) of consecutive blocks of the frames stamped ``times`` (T,)."""
+    done = 0
+    for block in blocks:
+        yield times[done:done + len(block)], block
+        done += len(block)
+    if done != len(times):
+        raise ValueError(f"{done} frames given of {len(times)}")
 
 
 class _TableFile:
