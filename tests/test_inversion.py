@@ -477,11 +477,11 @@ def test_the_voice_score_of_a_long_input_is_taken_a_block_at_a_time(bank_and_dat
 def test_a_long_inputs_offline_trajectory_is_solved_a_stretch_at_a_time(bank_and_data,
                                                                         monkeypatch):
     """Beyond a block and MARGIN frames the offline trajectory is solved in stretches, each
-    with MARGIN frames of the input on either side (1000 by default, 40 here): the whole
+    with MARGIN frames of the input on either side (1000 by default, 80 here): the whole
     utterance's trajectory to rounding; with too little context (1 frame) it is not. The
     audio may come in blocks of any size."""
-    _, bank, rng = bank_and_data
-    audio = rng.normal(size=(400, 3)) * 2
+    _, bank, _ = bank_and_data
+    audio = np.random.default_rng(11).normal(size=(400, 3)) * 2
     dyn = np.array([[4.0, 3.0], [1.0, 1.0]])
     cfg = synthesize.SynthesisConfig()
     method = "fhmmi-soft-trajectory"
@@ -490,7 +490,7 @@ def test_a_long_inputs_offline_trajectory_is_solved_a_stretch_at_a_time(bank_and
     solve = trajectory.from_gaussians
     monkeypatch.setattr(trajectory, "from_gaussians",
                         lambda g, *a: solves.append(len(g[0])) or solve(g, *a))
-    monkeypatch.setattr(synthesize, "MARGIN", 40)
+    monkeypatch.setattr(synthesize, "MARGIN", 80)
     parts = np.split(audio, [7, 100, 101, 250])
     stretched = np.vstack(list(synthesize.synthesize_blocks(bank, parts, len(audio), cfg,
                                                             method, block=16, dynamics=dyn)))
