@@ -156,6 +156,18 @@ def _guard(wav, ms, score, silent: bool) -> None:
         print(f"{wav}: {line}", file=sys.stderr)
 
 
+def _write_tracks(path, columns: list[str], blocks, total: int, fps: int | None = None) -> int:
+    """:func:`avmap.output.tables.write_tracks`, saying on stderr how many values a ``.fap``
+    file had filled in short gaps; returns the frames written."""
+    from avmap.output import fapfile, tables
+
+    n, filled = tables.write_tracks(path, columns, blocks, total, fps)
+    if filled:
+        print(f"{path}: {filled} FAP values in gaps of up to {fapfile.MAX_FILL_FRAMES} frames "
+              "interpolated (players read a missing value as neutral)", file=sys.stderr)
+    return n
+
+
 def _arkit_weights(spill, heard, ms, faps: list[str], fps: int, block: int):
     """ARKit weights, a block at a time, of the FAPs (T, F) float64 in the file ``spill``
     of the take ``heard`` (:class:`avmap.app.pipeline.Listening`, read to its end): their
@@ -189,7 +201,7 @@ def _synthesize(args) -> int:
     import numpy as np
 
     from avmap.app import modelset, pipeline
-    from avmap.output import arkit, fapfile, rhubarb, tables
+    from avmap.output import arkit, rhubarb
 
     _check_output(args.out, args.fps, args.block, args.format, args.jobs)
     _check_em_flags(args)
@@ -233,12 +245,7 @@ def _synthesize(args) -> int:
                     spill, heard, ms, faps, fps, args.block), fps)
             what = f"{n} frames of ARKit blendshape weights at {fps} fps"
         else:
-            n, filled = tables.write_tracks(args.out, faps, blocks(), heard.frames,
-                                            args.fps)
-            if filled:
-                print(f"{args.out}: {filled} FAP values in gaps of up to "
-                      f"{fapfile.MAX_FILL_FRAMES} frames interpolated (players read a missing "
-                      "value as neutral)", file=sys.stderr)
+            n = _write_tracks(args.out, faps, blocks(), heard.frames, args.fps)
             what = f"{n} frames of {len(faps)} FAPs ({', '.join(faps)})"
     _silent(args.wav, heard.peak_dbfs)
     line = heard.voice_warning()
@@ -268,7 +275,6 @@ def _stream(args) -> int:
 
     from avmap.app import modelset
     from avmap.frontend import features
-    from avmap.output import tables
     from avmap.synthesis import stream
 
     _check_output(args.out)
@@ -293,7 +299,7 @@ def _stream(args) -> int:
     _guard(args.wav, ms, synth.voice_score, silent)
     if silent:
         values = np.zeros_like(values)
-    tables.write_tracks(args.out, synth.faps, [values], len(values))
+    _write_tracks(args.out, synth.faps, [values], len(values))
     c = np.array(compute) * 1000
     print(f"{len(rows)} frames to {args.out}; algorithmic delay {synth.delay_ms:.1f} ms; "
           f"compute per "

@@ -490,7 +490,7 @@ def file_features(audio_file: AudioFile, target: int | None = None, deltas: str 
     (features (T, D), samples at that rate, :func:`peak_dbfs` of them). ``progress(share)``
     after each block (share of the file read, 0..1)."""
     stream = FileFeatures(audio_file, target, deltas, warp, audio, progress)
-    feats = np.vstack(list(stream) or [np.zeros((0, stream.columns))])
+    feats = np.vstack(list(stream))
     return normalise_utterance(feats, cmvn), stream.samples, stream.dbfs()
 
 
@@ -515,7 +515,6 @@ class FileFeatures:
         self.rate = target or audio_file.rate
         self.expected = -(-audio_file.n * self.rate // audio_file.rate)
         self.frames = frame_count(self.expected, self.rate)
-        self.columns = 3 * N_CEPS if self.front.mfcc else 1
         self.samples, self._level, self._progress = 0, PeakLevel(self.rate), progress
 
     def dbfs(self) -> float:

@@ -54,12 +54,20 @@ class Resampler:
 def resampled(blocks, total: int, fps: float):
     """Consecutive FAP blocks (n, D) of ``total`` frames at 100 fps interpolated to ``fps``
     (:class:`Resampler`) as they come: consecutive (times (m,), values (m, D)) blocks."""
-    times = features.frame_times(total)
-    resampler, done = Resampler(fps, times[-1]), 0
-    for block in blocks:
-        t = times[done:done + len(block)]
+    resampler, done = Resampler(fps, features.frame_times(total)[-1]), 0
+    for t, block in stamped(blocks, total):
         done += len(block)
         yield resampler.push(t, block, last=done == total)
+
+
+def stamped(blocks, total: int):
+    """(times (n,), block (n, D)) of consecutive blocks of ``total`` frames at 100 fps,
+    stamped :func:`avmap.frontend.features.frame_times`; fewer frames than ``total`` are an
+    error."""
+    times, done = features.frame_times(total), 0
+    for block in blocks:
+        yield times[done:done + len(block)], block
+        done += len(block)
     if done != total:
         raise ValueError(f"{done} frames given of {total}")
 
@@ -74,34 +82,24 @@ def write_tracks(path, columns: list[str], blocks, total: int,
     kind = path.suffix.lower()
     if kind == ".fap":
         fps = fps or FAP_FPS
-    times = features.frame_times(total)
-    stamped = resampled(blocks, total, fps) if fps else _stamped(blocks, times)
-    out, written, held = _TableFile(path, columns), 0, []
+    frames = resampled(blocks, total, fps) if fps else stamped(blocks, total)
+    if kind == ".fap":
+        try:
+            values = np.vstack([block for _, block in frames])
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from None
+        return len(values), fapfile.write(path, {int(n[3:]): values[:, j]
+                                                 for j, n in enumerate(columns)}, int(fps))
+    out, written = _TableFile(path, columns), 0
     try:
-        for t, block in stamped:
-            if kind == ".fap":
-                held.append(block)
-            else:
-                out.write(written, t, block)
+        for t, block in frames:
+            out.write(written, t, block)
             written += len(block)
     except ValueError as exc:
         raise ValueError(f"{path}: {exc}") from None
-    if kind != ".fap":
+    finally:
         out.close()
-        return written, 0
-    values = np.vstack(held)
-    return written, fapfile.write(path, {int(n[3:]): values[:, j]
-                                         for j, n in enumerate(columns)}, int(fps))
-
-
-def _stamped(blocks, times: np.ndarray):
-    """(times, block) of consecutive blocks of the frames stamped ``times`` (T,)."""
-    done = 0
-    for block in blocks:
-        yield times[done:done + len(block)], block
-        done += len(block)
-    if done != len(times):
-        raise ValueError(f"{done} frames given of {len(times)}")
+    return written, 0
 
 
 class _TableFile:
